@@ -1,0 +1,212 @@
+"""Ocean current models: water velocity and acceleration in NED at (t, position).
+
+Every model answers two questions for the hydrodynamics callback:
+
+* ``velocity(t, p_n)``: water velocity v_c (m/s, NED) at time t (s) and NED position p_n (m);
+* ``acceleration(t, p_n)``: the water's material acceleration Dv_c/Dt (m/s^2, NED),
+  which drives the Froude-Krylov and added-mass force of an accelerating
+  current (seed 000, eqs. 5-7).
+
+Models that hold random state take a ``numpy.random.Generator`` in ``reset``;
+the Simulator passes one derived from its seed, so a seed fixes the run.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .errors import ConfigError
+
+_ZERO3 = np.zeros(3)
+
+
+class CurrentModel:
+    """Base class: a current that may depend on time and position."""
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Restart the model (random models draw their path from ``rng``)."""
+
+    def velocity(self, t: float, p_n: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def acceleration(self, t: float, p_n: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+
+def _vector3(value, what: str) -> np.ndarray:
+    arr = np.array(value, dtype=float)
+    if arr.shape != (3,):
+        raise ConfigError(f"expected a 3-vector (NED, m/s), found shape {arr.shape}", field=what)
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(f"non-finite value {arr.tolist()}", field=what)
+    return arr
+
+
+class ConstantCurrent(CurrentModel):
+    """A uniform, steady current v_c_n (m/s, NED)."""
+
+    def __init__(self, v_c_n=(0.0, 0.0, 0.0)):
+        self.v_c_n = _vector3(v_c_n, "current")
+
+    def velocity(self, t, p_n):
+        return self.v_c_n
+
+    def acceleration(self, t, p_n):
+        return _ZERO3
+
+    def __repr__(self):
+        return f"ConstantCurrent({self.v_c_n.tolist()})"
+
+
+class FieldCurrent(CurrentModel):
+    """A current given as a function ``velocity_fn(t, p_n) -> v_c_n`` varying in space and time.
+
+    ``acceleration_fn(t, p_n)`` may give the material acceleration analytically;
+    otherwise it is Dv/Dt = dv/dt + (grad v) v by central differences with
+    steps ``h_t`` (s) and ``h_x`` (m), whose truncation error is O(h^2).
+    """
+
+    def __init__(
+        self,
+        velocity_fn: Callable[[float, np.ndarray], np.ndarray],
+        acceleration_fn: Callable[[float, np.ndarray], np.ndarray] | None = None,
+        h_t: float = 1e-4,
+        h_x: float = 1e-3,
+    ):
+        if not callable(velocity_fn):
+            raise ConfigError("velocity_fn must be callable as f(t, p_n)", field="current")
+        self.velocity_fn = velocity_fn
+        self.acceleration_fn = acceleration_fn
+        self.h_t, self.h_x = h_t, h_x
+
+    def velocity(self, t, p_n):
+        return np.asarray(self.velocity_fn(t, p_n), dtype=float)
+
+    def acceleration(self, t, p_n):
+        if self.acceleration_fn is not None:
+            return np.asarray(self.acceleration_fn(t, p_n), dtype=float)
+        f, ht, hx = self.velocity_fn, self.h_t, self.h_x
+        v = np.asarray(f(t, p_n), dtype=float)
+        dv_dt = (np.asarray(f(t + ht, p_n)) - np.asarray(f(t - ht, p_n))) / (2 * ht)
+        grad = np.empty((3, 3))
+        for j in range(3):
+            e = np.zeros(3)
+            e[j] = hx
+            grad[:, j] = (np.asarray(f(t, p_n + e)) - np.asarray(f(t, p_n - e))) / (2 * hx)
+        return dv_dt + grad @ v
+
+
+@dataclass(frozen=True)
+class GaussMarkovChannel:
+    """One bounded first-order Gauss-Markov process x' = -(x - mean)/tau + w.
+
+    ``sigma`` is the stationary standard deviation; ``lo`` and ``hi`` bound x.
+    """
+
+    mean: float
+    sigma: float
+    tau: float
+    lo: float = -math.inf
+    hi: float = math.inf
+
+    def __post_init__(self):
+        if not (self.tau > 0 and self.sigma >= 0 and self.lo <= self.mean <= self.hi):
+            raise ConfigError(
+                f"need tau > 0, sigma >= 0 and lo <= mean <= hi, found {self}", field="current"
+            )
+
+    def step(self, x: float, h: float, xi: float) -> float:
+        """Exact discretization over h seconds (Ornstein-Uhlenbeck), then clipped to [lo, hi].
+
+        x_{k+1} = mean + e^{-h/tau} (x_k - mean) + sigma sqrt(1 - e^{-2h/tau}) xi,  xi ~ N(0, 1):
+        the variance of x stays sigma^2 whatever h is.
+        """
+        a = math.exp(-h / self.tau)
+        x_next = self.mean + a * (x - self.mean) + self.sigma * math.sqrt(1.0 - a * a) * xi
+        return min(max(x_next, self.lo), self.hi)
+
+
+class GaussMarkovCurrent(CurrentModel):
+    """Uniform current whose speed and direction follow first-order Gauss-Markov processes.
+
+    v_c_n = V [cos(alpha) cos(beta), cos(alpha) sin(beta), sin(alpha)] with speed V
+    (m/s), horizontal direction beta (rad from north, towards east) and vertical
+    angle alpha (rad, positive down); cf. Fossen 2011, eq. 8.78. The three
+    processes are sampled every ``sample_period`` seconds with the exact
+    discretization and joined linearly, so the current is continuous, its
+    acceleration is the bounded slope of each segment, and the statistics do
+    not depend on the physics time step.
+    """
+
+    def __init__(self, speed: GaussMarkovChannel, direction: GaussMarkovChannel,
+                 vertical: GaussMarkovChannel | None = None, sample_period: float = 1.0):
+        if speed.lo < 0:
+            raise ConfigError("speed bounds must be >= 0", field="current.speed")
+        if not sample_period > 0:
+            raise ConfigError(f"sample_period must be > 0, found {sample_period}", field="current")
+        self.channels = (speed, direction, vertical or GaussMarkovChannel(0.0, 0.0, 1.0))
+        self.sample_period = float(sample_period)
+        self.reset(np.random.default_rng(0))
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self._rng = rng
+        self._k = 0
+        self._x0 = np.array([c.mean for c in self.channels])
+        self._x1 = self._advance(self._x0)
+
+    def _advance(self, x):
+        xi = self._rng.standard_normal(3)
+        return np.array([c.step(x[i], self.sample_period, xi[i]) for i, c in enumerate(self.channels)])
+
+    def _segment(self, t: float):
+        k = int(math.floor(t / self.sample_period))
+        if k < self._k:
+            raise ConfigError(
+                f"Gauss-Markov current queried at t = {t} s before its present segment; reset it first",
+                field="current",
+            )
+        while self._k < k:
+            self._x0, self._x1 = self._x1, self._advance(self._x1)
+            self._k += 1
+        return (t - k * self.sample_period) / self.sample_period
+
+    @staticmethod
+    def _to_ned(V, beta, alpha):
+        ca = math.cos(alpha)
+        return np.array([V * ca * math.cos(beta), V * ca * math.sin(beta), V * math.sin(alpha)])
+
+    def channel_values(self, t: float) -> np.ndarray:
+        """[speed, direction, vertical angle] at time t (linear between samples)."""
+        s = self._segment(t)
+        return (1.0 - s) * self._x0 + s * self._x1
+
+    def velocity(self, t, p_n):
+        return self._to_ned(*self.channel_values(t))
+
+    def acceleration(self, t, p_n):
+        s = self._segment(t)
+        x = (1.0 - s) * self._x0 + s * self._x1
+        dx = (self._x1 - self._x0) / self.sample_period
+        V, beta, alpha = x
+        ca, sa, cb, sb = math.cos(alpha), math.sin(alpha), math.cos(beta), math.sin(beta)
+        dV, db, da = dx
+        return np.array(
+            [
+                dV * ca * cb - V * sa * da * cb - V * ca * sb * db,
+                dV * ca * sb - V * sa * da * sb + V * ca * cb * db,
+                dV * sa + V * ca * da,
+            ]
+        )
+
+
+def as_current(current) -> CurrentModel:
+    """A CurrentModel from None, a 3-vector (constant NED velocity) or a model."""
+    if current is None:
+        return ConstantCurrent()
+    if isinstance(current, CurrentModel):
+        return current
+    return ConstantCurrent(current)

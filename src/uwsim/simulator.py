@@ -1,0 +1,352 @@
+"""The Simulator: one vehicle in MuJoCo with Fossen's hydrodynamics added exactly.
+
+How the water enters MuJoCo (see ``../shared/DESIGN.md``, "what was measured"):
+inside MuJoCo's passive-force callback, where ``qvel``, ``xmat`` and the
+joint-space inertia ``d.M`` are current,
+
+1. ``T^T M_A T`` is added to the free joint's 6x6 block of ``d.M`` and the matrix
+   is re-factored (``mj_factorM``), so MuJoCo's own solver integrates
+   ``(M_RB + M_A) nu'`` for any symmetric M_A: exact, not lagged;
+2. the velocity-dependent water forces (C_A, damping, buoyancy, current,
+   Froude-Krylov) and the commanded wrench are added to ``qfrc_passive``, with
+   the term ``M_A [omega x v, 0]`` that comes from writing ``M_A nu'`` in the
+   free joint's coordinates (``nu = T qvel``, ``nu' = T qacc + [-omega x v, 0]``).
+
+MuJoCo applies gravity to the rigid body; uwsim applies everything else.
+
+The callback is global to the process, so a Simulator installs its own only
+while it steps and puts back whatever was there before: several simulators,
+and any other MuJoCo use, coexist in one process.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from numbers import Integral
+
+import mujoco
+import numpy as np
+
+from . import frames, hydro
+from .catalog import vehicle_dir
+from .currents import CurrentModel, as_current
+from .errors import ConfigError, SimulationDiverged
+from .params import VehicleParams, load_params
+
+INTEGRATORS = {
+    "Euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "RK4": mujoco.mjtIntegrator.mjINT_RK4,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+}
+"""MuJoCo's integrators by their MJCF names."""
+
+_RIGID_BODY_FIELDS = ("mass", "r_g", "I_g")
+_CALLBACK_LOCK = threading.RLock()  # MuJoCo's callback slot is process-global
+
+
+def _finite_array(value, shape, what: str) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"expected numbers of shape {shape}, found {value!r}", field=what) from exc
+    if arr.shape != shape:
+        raise ConfigError(f"expected shape {shape}, found {arr.shape}", field=what)
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(f"non-finite value in {arr.tolist()}", field=what)
+    return arr
+
+
+class Simulator:
+    """One underwater vehicle in MuJoCo with exact Fossen hydrodynamics.
+
+    Args:
+        vehicle: a shipped vehicle name (``uwsim.catalog.vehicle_names()``: "lauv", "odin").
+        dt: physics time step (s).
+        integrator: MuJoCo's name: "Euler" (semi-implicit), "RK4", "implicitfast" or "implicit".
+        current: None (still water), a constant NED water velocity (3-vector, m/s)
+            or a :class:`uwsim.currents.CurrentModel`.
+        seed: seed of every random process in the run (currents); same seed, same run.
+        overrides: parameter changes, e.g. ``{"D_l": np.zeros((6, 6))}``; keys are
+            :class:`uwsim.params.VehicleParams` fields. Rigid-body ones (mass, r_g,
+            I_g) are written into the MuJoCo model.
+        max_speed: a linear (m/s) or angular (rad/s) speed above this stops the
+            run with :class:`SimulationDiverged`.
+        xml: optional MJCF text of a composed scene containing the vehicle body
+            (default: the vehicle's ``scene.xml``).
+
+    Conventions (Fossen): ``eta = [x, y, z, phi, theta, psi]`` is the NED position (m)
+    of the body origin and ZYX Euler angles (rad); ``nu = [u, v, w, p, q, r]`` is the
+    body-frame (FRD) velocity (m/s, rad/s); wrenches are FRD [N, N m] about the origin.
+    """
+
+    def __init__(
+        self,
+        vehicle: str = "lauv",
+        *,
+        dt: float = 0.005,
+        integrator: str = "RK4",
+        current=None,
+        seed: int = 0,
+        overrides: dict | None = None,
+        max_speed: float = 100.0,
+        xml: str | None = None,
+    ):
+        folder = vehicle_dir(vehicle)  # raises UnknownVehicleError
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+            raise ConfigError(f"must be a positive number of seconds, found {dt!r}", field="dt")
+        if integrator not in INTEGRATORS:
+            raise ConfigError(f"unknown integrator {integrator!r}; expected one of {list(INTEGRATORS)}",
+                              field="integrator")
+        if not isinstance(seed, Integral) or seed < 0:
+            raise ConfigError(f"must be a non-negative integer, found {seed!r}", field="seed")
+        if not max_speed > 0:
+            raise ConfigError(f"must be positive, found {max_speed!r}", field="max_speed")
+
+        params = load_params(vehicle)
+        if overrides:
+            params = params.replace(**overrides)
+        self.params: VehicleParams = params
+        self.vehicle = vehicle
+        self.current: CurrentModel = as_current(current)
+        self.seed = int(seed)
+        self.max_speed = float(max_speed)
+
+        if xml is None:
+            self.model = mujoco.MjModel.from_xml_path(str(folder / "scene.xml"))
+        else:
+            self.model = mujoco.MjModel.from_xml_string(xml)
+        self.model.opt.timestep = float(dt)
+        self.model.opt.integrator = INTEGRATORS[integrator]
+        self.integrator = integrator
+        self._bind_vehicle()
+        self._write_rigid_body(overrides or {})
+        self.data = mujoco.MjData(self.model)
+        self._bind_views()
+        self._tau_cmd_b = np.zeros(6)
+        self.reset()
+
+    # ------------------------------------------------------------------ set-up
+    def _bind_vehicle(self):
+        m = self.model
+        self._body_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, self.params.body)
+        if self._body_id < 0:
+            raise ConfigError(f"vehicle body '{self.params.body}' not in the MuJoCo model", field="xml")
+        jnt = m.body_jntadr[self._body_id]
+        if m.body_jntnum[self._body_id] != 1 or m.jnt_type[jnt] != mujoco.mjtJoint.mjJNT_FREE:
+            raise ConfigError(f"body '{self.params.body}' must have exactly one free joint", field="xml")
+        self._qpos_adr = int(m.jnt_qposadr[jnt])
+        self._dof_adr = int(m.jnt_dofadr[jnt])
+        if m.body_simple[self._body_id] != 0:
+            raise ConfigError(f"body '{self.params.body}' needs simple=\"false\"", field="xml")
+        # entries of the free joint's lower-triangular 6x6 block inside the sparse d.M
+        a = self._dof_adr
+        flat_M, flat_K = [], []
+        for i in range(6):
+            start, nnz = m.M_rowadr[a + i], m.M_rownnz[a + i]
+            cols = list(m.M_colind[start:start + nnz])
+            for j in range(i + 1):
+                flat_M.append(start + cols.index(a + j))
+                flat_K.append(6 * i + j)
+        self._M_index = np.array(flat_M)
+        self._K_index = np.array(flat_K)
+        self._M_A_flu = frames.matrix6_flu_from_frd(self.params.M_A)
+
+    def _write_rigid_body(self, overrides: dict):
+        """Put overridden rigid-body parameters into the MuJoCo model (it owns them)."""
+        if not any(k in overrides for k in _RIGID_BODY_FIELDS):
+            return
+        p, b, m = self.params, self._body_id, self.model
+        m.body_mass[b] = p.mass
+        m.body_ipos[b] = frames.vector_flu_from_frd(p.r_g)
+        S = np.diag(frames.S3)
+        evals, evecs = np.linalg.eigh(S @ p.I_g @ S)
+        if np.linalg.det(evecs) < 0:
+            evecs[:, 0] *= -1
+        m.body_inertia[b] = evals
+        m.body_iquat[b] = frames.quat_from_rotation(evecs)
+
+    def _bind_views(self):
+        d, b, a = self.data, self._body_id, self._dof_adr
+        self._qvel = d.qvel[a:a + 6]
+        self._qfrc_passive = d.qfrc_passive[a:a + 6]
+        self._xmat = d.xmat[b]
+        self._xpos = d.xpos[b]
+        self._M = d.M
+
+    # ------------------------------------------------------------ public API
+    def reset(self, eta=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0), nu=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)) -> None:
+        """Restart at time 0 with pose ``eta`` (NED, rad) and body velocity ``nu`` (FRD).
+
+        Also clears the commanded wrench and restarts the current's random processes
+        from the seed.
+        """
+        eta_n = _finite_array(eta, (6,), "eta")
+        nu_b = _finite_array(nu, (6,), "nu")
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        qpos = frames.qpos_from_eta(eta_n)
+        d.qpos[self._qpos_adr:self._qpos_adr + 7] = qpos
+        R_mj = frames.rotation_from_quat(qpos[3:])
+        d.qvel[self._dof_adr:self._dof_adr + 6] = frames.qvel_from_nu(nu_b, R_mj)
+        self._tau_cmd_b[:] = 0.0
+        self.current.reset(np.random.default_rng(self.seed))
+        self._failure: BaseException | None = None
+        self._warnings0 = self._warning_counts()
+        self.forward()
+
+    def apply_body_wrench(self, tau) -> None:
+        """Hold a wrench tau = [X, Y, Z, K, M, N] (N, N m; FRD, about the body origin) until changed."""
+        self._tau_cmd_b[:] = _finite_array(tau, (6,), "tau")
+
+    @property
+    def body_wrench(self) -> np.ndarray:
+        """The commanded body wrench (FRD, about the origin) now held."""
+        return self._tau_cmd_b.copy()
+
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` physics steps of ``dt``; raises SimulationDiverged if the state runs away."""
+        if not isinstance(n, Integral) or n < 0:
+            raise ConfigError(f"number of steps must be a non-negative integer, found {n!r}", field="n")
+        m, d = self.model, self.data
+        with _CALLBACK_LOCK:
+            previous = mujoco.get_mjcb_passive()
+            mujoco.set_mjcb_passive(self._passive)
+            try:
+                for _ in range(n):
+                    mujoco.mj_step(m, d)
+                    if self._failure is not None:
+                        break
+            finally:
+                mujoco.set_mjcb_passive(previous)
+        self._check_health()
+
+    def forward(self) -> None:
+        """Recompute derived quantities (positions, accelerations) for the current state."""
+        with _CALLBACK_LOCK:
+            previous = mujoco.get_mjcb_passive()
+            mujoco.set_mjcb_passive(self._passive)
+            try:
+                mujoco.mj_forward(self.model, self.data)
+            finally:
+                mujoco.set_mjcb_passive(previous)
+        self._check_health()
+
+    @property
+    def dt(self) -> float:
+        """Physics time step (s)."""
+        return float(self.model.opt.timestep)
+
+    @property
+    def time(self) -> float:
+        """Simulation time (s)."""
+        return float(self.data.time)
+
+    @property
+    def R_nb(self) -> np.ndarray:
+        """Rotation matrix from body FRD to NED."""
+        return frames.R_nb_from_R_mj(self._xmat.reshape(3, 3))
+
+    @property
+    def eta(self) -> np.ndarray:
+        """[x, y, z, phi, theta, psi]: NED position (m) of the body origin, ZYX Euler angles (rad)."""
+        return frames.eta_from_pose(self._xpos.copy(), self._xmat.reshape(3, 3))
+
+    @property
+    def nu(self) -> np.ndarray:
+        """[u, v, w, p, q, r]: body-frame (FRD) velocity (m/s, rad/s)."""
+        return frames.nu_from_qvel(self._qvel, self._xmat.reshape(3, 3))
+
+    @property
+    def current_velocity_n(self) -> np.ndarray:
+        """Water velocity (m/s, NED) at the body origin now."""
+        return np.array(self.current.velocity(self.time, self.eta[:3]), dtype=float)
+
+    @property
+    def nu_r(self) -> np.ndarray:
+        """Body velocity relative to the water (FRD)."""
+        return self.nu - np.concatenate([self.R_nb.T @ self.current_velocity_n, np.zeros(3)])
+
+    @property
+    def acceleration_b(self) -> np.ndarray:
+        """nu' (FRD): the body-frame rate of nu, from MuJoCo's qacc of the last forward pass."""
+        a = self._dof_adr
+        R_mj = self._xmat.reshape(3, 3)
+        qacc, qvel = self.data.qacc[a:a + 6], self._qvel
+        v_b = R_mj.T @ qvel[:3]
+        nu_dot_flu = np.concatenate([R_mj.T @ qacc[:3] - frames.cross3(qvel[3:], v_b), qacc[3:]])
+        return frames.S6 * nu_dot_flu
+
+    def kinetic_energy(self) -> float:
+        """0.5 nu_r^T (M_RB + M_A) nu_r (J) of the vehicle and its added fluid."""
+        return hydro.kinetic_energy(self.params.M, self.nu_r)
+
+    # ------------------------------------------------------------- internals
+    def _passive(self, m, d):
+        """MuJoCo passive callback: never raises (an exception would abort MuJoCo)."""
+        if d is not self.data or self._failure is not None:
+            return
+        try:
+            self._apply_water(m, d)
+        except Exception as exc:  # handed to the caller by _check_health
+            self._failure = exc
+
+    def _apply_water(self, m, d):
+        qvel = self._qvel
+        if not np.abs(qvel).max() < self.max_speed:  # also catches NaN
+            self._failure = SimulationDiverged(
+                f"vehicle '{self.vehicle}' diverged at t = {d.time:.4f} s: "
+                f"qvel = {np.round(qvel, 3).tolist()} exceeds max_speed = {self.max_speed} or is not finite",
+                time=float(d.time),
+            )
+            return
+        p = self.params
+        R_mj = self._xmat.reshape(3, 3)
+        R_nb = frames.R_nb_from_R_mj(R_mj)
+        t = d.time
+        p_n = frames.vector_frd_from_flu(self._xpos)
+        v_b = frames.S3 * (R_mj.T @ qvel[:3])
+        omega_b = frames.S3 * qvel[3:]
+        v_c_b = R_nb.T @ self.current.velocity(t, p_n)
+        a_c_n = self.current.acceleration(t, p_n)
+        v_r_b = v_b - v_c_b
+        nu_r = np.concatenate([v_r_b, omega_b])
+        nu_c_dot = hydro.current_rate_body(a_c_n, v_c_b, omega_b, R_nb)
+        tau_b = hydro.hydrodynamic_wrench(p, nu_r, R_nb, R_nb.T @ a_c_n, nu_c_dot)
+        # M_A nu' in qvel coordinates: nu' = T qacc + [-omega x v, 0] leaves
+        # + M_A [omega x v, 0] on the right-hand side (M_A nu_c' is in tau_b already).
+        tau_b += p.M_A[:, :3] @ frames.cross3(omega_b, v_b)
+        tau_b += self._tau_cmd_b
+        self._qfrc_passive += frames.qfrc_from_body_wrench(tau_b, R_mj)
+        # (M_RB + M_A) in qvel coordinates: add T^T M_A T to the free joint's block of d.M.
+        T = np.zeros((6, 6))
+        T[:3, :3] = R_mj.T
+        T[3, 3] = T[4, 4] = T[5, 5] = 1.0
+        K = T.T @ self._M_A_flu @ T
+        self._M[self._M_index] += K.ravel()[self._K_index]
+        mujoco.mj_factorM(m, d)
+
+    def _warning_counts(self) -> np.ndarray:
+        return np.array([w.number for w in self.data.warning])
+
+    def _check_health(self):
+        failure = self._failure
+        if failure is not None:
+            if isinstance(failure, SimulationDiverged):
+                raise failure
+            raise SimulationDiverged(
+                f"hydrodynamics failed at t = {self.time:.4f} s: {type(failure).__name__}: {failure}",
+                time=self.time,
+            ) from failure
+        new = self._warning_counts() - self._warnings0
+        if new[mujoco.mjtWarning.mjWARN_BADQACC] > 0:
+            self._failure = SimulationDiverged(
+                f"MuJoCo reported a bad acceleration (NaN/Inf) near t = {self.time:.4f} s "
+                "and reset the state; the run diverged", time=self.time)
+            raise self._failure
+
+    def warnings(self) -> dict[str, int]:
+        """MuJoCo warnings raised since the last reset, by name (empty when none)."""
+        new = self._warning_counts() - self._warnings0
+        return {mujoco.mjtWarning(i).name: int(n) for i, n in enumerate(new) if n > 0}
