@@ -1,0 +1,40 @@
+"""Shared helpers for the uwsim test suite."""
+
+import os
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from uwsim.fossen import FossenModel  # noqa: E402
+
+VEHICLES = ["lauv", "odin"]
+
+
+@pytest.fixture(params=VEHICLES)
+def vehicle(request):
+    return request.param
+
+
+def neutral_ideal(params):
+    """Overrides for an ideal fluid: no damping, neutral buoyancy, CB at the CG."""
+    Z = np.zeros((6, 6))
+    return {"D_l": Z, "D_q": Z, "volume": params.mass / params.rho, "r_b": params.r_g}
+
+
+def reference_solution(params, eta0, nu0, tau, current, t_end, t_eval=None):
+    """Fossen's equations integrated by DOP853 at rtol = atol = 1e-12 (error ~1e-11 over 10 s)."""
+    f = FossenModel(params, tau, current)
+    sol = solve_ivp(f, (0.0, t_end), f.state_from(eta0, nu0), method="DOP853",
+                    rtol=1e-12, atol=1e-12, t_eval=t_eval)
+    assert sol.success, sol.message
+    return sol
+
+
+def rotation_angle(R_a, R_b):
+    """Angle (rad) of the rotation R_a^T R_b: attitude error without Euler singularities."""
+    R = R_a.T @ R_b
+    vee = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    return float(np.arctan2(np.linalg.norm(vee), (np.trace(R) - 1.0) / 2.0))
