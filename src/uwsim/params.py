@@ -17,6 +17,7 @@ import numpy as np
 
 from . import frames
 from .catalog import vehicle_dir
+from .mjutil import compile_model
 from .errors import ConfigError
 
 
@@ -154,7 +155,7 @@ def load_params(vehicle: str) -> VehicleParams:
     folder = vehicle_dir(vehicle)
     hydro_file = folder / "hydrodynamics.toml"
     xml_file = folder / f"{vehicle}.xml"
-    model = mujoco.MjModel.from_xml_path(str(xml_file))
+    model = compile_model(path=str(xml_file))
     return params_from_files(hydro_file, model, xml_file)
 
 
