@@ -17,12 +17,15 @@ MuJoCo applies gravity to the rigid body; uwsim applies everything else.
 The callback is global to the process, so a Simulator installs its own only
 while it steps and puts back whatever was there before: several simulators,
 and any other MuJoCo use, coexist in one process.
+
+With a constant current the callback runs compiled (``uwsim.native``, the same
+equations in C, well under a microsecond a call instead of tens); the Python
+callback below is the reference and the fallback.
 """
 
 from __future__ import annotations
 
 import math
-import threading
 from numbers import Integral
 
 import mujoco
@@ -30,8 +33,10 @@ import numpy as np
 
 from . import frames, hydro
 from .catalog import vehicle_dir
-from .currents import CurrentModel, as_current
+from .currents import ConstantCurrent, CurrentModel, as_current
 from .errors import ConfigError, SimulationDiverged
+from .mjutil import compile_model, passive_callback
+from .native import NativeHydro, NativeUnavailable
 from .params import VehicleParams, load_params
 
 INTEGRATORS = {
@@ -43,7 +48,8 @@ INTEGRATORS = {
 """MuJoCo's integrators by their MJCF names."""
 
 _RIGID_BODY_FIELDS = ("mass", "r_g", "I_g")
-_CALLBACK_LOCK = threading.RLock()  # MuJoCo's callback slot is process-global
+_BAD_STATE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                       mujoco.mjtWarning.mjWARN_BADQACC)
 
 
 def _finite_array(value, shape, what: str) -> np.ndarray:
@@ -75,6 +81,10 @@ class Simulator:
             run with :class:`SimulationDiverged`.
         xml: optional MJCF text of a composed scene containing the vehicle body
             (default: the vehicle's ``scene.xml``).
+        native: run the water callback compiled (:mod:`uwsim.native`). None: when
+            the current is a :class:`uwsim.currents.ConstantCurrent` and the C code
+            builds here, else Python (``native_reason`` says why); True: required,
+            ConfigError with the reason otherwise; False: Python.
 
     Conventions (Fossen): ``eta = [x, y, z, phi, theta, psi]`` is the NED position (m)
     of the body origin and ZYX Euler angles (rad); ``nu = [u, v, w, p, q, r]`` is the
@@ -92,6 +102,7 @@ class Simulator:
         overrides: dict | None = None,
         max_speed: float = 100.0,
         xml: str | None = None,
+        native: bool | None = None,
     ):
         folder = vehicle_dir(vehicle)  # raises UnknownVehicleError
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
@@ -103,6 +114,8 @@ class Simulator:
             raise ConfigError(f"must be a non-negative integer, found {seed!r}", field="seed")
         if not max_speed > 0:
             raise ConfigError(f"must be positive, found {max_speed!r}", field="max_speed")
+        if native not in (None, True, False):
+            raise ConfigError(f"must be None, True or False, found {native!r}", field="native")
 
         params = load_params(vehicle)
         if overrides:
@@ -114,9 +127,9 @@ class Simulator:
         self.max_speed = float(max_speed)
 
         if xml is None:
-            self.model = mujoco.MjModel.from_xml_path(str(folder / "scene.xml"))
+            self.model = compile_model(path=str(folder / "scene.xml"))
         else:
-            self.model = mujoco.MjModel.from_xml_string(xml)
+            self.model = compile_model(xml=xml)
         self.model.opt.timestep = float(dt)
         self.model.opt.integrator = INTEGRATORS[integrator]
         self.integrator = integrator
@@ -124,6 +137,7 @@ class Simulator:
         self._write_rigid_body(overrides or {})
         self.data = mujoco.MjData(self.model)
         self._bind_views()
+        self._native, self.native_reason = self._make_native(native)
         self._tau_cmd_b = np.zeros(6)
         self.reset()
 
@@ -175,6 +189,27 @@ class Simulator:
         self._xpos = d.xpos[b]
         self._M = d.M
 
+    def _make_native(self, choice: bool | None) -> tuple[NativeHydro | None, str | None]:
+        """The compiled water callback, or None and the reason (see ``native`` in the class doc)."""
+        if choice is False:
+            return None, "native=False was asked for"
+        if not isinstance(self.current, ConstantCurrent):
+            reason = f"the compiled callback handles a ConstantCurrent only, not {self.current!r}"
+        else:
+            try:
+                native = NativeHydro(
+                    self.model, self.data, self.params,
+                    qvel=self._qvel, xmat=self._xmat, qfrc_passive=self._qfrc_passive,
+                    M_index=self._M_index, K_index=self._K_index,
+                    v_c_n=self.current.v_c_n, max_speed=self.max_speed,
+                )
+                return native, None
+            except NativeUnavailable as exc:
+                reason = str(exc)
+        if choice:
+            raise ConfigError(f"compiled hydrodynamics unavailable: {reason}", field="native")
+        return None, reason
+
     # ------------------------------------------------------------ public API
     def reset(self, eta=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0), nu=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)) -> None:
         """Restart at time 0 with pose ``eta`` (NED, rad) and body velocity ``nu`` (FRD).
@@ -193,12 +228,18 @@ class Simulator:
         self._tau_cmd_b[:] = 0.0
         self.current.reset(np.random.default_rng(self.seed))
         self._failure: BaseException | None = None
+        if self._native is not None:
+            self._native.set_body_wrench(self._tau_cmd_b)
+            self._native.clear_failure()
         self._warnings0 = self._warning_counts()
+        self._bad_state0 = self._bad_state_warnings()
         self.forward()
 
     def apply_body_wrench(self, tau) -> None:
         """Hold a wrench tau = [X, Y, Z, K, M, N] (N, N m; FRD, about the body origin) until changed."""
         self._tau_cmd_b[:] = _finite_array(tau, (6,), "tau")
+        if self._native is not None:
+            self._native.set_body_wrench(self._tau_cmd_b)
 
     @property
     def body_wrench(self) -> np.ndarray:
@@ -210,28 +251,30 @@ class Simulator:
         if not isinstance(n, Integral) or n < 0:
             raise ConfigError(f"number of steps must be a non-negative integer, found {n!r}", field="n")
         m, d = self.model, self.data
-        with _CALLBACK_LOCK:
-            previous = mujoco.get_mjcb_passive()
-            mujoco.set_mjcb_passive(self._passive)
-            try:
+        with self._water_installed():
+            if self._native is None:
                 for _ in range(n):
                     mujoco.mj_step(m, d)
                     if self._failure is not None:
                         break
-            finally:
-                mujoco.set_mjcb_passive(previous)
+            else:
+                native = self._native
+                for _ in range(n):
+                    mujoco.mj_step(m, d)
+                    if native.failed:
+                        break
         self._check_health()
 
     def forward(self) -> None:
         """Recompute derived quantities (positions, accelerations) for the current state."""
-        with _CALLBACK_LOCK:
-            previous = mujoco.get_mjcb_passive()
-            mujoco.set_mjcb_passive(self._passive)
-            try:
-                mujoco.mj_forward(self.model, self.data)
-            finally:
-                mujoco.set_mjcb_passive(previous)
+        with self._water_installed():
+            mujoco.mj_forward(self.model, self.data)
         self._check_health()
+
+    @property
+    def native(self) -> bool:
+        """True when the water callback runs compiled, False when it runs in Python."""
+        return self._native is not None
 
     @property
     def dt(self) -> float:
@@ -283,6 +326,12 @@ class Simulator:
         return hydro.kinetic_energy(self.params.M, self.nu_r)
 
     # ------------------------------------------------------------- internals
+    def _water_installed(self):
+        """A context within which MuJoCo's passive callback is this simulator's water callback."""
+        if self._native is not None:
+            return self._native.installed()
+        return passive_callback(self._passive)
+
     def _passive(self, m, d):
         """MuJoCo passive callback: never raises (an exception would abort MuJoCo)."""
         if d is not self.data or self._failure is not None:
@@ -295,11 +344,7 @@ class Simulator:
     def _apply_water(self, m, d):
         qvel = self._qvel
         if not np.abs(qvel).max() < self.max_speed:  # also catches NaN
-            self._failure = SimulationDiverged(
-                f"vehicle '{self.vehicle}' diverged at t = {d.time:.4f} s: "
-                f"qvel = {np.round(qvel, 3).tolist()} exceeds max_speed = {self.max_speed} or is not finite",
-                time=float(d.time),
-            )
+            self._failure = self._diverged(float(d.time), qvel)
             return
         p = self.params
         R_mj = self._xmat.reshape(3, 3)
@@ -327,10 +372,26 @@ class Simulator:
         self._M[self._M_index] += K.ravel()[self._K_index]
         mujoco.mj_factorM(m, d)
 
+    def _diverged(self, t: float, qvel: np.ndarray) -> SimulationDiverged:
+        """The error for a qvel found at time t beyond max_speed or not finite."""
+        return SimulationDiverged(
+            f"vehicle '{self.vehicle}' diverged at t = {t:.4f} s: "
+            f"qvel = {np.round(qvel, 3).tolist()} exceeds max_speed = {self.max_speed} or is not finite",
+            time=t,
+        )
+
     def _warning_counts(self) -> np.ndarray:
-        return np.array([w.number for w in self.data.warning])
+        warning = self.data.warning
+        return np.array([warning[i].number for i in range(mujoco.mjtWarning.mjNWARNING)])
+
+    def _bad_state_warnings(self) -> int:
+        """MuJoCo's count of bad qpos/qvel/qacc events (each resets the state)."""
+        w = self.data.warning
+        return sum(w[i].number for i in _BAD_STATE_WARNINGS)
 
     def _check_health(self):
+        if self._failure is None and self._native is not None and self._native.failed:
+            self._failure = self._diverged(*self._native.failure)
         failure = self._failure
         if failure is not None:
             if isinstance(failure, SimulationDiverged):
@@ -339,14 +400,46 @@ class Simulator:
                 f"hydrodynamics failed at t = {self.time:.4f} s: {type(failure).__name__}: {failure}",
                 time=self.time,
             ) from failure
-        new = self._warning_counts() - self._warnings0
-        if new[mujoco.mjtWarning.mjWARN_BADQACC] > 0:
+        if self._bad_state_warnings() > self._bad_state0:
             self._failure = SimulationDiverged(
-                f"MuJoCo reported a bad acceleration (NaN/Inf) near t = {self.time:.4f} s "
-                "and reset the state; the run diverged", time=self.time)
+                f"MuJoCo found a non-finite or huge position, velocity or acceleration near "
+                f"t = {self.time:.4f} s and reset the state; the run diverged", time=self.time)
             raise self._failure
 
     def warnings(self) -> dict[str, int]:
         """MuJoCo warnings raised since the last reset, by name (empty when none)."""
         new = self._warning_counts() - self._warnings0
         return {mujoco.mjtWarning(i).name: int(n) for i, n in enumerate(new) if n > 0}
+
+    def set_mocap_pose(self, body: str, p_n, psi: float = 0.0) -> None:
+        """Place a kinematic (mocap) body, e.g. a ship, at NED position p_n (m) with heading psi (rad)."""
+        bid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, body)
+        mocap = self.model.body_mocapid[bid] if bid >= 0 else -1
+        if mocap < 0:
+            raise ConfigError(f"'{body}' is not a mocap body of this scene", field="body")
+        self.data.mocap_pos[mocap] = frames.vector_flu_from_frd(p_n)
+        self.data.mocap_quat[mocap] = frames.quat_from_rotation(
+            frames.R_mj_from_R_nb(frames.rotation_from_euler(0.0, 0.0, psi)))
+
+    def body_geoms(self, body: str | None = None) -> list:
+        """The visible geoms of a body (default: the vehicle) in its frame, Fossen FRD.
+
+        Returns :class:`uwsim.recording.Geom` objects (what the recorders draw).
+        """
+        from .recording import Geom
+
+        m = self.model
+        bid = self._body_id if body is None else mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body)
+        kinds = {mujoco.mjtGeom.mjGEOM_BOX: "box", mujoco.mjtGeom.mjGEOM_SPHERE: "sphere",
+                 mujoco.mjtGeom.mjGEOM_CYLINDER: "cylinder", mujoco.mjtGeom.mjGEOM_CAPSULE: "capsule"}
+        out = []
+        for g in range(m.ngeom):
+            if m.geom_bodyid[g] != bid or m.geom_type[g] not in kinds:
+                continue
+            R_flu = frames.rotation_from_quat(m.geom_quat[g])
+            rgba = m.mat_rgba[m.geom_matid[g]] if m.geom_matid[g] >= 0 else m.geom_rgba[g]
+            out.append(Geom(name=m.geom(g).name or f"geom_{g}", kind=kinds[m.geom_type[g]],
+                            size=tuple(m.geom_size[g][: {"box": 3, "sphere": 1}.get(kinds[m.geom_type[g]], 2)]),
+                            pos=frames.vector_frd_from_flu(m.geom_pos[g]),
+                            R=frames.R_nb_from_R_mj(R_flu), rgba=tuple(float(c) for c in rgba)))
+        return out

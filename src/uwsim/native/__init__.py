@@ -1,0 +1,286 @@
+"""Compiled hydrodynamics callback: ``hydro.c`` built on first use, loaded with ctypes.
+
+The Python callback of :class:`uwsim.Simulator` costs tens of microseconds per
+call; the same work in C costs well under one. ``hydro.c`` does exactly what
+``Simulator._apply_water`` does for a constant current. It is compiled with the
+system C compiler (``cc -O2 -shared -fPIC``) into a per-user cache keyed by a
+hash of the source and the platform, so the compiler runs once per machine.
+
+The C code includes no MuJoCo header: it reads and writes the MjData arrays
+through raw pointers (numpy's ``.ctypes.data``, stable for the life of an
+MjData) and calls ``mj_factorM`` and ``mj_getState`` through function pointers
+taken from the very libmujoco that the ``mujoco`` package loaded.
+
+MuJoCo's Python bindings accept a ctypes function pointer (a ``ctypes._CFuncPtr``
+such as ``lib.uwsim_hydro_passive``) in ``mujoco.set_mjcb_passive`` and then call
+the C function directly; ``get_mjcb_passive`` returns that same object. The C
+callback serves one :class:`NativeHydro` context at a time (the one made active
+while its Simulator steps) and does nothing for any other mjModel/mjData, so
+model compilation and other simulators are unaffected.
+
+:func:`load` returns the library, or raises :class:`NativeUnavailable` with the
+reason (no compiler, failed build, libmujoco not found); :func:`unavailable_reason`
+says the same without raising.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import functools
+import glob
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from .. import frames
+from ..mjutil import CALLBACK_LOCK, passive_callback
+
+SOURCE = Path(__file__).with_name("hydro.c")
+"""The C source, shipped inside the package."""
+
+
+class NativeUnavailable(RuntimeError):
+    """The compiled callback cannot be built or loaded here; the message says why."""
+
+
+_double_p = ctypes.POINTER(ctypes.c_double)
+_FACTOR_M = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
+_GET_STATE = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p, _double_p, ctypes.c_int)
+
+
+class _Context(ctypes.Structure):
+    """Mirror of ``uwsim_hydro_ctx`` in hydro.c (same fields, same order)."""
+
+    _fields_ = [
+        ("model", ctypes.c_void_p),
+        ("data", ctypes.c_void_p),
+        ("qvel", ctypes.c_void_p),
+        ("xmat", ctypes.c_void_p),
+        ("qfrc_passive", ctypes.c_void_p),
+        ("M", ctypes.c_void_p),
+        ("M_index", ctypes.c_int * 21),
+        ("K_index", ctypes.c_int * 21),
+        ("factorM", _FACTOR_M),
+        ("getState", _GET_STATE),
+        ("state_time", ctypes.c_int),
+        ("max_speed", ctypes.c_double),
+        ("B", ctypes.c_double),
+        ("r_b", ctypes.c_double * 3),
+        ("M_A", ctypes.c_double * 36),
+        ("M_A_flu", ctypes.c_double * 36),
+        ("D_l", ctypes.c_double * 36),
+        ("D_q", ctypes.c_double * 36),
+        ("v_c_n", ctypes.c_double * 3),
+        ("tau_cmd", ctypes.c_double * 6),
+        ("failed", ctypes.c_int),
+        ("fail_time", ctypes.c_double),
+        ("fail_qvel", ctypes.c_double * 6),
+    ]
+
+
+def _cache_dir() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "uwsim"
+
+
+def _compiler() -> str:
+    for name in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if name and shutil.which(name):
+            return name
+    raise NativeUnavailable("no C compiler found (tried $CC, cc, gcc, clang)")
+
+
+def _build() -> Path:
+    """Compile hydro.c into the cache (once per source, platform and compiler)."""
+    source = SOURCE.read_bytes()
+    cc = _compiler()
+    flags = ["-O2", "-shared", "-fPIC"]
+    key = hashlib.sha256(
+        b"\0".join([source, platform.platform().encode(), platform.machine().encode(),
+                    cc.encode(), " ".join(flags).encode()])
+    ).hexdigest()[:16]
+    target = _cache_dir() / f"hydro-{key}.so"
+    if target.exists():
+        return target
+    tmp = None
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        # build beside the target and rename: concurrent builders never see half a file
+        fd, tmp = tempfile.mkstemp(suffix=".so", dir=target.parent)
+        os.close(fd)
+        result = subprocess.run([cc, *flags, "-o", tmp, str(SOURCE), "-lm"],
+                                capture_output=True, text=True, timeout=120)
+        if result.returncode != 0:
+            raise NativeUnavailable(f"{cc} exited with status {result.returncode} building "
+                                    f"{SOURCE.name}: {result.stderr.strip()}")
+        os.replace(tmp, target)
+    except (OSError, subprocess.SubprocessError) as exc:
+        raise NativeUnavailable(f"cannot build {SOURCE.name} into {target.parent}: {exc}") from exc
+    finally:
+        if tmp is not None and os.path.exists(tmp):
+            os.unlink(tmp)
+    return target
+
+
+def _libmujoco() -> ctypes.CDLL:
+    """The libmujoco the ``mujoco`` package already loaded (never a second copy)."""
+    package = Path(mujoco.__file__).parent
+    candidates = sorted(glob.glob(str(package / "libmujoco*.so*")) + glob.glob(str(package / "libmujoco*.dylib")))
+    for path in candidates:
+        try:
+            return ctypes.CDLL(path, mode=os.RTLD_NOW | os.RTLD_NOLOAD)
+        except OSError:
+            continue
+    raise NativeUnavailable(f"no loaded libmujoco found beside the mujoco package in {package} "
+                            f"(candidates: {candidates})")
+
+
+class _Library:
+    """The compiled callback library and the MuJoCo functions it calls."""
+
+    def __init__(self):
+        if os.name != "posix":
+            raise NativeUnavailable(f"not supported on {sys.platform}")
+        mj = _libmujoco()
+        try:
+            self.factorM = ctypes.cast(mj.mj_factorM, _FACTOR_M)
+            self.getState = ctypes.cast(mj.mj_getState, _GET_STATE)
+        except AttributeError as exc:
+            raise NativeUnavailable(f"libmujoco {mujoco.__version__} lacks a function: {exc}") from exc
+        path = _build()
+        try:
+            lib = ctypes.CDLL(str(path))
+            self.activate = lib.uwsim_hydro_activate
+            self.passive = lib.uwsim_hydro_passive
+        except (OSError, AttributeError) as exc:
+            raise NativeUnavailable(f"cannot load {path}: {exc}") from exc
+        self.activate.restype = ctypes.c_void_p
+        self.activate.argtypes = [ctypes.c_void_p]
+        self.passive.restype = None
+        self.passive.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+
+
+@functools.cache
+def _load_once() -> _Library | NativeUnavailable:
+    try:
+        return _Library()
+    except NativeUnavailable as exc:
+        return exc
+
+
+def load() -> _Library:
+    """The compiled callback library, built and loaded once per process.
+
+    Raises NativeUnavailable with the reason; a failure is remembered, not retried.
+    """
+    result = _load_once()
+    if isinstance(result, NativeUnavailable):
+        raise NativeUnavailable(str(result))
+    return result
+
+
+def unavailable_reason() -> str | None:
+    """Why the compiled callback cannot be used here, or None when it can."""
+    result = _load_once()
+    return str(result) if isinstance(result, NativeUnavailable) else None
+
+
+def _address(obj, what: str) -> int:
+    address = getattr(obj, "_address", None)
+    if not isinstance(address, int) or address == 0:
+        raise NativeUnavailable(f"this mujoco ({mujoco.__version__}) does not expose {what}._address")
+    return address
+
+
+def _pointer(view: np.ndarray) -> int:
+    if view.dtype != np.float64 or not view.flags.c_contiguous:
+        raise NativeUnavailable(f"expected a contiguous float64 MjData view, found {view.dtype}")
+    return view.ctypes.data
+
+
+class NativeHydro:
+    """The compiled water callback for one Simulator (constant current ``v_c_n``).
+
+    Args:
+        model, data: the Simulator's MjModel and MjData.
+        params: its :class:`uwsim.params.VehicleParams`.
+        qvel, xmat, qfrc_passive: views of the free joint's qvel, the body's xmat and
+            the free joint's qfrc_passive inside ``data``.
+        M_index, K_index: the free joint's lower 6x6 block inside the sparse ``data.M``
+            and the same entries as ``6 i + j`` of a dense 6x6.
+        v_c_n: the constant current (m/s, NED); max_speed: divergence threshold.
+
+    Raises NativeUnavailable when the library cannot be built or loaded.
+    """
+
+    def __init__(self, model, data, params, *, qvel, xmat, qfrc_passive, M_index, K_index,
+                 v_c_n, max_speed: float):
+        lib = load()
+        self._activate = lib.activate
+        self.callback = lib.passive
+        """The ctypes function pointer to pass to ``mujoco.set_mjcb_passive``."""
+        c = _Context()
+        c.model = _address(model, "MjModel")
+        c.data = _address(data, "MjData")
+        c.qvel = _pointer(qvel)
+        c.xmat = _pointer(xmat)
+        c.qfrc_passive = _pointer(qfrc_passive)
+        c.M = _pointer(data.M)
+        c.M_index[:] = [int(i) for i in M_index]
+        c.K_index[:] = [int(i) for i in K_index]
+        c.factorM = lib.factorM
+        c.getState = lib.getState
+        c.state_time = int(mujoco.mjtState.mjSTATE_TIME)
+        c.max_speed = float(max_speed)
+        c.B = float(params.B)
+        c.r_b[:] = np.asarray(params.r_b, dtype=float).tolist()
+        c.M_A[:] = np.asarray(params.M_A, dtype=float).ravel().tolist()
+        c.M_A_flu[:] = frames.matrix6_flu_from_frd(params.M_A).ravel().tolist()
+        c.D_l[:] = np.asarray(params.D_l, dtype=float).ravel().tolist()
+        c.D_q[:] = np.asarray(params.D_q, dtype=float).ravel().tolist()
+        c.v_c_n[:] = np.asarray(v_c_n, dtype=float).tolist()
+        self._ctx = c
+        self._ctx_address = ctypes.addressof(c)
+        self._pointees = (model, data)  # alive as long as the context points into them
+
+    def set_body_wrench(self, tau_b: np.ndarray) -> None:
+        """Hold the commanded wrench tau_b (FRD, about the origin) in the context."""
+        self._ctx.tau_cmd[:] = tau_b.tolist()
+
+    @property
+    def failed(self) -> bool:
+        """True once the callback found |qvel| >= max_speed or a non-finite qvel."""
+        return bool(self._ctx.failed)
+
+    @property
+    def failure(self) -> tuple[float, np.ndarray]:
+        """(time, qvel) at which the divergence was found."""
+        return float(self._ctx.fail_time), np.array(self._ctx.fail_qvel)
+
+    def clear_failure(self) -> None:
+        """Forget a divergence (on reset): the callback acts again."""
+        self._ctx.failed = 0
+
+    @contextlib.contextmanager
+    def installed(self):
+        """Within the block the C callback is MuJoCo's passive callback and serves this context.
+
+        Holds :data:`uwsim.mjutil.CALLBACK_LOCK`; puts back the previous callback
+        and context afterwards.
+        """
+        with CALLBACK_LOCK:
+            previous_ctx = self._activate(self._ctx_address)
+            try:
+                with passive_callback(self.callback):
+                    yield
+            finally:
+                self._activate(previous_ctx)
