@@ -1,0 +1,77 @@
+"""Controllers and their settings files (``controllers/*.toml``).
+
+A settings file names a controller ``type`` and its ``settings``; a scenario
+picks a file by name and may override settings. Both are validated against
+the type's settings dataclass.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..catalog import data_dir
+from ..config import load_typed, read_toml
+from ..errors import ConfigError
+from .base import Command, ControlContext, Controller, ControllerInfo, Target
+from .open_loop import OpenLoopController, OpenLoopSettings
+
+CONTROLLER_TYPES: dict[str, tuple[type, type]] = {
+    "open_loop": (OpenLoopSettings, OpenLoopController),
+}
+"""type name -> (settings dataclass, controller class)."""
+
+
+@dataclass(frozen=True)
+class ControllerFile:
+    name: str
+    type: str
+    description: str = ""
+    settings: dict | None = None
+
+
+def controller_names() -> list[str]:
+    """Names of the shipped controller settings files."""
+    return sorted(p.stem for p in data_dir("controllers").glob("*.toml"))
+
+
+def load_controller_config(name: str, overrides: dict | None = None, *, file: str | None = None,
+                           field: str = "control"):
+    """(type name, validated settings) of a shipped controller with per-scenario overrides."""
+    path = data_dir("controllers") / f"{name}.toml"
+    if not path.is_file():
+        raise ConfigError(f"unknown controller '{name}'; expected one of {controller_names()}",
+                          file=file, field=f"{field}.controller")
+    spec = load_typed(ControllerFile, read_toml(path), file=str(path))
+    if spec.type not in CONTROLLER_TYPES:
+        raise ConfigError(f"unknown controller type '{spec.type}'; expected one of {list(CONTROLLER_TYPES)}",
+                          file=str(path), field="type")
+    settings_cls, _ = CONTROLLER_TYPES[spec.type]
+    merged = _deep_merge(spec.settings or {}, overrides or {})
+    where = file or str(path)
+    return spec.type, load_typed(settings_cls, merged, file=where, path=f"{field}.settings")
+
+
+def make_controller(name: str, overrides: dict | None = None, *, file: str | None = None) -> Controller:
+    """Build a controller from its settings file and overrides."""
+    type_name, settings = load_controller_config(name, overrides, file=file)
+    return CONTROLLER_TYPES[type_name][1](settings)
+
+
+def _deep_merge(base: dict, top: dict) -> dict:
+    out = dict(base)
+    for k, v in top.items():
+        out[k] = _deep_merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+__all__ = [
+    "Command",
+    "ControlContext",
+    "Controller",
+    "ControllerInfo",
+    "Target",
+    "CONTROLLER_TYPES",
+    "controller_names",
+    "load_controller_config",
+    "make_controller",
+]

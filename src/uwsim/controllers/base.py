@@ -1,0 +1,64 @@
+"""What every controller takes and returns. Controllers never import MuJoCo."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Protocol, Sequence
+
+import numpy as np
+
+from ..params import VehicleParams
+
+
+@dataclass(frozen=True)
+class Target:
+    """A goal pose: NED position (m), optional heading (rad), acceptance radius (m)."""
+
+    position_n: np.ndarray
+    tolerance: float = 1.0
+    heading: float | None = None
+
+
+@dataclass(frozen=True)
+class ControlContext:
+    """Everything fixed for a run that a controller may use.
+
+    ship_positions(t) gives the NED [north, east] of every moving ship at time t
+    (the obstacles a controller may predict); current_n(t, p_n) is the true
+    water velocity, for controllers that are allowed to know it.
+    """
+
+    params: VehicleParams
+    dt: float
+    targets: Sequence[Target] = ()
+    ship_positions: Callable[[float], np.ndarray] | None = None
+    actuator_names: Sequence[str] = ()
+
+
+@dataclass
+class Command:
+    """A controller's output: a desired body wrench (FRD, N and N m, about the origin)
+    and/or actuator commands in the vehicle's documented actuator order."""
+
+    wrench_b: np.ndarray | None = None
+    actuators: np.ndarray | None = None
+
+
+@dataclass
+class ControllerInfo:
+    """What happened inside one control step (logged and summarised)."""
+
+    status: str = "ok"
+    solve_time: float = 0.0
+    cost: float = math.nan
+    predicted_eta: np.ndarray | None = None  # (N, 6) predicted poses, NED
+    extra: dict = field(default_factory=dict)
+
+
+class Controller(Protocol):
+    """Controllers are called at the control rate with the measured state."""
+
+    def reset(self, context: ControlContext) -> None: ...
+
+    def __call__(self, t: float, eta: np.ndarray, nu: np.ndarray) -> tuple[Command, ControllerInfo]: ...

@@ -1,0 +1,357 @@
+"""Run records: an MCAP log Foxglove opens as it is, and a Rerun recording.
+
+Both are written as the run goes (nothing is held back in memory) and both
+take the same :class:`StepRecord` at every control step, stamped in sim time.
+
+MCAP: JSON messages with JSON schemas. Foxglove's well-known schemas
+(``foxglove.FrameTransform``, ``foxglove.PoseInFrame``, ``foxglove.SceneUpdate``)
+carry the transform tree ``world`` (z up) -> ``ned`` -> ``base_link`` (FRD) and
+``ned`` -> each ship, and the 3D scene; ``uwsim.*`` topics carry the full state,
+actuators, wrench, current and controller info.
+
+Rerun: NED view coordinates, a ``sim_time`` timeline, the vehicle's geoms
+under ``world/vehicle``, its trail, waypoints, obstacles and ships, the current
+arrow, the predicted trajectory and time series under ``plots/``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import frames
+
+
+@dataclass(frozen=True)
+class Geom:
+    """A primitive in its parent's frame (FRD for the vehicle, NED for the world).
+
+    kind: "box" (size = half extents), "sphere" ([radius]), "cylinder" and
+    "capsule" ([radius, half length] along the local z axis).
+    """
+
+    name: str
+    kind: str
+    size: tuple
+    pos: np.ndarray
+    R: np.ndarray
+    rgba: tuple = (0.8, 0.8, 0.8, 1.0)
+
+
+@dataclass
+class StepRecord:
+    """Everything logged at one control step (SI units, radians, Fossen frames)."""
+
+    t: float
+    eta: np.ndarray
+    nu: np.ndarray
+    nu_r: np.ndarray
+    wrench_b: np.ndarray
+    current_n: np.ndarray
+    actuator_names: tuple = ()
+    actuator_command: np.ndarray | None = None
+    actuator_actual: np.ndarray | None = None
+    controller_status: str = "ok"
+    solve_time: float = 0.0
+    cost: float = math.nan
+    predicted_eta: np.ndarray | None = None
+    ships: dict = field(default_factory=dict)  # name -> (p_n, psi)
+
+
+@dataclass(frozen=True)
+class SceneDescription:
+    """The static parts of a run for the recorders."""
+
+    vehicle: str
+    vehicle_geoms: list
+    waypoints_n: np.ndarray  # (K, 3)
+    obstacles: list  # Geom in NED
+    ships: list  # (name, Geom in the ship's own NED-aligned frame)
+
+
+def _stamp(t: float) -> dict:
+    sec = math.floor(t)
+    return {"sec": int(sec), "nsec": int(round((t - sec) * 1e9)) % 1_000_000_000}
+
+
+def _quat_xyzw(R: np.ndarray) -> dict:
+    w, x, y, z = frames.quat_from_rotation(R)
+    return {"x": x, "y": y, "z": z, "w": w}
+
+
+def _vec(v) -> dict:
+    return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
+
+
+def _list(a):
+    return None if a is None else np.asarray(a, dtype=float).tolist()
+
+
+# --------------------------------------------------------------------- MCAP
+_TIME = {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}}
+_VEC3 = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
+_QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
+_POSE = {"type": "object", "properties": {"position": _VEC3, "orientation": _QUAT}}
+_COLOR = {"type": "object", "properties": {k: {"type": "number"} for k in "rgba"}}
+_PRIM = {"type": "object", "properties": {"pose": _POSE, "size": _VEC3, "color": _COLOR}}
+
+FOXGLOVE_SCHEMAS = {
+    "foxglove.FrameTransform": {
+        "title": "foxglove.FrameTransform", "type": "object",
+        "properties": {"timestamp": _TIME, "parent_frame_id": {"type": "string"},
+                       "child_frame_id": {"type": "string"}, "translation": _VEC3, "rotation": _QUAT},
+    },
+    "foxglove.PoseInFrame": {
+        "title": "foxglove.PoseInFrame", "type": "object",
+        "properties": {"timestamp": _TIME, "frame_id": {"type": "string"}, "pose": _POSE},
+    },
+    "foxglove.SceneUpdate": {
+        "title": "foxglove.SceneUpdate", "type": "object",
+        "properties": {
+            "deletions": {"type": "array", "items": {"type": "object"}},
+            "entities": {"type": "array", "items": {"type": "object", "properties": {
+                "timestamp": _TIME, "frame_id": {"type": "string"}, "id": {"type": "string"},
+                "lifetime": _TIME, "frame_locked": {"type": "boolean"},
+                "metadata": {"type": "array", "items": {"type": "object"}},
+                "arrows": {"type": "array", "items": {"type": "object"}},
+                "cubes": {"type": "array", "items": _PRIM},
+                "spheres": {"type": "array", "items": _PRIM},
+                "cylinders": {"type": "array", "items": _PRIM},
+                "lines": {"type": "array", "items": {"type": "object"}},
+                "triangles": {"type": "array", "items": {"type": "object"}},
+                "texts": {"type": "array", "items": {"type": "object"}},
+                "models": {"type": "array", "items": {"type": "object"}},
+            }}},
+        },
+    },
+}
+
+_NUM_ARRAY = {"type": "array", "items": {"type": "number"}}
+UWSIM_SCHEMAS = {
+    "uwsim.State": {"title": "uwsim.State", "type": "object", "description":
+                    "eta = [x, y, z (m, NED), phi, theta, psi (rad)]; nu, nu_r = [u, v, w (m/s), p, q, r (rad/s)], "
+                    "body FRD; nu_r relative to the water",
+                    "properties": {"timestamp": _TIME, "t": {"type": "number"}, "eta": _NUM_ARRAY,
+                                   "nu": _NUM_ARRAY, "nu_r": _NUM_ARRAY}},
+    "uwsim.Actuators": {"title": "uwsim.Actuators", "type": "object", "description":
+                        "actuator commands and actual values, in the order of 'names' (N or rad)",
+                        "properties": {"timestamp": _TIME, "names": {"type": "array", "items": {"type": "string"}},
+                                       "command": _NUM_ARRAY, "actual": _NUM_ARRAY}},
+    "uwsim.Wrench": {"title": "uwsim.Wrench", "type": "object", "description":
+                     "applied body wrench [X, Y, Z (N), K, M, N (N m)], FRD, about the body origin",
+                     "properties": {"timestamp": _TIME, "wrench": _NUM_ARRAY}},
+    "uwsim.Current": {"title": "uwsim.Current", "type": "object", "description":
+                      "water velocity at the vehicle (m/s, NED)",
+                      "properties": {"timestamp": _TIME, "velocity_ned": _NUM_ARRAY}},
+    "uwsim.ControllerInfo": {"title": "uwsim.ControllerInfo", "type": "object", "description":
+                             "status, solve time (s), cost and predicted poses (rows of eta)",
+                             "properties": {"timestamp": _TIME, "status": {"type": "string"},
+                                            "solve_time": {"type": "number"}, "cost": {"type": ["number", "null"]},
+                                            "predicted_eta": {"type": ["array", "null"]}}},
+}
+
+TOPICS = {
+    "/tf": "foxglove.FrameTransform",
+    "/vehicle/pose": "foxglove.PoseInFrame",
+    "/scene": "foxglove.SceneUpdate",
+    "/uwsim/state": "uwsim.State",
+    "/uwsim/actuators": "uwsim.Actuators",
+    "/uwsim/wrench": "uwsim.Wrench",
+    "/uwsim/current": "uwsim.Current",
+    "/uwsim/controller": "uwsim.ControllerInfo",
+}
+"""MCAP topic -> schema name."""
+
+
+def _foxglove_primitives(geoms: list, t: float) -> dict:
+    """Foxglove cubes, spheres and cylinders for a list of Geom (full sizes)."""
+    out = {"cubes": [], "spheres": [], "cylinders": []}
+    for g in geoms:
+        color = dict(zip("rgba", map(float, g.rgba)))
+        pose = {"position": _vec(g.pos), "orientation": _quat_xyzw(g.R)}
+        if g.kind == "box":
+            out["cubes"].append({"pose": pose, "size": _vec(2 * np.asarray(g.size)), "color": color})
+        elif g.kind == "sphere":
+            d = 2 * g.size[0]
+            out["spheres"].append({"pose": pose, "size": _vec([d, d, d]), "color": color})
+        else:  # cylinder, or capsule drawn as its cylinder plus end spheres
+            r, h = g.size[0], g.size[1]
+            out["cylinders"].append({"pose": pose, "size": _vec([2 * r, 2 * r, 2 * h]),
+                                     "bottom_scale": 1.0, "top_scale": 1.0, "color": color})
+            if g.kind == "capsule":
+                for sign in (-1.0, 1.0):
+                    p = g.pos + sign * h * g.R[:, 2]
+                    out["spheres"].append({"pose": {"position": _vec(p), "orientation": _quat_xyzw(g.R)},
+                                           "size": _vec([2 * r] * 3), "color": color})
+    return out
+
+
+class McapRecorder:
+    """Streams StepRecords into an MCAP file (JSON encoding, chunked)."""
+
+    def __init__(self, path: Path, scene: SceneDescription):
+        from mcap.writer import Writer
+
+        self._file = open(path, "wb")
+        self._writer = Writer(self._file)
+        self._writer.start(profile="", library="uwsim")
+        schema_ids = {}
+        for name, schema in (FOXGLOVE_SCHEMAS | UWSIM_SCHEMAS).items():
+            schema_ids[name] = self._writer.register_schema(name=name, encoding="jsonschema",
+                                                            data=json.dumps(schema).encode())
+        self._channels = {topic: self._writer.register_channel(topic=topic, message_encoding="json",
+                                                               schema_id=schema_ids[name])
+                          for topic, name in TOPICS.items()}
+        self.counts = {topic: 0 for topic in TOPICS}
+        self._scene = scene
+        self._scene_written = False
+
+    def _write(self, topic: str, t: float, msg: dict):
+        ns = int(round(t * 1e9))
+        self._writer.add_message(self._channels[topic], log_time=ns, publish_time=ns,
+                                 data=json.dumps(msg, allow_nan=False, default=_json_default).encode())
+        self.counts[topic] += 1
+
+    def _write_scene(self, t: float):
+        ts = _stamp(t)
+        sc = self._scene
+        self._write("/tf", t, {"timestamp": ts, "parent_frame_id": "world", "child_frame_id": "ned",
+                               "translation": _vec([0, 0, 0]), "rotation": {"x": 1.0, "y": 0.0, "z": 0.0, "w": 0.0}})
+        entities = [{"timestamp": ts, "frame_id": "base_link", "id": "vehicle", "lifetime": _stamp(0),
+                     "frame_locked": True, "metadata": [], "arrows": [], "lines": [], "triangles": [],
+                     "texts": [], "models": [], **_foxglove_primitives(sc.vehicle_geoms, t)}]
+        world_geoms = list(sc.obstacles) + [
+            Geom(f"waypoint_{i}", "sphere", (0.3,), np.asarray(p), np.eye(3), (0.1, 0.8, 0.2, 1.0))
+            for i, p in enumerate(sc.waypoints_n)]
+        entities.append({"timestamp": ts, "frame_id": "ned", "id": "world", "lifetime": _stamp(0),
+                         "frame_locked": False, "metadata": [], "arrows": [], "lines": [], "triangles": [],
+                         "texts": [], "models": [], **_foxglove_primitives(world_geoms, t)})
+        for name, geom in sc.ships:
+            entities.append({"timestamp": ts, "frame_id": name, "id": name, "lifetime": _stamp(0),
+                             "frame_locked": True, "metadata": [], "arrows": [], "lines": [], "triangles": [],
+                             "texts": [], "models": [], **_foxglove_primitives([geom], t)})
+        self._write("/scene", t, {"deletions": [], "entities": entities})
+
+    def log(self, r: StepRecord):
+        if not self._scene_written:
+            self._write_scene(r.t)
+            self._scene_written = True
+        ts = _stamp(r.t)
+        R_nb = frames.rotation_from_euler(*r.eta[3:])
+        self._write("/tf", r.t, {"timestamp": ts, "parent_frame_id": "ned", "child_frame_id": "base_link",
+                                 "translation": _vec(r.eta[:3]), "rotation": _quat_xyzw(R_nb)})
+        for name, (p_n, psi) in r.ships.items():
+            self._write("/tf", r.t, {"timestamp": ts, "parent_frame_id": "ned", "child_frame_id": name,
+                                     "translation": _vec(p_n),
+                                     "rotation": _quat_xyzw(frames.rotation_from_euler(0, 0, psi))})
+        self._write("/vehicle/pose", r.t, {"timestamp": ts, "frame_id": "ned", "pose": {
+            "position": _vec(r.eta[:3]), "orientation": _quat_xyzw(R_nb)}})
+        self._write("/uwsim/state", r.t, {"timestamp": ts, "t": r.t, "eta": _list(r.eta), "nu": _list(r.nu),
+                                          "nu_r": _list(r.nu_r)})
+        self._write("/uwsim/actuators", r.t, {"timestamp": ts, "names": list(r.actuator_names),
+                                              "command": _list(r.actuator_command) or [],
+                                              "actual": _list(r.actuator_actual) or []})
+        self._write("/uwsim/wrench", r.t, {"timestamp": ts, "wrench": _list(r.wrench_b)})
+        self._write("/uwsim/current", r.t, {"timestamp": ts, "velocity_ned": _list(r.current_n)})
+        self._write("/uwsim/controller", r.t, {
+            "timestamp": ts, "status": r.controller_status, "solve_time": r.solve_time,
+            "cost": None if not math.isfinite(r.cost) else r.cost,
+            "predicted_eta": _list(r.predicted_eta)})
+
+    def close(self):
+        self._writer.finish()
+        self._file.close()
+
+
+def _json_default(x):
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
+
+# -------------------------------------------------------------------- Rerun
+class RerunRecorder:
+    """Streams StepRecords into a Rerun .rrd file (NED view, sim_time timeline)."""
+
+    def __init__(self, path: Path, scene: SceneDescription, recording_id: str):
+        import rerun as rr
+        import rerun.blueprint as rrb
+
+        self.rr = rr
+        self.rec = rr.RecordingStream("uwsim", recording_id=recording_id)
+        history = rrb.VisibleTimeRange("sim_time", start=rrb.TimeRangeBoundary.infinite(),
+                                       end=rrb.TimeRangeBoundary.cursor_relative())
+        # the trail shows all history up to the time cursor; everything else shows the latest
+        blueprint = rrb.Blueprint(rrb.Horizontal(
+            rrb.Spatial3DView(origin="world", name="3D (NED)",
+                              overrides={"world/trail": rrb.archetypes.VisibleTimeRanges([history])}),
+            rrb.Vertical(rrb.TimeSeriesView(origin="plots/eta", name="pose"),
+                         rrb.TimeSeriesView(origin="plots/nu", name="velocity"),
+                         rrb.TimeSeriesView(origin="plots/controller", name="controller"))))
+        self.rec.save(str(path), default_blueprint=blueprint)
+        rec = self.rec
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_DOWN, static=True)
+        self._log_geoms("world/vehicle/geoms", scene.vehicle_geoms)
+        if len(scene.waypoints_n):
+            rec.log("world/waypoints", rr.Points3D(scene.waypoints_n, radii=0.3, colors=[30, 200, 60]), static=True)
+        if scene.obstacles:
+            self._log_geoms("world/obstacles", scene.obstacles)
+        for name, geom in scene.ships:
+            self._log_geoms(f"world/ships/{name}/hull", [geom])
+
+    def _log_geoms(self, path: str, geoms: list):
+        rr = self.rr
+        for g in geoms:
+            color = [int(255 * c) for c in g.rgba]
+            q = frames.quat_from_rotation(g.R)
+            quat = rr.Quaternion(xyzw=[q[1], q[2], q[3], q[0]])
+            if g.kind == "box":
+                arch = rr.Boxes3D(half_sizes=[g.size], centers=[g.pos], quaternions=[quat], colors=[color])
+            elif g.kind == "sphere":
+                arch = rr.Ellipsoids3D(half_sizes=[[g.size[0]] * 3], centers=[g.pos], colors=[color])
+            elif g.kind == "cylinder":
+                arch = rr.Cylinders3D(lengths=[2 * g.size[1]], radii=[g.size[0]], centers=[g.pos],
+                                      quaternions=[quat], colors=[color])
+            else:  # capsule: Rerun's capsule starts at its translation and extends along +z
+                base = np.asarray(g.pos) - g.size[1] * g.R[:, 2]
+                arch = rr.Capsules3D(lengths=[2 * g.size[1]], radii=[g.size[0]], translations=[base],
+                                     quaternions=[quat], colors=[color])
+            self.rec.log(f"{path}/{g.name}", arch, static=True)
+
+    def log(self, r: StepRecord):
+        rr, rec = self.rr, self.rec
+        rec.set_time("sim_time", duration=r.t)
+        R_nb = frames.rotation_from_euler(*r.eta[3:])
+        q = frames.quat_from_rotation(R_nb)
+        rec.log("world/vehicle", rr.Transform3D(translation=r.eta[:3], quaternion=rr.Quaternion(
+            xyzw=[q[1], q[2], q[3], q[0]])))
+        rec.log("world/trail", rr.Points3D([r.eta[:3]], radii=0.05, colors=[255, 200, 0]))
+        rec.log("world/current", rr.Arrows3D(origins=[r.eta[:3]], vectors=[r.current_n * 5.0],
+                                             colors=[60, 140, 255]))
+        for name, (p_n, psi) in r.ships.items():
+            qs = frames.quat_from_rotation(frames.rotation_from_euler(0, 0, psi))
+            rec.log(f"world/ships/{name}", rr.Transform3D(translation=p_n, quaternion=rr.Quaternion(
+                xyzw=[qs[1], qs[2], qs[3], qs[0]])))
+        if r.predicted_eta is not None and len(r.predicted_eta):
+            rec.log("world/prediction", rr.LineStrips3D([np.asarray(r.predicted_eta)[:, :3]], colors=[255, 80, 200]))
+        for i, name in enumerate(("x", "y", "z", "phi", "theta", "psi")):
+            rec.log(f"plots/eta/{name}", rr.Scalars([float(r.eta[i])]))
+        for i, name in enumerate(("u", "v", "w", "p", "q", "r")):
+            rec.log(f"plots/nu/{name}", rr.Scalars([float(r.nu[i])]))
+        for i, name in enumerate(("X", "Y", "Z", "K", "M", "N")):
+            rec.log(f"plots/wrench/{name}", rr.Scalars([float(r.wrench_b[i])]))
+        if r.actuator_command is not None:
+            for name, c in zip(r.actuator_names, r.actuator_command):
+                rec.log(f"plots/actuators/command/{name}", rr.Scalars([float(c)]))
+        if r.actuator_actual is not None:
+            for name, a in zip(r.actuator_names, r.actuator_actual):
+                rec.log(f"plots/actuators/actual/{name}", rr.Scalars([float(a)]))
+        rec.log("plots/controller/solve_time_ms", rr.Scalars([1e3 * r.solve_time]))
+
+    def close(self):
+        self.rec.flush()
+        self.rec.disconnect()

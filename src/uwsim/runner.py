@@ -1,0 +1,292 @@
+"""Run a scenario: the explicit loop joining plant, controller and recorders.
+
+    state -> controller(t, eta, nu) -> command -> Simulator.step -> recorders
+
+Whatever stops the run (the end, Ctrl-C, a divergence, a controller error),
+the records written so far are closed properly and ``summary.json`` says what
+happened.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import platform
+import sys
+import time
+import uuid
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__, frames
+from .controllers import Command, ControlContext, ControllerInfo, Target, make_controller
+from .currents import (ConstantCurrent, CurrentModel, FieldCurrent, GaussMarkovChannel,
+                       GaussMarkovCurrent)
+from .errors import ConfigError, SimulationDiverged, UwsimError
+from .recording import Geom, McapRecorder, RerunRecorder, SceneDescription, StepRecord
+from .scenario import CurrentSpec, Scenario
+from .simulator import Simulator
+from .world import compose_scene, ships_positions_ne
+
+
+class ControllerFailed(UwsimError):
+    """A controller raised or returned an unusable command."""
+
+
+def current_from_spec(spec: CurrentSpec) -> CurrentModel:
+    """The current model a scenario's [current] table describes."""
+    if spec.type == "none":
+        return ConstantCurrent()
+    if spec.type == "constant":
+        return ConstantCurrent(spec.velocity)
+    if spec.type == "gauss_markov":
+        d = spec.direction_deg
+        return GaussMarkovCurrent(
+            speed=GaussMarkovChannel(spec.speed.mean, spec.speed.sigma, spec.speed.tau, spec.speed.lo,
+                                     spec.speed.hi),
+            direction=GaussMarkovChannel(math.radians(d.mean), math.radians(d.sigma), d.tau,
+                                         math.radians(d.lo), math.radians(d.hi)),
+            sample_period=spec.sample_period)
+    base, amp, w = np.array(spec.velocity), np.array(spec.amplitude), 2 * math.pi / spec.period
+    if spec.type == "tidal":
+        return FieldCurrent(lambda t, p: base + amp * math.sin(w * t),
+                            lambda t, p: amp * w * math.cos(w * t))
+    # jet (seed 001): u_c = A exp(-((y - y0)/width)^2) cos(2 pi t / period), northward
+    y0, width = spec.center_east, spec.width
+
+    def jet(t, p):
+        return base + amp * math.exp(-(((p[1] - y0) / width) ** 2)) * math.cos(w * t)
+
+    return FieldCurrent(jet)
+
+
+class _Decimator:
+    """Keeps at most ``cap`` evenly spaced rows of a long series (memory stays flat)."""
+
+    def __init__(self, cap: int = 4000):
+        self.cap, self.stride, self.rows, self._n = cap, 1, [], 0
+
+    def add(self, row):
+        if self._n % self.stride == 0:
+            self.rows.append(row)
+            if len(self.rows) >= self.cap:
+                self.rows = self.rows[::2]
+                self.stride *= 2
+        self._n += 1
+
+
+class Run:
+    """One scenario run writing into ``out_dir``."""
+
+    def __init__(self, scenario: Scenario, out_dir: Path, *, source: str = "", progress: bool = True):
+        self.scenario = scenario
+        self.out_dir = Path(out_dir)
+        self.source = source
+        self.progress = progress
+        xml, self.ships = compose_scene(scenario)
+        s = scenario
+        self.sim = Simulator(s.vehicle, dt=s.physics.dt, integrator=s.physics.integrator,
+                             current=current_from_spec(s.current), seed=s.seed, xml=xml)
+        self.controller = make_controller(s.control.controller, s.control.settings, file=source or None)
+        self.targets = [Target(np.array(w.position), w.tolerance,
+                               None if w.heading_deg is None else math.radians(w.heading_deg))
+                        for w in s.waypoints]
+        self.context = ControlContext(params=self.sim.params, dt=s.control.dt, targets=self.targets,
+                                      ship_positions=lambda t: ships_positions_ne(self.ships, t))
+
+    def _scene_description(self) -> SceneDescription:
+        obstacles = []
+        for o in self.scenario.obstacles:
+            if o.type != "ship":
+                obstacles.append(Geom(o.name, o.type, tuple(o.size), np.array(o.position), np.eye(3),
+                                      (0.4, 0.35, 0.3, 1.0)))
+        ships = [(sh.name, Geom(f"{sh.name}_hull", "box", tuple(sh.half_size_mj), sh.box_center_n, np.eye(3),
+                                (0.55, 0.55, 0.6, 1.0))) for sh in self.ships]
+        waypoints = np.array([t.position_n for t in self.targets]).reshape(-1, 3)
+        return SceneDescription(self.scenario.vehicle, self.sim.body_geoms(), waypoints, obstacles, ships)
+
+    def execute(self) -> dict:
+        """Run to the end (or until stopped) and write the summary; returns it."""
+        s, sim = self.scenario, self.sim
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        scene = self._scene_description()
+        recorders = []
+        if s.outputs.mcap:
+            recorders.append(McapRecorder(self.out_dir / "run.mcap", scene))
+        if s.outputs.rrd:
+            recorders.append(RerunRecorder(self.out_dir / "run.rrd", scene, recording_id=str(uuid.uuid4())))
+        history = _Decimator()
+        stats = {"solve_times": [], "fallbacks": 0, "path_length": 0.0, "energy": 0.0,
+                 "time_to_target": None, "controller_statuses": {}}
+        status, message = "completed", ""
+        sim.reset(s.initial.eta, s.initial.nu)
+        self.controller.reset(self.context)
+        n_control = max(1, round(s.duration / s.control.dt))
+        wall0 = time.perf_counter()
+        bar = _progress_bar(s.duration, self.progress)
+        info = ControllerInfo()
+        command = Command(wrench_b=np.zeros(6))
+        try:
+            for k in range(n_control):
+                t = sim.time
+                ship_poses = self._move_ships(t)
+                eta, nu = sim.eta, sim.nu
+                command, info = self._control(t, eta, nu)
+                sim.apply_body_wrench(command.wrench_b)
+                record = self._record(t, eta, nu, command, info, ship_poses)
+                for rec in recorders:
+                    rec.log(record)
+                history.add((t, eta, nu, np.array(command.wrench_b)))
+                self._account(stats, info, eta, nu, t)
+                sim.step(s.substeps)
+                if bar is not None:
+                    bar.update(s.control.dt)
+                    bar.set_postfix(rtf=f"{sim.time / max(time.perf_counter() - wall0, 1e-9):.1f}x")
+        except KeyboardInterrupt:
+            status, message = "interrupted", f"interrupted by the user at t = {sim.time:.3f} s"
+        except SimulationDiverged as exc:
+            status, message = "diverged", str(exc)
+        except ControllerFailed as exc:
+            status, message = "controller_error", str(exc)
+        except Exception as exc:  # a bug or bad input: still leave readable records
+            status, message = "error", f"{type(exc).__name__}: {exc}"
+        finally:
+            if bar is not None:
+                bar.close()
+            final = self._final_record(recorders, history, status, info, command)
+            for rec in recorders:
+                rec.close()
+        wall = time.perf_counter() - wall0
+        summary = self._summary(status, message, stats, wall, final)
+        (self.out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
+        if s.outputs.plots:
+            from .plots import write_plots
+
+            write_plots(self.out_dir, history.rows, self.targets)
+        return summary
+
+    def _move_ships(self, t: float) -> dict:
+        poses = {}
+        for ship in self.ships:
+            p_n, psi = ship.pose_at(t)
+            self.sim.set_mocap_pose(ship.name, p_n, psi)
+            poses[ship.name] = (p_n, psi)
+        return poses
+
+    def _control(self, t, eta, nu) -> tuple[Command, ControllerInfo]:
+        t0 = time.perf_counter()
+        try:
+            command, info = self.controller(t, eta.copy(), nu.copy())
+        except Exception as exc:
+            raise ControllerFailed(f"controller '{self.scenario.control.controller}' raised at t = {t:.3f} s: "
+                                   f"{type(exc).__name__}: {exc}") from exc
+        if not info.solve_time:
+            info.solve_time = time.perf_counter() - t0
+        if command.actuators is not None:
+            raise ControllerFailed("this vehicle has no actuator model yet: command a body wrench")
+        wrench = np.zeros(6) if command.wrench_b is None else np.asarray(command.wrench_b, dtype=float)
+        if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
+            raise ControllerFailed(f"controller returned an invalid wrench {wrench.tolist()} at t = {t:.3f} s")
+        command.wrench_b = wrench
+        return command, info
+
+    def _record(self, t, eta, nu, command, info, ship_poses) -> StepRecord:
+        sim = self.sim
+        return StepRecord(t=t, eta=eta, nu=nu, nu_r=sim.nu_r, wrench_b=sim.body_wrench,
+                          current_n=sim.current_velocity_n, controller_status=info.status,
+                          solve_time=info.solve_time, cost=info.cost, predicted_eta=info.predicted_eta,
+                          ships=ship_poses)
+
+    def _account(self, stats, info, eta, nu, t):
+        stats["solve_times"].append(info.solve_time)
+        stats["controller_statuses"][info.status] = stats["controller_statuses"].get(info.status, 0) + 1
+        if info.status not in ("ok", "optimal"):
+            stats["fallbacks"] += 1
+        dt = self.scenario.control.dt
+        stats["path_length"] += float(np.linalg.norm(self.sim.R_nb @ nu[:3])) * dt
+        stats["energy"] += abs(float(self.sim.body_wrench @ self.sim.nu_r)) * dt
+        if self.targets and stats["time_to_target"] is None:
+            goal = self.targets[-1]
+            if np.linalg.norm(eta[:3] - goal.position_n) <= goal.tolerance:
+                stats["time_to_target"] = t
+
+    def _final_record(self, recorders, history, status, info, command):
+        """Log the state the run ended in (if it is still a valid state)."""
+        sim = self.sim
+        eta, nu = sim.eta, sim.nu
+        if status == "diverged" or not (np.all(np.isfinite(eta)) and np.all(np.isfinite(nu))):
+            return None
+        record = self._record(sim.time, eta, nu, command, info, self._move_ships(sim.time))
+        for rec in recorders:
+            rec.log(record)
+        history.add((sim.time, eta, nu, np.array(command.wrench_b)))
+        return record
+
+    def _summary(self, status, message, stats, wall, final) -> dict:
+        import mujoco
+
+        s, sim = self.scenario, self.sim
+        solve = np.array(stats["solve_times"]) if stats["solve_times"] else np.zeros(1)
+        metrics = {
+            "sim_time_s": sim.time,
+            "wall_time_s": wall,
+            "real_time_factor": sim.time / wall if wall > 0 else None,
+            "path_length_m": stats["path_length"],
+            "energy_proxy_J": stats["energy"],
+            "time_to_target_s": stats["time_to_target"],
+            "controller": {
+                "solve_time_median_ms": 1e3 * float(np.median(solve)),
+                "solve_time_p99_ms": 1e3 * float(np.percentile(solve, 99)),
+                "solve_time_max_ms": 1e3 * float(solve.max()),
+                "fallbacks": stats["fallbacks"],
+                "statuses": stats["controller_statuses"],
+            },
+        }
+        if final is not None:
+            metrics["final_eta"] = final.eta.tolist()
+            metrics["final_euler_deg"] = np.degrees(final.eta[3:]).tolist()
+            if self.targets:
+                goal = self.targets[-1]
+                metrics["final_position_error_m"] = float(np.linalg.norm(final.eta[:3] - goal.position_n))
+                if goal.heading is not None:
+                    metrics["final_heading_error_deg"] = float(
+                        np.degrees(abs(frames.wrap_angle(final.eta[5] - goal.heading))))
+            metrics["final_roll_pitch_deg"] = np.degrees(final.eta[3:5]).tolist()
+        return {
+            "scenario": asdict(s),
+            "scenario_file": self.source,
+            "status": status,
+            "message": message,
+            "seed": s.seed,
+            "versions": {"uwsim": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
+                         "python": sys.version.split()[0], "platform": platform.platform()},
+            "metrics": metrics,
+        }
+
+
+def _progress_bar(duration: float, enabled: bool):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=duration, unit="s sim", bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s sim [{elapsed}{postfix}]",
+                file=sys.stderr)
+
+
+def _json_default(x):
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, float) and not math.isfinite(x):
+        return str(x)
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
+
+def run_scenario(scenario: Scenario, out_dir: Path, *, source: str = "", progress: bool = True) -> dict:
+    """Build and execute a run; returns the summary written to ``out_dir/summary.json``."""
+    if not isinstance(scenario, Scenario):
+        raise ConfigError("expected a uwsim.scenario.Scenario", field="scenario")
+    return Run(scenario, out_dir, source=source, progress=progress).execute()
