@@ -75,7 +75,7 @@ def load_typed(cls, table: Any, *, file: str, path: str = ""):
         return cls(**values)
     except ConfigError as exc:
         if exc.file is None:
-            raise ConfigError(str(exc), file=file, field=_join(path, exc.field or "")) from exc
+            raise ConfigError(exc.message, file=file, field=_join(path, exc.field or "")) from exc
         raise
 
 
@@ -118,7 +118,7 @@ def _convert(tp, value, *, file: str, path: str):
         if not isinstance(value, list):
             raise ConfigError(f"expected an array, found {_describe(value)}", file=file, field=path)
         return tuple(_convert(item_tp, v, file=file, path=f"{path}[{i}]") for i, v in enumerate(value))
-    if origin is dict:
+    if origin is dict or tp is dict:
         if not isinstance(value, dict):
             raise ConfigError(f"expected a table, found {_describe(value)}", file=file, field=path)
         return dict(value)

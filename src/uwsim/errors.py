@@ -17,6 +17,7 @@ class ConfigError(UwsimError, ValueError):
     def __init__(self, message: str, *, file: str | None = None, field: str | None = None):
         self.file = file
         self.field = field
+        self.message = message
         where = ": ".join(str(x) for x in (file, field) if x)
         super().__init__(f"{where}: {message}" if where else message)
 

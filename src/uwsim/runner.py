@@ -12,7 +12,9 @@ from __future__ import annotations
 import json
 import math
 import platform
+import signal
 import sys
+import threading
 import time
 import uuid
 from dataclasses import asdict
@@ -128,8 +130,11 @@ class Run:
         bar = _progress_bar(s.duration, self.progress)
         info = ControllerInfo()
         command = Command(wrench_b=np.zeros(6))
+        stop = _StopOnSigint()
         try:
             for k in range(n_control):
+                if stop.requested:
+                    raise KeyboardInterrupt
                 t = sim.time
                 ship_poses = self._move_ships(t)
                 eta, nu = sim.eta, sim.nu
@@ -142,8 +147,7 @@ class Run:
                 self._account(stats, info, eta, nu, t)
                 sim.step(s.substeps)
                 if bar is not None:
-                    bar.update(s.control.dt)
-                    bar.set_postfix(rtf=f"{sim.time / max(time.perf_counter() - wall0, 1e-9):.1f}x")
+                    bar.show(sim.time, time.perf_counter() - wall0)
         except KeyboardInterrupt:
             status, message = "interrupted", f"interrupted by the user at t = {sim.time:.3f} s"
         except SimulationDiverged as exc:
@@ -153,6 +157,7 @@ class Run:
         except Exception as exc:  # a bug or bad input: still leave readable records
             status, message = "error", f"{type(exc).__name__}: {exc}"
         finally:
+            stop.restore()
             if bar is not None:
                 bar.close()
             final = self._final_record(recorders, history, status, info, command)
@@ -266,13 +271,55 @@ class Run:
         }
 
 
-def _progress_bar(duration: float, enabled: bool):
-    if not enabled:
-        return None
-    from tqdm import tqdm
+class _StopOnSigint:
+    """Turns the first Ctrl-C into a request to stop at the next control step.
 
-    return tqdm(total=duration, unit="s sim", bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s sim [{elapsed}{postfix}]",
-                file=sys.stderr)
+    Stopping between steps never cuts a record in half; a second Ctrl-C
+    interrupts at once. Only the main thread can own signal handlers.
+    """
+
+    def __init__(self):
+        self.requested = False
+        self._previous = None
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+
+    def _handle(self, signum, frame):
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def restore(self):
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
+
+
+class _Progress:
+    """A tqdm bar of sim time with the real-time factor, redrawn at most 4 times a second."""
+
+    def __init__(self, duration: float):
+        from tqdm import tqdm
+
+        self.duration = duration
+        self._bar = tqdm(total=round(duration, 3), file=sys.stderr, mininterval=0.25, dynamic_ncols=True,
+                         bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s sim [{elapsed}{postfix}]")
+        self._last = 0.0
+
+    def show(self, sim_time: float, wall: float):
+        if wall - self._last < 0.25 and sim_time < self.duration:
+            return
+        self._last = wall
+        self._bar.n = round(min(sim_time, self.duration), 3)
+        self._bar.set_postfix_str(f"{sim_time / max(wall, 1e-9):.1f}x real time", refresh=False)
+        self._bar.refresh()
+
+    def close(self):
+        self._bar.close()
+
+
+def _progress_bar(duration: float, enabled: bool) -> _Progress | None:
+    return _Progress(duration) if enabled else None
 
 
 def _json_default(x):

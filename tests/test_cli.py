@@ -1,0 +1,172 @@
+"""Scenarios through the command line: validation, runs, records, interruption."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from uwsim.recording import TOPICS
+from uwsim.scenario import load_scenario, scenario_names
+
+ENV = os.environ | {"MUJOCO_GL": "egl", "PYTHONUNBUFFERED": "1"}
+
+
+def uwsim(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "uwsim.cli", *map(str, args)], capture_output=True,
+                          text=True, timeout=timeout, env=ENV)
+
+
+def read_mcap(path: Path):
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        messages = [(schema.name, channel.topic, json.loads(msg.data), msg.log_time)
+                    for schema, channel, msg in reader.iter_messages()]
+    return summary, messages
+
+
+def rerun_entities(path: Path) -> set:
+    from rerun.chunk import RrdReader
+
+    return set(RrdReader(str(path)).store().schema().entity_paths())
+
+
+@pytest.mark.parametrize("name", scenario_names())
+def test_every_shipped_scenario_validates_and_runs(name, tmp_path):
+    """Each shipped scenario runs 0.5 s through the CLI and leaves a complete run folder."""
+    assert uwsim("validate", name).returncode == 0
+    out = tmp_path / "run"
+    result = uwsim("run", name, "--out", out, "--duration", 0.5, "--no-progress")
+    assert result.returncode == 0, result.stderr
+    for f in ("run.mcap", "run.rrd", "summary.json", "states.png", "commands.png", "errors.png"):
+        assert (out / f).is_file() and (out / f).stat().st_size > 0, f
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "completed"
+    assert summary["metrics"]["sim_time_s"] == pytest.approx(0.5, abs=1e-6)
+    assert summary["versions"]["mujoco"]
+
+
+def test_mcap_and_rerun_records_read_back(tmp_path):
+    out = tmp_path / "run"
+    assert uwsim("run", "lauv_open_loop", "--out", out, "--duration", 1.0, "--no-progress").returncode == 0
+    scenario = load_scenario("lauv_open_loop")
+    steps = round(1.0 / scenario.control.dt) + 1  # every control step, plus the final state
+    summary, messages = read_mcap(out / "run.mcap")
+    schemas = {s.id: s for s in summary.schemas.values()}
+    for channel in summary.channels.values():
+        assert channel.schema_id in schemas, channel.topic  # every channel has a schema
+        assert schemas[channel.schema_id].name == TOPICS[channel.topic]
+        assert schemas[channel.schema_id].encoding == "jsonschema"
+    names = {s.name for s in schemas.values()}
+    assert {"foxglove.FrameTransform", "foxglove.PoseInFrame", "foxglove.SceneUpdate"} <= names
+    count = {}
+    for _, topic, _, _ in messages:
+        count[topic] = count.get(topic, 0) + 1
+    for topic in ("/vehicle/pose", "/uwsim/state", "/uwsim/wrench", "/uwsim/current", "/uwsim/controller"):
+        assert count[topic] == steps, topic
+    ships = sum(o.type == "ship" for o in scenario.obstacles)
+    assert count["/tf"] == 1 + steps * (1 + ships)  # world->ned once, base_link and ships each step
+    assert count["/scene"] == 1
+    states = [m for _, topic, m, _ in messages if topic == "/uwsim/state"]
+    stamps = [ns for _, topic, _, ns in messages if topic == "/uwsim/state"]
+    assert stamps == sorted(stamps) and stamps[0] == 0  # sim time, nanoseconds
+    assert states[-1]["t"] == pytest.approx(1.0) and len(states[0]["eta"]) == 6
+    assert states[0]["eta"][2] == pytest.approx(5.0)  # the scenario starts at 5 m depth
+    scene = next(m for _, topic, m, _ in messages if topic == "/scene")
+    assert {e["id"] for e in scene["entities"]} >= {"vehicle", "world", "ferry"}
+    assert scene["entities"][0]["cylinders"]  # the hull came from the MJCF geoms
+    entities = rerun_entities(out / "run.rrd")
+    for path in ("/world", "/world/vehicle", "/world/trail", "/world/current", "/world/waypoints",
+                 "/world/ships/ferry", "/plots/eta/x", "/plots/nu/u", "/plots/controller/solve_time_ms"):
+        assert path in entities, path
+    assert any(p.startswith("/world/vehicle/geoms/") for p in entities)
+
+
+def bad(tmp_path, text):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    return path
+
+
+GOOD = """
+name = "t"
+vehicle = "odin"
+duration = 1.0
+"""
+
+BAD_SCENARIOS = [
+    ("durations = 1.0\nname='t'\nvehicle='odin'\nduration=1.0", "unknown field 'durations'; did you mean 'duration'"),
+    ("name='t'\nvehicle='odin'\nduration='10 s'", "duration: expected a number, found str '10 s'"),
+    (GOOD + "[initial]\neuler = [0, 0, 90]", "initial.euler: unknown field 'euler'; did you mean 'euler_deg'"),
+    ("name='t'\nvehicle='remus'\nduration=1.0", "vehicle: unknown vehicle 'remus'"),
+    (GOOD + "[control]\ncontroller='mpc9'", "control.controller: unknown controller 'mpc9'"),
+    (GOOD + "[physics]\ndt=0.004\n[control]\ndt=0.05", "control.dt: control.dt = 0.05 s is not an integer multiple"),
+    ("name='t'\nvehicle='odin'\nduration=-5.0", "duration: must be > 0"),
+    (GOOD + "[initial]\nposition=[1, 2]", "initial.position: expected an array of 3 numbers"),
+    (GOOD + "[physics]\nintegrator='rk45'", "physics.integrator: found 'rk45', expected one of"),
+    ("name='t'\nduration=1.0", "vehicle: missing required field"),
+    ("name='t'\nvehicle=", "not valid TOML"),
+    (GOOD + "[[obstacles]]\nname='s'\ntype='ship'\nhull=[10.0, 2.0]", "obstacles[0].path: a ship needs"),
+    (GOOD + "[[obstacles]]\nname='b'\ntype='box'\nposition=[0,0,5]\nsize=[1.0]", "obstacles[0].size: a box needs"),
+    (GOOD + "[current]\ntype='gauss_markov'", "current.type: type 'gauss_markov' needs"),
+    (GOOD + "[[control.settings.schedule]]\ntime=0.0\nwrench=[1,2,3,4,5]",
+     "control.settings.schedule[0].wrench: expected an array of 6 numbers"),
+    (GOOD + "seed = 1.5", "seed: expected an integer, found float 1.5"),
+    (GOOD + "[[faults]]\nactuator='thruster_h1'\ntime=-1.0", "faults[0].time: must be >= 0"),
+]
+
+
+@pytest.mark.parametrize("text, message", BAD_SCENARIOS, ids=[m.split(":")[0][:30] for _, m in BAD_SCENARIOS])
+def test_bad_scenarios_give_one_clear_message(tmp_path, text, message):
+    path = bad(tmp_path, text)
+    for command in ("validate", "run"):
+        result = uwsim(command, path, "--no-progress") if command == "run" else uwsim(command, path)
+        assert result.returncode == 2, result.stderr
+        assert str(path) in result.stderr
+        assert message in result.stderr, result.stderr
+        assert "Traceback" not in result.stderr
+        lines = [line for line in result.stderr.splitlines() if line.strip()]
+        assert len(lines) == 1, result.stderr
+
+
+def test_existing_run_folder_is_not_overwritten(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    result = uwsim("run", "--out", out, "--duration", 0.1, "--no-progress")
+    assert result.returncode == 2 and "already exists" in result.stderr
+    assert (out / "keep.txt").read_text() == "mine"
+
+
+def test_list_shows_the_catalogues():
+    result = uwsim("list")
+    assert result.returncode == 0
+    assert "lauv" in result.stdout and "odin" in result.stdout
+    assert "open_loop" in result.stdout and "lauv_open_loop" in result.stdout
+
+
+def test_interrupted_run_leaves_readable_records(tmp_path):
+    """SIGINT mid-run: the run stops at the next control step and closes its records."""
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "uwsim.cli", "run", "lauv_open_loop", "--out", str(out),
+                             "--duration", "600", "--no-progress"], env=ENV, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and not ((out / "run.mcap").exists() and (out / "run.mcap").stat().st_size > 0):
+        time.sleep(0.2)
+    time.sleep(1.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    assert 0 < summary["metrics"]["sim_time_s"] < 600
+    _, messages = read_mcap(out / "run.mcap")
+    states = [m for _, topic, m, _ in messages if topic == "/uwsim/state"]
+    assert states and states[-1]["t"] == pytest.approx(summary["metrics"]["sim_time_s"])
+    assert "/world/vehicle" in rerun_entities(out / "run.rrd")
