@@ -430,16 +430,17 @@ class Simulator:
 
         m = self.model
         bid = self._body_id if body is None else mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body)
-        kinds = {mujoco.mjtGeom.mjGEOM_BOX: "box", mujoco.mjtGeom.mjGEOM_SPHERE: "sphere",
-                 mujoco.mjtGeom.mjGEOM_CYLINDER: "cylinder", mujoco.mjtGeom.mjGEOM_CAPSULE: "capsule"}
+        kinds = {int(mujoco.mjtGeom.mjGEOM_BOX): "box", int(mujoco.mjtGeom.mjGEOM_SPHERE): "sphere",
+                 int(mujoco.mjtGeom.mjGEOM_CYLINDER): "cylinder", int(mujoco.mjtGeom.mjGEOM_CAPSULE): "capsule"}
         out = []
         for g in range(m.ngeom):
-            if m.geom_bodyid[g] != bid or m.geom_type[g] not in kinds:
+            kind = kinds.get(int(m.geom_type[g]))
+            if m.geom_bodyid[g] != bid or kind is None:
                 continue
             R_flu = frames.rotation_from_quat(m.geom_quat[g])
             rgba = m.mat_rgba[m.geom_matid[g]] if m.geom_matid[g] >= 0 else m.geom_rgba[g]
-            out.append(Geom(name=m.geom(g).name or f"geom_{g}", kind=kinds[m.geom_type[g]],
-                            size=tuple(m.geom_size[g][: {"box": 3, "sphere": 1}.get(kinds[m.geom_type[g]], 2)]),
+            out.append(Geom(name=m.geom(g).name or f"geom_{g}", kind=kind,
+                            size=tuple(float(x) for x in m.geom_size[g][: {"box": 3, "sphere": 1}.get(kind, 2)]),
                             pos=frames.vector_frd_from_flu(m.geom_pos[g]),
                             R=frames.R_nb_from_R_mj(R_flu), rgba=tuple(float(c) for c in rgba)))
         return out
