@@ -21,6 +21,15 @@ and any other MuJoCo use, coexist in one process.
 With a constant current the callback runs compiled (``uwsim.native``, the same
 equations in C, well under a microsecond a call instead of tens); the Python
 callback below is the reference and the fallback.
+
+Actuators (:mod:`uwsim.actuators`, :mod:`uwsim.allocation`): once a command, a
+desired wrench or a fault has been given, each physics step first advances the
+thrusters and fins over dt in Python, computes their wrench from their new states
+and the vehicle's velocity through the water at the step's start (fins: lift and
+drag from the flow), and holds the sum of the user's body wrench and that actuator
+wrench over the step (zero-order hold); the callback, compiled or not, sees that
+sum. Until then the vehicle is driven by the body wrench alone, exactly as without
+actuators.
 """
 
 from __future__ import annotations
@@ -32,6 +41,8 @@ import mujoco
 import numpy as np
 
 from . import frames, hydro
+from .actuators import ActuatorSet, ActuatorState, load_actuators
+from .allocation import ALLOCATORS, ActuatorAllocator, AllocationResult
 from .catalog import vehicle_dir
 from .currents import ConstantCurrent, CurrentModel, as_current
 from .errors import ConfigError, SimulationDiverged
@@ -89,6 +100,14 @@ class Simulator:
     Conventions (Fossen): ``eta = [x, y, z, phi, theta, psi]`` is the NED position (m)
     of the body origin and ZYX Euler angles (rad); ``nu = [u, v, w, p, q, r]`` is the
     body-frame (FRD) velocity (m/s, rad/s); wrenches are FRD [N, N m] about the origin.
+
+    Actuators (from ``models/<vehicle>/actuators.toml``): :attr:`actuators` lists them
+    (``sim.actuators.names``: thrusters, then fins, in file order). Drive them with
+    :meth:`set_actuator_commands` (thrust N or rotor speed rad/s per thruster type, fin
+    angle rad) or :meth:`set_desired_wrench` (through an allocator); read them back with
+    :meth:`actuator_state`, :attr:`thrusts`, :attr:`fin_angles`, :attr:`actuator_wrench`;
+    break them with :meth:`set_fault`. The held body wrench of :meth:`apply_body_wrench`
+    adds to theirs.
     """
 
     def __init__(
@@ -137,8 +156,16 @@ class Simulator:
         self._write_rigid_body(overrides or {})
         self.data = mujoco.MjData(self.model)
         self._bind_views()
+        self.actuators: ActuatorSet = load_actuators(folder, self.model, self.params.body, self.params.rho)
+        self._allocators: dict[str, ActuatorAllocator] = {}
+        self._actuators_on = False
+        self._fin_base_quats = np.array([self.model.geom_quat[f.geom_id].copy() if f.geom_id >= 0
+                                         else np.array([1.0, 0.0, 0.0, 0.0]) for f in self.actuators.fins])
         self._native, self.native_reason = self._make_native(native)
         self._tau_cmd_b = np.zeros(6)
+        self._tau_total_b = np.zeros(6)  # body wrench + actuator wrench: what the callback applies
+        self._v_c_mj = (frames.S3 * np.asarray(self.current.v_c_n, dtype=float)
+                        if isinstance(self.current, ConstantCurrent) else None)
         self.reset()
 
     # ------------------------------------------------------------------ set-up
@@ -214,8 +241,8 @@ class Simulator:
     def reset(self, eta=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0), nu=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)) -> None:
         """Restart at time 0 with pose ``eta`` (NED, rad) and body velocity ``nu`` (FRD).
 
-        Also clears the commanded wrench and restarts the current's random processes
-        from the seed.
+        Also clears the commanded wrench and the actuator commands and states (scheduled
+        faults are kept) and restarts the current's random processes from the seed.
         """
         eta_n = _finite_array(eta, (6,), "eta")
         nu_b = _finite_array(nu, (6,), "nu")
@@ -226,10 +253,14 @@ class Simulator:
         R_mj = frames.rotation_from_quat(qpos[3:])
         d.qvel[self._dof_adr:self._dof_adr + 6] = frames.qvel_from_nu(nu_b, R_mj)
         self._tau_cmd_b[:] = 0.0
+        self._tau_total_b[:] = 0.0
+        self.actuators.reset()
+        self._actuators_on = bool(self.actuators.faults)
+        self._show_fins()
         self.current.reset(np.random.default_rng(self.seed))
         self._failure: BaseException | None = None
         if self._native is not None:
-            self._native.set_body_wrench(self._tau_cmd_b)
+            self._native.set_body_wrench(self._tau_total_b)
             self._native.clear_failure()
         self._warnings0 = self._warning_counts()
         self._bad_state0 = self._bad_state_warnings()
@@ -238,19 +269,130 @@ class Simulator:
     def apply_body_wrench(self, tau) -> None:
         """Hold a wrench tau = [X, Y, Z, K, M, N] (N, N m; FRD, about the body origin) until changed."""
         self._tau_cmd_b[:] = _finite_array(tau, (6,), "tau")
-        if self._native is not None:
-            self._native.set_body_wrench(self._tau_cmd_b)
+        self._hold_total_wrench()
 
     @property
     def body_wrench(self) -> np.ndarray:
-        """The commanded body wrench (FRD, about the origin) now held."""
+        """The commanded body wrench (FRD, about the origin) now held (actuators not included)."""
         return self._tau_cmd_b.copy()
+
+    def _hold_total_wrench(self) -> None:
+        """The callback's wrench: the body wrench plus the actuator wrench of the last step."""
+        if self._actuators_on:
+            np.add(self._tau_cmd_b, self.actuators.wrench_b, out=self._tau_total_b)
+        else:
+            self._tau_total_b[:] = self._tau_cmd_b
+        if self._native is not None:
+            self._native.set_body_wrench(self._tau_total_b)
+
+    # ------------------------------------------------------------- actuators
+    def set_actuator_commands(self, values) -> None:
+        """Command the actuators until changed.
+
+        ``values``: an array in :attr:`actuators` ``.names`` order, or a dict by name (the
+        others keep their commands). Units: thrust (N) for a thruster of type "thrust",
+        rotor speed (rad/s) for type "rotor", angle (rad) for a fin. Commands beyond an
+        actuator's limits are saturated by its model. From now on every physics step
+        advances the actuators and applies their wrench.
+        """
+        if self.actuators.n == 0:
+            raise ConfigError(f"vehicle '{self.vehicle}' has no actuators ({self.actuators.source})",
+                              field="commands")
+        self.actuators.set_commands(values)
+        self._actuators_on = True
+
+    def set_desired_wrench(self, tau_b, allocator: str = "qp") -> AllocationResult:
+        """Allocate a desired body wrench (FRD, about the origin) to the actuators now.
+
+        ``allocator``: "qp" (OSQP, bounded, warm-started) or "pinv" (clipped
+        pseudo-inverse). The allocation uses the present velocity through the water (fin
+        authority grows with speed squared) and the faults active now; its commands are
+        held until the next call (call it at each control step). Returns the allocator's
+        report: achieved wrench, components not met, lost degrees of freedom.
+        """
+        tau = _finite_array(tau_b, (6,), "tau")
+        result = self.allocator(allocator).allocate(tau, self._nu_r_now(), self.time)
+        self.set_actuator_commands(result.commands)
+        return result
+
+    def allocator(self, method: str = "qp") -> ActuatorAllocator:
+        """The allocator :meth:`set_desired_wrench` uses for ``method`` (built once)."""
+        if method not in ALLOCATORS:
+            raise ConfigError(f"unknown allocator {method!r}; expected one of {list(ALLOCATORS)}",
+                              field="allocator")
+        if method not in self._allocators:
+            self._allocators[method] = ActuatorAllocator(self.actuators, method)
+        return self._allocators[method]
+
+    def set_fault(self, name: str, value: float = 0.0, time: float = 0.0) -> None:
+        """From ``time`` (s) on, actuator ``name`` is stuck at ``value``.
+
+        Units as its commands: thrust (N) or rotor speed (rad/s) for thrusters, angle (rad)
+        for fins; ``value=0`` is a dead actuator. The allocators see the fault from its time on.
+        """
+        self.actuators.set_fault(name, value, time)
+        self._actuators_on = True
+
+    def clear_faults(self, name: str | None = None) -> None:
+        """Repair one actuator (by name) or all."""
+        self.actuators.clear_faults(name)
+
+    def actuator_state(self) -> ActuatorState:
+        """Commands, actual outputs, thrusts (N), fin angles (rad) and the applied actuator wrench."""
+        return self.actuators.state(self.time)
+
+    @property
+    def thrusts(self) -> np.ndarray:
+        """Actual thrust of each thruster (N), in thruster order."""
+        return self.actuators.thrust
+
+    @property
+    def fin_angles(self) -> np.ndarray:
+        """Actual angle of each fin (rad), in fin order."""
+        return self.actuators.fin_angles
+
+    @property
+    def actuator_wrench(self) -> np.ndarray:
+        """Actuator wrench (FRD, about the origin) applied over the last physics step."""
+        return self.actuators.wrench_b if self._actuators_on else np.zeros(6)
+
+    @property
+    def applied_wrench(self) -> np.ndarray:
+        """Body wrench plus actuator wrench: everything commanded that acts on the vehicle now."""
+        return self._tau_total_b.copy()
+
+    def _nu_r_now(self) -> np.ndarray:
+        """nu_r (FRD) from the MuJoCo state, without the Euler-angle round trip.
+
+        In MuJoCo's frames v_r (FLU) = R_mj^T (v_mj - S v_c_n), with the water velocity
+        at the body origin now.
+        """
+        R_mj = self._xmat.reshape(3, 3)
+        qvel = self._qvel
+        if isinstance(self.current, ConstantCurrent):
+            v_c_mj = self._v_c_mj
+        else:
+            v_c_n = self.current.velocity(self.data.time, frames.S3 * self._xpos)
+            v_c_mj = frames.S3 * np.asarray(v_c_n, dtype=float)
+        nu_r = np.empty(6)
+        nu_r[:3] = frames.S3 * (R_mj.T @ (qvel[:3] - v_c_mj))
+        nu_r[3:] = frames.S3 * qvel[3:]
+        return nu_r
+
+    def _show_fins(self) -> None:
+        """Turn the fins' visual geoms to their angles (appearance only)."""
+        if self.actuators.n_fins:
+            self.actuators.fin_geom_quats(self.model, self._fin_base_quats)
 
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps of ``dt``; raises SimulationDiverged if the state runs away."""
         if not isinstance(n, Integral) or n < 0:
             raise ConfigError(f"number of steps must be a non-negative integer, found {n!r}", field="n")
         m, d = self.model, self.data
+        if self._actuators_on:
+            self._step_with_actuators(n)
+            self._check_health()
+            return
         with self._water_installed():
             if self._native is None:
                 for _ in range(n):
@@ -264,6 +406,23 @@ class Simulator:
                     if native.failed:
                         break
         self._check_health()
+
+    def _step_with_actuators(self, n: int) -> None:
+        """n physics steps, each: actuators over dt, their wrench held (zero-order hold), mj_step."""
+        m, d = self.model, self.data
+        dt = self.dt
+        act, native = self.actuators, self._native
+        total, user = self._tau_total_b, self._tau_cmd_b
+        with self._water_installed():
+            for _ in range(n):
+                tau_a = act.step(dt, float(d.time), self._nu_r_now())
+                np.add(user, tau_a, out=total)
+                if native is not None:
+                    native.set_body_wrench(total)
+                mujoco.mj_step(m, d)
+                if self._failure is not None or (native is not None and native.failed):
+                    break
+        self._show_fins()
 
     def forward(self) -> None:
         """Recompute derived quantities (positions, accelerations) for the current state."""
@@ -362,7 +521,7 @@ class Simulator:
         # M_A nu' in qvel coordinates: nu' = T qacc + [-omega x v, 0] leaves
         # + M_A [omega x v, 0] on the right-hand side (M_A nu_c' is in tau_b already).
         tau_b += p.M_A[:, :3] @ frames.cross3(omega_b, v_b)
-        tau_b += self._tau_cmd_b
+        tau_b += self._tau_total_b
         self._qfrc_passive += frames.qfrc_from_body_wrench(tau_b, R_mj)
         # (M_RB + M_A) in qvel coordinates: add T^T M_A T to the free joint's block of d.M.
         T = np.zeros((6, 6))

@@ -1,0 +1,697 @@
+"""Actuators: thrusters and control fins, their dynamics, forces and faults.
+
+A vehicle's actuators are listed in ``models/<vehicle>/actuators.toml``; where
+they sit and which way they point is read from the compiled MJCF, one site per
+actuator (one source of truth per number):
+
+* a **thruster** pushes the vehicle along its site's z axis for positive thrust,
+  at the site's position, so its moment r x F about the body origin comes from
+  the geometry (Fossen 2011, Ch. 12: the columns [e; r x e] of the thrust
+  configuration matrix);
+* a **fin** turns about its site's z axis (the hinge axis); its chord at zero
+  angle lies along the body x axis, and a positive angle is a right-hand turn
+  about the hinge axis. Its lift and drag come from the flow over the fin
+  relative to the water (current included).
+
+Actuator dynamics are simulated here, in Python, once per physics step, and the
+resulting body wrench is held over that step (zero-order hold). For each step of
+``dt`` each actuator
+
+1. takes its command, saturated (thrust, rotor speed or angle limits) and with
+   its dead band applied (a command inside the band asks for zero);
+2. moves toward it with a first-order lag, integrated exactly over dt
+   (``x + (1 - exp(-dt / tau)) (target - x)``: the lag's zero-order-hold
+   discretisation, exact for a command held over the step);
+3. is rate limited (its change over dt is at most ``rate_limit dt``);
+4. unless it has failed: a failed actuator is stuck at its fault value from the
+   fault's time on.
+
+The wrench is then computed from the new states. Everything is FRD (Fossen),
+about the body origin, SI units, radians; the TOML file gives angles in degrees
+(``*_deg``) and they are converted once, here.
+
+The pure force functions below take arrays and return arrays; none touches MuJoCo.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Literal, Mapping
+
+import mujoco
+import numpy as np
+
+from . import frames
+from .config import NonNegative, Positive, load_typed, read_toml
+from .errors import ConfigError
+
+COMPONENTS = ("X", "Y", "Z", "K", "M", "N")
+"""Names of the body wrench components, FRD, about the origin (N, N m)."""
+
+
+# ------------------------------------------------------------------ pure functions
+def first_order_lag(x, target, dt: float, tau):
+    """State of x' = (target - x) / tau after dt with target held: exact (zero-order hold).
+
+    x(t + dt) = x + (1 - exp(-dt / tau)) (target - x). After a step command the
+    state reaches 1 - 1/e = 63.2 % of the step at t = tau.
+    """
+    return x + (1.0 - np.exp(-dt / np.asarray(tau, dtype=float))) * (target - x)
+
+
+def rate_limited(x_prev, x_new, max_rate, dt: float):
+    """x_new moved back toward x_prev so that |x_new - x_prev| <= max_rate dt (max_rate may be inf)."""
+    step = np.asarray(max_rate, dtype=float) * dt
+    return x_prev + np.clip(x_new - x_prev, -step, step)
+
+
+def dead_band(u, width):
+    """A command inside the dead band (|u| < width) asks for nothing: 0; outside it, u unchanged."""
+    u = np.asarray(u, dtype=float)
+    return np.where(np.abs(u) < width, 0.0, u)
+
+
+def rotor_thrust(omega, k):
+    """Propeller thrust T = k omega |omega| (N) of rotor speed omega (rad/s).
+
+    The quadratic thrust law of a fixed-pitch propeller at low advance speed,
+    T = rho D^4 K_T |n| n with K_T constant (Fossen 2011, Ch. 12, thruster
+    models), lumped into one rotor constant k (N s^2/rad^2); UUV Simulator's
+    "Basic" thruster conversion (source A of ``models/lauv/README.md``).
+    """
+    omega = np.asarray(omega, dtype=float)
+    return k * omega * np.abs(omega)
+
+
+def rotor_speed_for_thrust(thrust, k):
+    """Inverse of :func:`rotor_thrust`: omega = sign(T) sqrt(|T| / k) (rad/s)."""
+    thrust = np.asarray(thrust, dtype=float)
+    return np.sign(thrust) * np.sqrt(np.abs(thrust) / k)
+
+
+def wrench_columns(r_b: np.ndarray, e_b: np.ndarray) -> np.ndarray:
+    """6 x n matrix whose column j is the wrench [e_j; r_j x e_j] of a unit force along e_j at r_j.
+
+    r_b, e_b: (n, 3) positions and unit directions, FRD, about the body origin. This is
+    the thrust configuration matrix of Fossen 2011, Ch. 12 (tau = T u for forces u).
+    """
+    r_b = np.atleast_2d(np.asarray(r_b, dtype=float))
+    e_b = np.atleast_2d(np.asarray(e_b, dtype=float))
+    return np.vstack([e_b.T, _cross_rows(r_b, e_b).T])
+
+
+def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of (n, 3) arrays (written out: np.cross is slow on small arrays)."""
+    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+                     a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
+
+
+def fin_flow_velocity(nu_r_b: np.ndarray, r_fin_b: np.ndarray) -> np.ndarray:
+    """Velocity of each fin relative to the water (n, 3), FRD: v_r + omega x r_fin.
+
+    nu_r_b = [v_r, omega] is the body velocity relative to the water (the current is
+    taken as uniform over the vehicle); r_fin_b (n, 3) are the fin centres.
+    """
+    v_r, w = nu_r_b[:3], nu_r_b[3:6]
+    return v_r + np.stack([w[1] * r_fin_b[:, 2] - w[2] * r_fin_b[:, 1],
+                           w[2] * r_fin_b[:, 0] - w[0] * r_fin_b[:, 2],
+                           w[0] * r_fin_b[:, 1] - w[1] * r_fin_b[:, 0]], axis=1)
+
+
+def fin_plane_forces(v_x, v_n, delta, lift_constant, drag_constant, stall_angle):
+    """Lift plus drag of fins in their flow plane: (F_x, F_n, alpha), arrays of n.
+
+    Quadratic lift/drag model of a control fin (UUV Simulator's ``LiftDragQuadratic``,
+    source A of ``models/lauv/README.md``, with a stall limit added):
+
+        L = 0.5 rho A C_L alpha_L V^2,   alpha_L = clip(alpha, -alpha_stall, alpha_stall),
+        D = 0.5 rho A C_D alpha^2  V^2,
+
+    with ``lift_constant = 0.5 rho A C_L`` (N s^2/m^2 per rad) and ``drag_constant =
+    0.5 rho A C_D`` (per rad^2). The plane is the one normal to the hinge h (flow along
+    the span makes no lift), spanned by the chord at zero angle x and n = h x x;
+    (v_x, v_n) is the fin's velocity relative to the water in it, V^2 = v_x^2 + v_n^2.
+    The chord at angle delta is cos(delta) x + sin(delta) n, so the angle of attack,
+    from the velocity to the chord about h, is alpha = delta - atan2(v_n, v_x), folded
+    into [-pi/2, pi/2] (a flat fin is symmetric fore and aft). Lift acts along
+    h x v_hat = (v_x n - v_n x) / V, drag along -v_hat. Beyond the stall angle the lift
+    is held at its stall value (a stall limit; the lift loss of a real stall is not
+    modelled); the drag keeps growing as alpha^2.
+
+    For a fin moving forward (v_n = 0, v_x = U > 0) the lift is lift_constant delta U^2
+    along n: toward the side its leading edge is turned to.
+    """
+    v_x = np.asarray(v_x, dtype=float)
+    v_n = np.asarray(v_n, dtype=float)
+    V2 = v_x * v_x + v_n * v_n
+    alpha = delta - np.arctan2(v_n, v_x)
+    alpha = np.mod(alpha + 0.5 * np.pi, np.pi) - 0.5 * np.pi  # fold into [-pi/2, pi/2)
+    lift = lift_constant * np.minimum(np.maximum(alpha, -stall_angle), stall_angle)
+    drag = drag_constant * alpha * alpha
+    V = np.sqrt(V2)  # L / V and D / V: forces (L v_x - D v_n) V etc.
+    F_x = -(lift * v_n + drag * v_x) * V
+    F_n = (lift * v_x - drag * v_n) * V
+    return F_x, F_n, alpha
+
+
+def fin_forces(v_fin_b, hinge_b, chord0_b, delta, lift_constant, drag_constant, stall_angle):
+    """Lift plus drag on each fin as FRD forces (n, 3), and the angles of attack (n,).
+
+    v_fin_b: fin velocities relative to the water (n, 3, :func:`fin_flow_velocity`);
+    hinge_b, chord0_b: hinge axes and chords at zero angle (n, 3, orthonormal pairs);
+    delta: fin angles (rad, right-hand about the hinge). The model is
+    :func:`fin_plane_forces` in the plane normal to the hinge.
+    """
+    v = np.asarray(v_fin_b, dtype=float)
+    c0 = np.asarray(chord0_b, dtype=float)
+    n_b = _cross_rows(np.asarray(hinge_b, dtype=float), c0)
+    F_x, F_n, alpha = fin_plane_forces(np.sum(v * c0, axis=1), np.sum(v * n_b, axis=1), np.asarray(delta),
+                                       lift_constant, drag_constant, stall_angle)
+    return F_x[:, None] * c0 + F_n[:, None] * n_b, alpha
+
+
+def forces_wrench(F_b: np.ndarray, r_b: np.ndarray) -> np.ndarray:
+    """Body wrench [sum F; sum r x F] (FRD, about the origin) of forces F_b (n, 3) at points r_b (n, 3)."""
+    return np.concatenate([F_b.sum(axis=0), _cross_rows(r_b, F_b).sum(axis=0)])
+
+
+# ------------------------------------------------------------------ the file
+def _finite_or_none(value, name):
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise ConfigError(f"must be a positive number, found {value!r}", field=name)
+
+
+@dataclass(frozen=True)
+class ThrusterSpec:
+    """One ``[[thruster]]`` of actuators.toml (units as in the file).
+
+    site: MJCF site (z axis = direction of the force on the vehicle for positive thrust).
+    type: "thrust" (command = thrust set-point, N) or "rotor" (command = rotor speed,
+        rad/s, with T = rotor_constant omega |omega|).
+    time_constant: first-order lag of the thrust (type thrust) or rotor speed (type rotor), s.
+    rate_limit: largest rate of change, N/s (thrust) or rad/s^2 (rotor); absent: none.
+    thrust_max, thrust_min: forward (> 0) and reverse (< 0) thrust limits, N (asymmetric).
+    dead_band: commands of smaller magnitude give no thrust, in command units (N or rad/s).
+    rotor_constant: k of T = k omega |omega| (N s^2/rad^2); required for type rotor only.
+    name: defaults to the site name.
+    """
+
+    site: str
+    type: Literal["thrust", "rotor"]
+    time_constant: Annotated[float, Positive()]
+    thrust_max: Annotated[float, Positive()]
+    thrust_min: float
+    rate_limit: float | None = None
+    dead_band: Annotated[float, NonNegative()] = 0.0
+    rotor_constant: float | None = None
+    name: str | None = None
+
+    def __post_init__(self):
+        if not self.thrust_min < 0:
+            raise ConfigError(f"must be < 0 (reverse thrust limit, N), found {self.thrust_min!r}",
+                              field="thrust_min")
+        _finite_or_none(self.rate_limit, "rate_limit")
+        _finite_or_none(self.rotor_constant, "rotor_constant")
+        if self.type == "rotor" and self.rotor_constant is None:
+            raise ConfigError("a thruster of type 'rotor' needs rotor_constant (T = k w|w|)",
+                              field="rotor_constant")
+        if self.type == "thrust" and self.rotor_constant is not None:
+            raise ConfigError("rotor_constant applies to type 'rotor' only; this thruster is "
+                              "commanded in thrust", field="rotor_constant")
+
+
+@dataclass(frozen=True)
+class FinSpec:
+    """One ``[[fin]]`` of actuators.toml (units as in the file).
+
+    site: MJCF site at the fin's centre of pressure; its z axis is the hinge axis, which
+        must be normal to the body x axis (the chord at zero angle).
+    area: planform area A, m^2. lift_coefficient: C_L, lift slope per rad (C_L(alpha) =
+        C_L alpha); drag_coefficient: C_D, per rad^2 (C_D(alpha) = C_D alpha^2).
+    stall_angle_deg: lift is held at its value at this angle of attack beyond it.
+    angle_limit_deg: mechanical limit of the fin angle (symmetric). rate_limit_deg_s:
+        largest servo speed. time_constant: first-order servo lag, s.
+    geom: optional visual geom turned with the fin angle (appearance only).
+    """
+
+    site: str
+    area: Annotated[float, Positive()]
+    lift_coefficient: Annotated[float, Positive()]
+    drag_coefficient: Annotated[float, NonNegative()]
+    stall_angle_deg: Annotated[float, Positive()]
+    angle_limit_deg: Annotated[float, Positive()]
+    time_constant: Annotated[float, Positive()]
+    rate_limit_deg_s: float | None = None
+    geom: str | None = None
+    name: str | None = None
+
+    def __post_init__(self):
+        _finite_or_none(self.rate_limit_deg_s, "rate_limit_deg_s")
+        if not self.stall_angle_deg < 90.0:
+            raise ConfigError(f"must be below 90 deg, found {self.stall_angle_deg!r}", field="stall_angle_deg")
+        if not self.angle_limit_deg <= 90.0:
+            raise ConfigError(f"must be at most 90 deg, found {self.angle_limit_deg!r}", field="angle_limit_deg")
+
+
+@dataclass(frozen=True)
+class AllocationSpec:
+    """``[allocation]`` of actuators.toml: how a desired wrench is shared out.
+
+    weights: per wrench component (X, Y, Z, K, M, N) in the allocation error; 0 marks a
+        component the allocator does not try to meet (e.g. the LAUV's sway and heave).
+    effort: weight of the squared actuator forces (N^-2) against the weighted error.
+    min_fin_speed: below this surge speed through the water (m/s) the fins get no share.
+    """
+
+    weights: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
+    effort: Annotated[float, NonNegative()] = 1e-8
+    min_fin_speed: Annotated[float, Positive()] = 0.2
+
+    def __post_init__(self):
+        if len(self.weights) != 6 or any(not (math.isfinite(w) and w >= 0) for w in self.weights):
+            raise ConfigError(f"expected 6 numbers >= 0 (X, Y, Z, K, M, N), found {list(self.weights)}",
+                              field="weights")
+        if not any(w > 0 for w in self.weights):
+            raise ConfigError("at least one weight must be > 0", field="weights")
+
+
+@dataclass(frozen=True)
+class ActuatorFile:
+    """The whole of actuators.toml. Actuator order: thrusters, then fins, each in file order."""
+
+    thruster: tuple[ThrusterSpec, ...] = ()
+    fin: tuple[FinSpec, ...] = ()
+    allocation: AllocationSpec = field(default_factory=AllocationSpec)
+
+
+def load_actuator_file(path: Path) -> ActuatorFile:
+    """Read and check an actuators.toml (ConfigError naming the file and field)."""
+    return load_typed(ActuatorFile, read_toml(path), file=str(path))
+
+
+# ------------------------------------------------------------------ runtime
+@dataclass(frozen=True)
+class Thruster:
+    """A thruster placed on the vehicle (FRD, about the body origin, SI)."""
+
+    name: str
+    site: str
+    type: str
+    r_b: np.ndarray
+    e_b: np.ndarray
+    time_constant: float
+    rate_limit: float  # inf when none; N/s or rad/s^2
+    thrust_min: float
+    thrust_max: float
+    dead_band: float
+    rotor_constant: float | None
+
+    @property
+    def command_min(self) -> float:
+        """Most negative useful command (N, or rad/s for a rotor)."""
+        if self.type == "rotor":
+            return -math.sqrt(-self.thrust_min / self.rotor_constant)
+        return self.thrust_min
+
+    @property
+    def command_max(self) -> float:
+        """Largest useful command (N, or rad/s for a rotor)."""
+        if self.type == "rotor":
+            return math.sqrt(self.thrust_max / self.rotor_constant)
+        return self.thrust_max
+
+    def thrust_of(self, state: float) -> float:
+        """Thrust (N) produced at a state (thrust, or rotor speed)."""
+        if self.type == "rotor":
+            return float(np.clip(rotor_thrust(state, self.rotor_constant), self.thrust_min, self.thrust_max))
+        return float(state)
+
+    def command_for_thrust(self, thrust: float) -> float:
+        """The command (N or rad/s) whose steady state gives ``thrust`` (N)."""
+        if self.type == "rotor":
+            return float(rotor_speed_for_thrust(thrust, self.rotor_constant))
+        return float(thrust)
+
+
+@dataclass(frozen=True)
+class Fin:
+    """A control fin placed on the vehicle (FRD, about the body origin, SI, rad)."""
+
+    name: str
+    site: str
+    r_b: np.ndarray
+    hinge_b: np.ndarray
+    chord_b: np.ndarray
+    area: float
+    lift_coefficient: float
+    drag_coefficient: float
+    stall_angle: float
+    angle_limit: float
+    rate_limit: float  # rad/s, inf when none
+    time_constant: float
+    lift_constant: float  # 0.5 rho A C_L
+    drag_constant: float  # 0.5 rho A C_D
+    geom_id: int = -1
+
+    @property
+    def lift_direction_b(self) -> np.ndarray:
+        """Direction of the lift of a positive angle in forward flow: hinge x chord."""
+        return frames.cross3(self.hinge_b, self.chord_b)
+
+
+@dataclass(frozen=True)
+class Fault:
+    """An actuator stuck at ``value`` (its command units: N, rad/s or rad) from ``time`` (s) on."""
+
+    value: float
+    time: float
+
+
+@dataclass(frozen=True)
+class ActuatorState:
+    """A snapshot of the actuators (arrays in :attr:`ActuatorSet.names` order unless named).
+
+    commands: last commands (N, rad/s for rotors, rad for fins); outputs: actual states in
+    the same units; thrust: per thruster (N); fin_angles: per fin (rad); fin_alpha: angle
+    of attack per fin in the last step (rad); wrench_b: actuator wrench held over the last
+    physics step (FRD, about the origin); failed: names stuck by a fault now.
+    """
+
+    time: float
+    names: tuple[str, ...]
+    commands: np.ndarray
+    outputs: np.ndarray
+    thrust: np.ndarray
+    fin_angles: np.ndarray
+    fin_alpha: np.ndarray
+    wrench_b: np.ndarray
+    failed: tuple[str, ...]
+
+
+class ActuatorSet:
+    """A vehicle's thrusters and fins with their states, commands and faults.
+
+    Order (:attr:`names`): thrusters, then fins, each in the order of actuators.toml.
+    Commands: thrust (N) for a thruster of type "thrust", rotor speed (rad/s) for type
+    "rotor", angle (rad) for a fin. Build it with :meth:`from_model`.
+    """
+
+    def __init__(self, thrusters: tuple[Thruster, ...], fins: tuple[Fin, ...],
+                 allocation: AllocationSpec, rho: float, source: str = "(built in code)"):
+        self.thrusters = tuple(thrusters)
+        self.fins = tuple(fins)
+        self.allocation = allocation
+        self.rho = float(rho)
+        self.source = source
+        self.names: tuple[str, ...] = tuple(a.name for a in self.thrusters + self.fins)
+        if len(set(self.names)) != len(self.names):
+            raise ConfigError(f"actuator names must be unique, found {list(self.names)}", file=source)
+        self._index = {name: i for i, name in enumerate(self.names)}
+        nt = len(self.thrusters)
+        self.n_thrusters = nt
+        self.n_fins = len(self.fins)
+        th = self.thrusters
+        # thruster parameter arrays
+        self._t_tau = np.array([t.time_constant for t in th])
+        self._t_rate = np.array([t.rate_limit for t in th])
+        self._t_cmd_lo = np.array([t.command_min for t in th])
+        self._t_cmd_hi = np.array([t.command_max for t in th])
+        self._t_db = np.array([t.dead_band for t in th])
+        self._t_rotor = np.array([t.type == "rotor" for t in th], dtype=bool)
+        self._any_rotor = bool(self._t_rotor.any())
+        self._t_k = np.array([t.rotor_constant or 0.0 for t in th])
+        self._t_min = np.array([t.thrust_min for t in th])
+        self._t_max = np.array([t.thrust_max for t in th])
+        self.B_thrusters = (wrench_columns(np.array([t.r_b for t in th]), np.array([t.e_b for t in th]))
+                            if nt else np.zeros((6, 0)))
+        """6 x n_thrusters: wrench of 1 N of thrust of each thruster (FRD, about the origin)."""
+        fi = self.fins
+        self._f_tau = np.array([f.time_constant for f in fi])
+        self._f_rate = np.array([f.rate_limit for f in fi])
+        self._f_lim = np.array([f.angle_limit for f in fi])
+        self._f_r = np.array([f.r_b for f in fi]).reshape(-1, 3)
+        self._f_h = np.array([f.hinge_b for f in fi]).reshape(-1, 3)
+        self._f_c = np.array([f.chord_b for f in fi]).reshape(-1, 3)
+        # wrench of a unit force along the chord x and along n = hinge x chord at each fin;
+        # the same matrices give the fin's in-plane velocity: v_x = Bx^T nu_r, v_n = Bn^T nu_r
+        self._f_Bx = (wrench_columns(self._f_r, self._f_c) if fi else np.zeros((6, 0)))
+        self._f_Bn = (wrench_columns(self._f_r, _cross_rows(self._f_h, self._f_c)) if fi else np.zeros((6, 0)))
+        self._f_kl = np.array([f.lift_constant for f in fi])
+        self._f_kd = np.array([f.drag_constant for f in fi])
+        self._f_stall = np.array([f.stall_angle for f in fi])
+        self._faults: dict[int, Fault] = {}
+        self._lag_cache: tuple[float, np.ndarray, np.ndarray] | None = None
+        self.reset()
+
+    # ------------------------------------------------------------ building
+    @classmethod
+    def from_model(cls, model: mujoco.MjModel, body: str, file: Path, rho: float) -> "ActuatorSet":
+        """The actuators of ``file`` (actuators.toml) placed at their sites in a compiled model.
+
+        Sites must belong to ``body`` (the vehicle); fin hinge axes must be normal to the
+        body x axis. ``rho`` (kg/m^3) is the water density of the vehicle's parameters.
+        """
+        spec = load_actuator_file(file)
+        source = str(file)
+        bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
+        if bid < 0:
+            raise ConfigError(f"vehicle body '{body}' not in the MuJoCo model", file=source)
+
+        def site_frame(name: str, where: str):
+            sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name)
+            if sid < 0:
+                raise ConfigError(f"site '{name}' not found in the MJCF", file=source, field=where)
+            if model.site_bodyid[sid] != bid:
+                raise ConfigError(f"site '{name}' is not on the vehicle body '{body}'", file=source, field=where)
+            r_b = frames.vector_frd_from_flu(model.site_pos[sid])
+            z_b = frames.vector_frd_from_flu(frames.rotation_from_quat(model.site_quat[sid])[:, 2])
+            return r_b, z_b / np.linalg.norm(z_b)
+
+        thrusters = []
+        for i, t in enumerate(spec.thruster):
+            r_b, e_b = site_frame(t.site, f"thruster[{i}].site")
+            thrusters.append(Thruster(
+                name=t.name or t.site, site=t.site, type=t.type, r_b=r_b, e_b=e_b,
+                time_constant=t.time_constant, rate_limit=math.inf if t.rate_limit is None else t.rate_limit,
+                thrust_min=t.thrust_min, thrust_max=t.thrust_max, dead_band=t.dead_band,
+                rotor_constant=t.rotor_constant))
+        fins = []
+        x_b = np.array([1.0, 0.0, 0.0])
+        for i, f in enumerate(spec.fin):
+            r_b, h_b = site_frame(f.site, f"fin[{i}].site")
+            if abs(h_b @ x_b) > 1e-6:
+                raise ConfigError(f"hinge axis (site z axis) {np.round(h_b, 6).tolist()} must be normal to "
+                                  "the body x axis (the chord at zero angle)", file=source, field=f"fin[{i}].site")
+            geom_id = -1
+            if f.geom is not None:
+                geom_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f.geom)
+                if geom_id < 0:
+                    raise ConfigError(f"geom '{f.geom}' not found in the MJCF", file=source, field=f"fin[{i}].geom")
+            rate = math.inf if f.rate_limit_deg_s is None else math.radians(f.rate_limit_deg_s)
+            fins.append(Fin(
+                name=f.name or f.site, site=f.site, r_b=r_b, hinge_b=h_b, chord_b=x_b.copy(), area=f.area,
+                lift_coefficient=f.lift_coefficient, drag_coefficient=f.drag_coefficient,
+                stall_angle=math.radians(f.stall_angle_deg), angle_limit=math.radians(f.angle_limit_deg),
+                rate_limit=rate, time_constant=f.time_constant,
+                lift_constant=0.5 * rho * f.area * f.lift_coefficient,
+                drag_constant=0.5 * rho * f.area * f.drag_coefficient, geom_id=geom_id))
+        return cls(tuple(thrusters), tuple(fins), spec.allocation, rho, source)
+
+    # ------------------------------------------------------------ state
+    @property
+    def n(self) -> int:
+        """Number of actuators (thrusters + fins)."""
+        return len(self.names)
+
+    def index(self, name: str) -> int:
+        """Position of an actuator in :attr:`names` (ConfigError naming the choices)."""
+        try:
+            return self._index[name]
+        except (KeyError, TypeError):
+            raise ConfigError(f"unknown actuator {name!r}; expected one of {list(self.names)}",
+                              field="actuator") from None
+
+    def reset(self) -> None:
+        """All commands and states to zero (faults are kept: they are scheduled by time)."""
+        self._cmd = np.zeros(self.n)
+        self._x = np.zeros(self.n_thrusters)
+        self._delta = np.zeros(self.n_fins)
+        self._alpha = np.zeros(self.n_fins)
+        self._wrench = np.zeros(6)
+        self._time = 0.0
+
+    def set_commands(self, values) -> None:
+        """Set commands: an array of :attr:`n` in :attr:`names` order, or a dict by name (others kept).
+
+        Units: N (thrust type), rad/s (rotor type), rad (fins). Values beyond an
+        actuator's limits are accepted and saturated by its model.
+        """
+        if isinstance(values, Mapping):
+            new = self._cmd.copy()
+            for name, value in values.items():
+                i = self.index(name)
+                try:
+                    v = float(value)
+                except (TypeError, ValueError) as exc:
+                    raise ConfigError(f"expected a number, found {value!r}", field=f"commands.{name}") from exc
+                if not math.isfinite(v):
+                    raise ConfigError(f"non-finite command {v!r}", field=f"commands.{name}")
+                new[i] = v
+        else:
+            try:
+                new = np.array(values, dtype=float).reshape(-1)
+            except (TypeError, ValueError) as exc:
+                raise ConfigError(f"expected {self.n} numbers in the order {list(self.names)}, found {values!r}",
+                                  field="commands") from exc
+            if new.shape != (self.n,):
+                raise ConfigError(f"expected {self.n} numbers in the order {list(self.names)}, found {new.shape[0]}",
+                                  field="commands")
+            if not np.all(np.isfinite(new)):
+                raise ConfigError(f"non-finite command in {new.tolist()}", field="commands")
+        self._cmd = new
+
+    @property
+    def commands(self) -> np.ndarray:
+        """The commands now held (copy), in :attr:`names` order."""
+        return self._cmd.copy()
+
+    @property
+    def outputs(self) -> np.ndarray:
+        """Actual actuator states in command units: thrust or rotor speed, then fin angles."""
+        return np.concatenate([self._x, self._delta])
+
+    @property
+    def thrust(self) -> np.ndarray:
+        """Actual thrust of each thruster (N)."""
+        return self._thrust_of(self._x)
+
+    @property
+    def fin_angles(self) -> np.ndarray:
+        """Actual angle of each fin (rad)."""
+        return self._delta.copy()
+
+    @property
+    def wrench_b(self) -> np.ndarray:
+        """Actuator wrench (FRD, about the origin) held over the last physics step."""
+        return self._wrench.copy()
+
+    def _thrust_of(self, x: np.ndarray) -> np.ndarray:
+        if not self._any_rotor:
+            return x.copy()
+        rotor = np.minimum(np.maximum(self._t_k * x * np.abs(x), self._t_min), self._t_max)
+        return np.where(self._t_rotor, rotor, x)
+
+    # ------------------------------------------------------------ faults
+    def set_fault(self, name: str, value: float = 0.0, time: float = 0.0) -> None:
+        """From ``time`` (s) on, actuator ``name`` is stuck at ``value`` (N, rad/s or rad)."""
+        i = self.index(name)
+        value, time = float(value), float(time)
+        if not (math.isfinite(value) and math.isfinite(time) and time >= 0):
+            raise ConfigError(f"fault value and time must be finite and time >= 0, found {value!r}, {time!r}",
+                              field=f"fault.{name}")
+        self._faults[i] = Fault(value, time)
+
+    def clear_faults(self, name: str | None = None) -> None:
+        """Repair one actuator (by name) or all."""
+        if name is None:
+            self._faults.clear()
+        else:
+            self._faults.pop(self.index(name), None)
+
+    @property
+    def faults(self) -> dict[str, Fault]:
+        """Scheduled faults by actuator name."""
+        return {self.names[i]: f for i, f in self._faults.items()}
+
+    def stuck_at(self, t: float) -> dict[int, float]:
+        """Actuators failed at time t: {index: stuck value (command units)}."""
+        return {i: f.value for i, f in self._faults.items() if t + 1e-12 >= f.time}
+
+    def failed_names(self, t: float) -> tuple[str, ...]:
+        """Names of the actuators failed at time t, in :attr:`names` order."""
+        stuck = self.stuck_at(t)
+        return tuple(self.names[i] for i in sorted(stuck))
+
+    # ------------------------------------------------------------ stepping
+    def _lags(self, dt: float):
+        """(lag gains, rate steps) of thrusters and fins for a step of dt (cached)."""
+        cache = self._lag_cache
+        if cache is None or cache[0] != dt:
+            cache = (dt, 1.0 - np.exp(-dt / self._t_tau), 1.0 - np.exp(-dt / self._f_tau),
+                     self._t_rate * dt, self._f_rate * dt)
+            self._lag_cache = cache
+        return cache[1:]
+
+    def step(self, dt: float, t: float, nu_r_b: np.ndarray) -> np.ndarray:
+        """Advance the actuators over [t, t + dt] and return the wrench to hold over that step.
+
+        The states move toward the commands (saturation and dead band, exact first-order
+        lag, rate limit; failed actuators stuck); the wrench is computed from the new
+        states and the body velocity relative to the water ``nu_r_b`` at t.
+        """
+        # the steps of dead_band, first_order_lag, rate_limited written out (speed)
+        a_t, a_f, s_t, s_f = self._lags(dt)
+        nt = self.n_thrusters
+        stuck = self.stuck_at(t) if self._faults else {}
+        lo, hi = self._t_cmd_lo, self._t_cmd_hi
+        if nt:
+            target = np.minimum(np.maximum(self._cmd[:nt], lo), hi)
+            target[np.abs(target) < self._t_db] = 0.0
+            dx = np.minimum(np.maximum(a_t * (target - self._x), -s_t), s_t)
+            self._x = np.minimum(np.maximum(self._x + dx, lo), hi)
+        if self.n_fins:
+            lim = self._f_lim
+            target = np.minimum(np.maximum(self._cmd[nt:], -lim), lim)
+            dd = np.minimum(np.maximum(a_f * (target - self._delta), -s_f), s_f)
+            self._delta = np.minimum(np.maximum(self._delta + dd, -lim), lim)
+        for i, value in stuck.items():
+            if i < nt:
+                self._x[i] = value
+            else:
+                self._delta[i - nt] = value
+        self._time = t + dt
+        self._wrench = self.wrench(nu_r_b)
+        return self._wrench
+
+    def wrench(self, nu_r_b: np.ndarray) -> np.ndarray:
+        """Body wrench (FRD, about the origin) of the present states at relative velocity nu_r_b."""
+        tau = self.B_thrusters @ self._thrust_of(self._x) if self.n_thrusters else np.zeros(6)
+        if self.n_fins:
+            nu_r_b = np.asarray(nu_r_b, dtype=float)
+            F_x, F_n, self._alpha = fin_plane_forces(nu_r_b @ self._f_Bx, nu_r_b @ self._f_Bn, self._delta,
+                                                     self._f_kl, self._f_kd, self._f_stall)
+            tau = tau + self._f_Bx @ F_x + self._f_Bn @ F_n
+        return tau
+
+    def state(self, t: float | None = None) -> ActuatorState:
+        """A snapshot of commands, actual outputs, thrusts, fin angles and the applied wrench."""
+        t = self._time if t is None else t
+        return ActuatorState(time=t, names=self.names, commands=self._cmd.copy(), outputs=self.outputs,
+                             thrust=self.thrust, fin_angles=self._delta.copy(), fin_alpha=self._alpha.copy(),
+                             wrench_b=self._wrench.copy(), failed=self.failed_names(t))
+
+    def fin_geom_quats(self, model: mujoco.MjModel, base_quats: np.ndarray) -> None:
+        """Turn each fin's visual geom by its angle about the hinge (appearance only).
+
+        ``base_quats`` (n_fins, 4) are the geoms' quaternions at zero angle (FLU).
+        """
+        for j, fin in enumerate(self.fins):
+            if fin.geom_id < 0:
+                continue
+            axis_flu = frames.vector_flu_from_frd(fin.hinge_b)
+            half = 0.5 * self._delta[j]
+            q_turn = np.concatenate([[math.cos(half)], math.sin(half) * axis_flu])
+            out = np.empty(4)
+            mujoco.mju_mulQuat(out, q_turn, base_quats[j])
+            model.geom_quat[fin.geom_id] = out
+
+
+def load_actuators(vehicle_folder: Path, model: mujoco.MjModel, body: str, rho: float) -> ActuatorSet:
+    """The ActuatorSet of a vehicle folder's actuators.toml, or an empty one when there is none."""
+    path = Path(vehicle_folder) / "actuators.toml"
+    if not path.is_file():
+        return ActuatorSet((), (), AllocationSpec(), rho, source=str(path))
+    return ActuatorSet.from_model(model, body, path, rho)
