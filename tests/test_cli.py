@@ -71,7 +71,8 @@ def test_mcap_and_rerun_records_read_back(tmp_path):
     for topic in ("/vehicle/pose", "/uwsim/state", "/uwsim/wrench", "/uwsim/current", "/uwsim/controller"):
         assert count[topic] == steps, topic
     ships = sum(o.type == "ship" for o in scenario.obstacles)
-    assert count["/tf"] == 1 + steps * (1 + ships)  # world->ned once, base_link and ships each step
+    fins = 4  # the LAUV's fins are frames of their own, turned by their angles
+    assert count["/tf"] == 1 + steps * (1 + ships + fins)  # world->ned once; base_link, fins, ships each step
     assert count["/scene"] == 1
     states = [m for _, topic, m, _ in messages if topic == "/uwsim/state"]
     stamps = [ns for _, topic, _, ns in messages if topic == "/uwsim/state"]
@@ -83,6 +84,7 @@ def test_mcap_and_rerun_records_read_back(tmp_path):
     assert scene["entities"][0]["cylinders"]  # the hull came from the MJCF geoms
     entities = rerun_entities(out / "run.rrd")
     for path in ("/world", "/world/vehicle", "/world/trail", "/world/current", "/world/waypoints",
+                 "/world/vehicle/fins/fin_top", "/world/vehicle/thrust", "/plots/actuators/actual/propeller",
                  "/world/ships/ferry", "/plots/eta/x", "/plots/nu/u", "/plots/controller/solve_time_ms"):
         assert path in entities, path
     assert any(p.startswith("/world/vehicle/geoms/") for p in entities)
@@ -119,6 +121,8 @@ BAD_SCENARIOS = [
      "control.settings.schedule[0].wrench: expected an array of 6 numbers"),
     (GOOD + "seed = 1.5", "seed: expected an integer, found float 1.5"),
     (GOOD + "[[faults]]\nactuator='thruster_h1'\ntime=-1.0", "faults[0].time: must be >= 0"),
+    (GOOD + "[[faults]]\nactuator='thruster_h9'", "faults[0].actuator: unknown actuator 'thruster_h9'"),
+    (GOOD + "[control]\nallocator='lsq'", "control.allocator: found 'lsq', expected one of"),
 ]
 
 
@@ -170,3 +174,28 @@ def test_interrupted_run_leaves_readable_records(tmp_path):
     states = [m for _, topic, m, _ in messages if topic == "/uwsim/state"]
     assert states and states[-1]["t"] == pytest.approx(summary["metrics"]["sim_time_s"])
     assert "/world/vehicle" in rerun_entities(out / "run.rrd")
+
+
+def test_faults_and_allocation_reach_the_actuators(tmp_path):
+    """ODIN with its horizontal set failed, asked for surge through the QP allocator: it cannot
+    surge, the records say which actuators are stuck and what the allocator could not meet."""
+    path = tmp_path / "faulty.toml"
+    path.write_text(GOOD + """
+[control]
+allocator = "qp"
+dt = 0.05
+[[control.settings.schedule]]
+time = 0.0
+wrench = [50.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+""" + "".join(f"[[faults]]\nactuator = 'thruster_h{i}'\n" for i in range(1, 5)))
+    out = tmp_path / "run"
+    result = uwsim("run", path, "--out", out, "--no-progress")
+    assert result.returncode == 0, result.stderr
+    _, messages = read_mcap(out / "run.mcap")
+    states = [m for _, topic, m, _ in messages if topic == "/uwsim/state"]
+    assert abs(states[-1]["eta"][0]) < 1e-6  # no surge at all
+    actuators = [m for _, topic, m, _ in messages if topic == "/uwsim/actuators"]
+    assert actuators[-1]["names"][:4] == [f"thruster_h{i}" for i in range(1, 5)]
+    assert actuators[-1]["actual"][:4] == [0.0, 0.0, 0.0, 0.0]
+    controller = [m for _, topic, m, _ in messages if topic == "/uwsim/controller"]
+    assert "X" in controller[0]["extra"]["allocation_unmet"]

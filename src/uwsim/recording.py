@@ -55,10 +55,13 @@ class StepRecord:
     actuator_names: tuple = ()
     actuator_command: np.ndarray | None = None
     actuator_actual: np.ndarray | None = None
+    thrust: np.ndarray | None = None  # per thruster (N)
+    fin_angles: np.ndarray | None = None  # per fin (rad)
     controller_status: str = "ok"
     solve_time: float = 0.0
     cost: float = math.nan
     predicted_eta: np.ndarray | None = None
+    controller_extra: dict = field(default_factory=dict)  # e.g. allocation_unmet
     ships: dict = field(default_factory=dict)  # name -> (p_n, psi)
 
 
@@ -71,6 +74,8 @@ class SceneDescription:
     waypoints_n: np.ndarray  # (K, 3)
     obstacles: list  # Geom in NED
     ships: list  # (name, Geom in the ship's own NED-aligned frame)
+    fins: list = field(default_factory=list)  # (name, Geom about its hinge, hinge point FRD, hinge axis FRD)
+    thrusters: list = field(default_factory=list)  # (name, position FRD, axis FRD)
 
 
 def _stamp(t: float) -> dict:
@@ -85,6 +90,16 @@ def _quat_xyzw(R: np.ndarray) -> dict:
 
 def _vec(v) -> dict:
     return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
+
+
+def _or_empty(a):
+    return () if a is None else a
+
+
+def _axis_angle(axis, angle: float) -> np.ndarray:
+    """Rotation matrix of ``angle`` (rad) about the unit vector ``axis`` (Rodrigues)."""
+    K = frames.skew(np.asarray(axis, dtype=float))
+    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * K @ K
 
 
 def _list(a):
@@ -148,10 +163,12 @@ UWSIM_SCHEMAS = {
                       "water velocity at the vehicle (m/s, NED)",
                       "properties": {"timestamp": _TIME, "velocity_ned": _NUM_ARRAY}},
     "uwsim.ControllerInfo": {"title": "uwsim.ControllerInfo", "type": "object", "description":
-                             "status, solve time (s), cost and predicted poses (rows of eta)",
+                             "status, solve time (s), cost, predicted poses (rows of eta), and extra "
+                             "details (e.g. allocation_unmet: wrench components the allocator could not meet)",
                              "properties": {"timestamp": _TIME, "status": {"type": "string"},
                                             "solve_time": {"type": "number"}, "cost": {"type": ["number", "null"]},
-                                            "predicted_eta": {"type": ["array", "null"]}}},
+                                            "predicted_eta": {"type": ["array", "null"]},
+                                            "extra": {"type": "object"}}},
 }
 
 TOPICS = {
@@ -230,6 +247,10 @@ class McapRecorder:
         entities.append({"timestamp": ts, "frame_id": "ned", "id": "world", "lifetime": _stamp(0),
                          "frame_locked": False, "metadata": [], "arrows": [], "lines": [], "triangles": [],
                          "texts": [], "models": [], **_foxglove_primitives(world_geoms, t)})
+        for name, geom, _, _ in sc.fins:
+            entities.append({"timestamp": ts, "frame_id": name, "id": name, "lifetime": _stamp(0),
+                             "frame_locked": True, "metadata": [], "arrows": [], "lines": [], "triangles": [],
+                             "texts": [], "models": [], **_foxglove_primitives([geom], t)})
         for name, geom in sc.ships:
             entities.append({"timestamp": ts, "frame_id": name, "id": name, "lifetime": _stamp(0),
                              "frame_locked": True, "metadata": [], "arrows": [], "lines": [], "triangles": [],
@@ -244,6 +265,9 @@ class McapRecorder:
         R_nb = frames.rotation_from_euler(*r.eta[3:])
         self._write("/tf", r.t, {"timestamp": ts, "parent_frame_id": "ned", "child_frame_id": "base_link",
                                  "translation": _vec(r.eta[:3]), "rotation": _quat_xyzw(R_nb)})
+        for (name, _, pivot, axis), delta in zip(self._scene.fins, _or_empty(r.fin_angles)):
+            self._write("/tf", r.t, {"timestamp": ts, "parent_frame_id": "base_link", "child_frame_id": name,
+                                     "translation": _vec(pivot), "rotation": _quat_xyzw(_axis_angle(axis, delta))})
         for name, (p_n, psi) in r.ships.items():
             self._write("/tf", r.t, {"timestamp": ts, "parent_frame_id": "ned", "child_frame_id": name,
                                      "translation": _vec(p_n),
@@ -260,7 +284,7 @@ class McapRecorder:
         self._write("/uwsim/controller", r.t, {
             "timestamp": ts, "status": r.controller_status, "solve_time": r.solve_time,
             "cost": None if not math.isfinite(r.cost) else r.cost,
-            "predicted_eta": _list(r.predicted_eta)})
+            "predicted_eta": _list(r.predicted_eta), "extra": r.controller_extra})
 
     def close(self):
         self._writer.finish()
@@ -302,6 +326,9 @@ class RerunRecorder:
             self._log_geoms("world/obstacles", scene.obstacles)
         for name, geom in scene.ships:
             self._log_geoms(f"world/ships/{name}/hull", [geom])
+        for name, geom, _, _ in scene.fins:
+            self._log_geoms(f"world/vehicle/fins/{name}", [geom])
+        self._scene = scene
 
     def _log_geoms(self, path: str, geoms: list):
         rr = self.rr
@@ -332,6 +359,14 @@ class RerunRecorder:
         rec.log("world/trail", rr.Points3D([r.eta[:3]], radii=0.05, colors=[255, 200, 0]))
         rec.log("world/current", rr.Arrows3D(origins=[r.eta[:3]], vectors=[r.current_n * 5.0],
                                              colors=[60, 140, 255]))
+        for (name, _, pivot, axis), delta in zip(self._scene.fins, _or_empty(r.fin_angles)):
+            qf = frames.quat_from_rotation(_axis_angle(axis, float(delta)))
+            rec.log(f"world/vehicle/fins/{name}", rr.Transform3D(translation=pivot, quaternion=rr.Quaternion(
+                xyzw=[qf[1], qf[2], qf[3], qf[0]])))
+        if self._scene.thrusters and r.thrust is not None:
+            origins = [p for _, p, _ in self._scene.thrusters]
+            vectors = [-0.01 * f * e for (_, _, e), f in zip(self._scene.thrusters, r.thrust)]  # jet: 1 cm/N
+            rec.log("world/vehicle/thrust", rr.Arrows3D(origins=origins, vectors=vectors, colors=[255, 60, 60]))
         for name, (p_n, psi) in r.ships.items():
             qs = frames.quat_from_rotation(frames.rotation_from_euler(0, 0, psi))
             rec.log(f"world/ships/{name}", rr.Transform3D(translation=p_n, quaternion=rr.Quaternion(

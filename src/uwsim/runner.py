@@ -17,7 +17,7 @@ import sys
 import threading
 import time
 import uuid
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -96,7 +96,8 @@ class Run:
                                None if w.heading_deg is None else math.radians(w.heading_deg))
                         for w in s.waypoints]
         self.context = ControlContext(params=self.sim.params, dt=s.control.dt, targets=self.targets,
-                                      ship_positions=lambda t: ships_positions_ne(self.ships, t))
+                                      ship_positions=lambda t: ships_positions_ne(self.ships, t),
+                                      actuator_names=self.sim.actuators.names)
 
     def _scene_description(self) -> SceneDescription:
         obstacles = []
@@ -107,7 +108,16 @@ class Run:
         ships = [(sh.name, Geom(f"{sh.name}_hull", "box", tuple(sh.half_size_mj), sh.box_center_n, np.eye(3),
                                 (0.55, 0.55, 0.6, 1.0))) for sh in self.ships]
         waypoints = np.array([t.position_n for t in self.targets]).reshape(-1, 3)
-        return SceneDescription(self.scenario.vehicle, self.sim.body_geoms(), waypoints, obstacles, ships)
+        geoms = self.sim.body_geoms()
+        fins = []
+        for fin in self.sim.actuators.fins:
+            name = self.sim.model.geom(fin.geom_id).name if fin.geom_id >= 0 else None
+            plate = next((g for g in geoms if g.name == name), None)
+            if plate is not None:  # drawn about its hinge, turned by the fin angle each step
+                geoms.remove(plate)
+                fins.append((fin.name, replace(plate, pos=np.zeros(3)), plate.pos, fin.hinge_b))
+        thrusters = [(th.name, th.r_b, th.e_b) for th in self.sim.actuators.thrusters]
+        return SceneDescription(self.scenario.vehicle, geoms, waypoints, obstacles, ships, fins, thrusters)
 
     def execute(self) -> dict:
         """Run to the end (or until stopped) and write the summary; returns it."""
@@ -124,6 +134,8 @@ class Run:
                  "time_to_target": None, "controller_statuses": {}}
         status, message = "completed", ""
         sim.reset(s.initial.eta, s.initial.nu)
+        for fault in s.faults:
+            sim.set_fault(fault.actuator, fault.value, fault.time)
         self.controller.reset(self.context)
         n_control = max(1, round(s.duration / s.control.dt))
         wall0 = time.perf_counter()
@@ -139,11 +151,11 @@ class Run:
                 ship_poses = self._move_ships(t)
                 eta, nu = sim.eta, sim.nu
                 command, info = self._control(t, eta, nu)
-                sim.apply_body_wrench(command.wrench_b)
+                self._actuate(command, info)
                 record = self._record(t, eta, nu, command, info, ship_poses)
                 for rec in recorders:
                     rec.log(record)
-                history.add((t, eta, nu, np.array(command.wrench_b)))
+                history.add((t, eta, nu, sim.applied_wrench))
                 self._account(stats, info, eta, nu, t)
                 sim.step(s.substeps)
                 if bar is not None:
@@ -189,20 +201,42 @@ class Run:
                                    f"{type(exc).__name__}: {exc}") from exc
         if not info.solve_time:
             info.solve_time = time.perf_counter() - t0
-        if command.actuators is not None:
-            raise ControllerFailed("this vehicle has no actuator model yet: command a body wrench")
         wrench = np.zeros(6) if command.wrench_b is None else np.asarray(command.wrench_b, dtype=float)
         if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
             raise ControllerFailed(f"controller returned an invalid wrench {wrench.tolist()} at t = {t:.3f} s")
         command.wrench_b = wrench
+        if command.actuators is not None:
+            u = np.asarray(command.actuators, dtype=float)
+            n = self.sim.actuators.n
+            if u.shape != (n,) or not np.all(np.isfinite(u)):
+                raise ControllerFailed(f"controller returned actuator commands {u.tolist()} at t = {t:.3f} s; "
+                                       f"expected {n} finite values ({', '.join(self.sim.actuators.names)})")
+            command.actuators = u
         return command, info
+
+    def _actuate(self, command: Command, info: ControllerInfo) -> None:
+        """Actuator commands go to the actuators; a body wrench goes to the body, or through the
+        scenario's allocator to the actuators."""
+        sim, allocator = self.sim, self.scenario.control.allocator
+        if command.actuators is not None:
+            sim.apply_body_wrench(command.wrench_b)
+            sim.set_actuator_commands(command.actuators)
+        elif allocator == "none":
+            sim.apply_body_wrench(command.wrench_b)
+        else:
+            sim.apply_body_wrench(np.zeros(6))
+            result = sim.set_desired_wrench(command.wrench_b, allocator)
+            info.extra["allocation_unmet"] = list(result.unmet)
 
     def _record(self, t, eta, nu, command, info, ship_poses) -> StepRecord:
         sim = self.sim
-        return StepRecord(t=t, eta=eta, nu=nu, nu_r=sim.nu_r, wrench_b=sim.body_wrench,
-                          current_n=sim.current_velocity_n, controller_status=info.status,
+        act = sim.actuator_state()
+        return StepRecord(t=t, eta=eta, nu=nu, nu_r=sim.nu_r, wrench_b=sim.applied_wrench,
+                          current_n=sim.current_velocity_n, actuator_names=act.names,
+                          actuator_command=act.commands, actuator_actual=act.outputs,
+                          thrust=act.thrust, fin_angles=act.fin_angles, controller_status=info.status,
                           solve_time=info.solve_time, cost=info.cost, predicted_eta=info.predicted_eta,
-                          ships=ship_poses)
+                          controller_extra=info.extra, ships=ship_poses)
 
     def _account(self, stats, info, eta, nu, t):
         stats["solve_times"].append(info.solve_time)
@@ -211,7 +245,7 @@ class Run:
             stats["fallbacks"] += 1
         dt = self.scenario.control.dt
         stats["path_length"] += float(np.linalg.norm(self.sim.R_nb @ nu[:3])) * dt
-        stats["energy"] += abs(float(self.sim.body_wrench @ self.sim.nu_r)) * dt
+        stats["energy"] += abs(float(self.sim.applied_wrench @ self.sim.nu_r)) * dt
         if self.targets and stats["time_to_target"] is None:
             goal = self.targets[-1]
             if np.linalg.norm(eta[:3] - goal.position_n) <= goal.tolerance:
@@ -226,7 +260,7 @@ class Run:
         record = self._record(sim.time, eta, nu, command, info, self._move_ships(sim.time))
         for rec in recorders:
             rec.log(record)
-        history.add((sim.time, eta, nu, np.array(command.wrench_b)))
+        history.add((sim.time, eta, nu, sim.applied_wrench))
         return record
 
     def _summary(self, status, message, stats, wall, final) -> dict:

@@ -14,7 +14,7 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 
-from .catalog import data_dir, vehicle_names
+from .catalog import data_dir, vehicle_dir, vehicle_names
 from .config import NonNegative, Positive, Vec, load_typed, read_toml
 from .errors import ConfigError
 
@@ -35,11 +35,15 @@ class PhysicsSpec:
 @dataclass(frozen=True)
 class ControlSpec:
     """dt: control step (s), an integer multiple of the physics step; controller: a
-    name from ``controllers/*.toml``; settings: per-scenario overrides of its settings."""
+    name from ``controllers/*.toml``; settings: per-scenario overrides of its settings;
+    allocator: what becomes of a controller's body wrench: "none" applies it to the body
+    as it is (ideal actuation), "qp" or "pinv" shares it out to the vehicle's thrusters
+    and fins (uwsim.allocation), with their limits, lags and faults."""
 
     controller: str = "open_loop"
     dt: PositiveFloat = 0.05
     settings: dict = field(default_factory=dict)
+    allocator: Literal["none", "qp", "pinv"] = "none"
 
 
 @dataclass(frozen=True)
@@ -237,4 +241,20 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
 
     load_controller_config(scenario.control.controller, scenario.control.settings,
                            file=str(path), field="control")
+    names = actuator_names(scenario.vehicle)
+    for i, fault in enumerate(scenario.faults):
+        if fault.actuator not in names:
+            raise ConfigError(f"unknown actuator '{fault.actuator}' of vehicle '{scenario.vehicle}'; "
+                              f"expected one of {list(names)}", file=str(path), field=f"faults[{i}].actuator")
     return scenario
+
+
+def actuator_names(vehicle: str) -> tuple[str, ...]:
+    """A vehicle's actuator names in their documented order (thrusters, then fins)."""
+    from .actuators import load_actuator_file
+
+    path = vehicle_dir(vehicle) / "actuators.toml"
+    if not path.is_file():
+        return ()
+    spec = load_actuator_file(path)
+    return tuple(t.name or t.site for t in spec.thruster) + tuple(f.name or f.site for f in spec.fin)
