@@ -13,10 +13,18 @@ from ..catalog import data_dir
 from ..config import load_typed, read_toml
 from ..errors import ConfigError
 from .base import Command, ControlContext, Controller, ControllerInfo, Target
+from .linear_mpc import LauvSeed003Controller, LinearMPCController, LinearMPCSettings, Seed003Settings
+from .nmpc import NMPCController, NMPCSettings
 from .open_loop import OpenLoopController, OpenLoopSettings
+from .pid import LauvPidController, LauvPidSettings, OdinPidController, OdinPidSettings
 
 CONTROLLER_TYPES: dict[str, tuple[type, type]] = {
     "open_loop": (OpenLoopSettings, OpenLoopController),
+    "lauv_pid": (LauvPidSettings, LauvPidController),
+    "odin_pid": (OdinPidSettings, OdinPidController),
+    "linear_mpc": (LinearMPCSettings, LinearMPCController),
+    "nmpc": (NMPCSettings, NMPCController),
+    "lauv_seed003": (Seed003Settings, LauvSeed003Controller),
 }
 """type name -> (settings dataclass, controller class)."""
 
@@ -65,6 +73,11 @@ def _deep_merge(base: dict, top: dict) -> dict:
 
 
 __all__ = [
+    "LauvPidController",
+    "LauvSeed003Controller",
+    "LinearMPCController",
+    "NMPCController",
+    "OdinPidController",
     "Command",
     "ControlContext",
     "Controller",

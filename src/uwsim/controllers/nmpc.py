@@ -1,0 +1,681 @@
+"""Nonlinear MPC on CasADi: multiple shooting with RK4, one CasADi call per step.
+
+:class:`NMPCProblem` is the optimal control problem over N intervals,
+
+    min  sum_{k=1}^{N-1} |x_k - r|_Q^2 + |x_N - r|_P^2 + sum_k |u_k - u_ref|_R^2 + |u_k - u_{k-1}|_Rd^2
+         + w2 |s|^2 + w1 1's + w2o |o|^2 + w1o 1'o              (+ w_T T in minimum-time mode)
+    s.t. x_0 = x_meas,  x_{k+1} = F(x_k, u_k, p, h)  (RK4, h = dt, or T / N),
+         u_min <= u_k <= u_max,  |u_k - u_{k-1}| <= du_max,
+         lo - s <= x_k[i] <= hi + s                               (soft state bounds),
+         |p_k - c_jk|^2 + o_jk >= r_j^2                           (moving obstacles, soft),
+         |p_N - goal|^2 <= tol^2 + o_goal,  T_min <= T <= T_max   (minimum time),
+
+with the decision vector ``w = [x_0..x_N, u_0..u_{N-1}, s, o, (T)]`` and every
+per-step quantity (measured state, reference, input target, last input, model
+parameters such as the current estimate, obstacle predictions c_jk at the
+shooting nodes and their radii, goal) in one parameter vector, so a step is
+one CasADi call. Solvers (``solver``):
+
+* ``"ipopt"``: ``nlpsol`` IPOPT with the exact Hessian (the reference);
+* ``"sqp"``: ``nlpsol`` sqpmethod with a QP solver (OSQP or qrqp) and a
+  Gauss-Newton Hessian (the cost's own Hessian, constant: the constraint
+  curvature is left out), a few iterations per step;
+* ``"rti"``: the real-time iteration (Diehl et al., 2005): one Gauss-Newton QP
+  per step, linearized at the shifted previous solution by one compiled
+  CasADi function (constraints, their Jacobian, the cost gradient), solved by
+  OSQP set up once and updated in place (``Ax``, q, l, u), full step.
+
+Warm start: the previous solution shifted one interval. :class:`NMPCController`
+wraps the problem with the prediction model (:mod:`uwsim.prediction`), the
+reference source, the disturbance estimator, the obstacle predictions of
+``ControlContext.ship_positions`` and the fallback (shifted plan, then PID).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Annotated, Literal
+
+import casadi as ca
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from .. import frames
+from ..config import NonNegative, Positive, Vec
+from ..errors import ConfigError
+from ..prediction import NP, NX, BodyWrenchInput, InputMap, PredictionModel, state_from
+from .base import Command, ControlContext, ControllerInfo
+from .estimator import DisturbanceEstimator
+from .linear_mpc import Fallback, _vector, dare_terminal_weight
+from .mpc_common import (EstimatorSettings, FallbackSettings, ReferenceSource, Setpoint, SoftBound,
+                         blas_single_thread)
+
+
+@dataclass
+class NMPCSolution:
+    ok: bool
+    status: str
+    u: np.ndarray  # (N, nu)
+    x: np.ndarray  # (N + 1, nx)
+    w: np.ndarray
+    cost: float
+    iterations: int
+    solve_time: float
+    T: float = math.nan
+    slack_max: float = 0.0
+    obstacle_slack_max: float = 0.0
+
+
+def _mat(w, n):
+    w = np.asarray(w, float)
+    return np.diag(w) if w.ndim == 1 else w
+
+
+class NMPCProblem:
+    """The multiple-shooting OCP of the module docstring, for any discrete model.
+
+    Args:
+        F: CasADi Function ``(x, u, p) -> x_next`` (or ``(x, u, p, h)`` with ``min_time``).
+        nx, nu, n_p, N: sizes and horizon.
+        Q, R, P, Rd: weights (vectors = diagonals).
+        u_min, u_max, du_max: input and per-step rate bounds (du_max None: none).
+        soft: (state index, lo, hi) soft bounds; slack weights ``slack_l2``, ``slack_l1``.
+        n_obs: obstacle slots (positions given per step); ``obstacle_l2``/``_l1`` their weights.
+        position_index: indices of the horizontal position in x for obstacles and the goal.
+        min_time: None, or dict(T_min, T_max, weight): free final time, goal constraint.
+        solver: "ipopt", "sqp" or "rti"; ``options`` merged into the solver's options.
+    """
+
+    def __init__(self, F, nx, nu, n_p, N, Q, R, P, *, Rd=None, u_min=None, u_max=None, du_max=None,
+                 soft=(), slack_l2=1e4, slack_l1=1e2, n_obs=0, obstacle_l2=1e4, obstacle_l1=1e3,
+                 position_index=(0, 1), min_time=None, solver="ipopt", options=None, dt=None):
+        self.nx, self.nu, self.n_p, self.N = nx, nu, n_p, N
+        self.Q, self.R, self.P = _mat(Q, nx), _mat(R, nu), _mat(P, nx)
+        self.Rd = np.zeros((nu, nu)) if Rd is None else _mat(Rd, nu)
+        self.u_min = np.full(nu, -np.inf) if u_min is None else np.asarray(u_min, float)
+        self.u_max = np.full(nu, np.inf) if u_max is None else np.asarray(u_max, float)
+        self.du_max = None if du_max is None else np.asarray(du_max, float) * np.ones(nu)
+        self.soft = [(int(i), float(lo), float(hi)) for i, lo, hi in soft]
+        self.ns, self.n_obs = len(self.soft), int(n_obs)
+        self.min_time = min_time
+        self.solver_name = solver
+        self.position_index = tuple(position_index)
+        self.dt = dt
+        bound = np.maximum(np.abs(self.u_min), np.abs(self.u_max))
+        self.u_scale = np.where(np.isfinite(bound) & (bound > 0), bound, 1.0)
+        self._build(F, slack_l2, slack_l1, obstacle_l2, obstacle_l1, options or {})
+        self._w = None
+
+    # --------------------------------------------------------------- layout
+    @property
+    def n_goal_slack(self):
+        return 1 if self.min_time else 0
+
+    def _split(self, w):
+        nx, nu, N, ns, no = self.nx, self.nu, self.N, self.ns, self.n_obs
+        i = 0
+        X = w[i:i + (N + 1) * nx]; i += (N + 1) * nx
+        U = w[i:i + N * nu]; i += N * nu
+        S = w[i:i + N * ns]; i += N * ns
+        O = w[i:i + N * no + self.n_goal_slack]; i += N * no + self.n_goal_slack
+        T = w[i:i + (1 if self.min_time else 0)]
+        return X, U, S, O, T
+
+    def _build(self, F, w2, w1, w2o, w1o, options):
+        nx, nu, N, ns, no = self.nx, self.nu, self.N, self.ns, self.n_obs
+        n_w = (N + 1) * nx + N * nu + N * ns + N * no + self.n_goal_slack + (1 if self.min_time else 0)
+        w = ca.SX.sym("w", n_w)
+        # parameters
+        names = [("x0", nx), ("x_ref", nx), ("u_ref", nu), ("u_prev", nu), ("p", self.n_p),
+                 ("obs", N * no * 2), ("obs_r", no), ("obs_on", no), ("goal", 2), ("goal_tol", 1)]
+        self.p_slices, i = {}, 0
+        for name, size in names:
+            self.p_slices[name] = slice(i, i + size)
+            i += size
+        self.n_par = i
+        par = ca.SX.sym("par", self.n_par)
+        P_ = {k: par[s] for k, s in self.p_slices.items()}
+        Xf, Uf, Sf, Of, Tf = self._split(w)
+        X = ca.reshape(Xf, nx, N + 1)
+        Us = ca.reshape(Uf, nu, N)  # scaled inputs (about [-1, 1])
+        U = ca.diag(ca.DM(self.u_scale)) @ Us
+        S = ca.reshape(Sf, ns, N) if ns else None
+        O = ca.reshape(Of[:N * no], no, N) if no else None
+        T = Tf[0] if self.min_time else None
+        h = T / N if self.min_time else None
+        Q, R, P, Rd = (ca.DM(m) for m in (self.Q, self.R, self.P, self.Rd))
+        r, u_ref, u_prev = P_["x_ref"], P_["u_ref"], P_["u_prev"]
+        J = 0
+        for k in range(1, N):
+            e = X[:, k] - r
+            J += ca.bilin(Q, e, e)
+        e = X[:, N] - r
+        J += ca.bilin(P, e, e)
+        for k in range(N):
+            du = U[:, k] - (u_prev if k == 0 else U[:, k - 1])
+            J += ca.bilin(R, U[:, k] - u_ref, U[:, k] - u_ref) + ca.bilin(Rd, du, du)
+        if ns:
+            J += w2 * ca.sumsqr(Sf) + w1 * ca.sum1(Sf)
+        if no or self.min_time:
+            J += w2o * ca.sumsqr(Of) + w1o * ca.sum1(Of)
+        if self.min_time:
+            J += self.min_time["weight"] * T
+        g, lbg, ubg = [], [], []
+        g.append(X[:, 0] - P_["x0"]); lbg += [0.0] * nx; ubg += [0.0] * nx
+        for k in range(N):
+            xn = F(X[:, k], U[:, k], P_["p"], h) if self.min_time else F(X[:, k], U[:, k], P_["p"])
+            g.append(X[:, k + 1] - xn); lbg += [0.0] * nx; ubg += [0.0] * nx
+        if self.du_max is not None:
+            for k in range(N):
+                du = U[:, k] - (u_prev if k == 0 else U[:, k - 1])
+                g.append(du / ca.DM(self.u_scale)); lbg += list(-self.du_max / self.u_scale)
+                ubg += list(self.du_max / self.u_scale)
+        for k in range(1, N + 1):
+            for j, (i, lo, hi) in enumerate(self.soft):
+                g.append(X[i, k] + S[j, k - 1]); lbg.append(lo); ubg.append(math.inf)
+                g.append(X[i, k] - S[j, k - 1]); lbg.append(-math.inf); ubg.append(hi)
+        pi = list(self.position_index)
+        obs = ca.reshape(P_["obs"], 2, N * no) if no else None
+        # distances (not squared) keep the constraint Jacobians of order one; obs_on = 0 switches a
+        # slot off (no ship, or out of range) so its row is just o >= 0
+        for k in range(1, N + 1):
+            for j in range(no):
+                c = obs[:, (k - 1) * no + j]
+                d = X[pi, k] - c
+                dist = ca.sqrt(ca.dot(d, d) + 1e-4)
+                g.append(P_["obs_on"][j] * (dist - P_["obs_r"][j]) + O[j, k - 1]); lbg.append(0.0)
+                ubg.append(math.inf)
+        if self.min_time:
+            d = X[pi, N] - P_["goal"]
+            g.append(ca.sqrt(ca.dot(d, d) + 1e-4) - Of[-1] - P_["goal_tol"]); lbg.append(-math.inf); ubg.append(0.0)
+        g = ca.vertcat(*g)
+        self.lbg, self.ubg = np.array(lbg, float), np.array(ubg, float)
+        self.n_g = g.shape[0]
+        lbw = np.full(n_w, -np.inf)
+        ubw = np.full(n_w, np.inf)
+        iu = (N + 1) * nx
+        lbw[iu:iu + N * nu] = np.tile(self.u_min / self.u_scale, N)
+        ubw[iu:iu + N * nu] = np.tile(self.u_max / self.u_scale, N)
+        lbw[iu + N * nu:iu + N * nu + N * ns + N * no + self.n_goal_slack] = 0.0
+        if self.min_time:
+            lbw[-1], ubw[-1] = self.min_time["T_min"], self.min_time["T_max"]
+        self.lbw, self.ubw = lbw, ubw
+        self.n_w = n_w
+        self._cost_fn = ca.Function("cost", [w, par], [J])
+        nlp = {"x": w, "p": par, "f": J, "g": g}
+        if self.solver_name == "rti":
+            self._build_rti(w, par, J, g, options)
+        else:
+            self._build_nlpsol(nlp, w, par, J, options)
+
+    def _build_nlpsol(self, nlp, w, par, J, options):
+        if self.solver_name == "ipopt":
+            opts = {"expand": True, "print_time": False, "error_on_fail": False,
+                    "ipopt": {"print_level": 0, "sb": "yes", "max_iter": 100, "tol": 1e-6,
+                              "acceptable_tol": 1e-4, "mu_strategy": "adaptive"}}
+            plugin = "ipopt"
+        elif self.solver_name == "sqp":
+            lam_f = ca.SX.sym("lam_f")
+            lam_g = ca.SX.sym("lam_g", self.n_g)
+            H = ca.hessian(J, w)[0] * lam_f  # Gauss-Newton: the cost's Hessian only
+            hess = ca.Function("hess_lag", [w, par, lam_f, lam_g], [H],
+                               ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+            qpsol = options.pop("qpsol", "osqp")
+            qp_opts = {"error_on_fail": False}
+            if qpsol == "osqp":
+                qp_opts["osqp"] = {"verbose": False, "eps_abs": 1e-5, "eps_rel": 1e-5, "polishing": False,
+                                   "max_iter": 4000}
+                qp_opts["warm_start_primal"] = True
+            elif qpsol == "qrqp":
+                qp_opts.update({"print_iter": False, "print_header": False, "print_info": False})
+            opts = {"expand": True, "print_time": False, "error_on_fail": False, "qpsol": qpsol,
+                    "qpsol_options": qp_opts, "hess_lag": hess, "max_iter": 1,
+                    "print_header": False, "print_iteration": False, "print_status": False,
+                    "tol_pr": 1e-6, "tol_du": 1e-6}
+            plugin = "sqpmethod"
+        elif self.solver_name == "fatrop":
+            raise ConfigError("FATROP needs a stage-wise layout; not available for this problem yet",
+                              field="solver")
+        else:
+            raise ConfigError(f"unknown solver {self.solver_name!r}; expected ipopt, sqp or rti", field="solver")
+        for key, value in options.items():
+            if isinstance(value, dict) and isinstance(opts.get(key), dict):
+                opts[key] = {**opts[key], **value}
+            else:
+                opts[key] = value
+        self.nlp_options = opts
+        self.solver = ca.nlpsol("nmpc", plugin, nlp, opts)
+
+    def _build_rti(self, w, par, J, g, options):
+        """The real-time iteration's QP data as one compiled function, and OSQP set up once."""
+        Jg = ca.jacobian(g, w)
+        grad = ca.gradient(J, w)
+        H = ca.hessian(J, w)[0]
+        if ca.depends_on(H, ca.vertcat(w, par)):
+            raise ConfigError("the RTI needs a cost with a constant Hessian (quadratic)", field="solver")
+        Hn = sp.csc_matrix(ca.DM(H).sparse())  # CasADi's CCS pattern is CSC
+        # SX; the Jacobian goes out as its vector of nonzeros (CCS order), no sparse conversion
+        self._qp_data = ca.Function("rti_data", [w, par], [g, Jg.nz[:], grad], ["w", "p"], ["g", "J_nz", "grad"])
+        Jsp = Jg.sparsity()
+        colind, row = np.array(Jsp.colind()), np.array(Jsp.row())
+        nnzJ = len(row)
+        Jcsc = sp.csc_matrix((np.arange(1, nnzJ + 1, dtype=float), row, colind), shape=(self.n_g, self.n_w))
+        A = sp.vstack([Jcsc, sp.eye(self.n_w, format="csc") * -1.0]).tocsc()
+        A.sort_indices()
+        code = A.data.copy()
+        self._J_pos = np.zeros(nnzJ, dtype=np.int64)
+        mask = code > 0
+        self._J_pos[(code[mask] - 1).astype(np.int64)] = np.nonzero(mask)[0]
+        self._Ax = np.where(code > 0, 0.0, 1.0)  # identity rows: +1 (the -1 was a marker)
+        self._Ax[self._J_pos] = 0.0
+        self._A_shape = A.shape
+        P = sp.triu(Hn, format="csc")
+        P.sort_indices()
+        self.osqp = osqp.OSQP()
+        l = np.full(A.shape[0], -1e30)
+        u = np.full(A.shape[0], 1e30)
+        A = sp.csc_matrix((self._Ax.copy(), A.indices, A.indptr), shape=A.shape)
+        settings = dict(verbose=False, eps_abs=1e-5, eps_rel=1e-5, polishing=False, max_iter=1000,
+                        warm_starting=True, check_termination=10)
+        settings.update(options.get("osqp", {}))
+        self.osqp.setup(P, np.zeros(self.n_w), A, l, u, **settings)
+        self.solver = None
+
+    # ------------------------------------------------------------- helpers
+    def parameters(self, x0, x_ref, u_ref, u_prev, p, obstacles=None, radii=None, active=None,
+                   goal=(0.0, 0.0), goal_tol=1.0) -> np.ndarray:
+        """Pack one step's parameters. obstacles: (N, n_obs, 2) NED [north, east] at the nodes
+        k = 1..N; radii (n_obs) the distances to keep; active (n_obs) 1/0 (default: all given)."""
+        par = np.zeros(self.n_par)
+        ps = self.p_slices
+        par[ps["x0"]], par[ps["x_ref"]] = x0, x_ref
+        par[ps["u_ref"]], par[ps["u_prev"]] = u_ref, u_prev
+        par[ps["p"]] = p
+        if self.n_obs and obstacles is not None:
+            obs = np.asarray(obstacles, float)
+            par[ps["obs"]] = obs.reshape(-1)
+            par[ps["obs_r"]] = 0.0 if radii is None else radii
+            par[ps["obs_on"]] = 1.0 if active is None else active
+        par[ps["goal"]] = goal
+        par[ps["goal_tol"]] = goal_tol
+        return par
+
+    def initial_guess(self, x0, u0, T=None) -> np.ndarray:
+        w = np.zeros(self.n_w)
+        X, U, S, O, Tv = self._split(w)
+        X[:] = np.tile(x0, self.N + 1)
+        U[:] = np.tile(np.asarray(u0, float) / self.u_scale, self.N)
+        if self.min_time:
+            Tv[:] = T if T is not None else self.min_time["T_max"]
+        return w
+
+    def shift(self, w: np.ndarray) -> np.ndarray:
+        """The solution moved one interval forward (last node and input repeated)."""
+        nx, nu, N = self.nx, self.nu, self.N
+        w = w.copy()
+        X, U, S, O, T = self._split(w)
+        Xm = X.reshape(N + 1, nx)
+        Xm[:-1] = Xm[1:].copy()
+        Um = U.reshape(N, nu)
+        Um[:-1] = Um[1:].copy()
+        for block, size in ((S, self.ns), (O[:N * self.n_obs], self.n_obs)):
+            if size:
+                Bm = block.reshape(N, size)
+                Bm[:-1] = Bm[1:].copy()
+        if self.min_time and self.dt is not None:
+            T[:] = np.clip(T - self.dt, self.min_time["T_min"], self.min_time["T_max"])
+        return w
+
+    def unpack(self, w):
+        X, U, S, O, T = self._split(w)
+        return (X.reshape(self.N + 1, self.nx), U.reshape(self.N, self.nu) * self.u_scale,
+                float(T[0]) if self.min_time else math.nan,
+                float(S.max()) if S.size else 0.0, float(O.max()) if O.size else 0.0)
+
+    # --------------------------------------------------------------- solve
+    def solve(self, par: np.ndarray, w0: np.ndarray) -> NMPCSolution:
+        t0 = time.perf_counter()
+        if self.solver_name == "rti":
+            w, status, ok, iters = self._rti_step(par, w0)
+        else:
+            res = self.solver(x0=w0, p=par, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg)
+            stats = self.solver.stats()
+            status = str(stats.get("return_status", "unknown"))
+            w = np.asarray(res["x"]).ravel()
+            iters = int(stats.get("iter_count", 0))
+            if self.solver_name == "sqp":
+                # a fixed number of SQP iterations is the scheme, not a failure
+                ok = status in ("Solve_Succeeded", "Maximum_Iterations_Exceeded", "Solved_To_Acceptable_Level") \
+                    and np.all(np.isfinite(w))
+            else:
+                ok = bool(stats.get("success", False)) or status == "Solved_To_Acceptable_Level"
+                if status == "Maximum_Iterations_Exceeded":
+                    # an interior-point iterate that meets every constraint is a usable plan
+                    gv = np.asarray(res["g"]).ravel()
+                    viol = max(float(np.max(self.lbg - gv, initial=0.0)), float(np.max(gv - self.ubg, initial=0.0)))
+                    ok = viol < 1e-6
+                ok = ok and np.all(np.isfinite(w))
+        elapsed = time.perf_counter() - t0
+        if ok:
+            self._w = w
+            X, U, T, smax, omax = self.unpack(w)
+            cost = float(self._cost_fn(w, par))
+        else:
+            X, U = np.full((self.N + 1, self.nx), np.nan), np.full((self.N, self.nu), np.nan)
+            T, smax, omax, cost = math.nan, math.nan, math.nan, math.nan
+        return NMPCSolution(ok, status, U, X, w, cost, iters, elapsed, T, smax, omax)
+
+    def _rti_step(self, par, w_bar):
+        g, Jv, grad = self._qp_data(w_bar, par)
+        g = np.asarray(g).ravel()
+        self._Ax[self._J_pos] = np.asarray(Jv).ravel()
+        grad = np.asarray(grad).ravel()
+        l = np.concatenate([self.lbg - g, self.lbw - w_bar])
+        u = np.concatenate([self.ubg - g, self.ubw - w_bar])
+        self.osqp.update(q=grad, l=np.maximum(l, -1e30), u=np.minimum(u, 1e30), Ax=self._Ax)
+        res = self.osqp.solve(raise_error=False)
+        status = str(res.info.status)
+        ok = status in ("solved", "solved inaccurate") and res.x is not None and np.all(np.isfinite(res.x))
+        w = w_bar + np.asarray(res.x) if ok else w_bar
+        return w, status, ok, int(res.info.iter)
+
+
+# ================================================================ controller
+@dataclass(frozen=True)
+class ObstacleSettings:
+    """Moving ships as soft obstacles: the horizontal distance to each predicted ship centre
+    must stay above ``radius`` + ``clearance`` (m); at most ``max_obstacles`` (0: none)."""
+
+    max_obstacles: int = 0
+    radius: Annotated[float, NonNegative()] = 5.0
+    clearance: Annotated[float, NonNegative()] = 2.0
+    weight: Annotated[float, Positive()] = 1e4
+    weight_l1: Annotated[float, Positive()] = 1e3
+    activation_range: Annotated[float, Positive()] = 100.0
+
+
+@dataclass(frozen=True)
+class MinTimeSettings:
+    """Go-to-goal in minimum time: free final time T in [T_min, T_max] (s), cost weight on T,
+    goal tolerance (m, horizontal); the goal is the last target, or ``goal`` (NED north, east).
+    Within ``hold_radius`` (m) of the goal the controller switches to holding it.
+    ``weight`` (cost per second) must dominate the stage costs of a full-thrust plan
+    (e.g. ODIN: R = 1e-3 at 100 N on three axes over 20 nodes is ~600), or the
+    optimum trades time for thrust and is slower than plain tracking.
+
+    The terminal goal constraint is soft: while the goal is farther than the horizon can
+    reach, T sits at T_max and the slack's penalty pulls the vehicle towards the goal; once
+    it is within reach, T shrinks. Keep T_max / (N rk4_substeps) well inside RK4's
+    stability limit for the vehicle's fastest mode (ODIN's roll: 3.5 rad/s, so < 0.8 s)."""
+
+    T_min: Annotated[float, Positive()] = 0.5
+    T_max: Annotated[float, Positive()] = 6.0
+    weight: Annotated[float, Positive()] = 1000.0
+    rk4_substeps: int = 2
+    goal: Annotated[tuple, Vec(2)] | None = None
+    goal_tolerance: Annotated[float, Positive()] = 0.5
+    hold_radius: Annotated[float, Positive()] = 1.0
+
+
+@dataclass(frozen=True)
+class NMPCSettings:
+    """Nonlinear MPC (see the module docstring); weights as in :class:`LinearMPCSettings`."""
+
+    horizon: int = 20
+    solver: Literal["ipopt", "sqp", "rti"] = "ipopt"
+    qpsol: Literal["osqp", "qrqp"] = "osqp"
+    sqp_iterations: int = 1
+    ipopt_max_iter: int = 100
+    ipopt_tol: Annotated[float, Positive()] = 1e-6
+    rk4_substeps: int = 1
+    q_diag: tuple[float, ...] = (1.0,) * 12
+    r_diag: tuple[float, ...] = (1e-3,) * 6
+    rd_diag: tuple[float, ...] = ()
+    input_min: tuple[float, ...] = (-20.0,) * 6
+    input_max: tuple[float, ...] = (20.0,) * 6
+    input_rate_max: tuple[float, ...] = ()
+    soft_bounds: tuple[SoftBound, ...] = (SoftBound("theta", -60.0, 60.0),)
+    slack_weight: Annotated[float, Positive()] = 1e4
+    slack_weight_l1: Annotated[float, Positive()] = 1e3
+    terminal: Literal["dare", "stage"] = "dare"
+    setpoint: Setpoint = Setpoint()
+    follow_targets: bool = False
+    reference_kind: Literal["pose", "course"] = "pose"
+    cruise_speed: float = 0.0
+    steady_input_target: bool = True
+    mode: Literal["tracking", "min_time"] = "tracking"
+    min_time: MinTimeSettings = MinTimeSettings()
+    obstacles: ObstacleSettings = ObstacleSettings()
+    estimator: EstimatorSettings = EstimatorSettings()
+    fallback: FallbackSettings = FallbackSettings()
+
+
+class NMPCController:
+    """Nonlinear MPC on the prediction model (body-wrench output; ``input_map`` as in the linear MPC)."""
+
+    def __init__(self, settings: NMPCSettings = NMPCSettings(), input_map: InputMap | None = None):
+        self.settings = settings
+        self.input_map = input_map or BodyWrenchInput()
+        s = settings
+        self.reference = ReferenceSource(s.setpoint.state(), follow_targets=s.follow_targets,
+                                         kind=s.reference_kind, cruise_speed=s.cruise_speed)
+        self.fallback = Fallback(s.fallback)
+        self.fail_next = 0  # tests: force this many solver failures
+        self._built_for = None
+
+    # -------------------------------------------------------------- set-up
+    def _solver_options(self):
+        s = self.settings
+        if s.solver == "ipopt":
+            ip = {"max_iter": s.ipopt_max_iter, "tol": s.ipopt_tol}
+            if s.fallback.max_solve_time > 0:
+                ip["max_wall_time"] = s.fallback.max_solve_time
+            return {"ipopt": ip}
+        if s.solver == "sqp":
+            return {"qpsol": s.qpsol, "max_iter": s.sqp_iterations}
+        return {}
+
+    def _problem(self, min_time: bool):
+        s, nu = self.settings, self.input_map.n_u
+        N = s.horizon
+        F = self.model.rk4(None, s.min_time.rk4_substeps) if min_time else self.model.rk4(self.dt, s.rk4_substeps)
+        mt = None
+        if min_time:
+            m = s.min_time
+            mt = {"T_min": m.T_min, "T_max": m.T_max, "weight": m.weight}
+        Q = self.Q.copy()
+        P = self.P.copy()
+        if min_time:  # position is the goal constraint's business, not the tracking cost's
+            Q[:2, :] = 0.0
+            Q[:, :2] = 0.0
+            P = P.copy()
+            P[:2, :] = 0.0
+            P[:, :2] = 0.0
+        return NMPCProblem(
+            F, NX, nu, NP, N, Q, self.R, P, Rd=self.Rd, u_min=self.u_min, u_max=self.u_max, du_max=self.du,
+            soft=self.soft, slack_l2=s.slack_weight, slack_l1=s.slack_weight_l1,
+            n_obs=s.obstacles.max_obstacles, obstacle_l2=s.obstacles.weight, obstacle_l1=s.obstacles.weight_l1,
+            min_time=mt, solver=s.solver, options=self._solver_options(), dt=self.dt)
+
+    def reset(self, context: ControlContext) -> None:
+        s, nu = self.settings, self.input_map.n_u
+        self.context = context
+        key = (id(context.params), float(context.dt))
+        self.dt = float(context.dt)
+        if self._built_for != key:
+            self.model = PredictionModel(context.params, self.input_map)
+            self.Q = np.diag(_vector(s.q_diag, NX, "q_diag"))
+            self.R = np.diag(_vector(s.r_diag, nu, "r_diag"))
+            self.Rd = np.diag(_vector(s.rd_diag, nu, "rd_diag", default=0.0))
+            self.u_min = _vector(s.input_min, nu, "input_min")
+            self.u_max = _vector(s.input_max, nu, "input_max")
+            self.du = (None if len(s.input_rate_max) == 0
+                       else _vector(s.input_rate_max, nu, "input_rate_max") * self.dt)
+            self.soft = [b.bounds_si() for b in s.soft_bounds]
+            x_ref = s.setpoint.state()
+            self.P = self._terminal_weight(x_ref)
+            self.tracking = self._problem(min_time=False)
+            self.min_time = self._problem(min_time=True) if s.mode == "min_time" else None
+            self._built_for = key
+        self.estimator = DisturbanceEstimator(context.params, self.dt, s.estimator)
+        self.reference.reset(context)
+        self.fallback.reset(context)
+        self.u_prev = np.zeros(nu)
+        self._w = {"tracking": None, "min_time": None}
+        self._holding = False
+        self._F_rollout = {}
+
+    def _terminal_weight(self, x_ref):
+        if self.settings.terminal == "stage":
+            return self.Q.copy()
+        p = np.zeros(NP)
+        u_ss = np.clip(self.model.steady_input(x_ref, p), self.u_min, self.u_max)
+        Ad, Bd, _ = self.model.discrete_linearization(x_ref, u_ss, p, self.dt)
+        try:
+            return dare_terminal_weight(Ad, Bd, self.Q, self.R)[0]
+        except (np.linalg.LinAlgError, ValueError):
+            return self.Q.copy()
+
+    # ----------------------------------------------------------------- step
+    def _goal(self):
+        g = self.settings.min_time.goal
+        if g is not None:
+            return np.array(g, float)
+        if self.context.targets:
+            return np.asarray(self.context.targets[-1].position_n, float)[:2]
+        return self.settings.setpoint.state()[:2]
+
+    def _cold_start(self, problem: NMPCProblem, x, x_ref, p, mode):
+        """An initial guess without a previous solution: the vehicle's PID rolled out on the
+        model over the horizon (a dynamically consistent trajectory; IPOPT then needs a
+        fraction of the iterations it needs from a constant guess)."""
+        import copy
+
+        w = problem.initial_guess(x, self.u_prev)
+        pid = copy.deepcopy(self.fallback.safe)
+        h = (self.settings.min_time.T_max if mode == "min_time" else problem.N * self.dt) / problem.N
+        F = self._F_rollout.get(h)
+        if F is None:
+            F = self._F_rollout[h] = self.model.rk4(h, max(1, int(math.ceil(h / 0.1))))
+        X = w[:(problem.N + 1) * NX].reshape(problem.N + 1, NX)
+        U = w[(problem.N + 1) * NX:(problem.N + 1) * NX + problem.N * problem.nu].reshape(problem.N, problem.nu)
+        xk = x.copy()
+        pid.dt = h
+        for k in range(problem.N):
+            tau = pid.track(xk, x_ref).wrench_b
+            uk = np.clip(self.input_map.steady_input(tau, self._nu_r(xk, p)), self.u_min, self.u_max)
+            U[k] = uk / problem.u_scale
+            xk = np.asarray(F(xk, uk, p)).ravel()
+            if not np.all(np.isfinite(xk)):
+                return problem.initial_guess(x, self.u_prev)
+            X[k + 1] = xk
+        return w
+
+    def _obstacles(self, t: float, h: float, problem: NMPCProblem, x):
+        """Ship centres predicted at the shooting nodes (N, n_obs, 2), radii, on/off flags.
+
+        The nearest ships (now) fill the slots; ships beyond ``activation_range`` are off.
+        """
+        ob = self.settings.obstacles
+        if problem.n_obs == 0:
+            return None, None, None
+        pos = np.zeros((problem.N, problem.n_obs, 2))
+        radii = np.full(problem.n_obs, ob.radius + ob.clearance)
+        active = np.zeros(problem.n_obs)
+        fn = self.context.ship_positions
+        if fn is None:
+            return pos, radii, active
+        now = np.asarray(fn(t), float).reshape(-1, 2)
+        if now.size == 0:
+            return pos, radii, active
+        dist = np.linalg.norm(now - x[:2], axis=1)
+        order = [i for i in np.argsort(dist) if dist[i] <= ob.activation_range][:problem.n_obs]
+        for k in range(1, problem.N + 1):
+            ships = np.asarray(fn(t + k * h), float).reshape(-1, 2)
+            pos[k - 1, :len(order)] = ships[order]
+        active[:len(order)] = 1.0
+        return pos, radii, active
+
+    def __call__(self, t, eta, nu):
+        with blas_single_thread():
+            return self._step(t, eta, nu)
+
+    def _step(self, t, eta, nu):
+        t0 = time.perf_counter()
+        s = self.settings
+        x = state_from(eta, nu)
+        p = self.estimator.update(x)
+        x_ref = self.reference(t, x)
+        mode = "tracking"
+        goal = np.zeros(2)
+        if s.mode == "min_time":
+            goal = self._goal()
+            if np.linalg.norm(x[:2] - goal) <= s.min_time.hold_radius:
+                self._holding = True
+            if self._holding:
+                x_ref[:2] = goal
+                x_ref[6:] = 0.0
+            else:
+                mode = "min_time"
+        problem = self.min_time if mode == "min_time" else self.tracking
+        u_ss = (np.clip(self.model.steady_input(x_ref, p), self.u_min, self.u_max)
+                if s.steady_input_target else np.zeros(self.input_map.n_u))
+        w_prev = self._w[mode]
+        if w_prev is None:
+            w0 = self._cold_start(problem, x, x_ref, p, mode)
+        else:
+            w0 = problem.shift(w_prev)
+            X0 = w0[:NX]
+            X0[:] = x  # the measured state is the first node (exactly so for the RTI)
+        T_guess = w0[-1] if mode == "min_time" else problem.N * self.dt
+        obs, radii, active = self._obstacles(t, T_guess / problem.N, problem, x)
+        par = problem.parameters(x, x_ref, u_ss, self.u_prev, p, obs, radii, active, goal,
+                                 s.min_time.goal_tolerance)
+        sol = problem.solve(par, w0)
+        over_time = s.fallback.max_solve_time > 0 and sol.solve_time > s.fallback.max_solve_time
+        if self.fail_next > 0:
+            self.fail_next -= 1
+            sol.ok, sol.status = False, "forced failure"
+        nu_r = self._nu_r(x, p)
+        if sol.ok and not over_time:
+            self._w[mode] = sol.w
+            u = self._admissible(sol.u[0])
+            self.fallback.succeeded(sol.u)
+            status = "ok"
+            tau = self.input_map.wrench_numpy(u, nu_r)
+        else:
+            self._w[mode] = None if not sol.ok else sol.w
+            kind, value, status = self.fallback.next(x, x_ref)
+            if kind == "u":
+                u = self._admissible(value)
+                tau = self.input_map.wrench_numpy(u, nu_r)
+            else:
+                tau = value
+                u = np.clip(self.input_map.steady_input(tau, nu_r), self.u_min, self.u_max)
+        self.u_prev = u
+        self.estimator.applied(tau)
+        info = ControllerInfo(
+            status=status, solve_time=time.perf_counter() - t0, cost=sol.cost,
+            predicted_eta=sol.x[1:, :6] if sol.ok else None,
+            extra={"solver_status": sol.status, "iterations": sol.iterations, "nlp_time": sol.solve_time,
+                   "mode": mode, "final_time": sol.T, "slack_max": sol.slack_max,
+                   "obstacle_slack_max": sol.obstacle_slack_max, "u": u, "reference": x_ref,
+                   "current_estimate_n": p[0:3].copy(), "disturbance_estimate_b": p[6:12].copy()})
+        return Command(wrench_b=np.asarray(tau, float)), info
+
+    def _admissible(self, u):
+        u = np.clip(u, self.u_min, self.u_max)
+        if self.du is not None:
+            u = np.clip(u, self.u_prev - self.du, self.u_prev + self.du)
+        return u
+
+    @staticmethod
+    def _nu_r(x, p):
+        R = frames.rotation_from_euler(*x[3:6])
+        return x[6:12] - np.concatenate([R.T @ p[0:3], np.zeros(3)])
+
+
+__all__ = ["NMPCProblem", "NMPCSolution", "NMPCSettings", "NMPCController", "ObstacleSettings", "MinTimeSettings"]

@@ -1,0 +1,329 @@
+"""The MPCs' prediction model: Fossen's 6DOF equations written once in CasADi.
+
+Built from the same :class:`uwsim.params.VehicleParams` as the plant, term for
+term the equations of :func:`uwsim.fossen.body_state_derivative` (Fossen 2011,
+eq. 10.2, with the fluid-acceleration force of seed 000, eqs. 5-7):
+
+    (M_RB + M_A) nu' = tau(u, nu_r) + d_b - C_RB(nu) nu - C_A(nu_r) nu_r
+                       - D_l nu_r - D_q (|nu_r| o nu_r) + W and B at CG and CB
+                       + rho V a_c at the CB + M_A nu_c',
+
+    eta' = J(eta) nu = [R_nb(Theta) nu_1, T_Theta(Theta) nu_2]      (Fossen 2011, eq. 2.40)
+
+State ``x = [eta (6, NED, ZYX Euler), nu (6, FRD)]`` (12). Euler kinematics are
+singular at theta = +-90 deg: bound pitch in every MPC that uses this model.
+
+Parameters ``p = [v_c_n (3), a_c_n (3), d_b (6)]`` (12): the water velocity and
+its material acceleration in NED, taken constant over the horizon (the
+current estimate of the MPCs), and an additive body-wrench disturbance (for
+offset-free control). ``nu_r = nu - [R_nb^T v_c_n, 0]`` and
+``nu_c' = [R_nb^T a_c_n - omega x v_c_b, 0]`` (Fossen 2011, eq. 10.8).
+
+Inputs go through an :class:`InputMap` ``u -> tau(u, nu_r)`` (the hook for
+actuator models): :class:`BodyWrenchInput` (``tau = u``, 6 inputs) and
+:class:`LinearThrustInput` (``tau = B u``, e.g. ODIN's eight thrusters with an
+allocation matrix computed from the model's thruster sites). The LAUV's fin map
+(lift ~ u_r^2 delta) needs ``nu_r`` and is left for the actuator work: the
+signature already carries it.
+
+Provided: the continuous dynamics ``f(x, u, p)``, RK4 discretization (with a
+step length input for free-final-time problems), CasADi Jacobians, and the
+exact zero-order-hold discretization of a linearization (:func:`discretize_zoh`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import scipy.linalg
+
+from . import frames
+from .params import VehicleParams
+
+NX = 12
+"""State size: eta (6) and nu (6)."""
+NP = 12
+"""Model parameter size: v_c_n (3), a_c_n (3), d_b (6)."""
+STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
+"""Names of the state entries, in order (Fossen's symbols)."""
+ANGLE_INDICES = (3, 4, 5)
+"""Indices of the Euler angles in x (wrapped when taking differences)."""
+
+P_CURRENT = slice(0, 3)
+P_CURRENT_ACCEL = slice(3, 6)
+P_WRENCH = slice(6, 12)
+
+
+def model_parameters(v_c_n=(0.0, 0.0, 0.0), a_c_n=(0.0, 0.0, 0.0), d_b=(0.0,) * 6) -> np.ndarray:
+    """The parameter vector p = [v_c_n, a_c_n, d_b] of :class:`PredictionModel`."""
+    return np.concatenate([np.asarray(v_c_n, float), np.asarray(a_c_n, float), np.asarray(d_b, float)])
+
+
+def state_index(name: str) -> int:
+    """Index of a state by name ('x', ..., 'psi', 'u', ..., 'r')."""
+    return STATE_NAMES.index(name)
+
+
+# ---------------------------------------------------------------- input maps
+class InputMap:
+    """``u -> tau_b(u, nu_r)``: how the MPC's inputs make a body wrench (FRD, about the origin).
+
+    Subclasses give ``n_u``, ``names`` and :meth:`wrench` (symbolic, CasADi SX or MX).
+    :meth:`steady_input` inverts the map for a wanted wrench (least squares).
+    """
+
+    n_u: int = 6
+    names: tuple[str, ...] = ()
+
+    def wrench(self, u, nu_r):
+        raise NotImplementedError
+
+    def wrench_numpy(self, u, nu_r) -> np.ndarray:
+        raise NotImplementedError
+
+    def steady_input(self, tau_b: np.ndarray, nu_r: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+
+class BodyWrenchInput(InputMap):
+    """The body wrench itself is the input: tau = u (6)."""
+
+    n_u = 6
+    names = ("X", "Y", "Z", "K", "M", "N")
+
+    def wrench(self, u, nu_r):
+        return u
+
+    def wrench_numpy(self, u, nu_r):
+        return np.asarray(u, float)
+
+    def steady_input(self, tau_b, nu_r):
+        return np.asarray(tau_b, float).copy()
+
+
+class LinearThrustInput(InputMap):
+    """Thrusters with fixed directions: tau = B u, B the 6 x n allocation matrix (N -> N, N m)."""
+
+    def __init__(self, B, names=None):
+        B = np.array(B, dtype=float)
+        if B.ndim != 2 or B.shape[0] != 6:
+            raise ValueError(f"allocation matrix must be 6 x n, found shape {B.shape}")
+        self.B = B
+        self.n_u = B.shape[1]
+        self.names = tuple(names) if names is not None else tuple(f"thruster_{i}" for i in range(self.n_u))
+        self._pinv = np.linalg.pinv(B)
+
+    def wrench(self, u, nu_r):
+        return ca.DM(self.B) @ u
+
+    def wrench_numpy(self, u, nu_r):
+        return self.B @ np.asarray(u, float)
+
+    def steady_input(self, tau_b, nu_r):
+        """The least-norm thrusts giving tau_b (exact when tau_b is in the range of B)."""
+        return self._pinv @ np.asarray(tau_b, float)
+
+
+# ------------------------------------------------------- symbolic dynamics
+def _skew_cross(a, b):
+    return ca.vertcat(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _coriolis_force(M: np.ndarray, nu):
+    """C(nu) nu in Kirchhoff form (Fossen 2011, eq. 3.46 / 6.43): [w x p1, v x p1 + w x p2], p = M nu."""
+    p = ca.DM(M) @ nu
+    v, w = nu[0:3], nu[3:6]
+    return ca.vertcat(_skew_cross(w, p[0:3]), _skew_cross(v, p[0:3]) + _skew_cross(w, p[3:6]))
+
+
+def rotation_sym(phi, theta, psi):
+    """R_nb(Theta) for ZYX Euler angles (Fossen 2011, eq. 2.18), CasADi."""
+    cf, sf = ca.cos(phi), ca.sin(phi)
+    ct, st = ca.cos(theta), ca.sin(theta)
+    cp, sp = ca.cos(psi), ca.sin(psi)
+    return ca.vertcat(
+        ca.horzcat(cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st),
+        ca.horzcat(sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf),
+        ca.horzcat(-st, ct * sf, ct * cf),
+    )
+
+
+def euler_rate_sym(phi, theta):
+    """T_Theta (Fossen 2011, eq. 2.41), CasADi; singular at theta = +-pi/2."""
+    cf, sf = ca.cos(phi), ca.sin(phi)
+    ct, tt = ca.cos(theta), ca.tan(theta)
+    return ca.vertcat(ca.horzcat(1, sf * tt, cf * tt), ca.horzcat(0, cf, -sf), ca.horzcat(0, sf / ct, cf / ct))
+
+
+def rk4_step(f, x, u, p, h, steps: int = 1):
+    """``steps`` classical RK4 steps of length h / steps for x' = f(x, u, p), u held (zero-order hold)."""
+    dt = h / steps
+    for _ in range(steps):
+        k1 = f(x, u, p)
+        k2 = f(x + 0.5 * dt * k1, u, p)
+        k3 = f(x + 0.5 * dt * k2, u, p)
+        k4 = f(x + dt * k3, u, p)
+        x = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+def discretize_zoh(A: np.ndarray, B: np.ndarray, c: np.ndarray | None, dt: float):
+    """Exact zero-order-hold discretization of x' = A x + B u + c over dt.
+
+    exp(dt [[A, B, c], [0, 0, 0], [0, 0, 0]]) = [[Ad, Bd, cd], [0, I, 0], [0, 0, 1]]
+    (Van Loan's augmented matrix): Ad = e^{A dt}, Bd = int_0^dt e^{A s} ds B, cd likewise
+    with c. Returns (Ad, Bd, cd).
+    """
+    nx, nu = B.shape
+    if c is None:
+        c = np.zeros(nx)
+    n = nx + nu + 1
+    Maug = np.zeros((n, n))
+    Maug[:nx, :nx] = A
+    Maug[:nx, nx:nx + nu] = B
+    Maug[:nx, -1] = c
+    E = scipy.linalg.expm(Maug * dt)
+    return E[:nx, :nx], E[:nx, nx:nx + nu], E[:nx, -1]
+
+
+@dataclass(frozen=True)
+class Linearization:
+    """x' ~ A x + B u + c about (x0, u0): A = df/dx, B = df/du, c = f(x0, u0) - A x0 - B u0."""
+
+    A: np.ndarray
+    B: np.ndarray
+    c: np.ndarray
+    f0: np.ndarray
+
+
+class PredictionModel:
+    """Fossen's 6DOF vehicle in CasADi (see the module docstring for the equations).
+
+    Args:
+        params: the vehicle (``uwsim.load_params(name)``), the plant's own parameters.
+        input_map: ``u -> tau``; default :class:`BodyWrenchInput`.
+
+    Attributes (CasADi Functions, SX, so ``expand`` is free):
+        f(x, u, p) -> x': continuous dynamics (12).
+        rest(x, p) -> everything on the right of M nu' except tau(u) (6).
+        jac(x, u, p) -> (f, df/dx, df/du): one call for a linearization.
+    """
+
+    def __init__(self, params: VehicleParams, input_map: InputMap | None = None):
+        self.params = params
+        self.input_map = input_map if input_map is not None else BodyWrenchInput()
+        self.nx, self.np_ = NX, NP
+        self.nu = self.input_map.n_u
+        self.M_inv = np.linalg.inv(params.M)
+        x = ca.SX.sym("x", NX)
+        u = ca.SX.sym("u", self.nu)
+        p = ca.SX.sym("p", NP)
+        rest, nu_r = self._rest(x, p)
+        tau = self.input_map.wrench(u, nu_r)
+        nu_dot = ca.DM(self.M_inv) @ (tau + rest)
+        eta_dot = self._kinematics(x)
+        xdot = ca.vertcat(eta_dot, nu_dot)
+        self._x, self._u, self._p, self._xdot = x, u, p, xdot
+        self.f = ca.Function("f", [x, u, p], [xdot], ["x", "u", "p"], ["xdot"])
+        self.rest = ca.Function("rest", [x, p], [rest], ["x", "p"], ["rest"])
+        self.jac = ca.Function("linearization", [x, u, p], [xdot, ca.jacobian(xdot, x), ca.jacobian(xdot, u)],
+                               ["x", "u", "p"], ["f", "A", "B"])
+
+    # ----------------------------------------------------------- equations
+    def _kinematics(self, x):
+        phi, theta, psi = x[3], x[4], x[5]
+        R = rotation_sym(phi, theta, psi)
+        return ca.vertcat(R @ x[6:9], euler_rate_sym(phi, theta) @ x[9:12])
+
+    def _rest(self, x, p):
+        """(M nu' - tau(u), nu_r): all forces but the inputs (Fossen 2011, eq. 10.2)."""
+        prm = self.params
+        R = rotation_sym(x[3], x[4], x[5])
+        nu = x[6:12]
+        omega = nu[3:6]
+        v_c_n, a_c_n, d_b = p[P_CURRENT], p[P_CURRENT_ACCEL], p[P_WRENCH]
+        v_c_b = R.T @ v_c_n
+        a_c_b = R.T @ a_c_n
+        nu_r = nu - ca.vertcat(v_c_b, 0, 0, 0)
+        nu_c_dot = ca.vertcat(a_c_b - _skew_cross(omega, v_c_b), 0, 0, 0)  # Fossen 2011, eq. 10.8
+        down_b = R[2, :].T  # R_nb^T [0, 0, 1]
+        f_g = prm.W * down_b
+        f_b = -prm.B * down_b
+        f_fk = prm.rho * prm.volume * a_c_b
+        r_g, r_b = ca.DM(prm.r_g), ca.DM(prm.r_b)
+        restoring = ca.vertcat(f_g + f_b, _skew_cross(r_g, f_g) + _skew_cross(r_b, f_b))  # -g(eta), eq. 4.6
+        damping = -(ca.DM(prm.D_l) @ nu_r) - ca.DM(prm.D_q) @ (ca.fabs(nu_r) * nu_r)  # eqs. 6.59-6.61
+        fluid_accel = ca.vertcat(f_fk, _skew_cross(r_b, f_fk)) + ca.DM(prm.M_A) @ nu_c_dot  # seed 000, 5-7
+        rest = (d_b - _coriolis_force(prm.M_A, nu_r) + damping + restoring + fluid_accel
+                - _coriolis_force(prm.M_RB, nu))
+        return rest, nu_r
+
+    # ------------------------------------------------------ discretization
+    def rk4(self, dt: float | None = None, steps: int = 1, name: str = "F") -> ca.Function:
+        """Discrete model F(x, u, p) = RK4 over dt in ``steps`` substeps; with dt None,
+        F(x, u, p, h) takes the step length h as a fourth input (free final time)."""
+        x, u, p = ca.SX.sym("x", NX), ca.SX.sym("u", self.nu), ca.SX.sym("p", NP)
+        if dt is None:
+            h = ca.SX.sym("h")
+            return ca.Function(name, [x, u, p, h], [rk4_step(self.f, x, u, p, h, steps)],
+                               ["x", "u", "p", "h"], ["x_next"])
+        return ca.Function(name, [x, u, p], [rk4_step(self.f, x, u, p, float(dt), steps)],
+                           ["x", "u", "p"], ["x_next"])
+
+    def linearize(self, x0, u0, p) -> Linearization:
+        """A, B, c of the continuous dynamics about (x0, u0) (one CasADi call)."""
+        f0, A, B = self.jac(x0, u0, p)
+        f0 = np.asarray(f0).ravel()
+        A, B = np.asarray(A), np.asarray(B)
+        c = f0 - A @ np.asarray(x0, float) - B @ np.asarray(u0, float)
+        return Linearization(A, B, c, f0)
+
+    def discrete_linearization(self, x0, u0, p, dt: float):
+        """(Ad, Bd, cd): exact ZOH discretization of the linearization about (x0, u0)."""
+        lin = self.linearize(x0, u0, p)
+        return discretize_zoh(lin.A, lin.B, lin.c, dt)
+
+    # ------------------------------------------------------------ numerics
+    def f_numpy(self, x, u, p) -> np.ndarray:
+        return np.asarray(self.f(x, u, p)).ravel()
+
+    def steady_input(self, x_ref, p) -> np.ndarray:
+        """The input that holds nu' = 0 at x_ref: tau = -rest(x_ref, p), through the input map.
+
+        Exact for full-rank maps (body wrench, ODIN's thrusters); least squares otherwise.
+        """
+        x_ref = np.asarray(x_ref, float)
+        rest = np.asarray(self.rest(x_ref, p)).ravel()
+        R = frames.rotation_from_euler(*x_ref[3:6])
+        nu_r = x_ref[6:12] - np.concatenate([R.T @ np.asarray(p)[P_CURRENT], np.zeros(3)])
+        return self.input_map.steady_input(-rest, nu_r)
+
+    def parameter_jacobian_rk4(self, dt: float, steps: int = 1, index=None) -> ca.Function:
+        """G(x, u, p) -> (F, dF_nu/dp[index]): the RK4 step and the sensitivity of its velocity
+        part to some parameters (all by default), for the disturbance estimator."""
+        x, u, p = ca.SX.sym("x", NX), ca.SX.sym("u", self.nu), ca.SX.sym("p", NP)
+        xn = rk4_step(self.f, x, u, p, float(dt), steps)
+        index = list(range(NP)) if index is None else [int(i) for i in index]
+        return ca.Function("G", [x, u, p], [xn, ca.jacobian(xn[6:12], p[index])], ["x", "u", "p"],
+                           ["x_next", "dF_nu_dp"])
+
+
+def state_from(eta, nu) -> np.ndarray:
+    """x = [eta, nu] (12)."""
+    return np.concatenate([np.asarray(eta, float), np.asarray(nu, float)])
+
+
+def state_error(x, x_ref) -> np.ndarray:
+    """x - x_ref with the Euler angle differences wrapped to (-pi, pi]."""
+    e = np.asarray(x, float) - np.asarray(x_ref, float)
+    e[3:6] = frames.wrap_angle(e[3:6])
+    return e
+
+
+def unwrap_reference(x_ref, x) -> np.ndarray:
+    """x_ref with its angles moved by multiples of 2 pi to lie within pi of x's (for quadratic costs)."""
+    r = np.array(x_ref, float)
+    r[3:6] = np.asarray(x, float)[3:6] + frames.wrap_angle(r[3:6] - np.asarray(x, float)[3:6])
+    return r

@@ -1,0 +1,190 @@
+"""The MPCs' CasADi prediction model against the plant's equations and the simulator."""
+
+import mujoco
+import numpy as np
+import pytest
+import scipy.linalg
+from scipy.integrate import solve_ivp
+
+from uwsim import Simulator, frames, load_params
+from uwsim.currents import as_current
+from uwsim.fossen import body_state_derivative
+from uwsim.prediction import (BodyWrenchInput, LinearThrustInput, PredictionModel, discretize_zoh,
+                              model_parameters, rk4_step, state_from)
+
+CURRENT = np.array([0.2, -0.1, 0.05])
+
+
+def random_states(seed, n=5):
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        eta = np.concatenate([rng.normal(size=3) * 5, rng.uniform(-0.6, 0.6, 3)])
+        yield eta, rng.normal(size=6) * 0.5, rng.normal(size=6) * np.array([10, 10, 10, 1, 1, 1]), \
+            rng.normal(size=3) * 0.3
+
+
+def odin_allocation_matrix(sim):
+    """6 x 8 wrench per newton of each thruster, from the model's sites (models/odin/README.md)."""
+    m = sim.model
+    cols = []
+    for s in "hv":
+        for i in range(1, 5):
+            sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"thruster_{s}{i}")
+            r = frames.vector_frd_from_flu(m.site_pos[sid])
+            f = frames.vector_frd_from_flu(frames.rotation_from_quat(m.site_quat[sid])[:, 2])
+            cols.append(np.concatenate([f, np.cross(r, f)]))
+    return np.column_stack(cols)
+
+
+def test_casadi_dynamics_match_fossen(vehicle):
+    """f(x, u, p) against uwsim.fossen.body_state_derivative and eta' = J(eta) nu (Fossen eq. 2.40).
+
+    The same arithmetic in another order: agreement to round-off. Accelerations
+    here are at most ~100 (LAUV roll), so 1e-10 absolute leaves a 1e3 margin over
+    double precision.
+    """
+    params = load_params(vehicle)
+    model = PredictionModel(params)
+    for eta, nu, tau, v_c in random_states(3):
+        R = frames.rotation_from_euler(*eta[3:])
+        nu_dot = body_state_derivative(params, 0.0, eta[:3], R, nu, tau, as_current(v_c))
+        xdot = model.f_numpy(state_from(eta, nu), tau, model_parameters(v_c))
+        np.testing.assert_allclose(xdot[6:], nu_dot, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(xdot[:3], R @ nu[:3], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(xdot[3:6], frames.euler_rate_matrix(*eta[3:5]) @ nu[3:], rtol=0, atol=1e-12)
+
+
+def test_disturbance_wrench_and_current_acceleration_enter_like_the_plant(vehicle):
+    """d_b adds M^-1 d_b; a_c_n gives the Froude-Krylov and M_A nu_c' terms of fossen (to 1e-10)."""
+    params = load_params(vehicle)
+    model = PredictionModel(params)
+    eta, nu, tau, v_c = next(random_states(4))
+    a_c = np.array([0.05, -0.02, 0.01])
+    x = state_from(eta, nu)
+    d = np.array([1.0, -2.0, 0.5, 0.1, -0.2, 0.3])
+    base = model.f_numpy(x, tau, model_parameters(v_c))
+    with_d = model.f_numpy(x, tau, model_parameters(v_c, d_b=d))
+    np.testing.assert_allclose(with_d[6:] - base[6:], np.linalg.solve(params.M, d), atol=1e-10)
+
+    class Accelerating:
+        def velocity(self, t, p):
+            return v_c
+
+        def acceleration(self, t, p):
+            return a_c
+
+    R = frames.rotation_from_euler(*eta[3:])
+    nu_dot = body_state_derivative(params, 0.0, eta[:3], R, nu, tau, Accelerating())
+    np.testing.assert_allclose(model.f_numpy(x, tau, model_parameters(v_c, a_c))[6:], nu_dot, atol=1e-10)
+
+
+@pytest.mark.parametrize("vehicle, bound", [("lauv", 1e-6), ("odin", 2e-7)])
+def test_one_step_prediction_matches_simulator(vehicle, bound):
+    """RK4 prediction over one 0.1 s control period against uwsim.Simulator (RK4, body wrench, current).
+
+    The model is integrated with 100 substeps (its own error is < 1e-9: halving
+    the substeps changes it by less). The simulator's RK4 error over the
+    period is what remains: measured 2.9e-7 (LAUV, whose roll accelerates at
+    ~10 rad/s^2 here) and 6e-8 (ODIN) at dt = 5 ms, shrinking ~8x per halving of
+    dt (MuJoCo's RK4 on the quaternion). Bounds: about 3x the measured error;
+    the halving must cut the error by more than 5x (so it is integration error,
+    not a model difference, which would not shrink).
+    """
+    model = PredictionModel(load_params(vehicle))
+    eta0 = np.array([1.0, 2.0, 5.0, 0.1, -0.2, 0.3])
+    nu0 = np.array([0.5, 0.1, -0.1, 0.2, 0.1, -0.2])
+    tau = np.array([5.0, -3.0, 2.0, 0.5, -0.7, 0.4])
+    F = model.rk4(0.1, steps=100)
+    x_pred = np.asarray(F(state_from(eta0, nu0), tau, model_parameters(CURRENT))).ravel()
+    errors = []
+    for dt in (0.01, 0.005):
+        sim = Simulator(vehicle, dt=dt, integrator="RK4", current=CURRENT)
+        sim.reset(eta0, nu0)
+        sim.apply_body_wrench(tau)
+        sim.step(round(0.1 / dt))
+        e = x_pred - state_from(sim.eta, sim.nu)
+        e[3:6] = frames.wrap_angle(e[3:6])
+        errors.append(np.abs(e).max())
+    assert errors[1] < bound
+    assert errors[0] / errors[1] > 5.0
+
+
+def test_jacobians_match_central_differences(vehicle):
+    """CasADi's A = df/dx, B = df/du against central differences (h = 1e-6: error ~1e-9 of the scale)."""
+    model = PredictionModel(load_params(vehicle))
+    eta, nu, tau, v_c = next(random_states(7))
+    x, p = state_from(eta, nu), model_parameters(v_c)
+    lin = model.linearize(x, tau, p)
+    h = 1e-6
+    A_fd = np.column_stack([(model.f_numpy(x + h * e, tau, p) - model.f_numpy(x - h * e, tau, p)) / (2 * h)
+                            for e in np.eye(12)])
+    B_fd = np.column_stack([(model.f_numpy(x, tau + h * e, p) - model.f_numpy(x, tau - h * e, p)) / (2 * h)
+                            for e in np.eye(6)])
+    scale = max(1.0, np.abs(lin.A).max())
+    np.testing.assert_allclose(lin.A, A_fd, atol=1e-6 * scale)
+    np.testing.assert_allclose(lin.B, B_fd, atol=1e-6 * max(1.0, np.abs(lin.B).max()))
+    np.testing.assert_allclose(lin.A @ x + lin.B @ tau + lin.c, lin.f0, atol=1e-12 * scale * 10)
+
+
+def test_zoh_discretization_is_exact():
+    """discretize_zoh against the exact solution of x' = A x + B u + c with u held (DOP853, 1e-12).
+
+    A scalar case against the closed form too: Ad = e^{a dt}, Bd = (e^{a dt} - 1) b / a.
+    """
+    a, b, c, dt = -0.7, 2.0, 0.3, 0.4
+    Ad, Bd, cd = discretize_zoh(np.array([[a]]), np.array([[b]]), np.array([c]), dt)
+    assert Ad[0, 0] == pytest.approx(np.exp(a * dt), rel=1e-14)
+    assert Bd[0, 0] == pytest.approx((np.exp(a * dt) - 1) * b / a, rel=1e-13)
+    assert cd[0] == pytest.approx((np.exp(a * dt) - 1) * c / a, rel=1e-13)
+
+    model = PredictionModel(load_params("odin"))
+    eta, nu, tau, v_c = next(random_states(9))
+    x0 = state_from(eta, nu)
+    p = model_parameters(v_c)
+    lin = model.linearize(x0, tau, p)
+    Ad, Bd, cd = discretize_zoh(lin.A, lin.B, lin.c, 0.1)
+    u = tau + 1.0
+    sol = solve_ivp(lambda t, x: lin.A @ x + lin.B @ u + lin.c, (0, 0.1), x0, method="DOP853",
+                    rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(Ad @ x0 + Bd @ u + cd, sol.y[:, -1], atol=1e-10)
+    np.testing.assert_allclose(Ad, scipy.linalg.expm(lin.A * 0.1), atol=1e-13)
+
+
+def test_rk4_of_linear_model_is_fourth_order():
+    """rk4_step on x' = a x: one step gives the degree-4 Taylor polynomial of e^{a h} (exactly)."""
+    import casadi as ca
+
+    x = ca.SX.sym("x")
+    f = ca.Function("f", [x, ca.SX.sym("u", 0), ca.SX.sym("p", 0)], [-2.0 * x])
+    step = ca.Function("s", [x], [rk4_step(f, x, ca.DM.zeros(0), ca.DM.zeros(0), 0.1)])
+    z = -0.2
+    assert float(step(1.0)) == pytest.approx(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24, rel=1e-15)
+
+
+def test_linear_thrust_map_equals_wrench_model():
+    """ODIN with eight thrusters, tau = B u (B from the model's sites): same dynamics as the wrench B u.
+
+    steady_input inverts the map (least norm): B (B^+ tau) = tau for B of rank 6 (to 1e-12).
+    """
+    sim = Simulator("odin")
+    B = odin_allocation_matrix(sim)
+    assert np.linalg.matrix_rank(B) == 6
+    thrusters = PredictionModel(sim.params, LinearThrustInput(B))
+    wrench = PredictionModel(sim.params, BodyWrenchInput())
+    rng = np.random.default_rng(1)
+    u = rng.normal(size=8) * 10
+    eta, nu, _, v_c = next(random_states(11))
+    x, p = state_from(eta, nu), model_parameters(v_c)
+    np.testing.assert_allclose(thrusters.f_numpy(x, u, p), wrench.f_numpy(x, B @ u, p), atol=1e-12)
+    tau = rng.normal(size=6) * 10
+    np.testing.assert_allclose(B @ thrusters.input_map.steady_input(tau, nu), tau, atol=1e-12)
+    assert thrusters.nu == 8 and thrusters.linearize(x, u, p).B.shape == (12, 8)
+
+
+def test_steady_input_holds_the_reference(vehicle):
+    """u_ss = steady_input(x_ref, p) makes nu' = 0 at x_ref (exact for full-rank maps: 1e-10)."""
+    model = PredictionModel(load_params(vehicle))
+    x_ref = state_from([3, 1, 8, 0.1, -0.1, 0.5], [1.0, 0, 0, 0, 0, 0])
+    p = model_parameters([0.3, -0.2, 0.0])
+    u_ss = model.steady_input(x_ref, p)
+    assert np.abs(model.f_numpy(x_ref, u_ss, p)[6:]).max() < 1e-10
