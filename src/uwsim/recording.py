@@ -292,8 +292,10 @@ class McapRecorder:
 
 
 def _json_default(x):
-    if isinstance(x, (np.floating, np.integer)):
+    if isinstance(x, (np.floating, np.integer, np.bool_)):
         return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
     raise TypeError(f"not JSON serialisable: {type(x).__name__}")
 
 

@@ -172,7 +172,12 @@ class Run:
             stop.restore()
             if bar is not None:
                 bar.close()
-            final = self._final_record(recorders, history, status, info, command)
+            try:
+                final = self._final_record(recorders, history, status, info, command)
+            except Exception as exc:  # the records up to here still get closed below
+                final = None
+                if status == "completed":
+                    status, message = "error", f"logging the final state failed: {type(exc).__name__}: {exc}"
             for rec in recorders:
                 rec.close()
         wall = time.perf_counter() - wall0
