@@ -27,7 +27,8 @@ def write_plots(out_dir: Path, rows: list, targets: list) -> list[Path]:
     for i in range(3):
         axes[i, 0].plot(t, eta[:, i])
         axes[i, 0].set_ylabel(labels_p[i])
-        axes[i, 1].plot(t, np.degrees(eta[:, 3 + i]))
+        angle = np.unwrap(eta[:, 3 + i]) if i == 2 else eta[:, 3 + i]
+        axes[i, 1].plot(t, np.degrees(angle))
         axes[i, 1].set_ylabel(["roll (deg)", "pitch (deg)", "yaw (deg)"][i])
     axes[2, 0].invert_yaxis()
     for ax in axes[-1]:
