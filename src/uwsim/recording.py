@@ -229,8 +229,11 @@ class McapRecorder:
 
     def _write(self, topic: str, t: float, msg: dict):
         ns = int(round(t * 1e9))
-        self._writer.add_message(self._channels[topic], log_time=ns, publish_time=ns,
-                                 data=json.dumps(msg, allow_nan=False, default=_json_default).encode())
+        try:
+            data = json.dumps(msg, allow_nan=False, default=_json_default)
+        except ValueError:  # NaN or infinity somewhere: JSON has no such numbers, write null
+            data = json.dumps(_finite_or_null(msg), allow_nan=False, default=_json_default)
+        self._writer.add_message(self._channels[topic], log_time=ns, publish_time=ns, data=data.encode())
         self.counts[topic] += 1
 
     def _write_scene(self, t: float):
@@ -289,6 +292,19 @@ class McapRecorder:
     def close(self):
         self._writer.finish()
         self._file.close()
+
+
+def _finite_or_null(x):
+    """A copy of a message with every non-finite number replaced by None."""
+    if isinstance(x, dict):
+        return {k: _finite_or_null(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite_or_null(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _finite_or_null(x.tolist())
+    if isinstance(x, (float, np.floating)) and not math.isfinite(x):
+        return None
+    return x
 
 
 def _json_default(x):
