@@ -165,3 +165,11 @@ def test_state_properties_are_copies_in_fossen_conventions():
     for key in ("M_RB", "M_A", "D_l", "D_q", "r_g", "r_b"):
         assert isinstance(getattr(sim.params, key), np.ndarray)
     assert sim.params.W > 0 and sim.params.B > 0
+
+
+def test_a_scene_with_mujocos_fluid_model_is_refused():
+    from uwsim.catalog import vehicle_dir
+
+    xml = (vehicle_dir("odin") / "odin.xml").read_text().replace('density="0"', 'density="1000"')
+    with pytest.raises(ConfigError, match="fluid model"):
+        Simulator("odin", xml=xml)

@@ -135,7 +135,7 @@ class GaussMarkovCurrent(CurrentModel):
 
     v_c_n = V [cos(alpha) cos(beta), cos(alpha) sin(beta), sin(alpha)] with speed V
     (m/s), horizontal direction beta (rad from north, towards east) and vertical
-    angle alpha (rad, positive down); cf. Fossen 2011, eq. 8.78. The three
+    angle alpha (rad, positive down); cf. Fossen 2011, section 8.3. The three
     processes are sampled every ``sample_period`` seconds with the exact
     discretization and joined linearly, so the current is continuous, its
     acceleration is the bounded slope of each segment, and the statistics do

@@ -7,6 +7,7 @@ for every field.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -201,8 +202,6 @@ class Scenario:
 
     def with_changes(self, *, duration: float | None = None, seed: int | None = None) -> "Scenario":
         """The scenario with a command-line duration or seed put in (validated)."""
-        import dataclasses
-
         changes: dict[str, Any] = {}
         if duration is not None:
             if not (math.isfinite(duration) and duration > 0):

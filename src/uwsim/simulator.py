@@ -181,6 +181,9 @@ class Simulator:
         self._dof_adr = int(m.jnt_dofadr[jnt])
         if m.body_simple[self._body_id] != 0:
             raise ConfigError(f"body '{self.params.body}' needs simple=\"false\"", field="xml")
+        if m.opt.density != 0 or m.opt.viscosity != 0:
+            raise ConfigError("the scene enables MuJoCo's fluid model (option density/viscosity); "
+                              "uwsim adds the water itself: set both to 0", field="xml")
         # entries of the free joint's lower-triangular 6x6 block inside the sparse d.M
         a = self._dof_adr
         flat_M, flat_K = [], []
