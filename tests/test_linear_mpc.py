@@ -5,9 +5,17 @@ import pytest
 
 from uwsim import load_params
 from uwsim.controllers.base import ControlContext
-from uwsim.controllers.linear_mpc import (DeltaUMPC, LinearMPCController, LinearMPCProblem, LinearMPCSettings,
-                                          condensed_solution, dare_terminal_weight, delta_u_augment,
-                                          delta_u_closed_form, delta_u_prediction)
+from uwsim.controllers.linear_mpc import (
+    DeltaUMPC,
+    LinearMPCController,
+    LinearMPCProblem,
+    LinearMPCSettings,
+    condensed_solution,
+    dare_terminal_weight,
+    delta_u_augment,
+    delta_u_closed_form,
+    delta_u_prediction,
+)
 from uwsim.controllers.mpc_common import Setpoint, SoftBound
 from uwsim.prediction import PredictionModel, model_parameters, state_from
 
@@ -35,7 +43,7 @@ def test_unconstrained_mpc_equals_closed_form(vehicle):
     OSQP at eps 1e-10 with polishing solves the equality-constrained QP to ~1e-9
     of the inputs' scale (tens of newtons): bound 1e-6 relative.
     """
-    model, Ad, Bd, cd, x_lin, u_lin = linearized(vehicle, at_equilibrium=False)
+    _, Ad, Bd, cd, x_lin, u_lin = linearized(vehicle, at_equilibrium=False)
     N = 15
     Q = np.array([0, 0, 1, 10, 1, 10, 10, 1, 1, 0.1, 0.1, 0.1]) + 0.5
     R = np.full(6, 1e-2)
@@ -65,7 +73,7 @@ def test_dare_terminal_cost_gives_lqr_first_move(N):
     cost-to-go of every horizon is x' P x.) ODIN at rest, all states weighted.
     Bound: OSQP's accuracy, 1e-6 of the move.
     """
-    model, Ad, Bd, cd, x_eq, u_eq = linearized("odin")
+    _, Ad, Bd, cd, x_eq, u_eq = linearized("odin")
     Q, R = np.ones(12), np.full(6, 1e-3)
     P, K = dare_terminal_weight(Ad, Bd, Q, R, eps=0.0)
     x0 = x_eq + np.r_[0.5, -0.3, 0.2, 0.1, -0.1, 0.3, 0.1, 0, 0, 0, 0.1, 0]
@@ -83,7 +91,7 @@ def test_long_horizon_with_stage_terminal_cost_approaches_lqr():
     (ODIN's yaw, ~0.99 per step): it must fall by 10x from N = 10 to N = 200
     and be below 1 % of the move at N = 200.
     """
-    model, Ad, Bd, cd, x_eq, u_eq = linearized("odin")
+    _, Ad, Bd, cd, x_eq, u_eq = linearized("odin")
     Q, R = np.ones(12), np.full(6, 1e-3)
     _, K = dare_terminal_weight(Ad, Bd, Q, R, eps=0.0)
     x0 = x_eq + np.r_[0.5, -0.3, 0.2, 0.1, -0.1, 0.3, 0.1, 0, 0, 0, 0.1, 0]
@@ -102,7 +110,7 @@ def test_active_constraints_are_met():
     pitch bound holds up to its slack, and the slack vanishes (< 1e-6 rad) when
     the bound can be met.
     """
-    model, Ad, Bd, cd, x_eq, u_eq = linearized("odin")
+    _, Ad, Bd, cd, x_eq, u_eq = linearized("odin")
     N = 20
     u_max = np.full(6, 20.0)
     du = np.full(6, 4.0)

@@ -6,7 +6,12 @@ import pytest
 
 from uwsim import load_params
 from uwsim.controllers.base import ControlContext
-from uwsim.controllers.linear_mpc import LinearMPCController, LinearMPCProblem, LinearMPCSettings, dare_terminal_weight
+from uwsim.controllers.linear_mpc import (
+    LinearMPCController,
+    LinearMPCProblem,
+    LinearMPCSettings,
+    dare_terminal_weight,
+)
 from uwsim.controllers.mpc_common import FallbackSettings, Setpoint
 from uwsim.controllers.nmpc import NMPCController, NMPCProblem, NMPCSettings
 from uwsim.controllers.pid import OdinPidController
@@ -69,8 +74,11 @@ ODIN_MPC = dict(q_diag=(10,) * 6 + (1,) * 6, r_diag=(1e-3,) * 6, input_min=(-100
                 setpoint=Setpoint(position=(2, 1, 6), euler_deg=(0, 0, 30)))
 
 
-def odin_step(x, tau, F=PredictionModel(load_params("odin")).rk4(0.1, 4)):
-    return np.asarray(F(x, tau, np.zeros(12))).ravel()
+ODIN_RK4 = PredictionModel(load_params("odin")).rk4(0.1, 4)
+
+
+def odin_step(x, tau):
+    return np.asarray(ODIN_RK4(x, tau, np.zeros(12))).ravel()
 
 
 @pytest.mark.parametrize("kind", ["linear", "nmpc"])
@@ -134,3 +142,36 @@ def test_ipopt_iteration_limit_falls_back():
     assert info.status == "fallback_safe"
     assert info.extra["solver_status"] == "Maximum_Iterations_Exceeded"
     assert np.all(np.isfinite(cmd.wrench_b))
+
+
+def test_solver_exception_and_diverged_iterate_fall_back():
+    """A CasADi solver that raises (as sqpmethod does on NaN inside its QP) or returns a diverged
+    iterate (shooting gaps beyond max_gap) is a failed step: shifted plan, then PID; never a crash."""
+    ctrl = NMPCController(NMPCSettings(solver="sqp", sqp_iterations=1, **ODIN_MPC))
+    ctrl.reset(ControlContext(params=load_params("odin"), dt=0.1))
+    x = state_from([0, 0, 5, 0, 0, 0], np.zeros(6))
+    cmd, info = ctrl(0.0, x[:6], x[6:])
+    assert info.status == "ok"
+    problem = ctrl.tracking
+    real = problem.solver
+
+    def raising(**kwargs):
+        raise RuntimeError("Error in Function::call for 'nmpc' [Sqpmethod]\nNaN detected")
+
+    problem.solver = raising
+    cmd, info = ctrl(0.1, x[:6], x[6:])
+    assert info.status == "fallback_shift" and info.extra["solver_status"].startswith("solver error")
+    assert np.all(np.isfinite(cmd.wrench_b))
+
+    def diverging(**kwargs):
+        out = real(**kwargs)
+        out["g"] = out["g"] * 0 + 1e12
+        return out
+
+    problem.solver = diverging
+    problem.solver.stats = real.stats
+    cmd, info = ctrl(0.2, x[:6], x[6:])
+    assert info.status == "fallback_shift" and "diverging" in info.extra["solver_status"]
+    problem.solver = real
+    cmd, info = ctrl(0.3, x[:6], x[6:])
+    assert info.status == "ok"

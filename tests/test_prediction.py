@@ -9,8 +9,15 @@ from scipy.integrate import solve_ivp
 from uwsim import Simulator, frames, load_params
 from uwsim.currents import as_current
 from uwsim.fossen import body_state_derivative
-from uwsim.prediction import (BodyWrenchInput, LinearThrustInput, PredictionModel, discretize_zoh,
-                              model_parameters, rk4_step, state_from)
+from uwsim.prediction import (
+    BodyWrenchInput,
+    LinearThrustInput,
+    PredictionModel,
+    discretize_zoh,
+    model_parameters,
+    rk4_step,
+    state_from,
+)
 
 CURRENT = np.array([0.2, -0.1, 0.05])
 

@@ -13,7 +13,12 @@ from ..catalog import data_dir
 from ..config import load_typed, read_toml
 from ..errors import ConfigError
 from .base import Command, ControlContext, Controller, ControllerInfo, Target
-from .linear_mpc import LauvSeed003Controller, LinearMPCController, LinearMPCSettings, Seed003Settings
+from .linear_mpc import (
+    LauvSeed003Controller,
+    LinearMPCController,
+    LinearMPCSettings,
+    Seed003Settings,
+)
 from .nmpc import NMPCController, NMPCSettings
 from .open_loop import OpenLoopController, OpenLoopSettings
 from .pid import LauvPidController, LauvPidSettings, OdinPidController, OdinPidSettings
@@ -73,17 +78,17 @@ def _deep_merge(base: dict, top: dict) -> dict:
 
 
 __all__ = [
+    "CONTROLLER_TYPES",
+    "Command",
+    "ControlContext",
+    "Controller",
+    "ControllerInfo",
     "LauvPidController",
     "LauvSeed003Controller",
     "LinearMPCController",
     "NMPCController",
     "OdinPidController",
-    "Command",
-    "ControlContext",
-    "Controller",
-    "ControllerInfo",
     "Target",
-    "CONTROLLER_TYPES",
     "controller_names",
     "load_controller_config",
     "make_controller",

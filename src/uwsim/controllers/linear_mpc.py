@@ -44,13 +44,26 @@ import scipy.linalg
 import scipy.sparse as sp
 
 from .. import frames
-from ..config import Positive
+from ..config import NonNegative, Positive
 from ..errors import ConfigError
-from ..prediction import (NX, BodyWrenchInput, InputMap, PredictionModel, discretize_zoh, state_from)
+from ..prediction import (
+    NX,
+    BodyWrenchInput,
+    InputMap,
+    PredictionModel,
+    discretize_zoh,
+    state_from,
+)
 from .base import Command, ControlContext, ControllerInfo
 from .estimator import DisturbanceEstimator
-from .mpc_common import (EstimatorSettings, FallbackSettings, ReferenceSource, Setpoint, SoftBound,
-                         blas_single_thread)
+from .mpc_common import (
+    EstimatorSettings,
+    FallbackSettings,
+    ReferenceSource,
+    Setpoint,
+    SoftBound,
+    blas_single_thread,
+)
 from .pid import LauvPidController, LauvPidSettings, safe_controller_for
 
 
@@ -226,7 +239,7 @@ class LinearMPCProblem:
         # soft state bounds: x_i + s >= lo, x_i - s <= hi, s >= 0
         self.r_soft = slice(rows, rows + 3 * N * ns)
         for k in range(1, N + 1):
-            for j, (i, lo, hi) in enumerate(self.soft):
+            for j, (i, _, _) in enumerate(self.soft):
                 base = rows + 3 * ((k - 1) * ns + j)
                 Aa.add(base, self.ix(k) + i, [[1.0]])
                 Aa.add(base, self.i_s(k) + j, [[1.0]])
@@ -253,7 +266,7 @@ class LinearMPCProblem:
             l[self.r_du] = np.tile(-self.du_max / self.u_scale, N)
             u[self.r_du] = np.tile(self.du_max / self.u_scale, N)
         for k in range(1, N + 1):
-            for j, (i, lo, hi) in enumerate(self.soft):
+            for j, (_, lo, hi) in enumerate(self.soft):
                 base = self.r_soft.start + 3 * ((k - 1) * ns + j)
                 l[base], u[base + 1], l[base + 2] = lo, hi, 0.0
         l[self.r_x0] = u[self.r_x0] = 0.0
@@ -275,22 +288,26 @@ class LinearMPCProblem:
         self._Px[pos] = 2 * self.P_N[ii, jj]
         self.solver.update(Px=self._Px)
 
-    def update(self, Ad, Bd, cd, x0, x_ref, u_ref, u_prev):
+    def update(self, Ad, Bd, cd, x0, x_ref, u_ref, u_prev, update_matrices: bool = True):
         """Write one step's data into the QP (in place).
 
         Ad, Bd, cd: one discrete model for the whole horizon, or sequences of N.
         x_ref: (nx,) or (N + 1, nx); u_ref: (nu,) or (N, nu); u_prev: the applied input.
+        update_matrices=False keeps Ad and Bd as they are (no KKT refactorization in OSQP):
+        only q, l, u change (the affine term cd is in l and u).
         """
         nx, nu, N = self.nx, self.nu, self.N
         S = self.u_scale
         ai, aj, bi, bj = self._Ad_ii, self._Ad_jj, self._Bd_ii, self._Bd_jj
         if np.ndim(Ad) == 2:
-            self._Ax[self._Ad_pos] = np.tile(-Ad[ai, aj], N)
-            self._Ax[self._Bd_pos] = np.tile(-Bd[bi, bj] * S[bj], N)
+            if update_matrices:
+                self._Ax[self._Ad_pos] = np.tile(-Ad[ai, aj], N)
+                self._Ax[self._Bd_pos] = np.tile(-Bd[bi, bj] * S[bj], N)
             cd = np.tile(np.asarray(cd, float), N)
         else:
-            self._Ax[self._Ad_pos] = np.concatenate([-A[ai, aj] for A in Ad])
-            self._Ax[self._Bd_pos] = np.concatenate([-B[bi, bj] * S[bj] for B in Bd])
+            if update_matrices:
+                self._Ax[self._Ad_pos] = np.concatenate([-A[ai, aj] for A in Ad])
+                self._Ax[self._Bd_pos] = np.concatenate([-B[bi, bj] * S[bj] for B in Bd])
             cd = np.concatenate([np.asarray(c, float) for c in cd])
         l, u = self._l, self._u
         l[self.r_x0] = u[self.r_x0] = x0
@@ -313,10 +330,13 @@ class LinearMPCProblem:
         if self.ns:
             q[self.i_s(1):] = self.slack_l1
         self._x_ref, self._u_ref, self._u_prev = X_ref, U_ref, u_prev
-        self.solver.update(q=q, l=np.maximum(l, -1e30), u=np.minimum(u, 1e30), Ax=self._Ax)
+        if update_matrices:
+            self.solver.update(q=q, l=np.maximum(l, -1e30), u=np.minimum(u, 1e30), Ax=self._Ax)
+        else:
+            self.solver.update(q=q, l=np.maximum(l, -1e30), u=np.minimum(u, 1e30))
 
     def warm_start_shifted(self):
-        """Warm start from the previous solution moved one step forward."""
+        """Warm start from the previous solution moved one step forward (primal and dual)."""
         if self._z is None:
             return
         nx, nu, N, ns = self.nx, self.nu, self.N, self.ns
@@ -329,7 +349,12 @@ class LinearMPCProblem:
         if ns:
             S = z[self.i_s(1):].reshape(N, ns)
             parts.append(np.vstack([S[1:], S[-1:]]).ravel())
-        self.solver.warm_start(x=np.concatenate(parts))
+        y = self._y.copy()
+        for rows, size in ((self.r_dyn, nx), (self.r_u, nu), (self.r_du, nu), (self.r_soft, 3 * ns)):
+            if rows is not None and size and rows.stop > rows.start:
+                Y = y[rows].reshape(N, size)
+                Y[:-1] = Y[1:].copy()
+        self.solver.warm_start(x=np.concatenate(parts), y=y)
 
     def solve(self, shift_warm_start: bool = True) -> QPSolution:
         if shift_warm_start:
@@ -343,6 +368,7 @@ class LinearMPCProblem:
         if ok:
             z = np.asarray(res.x).copy()
             self._z = z
+            self._y = np.asarray(res.y).copy()
             X = z[:(N + 1) * nx].reshape(N + 1, nx)
             U = z[self.iu(0):self.iu(0) + N * nu].reshape(N, nu) * self.u_scale
             slack = float(z[self.i_s(1):].max()) if self.ns else 0.0
@@ -521,6 +547,9 @@ class LinearMPCSettings:
     ``input_rate_max`` is per second (empty: none); ``rd_diag`` weighs the change of
     each input per step. ``terminal = "dare"`` takes the DARE of the linearization at
     the reference (recomputed at reset, or every step with ``terminal_update``).
+    ``relinearize_every``: 1 = new Jacobians every step; n: every n-th step; 0: once (then
+    only q, l, u change and OSQP never refactors). ``warm_start``: "shift" (the previous
+    primal and dual solution moved one step) or "previous" (OSQP's own).
     """
 
     horizon: int = 20
@@ -535,7 +564,8 @@ class LinearMPCSettings:
     slack_weight_l1: Annotated[float, Positive()] = 1e3
     terminal: Literal["dare", "stage"] = "dare"
     terminal_update: Literal["reset", "every_step"] = "reset"
-    relinearize_every: Annotated[int, Positive()] = 1
+    relinearize_every: Annotated[int, NonNegative()] = 1
+    warm_start: Literal["shift", "previous"] = "shift"
     setpoint: Setpoint = Setpoint()
     follow_targets: bool = False
     reference_kind: Literal["pose", "course"] = "pose"
@@ -657,11 +687,14 @@ class LinearMPCController:
         """(Ad, Bd, cd) about (x, u_prev): the exact ZOH discretization of the linearization.
 
         With ``relinearize_every = n > 1`` the Jacobians (and so Ad, Bd, the QP matrix) are
-        kept for n steps and only the affine term is renewed: cd = Gamma (f(x, u) - A x - B u)
-        with Gamma = int_0^dt e^{A s} ds, i.e. the model stays exact at the current point.
+        kept for n steps (n = 0: for ever, linearized once at the first step) and only the
+        affine term is renewed: cd = Gamma (f(x, u) - A x - B u) with
+        Gamma = int_0^dt e^{A s} ds, so the model stays exact at the current point.
+        Returns (Ad, Bd, cd, fresh): fresh is True when Ad and Bd were just recomputed.
         """
         u = self.u_prev
-        if self._k % self.settings.relinearize_every == 0 or self._frozen is None:
+        n = self.settings.relinearize_every
+        if self._frozen is None or (n > 0 and self._k % n == 0):
             lin = self.model.linearize(x, u, p)
             nx, nu = lin.B.shape
             n = 2 * nx + nu
@@ -672,10 +705,10 @@ class LinearMPCController:
             E = scipy.linalg.expm(Maug * self.dt)
             self._frozen = (lin.A, lin.B, E[:nx, :nx], E[:nx, nx:nx + nu], E[:nx, nx + nu:])
             A, B, Ad, Bd, G = self._frozen
-            return Ad, Bd, G @ lin.c
+            return Ad, Bd, G @ lin.c, True
         A, B, Ad, Bd, G = self._frozen
         f0 = self.model.f_numpy(x, u, p)
-        return Ad, Bd, G @ (f0 - A @ x - B @ u)
+        return Ad, Bd, G @ (f0 - A @ x - B @ u), False
 
     def _terminal(self, x_ref, u_ss, p):
         if self.settings.terminal == "stage":
@@ -702,9 +735,9 @@ class LinearMPCController:
         if not self._terminal_ready or s.terminal_update == "every_step":
             self.problem.set_terminal_weight(self._terminal(x_ref, u_ss, p))
             self._terminal_ready = True
-        Ad, Bd, cd = self._discrete_model(x, p)
-        self.problem.update(Ad, Bd, cd, x, x_ref, u_ss, self.u_prev)
-        sol = self.problem.solve()
+        Ad, Bd, cd, fresh = self._discrete_model(x, p)
+        self.problem.update(Ad, Bd, cd, x, x_ref, u_ss, self.u_prev, update_matrices=fresh)
+        sol = self.problem.solve(shift_warm_start=s.warm_start == "shift")
         over_time = s.fallback.max_solve_time > 0 and sol.solve_time > s.fallback.max_solve_time
         if self.fail_next > 0:
             self.fail_next -= 1
@@ -825,6 +858,19 @@ class LauvSeed003Controller:
         return cmd, info
 
 
-__all__ = ["LinearMPCProblem", "QPSolution", "condensed_solution", "dare_terminal_weight", "delta_u_augment",
-           "delta_u_prediction", "delta_u_closed_form", "DeltaUMPC", "LinearMPCSettings", "LinearMPCController",
-           "Seed003Settings", "LauvSeed003Controller", "Fallback", "discrete_masks"]
+__all__ = [
+    "DeltaUMPC",
+    "Fallback",
+    "LauvSeed003Controller",
+    "LinearMPCController",
+    "LinearMPCProblem",
+    "LinearMPCSettings",
+    "QPSolution",
+    "Seed003Settings",
+    "condensed_solution",
+    "dare_terminal_weight",
+    "delta_u_augment",
+    "delta_u_closed_form",
+    "delta_u_prediction",
+    "discrete_masks",
+]

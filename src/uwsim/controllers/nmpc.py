@@ -21,9 +21,11 @@ one CasADi call. Solvers (``solver``):
   Gauss-Newton Hessian (the cost's own Hessian, constant: the constraint
   curvature is left out), a few iterations per step;
 * ``"rti"``: the real-time iteration (Diehl et al., 2005): one Gauss-Newton QP
-  per step, linearized at the shifted previous solution by one compiled
-  CasADi function (constraints, their Jacobian, the cost gradient), solved by
-  OSQP set up once and updated in place (``Ax``, q, l, u), full step.
+  per step (or ``sqp_iterations`` of them), linearized at the shifted previous
+  solution by one CasADi function (constraints, their Jacobian, the cost
+  gradient), solved by OSQP set up once and updated in place (``Ax``, q, l, u),
+  full steps. One QP suffices for tracking; dodging moving ships (a nonconvex
+  constraint whose side can flip) needs two or three.
 
 Warm start: the previous solution shifted one interval. :class:`NMPCController`
 wraps the problem with the prediction model (:mod:`uwsim.prediction`), the
@@ -50,8 +52,14 @@ from ..prediction import NP, NX, BodyWrenchInput, InputMap, PredictionModel, sta
 from .base import Command, ControlContext, ControllerInfo
 from .estimator import DisturbanceEstimator
 from .linear_mpc import Fallback, _vector, dare_terminal_weight
-from .mpc_common import (EstimatorSettings, FallbackSettings, ReferenceSource, Setpoint, SoftBound,
-                         blas_single_thread)
+from .mpc_common import (
+    EstimatorSettings,
+    FallbackSettings,
+    ReferenceSource,
+    Setpoint,
+    SoftBound,
+    blas_single_thread,
+)
 
 
 @dataclass
@@ -106,7 +114,11 @@ class NMPCProblem:
         self.dt = dt
         bound = np.maximum(np.abs(self.u_min), np.abs(self.u_max))
         self.u_scale = np.where(np.isfinite(bound) & (bound > 0), bound, 1.0)
-        self._build(F, slack_l2, slack_l1, obstacle_l2, obstacle_l1, options or {})
+        options = dict(options or {})
+        # a truncated SQP / RTI iterate is used although not yet feasible (that is the scheme), but
+        # not once its shooting gaps show it diverging
+        self.max_gap = float(options.pop("max_gap", 100.0))
+        self._build(F, slack_l2, slack_l1, obstacle_l2, obstacle_l1, options)
         self._w = None
 
     # --------------------------------------------------------------- layout
@@ -281,6 +293,7 @@ class NMPCProblem:
         settings = dict(verbose=False, eps_abs=1e-5, eps_rel=1e-5, polishing=False, max_iter=1000,
                         warm_starting=True, check_termination=10)
         settings.update(options.get("osqp", {}))
+        self.rti_iterations = int(options.get("iterations", 1))
         self.osqp.setup(P, np.zeros(self.n_w), A, l, u, **settings)
         self.solver = None
 
@@ -305,26 +318,34 @@ class NMPCProblem:
 
     def initial_guess(self, x0, u0, T=None) -> np.ndarray:
         w = np.zeros(self.n_w)
-        X, U, S, O, Tv = self._split(w)
+        X, U, _, _, Tv = self._split(w)
         X[:] = np.tile(x0, self.N + 1)
         U[:] = np.tile(np.asarray(u0, float) / self.u_scale, self.N)
         if self.min_time:
             Tv[:] = T if T is not None else self.min_time["T_max"]
         return w
 
-    def shift(self, w: np.ndarray) -> np.ndarray:
-        """The solution moved one interval forward (last node and input repeated)."""
+    def shift(self, w: np.ndarray, fraction: float = 1.0) -> np.ndarray:
+        """The solution moved forward by ``fraction`` of an interval (the control period over
+        the node spacing): nodes and inputs linearly interpolated, the last ones held."""
         nx, nu, N = self.nx, self.nu, self.N
         w = w.copy()
         X, U, S, O, T = self._split(w)
-        Xm = X.reshape(N + 1, nx)
-        Xm[:-1] = Xm[1:].copy()
-        Um = U.reshape(N, nu)
-        Um[:-1] = Um[1:].copy()
+
+        def move(M):  # rows are nodes
+            n = M.shape[0]
+            s = np.arange(n) + fraction
+            i0 = np.minimum(np.floor(s).astype(int), n - 1)
+            i1 = np.minimum(i0 + 1, n - 1)
+            a = np.clip(s - np.floor(s), 0.0, 1.0)[:, None]
+            a[i0 == n - 1] = 0.0
+            M[:] = (1 - a) * M[i0] + a * M[i1]
+
+        move(X.reshape(N + 1, nx))
+        move(U.reshape(N, nu))
         for block, size in ((S, self.ns), (O[:N * self.n_obs], self.n_obs)):
             if size:
-                Bm = block.reshape(N, size)
-                Bm[:-1] = Bm[1:].copy()
+                move(block.reshape(N, size))
         if self.min_time and self.dt is not None:
             T[:] = np.clip(T - self.dt, self.min_time["T_min"], self.min_time["T_max"])
         return w
@@ -338,26 +359,10 @@ class NMPCProblem:
     # --------------------------------------------------------------- solve
     def solve(self, par: np.ndarray, w0: np.ndarray) -> NMPCSolution:
         t0 = time.perf_counter()
-        if self.solver_name == "rti":
-            w, status, ok, iters = self._rti_step(par, w0)
-        else:
-            res = self.solver(x0=w0, p=par, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg)
-            stats = self.solver.stats()
-            status = str(stats.get("return_status", "unknown"))
-            w = np.asarray(res["x"]).ravel()
-            iters = int(stats.get("iter_count", 0))
-            if self.solver_name == "sqp":
-                # a fixed number of SQP iterations is the scheme, not a failure
-                ok = status in ("Solve_Succeeded", "Maximum_Iterations_Exceeded", "Solved_To_Acceptable_Level") \
-                    and np.all(np.isfinite(w))
-            else:
-                ok = bool(stats.get("success", False)) or status == "Solved_To_Acceptable_Level"
-                if status == "Maximum_Iterations_Exceeded":
-                    # an interior-point iterate that meets every constraint is a usable plan
-                    gv = np.asarray(res["g"]).ravel()
-                    viol = max(float(np.max(self.lbg - gv, initial=0.0)), float(np.max(gv - self.ubg, initial=0.0)))
-                    ok = viol < 1e-6
-                ok = ok and np.all(np.isfinite(w))
+        try:
+            w, status, ok, iters = self._solve(par, w0)
+        except RuntimeError as exc:  # CasADi raises on NaN/inf inside a solver: a failed step, not a crash
+            w, status, ok, iters = w0, f"solver error: {str(exc).splitlines()[0][:120]}", False, 0
         elapsed = time.perf_counter() - t0
         if ok:
             self._w = w
@@ -368,9 +373,54 @@ class NMPCProblem:
             T, smax, omax, cost = math.nan, math.nan, math.nan, math.nan
         return NMPCSolution(ok, status, U, X, w, cost, iters, elapsed, T, smax, omax)
 
+    def _violation(self, g) -> float:
+        """The largest violation of the constraints (all rows)."""
+        return max(float(np.max(self.lbg - g, initial=0.0)), float(np.max(g - self.ubg, initial=0.0)))
+
+    def _gap(self, g) -> float:
+        """The largest multiple-shooting gap |x_{k+1} - F(x_k, u_k)| (m, rad, m/s, rad/s mixed)."""
+        n = (self.N + 1) * self.nx
+        return float(np.max(np.abs(g[self.nx:n]), initial=0.0))
+
+    def _solve(self, par, w0):
+        """(w, status, ok, iterations) of one step of the chosen solver."""
+        if self.solver_name == "rti":
+            w, iters = w0, 0
+            for _ in range(self.rti_iterations):
+                w, status, ok, it = self._rti_step(par, w)
+                iters += it
+                if not ok:
+                    break
+            return w, status, ok, iters
+        res = self.solver(x0=w0, p=par, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg)
+        stats = self.solver.stats()
+        status = str(stats.get("return_status", "unknown"))
+        w = np.asarray(res["x"]).ravel()
+        iters = int(stats.get("iter_count", 0))
+        gv = np.asarray(res["g"]).ravel()
+        finite = bool(np.all(np.isfinite(w)) and np.all(np.isfinite(gv)))
+        if self.solver_name == "sqp":
+            # a fixed number of Gauss-Newton iterations is the scheme, not a failure, as long as
+            # the plan (nearly) satisfies its dynamics: a diverging iterate does not
+            ok = status in ("Solve_Succeeded", "Maximum_Iterations_Exceeded", "Solved_To_Acceptable_Level")
+            ok = ok and finite and self._gap(gv) < self.max_gap
+            if not ok and status == "Maximum_Iterations_Exceeded" and finite:
+                status = f"diverging iterate (gap {self._gap(gv):.2g})"
+        else:
+            ok = bool(stats.get("success", False)) or status == "Solved_To_Acceptable_Level"
+            if status == "Maximum_Iterations_Exceeded":
+                # an interior-point iterate that meets every constraint is a usable plan
+                ok = finite and self._violation(gv) < 1e-6
+            ok = ok and finite
+        return w, status, ok, iters
+
     def _rti_step(self, par, w_bar):
         g, Jv, grad = self._qp_data(w_bar, par)
         g = np.asarray(g).ravel()
+        if not np.all(np.isfinite(g)) or self._gap(g) > self.max_gap:
+            # the warm start has drifted off (its dynamics gaps are huge): give up this step;
+            # the controller then starts cold
+            return w_bar, "diverged warm start", False, 0
         self._Ax[self._J_pos] = np.asarray(Jv).ravel()
         grad = np.asarray(grad).ravel()
         l = np.concatenate([self.lbg - g, self.lbw - w_bar])
@@ -392,8 +442,8 @@ class ObstacleSettings:
     max_obstacles: int = 0
     radius: Annotated[float, NonNegative()] = 5.0
     clearance: Annotated[float, NonNegative()] = 2.0
-    weight: Annotated[float, Positive()] = 1e4
-    weight_l1: Annotated[float, Positive()] = 1e3
+    weight: Annotated[float, Positive()] = 1e5
+    weight_l1: Annotated[float, Positive()] = 1e4
     activation_range: Annotated[float, Positive()] = 100.0
 
 
@@ -422,12 +472,18 @@ class MinTimeSettings:
 
 @dataclass(frozen=True)
 class NMPCSettings:
-    """Nonlinear MPC (see the module docstring); weights as in :class:`LinearMPCSettings`."""
+    """Nonlinear MPC (see the module docstring); weights as in :class:`LinearMPCSettings`.
+
+    ``prediction_dt`` (s): spacing of the shooting nodes, default the control period; a
+    longer spacing sees further with the same N (moving ships need a horizon of several
+    seconds to be dodged in time); the warm start then moves by a fraction of a node.
+    """
 
     horizon: int = 20
+    prediction_dt: Annotated[float, Positive()] | None = None
     solver: Literal["ipopt", "sqp", "rti"] = "ipopt"
     qpsol: Literal["osqp", "qrqp"] = "osqp"
-    sqp_iterations: int = 1
+    sqp_iterations: Annotated[int, Positive()] = 1  # Gauss-Newton QPs per step ("sqp" and "rti")
     ipopt_max_iter: int = 100
     ipopt_tol: Annotated[float, Positive()] = 1e-6
     rk4_substeps: int = 1
@@ -476,12 +532,12 @@ class NMPCController:
             return {"ipopt": ip}
         if s.solver == "sqp":
             return {"qpsol": s.qpsol, "max_iter": s.sqp_iterations}
-        return {}
+        return {"iterations": s.sqp_iterations}
 
     def _problem(self, min_time: bool):
         s, nu = self.settings, self.input_map.n_u
         N = s.horizon
-        F = self.model.rk4(None, s.min_time.rk4_substeps) if min_time else self.model.rk4(self.dt, s.rk4_substeps)
+        F = self.model.rk4(None, s.min_time.rk4_substeps) if min_time else self.model.rk4(self.h, s.rk4_substeps)
         mt = None
         if min_time:
             m = s.min_time
@@ -495,7 +551,7 @@ class NMPCController:
             P[:2, :] = 0.0
             P[:, :2] = 0.0
         return NMPCProblem(
-            F, NX, nu, NP, N, Q, self.R, P, Rd=self.Rd, u_min=self.u_min, u_max=self.u_max, du_max=self.du,
+            F, NX, nu, NP, N, Q, self.R, P, Rd=self.Rd, u_min=self.u_min, u_max=self.u_max, du_max=self.du_node,
             soft=self.soft, slack_l2=s.slack_weight, slack_l1=s.slack_weight_l1,
             n_obs=s.obstacles.max_obstacles, obstacle_l2=s.obstacles.weight, obstacle_l1=s.obstacles.weight_l1,
             min_time=mt, solver=s.solver, options=self._solver_options(), dt=self.dt)
@@ -505,6 +561,7 @@ class NMPCController:
         self.context = context
         key = (id(context.params), float(context.dt))
         self.dt = float(context.dt)
+        self.h = float(s.prediction_dt) if s.prediction_dt is not None else self.dt
         if self._built_for != key:
             self.model = PredictionModel(context.params, self.input_map)
             self.Q = np.diag(_vector(s.q_diag, NX, "q_diag"))
@@ -512,8 +569,9 @@ class NMPCController:
             self.Rd = np.diag(_vector(s.rd_diag, nu, "rd_diag", default=0.0))
             self.u_min = _vector(s.input_min, nu, "input_min")
             self.u_max = _vector(s.input_max, nu, "input_max")
-            self.du = (None if len(s.input_rate_max) == 0
-                       else _vector(s.input_rate_max, nu, "input_rate_max") * self.dt)
+            rate = None if len(s.input_rate_max) == 0 else _vector(s.input_rate_max, nu, "input_rate_max")
+            self.du = None if rate is None else rate * self.dt  # per control period (applied inputs)
+            self.du_node = None if rate is None else rate * self.h  # per node interval (the OCP)
             self.soft = [b.bounds_si() for b in s.soft_bounds]
             x_ref = s.setpoint.state()
             self.P = self._terminal_weight(x_ref)
@@ -533,7 +591,7 @@ class NMPCController:
             return self.Q.copy()
         p = np.zeros(NP)
         u_ss = np.clip(self.model.steady_input(x_ref, p), self.u_min, self.u_max)
-        Ad, Bd, _ = self.model.discrete_linearization(x_ref, u_ss, p, self.dt)
+        Ad, Bd, _ = self.model.discrete_linearization(x_ref, u_ss, p, self.h)
         try:
             return dare_terminal_weight(Ad, Bd, self.Q, self.R)[0]
         except (np.linalg.LinAlgError, ValueError):
@@ -556,10 +614,10 @@ class NMPCController:
 
         w = problem.initial_guess(x, self.u_prev)
         pid = copy.deepcopy(self.fallback.safe)
-        h = (self.settings.min_time.T_max if mode == "min_time" else problem.N * self.dt) / problem.N
+        h = (self.settings.min_time.T_max / problem.N) if mode == "min_time" else self.h
         F = self._F_rollout.get(h)
         if F is None:
-            F = self._F_rollout[h] = self.model.rk4(h, max(1, int(math.ceil(h / 0.1))))
+            F = self._F_rollout[h] = self.model.rk4(h, max(1, math.ceil(h / 0.1)))
         X = w[:(problem.N + 1) * NX].reshape(problem.N + 1, NX)
         U = w[(problem.N + 1) * NX:(problem.N + 1) * NX + problem.N * problem.nu].reshape(problem.N, problem.nu)
         xk = x.copy()
@@ -627,10 +685,11 @@ class NMPCController:
         if w_prev is None:
             w0 = self._cold_start(problem, x, x_ref, p, mode)
         else:
-            w0 = problem.shift(w_prev)
+            spacing = w_prev[-1] / problem.N if mode == "min_time" else self.h
+            w0 = problem.shift(w_prev, self.dt / spacing)
             X0 = w0[:NX]
             X0[:] = x  # the measured state is the first node (exactly so for the RTI)
-        T_guess = w0[-1] if mode == "min_time" else problem.N * self.dt
+        T_guess = w0[-1] if mode == "min_time" else problem.N * self.h
         obs, radii, active = self._obstacles(t, T_guess / problem.N, problem, x)
         par = problem.parameters(x, x_ref, u_ss, self.u_prev, p, obs, radii, active, goal,
                                  s.min_time.goal_tolerance)
@@ -678,4 +737,4 @@ class NMPCController:
         return x[6:12] - np.concatenate([R.T @ p[0:3], np.zeros(3)])
 
 
-__all__ = ["NMPCProblem", "NMPCSolution", "NMPCSettings", "NMPCController", "ObstacleSettings", "MinTimeSettings"]
+__all__ = ["MinTimeSettings", "NMPCController", "NMPCProblem", "NMPCSettings", "NMPCSolution", "ObstacleSettings"]

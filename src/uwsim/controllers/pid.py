@@ -219,5 +219,12 @@ def safe_controller_for(params):
     return OdinPidController()
 
 
-__all__ = ["Pid", "PidGains", "LauvPidSettings", "LauvPidController", "OdinPidSettings", "OdinPidController",
-           "safe_controller_for"]
+__all__ = [
+    "LauvPidController",
+    "LauvPidSettings",
+    "OdinPidController",
+    "OdinPidSettings",
+    "Pid",
+    "PidGains",
+    "safe_controller_for",
+]
