@@ -32,7 +32,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--duration", type=float, default=20.0)
     args = ap.parse_args()
-    print(f"| scenario | controller | status | RTF | solve median ms | solve p99 ms | fallbacks |")
+    print("| scenario | controller | status | RTF | solve median ms | solve p99 ms | fallbacks |")
     print("|---|---|---|---|---|---|---|")
     for scenario_name, controllers in CASES.items():
         base = load_scenario(scenario_name)

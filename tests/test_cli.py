@@ -123,6 +123,11 @@ BAD_SCENARIOS = [
     (GOOD + "[[faults]]\nactuator='thruster_h1'\ntime=-1.0", "faults[0].time: must be >= 0"),
     (GOOD + "[[faults]]\nactuator='thruster_h9'", "faults[0].actuator: unknown actuator 'thruster_h9'"),
     (GOOD + "[control]\nallocator='lsq'", "control.allocator: found 'lsq', expected one of"),
+    (GOOD + "[control]\ncontroller='lauv_pid'", "control.controller: controller 'lauv_pid' is tuned for vehicle 'lauv'"),
+    (GOOD + "[[control.settings.schedule]]\ntime=0.0\nactuators=[1.0, 2.0]",
+     "control.settings.schedule[0].actuators: expected 8 actuator commands"),
+    (GOOD + "[current]\ntype='gauss_markov'\n[current.speed]\nmean=0.3\nlo=0.5\n[current.direction_deg]\nmean=0.0",
+     "current.speed: need lo <= mean <= hi"),
 ]
 
 
@@ -199,3 +204,21 @@ wrench = [50.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     assert actuators[-1]["actual"][:4] == [0.0, 0.0, 0.0, 0.0]
     controller = [m for _, topic, m, _ in messages if topic == "/uwsim/controller"]
     assert "X" in controller[0]["extra"]["allocation_unmet"]
+
+
+def test_readme_scenario_example_validates(tmp_path):
+    """The scenario shown in the README is a valid scenario."""
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    start = readme.index('```toml\nname = "lauv_open_loop"') + len("```toml\n")
+    path = tmp_path / "readme.toml"
+    path.write_text(readme[start:readme.index("```", start)])
+    result = uwsim("validate", path)
+    assert result.returncode == 0, result.stderr
+
+
+def test_sim_time_stamps_never_step_back():
+    """Just below a whole second the nanoseconds round up into the next second."""
+    from uwsim.recording import _stamp
+
+    assert _stamp(2.9999999999999996) == {"sec": 3, "nsec": 0}
+    assert _stamp(1.25) == {"sec": 1, "nsec": 250_000_000}

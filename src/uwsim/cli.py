@@ -12,7 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from .errors import ConfigError
+from .errors import ConfigError, UwsimError
 
 DEFAULT_SCENARIO = "lauv_open_loop"
 
@@ -43,6 +43,12 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"uwsim: error: {exc}", file=sys.stderr)
         return 2
+    except (UwsimError, OSError) as exc:
+        print(f"uwsim: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("uwsim: interrupted", file=sys.stderr)
+        return 130
 
 
 def _run(args) -> int:
@@ -52,6 +58,8 @@ def _run(args) -> int:
     path = resolve_scenario_path(args.scenario)
     scenario = load_scenario(path).with_changes(duration=args.duration, seed=args.seed)
     out = args.out or Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{out} exists and is not a folder", field="--out")
     if out.exists() and any(out.iterdir()) and not args.overwrite:
         raise ConfigError(f"run folder already exists and is not empty: {out} (use --overwrite or another --out)",
                           field="--out")

@@ -42,6 +42,10 @@ def read_toml(path: Path) -> dict:
         return tomllib.loads(Path(path).read_text())
     except FileNotFoundError as exc:
         raise ConfigError("file not found", file=str(path)) from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"not UTF-8 text: {exc}", file=str(path)) from exc
+    except OSError as exc:
+        raise ConfigError(f"cannot read: {exc.strerror or exc}", file=str(path)) from exc
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"not valid TOML: {exc}", file=str(path)) from exc
 

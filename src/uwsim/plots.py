@@ -46,7 +46,7 @@ def write_plots(out_dir: Path, rows: list, targets: list) -> list[Path]:
     axes[0].legend(ncol=6, fontsize=8)
     for i, name in enumerate(["X", "Y", "Z", "K", "M", "N"]):
         axes[1].plot(t, wrench[:, i], label=name)
-    axes[1].set_ylabel("commanded wrench (N, N m)")
+    axes[1].set_ylabel("applied wrench, body + actuators (N, N m)")
     axes[1].set_xlabel("sim time (s)")
     axes[1].legend(ncol=6, fontsize=8)
     fig.tight_layout()

@@ -79,8 +79,8 @@ class SceneDescription:
 
 
 def _stamp(t: float) -> dict:
-    sec = math.floor(t)
-    return {"sec": int(sec), "nsec": int(round((t - sec) * 1e9)) % 1_000_000_000}
+    sec, nsec = divmod(int(round(t * 1e9)), 1_000_000_000)
+    return {"sec": sec, "nsec": nsec}
 
 
 def _quat_xyzw(R: np.ndarray) -> dict:
@@ -232,7 +232,7 @@ class McapRecorder:
         try:
             data = json.dumps(msg, allow_nan=False, default=_json_default)
         except ValueError:  # NaN or infinity somewhere: JSON has no such numbers, write null
-            data = json.dumps(_finite_or_null(msg), allow_nan=False, default=_json_default)
+            data = json.dumps(finite_or_null(msg), allow_nan=False, default=_json_default)
         self._writer.add_message(self._channels[topic], log_time=ns, publish_time=ns, data=data.encode())
         self.counts[topic] += 1
 
@@ -294,14 +294,14 @@ class McapRecorder:
         self._file.close()
 
 
-def _finite_or_null(x):
+def finite_or_null(x):
     """A copy of a message with every non-finite number replaced by None."""
     if isinstance(x, dict):
-        return {k: _finite_or_null(v) for k, v in x.items()}
+        return {k: finite_or_null(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_finite_or_null(v) for v in x]
+        return [finite_or_null(v) for v in x]
     if isinstance(x, np.ndarray):
-        return _finite_or_null(x.tolist())
+        return finite_or_null(x.tolist())
     if isinstance(x, (float, np.floating)) and not math.isfinite(x):
         return None
     return x

@@ -27,7 +27,7 @@ from .controllers import Command, ControlContext, ControllerInfo, Target, make_c
 from .currents import (ConstantCurrent, CurrentModel, FieldCurrent, GaussMarkovChannel,
                        GaussMarkovCurrent)
 from .errors import ConfigError, SimulationDiverged, UwsimError
-from .recording import Geom, McapRecorder, RerunRecorder, SceneDescription, StepRecord
+from .recording import Geom, McapRecorder, RerunRecorder, SceneDescription, StepRecord, finite_or_null
 from .scenario import CurrentSpec, Scenario
 from .simulator import Simulator
 from .world import compose_scene, ships_positions_ne
@@ -45,8 +45,8 @@ def current_from_spec(spec: CurrentSpec) -> CurrentModel:
         return ConstantCurrent(spec.velocity)
     if spec.type == "gauss_markov":
         d = spec.direction_deg
-        return GaussMarkovCurrent(
-            speed=GaussMarkovChannel(spec.speed.mean, spec.speed.sigma, spec.speed.tau, spec.speed.lo,
+        return GaussMarkovCurrent(  # a speed is never negative: its lower bound is at least 0
+            speed=GaussMarkovChannel(spec.speed.mean, spec.speed.sigma, spec.speed.tau, max(spec.speed.lo, 0.0),
                                      spec.speed.hi),
             direction=GaussMarkovChannel(math.radians(d.mean), math.radians(d.sigma), d.tau,
                                          math.radians(d.lo), math.radians(d.hi)),
@@ -125,25 +125,26 @@ class Run:
         self.out_dir.mkdir(parents=True, exist_ok=True)
         scene = self._scene_description()
         recorders = []
-        if s.outputs.mcap:
-            recorders.append(McapRecorder(self.out_dir / "run.mcap", scene))
-        if s.outputs.rrd:
-            recorders.append(RerunRecorder(self.out_dir / "run.rrd", scene, recording_id=str(uuid.uuid4())))
         history = _Decimator()
         stats = {"solve_times": [], "fallbacks": 0, "path_length": 0.0, "energy": 0.0,
                  "time_to_target": None, "controller_statuses": {}}
         status, message = "completed", ""
-        sim.reset(s.initial.eta, s.initial.nu)
-        for fault in s.faults:
-            sim.set_fault(fault.actuator, fault.value, fault.time)
-        self.controller.reset(self.context)
-        n_control = max(1, round(s.duration / s.control.dt))
+        n_control = max(1, math.ceil(s.duration / s.control.dt - 1e-9))
         wall0 = time.perf_counter()
-        bar = _progress_bar(s.duration, self.progress)
+        bar = None
         info = ControllerInfo()
         command = Command(wrench_b=np.zeros(6))
         stop = _StopOnSigint()
         try:
+            if s.outputs.mcap:
+                recorders.append(McapRecorder(self.out_dir / "run.mcap", scene))
+            if s.outputs.rrd:
+                recorders.append(RerunRecorder(self.out_dir / "run.rrd", scene, recording_id=str(uuid.uuid4())))
+            sim.reset(s.initial.eta, s.initial.nu)
+            for fault in s.faults:
+                sim.set_fault(fault.actuator, fault.value, fault.time)
+            self.controller.reset(self.context)
+            bar = _progress_bar(s.duration, self.progress)
             for k in range(n_control):
                 if stop.requested:
                     raise KeyboardInterrupt
@@ -166,6 +167,8 @@ class Run:
             status, message = "diverged", str(exc)
         except ControllerFailed as exc:
             status, message = "controller_error", str(exc)
+        except ConfigError as exc:  # e.g. open-loop commands that do not fit the vehicle
+            status, message = "error", str(exc)
         except Exception as exc:  # a bug or bad input: still leave readable records
             status, message = "error", f"{type(exc).__name__}: {exc}"
         finally:
@@ -182,7 +185,8 @@ class Run:
                 rec.close()
         wall = time.perf_counter() - wall0
         summary = self._summary(status, message, stats, wall, final)
-        (self.out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
+        (self.out_dir / "summary.json").write_text(
+            json.dumps(finite_or_null(summary), indent=2, allow_nan=False, default=_json_default))
         if s.outputs.plots:
             from .plots import write_plots
 
@@ -365,9 +369,7 @@ def _json_default(x):
     if isinstance(x, (np.floating, np.integer)):
         return x.item()
     if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, float) and not math.isfinite(x):
-        return str(x)
+        return finite_or_null(x.tolist())
     raise TypeError(f"not JSON serialisable: {type(x).__name__}")
 
 

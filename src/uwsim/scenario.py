@@ -1,8 +1,8 @@
 """Scenario files (``scenarios/*.toml``) validated into typed objects.
 
 Units are SI; angles are degrees at this edge (fields ending in ``_deg``) and
-radians everywhere inside. Positions are NED (m). See ``scenarios/README.md``
-for every field.
+radians everywhere inside. Positions are NED (m). The README's "Scenario files"
+section shows every field.
 """
 
 from __future__ import annotations
@@ -39,7 +39,8 @@ class ControlSpec:
     name from ``controllers/*.toml``; settings: per-scenario overrides of its settings;
     allocator: what becomes of a controller's body wrench: "none" applies it to the body
     as it is (ideal actuation), "qp" or "pinv" shares it out to the vehicle's thrusters
-    and fins (uwsim.allocation), with their limits, lags and faults."""
+    and fins (uwsim.allocation), with their limits, lags and faults. Actuator commands
+    from a controller go to the actuators directly, whatever the allocator."""
 
     controller: str = "open_loop"
     dt: PositiveFloat = 0.05
@@ -100,6 +101,13 @@ class CurrentSpec:
         if self.type == "gauss_markov" and (self.speed is None or self.direction_deg is None):
             raise ConfigError("type 'gauss_markov' needs [current.speed] and [current.direction_deg]",
                               field="type")
+        for name in ("speed", "direction_deg"):
+            ch = getattr(self, name)
+            if ch is not None and not (ch.lo <= ch.mean <= ch.hi):
+                raise ConfigError(f"need lo <= mean <= hi, found lo = {ch.lo}, mean = {ch.mean}, hi = {ch.hi}",
+                                  field=name)
+        if self.speed is not None and self.speed.mean < 0:
+            raise ConfigError(f"a speed must be >= 0, found mean = {self.speed.mean}", field="speed.mean")
 
 
 @dataclass(frozen=True)
@@ -238,9 +246,15 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     scenario = load_typed(Scenario, table, file=str(path))
     from .controllers import load_controller_config  # validates the name and the settings
 
-    load_controller_config(scenario.control.controller, scenario.control.settings,
-                           file=str(path), field="control")
+    type_name, settings = load_controller_config(scenario.control.controller, scenario.control.settings,
+                                                 file=str(path), field="control", vehicle=scenario.vehicle)
     names = actuator_names(scenario.vehicle)
+    if type_name == "open_loop":
+        for i, entry in enumerate(settings.schedule):
+            if entry.actuators is not None and len(entry.actuators) != len(names):
+                raise ConfigError(f"expected {len(names)} actuator commands ({', '.join(names)}), "
+                                  f"found {len(entry.actuators)}", file=str(path),
+                                  field=f"control.settings.schedule[{i}].actuators")
     for i, fault in enumerate(scenario.faults):
         if fault.actuator not in names:
             raise ConfigError(f"unknown actuator '{fault.actuator}' of vehicle '{scenario.vehicle}'; "

@@ -8,10 +8,15 @@ colliding with the vehicle. Their motion is a pure function of time
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
-from dm_control import mjcf
+
+# uwsim composes scenes with dm_control but never renders through it: without this its
+# import probes GLFW and warns on every headless machine. An explicit MUJOCO_GL wins.
+os.environ.setdefault("MUJOCO_GL", "disable")
+from dm_control import mjcf  # noqa: E402
 
 from . import frames
 from .catalog import vehicle_dir

@@ -39,6 +39,7 @@ class ControllerFile:
     name: str
     type: str
     description: str = ""
+    vehicle: str | None = None  # the vehicle these settings are tuned for (None: any)
     settings: dict | None = None
 
 
@@ -48,8 +49,11 @@ def controller_names() -> list[str]:
 
 
 def load_controller_config(name: str, overrides: dict | None = None, *, file: str | None = None,
-                           field: str = "control"):
-    """(type name, validated settings) of a shipped controller with per-scenario overrides."""
+                           field: str = "control", vehicle: str | None = None):
+    """(type name, validated settings) of a shipped controller with per-scenario overrides.
+
+    ``vehicle``: the scenario's vehicle, checked against the file's ``vehicle`` when it names one.
+    """
     path = data_dir("controllers") / f"{name}.toml"
     if not path.is_file():
         raise ConfigError(f"unknown controller '{name}'; expected one of {controller_names()}",
@@ -58,6 +62,9 @@ def load_controller_config(name: str, overrides: dict | None = None, *, file: st
     if spec.type not in CONTROLLER_TYPES:
         raise ConfigError(f"unknown controller type '{spec.type}'; expected one of {list(CONTROLLER_TYPES)}",
                           file=str(path), field="type")
+    if vehicle is not None and spec.vehicle is not None and spec.vehicle != vehicle:
+        raise ConfigError(f"controller '{name}' is tuned for vehicle '{spec.vehicle}', not '{vehicle}'",
+                          file=file, field=f"{field}.controller")
     settings_cls, _ = CONTROLLER_TYPES[spec.type]
     merged = _deep_merge(spec.settings or {}, overrides or {})
     where = file or str(path)

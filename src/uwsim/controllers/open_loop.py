@@ -14,7 +14,11 @@ from .base import Command, ControlContext, ControllerInfo
 
 @dataclass(frozen=True)
 class ScheduleEntry:
-    """From ``time`` (s) on, hold ``wrench`` (FRD [X, Y, Z, K, M, N]) and/or ``actuators``."""
+    """From ``time`` (s) on, hold ``wrench`` (FRD [X, Y, Z, K, M, N]) and/or ``actuators``.
+
+    Actuators keep their last commands until an entry gives new ones (like a real
+    vehicle's set-points); write zeros to stop them.
+    """
 
     time: Annotated[float, NonNegative()]
     wrench: Annotated[tuple, Vec(6)] | None = None
