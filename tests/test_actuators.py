@@ -6,6 +6,7 @@ z axis (the hinge, pointing out of the hull), its chord along body x at zero ang
 """
 
 import math
+import os
 
 import mujoco
 import numpy as np
@@ -239,8 +240,10 @@ def test_compiled_and_python_callbacks_agree_with_actuators():
     evaluate the same equations in a different order, so they agree to round-off (1e-10)."""
     from uwsim import native as uwsim_native
 
-    if uwsim_native.unavailable_reason():
-        pytest.skip(uwsim_native.unavailable_reason())
+    reason = uwsim_native.unavailable_reason()
+    if reason and os.environ.get("UWSIM_NO_NATIVE"):  # same policy as tests/test_native.py
+        pytest.skip(f"UWSIM_NO_NATIVE is set and the compiled callback is unavailable: {reason}")
+    assert reason is None, f"compiled hydrodynamics unavailable: {reason} (set UWSIM_NO_NATIVE=1 to skip)"
     finals = []
     for native in (True, False):
         sim = Simulator("lauv", dt=0.005, native=native, current=[0.2, 0.1, 0.0])
