@@ -162,12 +162,12 @@ class OdinPidSettings:
 
 
 class OdinPidController:
-    """Six decoupled PID loops: NED position error rotated into the body, and Euler angle errors."""
+    """Position PID in NED (its integral kept in NED, so a constant current is a constant
+    force), rotated into the body, and three Euler-angle PID loops."""
 
     def __init__(self, settings: OdinPidSettings = OdinPidSettings()):
         self.settings = s = settings
         lim = np.array(s.wrench_max, float)
-        self.position = [Pid(s.position_gains, np.inf) for _ in range(3)]
         self.attitude = [Pid(s.attitude_gains, lim[3 + i]) for i in range(3)]
         self.limit = lim
         setpoint = np.concatenate([np.array(s.position, float), np.radians(s.euler_deg), np.zeros(6)])
@@ -180,7 +180,7 @@ class OdinPidController:
         self.params = context.params
         self.dt = context.dt
         self.reference.reset(context)
-        for loop in self.position + self.attitude:
+        for loop in self.attitude:
             loop.reset()
         self._integral_n[:] = 0.0
 
