@@ -215,3 +215,56 @@ def test_odin_mpc_allocates_its_eight_thrusters(kind):
     goal = np.array([1.5, -1.0, 6.0, *np.radians([5, -5, 30])])
     assert np.linalg.norm(sim.eta[:3] - goal[:3]) < 0.02
     assert np.degrees(np.abs(sim.eta[3:] - goal[3:])).max() < 0.5
+
+
+FINS_STEP = {  # the MPCs on the LAUV's actuators (inputs = "actuators")
+    "lauv_nmpc_fins": LAUV_STEP["lauv_nmpc"],
+    "lauv_linear_mpc": LAUV_STEP["lauv_linear_mpc"] | {
+        "inputs": "actuators", "terminal": "stage", "input_min": [], "input_max": [], "input_rate_max": [],
+        "q_diag": [0, 0, 1, 10, 3, 10, 10, 1, 1, 1, 1, 1], "r_diag": [0.01, 1, 1, 1, 1],
+        "rd_diag": [0.001, 10, 10, 10, 10]},
+}
+
+
+@pytest.mark.parametrize("controller", list(FINS_STEP))
+def test_lauv_mpc_on_propeller_and_fins_does_heading_step_and_depth_change(controller):
+    """The MPCs commanding the LAUV's propeller and four fins themselves (no allocator):
+    lauv_nmpc_fins, and the linear MPC with the same weights and inputs = "actuators".
+
+    The same manoeuvre as test_lauv_heading_step_and_depth_change_settle (30 deg heading
+    step and 5 -> 8 m at 1.5 m/s, 30 s), the commands going to sim.set_actuator_commands.
+    Measured (NMPC; linear MPC): heading within 2 deg after 1.6 s; 1.9 s, no overshoot
+    (< 1e-6 deg); depth within 0.1 m after 7.9 s; 8.4 s, no overshoot; roll below 2.3 deg;
+    4.3 deg; pitch peak 38 deg; 32 deg. Bounds: the
+    lauv_nmpc bounds, except depth settling (12 s, against 8) and the final depth error
+    (5 cm, against 1 cm): the fins make heave force and pitch moment together, so the wrench
+    MPC's exact trim at theta = 0 does not exist here and the cost settles 2.05 cm above the
+    depth at a 0.45 deg trim pitch (measured). Commands stay within the actuators' limits:
+    rotor speed within +-500 rad/s (50 N), the MPC's fin angles within the 25 deg stall
+    angle, the commands sent (ahead of the 0.2 s servo lag) within the 30 deg travel.
+    """
+    sim = Simulator("lauv", dt=0.01, integrator="RK4")
+    sim.reset([0, 0, 5, 0, 0, 0], [1.5, 0, 0, 0, 0, 0])
+    ctrl = make_controller(controller, FINS_STEP[controller])
+    ctrl.reset(ControlContext(params=sim.params, dt=DT, actuator_names=sim.actuators.names))
+    stall = np.radians(25.0)
+    t, X = [], []
+    for _ in range(300):
+        command, info = ctrl(sim.time, sim.eta, sim.nu)
+        assert info.status == "ok" and command.wrench_b is None
+        u = info.extra["u"]
+        assert abs(u[0]) <= 50.0 and np.abs(u[1:]).max() <= stall + 1e-9
+        assert abs(command.actuators[0]) <= 500.0 + 1e-6
+        assert np.abs(command.actuators[1:]).max() <= np.radians(30.0) + 1e-9
+        sim.set_actuator_commands(command.actuators)
+        sim.step(10)
+        t.append(sim.time)
+        X.append(np.concatenate([sim.eta, sim.nu]))
+    t, X = np.array(t), np.array(X)
+    psi, z = np.degrees(X[:, 5]), X[:, 2]
+    assert settling_time(t, psi - 30.0, 2.0) < 4.0
+    assert psi.max() - 30.0 < 1.0
+    assert settling_time(t, z - 8.0, 0.1) < 12.0
+    assert z.max() - 8.0 < 0.1
+    assert np.degrees(np.abs(X[:, 3])).max() < 5.0
+    assert abs(psi[-1] - 30.0) < 0.1 and abs(z[-1] - 8.0) < 0.05 and abs(X[-1, 6] - 1.5) < 0.02

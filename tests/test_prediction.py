@@ -195,3 +195,66 @@ def test_steady_input_holds_the_reference(vehicle):
     p = model_parameters([0.3, -0.2, 0.0])
     u_ss = model.steady_input(x_ref, p)
     assert np.abs(model.f_numpy(x_ref, u_ss, p)[6:]).max() < 1e-10
+
+
+def test_actuator_input_wrench_matches_the_plant_actuators():
+    """ActuatorInput (CasADi) against uwsim.actuators' numpy fin and thruster forces, LAUV.
+
+    Random relative velocities (forward flow, 0.3-2.5 m/s, with sway, heave and turn rates),
+    thrusts within +-50 N and fin angles within the MPC's bound min(angle_limit, stall); the
+    plant's angle of attack stays inside the stall angle there (checked), so its lift clip is
+    inactive (samples beyond it are skipped) and the two are the same formulas: to 1e-9 N, N m (the map's V^2 + 1e-12
+    smoothing changes them by < 1e-11). The same through the prediction model: f(x, u, p)
+    equals the wrench model driven by the numpy wrench (current included). At rest the map is
+    finite with finite derivatives (the smoothing) and the fins make no force.
+    """
+    from uwsim.actuators import (
+        actuator_set_for,
+        fin_flow_velocity,
+        fin_forces,
+        forces_wrench,
+    )
+    from uwsim.prediction import ActuatorInput
+
+    act = actuator_set_for("lauv")
+    amap = ActuatorInput(act)
+    assert amap.names == act.names == ("propeller", "fin_top", "fin_bottom", "fin_port", "fin_starboard")
+    fins = act.fins
+    r = np.array([f.r_b for f in fins])
+    bound = min(fins[0].angle_limit, fins[0].stall_angle)
+    np.testing.assert_allclose(amap.u_max, [50.0] + [bound] * 4)
+    rng = np.random.default_rng(5)
+    params = load_params("lauv")
+    actuators_model, wrench_model = PredictionModel(params, amap), PredictionModel(params)
+    worst, checked = 0.0, 0
+    for _ in range(200):
+        nu_r = np.concatenate([[rng.uniform(0.3, 2.5)], rng.normal(size=2) * 0.1, rng.normal(size=3) * 0.2])
+        u = np.concatenate([rng.uniform(-50, 50, 1), rng.uniform(-bound, bound, 4)])
+        v = fin_flow_velocity(nu_r, r)
+        F, alpha = fin_forces(v, np.array([f.hinge_b for f in fins]), np.array([f.chord_b for f in fins]), u[1:],
+                              np.array([f.lift_constant for f in fins]), np.array([f.drag_constant for f in fins]),
+                              np.array([f.stall_angle for f in fins]))
+        if np.abs(alpha).max() >= fins[0].stall_angle:
+            continue
+        expected = act.B_thrusters @ u[:1] + forces_wrench(F, r)
+        got = amap.wrench_numpy(u, nu_r)
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9)
+        worst = max(worst, np.abs(got - expected).max())
+        checked += 1
+    assert checked >= 100 and worst < 1e-9  # measured: 127 of 200 inside stall, worst 3.6e-12
+    eta, nu, _, v_c = next(random_states(12))
+    nu = np.array([1.2, 0.05, -0.05, 0.1, -0.1, 0.1])
+    R = frames.rotation_from_euler(*eta[3:])
+    nu_r = nu - np.concatenate([R.T @ v_c, np.zeros(3)])
+    u = np.array([20.0, 0.1, -0.2, 0.15, 0.05])
+    x, p = state_from(eta, nu), model_parameters(v_c)
+    np.testing.assert_allclose(actuators_model.f_numpy(x, u, p),
+                               wrench_model.f_numpy(x, amap.wrench_numpy(u, nu_r), p), atol=1e-10)
+    lin = actuators_model.linearize(state_from(eta, np.zeros(6)), np.array([0.0, 0.1, 0.1, 0.1, 0.1]),
+                                    model_parameters())
+    assert np.all(np.isfinite(lin.A)) and np.all(np.isfinite(lin.B))
+    np.testing.assert_allclose(amap.wrench_numpy([0, 0.3, -0.3, 0.2, 0.1], np.zeros(6)), 0.0, atol=1e-12)
+    # rotor command for the thrust: T = k w|w|
+    k = act.thrusters[0].rotor_constant
+    w = amap.commands([-18.0, 0.1, 0, 0, 0])[0]
+    assert k * w * abs(w) == pytest.approx(-18.0, rel=1e-12)

@@ -695,3 +695,23 @@ def load_actuators(vehicle_folder: Path, model: mujoco.MjModel, body: str, rho: 
     if not path.is_file():
         return ActuatorSet((), (), AllocationSpec(), rho, source=str(path))
     return ActuatorSet.from_model(model, body, path, rho)
+
+
+def actuator_set_for(vehicle: str, body: str | None = None, rho: float | None = None) -> ActuatorSet:
+    """The ActuatorSet of a shipped vehicle, placed from its own ``scene.xml`` (for code that
+    must not touch MuJoCo itself, e.g. a controller building its actuator model in reset).
+
+    ``body`` and ``rho`` default to the vehicle's parameters (``uwsim.load_params``).
+    """
+    from .catalog import vehicle_dir
+    from .mjutil import compile_model
+
+    folder = vehicle_dir(vehicle)
+    if body is None or rho is None:
+        from .params import load_params
+
+        params = load_params(vehicle)
+        body = params.body if body is None else body
+        rho = params.rho if rho is None else rho
+    model = compile_model(path=str(folder / "scene.xml"))
+    return load_actuators(folder, model, body, float(rho))

@@ -22,9 +22,10 @@ offset-free control). ``nu_r = nu - [R_nb^T v_c_n, 0]`` and
 Inputs go through an :class:`InputMap` ``u -> tau(u, nu_r)`` (the hook for
 actuator models): :class:`BodyWrenchInput` (``tau = u``, 6 inputs) and
 :class:`LinearThrustInput` (``tau = B u``, e.g. ODIN's eight thrusters with an
-allocation matrix computed from the model's thruster sites). The LAUV's fin map
-(lift ~ u_r^2 delta) needs ``nu_r`` and is left for the actuator work: the
-signature already carries it.
+allocation matrix computed from the model's thruster sites) and
+:class:`ActuatorInput` (a vehicle's real actuators from its
+:class:`uwsim.actuators.ActuatorSet`: thrusts in N and fin angles in rad, the fin
+forces depending on ``nu_r``; e.g. the LAUV's propeller and four fins).
 
 Provided: the continuous dynamics ``f(x, u, p)``, RK4 discretization (with a
 step length input for free-final-time problems), CasADi Jacobians, and the
@@ -33,6 +34,7 @@ exact zero-order-hold discretization of a linearization (:func:`discretize_zoh`)
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import casadi as ca
@@ -124,6 +126,131 @@ class LinearThrustInput(InputMap):
     def steady_input(self, tau_b, nu_r):
         """The least-norm thrusts giving tau_b (exact when tau_b is in the range of B)."""
         return self._pinv @ np.asarray(tau_b, float)
+
+
+def _wrench_columns(r_b, e_b):
+    """6 x n: the wrench [e; r x e] of a unit force along each e_b at r_b (rows of (n, 3) arrays)."""
+    return np.vstack([np.asarray(e_b, float).T, np.cross(r_b, e_b).T])
+
+
+class ActuatorInput(InputMap):
+    """A vehicle's own actuators: u = [thrust of each thruster (N), angle of each fin (rad)].
+
+    Built from an :class:`uwsim.actuators.ActuatorSet` (order: its :attr:`names`, thrusters
+    then fins). The wrench is, term for term, that of :mod:`uwsim.actuators`:
+
+        tau = sum_thrusters [e_b T; r_b x e_b T] + sum_fins [F; r_fin x F],
+        F = F_x c + F_n n  (n = hinge x chord),  (v_x, v_n) = (c, n) . (v_r + omega x r_fin),
+        F_x = -(L v_n + D v_x) V,  F_n = (L v_x - D v_n) V,
+        L = k_L alpha,  D = k_D alpha^2,  alpha = delta - atan2(v_n, v_x),
+
+    (:func:`uwsim.actuators.fin_plane_forces`), with two differences, both so that the
+    map is smooth for the NLP solvers:
+
+    * no stall clip of the lift: the MPC bounds each fin angle by min(angle_limit,
+      stall_angle), so for forward flow within a few degrees of the chord the angle of
+      attack stays in the linear lift region where the plant has no clip either;
+    * V = sqrt(V^2 + eps) and atan2(v_n, v_x) = 2 atan(v_n / (V + v_x)) (the half-angle
+      form, exact for v_x > -V) with eps = 1e-12 m^2/s^2: both smooth through V = 0
+      (at rest: no fin force and finite derivatives). The difference from the plant is
+      below 1e-11 N for V of order 1 m/s. Reverse flow over a fin (v_x < 0, where the
+      plant folds alpha) is not represented: the map assumes the vehicle moves forward.
+
+    Thrusts are the inputs whatever a thruster's command type; a "rotor" thruster
+    (T = k w|w|) is commanded through :meth:`commands` (Thruster.command_for_thrust).
+    """
+
+    EPS = 1e-12
+    """V^2 regularization (m^2/s^2)."""
+
+    def __init__(self, actuators):
+        self.actuators = actuators
+        self.n_thrusters = actuators.n_thrusters
+        self.n_fins = actuators.n_fins
+        self.n_u = self.n_thrusters + self.n_fins
+        if self.n_u == 0:
+            raise ValueError(f"no actuators in {actuators.source}")
+        self.names = tuple(actuators.names)
+        th, fi = actuators.thrusters, actuators.fins
+        self.B_thrusters = (_wrench_columns(np.array([t.r_b for t in th]), np.array([t.e_b for t in th]))
+                            if th else np.zeros((6, 0)))
+        r = np.array([f.r_b for f in fi]).reshape(-1, 3)
+        c = np.array([f.chord_b for f in fi]).reshape(-1, 3)
+        h = np.array([f.hinge_b for f in fi]).reshape(-1, 3)
+        n = np.cross(h, c)
+        # wrench of a unit force along c (n) at each fin; transposed, they give v_x (v_n) from nu_r
+        self.Bx = _wrench_columns(r, c) if fi else np.zeros((6, 0))
+        self.Bn = _wrench_columns(r, n) if fi else np.zeros((6, 0))
+        self.k_lift = np.array([f.lift_constant for f in fi])
+        self.k_drag = np.array([f.drag_constant for f in fi])
+        self.u_min = np.array([t.thrust_min for t in th] + [-min(f.angle_limit, f.stall_angle) for f in fi])
+        """Input bounds: thrust limits (N), fin angles within min(angle_limit, stall_angle) (rad)."""
+        self.u_max = np.array([t.thrust_max for t in th] + [min(f.angle_limit, f.stall_angle) for f in fi])
+        self.rate_max = np.array([t.rate_limit if t.type == "thrust" else math.inf for t in th]
+                                 + [f.rate_limit for f in fi])
+        """Rate limits (N/s, rad/s; inf where none). A rotor's rate limit is on its speed, not
+        its thrust, so it is not carried over (inf)."""
+        w = np.asarray(actuators.allocation.weights, float)
+        self._weights = w
+        uu, nr = ca.SX.sym("u", self.n_u), ca.SX.sym("nu_r", 6)
+        tau = self.wrench(uu, nr)
+        self._fn = ca.Function("actuator_wrench", [uu, nr], [tau, ca.jacobian(tau, uu)])
+
+    def wrench(self, u, nu_r):
+        nt = self.n_thrusters
+        tau = ca.DM(self.B_thrusters) @ u[:nt] if nt else ca.DM.zeros(6)
+        if self.n_fins:
+            delta = u[nt:]
+            v_x = ca.DM(self.Bx.T) @ nu_r
+            v_n = ca.DM(self.Bn.T) @ nu_r
+            V = ca.sqrt(v_x * v_x + v_n * v_n + self.EPS)
+            alpha = delta - 2.0 * ca.atan(v_n / (V + v_x))
+            lift = ca.DM(self.k_lift) * alpha
+            drag = ca.DM(self.k_drag) * alpha * alpha
+            F_x = -(lift * v_n + drag * v_x) * V
+            F_n = (lift * v_x - drag * v_n) * V
+            tau = tau + ca.DM(self.Bx) @ F_x + ca.DM(self.Bn) @ F_n
+        return tau
+
+    def wrench_numpy(self, u, nu_r):
+        return np.asarray(self._fn(np.asarray(u, float), np.asarray(nu_r, float))[0]).ravel()
+
+    def steady_input(self, tau_b, nu_r, iterations: int = 2):
+        """Inputs giving tau_b at nu_r as nearly as the actuators can, in the allocation's
+        weighted least squares (actuators.toml ``[allocation] weights``: the LAUV meets X, K,
+        M, N), within the input bounds.
+
+        One least-squares solve on the map linearized at u = 0 (thrust columns and the fins'
+        lift slopes at this flow; a small ridge keeps it defined at rest), clipped to the
+        bounds; then the thrusts alone (the wrench is linear in them) are corrected for what
+        the full map gives, the fin drag included. (Full Gauss-Newton steps on all inputs
+        oscillate: the drag's curvature is large against the lift's slope at the fin limits.)
+        """
+        tau_b = np.asarray(tau_b, float)
+        nu_r = np.asarray(nu_r, float)
+        W = np.sqrt(self._weights)
+        n, nt = self.n_u, self.n_thrusters
+        tau0, J = self._fn(np.zeros(n), nu_r)
+        tau0, J = np.asarray(tau0).ravel(), np.asarray(J)
+        A = np.vstack([W[:, None] * J, 1e-6 * np.eye(n)])
+        b = np.concatenate([W * (tau_b - tau0), np.zeros(n)])
+        u = np.clip(np.linalg.lstsq(A, b, rcond=None)[0], self.u_min, self.u_max)
+        if nt:
+            Bt = W[:, None] * self.B_thrusters
+            for _ in range(iterations):
+                tau = self.wrench_numpy(u, nu_r)
+                du = np.linalg.lstsq(Bt, W * (tau_b - tau), rcond=None)[0]
+                u[:nt] = np.clip(u[:nt] + du, self.u_min[:nt], self.u_max[:nt])
+        return u
+
+    def commands(self, u) -> np.ndarray:
+        """Actuator commands (ActuatorSet order and units) for inputs u: a rotor's speed for its
+        thrust (Thruster.command_for_thrust), a thrust thruster's thrust, the fin angles."""
+        u = np.asarray(u, float)
+        out = u.copy()
+        for i, t in enumerate(self.actuators.thrusters):
+            out[i] = t.command_for_thrust(u[i])
+        return out
 
 
 # ------------------------------------------------------- symbolic dynamics

@@ -44,25 +44,31 @@ import scipy.linalg
 import scipy.sparse as sp
 
 from .. import frames
+from ..actuators import actuator_set_for
 from ..config import NonNegative, Positive
 from ..errors import ConfigError
 from ..prediction import (
     NX,
+    ActuatorInput,
     BodyWrenchInput,
     InputMap,
     PredictionModel,
     discretize_zoh,
     state_from,
 )
-from .base import Command, ControlContext, ControllerInfo
+from .base import ControlContext, ControllerInfo
 from .estimator import DisturbanceEstimator
 from .mpc_common import (
+    ActuatorLead,
     EstimatorSettings,
     FallbackSettings,
+    InputKind,
     ReferenceSource,
     Setpoint,
     SoftBound,
     blas_single_thread,
+    input_command,
+    input_setup,
 )
 from .pid import LauvPidController, LauvPidSettings, safe_controller_for
 
@@ -550,14 +556,19 @@ class LinearMPCSettings:
     ``relinearize_every``: 1 = new Jacobians every step; n: every n-th step; 0: once (then
     only q, l, u change and OSQP never refactors). ``warm_start``: "shift" (the previous
     primal and dual solution moved one step) or "previous" (OSQP's own).
+    ``inputs``: "wrench" or "actuators" (the vehicle's thrusters and fins, with their own
+    bounds; see :class:`uwsim.controllers.nmpc.NMPCSettings`), ``actuator_lead`` as there.
+    Empty bounds for wrench inputs: +-20 each.
     """
 
     horizon: int = 20
     q_diag: tuple[float, ...] = (1.0,) * 12
     r_diag: tuple[float, ...] = (1e-3,) * 6
     rd_diag: tuple[float, ...] = ()
-    input_min: tuple[float, ...] = (-20.0,) * 6
-    input_max: tuple[float, ...] = (20.0,) * 6
+    inputs: InputKind = "wrench"
+    actuator_lead: bool = True
+    input_min: tuple[float, ...] = ()
+    input_max: tuple[float, ...] = ()
     input_rate_max: tuple[float, ...] = ()
     soft_bounds: tuple[SoftBound, ...] = (SoftBound("theta", -60.0, 60.0),)
     slack_weight: Annotated[float, Positive()] = 1e4
@@ -645,6 +656,7 @@ class LinearMPCController:
 
     def __init__(self, settings: LinearMPCSettings = LinearMPCSettings(), input_map: InputMap | None = None):
         self.settings = settings
+        self._given_map = input_map
         self.input_map = input_map or BodyWrenchInput()
         s = settings
         self.reference = ReferenceSource(s.setpoint.state(), follow_targets=s.follow_targets,
@@ -655,16 +667,16 @@ class LinearMPCController:
         self.fail_next = 0  # tests: force this many solver failures
 
     def reset(self, context: ControlContext) -> None:
-        s, nu = self.settings, self.input_map.n_u
+        s = self.settings
         self.context = context
         self.dt = float(context.dt)
+        self.input_map, self.u_min, self.u_max, rate = input_setup(s, context.params, self._given_map)
+        nu = self.input_map.n_u
         self.model = PredictionModel(context.params, self.input_map)
         self.Q = np.diag(_vector(s.q_diag, NX, "q_diag"))
         self.R = np.diag(_vector(s.r_diag, nu, "r_diag"))
         self.Rd = np.diag(_vector(s.rd_diag, nu, "rd_diag", default=0.0))
-        self.u_min = _vector(s.input_min, nu, "input_min")
-        self.u_max = _vector(s.input_max, nu, "input_max")
-        du = None if len(s.input_rate_max) == 0 else _vector(s.input_rate_max, nu, "input_rate_max") * self.dt
+        du = None if rate is None else rate * self.dt
         soft = [b.bounds_si() for b in s.soft_bounds]
         Ad_mask, Bd_mask = discrete_masks(self.model)
         self.problem = LinearMPCProblem(
@@ -678,6 +690,10 @@ class LinearMPCController:
         self.reference.reset(context)
         self.fallback.reset(context)
         self.u_prev = np.zeros(nu)
+        self.lead = None
+        if isinstance(self.input_map, ActuatorInput) and s.actuator_lead:
+            self.lead = ActuatorLead(actuator_set_for(context.params.name, context.params.body, context.params.rho),
+                                     self.dt)
         self._terminal_ready = False
         self._k = 0
         self._frozen = None
@@ -765,8 +781,13 @@ class LinearMPCController:
             predicted_eta=sol.x[1:, :6] if sol.ok else None,
             extra={"solver_status": sol.status, "iterations": sol.iterations, "qp_time": sol.solve_time,
                    "slack_max": sol.slack_max, "u": u, "reference": x_ref,
-                   "current_estimate_n": p[0:3].copy(), "disturbance_estimate_b": p[6:12].copy()})
-        return Command(wrench_b=np.asarray(tau, float)), info
+                   "current_estimate_n": p[0:3].copy(), "disturbance_estimate_b": p[6:12].copy(),
+                   "wrench_model_b": np.asarray(tau, float)})
+        command = input_command(self.input_map, u, tau)
+        if self.lead is not None:
+            info.extra["actuator_targets"] = command.actuators
+            command.actuators = self.lead(command.actuators)
+        return command, info
 
     def _admissible(self, u):
         """u clipped into the input bounds and the rate bounds (the solver meets them only to its tolerance)."""

@@ -168,3 +168,115 @@ def wrap_error(e: np.ndarray) -> np.ndarray:
     e = np.array(e, float)
     e[3:6] = frames.wrap_angle(e[3:6])
     return e
+
+
+# ------------------------------------------------------------ inputs
+InputKind = Literal["wrench", "actuators"]
+"""What an MPC's inputs are: the body wrench (6, N and N m), or the vehicle's real actuators
+(:class:`uwsim.prediction.ActuatorInput`: thrusts in N, then fin angles in rad, in the order
+of its actuators.toml), so that the MPC does the allocation itself."""
+
+DEFAULT_INPUT_BOUND = 20.0
+"""|u| bound of each input when ``input_min`` / ``input_max`` are left empty (wrench inputs)."""
+
+
+def _entries(values, n, what):
+    if len(values) != n:
+        raise ConfigError(f"expected {n} entries (one per input), found {len(values)}", field=what)
+    return np.asarray(values, float)
+
+
+def actuator_input_map(params):
+    """The ActuatorInput of the vehicle named by ``params`` (its actuators.toml placed on its
+    scene.xml, see :func:`uwsim.actuators.actuator_set_for`)."""
+    from ..actuators import actuator_set_for
+    from ..prediction import ActuatorInput
+
+    return ActuatorInput(actuator_set_for(params.name, params.body, params.rho))
+
+
+def input_setup(settings, params, input_map=None):
+    """(input map, u_min, u_max, rate_max or None) for an MPC's settings.
+
+    ``input_map`` given: used as it is; else ``settings.inputs`` picks the body wrench or
+    the vehicle's actuators. For actuators the bounds are the actuators' own (thrust limits,
+    fin angles within min(angle_limit, stall_angle), fin rate limits; rotors have none on
+    thrust), and ``input_min`` / ``input_max`` / ``input_rate_max``, where given (one entry
+    per actuator), can only tighten them. For other maps they are the bounds, one entry per
+    input (empty: +-20, no rate limit).
+    """
+    from ..prediction import ActuatorInput, BodyWrenchInput
+
+    if input_map is None:
+        input_map = actuator_input_map(params) if settings.inputs == "actuators" else BodyWrenchInput()
+    n = input_map.n_u
+    if isinstance(input_map, ActuatorInput):
+        u_min, u_max, rate = input_map.u_min.copy(), input_map.u_max.copy(), input_map.rate_max.copy()
+        if len(settings.input_min):
+            u_min = np.maximum(u_min, _entries(settings.input_min, n, "input_min"))
+        if len(settings.input_max):
+            u_max = np.minimum(u_max, _entries(settings.input_max, n, "input_max"))
+        if len(settings.input_rate_max):
+            rate = np.minimum(rate, _entries(settings.input_rate_max, n, "input_rate_max"))
+        if not np.any(np.isfinite(rate)):
+            rate = None
+    else:
+        u_min = (_entries(settings.input_min, n, "input_min") if len(settings.input_min)
+                 else np.full(n, -DEFAULT_INPUT_BOUND))
+        u_max = (_entries(settings.input_max, n, "input_max") if len(settings.input_max)
+                 else np.full(n, DEFAULT_INPUT_BOUND))
+        rate = None if len(settings.input_rate_max) == 0 else _entries(settings.input_rate_max, n,
+                                                                       "input_rate_max")
+    if np.any(u_min > u_max):
+        raise ConfigError(f"input_min {u_min.tolist()} exceeds input_max {u_max.tolist()}", field="input_min")
+    return input_map, u_min, u_max, rate
+
+
+def input_command(input_map, u, tau):
+    """The controller's Command for inputs u: actuator commands (their order and units, a rotor's
+    speed for its thrust) for an ActuatorInput, else the body wrench tau."""
+    from ..prediction import ActuatorInput
+    from .base import Command
+
+    if isinstance(input_map, ActuatorInput):
+        return Command(actuators=input_map.commands(u))
+    return Command(wrench_b=np.asarray(tau, float))
+
+
+class ActuatorLead:
+    """Commands that make lagging actuators reach the MPC's inputs by the end of each period.
+
+    The MPC's model takes its inputs (thrusts, fin angles) as applied at once and held over a
+    control period; the plant's actuators follow their commands with a first-order lag (the
+    LAUV's fin servos: 0.2 s, twice the control period, enough to destabilise the roll, depth
+    and heading loops when ignored). This keeps a replica of the actuators (the vehicle's own
+    :class:`uwsim.actuators.ActuatorSet`, stepped like the plant's, ``substeps`` a period) and
+    commands ``c = x + (target - x) / (1 - exp(-dt / tau))``, saturated: with the target held
+    that is the command whose lag ends at the target after dt (rate and angle limits allowing).
+    What remains unmodelled is the motion within the period and faults (the replica does not
+    know them). A state-augmented model (actuator states in the MPC) is the exact alternative.
+    """
+
+    def __init__(self, actuators, dt: float, substeps: int = 10):
+        self.act = actuators
+        self.dt, self.substeps = float(dt), int(substeps)
+        taus = np.array([t.time_constant for t in actuators.thrusters] + [f.time_constant for f in actuators.fins])
+        self.gain = 1.0 - np.exp(-self.dt / taus)
+        self.lo = np.array([t.command_min for t in actuators.thrusters] + [-f.angle_limit for f in actuators.fins])
+        self.hi = np.array([t.command_max for t in actuators.thrusters] + [f.angle_limit for f in actuators.fins])
+        self.reset()
+
+    def reset(self):
+        self.act.reset()
+        self.t = 0.0
+
+    def __call__(self, target: np.ndarray) -> np.ndarray:
+        """The commands to send for actuator targets (command units), and advance the replica."""
+        x = self.act.outputs
+        c = np.clip(x + (np.asarray(target, float) - x) / self.gain, self.lo, self.hi)
+        self.act.set_commands(c)
+        h = self.dt / self.substeps
+        for _ in range(self.substeps):
+            self.act.step(h, self.t, np.zeros(6))
+            self.t += h
+        return c

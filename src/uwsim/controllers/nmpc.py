@@ -46,19 +46,32 @@ import osqp
 import scipy.sparse as sp
 
 from .. import frames
+from ..actuators import actuator_set_for
 from ..config import NonNegative, Positive, Vec
 from ..errors import ConfigError
-from ..prediction import NP, NX, BodyWrenchInput, InputMap, PredictionModel, state_from
-from .base import Command, ControlContext, ControllerInfo
+from ..prediction import (
+    NP,
+    NX,
+    ActuatorInput,
+    BodyWrenchInput,
+    InputMap,
+    PredictionModel,
+    state_from,
+)
+from .base import ControlContext, ControllerInfo
 from .estimator import DisturbanceEstimator
 from .linear_mpc import Fallback, _vector, dare_terminal_weight
 from .mpc_common import (
+    ActuatorLead,
     EstimatorSettings,
     FallbackSettings,
+    InputKind,
     ReferenceSource,
     Setpoint,
     SoftBound,
     blas_single_thread,
+    input_command,
+    input_setup,
 )
 
 
@@ -477,6 +490,14 @@ class NMPCSettings:
     ``prediction_dt`` (s): spacing of the shooting nodes, default the control period; a
     longer spacing sees further with the same N (moving ships need a horizon of several
     seconds to be dodged in time); the warm start then moves by a fraction of a node.
+
+    ``inputs``: "wrench" (the body wrench, 6) or "actuators" (the vehicle's thrusters and
+    fins from its actuators.toml: thrusts in N, fin angles in rad; the MPC allocates them and
+    returns actuator commands, a rotor's speed for its thrust). With actuators the input
+    bounds and rate limits are the actuators' (fin angles within min(angle_limit,
+    stall_angle)); ``input_min`` / ``input_max`` / ``input_rate_max`` may tighten them.
+    Empty bounds for wrench inputs: +-20 each. ``actuator_lead`` (actuator inputs only):
+    command the actuators ahead of their first-order lag (:class:`ActuatorLead`).
     """
 
     horizon: int = 20
@@ -490,8 +511,10 @@ class NMPCSettings:
     q_diag: tuple[float, ...] = (1.0,) * 12
     r_diag: tuple[float, ...] = (1e-3,) * 6
     rd_diag: tuple[float, ...] = ()
-    input_min: tuple[float, ...] = (-20.0,) * 6
-    input_max: tuple[float, ...] = (20.0,) * 6
+    inputs: InputKind = "wrench"
+    actuator_lead: bool = True
+    input_min: tuple[float, ...] = ()
+    input_max: tuple[float, ...] = ()
     input_rate_max: tuple[float, ...] = ()
     soft_bounds: tuple[SoftBound, ...] = (SoftBound("theta", -60.0, 60.0),)
     slack_weight: Annotated[float, Positive()] = 1e4
@@ -510,10 +533,17 @@ class NMPCSettings:
 
 
 class NMPCController:
-    """Nonlinear MPC on the prediction model (body-wrench output; ``input_map`` as in the linear MPC)."""
+    """Nonlinear MPC on the prediction model.
+
+    Inputs: ``input_map`` if given (as in the linear MPC), else ``settings.inputs`` (the body
+    wrench, or the vehicle's actuators, built at reset from ``ControlContext.params.name``).
+    Output: the body wrench, or actuator commands for an :class:`uwsim.prediction.ActuatorInput`
+    (then ``info.extra["wrench_model_b"]`` is the wrench the model expects of them).
+    """
 
     def __init__(self, settings: NMPCSettings = NMPCSettings(), input_map: InputMap | None = None):
         self.settings = settings
+        self._given_map = input_map
         self.input_map = input_map or BodyWrenchInput()
         s = settings
         self.reference = ReferenceSource(s.setpoint.state(), follow_targets=s.follow_targets,
@@ -557,19 +587,18 @@ class NMPCController:
             min_time=mt, solver=s.solver, options=self._solver_options(), dt=self.dt)
 
     def reset(self, context: ControlContext) -> None:
-        s, nu = self.settings, self.input_map.n_u
+        s = self.settings
         self.context = context
         key = (id(context.params), float(context.dt))
         self.dt = float(context.dt)
         self.h = float(s.prediction_dt) if s.prediction_dt is not None else self.dt
         if self._built_for != key:
+            self.input_map, self.u_min, self.u_max, rate = input_setup(s, context.params, self._given_map)
+            nu = self.input_map.n_u
             self.model = PredictionModel(context.params, self.input_map)
             self.Q = np.diag(_vector(s.q_diag, NX, "q_diag"))
             self.R = np.diag(_vector(s.r_diag, nu, "r_diag"))
             self.Rd = np.diag(_vector(s.rd_diag, nu, "rd_diag", default=0.0))
-            self.u_min = _vector(s.input_min, nu, "input_min")
-            self.u_max = _vector(s.input_max, nu, "input_max")
-            rate = None if len(s.input_rate_max) == 0 else _vector(s.input_rate_max, nu, "input_rate_max")
             self.du = None if rate is None else rate * self.dt  # per control period (applied inputs)
             self.du_node = None if rate is None else rate * self.h  # per node interval (the OCP)
             self.soft = [b.bounds_si() for b in s.soft_bounds]
@@ -581,7 +610,15 @@ class NMPCController:
         self.estimator = DisturbanceEstimator(context.params, self.dt, s.estimator)
         self.reference.reset(context)
         self.fallback.reset(context)
-        self.u_prev = np.zeros(nu)
+        if (isinstance(self.input_map, ActuatorInput) and context.actuator_names
+                and tuple(context.actuator_names) != self.input_map.names):
+            raise ConfigError(f"the MPC's actuators {list(self.input_map.names)} are not the vehicle's "
+                              f"{list(context.actuator_names)}", field="inputs")
+        self.u_prev = np.zeros(self.input_map.n_u)
+        self.lead = None
+        if isinstance(self.input_map, ActuatorInput) and s.actuator_lead:
+            self.lead = ActuatorLead(actuator_set_for(context.params.name, context.params.body, context.params.rho),
+                                     self.dt)
         self._w = {"tracking": None, "min_time": None}
         self._holding = False
         self._F_rollout = {}
@@ -627,7 +664,7 @@ class NMPCController:
             uk = np.clip(self.input_map.steady_input(tau, self._nu_r(xk, p)), self.u_min, self.u_max)
             U[k] = uk / problem.u_scale
             xk = np.asarray(F(xk, uk, p)).ravel()
-            if not np.all(np.isfinite(xk)):
+            if not np.all(np.isfinite(xk)) or np.abs(xk[6:]).max() > 1e3:  # a diverging rollout
                 return problem.initial_guess(x, self.u_prev)
             X[k + 1] = xk
         return w
@@ -722,8 +759,13 @@ class NMPCController:
             extra={"solver_status": sol.status, "iterations": sol.iterations, "nlp_time": sol.solve_time,
                    "mode": mode, "final_time": sol.T, "slack_max": sol.slack_max,
                    "obstacle_slack_max": sol.obstacle_slack_max, "u": u, "reference": x_ref,
-                   "current_estimate_n": p[0:3].copy(), "disturbance_estimate_b": p[6:12].copy()})
-        return Command(wrench_b=np.asarray(tau, float)), info
+                   "current_estimate_n": p[0:3].copy(), "disturbance_estimate_b": p[6:12].copy(),
+                   "wrench_model_b": np.asarray(tau, float)})
+        command = input_command(self.input_map, u, tau)
+        if self.lead is not None:
+            info.extra["actuator_targets"] = command.actuators
+            command.actuators = self.lead(command.actuators)
+        return command, info
 
     def _admissible(self, u):
         u = np.clip(u, self.u_min, self.u_max)
