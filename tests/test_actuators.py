@@ -448,3 +448,11 @@ def test_elevator_step_pitches_the_nose_up():
     assert sim.actuator_wrench[4] > 0
     sim.step(400)
     assert sim.eta[4] > 0.05 and sim.eta[2] < 5.0
+
+
+def test_a_fault_value_outside_the_actuator_range_is_refused():
+    sim = Simulator("odin")
+    with pytest.raises(ConfigError, match="outside the actuator's range"):
+        sim.set_fault("thruster_h1", value=1e9)
+    with pytest.raises(ConfigError, match="outside the actuator's range"):
+        Simulator("lauv").set_fault("fin_top", value=1.0)  # 57 deg, beyond the 30 deg limit

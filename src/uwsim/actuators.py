@@ -592,6 +592,14 @@ class ActuatorSet:
         if not (math.isfinite(value) and math.isfinite(time) and time >= 0):
             raise ConfigError(f"fault value and time must be finite and time >= 0, found {value!r}, {time!r}",
                               field=f"fault.{name}")
+        if i < len(self.thrusters):
+            lo, hi = self.thrusters[i].command_min, self.thrusters[i].command_max
+        else:
+            hi = self.fins[i - len(self.thrusters)].angle_limit
+            lo = -hi
+        if not lo <= value <= hi:
+            raise ConfigError(f"a stuck value of {value!r} is outside the actuator's range [{lo:.4g}, {hi:.4g}]",
+                              field=f"fault.{name}")
         self._faults[i] = Fault(value, time)
 
     def clear_faults(self, name: str | None = None) -> None:
