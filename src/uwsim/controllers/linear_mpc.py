@@ -60,6 +60,8 @@ from .base import ControlContext, ControllerInfo
 from .estimator import DisturbanceEstimator
 from .mpc_common import (
     ActuatorLead,
+    admissible_input,
+    relative_velocity,
     EstimatorSettings,
     FallbackSettings,
     InputKind,
@@ -759,16 +761,16 @@ class LinearMPCController:
             self.fail_next -= 1
             sol.ok, sol.status = False, "forced failure"
         if sol.ok and not over_time:
-            u = self._admissible(sol.u[0])
+            u = admissible_input(sol.u[0], self.u_min, self.u_max, self.u_prev, self.du_step)
             self.fallback.succeeded(sol.u)
             status = "ok"
-            nu_r = self._nu_r(x, p)
+            nu_r = relative_velocity(x, p)
             tau = self.input_map.wrench_numpy(u, nu_r)
         else:
             kind, value, status = self.fallback.next(x, x_ref)
-            nu_r = self._nu_r(x, p)
+            nu_r = relative_velocity(x, p)
             if kind == "u":
-                u = self._admissible(value)
+                u = admissible_input(value, self.u_min, self.u_max, self.u_prev, self.du_step)
                 tau = self.input_map.wrench_numpy(u, nu_r)
             else:
                 tau = value
@@ -789,17 +791,7 @@ class LinearMPCController:
             command.actuators = self.lead(command.actuators)
         return command, info
 
-    def _admissible(self, u):
-        """u clipped into the input bounds and the rate bounds (the solver meets them only to its tolerance)."""
-        u = np.clip(u, self.u_min, self.u_max)
-        if self.du_step is not None:
-            u = np.clip(u, self.u_prev - self.du_step, self.u_prev + self.du_step)
-        return u
 
-    @staticmethod
-    def _nu_r(x, p):
-        R = frames.rotation_from_euler(*x[3:6])
-        return x[6:12] - np.concatenate([R.T @ p[0:3], np.zeros(3)])
 
 
 # ==================================================== seed 003's controller

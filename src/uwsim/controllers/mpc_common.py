@@ -232,6 +232,21 @@ def input_setup(settings, params, input_map=None):
     return input_map, u_min, u_max, rate
 
 
+def relative_velocity(x: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """nu_r (FRD) of a model state x = [eta, nu] in the current p[0:3] (m/s, NED)."""
+    R = frames.rotation_from_euler(*x[3:6])
+    return x[6:12] - np.concatenate([R.T @ p[0:3], np.zeros(3)])
+
+
+def admissible_input(u, u_min, u_max, u_prev, du_max):
+    """u clipped into the input bounds and, when given, the per-step rate bounds du_max
+    (solvers meet them only to their tolerance)."""
+    u = np.clip(u, u_min, u_max)
+    if du_max is not None:
+        u = np.clip(u, u_prev - du_max, u_prev + du_max)
+    return u
+
+
 def input_command(input_map, u, tau):
     """The controller's Command for inputs u: actuator commands (their order and units, a rotor's
     speed for its thrust) for an ActuatorInput, else the body wrench tau."""

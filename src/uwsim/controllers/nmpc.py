@@ -45,7 +45,6 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from .. import frames
 from ..actuators import actuator_set_for
 from ..config import NonNegative, Positive, Vec
 from ..errors import ConfigError
@@ -63,6 +62,8 @@ from .estimator import DisturbanceEstimator
 from .linear_mpc import Fallback, _vector, dare_terminal_weight
 from .mpc_common import (
     ActuatorLead,
+    admissible_input,
+    relative_velocity,
     EstimatorSettings,
     FallbackSettings,
     InputKind,
@@ -661,7 +662,7 @@ class NMPCController:
         pid.dt = h
         for k in range(problem.N):
             tau = pid.track(xk, x_ref).wrench_b
-            uk = np.clip(self.input_map.steady_input(tau, self._nu_r(xk, p)), self.u_min, self.u_max)
+            uk = np.clip(self.input_map.steady_input(tau, relative_velocity(xk, p)), self.u_min, self.u_max)
             U[k] = uk / problem.u_scale
             xk = np.asarray(F(xk, uk, p)).ravel()
             if not np.all(np.isfinite(xk)) or np.abs(xk[6:]).max() > 1e3:  # a diverging rollout
@@ -735,10 +736,10 @@ class NMPCController:
         if self.fail_next > 0:
             self.fail_next -= 1
             sol.ok, sol.status = False, "forced failure"
-        nu_r = self._nu_r(x, p)
+        nu_r = relative_velocity(x, p)
         if sol.ok and not over_time:
             self._w[mode] = sol.w
-            u = self._admissible(sol.u[0])
+            u = admissible_input(sol.u[0], self.u_min, self.u_max, self.u_prev, self.du)
             self.fallback.succeeded(sol.u)
             status = "ok"
             tau = self.input_map.wrench_numpy(u, nu_r)
@@ -746,7 +747,7 @@ class NMPCController:
             self._w[mode] = None if not sol.ok else sol.w
             kind, value, status = self.fallback.next(x, x_ref)
             if kind == "u":
-                u = self._admissible(value)
+                u = admissible_input(value, self.u_min, self.u_max, self.u_prev, self.du)
                 tau = self.input_map.wrench_numpy(u, nu_r)
             else:
                 tau = value
@@ -767,16 +768,7 @@ class NMPCController:
             command.actuators = self.lead(command.actuators)
         return command, info
 
-    def _admissible(self, u):
-        u = np.clip(u, self.u_min, self.u_max)
-        if self.du is not None:
-            u = np.clip(u, self.u_prev - self.du, self.u_prev + self.du)
-        return u
 
-    @staticmethod
-    def _nu_r(x, p):
-        R = frames.rotation_from_euler(*x[3:6])
-        return x[6:12] - np.concatenate([R.T @ p[0:3], np.zeros(3)])
 
 
 __all__ = ["MinTimeSettings", "NMPCController", "NMPCProblem", "NMPCSettings", "NMPCSolution", "ObstacleSettings"]
