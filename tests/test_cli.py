@@ -123,6 +123,8 @@ BAD_SCENARIOS = [
     (GOOD + "[[faults]]\nactuator='thruster_h1'\ntime=-1.0", "faults[0].time: must be >= 0"),
     (GOOD + "[[faults]]\nactuator='thruster_h9'", "faults[0].actuator: unknown actuator 'thruster_h9'"),
     (GOOD + "[control]\nallocator='lsq'", "control.allocator: found 'lsq', expected one of"),
+    (GOOD + "[control]\ncontroller='odin_pid'\n[control.settings]\nwrench_max=[100, 100, 150, 40, -1, 40]",
+     "control.settings.wrench_max: every limit must be > 0"),
     (GOOD + "[control]\ncontroller='lauv_pid'", "control.controller: controller 'lauv_pid' is tuned for vehicle 'lauv'"),
     (GOOD + "[[control.settings.schedule]]\ntime=0.0\nactuators=[1.0, 2.0]",
      "control.settings.schedule[0].actuators: expected 8 actuator commands"),

@@ -29,6 +29,7 @@ import numpy as np
 
 from .. import frames, hydro
 from ..config import NonNegative, Positive, Vec
+from ..errors import ConfigError
 from ..prediction import state_from
 from .base import Command, ControlContext, ControllerInfo
 from .mpc_common import ReferenceSource
@@ -93,6 +94,10 @@ class LauvPidSettings:
     wrench_max: Annotated[tuple, Vec(6)] = (20.0, 10.0, 10.0, 1.0, 5.0, 5.0)
     drag_feedforward: bool = True
     compensate_restoring: bool = True
+
+    def __post_init__(self):
+        if not all(w > 0 for w in self.wrench_max):
+            raise ConfigError(f"every limit must be > 0 (N, N m), found {list(self.wrench_max)}", field="wrench_max")
 
 
 class LauvPidController:
@@ -159,6 +164,10 @@ class OdinPidSettings:
     attitude_gains: PidGains = PidGains(kp=40.0, ki=5.0, kd=15.0)
     wrench_max: Annotated[tuple, Vec(6)] = (100.0, 100.0, 150.0, 40.0, 40.0, 40.0)
     compensate_restoring: bool = True
+
+    def __post_init__(self):
+        if not all(w > 0 for w in self.wrench_max):
+            raise ConfigError(f"every limit must be > 0 (N, N m), found {list(self.wrench_max)}", field="wrench_max")
 
 
 class OdinPidController:
