@@ -44,7 +44,6 @@ import scipy.linalg
 import scipy.sparse as sp
 
 from .. import frames
-from ..actuators import actuator_set_for
 from ..config import NonNegative, Positive
 from ..errors import ConfigError
 from ..prediction import (
@@ -694,8 +693,7 @@ class LinearMPCController:
         self.u_prev = np.zeros(nu)
         self.lead = None
         if isinstance(self.input_map, ActuatorInput) and s.actuator_lead:
-            self.lead = ActuatorLead(actuator_set_for(context.params.name, context.params.body, context.params.rho),
-                                     self.dt)
+            self.lead = ActuatorLead(self.input_map.actuators, self.dt)
         self._terminal_ready = False
         self._k = 0
         self._frozen = None

@@ -45,7 +45,6 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from ..actuators import actuator_set_for
 from ..config import NonNegative, Positive, Vec
 from ..errors import ConfigError
 from ..prediction import (
@@ -618,8 +617,7 @@ class NMPCController:
         self.u_prev = np.zeros(self.input_map.n_u)
         self.lead = None
         if isinstance(self.input_map, ActuatorInput) and s.actuator_lead:
-            self.lead = ActuatorLead(actuator_set_for(context.params.name, context.params.body, context.params.rho),
-                                     self.dt)
+            self.lead = ActuatorLead(self.input_map.actuators, self.dt)
         self._w = {"tracking": None, "min_time": None}
         self._holding = False
         self._F_rollout = {}

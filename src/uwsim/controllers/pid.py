@@ -100,7 +100,16 @@ class LauvPidSettings:
             raise ConfigError(f"every limit must be > 0 (N, N m), found {list(self.wrench_max)}", field="wrench_max")
 
 
-class LauvPidController:
+class _ReferenceTracker:
+    """Shared call of the PID controllers: state and reference in, ``track``'s wrench out."""
+
+    def __call__(self, t, eta, nu):
+        x = state_from(eta, nu)
+        x_ref = self.reference(t, x)
+        return self.track(x, x_ref), ControllerInfo(extra={"reference": x_ref})
+
+
+class LauvPidController(_ReferenceTracker):
     """Speed, depth/pitch, roll and heading PID loops of a torpedo AUV (body wrench)."""
 
     def __init__(self, settings: LauvPidSettings = LauvPidSettings()):
@@ -125,11 +134,6 @@ class LauvPidController:
         self.reference.reset(context)
         for loop in (self.speed, self.depth, self.pitch, self.roll, self.heading):
             loop.reset()
-
-    def __call__(self, t, eta, nu):
-        x = state_from(eta, nu)
-        x_ref = self.reference(t, x)
-        return self.track(x, x_ref), ControllerInfo(extra={"reference": x_ref})
 
     def track(self, x: np.ndarray, x_ref: np.ndarray) -> Command:
         """The wrench steering x towards the speed, depth, roll and heading of x_ref."""
@@ -170,7 +174,7 @@ class OdinPidSettings:
             raise ConfigError(f"every limit must be > 0 (N, N m), found {list(self.wrench_max)}", field="wrench_max")
 
 
-class OdinPidController:
+class OdinPidController(_ReferenceTracker):
     """Position PID in NED (its integral kept in NED, so a constant current is a constant
     force), rotated into the body, and three Euler-angle PID loops."""
 
@@ -192,11 +196,6 @@ class OdinPidController:
         for loop in self.attitude:
             loop.reset()
         self._integral_n[:] = 0.0
-
-    def __call__(self, t, eta, nu):
-        x = state_from(eta, nu)
-        x_ref = self.reference(t, x)
-        return self.track(x, x_ref), ControllerInfo(extra={"reference": x_ref})
 
     def track(self, x: np.ndarray, x_ref: np.ndarray) -> Command:
         s, p, dt = self.settings, self.params, self.dt
