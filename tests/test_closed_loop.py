@@ -229,19 +229,21 @@ FINS_STEP = {  # the MPCs on the LAUV's actuators (inputs = "actuators")
 @pytest.mark.parametrize("controller", list(FINS_STEP))
 def test_lauv_mpc_on_propeller_and_fins_does_heading_step_and_depth_change(controller):
     """The MPCs commanding the LAUV's propeller and four fins themselves (no allocator):
-    lauv_nmpc_fins, and the linear MPC with the same weights and inputs = "actuators".
+    lauv_nmpc_fins, and the linear MPC with the same weights and inputs = "actuators", both
+    with the actuators' lags as model states (17 states; outputs predicted from the commands,
+    as no measurement is passed here).
 
     The same manoeuvre as test_lauv_heading_step_and_depth_change_settle (30 deg heading
     step and 5 -> 8 m at 1.5 m/s, 30 s), the commands going to sim.set_actuator_commands.
-    Measured (NMPC; linear MPC): heading within 2 deg after 1.6 s; 1.9 s, no overshoot
-    (< 1e-6 deg); depth within 0.1 m after 7.9 s; 8.4 s, no overshoot; roll below 2.3 deg;
-    4.3 deg; pitch peak 38 deg; 32 deg. Bounds: the
-    lauv_nmpc bounds, except depth settling (12 s, against 8) and the final depth error
-    (5 cm, against 1 cm): the fins make heave force and pitch moment together, so the wrench
-    MPC's exact trim at theta = 0 does not exist here and the cost settles 2.05 cm above the
-    depth at a 0.45 deg trim pitch (measured). Commands stay within the actuators' limits:
-    rotor speed within +-500 rad/s (50 N), the MPC's fin angles within the 25 deg stall
-    angle, the commands sent (ahead of the 0.2 s servo lag) within the 30 deg travel.
+    Measured (NMPC; linear MPC): heading within 2 deg after 2.0 s; 2.2 s, no overshoot
+    (< 1e-3 deg); depth within 0.1 m after 9.8 s; 9.9 s, no overshoot; roll below 0.8 deg;
+    1.6 deg; pitch peak 28 deg; 27 deg. (With actuator_dynamics = "none", the commands taken
+    as applied at once, the heading overshot 18 deg; 30 deg.) Bounds: the lauv_nmpc bounds,
+    except depth settling (12 s, against 8) and the final depth error (5 cm, against 1 cm):
+    the fins make heave force and pitch moment together, so the wrench MPC's exact trim at
+    theta = 0 does not exist here and the cost settles 2.5 cm above the depth (measured).
+    Commands stay within the actuators' limits: rotor speed within +-500 rad/s (50 N), fin
+    angles within the 25 deg stall angle.
     """
     sim = Simulator("lauv", dt=0.01, integrator="RK4")
     sim.reset([0, 0, 5, 0, 0, 0], [1.5, 0, 0, 0, 0, 0])
@@ -255,7 +257,7 @@ def test_lauv_mpc_on_propeller_and_fins_does_heading_step_and_depth_change(contr
         u = info.extra["u"]
         assert abs(u[0]) <= 50.0 and np.abs(u[1:]).max() <= stall + 1e-9
         assert abs(command.actuators[0]) <= 500.0 + 1e-6
-        assert np.abs(command.actuators[1:]).max() <= np.radians(30.0) + 1e-9
+        np.testing.assert_array_equal(command.actuators[1:], u[1:])
         sim.set_actuator_commands(command.actuators)
         sim.step(10)
         t.append(sim.time)
@@ -268,3 +270,38 @@ def test_lauv_mpc_on_propeller_and_fins_does_heading_step_and_depth_change(contr
     assert z.max() - 8.0 < 0.1
     assert np.degrees(np.abs(X[:, 3])).max() < 5.0
     assert abs(psi[-1] - 30.0) < 0.1 and abs(z[-1] - 8.0) < 0.05 and abs(X[-1, 6] - 1.5) < 0.02
+
+
+@pytest.mark.parametrize("controller", list(FINS_STEP))
+def test_mpc_on_actuators_sees_a_stuck_fin_through_measured_outputs(controller):
+    """The MPCs on the LAUV's actuators with their outputs measured (ControlContext.actuator_outputs,
+    as the runner gives them): the top fin sticks at 8 deg at t = 2 s while holding 5 m,
+    heading 0, 1.5 m/s for 20 s.
+
+    The MPC's actuator states are the measured outputs, exactly (1e-12), and the loop stays
+    upright and on depth: measured (NMPC; linear MPC) roll peak 12.0 deg; 11.1 deg, depth
+    within 7.5 cm; 14 cm. The heading settles 8.1 deg; 7.5 deg off (the model does not know
+    the fault, so it keeps using the stuck fin in its plans). Without the measurement (the
+    outputs predicted from the commands) the NMPC capsized (roll 126 deg) and the linear MPC
+    rolled 47 deg. Bounds: roll 15 deg, depth 0.25 m, heading 10 deg.
+    """
+    sim = Simulator("lauv", dt=0.01, integrator="RK4")
+    sim.reset([0, 0, 5, 0, 0, 0], [1.5, 0, 0, 0, 0, 0])
+    sim.set_fault("fin_top", np.radians(8.0), 2.0)
+    ctrl = make_controller(controller, FINS_STEP[controller] | {
+        "setpoint": {"position": [0, 0, 5.0], "euler_deg": [0, 0, 0], "nu": [1.5, 0, 0, 0, 0, 0]}})
+    ctrl.reset(ControlContext(params=sim.params, dt=DT, actuator_names=sim.actuators.names,
+                              actuator_outputs=lambda: np.concatenate([sim.thrusts, sim.fin_angles])))
+    X = []
+    for _ in range(200):
+        measured = np.concatenate([sim.thrusts, sim.fin_angles])
+        command, info = ctrl(sim.time, sim.eta, sim.nu)
+        assert info.status == "ok"
+        np.testing.assert_allclose(info.extra["actuator_outputs"], measured, rtol=0, atol=1e-12)
+        sim.set_actuator_commands(command.actuators)
+        sim.step(10)
+        X.append(np.concatenate([sim.eta, sim.nu]))
+    X = np.array(X)
+    assert np.degrees(np.abs(X[:, 3])).max() < 15.0
+    assert np.abs(X[:, 2] - 5.0).max() < 0.25
+    assert np.degrees(np.abs(X[-20:, 5])).max() < 10.0

@@ -84,7 +84,8 @@ def odin_step(x, tau):
 @pytest.mark.parametrize("kind", ["linear", "nmpc"])
 def test_forced_failures_fall_back_to_shifted_plan_then_pid(kind):
     """Failed solves play the shifted plan (status fallback_shift) for max_shift steps, then the PID
-    (fallback_safe) until a solve succeeds again (ok). The shifted inputs are the plan's own."""
+    (fallback_safe) until a solve succeeds again (ok). The shifted inputs are the plan's own;
+    the PID's wrench is held to the MPC's input bounds (+-100) like every input it sends."""
     fb = FallbackSettings(max_shift=3)
     if kind == "linear":
         ctrl = LinearMPCController(LinearMPCSettings(fallback=fb, **ODIN_MPC))
@@ -109,7 +110,7 @@ def test_forced_failures_fall_back_to_shifted_plan_then_pid(kind):
             np.testing.assert_allclose(cmd.wrench_b, np.clip(plan[k + 1], -100, 100), atol=1e-9)
         else:
             ref = info.extra["reference"]
-            np.testing.assert_allclose(cmd.wrench_b, pid.track(x, ref).wrench_b, atol=1e-9)
+            np.testing.assert_allclose(cmd.wrench_b, np.clip(pid.track(x, ref).wrench_b, -100, 100), atol=1e-9)
         assert np.all(np.isfinite(cmd.wrench_b))
         x = odin_step(x, cmd.wrench_b)
     assert statuses == ["fallback_shift"] * 3 + ["fallback_safe"] * 3

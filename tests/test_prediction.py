@@ -258,3 +258,75 @@ def test_actuator_input_wrench_matches_the_plant_actuators():
     k = act.thrusters[0].rotor_constant
     w = amap.commands([-18.0, 0.1, 0, 0, 0])[0]
     assert k * w * abs(w) == pytest.approx(-18.0, rel=1e-12)
+
+
+def lauv_actuator_models():
+    """The LAUV's actuator-input prediction model with actuator states, and without."""
+    from uwsim.controllers.mpc_common import actuator_input_map, actuator_lags
+
+    params = load_params("lauv")
+    amap = actuator_input_map(params)
+    return amap, PredictionModel(params, amap, actuator_lags(amap, "states")), PredictionModel(params, amap)
+
+
+def test_actuator_states_predict_the_lagging_plant():
+    """The model with actuator states (the propeller's and the fin servos' lags) over one 0.1 s
+    control period against the simulator driven through its actuators, LAUV at 1.5 m/s.
+
+    The propeller is first run to its steady speed (1 s, 20 time constants), so that its
+    thrust, whose lag is on the rotor speed (T = k w|w|), is constant; the fins are then
+    commanded 3-5 deg, within their rate limit (the first-order response starts at
+    0.4 rad/s, the limit is 1.57 rad/s) and their stall angle, so the plant has no effect
+    the model lacks. The actuator outputs follow the model's exact lag to 1e-12 (measured
+    1.3e-13). The vehicle state differs by the plant's actuator discretization: it holds
+    the actuator wrench over each physics step, an O(dt) error, measured 2.5e-3 / 1.3e-3 /
+    6.3e-4 (dt 10 / 5 / 2.5 ms, in the roll rate), halving with dt (ratio 2.0). Bounds:
+    twice the measured error at 5 ms, a halving ratio in [1.8, 2.2] (first order, so an
+    integration error and not a model difference, which would not shrink), and the model
+    without actuator states (the commands taken as applied at once: measured 6.5e-2)
+    at least 20x worse.
+    """
+    amap, lagged, instant = lauv_actuator_models()
+    assert lagged.nx == 17 and list(lagged.lagged) == [0, 1, 2, 3, 4]
+    F, F_instant = lagged.rk4(0.1, 100), instant.rk4(0.1, 100)
+    thrust, fins = 8.34, np.array([0.05, -0.05, 0.08, -0.03])
+    u = np.concatenate([[thrust], fins])
+    errors, errors_instant = [], []
+    for dt in (0.01, 0.005):
+        sim = Simulator("lauv", dt=dt, integrator="RK4")
+        sim.reset([0, 0, 5, 0, 0, 0], [1.5, 0, 0, 0, 0, 0])
+        sim.set_actuator_commands(amap.commands([thrust, 0, 0, 0, 0]))
+        sim.step(round(1.0 / dt))
+        x0 = state_from(sim.eta, sim.nu)
+        a0 = np.concatenate([sim.thrusts, sim.fin_angles])
+        sim.set_actuator_commands(amap.commands(u))
+        sim.step(round(0.1 / dt))
+        x1 = state_from(sim.eta, sim.nu)
+        a1 = np.concatenate([sim.thrusts, sim.fin_angles])
+        pred = np.asarray(F(lagged.augment(x0, a0), u, model_parameters())).ravel()
+        np.testing.assert_allclose(pred[12:], a1, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(lagged.lag_step(a0, u, 0.1), a1, rtol=0, atol=1e-12)
+        e = pred[:12] - x1
+        e_instant = np.asarray(F_instant(x0, u, model_parameters())).ravel() - x1
+        errors.append(np.abs(e).max())
+        errors_instant.append(np.abs(e_instant).max())
+    assert errors[1] < 2.6e-3
+    assert 1.8 < errors[0] / errors[1] < 2.2
+    assert errors_instant[1] > 20 * errors[1]
+
+
+def test_mean_applied_input_is_the_mean_of_the_lag_response():
+    """mean_applied_input = (1/dt) int_0^dt a(t) dt for a(t) = u + (a0 - u) e^{-t/T}, against
+    a 2001-point Simpson quadrature of the response (error ~1e-14); unlagged inputs pass."""
+    from scipy.integrate import simpson
+
+    _, lagged, instant = lauv_actuator_models()
+    a0, u, dt = np.array([3.0, 0.1, -0.2, 0.05, 0.0]), np.array([10.0, -0.1, 0.2, 0.05, 0.3]), 0.1
+    t = np.linspace(0.0, dt, 2001)
+    T = lagged.time_constants
+    response = u + (a0 - u) * np.exp(-t[:, None] / T)
+    np.testing.assert_allclose(lagged.mean_applied_input(a0, u, dt), simpson(response, x=t, axis=0) / dt,
+                               rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(instant.mean_applied_input(np.zeros(0), u, dt), u)
+    with pytest.raises(ValueError, match="input_lag"):
+        PredictionModel(load_params("lauv"), lagged.input_map, [0.1, -1.0, 0.2, 0.2, 0.2])

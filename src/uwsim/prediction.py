@@ -13,6 +13,11 @@ eq. 10.2, with the fluid-acceleration force of seed 000, eqs. 5-7):
 State ``x = [eta (6, NED, ZYX Euler), nu (6, FRD)]`` (12). Euler kinematics are
 singular at theta = +-90 deg: bound pitch in every MPC that uses this model.
 
+Actuator dynamics (``input_lag``): inputs with a time constant T_i > 0 are
+first-order lags, a_i' = (u_i - a_i) / T_i, whose outputs a_i join the state,
+``x = [eta, nu, a]`` (12 + n_lag); the wrench comes from the outputs, and the
+inputs u are the commands (e.g. the LAUV's fin servos, T = 0.2 s).
+
 Parameters ``p = [v_c_n (3), a_c_n (3), d_b (6)]`` (12): the water velocity and
 its material acceleration in NED, taken constant over the horizon (the
 current estimate of the MPCs), and an additive body-wrench disturbance (for
@@ -72,8 +77,10 @@ def state_index(name: str) -> int:
 class InputMap:
     """``u -> tau_b(u, nu_r)``: how the MPC's inputs make a body wrench (FRD, about the origin).
 
-    Subclasses give ``n_u``, ``names`` and :meth:`wrench` (symbolic, CasADi SX or MX).
-    :meth:`steady_input` inverts the map for a wanted wrench (least squares).
+    Subclasses give ``n_u``, ``names``, :meth:`wrench` (symbolic, CasADi SX) and
+    :meth:`steady_input_sym`, which inverts the map for a wanted wrench (least squares;
+    symbolic in CasADi MX, which has pivoting linear solvers); :meth:`steady_input` is
+    its numerical value.
     """
 
     n_u: int = 6
@@ -85,8 +92,14 @@ class InputMap:
     def wrench_numpy(self, u, nu_r) -> np.ndarray:
         raise NotImplementedError
 
-    def steady_input(self, tau_b: np.ndarray, nu_r: np.ndarray) -> np.ndarray:
+    def steady_input_sym(self, tau_b, nu_r):
         raise NotImplementedError
+
+    def steady_input(self, tau_b: np.ndarray, nu_r: np.ndarray) -> np.ndarray:
+        if getattr(self, "_steady_fn", None) is None:
+            t, n = ca.MX.sym("tau_b", 6), ca.MX.sym("nu_r", 6)
+            self._steady_fn = ca.Function("steady_input", [t, n], [self.steady_input_sym(t, n)])
+        return np.asarray(self._steady_fn(np.asarray(tau_b, float), np.asarray(nu_r, float))).ravel()
 
 
 class BodyWrenchInput(InputMap):
@@ -100,6 +113,9 @@ class BodyWrenchInput(InputMap):
 
     def wrench_numpy(self, u, nu_r):
         return np.asarray(u, float)
+
+    def steady_input_sym(self, tau_b, nu_r):
+        return tau_b
 
     def steady_input(self, tau_b, nu_r):
         return np.asarray(tau_b, float).copy()
@@ -123,8 +139,11 @@ class LinearThrustInput(InputMap):
     def wrench_numpy(self, u, nu_r):
         return self.B @ np.asarray(u, float)
 
-    def steady_input(self, tau_b, nu_r):
+    def steady_input_sym(self, tau_b, nu_r):
         """The least-norm thrusts giving tau_b (exact when tau_b is in the range of B)."""
+        return ca.DM(self._pinv) @ tau_b
+
+    def steady_input(self, tau_b, nu_r):
         return self._pinv @ np.asarray(tau_b, float)
 
 
@@ -215,32 +234,38 @@ class ActuatorInput(InputMap):
     def wrench_numpy(self, u, nu_r):
         return np.asarray(self._fn(np.asarray(u, float), np.asarray(nu_r, float))[0]).ravel()
 
-    def steady_input(self, tau_b, nu_r, iterations: int = 2):
+    STEADY_ITERATIONS = 2
+    """Thrust corrections in :meth:`steady_input_sym`."""
+    RIDGE = 1e-4
+    """Ridge of the least squares in :meth:`steady_input_sym` (per N or rad of input): small
+    against the wrench columns (1 N per N of thrust, ~10 N m per rad of fin at 1.5 m/s), large
+    enough that the normal equations stay well conditioned (condition number ~1e10)."""
+
+    def steady_input_sym(self, tau_b, nu_r):
         """Inputs giving tau_b at nu_r as nearly as the actuators can, in the allocation's
         weighted least squares (actuators.toml ``[allocation] weights``: the LAUV meets X, K,
         M, N), within the input bounds.
 
         One least-squares solve on the map linearized at u = 0 (thrust columns and the fins'
-        lift slopes at this flow; a small ridge keeps it defined at rest), clipped to the
+        lift slopes at this flow; a small ridge keeps it defined at rest and where the
+        weighted map has a null space), clipped to the
         bounds; then the thrusts alone (the wrench is linear in them) are corrected for what
         the full map gives, the fin drag included. (Full Gauss-Newton steps on all inputs
         oscillate: the drag's curvature is large against the lift's slope at the fin limits.)
         """
-        tau_b = np.asarray(tau_b, float)
-        nu_r = np.asarray(nu_r, float)
-        W = np.sqrt(self._weights)
         n, nt = self.n_u, self.n_thrusters
-        tau0, J = self._fn(np.zeros(n), nu_r)
-        tau0, J = np.asarray(tau0).ravel(), np.asarray(J)
-        A = np.vstack([W[:, None] * J, 1e-6 * np.eye(n)])
-        b = np.concatenate([W * (tau_b - tau0), np.zeros(n)])
-        u = np.clip(np.linalg.lstsq(A, b, rcond=None)[0], self.u_min, self.u_max)
+        W = ca.DM(np.sqrt(self._weights))
+        tau0, J = self._fn(ca.DM.zeros(n), nu_r)
+        A = ca.vertcat(ca.diag(W) @ J, self.RIDGE * ca.DM.eye(n))
+        b = ca.vertcat(W * (tau_b - tau0), ca.DM.zeros(n))
+        u = ca.solve(A.T @ A, A.T @ b, "qr")  # the normal equations: A has full column rank (ridge)
+        u = ca.fmin(ca.fmax(u, ca.DM(self.u_min)), ca.DM(self.u_max))
         if nt:
-            Bt = W[:, None] * self.B_thrusters
-            for _ in range(iterations):
-                tau = self.wrench_numpy(u, nu_r)
-                du = np.linalg.lstsq(Bt, W * (tau_b - tau), rcond=None)[0]
-                u[:nt] = np.clip(u[:nt] + du, self.u_min[:nt], self.u_max[:nt])
+            correction = ca.DM(np.linalg.pinv(np.sqrt(self._weights)[:, None] * self.B_thrusters))
+            lo, hi = ca.DM(self.u_min[:nt]), ca.DM(self.u_max[:nt])
+            for _ in range(self.STEADY_ITERATIONS):
+                du = correction @ (W * (tau_b - self._fn(u, nu_r)[0]))
+                u = ca.vertcat(ca.fmin(ca.fmax(u[:nt] + du, lo), hi), u[nt:])
         return u
 
     def commands(self, u) -> np.ndarray:
@@ -332,33 +357,63 @@ class PredictionModel:
         params: the vehicle (``uwsim.load_params(name)``), the plant's own parameters.
         input_map: ``u -> tau``; default :class:`BodyWrenchInput`.
 
+        input_lag: time constant (s) of each input's first-order lag, 0 = none; the lagged
+            inputs' outputs are states (module docstring). Default: no lag.
+
     Attributes (CasADi Functions, SX, so ``expand`` is free):
-        f(x, u, p) -> x': continuous dynamics (12).
-        rest(x, p) -> everything on the right of M nu' except tau(u) (6).
+        f(x, u, p) -> x': continuous dynamics (``nx`` = 12 + number of lagged inputs).
+        rest(x, p) -> everything on the right of M nu' except tau(u) (6), x the 12 vehicle states.
         jac(x, u, p) -> (f, df/dx, df/du): one call for a linearization.
+        lagged: indices of the lagged inputs (their outputs are x[12:], in this order).
     """
 
-    def __init__(self, params: VehicleParams, input_map: InputMap | None = None):
+    def __init__(self, params: VehicleParams, input_map: InputMap | None = None, input_lag=None):
         self.params = params
         self.input_map = input_map if input_map is not None else BodyWrenchInput()
-        self.nx, self.np_ = NX, NP
         self.nu = self.input_map.n_u
+        lag = np.zeros(self.nu) if input_lag is None else np.asarray(input_lag, float).reshape(-1)
+        if lag.size != self.nu or np.any(~np.isfinite(lag)) or np.any(lag < 0):
+            raise ValueError(f"input_lag needs {self.nu} finite time constants >= 0, found {lag.tolist()}")
+        self.lagged = np.flatnonzero(lag > 0)
+        self.time_constants = lag[self.lagged]
+        self.nx, self.np_ = NX + self.lagged.size, NP
         self.M_inv = np.linalg.inv(params.M)
-        x = ca.SX.sym("x", NX)
+        x = ca.SX.sym("x", self.nx)
         u = ca.SX.sym("u", self.nu)
         p = ca.SX.sym("p", NP)
         rest, nu_r = self._rest(x, p)
-        tau = self.input_map.wrench(u, nu_r)
+        tau = self.input_map.wrench(self._outputs_sym(x, u), nu_r)
         nu_dot = ca.DM(self.M_inv) @ (tau + rest)
         eta_dot = self._kinematics(x)
-        xdot = ca.vertcat(eta_dot, nu_dot)
+        a_dot = (u[list(self.lagged)] - x[NX:]) / ca.DM(self.time_constants) if self.lagged.size else ca.SX(0, 1)
+        xdot = ca.vertcat(eta_dot, nu_dot, a_dot)
         self._x, self._u, self._p, self._xdot = x, u, p, xdot
         self.f = ca.Function("f", [x, u, p], [xdot], ["x", "u", "p"], ["xdot"])
-        self.rest = ca.Function("rest", [x, p], [rest], ["x", "p"], ["rest"])
+        xv = ca.SX.sym("x", NX)
+        rest_v, nu_r_v = self._rest(xv, p)
+        self.rest = ca.Function("rest", [xv, p], [rest_v, nu_r_v], ["x", "p"], ["rest", "nu_r"])
         self.jac = ca.Function("linearization", [x, u, p], [xdot, ca.jacobian(xdot, x), ca.jacobian(xdot, u)],
                                ["x", "u", "p"], ["f", "A", "B"])
+        xm, um, pm, xrm = (ca.MX.sym(n, k) for n, k in (("x", self.nx), ("u", self.nu), ("p", NP), ("x_ref", NX)))
+        rest_r, nu_r_r = self.rest(xrm, pm)
+        u_ss = self.input_map.steady_input_sym(-rest_r, nu_r_r)
+        self.steady = ca.Function("steady_input", [xrm, pm], [u_ss], ["x_ref", "p"], ["u_ss"])
+        self.jac_and_steady = ca.Function("linearization_and_steady_input", [xm, um, pm, xrm],
+                                          [*self.jac(xm, um, pm), u_ss], ["x", "u", "p", "x_ref"],
+                                          ["f", "A", "B", "u_ss"])
+        """One call per linear-MPC step: the linearization about (x, u) and the steady input
+        of the reference x_ref (12 vehicle states)."""
 
     # ----------------------------------------------------------- equations
+    def _outputs_sym(self, x, u):
+        """What acts on the vehicle: the inputs, the lagged ones replaced by their outputs x[12:]."""
+        if not self.lagged.size:
+            return u
+        parts = [u[i] for i in range(self.nu)]
+        for j, i in enumerate(self.lagged):
+            parts[i] = x[NX + j]
+        return ca.vertcat(*parts)
+
     def _kinematics(self, x):
         phi, theta, psi = x[3], x[4], x[5]
         R = rotation_sym(phi, theta, psi)
@@ -391,7 +446,7 @@ class PredictionModel:
     def rk4(self, dt: float | None = None, steps: int = 1, name: str = "F") -> ca.Function:
         """Discrete model F(x, u, p) = RK4 over dt in ``steps`` substeps; with dt None,
         F(x, u, p, h) takes the step length h as a fourth input (free final time)."""
-        x, u, p = ca.SX.sym("x", NX), ca.SX.sym("u", self.nu), ca.SX.sym("p", NP)
+        x, u, p = ca.SX.sym("x", self.nx), ca.SX.sym("u", self.nu), ca.SX.sym("p", NP)
         if dt is None:
             h = ca.SX.sym("h")
             return ca.Function(name, [x, u, p, h], [rk4_step(self.f, x, u, p, h, steps)],
@@ -407,6 +462,13 @@ class PredictionModel:
         c = f0 - A @ np.asarray(x0, float) - B @ np.asarray(u0, float)
         return Linearization(A, B, c, f0)
 
+    def linearize_with_steady_input(self, x0, u0, p, x_ref) -> tuple[Linearization, np.ndarray]:
+        """:meth:`linearize` about (x0, u0) and :meth:`steady_input` of x_ref, in one CasADi call."""
+        f0, A, B, u_ss = self.jac_and_steady(x0, u0, p, np.asarray(x_ref, float)[:NX])
+        f0, A, B = np.asarray(f0).ravel(), np.asarray(A), np.asarray(B)
+        c = f0 - A @ np.asarray(x0, float) - B @ np.asarray(u0, float)
+        return Linearization(A, B, c, f0), np.asarray(u_ss).ravel()
+
     def discrete_linearization(self, x0, u0, p, dt: float):
         """(Ad, Bd, cd): exact ZOH discretization of the linearization about (x0, u0)."""
         lin = self.linearize(x0, u0, p)
@@ -420,21 +482,43 @@ class PredictionModel:
         """The input that holds nu' = 0 at x_ref: tau = -rest(x_ref, p), through the input map.
 
         Exact for full-rank maps (body wrench, ODIN's thrusters); least squares otherwise.
+        x_ref: the 12 vehicle states (further entries, actuator outputs, are ignored).
         """
-        x_ref = np.asarray(x_ref, float)
-        rest = np.asarray(self.rest(x_ref, p)).ravel()
-        R = frames.rotation_from_euler(*x_ref[3:6])
-        nu_r = x_ref[6:12] - np.concatenate([R.T @ np.asarray(p)[P_CURRENT], np.zeros(3)])
-        return self.input_map.steady_input(-rest, nu_r)
+        return np.asarray(self.steady(np.asarray(x_ref, float)[:NX], np.asarray(p, float))).ravel()
 
     def parameter_jacobian_rk4(self, dt: float, steps: int = 1, index=None) -> ca.Function:
         """G(x, u, p) -> (F, dF_nu/dp[index]): the RK4 step and the sensitivity of its velocity
         part to some parameters (all by default), for the disturbance estimator."""
-        x, u, p = ca.SX.sym("x", NX), ca.SX.sym("u", self.nu), ca.SX.sym("p", NP)
+        x, u, p = ca.SX.sym("x", self.nx), ca.SX.sym("u", self.nu), ca.SX.sym("p", NP)
         xn = rk4_step(self.f, x, u, p, float(dt), steps)
         index = list(range(NP)) if index is None else [int(i) for i in index]
         return ca.Function("G", [x, u, p], [xn, ca.jacobian(xn[6:12], p[index])], ["x", "u", "p"],
                            ["x_next", "dF_nu_dp"])
+
+
+    # ------------------------------------------------------ actuator states
+    def augment(self, x, outputs=None) -> np.ndarray:
+        """The model state for vehicle state x (12): x followed by the lagged inputs' outputs,
+        taken from ``outputs`` (one value per input, e.g. the measured actuator outputs or the
+        steady input of a reference)."""
+        x = np.asarray(x, float)[:NX]
+        if not self.lagged.size:
+            return x.copy()
+        return np.concatenate([x, np.asarray(outputs, float)[self.lagged]])
+
+    def lag_step(self, a, u, dt: float) -> np.ndarray:
+        """The lagged outputs after dt with the commands u held: u + (a - u) e^{-dt/T} (exact)."""
+        c = np.asarray(u, float)[self.lagged]
+        return c + (np.asarray(a, float) - c) * np.exp(-dt / self.time_constants)
+
+    def mean_applied_input(self, a, u, dt: float) -> np.ndarray:
+        """What acts on the vehicle on average over dt from outputs a with commands u held:
+        u, the lagged entries replaced by their mean c + (a - c) (T / dt)(1 - e^{-dt/T})."""
+        out = np.array(u, float)
+        if self.lagged.size:
+            c, T = out[self.lagged], self.time_constants
+            out[self.lagged] = c + (np.asarray(a, float) - c) * (T / dt) * (1.0 - np.exp(-dt / T))
+        return out
 
 
 def state_from(eta, nu) -> np.ndarray:

@@ -97,7 +97,12 @@ class Run:
                         for w in s.waypoints]
         self.context = ControlContext(params=self.sim.params, dt=s.control.dt, targets=self.targets,
                                       ship_positions=lambda t: ships_positions_ne(self.ships, t),
-                                      actuator_names=self.sim.actuators.names)
+                                      actuator_names=self.sim.actuators.names,
+                                      actuator_outputs=self._actuator_outputs)
+
+    def _actuator_outputs(self) -> np.ndarray:
+        """The actuators' outputs now: thrusts (N), then fin angles (rad)."""
+        return np.concatenate([self.sim.thrusts, self.sim.fin_angles])
 
     def _scene_description(self) -> SceneDescription:
         obstacles = []

@@ -25,8 +25,9 @@ class ControlContext:
     """Everything fixed for a run that a controller may use.
 
     ship_positions(t) gives the NED [north, east] of every moving ship at time t
-    (the obstacles a controller may predict); current_n(t, p_n) is the true
-    water velocity, for controllers that are allowed to know it.
+    (the obstacles a controller may predict). actuator_outputs() gives the
+    actuators' measured outputs now, in the vehicle's actuator order: thrust
+    (N) of each thruster, then angle (rad) of each fin.
     """
 
     params: VehicleParams
@@ -34,6 +35,7 @@ class ControlContext:
     targets: Sequence[Target] = ()
     ship_positions: Callable[[float], np.ndarray] | None = None
     actuator_names: Sequence[str] = ()
+    actuator_outputs: Callable[[], np.ndarray] | None = None
 
 
 @dataclass

@@ -48,7 +48,6 @@ from ..config import NonNegative, Positive
 from ..errors import ConfigError
 from ..prediction import (
     NX,
-    ActuatorInput,
     BodyWrenchInput,
     InputMap,
     PredictionModel,
@@ -58,7 +57,9 @@ from ..prediction import (
 from .base import ControlContext, ControllerInfo
 from .estimator import DisturbanceEstimator
 from .mpc_common import (
-    ActuatorLead,
+    ActuatorDynamics,
+    LaggedOutputs,
+    actuator_lags,
     admissible_input,
     relative_velocity,
     EstimatorSettings,
@@ -558,7 +559,7 @@ class LinearMPCSettings:
     only q, l, u change and OSQP never refactors). ``warm_start``: "shift" (the previous
     primal and dual solution moved one step) or "previous" (OSQP's own).
     ``inputs``: "wrench" or "actuators" (the vehicle's thrusters and fins, with their own
-    bounds; see :class:`uwsim.controllers.nmpc.NMPCSettings`), ``actuator_lead`` as there.
+    bounds; see :class:`uwsim.controllers.nmpc.NMPCSettings`), ``actuator_dynamics`` as there.
     Empty bounds for wrench inputs: +-20 each.
     """
 
@@ -567,7 +568,7 @@ class LinearMPCSettings:
     r_diag: tuple[float, ...] = (1e-3,) * 6
     rd_diag: tuple[float, ...] = ()
     inputs: InputKind = "wrench"
-    actuator_lead: bool = True
+    actuator_dynamics: ActuatorDynamics = "states"
     input_min: tuple[float, ...] = ()
     input_max: tuple[float, ...] = ()
     input_rate_max: tuple[float, ...] = ()
@@ -628,6 +629,14 @@ def _vector(values, n, what, default=None):
     return np.asarray(values, float)
 
 
+def state_weight(q_diag, nx: int) -> np.ndarray:
+    """Q (nx x nx) from the 12 vehicle-state weights; actuator states (nx > 12) get none
+    (their commands are weighed by R)."""
+    q = np.zeros(nx)
+    q[:NX] = _vector(q_diag, NX, "q_diag")
+    return np.diag(q)
+
+
 def discrete_masks(model: PredictionModel):
     """Structural nonzeros of Ad = e^{A dt} and Bd from the CasADi Jacobian sparsity.
 
@@ -673,15 +682,17 @@ class LinearMPCController:
         self.dt = float(context.dt)
         self.input_map, self.u_min, self.u_max, rate = input_setup(s, context.params, self._given_map)
         nu = self.input_map.n_u
-        self.model = PredictionModel(context.params, self.input_map)
-        self.Q = np.diag(_vector(s.q_diag, NX, "q_diag"))
+        self.model = PredictionModel(context.params, self.input_map,
+                                     actuator_lags(self.input_map, s.actuator_dynamics))
+        nx = self.model.nx
+        self.Q = state_weight(s.q_diag, nx)
         self.R = np.diag(_vector(s.r_diag, nu, "r_diag"))
         self.Rd = np.diag(_vector(s.rd_diag, nu, "rd_diag", default=0.0))
         du = None if rate is None else rate * self.dt
         soft = [b.bounds_si() for b in s.soft_bounds]
         Ad_mask, Bd_mask = discrete_masks(self.model)
         self.problem = LinearMPCProblem(
-            NX, nu, s.horizon, self.Q, self.R, self.Q, Rd=self.Rd, u_min=self.u_min, u_max=self.u_max,
+            nx, nu, s.horizon, self.Q, self.R, self.Q, Rd=self.Rd, u_min=self.u_min, u_max=self.u_max,
             du_max=du, soft=soft, slack_l2=s.slack_weight, slack_l1=s.slack_weight_l1,
             Ad_mask=Ad_mask, Bd_mask=Bd_mask,
             osqp_settings=dict(eps_abs=s.eps_abs, eps_rel=s.eps_rel, max_iter=s.max_iter, polishing=s.polish,
@@ -691,27 +702,30 @@ class LinearMPCController:
         self.reference.reset(context)
         self.fallback.reset(context)
         self.u_prev = np.zeros(nu)
-        self.lead = None
-        if isinstance(self.input_map, ActuatorInput) and s.actuator_lead:
-            self.lead = ActuatorLead(self.input_map.actuators, self.dt)
+        self.outputs = LaggedOutputs(self.model, self.dt, context.actuator_outputs)
         self._terminal_ready = False
         self._k = 0
         self._frozen = None
         self.du_step = du
 
-    def _discrete_model(self, x, p):
-        """(Ad, Bd, cd) about (x, u_prev): the exact ZOH discretization of the linearization.
+    def _linearization_due(self) -> bool:
+        n = self.settings.relinearize_every
+        return self._frozen is None or (n > 0 and self._k % n == 0)
+
+    def _discrete_model(self, x, p, lin):
+        """(Ad, Bd, cd, fresh) about (x, u_prev): the exact ZOH discretization of the
+        linearization ``lin`` (None: keep the previous Jacobians).
 
         With ``relinearize_every = n > 1`` the Jacobians (and so Ad, Bd, the QP matrix) are
         kept for n steps (n = 0: for ever, linearized once at the first step) and only the
         affine term is renewed: cd = Gamma (f(x, u) - A x - B u) with
         Gamma = int_0^dt e^{A s} ds, so the model stays exact at the current point.
-        Returns (Ad, Bd, cd, fresh): fresh is True when Ad and Bd were just recomputed.
+        fresh is True when Ad and Bd were just recomputed.
         """
-        u = self.u_prev
-        n = self.settings.relinearize_every
-        if self._frozen is None or (n > 0 and self._k % n == 0):
-            lin = self.model.linearize(x, u, p)
+        if self.settings.relinearize_every == 1:
+            self._frozen = ()
+            return (*discretize_zoh(lin.A, lin.B, lin.c, self.dt), True)
+        if lin is not None:
             nx, nu = lin.B.shape
             n = 2 * nx + nu
             Maug = np.zeros((n, n))
@@ -723,6 +737,7 @@ class LinearMPCController:
             A, B, Ad, Bd, G = self._frozen
             return Ad, Bd, G @ lin.c, True
         A, B, Ad, Bd, G = self._frozen
+        u = self.u_prev
         f0 = self.model.f_numpy(x, u, p)
         return Ad, Bd, G @ (f0 - A @ x - B @ u), False
 
@@ -743,36 +758,40 @@ class LinearMPCController:
     def _step(self, t, eta, nu):
         t0 = time.perf_counter()
         s = self.settings
-        x = state_from(eta, nu)
-        p = self.estimator.update(x)
-        x_ref = self.reference(t, x)
-        u_ss = (np.clip(self.model.steady_input(x_ref, p), self.u_min, self.u_max)
-                if s.steady_input_target else np.zeros(self.input_map.n_u))
+        x_v = state_from(eta, nu)
+        p = self.estimator.update(x_v)
+        x_ref_v = self.reference(t, x_v)
+        a = self.outputs.now()
+        x = self.model.augment(x_v, a)
+        lin = None
+        if self._linearization_due():
+            lin, u_ss = self.model.linearize_with_steady_input(x, self.u_prev, p, x_ref_v)
+        else:
+            u_ss = self.model.steady_input(x_ref_v, p)
+        u_ss = np.clip(u_ss, self.u_min, self.u_max) if s.steady_input_target else np.zeros(self.input_map.n_u)
+        x_ref = self.model.augment(x_ref_v, u_ss[self.model.lagged])
         if not self._terminal_ready or s.terminal_update == "every_step":
             self.problem.set_terminal_weight(self._terminal(x_ref, u_ss, p))
             self._terminal_ready = True
-        Ad, Bd, cd, fresh = self._discrete_model(x, p)
+        Ad, Bd, cd, fresh = self._discrete_model(x, p, lin)
         self.problem.update(Ad, Bd, cd, x, x_ref, u_ss, self.u_prev, update_matrices=fresh)
         sol = self.problem.solve(shift_warm_start=s.warm_start == "shift")
         over_time = s.fallback.max_solve_time > 0 and sol.solve_time > s.fallback.max_solve_time
         if self.fail_next > 0:
             self.fail_next -= 1
             sol.ok, sol.status = False, "forced failure"
+        nu_r = relative_velocity(x_v, p)
         if sol.ok and not over_time:
             u = admissible_input(sol.u[0], self.u_min, self.u_max, self.u_prev, self.du_step)
             self.fallback.succeeded(sol.u)
             status = "ok"
-            nu_r = relative_velocity(x, p)
-            tau = self.input_map.wrench_numpy(u, nu_r)
         else:
-            kind, value, status = self.fallback.next(x, x_ref)
-            nu_r = relative_velocity(x, p)
+            kind, value, status = self.fallback.next(x_v, x_ref_v)
             if kind == "u":
                 u = admissible_input(value, self.u_min, self.u_max, self.u_prev, self.du_step)
-                tau = self.input_map.wrench_numpy(u, nu_r)
             else:
-                tau = value
-                u = np.clip(self.input_map.steady_input(tau, nu_r), self.u_min, self.u_max)
+                u = np.clip(self.input_map.steady_input(value, nu_r), self.u_min, self.u_max)
+        tau = self.input_map.wrench_numpy(self.outputs.sent(a, u), nu_r)
         self.u_prev = u
         self.estimator.applied(tau)
         self._k += 1
@@ -780,16 +799,11 @@ class LinearMPCController:
             status=status, solve_time=time.perf_counter() - t0, cost=sol.cost,
             predicted_eta=sol.x[1:, :6] if sol.ok else None,
             extra={"solver_status": sol.status, "iterations": sol.iterations, "qp_time": sol.solve_time,
-                   "slack_max": sol.slack_max, "u": u, "reference": x_ref,
+                   "slack_max": sol.slack_max, "u": u, "reference": x_ref_v,
                    "current_estimate_n": p[0:3].copy(), "disturbance_estimate_b": p[6:12].copy(),
+                   "actuator_outputs": a,
                    "wrench_model_b": np.asarray(tau, float)})
-        command = input_command(self.input_map, u, tau)
-        if self.lead is not None:
-            info.extra["actuator_targets"] = command.actuators
-            command.actuators = self.lead(command.actuators)
-        return command, info
-
-
+        return input_command(self.input_map, u, tau), info
 
 
 # ==================================================== seed 003's controller

@@ -258,40 +258,42 @@ def input_command(input_map, u, tau):
     return Command(wrench_b=np.asarray(tau, float))
 
 
-class ActuatorLead:
-    """Commands that make lagging actuators reach the MPC's inputs by the end of each period.
+ActuatorDynamics = Literal["states", "none"]
+"""How an MPC on a vehicle's actuators treats their first-order lags (servo and rotor time
+constants of its actuators.toml): "states" puts each lagged actuator's output into the model
+state (:class:`uwsim.prediction.PredictionModel` ``input_lag``), the inputs being its commands;
+"none" takes the inputs as applied at once."""
 
-    The MPC's model takes its inputs (thrusts, fin angles) as applied at once and held over a
-    control period; the plant's actuators follow their commands with a first-order lag (the
-    LAUV's fin servos: 0.2 s, twice the control period, enough to destabilise the roll, depth
-    and heading loops when ignored). This keeps a replica of the actuators (the vehicle's own
-    :class:`uwsim.actuators.ActuatorSet`, stepped like the plant's, ``substeps`` a period) and
-    commands ``c = x + (target - x) / (1 - exp(-dt / tau))``, saturated: with the target held
-    that is the command whose lag ends at the target after dt (rate and angle limits allowing).
-    What remains unmodelled is the motion within the period and faults (the replica does not
-    know them). A state-augmented model (actuator states in the MPC) is the exact alternative.
+
+def actuator_lags(input_map, dynamics: str):
+    """The time constants (s) of an ActuatorInput's actuators (thrusters, then fins) when
+    ``dynamics`` is "states", else None (no actuator states)."""
+    from ..prediction import ActuatorInput
+
+    if dynamics != "states" or not isinstance(input_map, ActuatorInput):
+        return None
+    act = input_map.actuators
+    return np.array([t.time_constant for t in act.thrusters] + [f.time_constant for f in act.fins], float)
+
+
+class LaggedOutputs:
+    """The outputs of the model's lagged inputs now (its states x[12:]).
+
+    Measured through ``ControlContext.actuator_outputs`` when the runner gives it (so a stuck
+    actuator shows), else predicted: the model's own exact lag response to the commands sent.
     """
 
-    def __init__(self, actuators, dt: float, substeps: int = 10):
-        self.act = actuators
-        self.dt, self.substeps = float(dt), int(substeps)
-        taus = np.array([t.time_constant for t in actuators.thrusters] + [f.time_constant for f in actuators.fins])
-        self.gain = 1.0 - np.exp(-self.dt / taus)
-        self.lo = np.array([t.command_min for t in actuators.thrusters] + [-f.angle_limit for f in actuators.fins])
-        self.hi = np.array([t.command_max for t in actuators.thrusters] + [f.angle_limit for f in actuators.fins])
-        self.reset()
+    def __init__(self, model, dt: float, measure=None):
+        self.model, self.dt, self.measure = model, float(dt), measure
+        self.predicted = np.zeros(model.lagged.size)
 
-    def reset(self):
-        self.act.reset()
-        self.t = 0.0
+    def now(self) -> np.ndarray:
+        if self.measure is not None and self.model.lagged.size:
+            return np.asarray(self.measure(), float)[self.model.lagged]
+        return self.predicted.copy()
 
-    def __call__(self, target: np.ndarray) -> np.ndarray:
-        """The commands to send for actuator targets (command units), and advance the replica."""
-        x = self.act.outputs
-        c = np.clip(x + (np.asarray(target, float) - x) / self.gain, self.lo, self.hi)
-        self.act.set_commands(c)
-        h = self.dt / self.substeps
-        for _ in range(self.substeps):
-            self.act.step(h, self.t, np.zeros(6))
-            self.t += h
-        return c
+    def sent(self, a_now: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Record the commands u sent from outputs a_now; returns the mean input acting on the
+        vehicle over the period (the commands, lagged entries replaced by their mean output)."""
+        self.predicted = self.model.lag_step(a_now, u, self.dt)
+        return self.model.mean_applied_input(a_now, u, self.dt)

@@ -58,9 +58,11 @@ from ..prediction import (
 )
 from .base import ControlContext, ControllerInfo
 from .estimator import DisturbanceEstimator
-from .linear_mpc import Fallback, _vector, dare_terminal_weight
+from .linear_mpc import Fallback, _vector, dare_terminal_weight, state_weight
 from .mpc_common import (
-    ActuatorLead,
+    ActuatorDynamics,
+    LaggedOutputs,
+    actuator_lags,
     admissible_input,
     relative_velocity,
     EstimatorSettings,
@@ -496,8 +498,11 @@ class NMPCSettings:
     returns actuator commands, a rotor's speed for its thrust). With actuators the input
     bounds and rate limits are the actuators' (fin angles within min(angle_limit,
     stall_angle)); ``input_min`` / ``input_max`` / ``input_rate_max`` may tighten them.
-    Empty bounds for wrench inputs: +-20 each. ``actuator_lead`` (actuator inputs only):
-    command the actuators ahead of their first-order lag (:class:`ActuatorLead`).
+    Empty bounds for wrench inputs: +-20 each. ``actuator_dynamics`` (actuator inputs only):
+    "states" models the actuators' first-order lags (fin servos, rotors) as states, the inputs
+    being their commands, their outputs measured through ``ControlContext.actuator_outputs``
+    (else predicted from the commands); "none" takes the inputs as applied at once. The rate
+    limits bound the commands' change per step.
     """
 
     horizon: int = 20
@@ -512,7 +517,7 @@ class NMPCSettings:
     r_diag: tuple[float, ...] = (1e-3,) * 6
     rd_diag: tuple[float, ...] = ()
     inputs: InputKind = "wrench"
-    actuator_lead: bool = True
+    actuator_dynamics: ActuatorDynamics = "states"
     input_min: tuple[float, ...] = ()
     input_max: tuple[float, ...] = ()
     input_rate_max: tuple[float, ...] = ()
@@ -581,7 +586,7 @@ class NMPCController:
             P[:2, :] = 0.0
             P[:, :2] = 0.0
         return NMPCProblem(
-            F, NX, nu, NP, N, Q, self.R, P, Rd=self.Rd, u_min=self.u_min, u_max=self.u_max, du_max=self.du_node,
+            F, self.model.nx, nu, NP, N, Q, self.R, P, Rd=self.Rd, u_min=self.u_min, u_max=self.u_max, du_max=self.du_node,
             soft=self.soft, slack_l2=s.slack_weight, slack_l1=s.slack_weight_l1,
             n_obs=s.obstacles.max_obstacles, obstacle_l2=s.obstacles.weight, obstacle_l1=s.obstacles.weight_l1,
             min_time=mt, solver=s.solver, options=self._solver_options(), dt=self.dt)
@@ -595,8 +600,9 @@ class NMPCController:
         if self._built_for != key:
             self.input_map, self.u_min, self.u_max, rate = input_setup(s, context.params, self._given_map)
             nu = self.input_map.n_u
-            self.model = PredictionModel(context.params, self.input_map)
-            self.Q = np.diag(_vector(s.q_diag, NX, "q_diag"))
+            self.model = PredictionModel(context.params, self.input_map,
+                                         actuator_lags(self.input_map, s.actuator_dynamics))
+            self.Q = state_weight(s.q_diag, self.model.nx)
             self.R = np.diag(_vector(s.r_diag, nu, "r_diag"))
             self.Rd = np.diag(_vector(s.rd_diag, nu, "rd_diag", default=0.0))
             self.du = None if rate is None else rate * self.dt  # per control period (applied inputs)
@@ -615,9 +621,7 @@ class NMPCController:
             raise ConfigError(f"the MPC's actuators {list(self.input_map.names)} are not the vehicle's "
                               f"{list(context.actuator_names)}", field="inputs")
         self.u_prev = np.zeros(self.input_map.n_u)
-        self.lead = None
-        if isinstance(self.input_map, ActuatorInput) and s.actuator_lead:
-            self.lead = ActuatorLead(self.input_map.actuators, self.dt)
+        self.outputs = LaggedOutputs(self.model, self.dt, context.actuator_outputs)
         self._w = {"tracking": None, "min_time": None}
         self._holding = False
         self._F_rollout = {}
@@ -627,6 +631,7 @@ class NMPCController:
             return self.Q.copy()
         p = np.zeros(NP)
         u_ss = np.clip(self.model.steady_input(x_ref, p), self.u_min, self.u_max)
+        x_ref = self.model.augment(x_ref, u_ss[self.model.lagged])
         Ad, Bd, _ = self.model.discrete_linearization(x_ref, u_ss, p, self.h)
         try:
             return dare_terminal_weight(Ad, Bd, self.Q, self.R)[0]
@@ -654,12 +659,13 @@ class NMPCController:
         F = self._F_rollout.get(h)
         if F is None:
             F = self._F_rollout[h] = self.model.rk4(h, max(1, math.ceil(h / 0.1)))
-        X = w[:(problem.N + 1) * NX].reshape(problem.N + 1, NX)
-        U = w[(problem.N + 1) * NX:(problem.N + 1) * NX + problem.N * problem.nu].reshape(problem.N, problem.nu)
+        nx = problem.nx
+        X = w[:(problem.N + 1) * nx].reshape(problem.N + 1, nx)
+        U = w[(problem.N + 1) * nx:(problem.N + 1) * nx + problem.N * problem.nu].reshape(problem.N, problem.nu)
         xk = x.copy()
         pid.dt = h
         for k in range(problem.N):
-            tau = pid.track(xk, x_ref).wrench_b
+            tau = pid.track(xk[:NX], x_ref[:NX]).wrench_b
             uk = np.clip(self.input_map.steady_input(tau, relative_velocity(xk, p)), self.u_min, self.u_max)
             U[k] = uk / problem.u_scale
             xk = np.asarray(F(xk, uk, p)).ravel()
@@ -700,14 +706,14 @@ class NMPCController:
     def _step(self, t, eta, nu):
         t0 = time.perf_counter()
         s = self.settings
-        x = state_from(eta, nu)
-        p = self.estimator.update(x)
-        x_ref = self.reference(t, x)
+        x_v = state_from(eta, nu)
+        p = self.estimator.update(x_v)
+        x_ref = self.reference(t, x_v)
         mode = "tracking"
         goal = np.zeros(2)
         if s.mode == "min_time":
             goal = self._goal()
-            if np.linalg.norm(x[:2] - goal) <= s.min_time.hold_radius:
+            if np.linalg.norm(x_v[:2] - goal) <= s.min_time.hold_radius:
                 self._holding = True
             if self._holding:
                 x_ref[:2] = goal
@@ -717,13 +723,17 @@ class NMPCController:
         problem = self.min_time if mode == "min_time" else self.tracking
         u_ss = (np.clip(self.model.steady_input(x_ref, p), self.u_min, self.u_max)
                 if s.steady_input_target else np.zeros(self.input_map.n_u))
+        x_ref_v = x_ref
+        a = self.outputs.now()
+        x = self.model.augment(x_v, a)
+        x_ref = self.model.augment(x_ref_v, u_ss[self.model.lagged])
         w_prev = self._w[mode]
         if w_prev is None:
             w0 = self._cold_start(problem, x, x_ref, p, mode)
         else:
             spacing = w_prev[-1] / problem.N if mode == "min_time" else self.h
             w0 = problem.shift(w_prev, self.dt / spacing)
-            X0 = w0[:NX]
+            X0 = w0[:problem.nx]
             X0[:] = x  # the measured state is the first node (exactly so for the RTI)
         T_guess = w0[-1] if mode == "min_time" else problem.N * self.h
         obs, radii, active = self._obstacles(t, T_guess / problem.N, problem, x)
@@ -734,22 +744,20 @@ class NMPCController:
         if self.fail_next > 0:
             self.fail_next -= 1
             sol.ok, sol.status = False, "forced failure"
-        nu_r = relative_velocity(x, p)
+        nu_r = relative_velocity(x_v, p)
         if sol.ok and not over_time:
             self._w[mode] = sol.w
             u = admissible_input(sol.u[0], self.u_min, self.u_max, self.u_prev, self.du)
             self.fallback.succeeded(sol.u)
             status = "ok"
-            tau = self.input_map.wrench_numpy(u, nu_r)
         else:
             self._w[mode] = None if not sol.ok else sol.w
-            kind, value, status = self.fallback.next(x, x_ref)
+            kind, value, status = self.fallback.next(x_v, x_ref_v)
             if kind == "u":
                 u = admissible_input(value, self.u_min, self.u_max, self.u_prev, self.du)
-                tau = self.input_map.wrench_numpy(u, nu_r)
             else:
-                tau = value
-                u = np.clip(self.input_map.steady_input(tau, nu_r), self.u_min, self.u_max)
+                u = np.clip(self.input_map.steady_input(value, nu_r), self.u_min, self.u_max)
+        tau = self.input_map.wrench_numpy(self.outputs.sent(a, u), nu_r)
         self.u_prev = u
         self.estimator.applied(tau)
         info = ControllerInfo(
@@ -757,14 +765,11 @@ class NMPCController:
             predicted_eta=sol.x[1:, :6] if sol.ok else None,
             extra={"solver_status": sol.status, "iterations": sol.iterations, "nlp_time": sol.solve_time,
                    "mode": mode, "final_time": sol.T, "slack_max": sol.slack_max,
-                   "obstacle_slack_max": sol.obstacle_slack_max, "u": u, "reference": x_ref,
+                   "obstacle_slack_max": sol.obstacle_slack_max, "u": u, "reference": x_ref_v,
                    "current_estimate_n": p[0:3].copy(), "disturbance_estimate_b": p[6:12].copy(),
+                   "actuator_outputs": a,
                    "wrench_model_b": np.asarray(tau, float)})
-        command = input_command(self.input_map, u, tau)
-        if self.lead is not None:
-            info.extra["actuator_targets"] = command.actuators
-            command.actuators = self.lead(command.actuators)
-        return command, info
+        return input_command(self.input_map, u, tau), info
 
 
 
