@@ -211,3 +211,31 @@ def test_delta_u_mpc_equals_seed_closed_form():
     dU, status = mpc.solve(np.array([0, 0, 0, 0.0]), 1.5, 0.0)
     assert np.abs(dU).max() <= mpc.du_hi[0] * (1 + 1e-6)
     assert np.abs(np.cumsum(dU)).max() <= mpc.u_hi[0] * (1 + 1e-6)
+
+
+@pytest.mark.parametrize("kind", ["linear", "nmpc"])
+def test_actuator_mpc_takes_the_plants_actuators_from_the_context(kind, monkeypatch):
+    """Given ControlContext.actuators (as the runner passes them) the MPCs on actuators build
+    their input map from it and compile no vehicle model of their own; the map equals the
+    one built from the vehicle's files (to 1e-15) and does not share the plant's state."""
+    from uwsim import Simulator
+    from uwsim import actuators as actuators_module
+    from uwsim.controllers.mpc_common import actuator_input_map
+    from uwsim.controllers.nmpc import NMPCController, NMPCSettings
+
+    sim = Simulator("lauv")
+    from_files = actuator_input_map(sim.params)
+
+    def no_compile(*args, **kwargs):
+        raise AssertionError("the controller compiled the vehicle model")
+
+    monkeypatch.setattr(actuators_module, "actuator_set_for", no_compile)
+    settings = dict(inputs="actuators", r_diag=(0.01, 1, 1, 1, 1), soft_bounds=())
+    ctrl = (LinearMPCController(LinearMPCSettings(**settings)) if kind == "linear"
+            else NMPCController(NMPCSettings(solver="rti", terminal="stage", **settings)))
+    ctrl.reset(ControlContext(params=sim.params, dt=0.1, actuator_names=sim.actuators.names,
+                              actuators=sim.actuators))
+    amap = ctrl.input_map
+    assert amap.names == from_files.names and amap.actuators is not sim.actuators
+    for name in ("B_thrusters", "Bx", "Bn", "k_lift", "k_drag", "u_min", "u_max"):
+        np.testing.assert_allclose(getattr(amap, name), getattr(from_files, name), rtol=0, atol=1e-15)

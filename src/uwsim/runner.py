@@ -97,7 +97,7 @@ class Run:
                         for w in s.waypoints]
         self.context = ControlContext(params=self.sim.params, dt=s.control.dt, targets=self.targets,
                                       ship_positions=lambda t: ships_positions_ne(self.ships, t),
-                                      actuator_names=self.sim.actuators.names,
+                                      actuator_names=self.sim.actuators.names, actuators=self.sim.actuators,
                                       actuator_outputs=self._actuator_outputs)
 
     def _actuator_outputs(self) -> np.ndarray:

@@ -25,9 +25,11 @@ class ControlContext:
     """Everything fixed for a run that a controller may use.
 
     ship_positions(t) gives the NED [north, east] of every moving ship at time t
-    (the obstacles a controller may predict). actuator_outputs() gives the
-    actuators' measured outputs now, in the vehicle's actuator order: thrust
-    (N) of each thruster, then angle (rad) of each fin.
+    (the obstacles a controller may predict). actuators is the plant's
+    uwsim.actuators.ActuatorSet (geometry and limits, to be read, not stepped;
+    None: a controller builds its own from the vehicle's files), and
+    actuator_outputs() gives the actuators' measured outputs now, in its order:
+    thrust (N) of each thruster, then angle (rad) of each fin.
     """
 
     params: VehicleParams
@@ -35,6 +37,7 @@ class ControlContext:
     targets: Sequence[Target] = ()
     ship_positions: Callable[[float], np.ndarray] | None = None
     actuator_names: Sequence[str] = ()
+    actuators: object | None = None
     actuator_outputs: Callable[[], np.ndarray] | None = None
 
 

@@ -680,7 +680,8 @@ class LinearMPCController:
         s = self.settings
         self.context = context
         self.dt = float(context.dt)
-        self.input_map, self.u_min, self.u_max, rate = input_setup(s, context.params, self._given_map)
+        self.input_map, self.u_min, self.u_max, rate = input_setup(s, context.params, self._given_map,
+                                                                   context.actuators)
         nu = self.input_map.n_u
         self.model = PredictionModel(context.params, self.input_map,
                                      actuator_lags(self.input_map, s.actuator_dynamics))

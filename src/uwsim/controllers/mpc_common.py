@@ -186,20 +186,25 @@ def _entries(values, n, what):
     return np.asarray(values, float)
 
 
-def actuator_input_map(params):
-    """The ActuatorInput of the vehicle named by ``params`` (its actuators.toml placed on its
-    scene.xml, see :func:`uwsim.actuators.actuator_set_for`)."""
-    from ..actuators import actuator_set_for
+def actuator_input_map(params, actuators=None):
+    """The ActuatorInput of the vehicle named by ``params``: from ``actuators`` (the plant's
+    ActuatorSet, whose specifications it copies, never its state) or else from the vehicle's
+    files (its actuators.toml placed on its scene.xml, :func:`uwsim.actuators.actuator_set_for`)."""
+    from ..actuators import ActuatorSet, actuator_set_for
     from ..prediction import ActuatorInput
 
-    return ActuatorInput(actuator_set_for(params.name, params.body, params.rho))
+    if actuators is None:
+        return ActuatorInput(actuator_set_for(params.name, params.body, params.rho))
+    return ActuatorInput(ActuatorSet(actuators.thrusters, actuators.fins, actuators.allocation, actuators.rho,
+                                     actuators.source))
 
 
-def input_setup(settings, params, input_map=None):
+def input_setup(settings, params, input_map=None, actuators=None):
     """(input map, u_min, u_max, rate_max or None) for an MPC's settings.
 
     ``input_map`` given: used as it is; else ``settings.inputs`` picks the body wrench or
-    the vehicle's actuators. For actuators the bounds are the actuators' own (thrust limits,
+    the vehicle's actuators (``actuators``: the plant's ActuatorSet, see
+    :func:`actuator_input_map`). For actuators the bounds are the actuators' own (thrust limits,
     fin angles within min(angle_limit, stall_angle), fin rate limits; rotors have none on
     thrust), and ``input_min`` / ``input_max`` / ``input_rate_max``, where given (one entry
     per actuator), can only tighten them. For other maps they are the bounds, one entry per
@@ -208,7 +213,8 @@ def input_setup(settings, params, input_map=None):
     from ..prediction import ActuatorInput, BodyWrenchInput
 
     if input_map is None:
-        input_map = actuator_input_map(params) if settings.inputs == "actuators" else BodyWrenchInput()
+        input_map = (actuator_input_map(params, actuators) if settings.inputs == "actuators"
+                     else BodyWrenchInput())
     n = input_map.n_u
     if isinstance(input_map, ActuatorInput):
         u_min, u_max, rate = input_map.u_min.copy(), input_map.u_max.copy(), input_map.rate_max.copy()

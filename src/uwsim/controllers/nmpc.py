@@ -598,7 +598,8 @@ class NMPCController:
         self.dt = float(context.dt)
         self.h = float(s.prediction_dt) if s.prediction_dt is not None else self.dt
         if self._built_for != key:
-            self.input_map, self.u_min, self.u_max, rate = input_setup(s, context.params, self._given_map)
+            self.input_map, self.u_min, self.u_max, rate = input_setup(s, context.params, self._given_map,
+                                                                       context.actuators)
             nu = self.input_map.n_u
             self.model = PredictionModel(context.params, self.input_map,
                                          actuator_lags(self.input_map, s.actuator_dynamics))
