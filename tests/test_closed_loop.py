@@ -305,3 +305,39 @@ def test_mpc_on_actuators_sees_a_stuck_fin_through_measured_outputs(controller):
     assert np.degrees(np.abs(X[:, 3])).max() < 15.0
     assert np.abs(X[:, 2] - 5.0).max() < 0.25
     assert np.degrees(np.abs(X[-20:, 5])).max() < 10.0
+
+
+@pytest.mark.parametrize("kind", ["linear", "nmpc"])
+def test_odin_mpc_on_its_thrusters_with_their_lags_reaches_6dof_setpoint(kind):
+    """ODIN's MPCs on its eight thrusters themselves (inputs = "actuators": thrusts within
+    actuators.toml's -50..+80 N, each thruster's 0.2 s lag a model state, 20 states), the
+    commands going to sim.set_actuator_commands and the outputs measured: the 6DOF set-point
+    (1.5, -1, 6) m, (5, -5, 30) deg from rest at 5 m, 15 s.
+
+    Measured (linear MPC; NMPC RTI): position error 1.4 cm; 1.5 cm (the thrusters' 1 N dead
+    band is not in the model, and no estimator runs here), attitude error 0.006 deg;
+    0.09 deg. With actuator_dynamics = "none" the NMPC ended 20 deg off in attitude.
+    Bounds: 3 cm, 0.5 deg.
+    """
+    from uwsim.controllers.linear_mpc import LinearMPCController, LinearMPCSettings
+    from uwsim.controllers.mpc_common import Setpoint
+    from uwsim.controllers.nmpc import NMPCController, NMPCSettings
+
+    sim = Simulator("odin", dt=0.01, integrator="RK4")
+    common = dict(inputs="actuators", q_diag=(10,) * 3 + (100,) * 3 + (1,) * 6, r_diag=(1e-3,) * 8,
+                  setpoint=Setpoint(position=(1.5, -1.0, 6.0), euler_deg=(5, -5, 30)))
+    ctrl = (LinearMPCController(LinearMPCSettings(**common)) if kind == "linear"
+            else NMPCController(NMPCSettings(solver="rti", **common)))
+    sim.reset([0, 0, 5, 0, 0, 0])
+    ctrl.reset(ControlContext(params=sim.params, dt=DT, actuator_names=sim.actuators.names, actuators=sim.actuators,
+                              actuator_outputs=lambda: np.concatenate([sim.thrusts, sim.fin_angles])))
+    assert ctrl.model.nx == 20
+    for _ in range(150):
+        command, info = ctrl(sim.time, sim.eta, sim.nu)
+        assert info.status == "ok"
+        assert np.all(info.extra["u"] >= -50.0 - 1e-9) and np.all(info.extra["u"] <= 80.0 + 1e-9)
+        sim.set_actuator_commands(command.actuators)
+        sim.step(10)
+    goal = np.array([1.5, -1.0, 6.0, *np.radians([5, -5, 30])])
+    assert np.linalg.norm(sim.eta[:3] - goal[:3]) < 0.03
+    assert np.degrees(np.abs(sim.eta[3:] - goal[3:])).max() < 0.5

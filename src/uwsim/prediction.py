@@ -232,7 +232,7 @@ class ActuatorInput(InputMap):
         return tau
 
     def wrench_numpy(self, u, nu_r):
-        return np.asarray(self._fn(np.asarray(u, float), np.asarray(nu_r, float))[0]).ravel()
+        return self._fn(np.asarray(u, float), np.asarray(nu_r, float))[0].full().ravel()
 
     STEADY_ITERATIONS = 2
     """Thrust corrections in :meth:`steady_input_sym`."""
@@ -464,10 +464,10 @@ class PredictionModel:
 
     def linearize_with_steady_input(self, x0, u0, p, x_ref) -> tuple[Linearization, np.ndarray]:
         """:meth:`linearize` about (x0, u0) and :meth:`steady_input` of x_ref, in one CasADi call."""
-        f0, A, B, u_ss = self.jac_and_steady(x0, u0, p, np.asarray(x_ref, float)[:NX])
-        f0, A, B = np.asarray(f0).ravel(), np.asarray(A), np.asarray(B)
+        f0, A, B, u_ss = (v.full() for v in self.jac_and_steady(x0, u0, p, np.asarray(x_ref, float)[:NX]))
+        f0 = f0.ravel()
         c = f0 - A @ np.asarray(x0, float) - B @ np.asarray(u0, float)
-        return Linearization(A, B, c, f0), np.asarray(u_ss).ravel()
+        return Linearization(A, B, c, f0), u_ss.ravel()
 
     def discrete_linearization(self, x0, u0, p, dt: float):
         """(Ad, Bd, cd): exact ZOH discretization of the linearization about (x0, u0)."""

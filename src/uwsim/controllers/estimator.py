@@ -56,9 +56,8 @@ class DisturbanceEstimator:
         x_meas = np.asarray(x_meas, float)
         if self.active and self._prev is not None:
             x_prev, tau_prev = self._prev
-            xn, J = self._G(x_prev, tau_prev, self.p)
-            xn = np.asarray(xn).ravel()
-            H = np.asarray(J)
+            xn, H = (v.full() for v in self._G(x_prev, tau_prev, self.p))
+            xn = xn.ravel()
             y = x_meas[6:12] - xn[6:12]
             s = self.settings
             P = self.P + np.eye(self.index.size) * s.process_std ** 2
