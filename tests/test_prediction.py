@@ -303,7 +303,7 @@ def test_actuator_states_predict_the_lagging_plant():
         sim.step(round(0.1 / dt))
         x1 = state_from(sim.eta, sim.nu)
         a1 = np.concatenate([sim.thrusts, sim.fin_angles])
-        pred = np.asarray(F(lagged.augment(x0, a0), u, model_parameters())).ravel()
+        pred = np.asarray(F(lagged.augment(x0, a0[lagged.lagged]), u, model_parameters())).ravel()
         np.testing.assert_allclose(pred[12:], a1, rtol=0, atol=1e-12)
         np.testing.assert_allclose(lagged.lag_step(a0, u, 0.1), a1, rtol=0, atol=1e-12)
         e = pred[:12] - x1
@@ -330,3 +330,25 @@ def test_mean_applied_input_is_the_mean_of_the_lag_response():
     np.testing.assert_array_equal(instant.mean_applied_input(np.zeros(0), u, dt), u)
     with pytest.raises(ValueError, match="input_lag"):
         PredictionModel(load_params("lauv"), lagged.input_map, [0.1, -1.0, 0.2, 0.2, 0.2])
+
+
+def test_partly_lagged_inputs_act_through_their_outputs():
+    """With lags on some inputs only (T = 0 for the propeller and the bottom fin), x = [eta, nu,
+    a] has the 3 lagged outputs, the vehicle is driven by the unlagged commands and the lagged
+    outputs (f equals the lag-free model's at those inputs, 1e-12), and a' = (u - a) / T."""
+    amap, _, instant = lauv_actuator_models()
+    params = load_params("lauv")
+    model = PredictionModel(params, amap, [0.0, 0.2, 0.0, 0.1, 0.3])
+    assert model.nx == 15 and list(model.lagged) == [1, 3, 4]
+    eta, nu, _, v_c = next(random_states(3))
+    nu[0] = 1.5
+    u = np.array([20.0, 0.1, -0.2, 0.15, 0.05])
+    a = np.array([-0.05, 0.02, 0.1])
+    p = model_parameters(v_c)
+    acting = u.copy()
+    acting[[1, 3, 4]] = a
+    xdot = model.f_numpy(model.augment(state_from(eta, nu), a), u, p)
+    np.testing.assert_allclose(xdot[:12], instant.f_numpy(state_from(eta, nu), acting, p), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(xdot[12:], (u[[1, 3, 4]] - a) / np.array([0.2, 0.1, 0.3]), rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="expected 3 actuator outputs"):
+        model.augment(state_from(eta, nu), np.zeros(5))

@@ -360,10 +360,12 @@ class PredictionModel:
         input_lag: time constant (s) of each input's first-order lag, 0 = none; the lagged
             inputs' outputs are states (module docstring). Default: no lag.
 
-    Attributes (CasADi Functions, SX, so ``expand`` is free):
+    Attributes (CasADi Functions; SX, so ``expand`` is free, except the two with a steady input):
         f(x, u, p) -> x': continuous dynamics (``nx`` = 12 + number of lagged inputs).
-        rest(x, p) -> everything on the right of M nu' except tau(u) (6), x the 12 vehicle states.
+        rest(x, p) -> (everything on the right of M nu' except tau(u) (6), nu_r), x the 12
+            vehicle states.
         jac(x, u, p) -> (f, df/dx, df/du): one call for a linearization.
+        steady(x_ref, p) -> u_ss, and jac_and_steady(x, u, p, x_ref) -> (f, A, B, u_ss) (MX).
         lagged: indices of the lagged inputs (their outputs are x[12:], in this order).
     """
 
@@ -495,16 +497,14 @@ class PredictionModel:
         return ca.Function("G", [x, u, p], [xn, ca.jacobian(xn[6:12], p[index])], ["x", "u", "p"],
                            ["x_next", "dF_nu_dp"])
 
-
     # ------------------------------------------------------ actuator states
-    def augment(self, x, outputs=None) -> np.ndarray:
-        """The model state for vehicle state x (12): x followed by the lagged inputs' outputs,
-        taken from ``outputs`` (one value per input, e.g. the measured actuator outputs or the
-        steady input of a reference)."""
-        x = np.asarray(x, float)[:NX]
-        if not self.lagged.size:
-            return x.copy()
-        return np.concatenate([x, np.asarray(outputs, float)[self.lagged]])
+    def augment(self, x, a=()) -> np.ndarray:
+        """The model state [x, a] for vehicle state x (12) and the lagged inputs' outputs a
+        (in the order of :attr:`lagged`; e.g. measured, or a reference's steady input)."""
+        a = np.asarray(a, float).reshape(-1)
+        if a.size != self.lagged.size:
+            raise ValueError(f"expected {self.lagged.size} actuator outputs, found {a.size}")
+        return np.concatenate([np.asarray(x, float)[:NX], a])
 
     def lag_step(self, a, u, dt: float) -> np.ndarray:
         """The lagged outputs after dt with the commands u held: u + (a - u) e^{-dt/T} (exact)."""
