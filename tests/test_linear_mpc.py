@@ -239,3 +239,18 @@ def test_actuator_mpc_takes_the_plants_actuators_from_the_context(kind, monkeypa
     assert amap.names == from_files.names and amap.actuators is not sim.actuators
     for name in ("B_thrusters", "Bx", "Bn", "k_lift", "k_drag", "u_min", "u_max"):
         np.testing.assert_allclose(getattr(amap, name), getattr(from_files, name), rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("kind", ["linear", "nmpc"])
+def test_actuator_mpc_refuses_another_vehicles_actuators(kind):
+    """An MPC on the LAUV's actuators reset with ODIN's actuator names says so (ConfigError)."""
+    from uwsim import Simulator
+    from uwsim.controllers.nmpc import NMPCController, NMPCSettings
+    from uwsim.errors import ConfigError
+
+    settings = dict(inputs="actuators", r_diag=(0.01, 1, 1, 1, 1), soft_bounds=())
+    ctrl = (LinearMPCController(LinearMPCSettings(**settings)) if kind == "linear"
+            else NMPCController(NMPCSettings(solver="rti", terminal="stage", **settings)))
+    with pytest.raises(ConfigError, match="are not the vehicle's"):
+        ctrl.reset(ControlContext(params=load_params("lauv"), dt=0.1,
+                                  actuator_names=Simulator("odin").actuators.names))

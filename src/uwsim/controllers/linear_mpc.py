@@ -69,6 +69,7 @@ from .mpc_common import (
     Setpoint,
     SoftBound,
     blas_single_thread,
+    check_actuator_names,
     input_command,
     input_setup,
 )
@@ -710,6 +711,7 @@ class LinearMPCController:
         self.estimator = DisturbanceEstimator(context.params, self.dt, s.estimator)
         self.reference.reset(context)
         self.fallback.reset(context)
+        check_actuator_names(self.input_map, context)
         self.u_prev = np.zeros(nu)
         self.outputs = LaggedOutputs(self.model, self.dt, context.actuator_outputs)
         self._terminal_ready = False

@@ -238,6 +238,16 @@ def input_setup(settings, params, input_map=None, actuators=None):
     return input_map, u_min, u_max, rate
 
 
+def check_actuator_names(input_map, context) -> None:
+    """Refuse an actuator input map whose actuators are not the vehicle's (ControlContext.actuator_names)."""
+    from ..prediction import ActuatorInput
+
+    if (isinstance(input_map, ActuatorInput) and context.actuator_names
+            and tuple(context.actuator_names) != input_map.names):
+        raise ConfigError(f"the MPC's actuators {list(input_map.names)} are not the vehicle's "
+                          f"{list(context.actuator_names)}", field="inputs")
+
+
 def relative_velocity(x: np.ndarray, p: np.ndarray) -> np.ndarray:
     """nu_r (FRD) of a model state x = [eta, nu] in the current p[0:3] (m/s, NED)."""
     R = frames.rotation_from_euler(*x[3:6])

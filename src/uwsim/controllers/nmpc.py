@@ -50,7 +50,6 @@ from ..errors import ConfigError
 from ..prediction import (
     NP,
     NX,
-    ActuatorInput,
     BodyWrenchInput,
     InputMap,
     PredictionModel,
@@ -72,6 +71,7 @@ from .mpc_common import (
     Setpoint,
     SoftBound,
     blas_single_thread,
+    check_actuator_names,
     input_command,
     input_setup,
 )
@@ -586,7 +586,8 @@ class NMPCController:
             P[:2, :] = 0.0
             P[:, :2] = 0.0
         return NMPCProblem(
-            F, self.model.nx, nu, NP, N, Q, self.R, P, Rd=self.Rd, u_min=self.u_min, u_max=self.u_max, du_max=self.du_node,
+            F, self.model.nx, nu, NP, N, Q, self.R, P, Rd=self.Rd, u_min=self.u_min, u_max=self.u_max,
+            du_max=self.du_node,
             soft=self.soft, slack_l2=s.slack_weight, slack_l1=s.slack_weight_l1,
             n_obs=s.obstacles.max_obstacles, obstacle_l2=s.obstacles.weight, obstacle_l1=s.obstacles.weight_l1,
             min_time=mt, solver=s.solver, options=self._solver_options(), dt=self.dt)
@@ -617,10 +618,7 @@ class NMPCController:
         self.estimator = DisturbanceEstimator(context.params, self.dt, s.estimator)
         self.reference.reset(context)
         self.fallback.reset(context)
-        if (isinstance(self.input_map, ActuatorInput) and context.actuator_names
-                and tuple(context.actuator_names) != self.input_map.names):
-            raise ConfigError(f"the MPC's actuators {list(self.input_map.names)} are not the vehicle's "
-                              f"{list(context.actuator_names)}", field="inputs")
+        check_actuator_names(self.input_map, context)
         self.u_prev = np.zeros(self.input_map.n_u)
         self.outputs = LaggedOutputs(self.model, self.dt, context.actuator_outputs)
         self._w = {"tracking": None, "min_time": None}
@@ -709,7 +707,7 @@ class NMPCController:
         s = self.settings
         x_v = state_from(eta, nu)
         p = self.estimator.update(x_v)
-        x_ref = self.reference(t, x_v)
+        x_ref_v = self.reference(t, x_v)
         mode = "tracking"
         goal = np.zeros(2)
         if s.mode == "min_time":
@@ -717,14 +715,13 @@ class NMPCController:
             if np.linalg.norm(x_v[:2] - goal) <= s.min_time.hold_radius:
                 self._holding = True
             if self._holding:
-                x_ref[:2] = goal
-                x_ref[6:] = 0.0
+                x_ref_v[:2] = goal
+                x_ref_v[6:] = 0.0
             else:
                 mode = "min_time"
         problem = self.min_time if mode == "min_time" else self.tracking
-        u_ss = (np.clip(self.model.steady_input(x_ref, p), self.u_min, self.u_max)
+        u_ss = (np.clip(self.model.steady_input(x_ref_v, p), self.u_min, self.u_max)
                 if s.steady_input_target else np.zeros(self.input_map.n_u))
-        x_ref_v = x_ref
         a = self.outputs.now()
         x = self.model.augment(x_v, a)
         x_ref = self.model.augment(x_ref_v, u_ss[self.model.lagged])
