@@ -734,7 +734,6 @@ class LinearMPCController:
         fresh is True when Ad and Bd were just recomputed.
         """
         if self.settings.relinearize_every == 1:
-            self._frozen = ()
             return (*discretize_zoh(lin.A, lin.B, lin.c, self.dt), True)
         if lin is not None:
             nx, nu = lin.B.shape
