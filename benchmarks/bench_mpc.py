@@ -1,67 +1,127 @@
 """Solve time per control step of uwsim's MPCs, each solver option, and do-mpc on the same problem.
 
-The problem (LAUV, 12 states, 6 body-wrench inputs until the fin model lands, RK4 at the
-control period dt = 0.1 s, N = 20): from 1.5 m/s at 5 m depth and heading 0, track
-heading 30 deg, depth 8 m, speed 1.5 m/s, roll and pitch 0 (the LAUV_STEP case of the
-closed-loop tests); quadratic tracking cost with the DARE terminal weight, box input
-bounds, no rate bounds and no soft bounds (so that do-mpc gets exactly the same problem),
-no current. Each method closes the loop on its own uwsim.Simulator (RK4, 10 ms), and
-all methods are stepped in lockstep in one process (interleaved, so machine load hits
-them alike). Reported per method: median and 99th percentile of the controller's wall
-time per step, closed-loop cost sum_k |x_k - r|_Q^2 + |u_k - u_ss|_R^2 relative to IPOPT,
-RMS heading / depth / speed error, real-time factor of the loop (controller + physics),
-and the statuses (anything but "ok" is a fallback).
+Two cases (``--inputs``, default both, one after the other, each its own table). Both fly
+the LAUV_STEP manoeuvre of the closed-loop tests: from 1.5 m/s at 5 m depth and heading 0,
+track heading 30 deg, depth 8 m, speed 1.5 m/s, roll and pitch 0 (set-point, course
+reference, follow_targets false), no current, no disturbance estimator, control period
+dt = 0.1 s, N = 20, RK4 prediction at dt.
 
-Methods:
-  linear MPC       OSQP, relinearized and exactly discretized every step (Ax updated in place)
-  linear MPC /5    the same, Jacobians renewed every 5th step (q, l, u and cd every step)
-  linear MPC /0    linearized once (first step): only q, l, u change, OSQP never refactors
-  NMPC ipopt       CasADi nlpsol IPOPT, exact Hessian, shifted warm start
-  NMPC sqp-osqp    CasADi sqpmethod, Gauss-Newton Hessian, OSQP, 1 iteration per step
-  NMPC sqp-qrqp    the same with qrqp (active set)
-  NMPC rti         real-time iteration: one Gauss-Newton QP per step, OSQP updated in place
-  do-mpc ipopt     do-mpc 5.x MPC on the same discrete model (our RK4 as a CasADi function),
-                   same horizon, weights, bounds, start state and IPOPT options
+wrench: 12 states, 6 body-wrench inputs [X, Y, Z, K, M, N] bounded by +-(20, 5, 5, 1, 5, 5)
+  N, N m; quadratic tracking cost with the DARE terminal weight, no rate bounds and no soft
+  bounds (so that do-mpc gets exactly the same problem). The commands go to
+  sim.apply_body_wrench.
+    linear MPC         OSQP, condensed QP (the default formulation), relinearized and exactly
+                       discretized every step
+    linear MPC sparse  the same, sparse QP (states and inputs as variables, Ax updated in place)
+    linear MPC /5      condensed, Jacobians renewed every 5th step (q, l, u and cd every step)
+    linear MPC /0      condensed, linearized once (first step): only q, l, u change, OSQP never
+                       refactors
+    NMPC rti           real-time iteration: one Gauss-Newton QP per step, OSQP updated in place
+    NMPC sqp-osqp      CasADi sqpmethod, Gauss-Newton Hessian, OSQP, 1 iteration per step
+    NMPC sqp-qrqp      the same with qrqp (active set)                              (slow)
+    NMPC ipopt         CasADi nlpsol IPOPT, exact Hessian, shifted warm start       (slow)
+    do-mpc ipopt       do-mpc 5.x MPC on the same discrete model (our RK4 as a CasADi function),
+                       same horizon, weights, bounds, start state and IPOPT options (slow)
 
-    python benchmarks/bench_mpc.py [--steps 100] [--skip-slow]
+actuators: the LAUV on its propeller thrust (N) and four fin angles (rad), 5 inputs
+  (inputs = "actuators"), with the weights of tests/test_closed_loop.py's FINS_STEP
+  (q_diag, r_diag, rd_diag on the change per step, terminal weight = stage weight) and a
+  soft bound theta within +-45 deg; input bounds and rate limits are the actuators' own
+  (thrust +-50 N, fins within the 25 deg stall angle, fin rate 90 deg/s). The commands go to
+  sim.set_actuator_commands, and the measured actuator outputs (sim.thrusts, sim.fin_angles)
+  to the controllers through ControlContext.actuator_outputs. actuator_dynamics = "states"
+  (the default) makes the fin servo and rotor lags model states (17 states, the inputs their
+  commands); "none" takes the inputs as applied at once (the issue's 12 states, 5 inputs).
+    linear MPC none         actuator_dynamics "none", condensed
+    linear MPC none sparse  actuator_dynamics "none", sparse
+    linear MPC              actuator_dynamics "states", condensed
+    linear MPC sparse       actuator_dynamics "states", sparse
+    linear MPC /5           actuator_dynamics "states", condensed, Jacobians every 5th step
+    NMPC rti / sqp-osqp / sqp-qrqp (slow) / ipopt (slow)   as above, actuator_dynamics "states"
+    NMPC rti none           RTI with actuator_dynamics "none"
+  do-mpc is not run here: its MPC bounds each stage's inputs but has no hard bound on their
+  change between stages (only a penalty, rterm; its constraints see one stage's x and u), so
+  the fin rate limits could only be had by a model augmented with the previous input: a
+  different NLP, not the same problem.
+
+Each method closes the loop on its own uwsim.Simulator (RK4, 10 ms), and all methods of a
+case are stepped in lockstep in one process (interleaved, so machine load hits them alike).
+Columns per method:
+  nx          the prediction model's state count
+  median ms, p99 ms   the controller's wall time per step (median, 99th percentile)
+  solver ms   median of the solver's own time per step, as the controller reports it
+              (info.extra qp_time: the OSQP solve call, the matrix update and refactorization
+              before it not included; nlp_time: the CasADi solver call, or for the RTI its
+              QP data and OSQP; do-mpc: its solve(), the nlpsol call and the unpacking of
+              its result)
+  cost vs ref the closed-loop cost sum_k |x_k - r|_Q^2 + |u_k - u_ss|_R^2 + |u_k - u_{k-1}|_Rd^2
+              (the inputs info.extra["u"], u_ss the steady input of the case's input map at
+              the set-point, within the bounds; Rd = 0 for wrench inputs), relative to the
+              reference method named under the header (NMPC ipopt when run, else the first)
+  rms psi deg, rms z m, rms u m/s   RMS heading, depth and speed error over the run
+  RTF         real-time factor of the loop (controller + physics)
+  build s     the controller's reset (model, solver set-up and compilation)
+  statuses    step counts per status; anything but "ok" is a fallback
+
+    python benchmarks/bench_mpc.py [--steps 100] [--inputs {wrench,actuators,both}] [--skip-slow]
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import platform
 import time
 import warnings
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
-from uwsim import Simulator, frames, load_params
-from uwsim.controllers.base import ControlContext
+from uwsim import Simulator, frames
+from uwsim.controllers.base import Command, ControlContext, ControllerInfo
 from uwsim.controllers.linear_mpc import (
     LinearMPCController,
     LinearMPCSettings,
     dare_terminal_weight,
 )
-from uwsim.controllers.mpc_common import Setpoint, blas_single_thread
+from uwsim.controllers.mpc_common import (
+    Setpoint,
+    SoftBound,
+    blas_single_thread,
+    input_setup,
+    wrap_error,
+)
 from uwsim.controllers.nmpc import NMPCController, NMPCSettings
 from uwsim.prediction import PredictionModel, model_parameters
 
 DT, N = 0.1, 20
-Q = (0.0, 0.0, 1.0, 10.0, 1.0, 10.0, 10.0, 1.0, 1.0, 0.1, 0.1, 0.1)
-R = (0.01,) * 6
-U_MAX = np.array([20.0, 5.0, 5.0, 1.0, 5.0, 5.0])
 SETPOINT = Setpoint(position=(0.0, 0.0, 8.0), euler_deg=(0.0, 0.0, 30.0), nu=(1.5, 0, 0, 0, 0, 0))
 ETA0, NU0 = np.array([0.0, 0, 5.0, 0, 0, 0]), np.array([1.5, 0, 0, 0, 0, 0])
 IPOPT = {"max_iter": 100, "tol": 1e-6, "acceptable_tol": 1e-4, "mu_strategy": "adaptive", "print_level": 0,
          "sb": "yes"}
+MANOEUVRE = {"horizon": N, "setpoint": SETPOINT, "reference_kind": "course", "cruise_speed": 1.5,
+             "follow_targets": False}
 
-COMMON = dict(horizon=N, q_diag=Q, r_diag=R, input_min=tuple(-U_MAX), input_max=tuple(U_MAX), soft_bounds=(),
-              setpoint=SETPOINT, reference_kind="course", cruise_speed=1.5, terminal="dare")
+# wrench inputs (the LAUV_STEP weights)
+Q = (0.0, 0.0, 1.0, 10.0, 1.0, 10.0, 10.0, 1.0, 1.0, 0.1, 0.1, 0.1)
+R = (0.01,) * 6
+U_MAX = np.array([20.0, 5.0, 5.0, 1.0, 5.0, 5.0])
+WRENCH = MANOEUVRE | {"q_diag": Q, "r_diag": R, "input_min": tuple(-U_MAX), "input_max": tuple(U_MAX),
+                      "soft_bounds": (), "terminal": "dare"}
+
+# actuator inputs (FINS_STEP of tests/test_closed_loop.py): propeller thrust, 4 fin angles
+ACTUATORS = MANOEUVRE | {"inputs": "actuators",
+                         "q_diag": (0.0, 0.0, 1.0, 10.0, 3.0, 10.0, 10.0, 1.0, 1.0, 1.0, 1.0, 1.0),
+                         "r_diag": (0.01, 1.0, 1.0, 1.0, 1.0), "rd_diag": (0.001, 10.0, 10.0, 10.0, 10.0),
+                         "terminal": "stage", "soft_bounds": (SoftBound("theta", -45.0, 45.0),)}
 
 
+# ------------------------------------------------------------------ do-mpc
 class DoMpcController:
-    """do-mpc's MPC on the same problem, behind uwsim's Controller protocol."""
+    """do-mpc's MPC on the wrench problem, behind uwsim's Controller protocol."""
 
     def __init__(self):
         import do_mpc
@@ -72,8 +132,7 @@ class DoMpcController:
         import casadi as ca
 
         do_mpc = self.do_mpc
-        params = context.params
-        model = PredictionModel(params)
+        self.model = model = PredictionModel(context.params)
         F = model.rk4(DT, 1)
         x_ref = SETPOINT.state()
         x_ref[0:2] = 0.0
@@ -108,41 +167,67 @@ class DoMpcController:
             return template
 
         mpc.set_tvp_fun(tvp_fun)
-        mpc.setup()
+        with warnings.catch_warnings():  # do-mpc's own: rterm not set (on purpose), numpy on casadi values
+            warnings.simplefilter("ignore")
+            mpc.setup()
         mpc.x0 = np.concatenate([ETA0, NU0])
         mpc.u0 = u_ss
         mpc.set_initial_guess()
         self.mpc = mpc
+        self.nlp_time = math.nan
+        solve = mpc.solve
+
+        def timed_solve():  # make_step calls solve(): the nlpsol call and its unpacking
+            t0 = time.perf_counter()
+            solve()
+            self.nlp_time = time.perf_counter() - t0
+
+        mpc.solve = timed_solve
 
     def __call__(self, t, eta, nu):
-        from uwsim.controllers.base import Command, ControllerInfo
-
         x = np.concatenate([eta, nu])
         ref = SETPOINT.state()
         ref[0:2] = x[0:2]
         ref[5] = x[5] + frames.wrap_angle(ref[5] - x[5])
         self._ref = ref
         t0 = time.perf_counter()
-        u = np.asarray(self.mpc.make_step(x)).ravel()
+        u = np.clip(np.asarray(self.mpc.make_step(x)).ravel(), -U_MAX, U_MAX)
         stats = self.mpc.solver_stats
         ok = bool(stats.get("success")) or stats.get("return_status") == "Solved_To_Acceptable_Level"
-        return Command(wrench_b=np.clip(u, -U_MAX, U_MAX)), ControllerInfo(
-            status="ok" if ok else "not_solved", solve_time=time.perf_counter() - t0)
+        return Command(wrench_b=u), ControllerInfo(
+            status="ok" if ok else "not_solved", solve_time=time.perf_counter() - t0,
+            extra={"u": u, "nlp_time": self.nlp_time})
 
 
-def methods(skip_slow: bool):
+# ----------------------------------------------------------------- methods
+def linear(settings: dict, **kw) -> LinearMPCController:
+    return LinearMPCController(LinearMPCSettings(**{**settings, **kw}))
+
+
+def nmpc(settings: dict, **kw) -> NMPCController:
+    return NMPCController(NMPCSettings(**{**settings, **kw}))
+
+
+def nmpc_methods(settings: dict, skip_slow: bool, **kw) -> dict:
+    """The NMPC's solver options on one problem: RTI, SQP on OSQP (and on qrqp, and IPOPT)."""
+    out = {"NMPC rti": nmpc(settings, solver="rti", **kw),
+           "NMPC sqp-osqp": nmpc(settings, solver="sqp", qpsol="osqp", sqp_iterations=1, **kw)}
+    if not skip_slow:
+        out["NMPC sqp-qrqp"] = nmpc(settings, solver="sqp", qpsol="qrqp", sqp_iterations=1, **kw)
+        out["NMPC ipopt"] = nmpc(settings, solver="ipopt", ipopt_max_iter=IPOPT["max_iter"], ipopt_tol=IPOPT["tol"],
+                                 **kw)
+    return out
+
+
+def wrench_methods(skip_slow: bool) -> dict:
     out = {
-        "linear MPC": LinearMPCController(LinearMPCSettings(**COMMON)),
-        "linear MPC /5": LinearMPCController(LinearMPCSettings(relinearize_every=5, **COMMON)),
-        "linear MPC /0": LinearMPCController(LinearMPCSettings(relinearize_every=0, warm_start="previous",
-                                                               **COMMON)),
-        "NMPC rti": NMPCController(NMPCSettings(solver="rti", **COMMON)),
-        "NMPC sqp-osqp": NMPCController(NMPCSettings(solver="sqp", qpsol="osqp", sqp_iterations=1, **COMMON)),
+        "linear MPC": linear(WRENCH),
+        "linear MPC sparse": linear(WRENCH, formulation="sparse"),
+        "linear MPC /5": linear(WRENCH, relinearize_every=5),
+        "linear MPC /0": linear(WRENCH, relinearize_every=0, warm_start="previous"),
+        **nmpc_methods(WRENCH, skip_slow),
     }
     if not skip_slow:
-        out["NMPC sqp-qrqp"] = NMPCController(NMPCSettings(solver="sqp", qpsol="qrqp", sqp_iterations=1, **COMMON))
-        out["NMPC ipopt"] = NMPCController(NMPCSettings(solver="ipopt", ipopt_max_iter=IPOPT["max_iter"],
-                                                        ipopt_tol=IPOPT["tol"], **COMMON))
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -152,72 +237,166 @@ def methods(skip_slow: bool):
     return out
 
 
-def stage_cost(x, u, u_ss):
-    ref = SETPOINT.state()
-    e = x - ref
-    e[0:2] = 0.0
-    e[3:6] = frames.wrap_angle(e[3:6])
-    du = u - u_ss
-    return float(e @ np.diag(Q) @ e + du @ np.diag(R) @ du)
+def actuator_methods(skip_slow: bool) -> dict:
+    return {
+        "linear MPC none": linear(ACTUATORS, actuator_dynamics="none"),
+        "linear MPC none sparse": linear(ACTUATORS, actuator_dynamics="none", formulation="sparse"),
+        "linear MPC": linear(ACTUATORS, actuator_dynamics="states"),
+        "linear MPC sparse": linear(ACTUATORS, actuator_dynamics="states", formulation="sparse"),
+        "linear MPC /5": linear(ACTUATORS, actuator_dynamics="states", relinearize_every=5),
+        **nmpc_methods(ACTUATORS, skip_slow, actuator_dynamics="states"),
+        "NMPC rti none": nmpc(ACTUATORS, solver="rti", actuator_dynamics="none"),
+    }
+
+
+# ------------------------------------------------------------------- cases
+def measured_outputs(sim: Simulator) -> np.ndarray:
+    """The actuators' outputs now, in ControlContext.actuator_outputs order: thrusts, fin angles."""
+    return np.concatenate([sim.thrusts, sim.fin_angles])
+
+
+@dataclass(frozen=True)
+class Case:
+    """One benchmark problem: shared controller settings, its methods, and how the loop is wired."""
+
+    inputs: str  # "wrench" or "actuators"
+    settings: dict
+    methods: Callable[[bool], dict]
+    title: str
+    note: str = ""
+
+    def context(self, sim: Simulator) -> ControlContext:
+        if self.inputs == "wrench":
+            return ControlContext(params=sim.params, dt=DT)
+        return ControlContext(params=sim.params, dt=DT, actuator_names=sim.actuators.names,
+                              actuators=sim.actuators, actuator_outputs=functools.partial(measured_outputs, sim))
+
+    def weights(self):
+        """(Q (12 x 12), R, Rd (nu x nu)) of the closed-loop cost."""
+        s = self.settings
+        r = np.asarray(s["r_diag"], float)
+        rd = np.asarray(s.get("rd_diag", np.zeros_like(r)), float)
+        return np.diag(np.asarray(s["q_diag"], float)), np.diag(r), np.diag(rd)
+
+    def steady_input(self, sim: Simulator) -> np.ndarray:
+        """u_ss: the input of this case's input map holding the set-point, within the input bounds."""
+        input_map, u_min, u_max, _ = input_setup(LinearMPCSettings(**self.settings), sim.params,
+                                                 actuators=sim.actuators)
+        model = PredictionModel(sim.params, input_map)
+        return np.clip(model.steady_input(SETPOINT.state(), model_parameters()), u_min, u_max)
+
+
+CASES = {
+    "wrench": Case("wrench", WRENCH, wrench_methods, "LAUV, 12 states, 6 body-wrench inputs"),
+    "actuators": Case("actuators", ACTUATORS, actuator_methods,
+                      "LAUV on propeller and 4 fins, 5 inputs, 12 states (actuator_dynamics none) "
+                      "or 17 (states)",
+                      "do-mpc not run on actuator inputs: it has no hard bound on the input change "
+                      "between stages (the fin rate limits), so it cannot pose the same problem."),
+}
+
+
+# -------------------------------------------------------------------- loop
+class Loop:
+    """One method closing the loop on its own simulator, and its log."""
+
+    def __init__(self, controller, case: Case, u_ss: np.ndarray):
+        self.controller, self.u_ss = controller, u_ss
+        self.Q, self.R, self.Rd = case.weights()
+        self.sim = Simulator("lauv", dt=0.01, integrator="RK4")
+        self.sim.reset(ETA0, NU0)
+        t0 = time.perf_counter()
+        controller.reset(case.context(self.sim))
+        self.build = time.perf_counter() - t0
+        self.u_prev = np.zeros(self.R.shape[0])
+        self.times, self.solver_times, self.errors = [], [], []
+        self.statuses = Counter()
+        self.cost = self.wall = 0.0
+
+    @property
+    def nx(self) -> int:
+        return self.controller.model.nx
+
+    def stage_cost(self, x, u) -> float:
+        e = wrap_error(x - SETPOINT.state())
+        e[0:2] = 0.0  # course reference: position north and east are free
+        du, dd = u - self.u_ss, u - self.u_prev
+        return float(e @ self.Q @ e + du @ self.R @ du + dd @ self.Rd @ dd)
+
+    def step(self):
+        sim = self.sim
+        w0 = time.perf_counter()
+        eta, nu = sim.eta, sim.nu
+        t0 = time.perf_counter()
+        with blas_single_thread():
+            command, info = self.controller(sim.time, eta, nu)
+        self.times.append(time.perf_counter() - t0)
+        self.solver_times.append(info.extra.get("qp_time", info.extra.get("nlp_time", math.nan)))
+        self.statuses[info.status] += 1
+        x = np.concatenate([eta, nu])
+        u = np.asarray(info.extra["u"], float)
+        self.cost += self.stage_cost(x, u)
+        self.u_prev = u
+        self.errors.append([math.degrees(frames.wrap_angle(x[5] - math.radians(30))), x[2] - 8.0, x[6] - 1.5])
+        if command.actuators is not None:
+            sim.set_actuator_commands(command.actuators)
+        else:
+            sim.apply_body_wrench(command.wrench_b)
+        sim.step(10)
+        self.wall += time.perf_counter() - w0
+
+
+def run_case(case: Case, steps: int, skip_slow: bool) -> dict[str, Loop]:
+    controllers = case.methods(skip_slow)
+    u_ss = case.steady_input(Simulator("lauv", dt=0.01, integrator="RK4"))
+    loops = {name: Loop(c, case, u_ss) for name, c in controllers.items()}
+    for _ in range(steps):
+        for loop in loops.values():  # interleaved: every method sees the same machine load
+            loop.step()
+    return loops
+
+
+# ------------------------------------------------------------------ report
+def report(case: Case, loops: dict[str, Loop], steps: int):
+    ref_name = "NMPC ipopt" if "NMPC ipopt" in loops else next(iter(loops))
+    ref_cost = loops[ref_name].cost
+    print(f"\nuwsim MPC benchmark, {case.inputs} inputs: {case.title}, N = {N}, dt = {DT} s, {steps} "
+          f"closed-loop steps ({steps * DT:.0f} s), methods interleaved")
+    print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}; "
+          f"cost reference: {ref_name}")
+    w = max(len(n) for n in loops)
+    hdr = (f"{'method':<{w}} {'nx':>3} {'median ms':>9} {'p99 ms':>8} {'solver ms':>9} {'cost vs ref':>11} "
+           f"{'rms psi deg':>11} {'rms z m':>8} {'rms u m/s':>9} {'RTF':>6} {'build s':>7}  statuses")
+    print(hdr)
+    print("-" * len(hdr))
+    for name, loop in loops.items():
+        ts = np.array(loop.times) * 1e3
+        solver = np.nanmedian(np.array(loop.solver_times) * 1e3)
+        rms = np.sqrt(np.mean(np.array(loop.errors) ** 2, axis=0))
+        rel = 100.0 * (loop.cost / ref_cost - 1.0)
+        print(f"{name:<{w}} {loop.nx:>3} {np.median(ts):>9.2f} {np.percentile(ts, 99):>8.2f} {solver:>9.2f} "
+              f"{rel:>+10.2f}% {rms[0]:>11.3f} {rms[1]:>8.4f} {rms[2]:>9.4f} {steps * DT / loop.wall:>6.1f} "
+              f"{loop.build:>7.2f}  {dict(loop.statuses)}")
+    medians = {name: float(np.median(loop.times)) for name, loop in loops.items()}
+    if "do-mpc ipopt" in medians:
+        fastest = min(m for n, m in medians.items() if n.startswith("NMPC"))
+        print(f"\ndo-mpc / NMPC ipopt median time: {medians['do-mpc ipopt'] / medians['NMPC ipopt']:.2f}x; "
+              f"do-mpc / fastest NMPC option: {medians['do-mpc ipopt'] / fastest:.1f}x")
+    if case.note:
+        print(f"\n{case.note}")
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=100)
+    ap.add_argument("--inputs", choices=["wrench", "actuators", "both"], default="both",
+                    help="which case to run (both: wrench, then actuators)")
     ap.add_argument("--skip-slow", action="store_true", help="leave out IPOPT, qrqp and do-mpc")
     args = ap.parse_args()
-    params = load_params("lauv")
-    model = PredictionModel(params)
-    x_ref = SETPOINT.state()
-    u_ss = np.clip(model.steady_input(x_ref, model_parameters()), -U_MAX, U_MAX)
-    ctrls = methods(args.skip_slow)
-    sims, logs = {}, {}
-    for name, c in ctrls.items():
-        sim = Simulator("lauv", dt=0.01, integrator="RK4")
-        sim.reset(ETA0, NU0)
-        t0 = time.perf_counter()
-        c.reset(ControlContext(params=sim.params, dt=DT))
-        logs[name] = {"times": [], "cost": 0.0, "err": [], "status": {}, "build": time.perf_counter() - t0,
-                      "wall": 0.0}
-        sims[name] = sim
-    for _ in range(args.steps):
-        for name, c in ctrls.items():  # interleaved: every method sees the same machine load
-            sim, log = sims[name], logs[name]
-            w0 = time.perf_counter()
-            eta, nu = sim.eta, sim.nu
-            t0 = time.perf_counter()
-            with blas_single_thread():
-                cmd, info = c(sim.time, eta, nu)
-            log["times"].append(time.perf_counter() - t0)
-            log["status"][info.status] = log["status"].get(info.status, 0) + 1
-            x = np.concatenate([eta, nu])
-            log["cost"] += stage_cost(x, cmd.wrench_b, u_ss)
-            log["err"].append([math.degrees(frames.wrap_angle(x[5] - math.radians(30))), x[2] - 8.0, x[6] - 1.5])
-            sim.apply_body_wrench(cmd.wrench_b)
-            sim.step(10)
-            log["wall"] += time.perf_counter() - w0
-    ref_cost = logs.get("NMPC ipopt", logs["linear MPC"])["cost"]
-    print(f"uwsim MPC benchmark: LAUV, 12 states, 6 wrench inputs, N = {N}, dt = {DT} s, {args.steps} "
-          f"closed-loop steps ({args.steps * DT:.0f} s), methods interleaved")
-    print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}")
-    hdr = (f"{'method':<15} {'median ms':>9} {'p99 ms':>8} {'cost vs ipopt':>13} {'rms psi deg':>11} "
-           f"{'rms z m':>8} {'rms u m/s':>9} {'RTF':>6} {'build s':>7}  statuses")
-    print(hdr)
-    print("-" * len(hdr))
-    medians = {}
-    for name, log in logs.items():
-        ts = np.array(log["times"]) * 1e3
-        err = np.array(log["err"])
-        rms = np.sqrt(np.mean(err ** 2, axis=0))
-        medians[name] = np.median(ts)
-        rel = 100.0 * (log["cost"] / ref_cost - 1.0)
-        print(f"{name:<15} {np.median(ts):>9.2f} {np.percentile(ts, 99):>8.2f} {rel:>+12.2f}% {rms[0]:>11.3f} "
-              f"{rms[1]:>8.4f} {rms[2]:>9.4f} {args.steps * DT / log['wall']:>6.1f} {log['build']:>7.2f}  "
-              f"{log['status']}")
-    if "do-mpc ipopt" in medians:
-        fastest = min((m for n, m in medians.items() if n.startswith("NMPC")))
-        print(f"\ndo-mpc / NMPC ipopt median time: {medians['do-mpc ipopt'] / medians['NMPC ipopt']:.2f}x; "
-              f"do-mpc / fastest NMPC option: {medians['do-mpc ipopt'] / fastest:.1f}x")
+    names = list(CASES) if args.inputs == "both" else [args.inputs]
+    for name in names:
+        case = CASES[name]
+        report(case, run_case(case, args.steps, args.skip_slow), args.steps)
 
 
 if __name__ == "__main__":

@@ -238,7 +238,9 @@ def test_lauv_mpc_on_propeller_and_fins_does_heading_step_and_depth_change(contr
     Measured (NMPC; linear MPC): heading within 2 deg after 2.0 s; 2.2 s, no overshoot
     (< 1e-3 deg); depth within 0.1 m after 9.8 s; 9.9 s, no overshoot; roll below 0.8 deg;
     1.6 deg; pitch peak 28 deg; 27 deg. (With actuator_dynamics = "none", the commands taken
-    as applied at once, the heading overshot 18 deg; 30 deg.) Bounds: the lauv_nmpc bounds,
+    as applied at once, the heading overshot 18 deg; 30 deg: the current estimator of these
+    settings reads the unmodelled lag as a current. Without the estimator the overshoot was
+    1.0 deg; 0.1 deg.) Bounds: the lauv_nmpc bounds,
     except depth settling (12 s, against 8) and the final depth error (5 cm, against 1 cm):
     the fins make heave force and pitch moment together, so the wrench MPC's exact trim at
     theta = 0 does not exist here and the cost settles 2.5 cm above the depth (measured).

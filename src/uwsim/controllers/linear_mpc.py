@@ -559,7 +559,8 @@ class LinearMPCSettings:
     ``relinearize_every``: 1 = new Jacobians every step; n: every n-th step; 0: once (then
     only q, l, u change and OSQP never refactors). ``formulation``: "condensed" (the states
     eliminated, :class:`uwsim.controllers.condensed_qp.CondensedMPCProblem`: a dense QP in
-    the inputs, measured 2.1x faster per step on the LAUV) or "sparse"
+    the inputs; on the LAUV its update and solve take 1.7-2.1x less time, the whole step
+    1.0-1.45x less, benchmarks/bench_linear_qp.py and bench_mpc.py) or "sparse"
     (:class:`LinearMPCProblem`, states and inputs as variables); the same problem and
     solution either way. ``warm_start``: "shift" (the previous
     primal and dual solution moved one step) or "previous" (OSQP's own).
