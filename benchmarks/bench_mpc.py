@@ -50,8 +50,9 @@ Columns per method:
   nx          the prediction model's state count
   median ms, p99 ms   the controller's wall time per step (median, 99th percentile)
   solver ms   median of the solver's own time per step, as the controller reports it
-              (info.extra qp_time: the OSQP solve call, the matrix update and refactorization
-              before it not included; nlp_time: the CasADi solver call, or for the RTI its
+              (linear MPC: info.extra qp_update_time + qp_time, writing the step's QP into
+              OSQP, its refactorization included, and the OSQP solve; nlp_time: the CasADi
+              solver call, or for the RTI its
               QP data and OSQP; do-mpc: its solve(), the nlpsol call and the unpacking of
               its result)
   cost vs ref the closed-loop cost sum_k |x_k - r|_Q^2 + |u_k - u_ss|_R^2 + |u_k - u_{k-1}|_Rd^2
@@ -331,7 +332,9 @@ class Loop:
         with blas_single_thread():
             command, info = self.controller(sim.time, eta, nu)
         self.times.append(time.perf_counter() - t0)
-        self.solver_times.append(info.extra.get("qp_time", info.extra.get("nlp_time", math.nan)))
+        extra = info.extra
+        self.solver_times.append(extra["qp_update_time"] + extra["qp_time"] if "qp_time" in extra
+                                 else extra.get("nlp_time", math.nan))
         self.statuses[info.status] += 1
         x = np.concatenate([eta, nu])
         u = np.asarray(info.extra["u"], float)

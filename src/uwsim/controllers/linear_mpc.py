@@ -785,7 +785,9 @@ class LinearMPCController:
             self.problem.set_terminal_weight(self._terminal(x_ref, u_ss, p))
             self._terminal_ready = True
         Ad, Bd, cd, fresh = self._discrete_model(x, p, lin)
+        t_update = time.perf_counter()
         self.problem.update(Ad, Bd, cd, x, x_ref, u_ss, self.u_prev, update_matrices=fresh)
+        t_update = time.perf_counter() - t_update
         sol = self.problem.solve(shift_warm_start=s.warm_start == "shift")
         over_time = s.fallback.max_solve_time > 0 and sol.solve_time > s.fallback.max_solve_time
         if self.fail_next > 0:
@@ -810,6 +812,7 @@ class LinearMPCController:
             status=status, solve_time=time.perf_counter() - t0, cost=sol.cost,
             predicted_eta=sol.x[1:, :6] if sol.ok else None,
             extra={"solver_status": sol.status, "iterations": sol.iterations, "qp_time": sol.solve_time,
+                   "qp_update_time": t_update,
                    "slack_max": sol.slack_max, "u": u, "reference": x_ref_v,
                    "current_estimate_n": p[0:3].copy(), "disturbance_estimate_b": p[6:12].copy(),
                    "actuator_outputs": a,
