@@ -263,9 +263,6 @@ class NMPCProblem:
                     "print_header": False, "print_iteration": False, "print_status": False,
                     "tol_pr": 1e-6, "tol_du": 1e-6}
             plugin = "sqpmethod"
-        elif self.solver_name == "fatrop":
-            raise ConfigError("FATROP needs a stage-wise layout; not available for this problem yet",
-                              field="solver")
         else:
             raise ConfigError(f"unknown solver {self.solver_name!r}; expected ipopt, sqp or rti", field="solver")
         for key, value in options.items():
