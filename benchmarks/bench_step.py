@@ -8,10 +8,15 @@ the Simulator's own MjModel/MjData:
 * ``mj_step nstep``: plain ``mujoco.mj_step(m, d, nstep=N)``, no callback, no Python loop;
 * ``Simulator python``: ``Simulator.step(N)`` with the Python water callback (native=False);
 * ``Simulator native``: ``Simulator.step(N)`` with the compiled callback;
-* ``native step(1) loop``: ``Simulator.step(1)`` called N times (per-call overhead included).
+* ``native step(1) loop``: ``Simulator.step(1)`` called N times (per-call overhead included);
+* ``GM python``: ``Simulator.step(N)`` in a Gauss-Markov current (speed, direction and
+  vertical angle sampled every 0.5 s, joined linearly), Python callback (native=False);
+* ``GM native``: the same current on the compiled callback (segments handed over from
+  Python before the steps that need them).
 
+The constant-current cases use the current [0.2, -0.1, 0] m/s (NED).
 All in one process, the cases interleaved, ``--repeats`` repeats of ``--steps`` steps
-(the Python callback case runs a tenth of them, it is slow); the table shows the
+(the Python callback cases run a tenth of them, they are slow); the table shows the
 median microseconds per step, steps per second, and the ratio to the mj_step loop.
 
     python benchmarks/bench_step.py [--steps 5000] [--repeats 5]
@@ -46,11 +51,24 @@ def _timed(fn, n: int) -> float:
     return (time.perf_counter() - t0) / n
 
 
+def gauss_markov() -> uwsim.GaussMarkovCurrent:
+    """A slowly wandering current about 0.3 m/s (a new one per Simulator: each owns its path)."""
+    return uwsim.GaussMarkovCurrent(
+        speed=uwsim.GaussMarkovChannel(mean=0.3, sigma=0.1, tau=20.0, lo=0.0, hi=0.6),
+        direction=uwsim.GaussMarkovChannel(mean=0.5, sigma=0.3, tau=30.0),
+        vertical=uwsim.GaussMarkovChannel(mean=0.0, sigma=0.05, tau=30.0, lo=-0.2, hi=0.2),
+        sample_period=0.5,
+    )
+
+
 def bench(vehicle: str, integrator: str, steps: int, repeats: int) -> dict[str, float]:
     """Median seconds per step of each case."""
     current = [0.2, -0.1, 0.0]
     py = uwsim.Simulator(vehicle, dt=DT, integrator=integrator, current=current, native=False)
     nat = uwsim.Simulator(vehicle, dt=DT, integrator=integrator, current=current, native=True)
+    gm_py = uwsim.Simulator(vehicle, dt=DT, integrator=integrator, current=gauss_markov(), native=False)
+    gm_nat = uwsim.Simulator(vehicle, dt=DT, integrator=integrator, current=gauss_markov(), native=True)
+    assert nat.native and gm_nat.native and not py.native and not gm_py.native
     # the plain baseline: the same model without water, and without gravity so that the
     # unbuoyed body does not fall onto the seabed (contacts would add cost of their own)
     plain = uwsim.Simulator(vehicle, dt=DT, integrator=integrator, current=current, native=False)
@@ -74,6 +92,8 @@ def bench(vehicle: str, integrator: str, steps: int, repeats: int) -> dict[str, 
         "Simulator python": (py.step, max(steps // 10, 1), py),
         "Simulator native": (nat.step, steps, nat),
         "native step(1) loop": (native_loop, steps, nat),
+        "GM python": (gm_py.step, max(steps // 10, 1), gm_py),
+        "GM native": (gm_nat.step, steps, gm_nat),
     }
     times = {name: [] for name in cases}
     for _ in range(repeats):

@@ -14,6 +14,7 @@ the Simulator passes one derived from its seed, so a seed fixes the run.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from typing import Callable
 
@@ -155,6 +156,7 @@ class GaussMarkovCurrent(CurrentModel):
     def reset(self, rng: np.random.Generator) -> None:
         self._rng = rng
         self._k = 0
+        self._ahead = deque()  # x_{k+2}, x_{k+3}, ... drawn ahead of time by samples()
         self._x0 = np.array([c.mean for c in self.channels])
         self._x1 = self._advance(self._x0)
 
@@ -162,17 +164,48 @@ class GaussMarkovCurrent(CurrentModel):
         xi = self._rng.standard_normal(3)
         return np.array([c.step(x[i], self.sample_period, xi[i]) for i, c in enumerate(self.channels)])
 
-    def _segment(self, t: float):
-        k = int(math.floor(t / self.sample_period))
+    def _next_sample(self):
+        """x_{k+2}: the one drawn ahead by samples() if there is one, else a fresh draw."""
+        return self._ahead.popleft() if self._ahead else self._advance(self._x1)
+
+    def _move_to(self, k: int, t: float) -> None:
         if k < self._k:
             raise ConfigError(
                 f"Gauss-Markov current queried at t = {t} s before its present segment; reset it first",
                 field="current",
             )
         while self._k < k:
-            self._x0, self._x1 = self._x1, self._advance(self._x1)
+            self._x0, self._x1 = self._x1, self._next_sample()
             self._k += 1
+
+    def _segment(self, t: float):
+        k = int(math.floor(t / self.sample_period))
+        self._move_to(k, t)
         return (t - k * self.sample_period) / self.sample_period
+
+    def samples(self, k_first: int, k_last: int) -> np.ndarray:
+        """The samples x_k = [V, beta, alpha] at t_k = k sample_period, k_first <= k <= k_last.
+
+        Rows in order, shape (k_last - k_first + 1, 3); needs k_last > k_first. The
+        present segment moves to k_first, as a query at a time in that segment would
+        (earlier ones are gone: ConfigError); samples beyond k_first + 1 are drawn
+        ahead from the same generator in the same order and kept for later queries,
+        so the path is the one the queries alone would give. Segment k joins x_k
+        and x_{k+1} linearly (:meth:`channel_values`). The compiled callback of
+        :class:`uwsim.Simulator` takes its segments from here.
+        """
+        k_first, k_last = int(k_first), int(k_last)
+        if k_last <= k_first:
+            raise ConfigError(f"need k_last > k_first, found {k_first}, {k_last}", field="current")
+        self._move_to(k_first, k_first * self.sample_period)
+        ahead = self._ahead
+        while len(ahead) < k_last - k_first - 1:
+            ahead.append(self._advance(ahead[-1] if ahead else self._x1))
+        out = np.empty((k_last - k_first + 1, 3))
+        out[0], out[1] = self._x0, self._x1
+        for i in range(2, len(out)):
+            out[i] = ahead[i - 2]
+        return out
 
     @staticmethod
     def _to_ned(V, beta, alpha):

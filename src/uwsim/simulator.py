@@ -18,9 +18,16 @@ The callback is global to the process, so a Simulator installs its own only
 while it steps and puts back whatever was there before: several simulators,
 and any other MuJoCo use, coexist in one process.
 
-With a constant current the callback runs compiled (``uwsim.native``, the same
-equations in C, well under a microsecond a call instead of tens); the Python
-callback below is the reference and the fallback.
+With a :class:`~uwsim.currents.ConstantCurrent` or a
+:class:`~uwsim.currents.GaussMarkovCurrent` the callback runs compiled
+(``uwsim.native``, the same equations in C, well under a microsecond a call
+instead of tens); the Python callback below is the reference and the fallback,
+and the only path for a :class:`~uwsim.currents.FieldCurrent` or any other
+current model (arbitrary Python functions of time and position). For a
+Gauss-Markov current the Python side keeps the random generator: before each
+``mj_step`` it makes sure the C context holds the samples of every segment that
+the step's stages (times t to t + dt) fall in, and the C code picks the segment
+by the stage's ``d->time``.
 
 Actuators (:mod:`uwsim.actuators`, :mod:`uwsim.allocation`): once a command, a
 desired wrench or a fault has been given, each physics step first advances the
@@ -44,7 +51,7 @@ from . import frames, hydro
 from .actuators import ActuatorSet, ActuatorState, load_actuators
 from .allocation import ALLOCATORS, ActuatorAllocator, AllocationResult
 from .catalog import vehicle_dir
-from .currents import ConstantCurrent, CurrentModel, as_current
+from .currents import ConstantCurrent, CurrentModel, FieldCurrent, GaussMarkovCurrent, as_current
 from .errors import ConfigError, SimulationDiverged
 from .mjutil import compile_model, passive_callback
 from .native import NativeHydro, NativeUnavailable
@@ -93,9 +100,13 @@ class Simulator:
         xml: optional MJCF text of a composed scene containing the vehicle body
             (default: the vehicle's ``scene.xml``).
         native: run the water callback compiled (:mod:`uwsim.native`). None: when
-            the current is a :class:`uwsim.currents.ConstantCurrent` and the C code
-            builds here, else Python (``native_reason`` says why); True: required,
-            ConfigError with the reason otherwise; False: Python.
+            the current is a :class:`uwsim.currents.ConstantCurrent` or a
+            :class:`uwsim.currents.GaussMarkovCurrent` (that class itself, not a
+            subclass) and the C code builds here, else Python (``native_reason``
+            says why: a :class:`uwsim.currents.FieldCurrent` or any other model is
+            arbitrary Python code of time and position); True: required,
+            ConfigError with the reason otherwise; False: Python. Both paths give
+            the same run to round-off, and the same current for the same seed.
 
     Conventions (Fossen): ``eta = [x, y, z, phi, theta, psi]`` is the NED position (m)
     of the body origin and ZYX Euler angles (rad); ``nu = [u, v, w, p, q, r]`` is the
@@ -223,15 +234,25 @@ class Simulator:
         """The compiled water callback, or None and the reason (see ``native`` in the class doc)."""
         if choice is False:
             return None, "native=False was asked for"
-        if not isinstance(self.current, ConstantCurrent):
-            reason = f"the compiled callback handles a ConstantCurrent only, not {self.current!r}"
+        current = self.current
+        if isinstance(current, ConstantCurrent):
+            kind = {"v_c_n": current.v_c_n}
+        elif type(current) is GaussMarkovCurrent:
+            kind = {"gauss_markov": current}
         else:
+            kind = None
+            what = ("a FieldCurrent is arbitrary Python code of time and position"
+                    if isinstance(current, FieldCurrent) else
+                    f"{type(current).__name__} is not one of them (a subclass may change the equations)")
+            reason = (f"the compiled callback handles a ConstantCurrent or a GaussMarkovCurrent only: "
+                      f"{what} ({current!r}); it runs the Python callback")
+        if kind is not None:
             try:
                 native = NativeHydro(
                     self.model, self.data, self.params,
                     qvel=self._qvel, xmat=self._xmat, qfrc_passive=self._qfrc_passive,
                     M_index=self._M_index, K_index=self._K_index,
-                    v_c_n=self.current.v_c_n, max_speed=self.max_speed,
+                    max_speed=self.max_speed, **kind,
                 )
                 return native, None
             except NativeUnavailable as exc:
@@ -265,6 +286,7 @@ class Simulator:
         if self._native is not None:
             self._native.set_body_wrench(self._tau_total_b)
             self._native.clear_failure()
+            self._native.forget_samples()  # the current restarted: hand its segments over anew
         self._warnings0 = self._warning_counts()
         self._bad_state0 = self._bad_state_warnings()
         self.forward()
@@ -402,13 +424,59 @@ class Simulator:
                     mujoco.mj_step(m, d)
                     if self._failure is not None:
                         break
-            else:
+            elif self._native.gauss_markov is None:
                 native = self._native
                 for _ in range(n):
                     mujoco.mj_step(m, d)
                     if native.failed:
                         break
+            else:
+                self._step_native_gauss_markov(n)
         self._check_health()
+
+    def _step_native_gauss_markov(self, n: int) -> None:
+        """n compiled steps in a Gauss-Markov current: hand segments over when a step needs them.
+
+        A step from t calls the callback at times within [t, t + dt] (RK4: t, t + dt/2,
+        t + dt/2, t + dt); the samples handed over serve t / P in [lo, hi). The same
+        floating-point t / P decides here and in C, so a step is handed over whatever
+        its stages need (one segment to spare at the top), straddling a sample time
+        or several.
+        """
+        m, d, native = self.model, self.data, self._native
+        h, P = self.dt, native.sample_period
+        lo, hi = native.window
+        for _ in range(n):
+            t = d.time
+            if not (lo <= t / P and (t + h) / P < hi):
+                try:
+                    lo, hi = native.hand_over(t, t + h)
+                except Exception as exc:  # as the Python callback's: handed to _check_health
+                    self._failure = exc
+                    break
+            mujoco.mj_step(m, d)
+            if native.failed:
+                break
+
+    def _hand_over_segments(self, t_last_offset: float) -> bool:
+        """Before a single compiled step or forward (Gauss-Markov current): hand segments over.
+
+        Returns False (the failure recorded) when the current refuses.
+        """
+        native = self._native
+        if native is None or native.gauss_markov is None:
+            return True
+        t = float(self.data.time)
+        P = native.sample_period
+        lo, hi = native.window
+        if lo <= t / P and (t + t_last_offset) / P < hi:
+            return True
+        try:
+            native.hand_over(t, t + t_last_offset)
+            return True
+        except Exception as exc:
+            self._failure = exc
+            return False
 
     def _step_with_actuators(self, n: int) -> None:
         """n physics steps, each: actuators over dt, their wrench held (zero-order hold), mj_step."""
@@ -416,12 +484,15 @@ class Simulator:
         dt = self.dt
         act, native = self.actuators, self._native
         total, user = self._tau_total_b, self._tau_cmd_b
+        gauss_markov = native is not None and native.gauss_markov is not None
         with self._water_installed():
             for _ in range(n):
                 tau_a = act.step(dt, float(d.time), self._nu_r_now())
                 np.add(user, tau_a, out=total)
                 if native is not None:
                     native.set_body_wrench(total)
+                    if gauss_markov and not self._hand_over_segments(dt):
+                        break
                 mujoco.mj_step(m, d)
                 if self._failure is not None or (native is not None and native.failed):
                     break
@@ -429,13 +500,19 @@ class Simulator:
 
     def forward(self) -> None:
         """Recompute derived quantities (positions, accelerations) for the current state."""
-        with self._water_installed():
-            mujoco.mj_forward(self.model, self.data)
+        if self._hand_over_segments(0.0):
+            with self._water_installed():
+                mujoco.mj_forward(self.model, self.data)
         self._check_health()
 
     @property
     def native(self) -> bool:
-        """True when the water callback runs compiled, False when it runs in Python."""
+        """True when the water callback runs compiled, False when it runs in Python.
+
+        Compiled: a ConstantCurrent or a GaussMarkovCurrent (when the C code builds here
+        and ``native`` was not False); Python: any other current, e.g. a FieldCurrent
+        (``native_reason`` says why).
+        """
         return self._native is not None
 
     @property
@@ -553,7 +630,13 @@ class Simulator:
 
     def _check_health(self):
         if self._failure is None and self._native is not None and self._native.failed:
-            self._failure = self._diverged(*self._native.failure)
+            if self._native.segment_missing:  # a hand-over bug, never a divergence
+                t_fail = self._native.failure[0]
+                self._failure = RuntimeError(
+                    f"the compiled callback found no Gauss-Markov segment for t = {t_fail!r} s "
+                    f"(samples handed over for t / P in {self._native.window})")
+            else:
+                self._failure = self._diverged(*self._native.failure)
         failure = self._failure
         if failure is not None:
             if isinstance(failure, SimulationDiverged):

@@ -2,9 +2,21 @@
 
 The Python callback of :class:`uwsim.Simulator` costs tens of microseconds per
 call; the same work in C costs well under one. ``hydro.c`` does exactly what
-``Simulator._apply_water`` does for a constant current. It is compiled with the
-system C compiler (``cc -O2 -shared -fPIC``) into a per-user cache keyed by a
-hash of the source and the platform, so the compiler runs once per machine.
+``Simulator._apply_water`` does for two currents:
+
+* :class:`uwsim.currents.ConstantCurrent` (a fixed v_c_n, a_c = 0);
+* :class:`uwsim.currents.GaussMarkovCurrent` itself (not a subclass): v_c_n(t)
+  and its rate a_c_n(t) are computed in C at each stage's time ``d->time``
+  from the samples that Python hands over before every ``mj_step``
+  (:meth:`NativeHydro.hand_over`), with the relative velocity, M_A nu_c' and
+  the Froude-Krylov force rho V a_c at the centre of buoyancy.
+
+Every other current (:class:`uwsim.currents.FieldCurrent`, user models) needs
+arbitrary Python functions of time and position and runs the Python callback.
+
+It is compiled with the system C compiler (``cc -O2 -shared -fPIC``) into a
+per-user cache keyed by a hash of the source and the platform, so the compiler
+runs once per machine.
 
 The C code includes no MuJoCo header: it reads and writes the MjData arrays
 through raw pointers (numpy's ``.ctypes.data``, stable for the life of an
@@ -38,10 +50,13 @@ import sys
 import tempfile
 from pathlib import Path
 
+import math
+
 import mujoco
 import numpy as np
 
 from .. import frames
+from ..currents import GaussMarkovCurrent
 from ..mjutil import CALLBACK_LOCK, passive_callback
 
 SOURCE = Path(__file__).with_name("hydro.c")
@@ -81,6 +96,12 @@ class _Context(ctypes.Structure):
         ("D_q", ctypes.c_double * 36),
         ("v_c_n", ctypes.c_double * 3),
         ("tau_cmd", ctypes.c_double * 6),
+        ("gm_on", ctypes.c_int),
+        ("rho_V", ctypes.c_double),
+        ("gm_period", ctypes.c_double),
+        ("gm_k0", ctypes.c_double),
+        ("gm_n", ctypes.c_int),
+        ("gm_x", ctypes.c_void_p),
         ("failed", ctypes.c_int),
         ("fail_time", ctypes.c_double),
         ("fail_qvel", ctypes.c_double * 6),
@@ -208,7 +229,7 @@ def _pointer(view: np.ndarray) -> int:
 
 
 class NativeHydro:
-    """The compiled water callback for one Simulator (constant current ``v_c_n``).
+    """The compiled water callback for one Simulator.
 
     Args:
         model, data: the Simulator's MjModel and MjData.
@@ -217,13 +238,22 @@ class NativeHydro:
             the free joint's qfrc_passive inside ``data``.
         M_index, K_index: the free joint's lower 6x6 block inside the sparse ``data.M``
             and the same entries as ``6 i + j`` of a dense 6x6.
-        v_c_n: the constant current (m/s, NED); max_speed: divergence threshold.
+        v_c_n: a constant current (m/s, NED), or
+        gauss_markov: a :class:`uwsim.currents.GaussMarkovCurrent` (exactly that
+            class), whose segments :meth:`hand_over` gives the C side before each step;
+        max_speed: divergence threshold.
 
     Raises NativeUnavailable when the library cannot be built or loaded.
     """
 
+    GM_LOOKAHEAD = 16
+    """Samples handed over at least per hand-over (fewer hand-overs; same path)."""
+
     def __init__(self, model, data, params, *, qvel, xmat, qfrc_passive, M_index, K_index,
-                 v_c_n, max_speed: float):
+                 v_c_n=(0.0, 0.0, 0.0), gauss_markov: GaussMarkovCurrent | None = None,
+                 max_speed: float):
+        if gauss_markov is not None and type(gauss_markov) is not GaussMarkovCurrent:
+            raise NativeUnavailable(f"expected a GaussMarkovCurrent, found {type(gauss_markov).__name__}")
         lib = load()
         self._activate = lib.activate
         self.callback = lib.passive
@@ -248,9 +278,58 @@ class NativeHydro:
         c.D_l[:] = np.asarray(params.D_l, dtype=float).ravel().tolist()
         c.D_q[:] = np.asarray(params.D_q, dtype=float).ravel().tolist()
         c.v_c_n[:] = np.asarray(v_c_n, dtype=float).tolist()
+        c.rho_V = float(params.rho * params.volume)
+        self.gauss_markov = gauss_markov
+        self.window = (math.inf, -math.inf)
+        """(lo, hi): the samples handed over serve every time t with lo <= t / P < hi."""
+        if gauss_markov is not None:
+            c.gm_on = 1
+            c.gm_period = gauss_markov.sample_period
+            self._gm_buffer = np.zeros((2 * self.GM_LOOKAHEAD, 3))
+            c.gm_x = self._gm_buffer.ctypes.data
+            c.gm_n = 0
         self._ctx = c
         self._ctx_address = ctypes.addressof(c)
         self._pointees = (model, data)  # alive as long as the context points into them
+
+    @property
+    def sample_period(self) -> float:
+        """P (s) of the Gauss-Markov current (AttributeError without one)."""
+        return self.gauss_markov.sample_period
+
+    def hand_over(self, t_first: float, t_last: float) -> tuple[float, float]:
+        """Give the C side the Gauss-Markov samples for every time in [t_first, t_last].
+
+        For a physics step from t: ``t_first = t`` and ``t_last = t + dt`` (every
+        integrator's stages lie in between: RK4's at t, t + dt/2, t + dt/2, t + dt).
+        Hands over x_k0 ... x_k1 with k0 = floor(t_first / P) and k1 at least
+        floor(t_last / P) + 2 (one segment to spare) and at least k0 + GM_LOOKAHEAD - 1,
+        taken from :meth:`GaussMarkovCurrent.samples` (same generator, same order:
+        the path is the Python callback's). Returns the new :attr:`window`; the
+        caller hands over again when a step's [t, t + dt] leaves it. Raises
+        ConfigError, as the current does, for a time before its present segment.
+        """
+        P = self.gauss_markov.sample_period
+        k0 = math.floor(t_first / P)
+        k1 = max(math.floor(t_last / P) + 2, k0 + self.GM_LOOKAHEAD - 1)
+        x = self.gauss_markov.samples(k0, k1)
+        n = len(x)
+        c = self._ctx
+        c.gm_n = 0  # nothing valid while the buffer changes
+        if n > len(self._gm_buffer):
+            self._gm_buffer = np.zeros((2 * n, 3))
+            c.gm_x = self._gm_buffer.ctypes.data
+        self._gm_buffer[:n] = x
+        c.gm_k0 = float(k0)
+        c.gm_n = n
+        # segment k is served when k0 <= k <= k0 + n - 2; keep one to spare at the top
+        self.window = (float(k0), float(k0 + n - 2))
+        return self.window
+
+    def forget_samples(self) -> None:
+        """Drop the samples handed over (on reset: the current restarts)."""
+        self._ctx.gm_n = 0
+        self.window = (math.inf, -math.inf)
 
     def set_body_wrench(self, tau_b: np.ndarray) -> None:
         """Hold the commanded wrench tau_b (FRD, about the origin) in the context."""
@@ -258,13 +337,19 @@ class NativeHydro:
 
     @property
     def failed(self) -> bool:
-        """True once the callback found |qvel| >= max_speed or a non-finite qvel."""
+        """True once the callback found |qvel| >= max_speed or a non-finite qvel, or
+        (Gauss-Markov current) a stage time whose segment was not handed over."""
         return bool(self._ctx.failed)
 
     @property
     def failure(self) -> tuple[float, np.ndarray]:
-        """(time, qvel) at which the divergence was found."""
+        """(time, qvel) at which the failure was found."""
         return float(self._ctx.fail_time), np.array(self._ctx.fail_qvel)
+
+    @property
+    def segment_missing(self) -> bool:
+        """True when the failure is a Gauss-Markov segment not handed over (not a divergence)."""
+        return self._ctx.failed == 2
 
     def clear_failure(self) -> None:
         """Forget a divergence (on reset): the callback acts again."""

@@ -1,23 +1,43 @@
-/* Compiled hydrodynamics passive callback for uwsim (constant current).
+/* Compiled hydrodynamics passive callback for uwsim.
+ *
+ * Serves two currents: a constant one (ConstantCurrent) and a Gauss-Markov one
+ * (GaussMarkovCurrent: uniform in space, its speed V, direction beta and
+ * vertical angle alpha sampled every P seconds and joined linearly in time).
+ * Any other current (FieldCurrent, user models) runs the Python callback.
  *
  * The same equations, frames and order of terms as Simulator._apply_water in
  * ../simulator.py (Fossen 2011; see that file and ../hydro.py):
  *
- *   nu_r    = [v_b - v_c_b, omega_b],   v_c_b = R_nb^T v_c_n (constant NED current)
+ *   nu_r    = [v_b - v_c_b, omega_b],   v_c_b = R_nb^T v_c_n(t),  a_c_b = R_nb^T a_c_n(t)
  *   tau_hyd = -C_A(nu_r) nu_r - D_l nu_r - D_q (|nu_r| o nu_r) + buoyancy at r_b
- *             + M_A nu_c',              nu_c' = [-omega_b x v_c_b, 0]
+ *             + [rho V a_c_b, r_b x rho V a_c_b]     (Froude-Krylov, at the CB)
+ *             + M_A nu_c',              nu_c' = [a_c_b - omega_b x v_c_b, 0]
  *   tau     = tau_hyd + M_A[:, :3] (omega_b x v_b) + tau_cmd
  *   qfrc_passive += T^T S6 tau,         T = blockdiag(R_mj^T, I)
  *   d->M (free joint block) += T^T M_A_flu T, then mj_factorM.
  *
- * With a constant current the fluid acceleration a_c is zero, so the
- * Froude-Krylov force rho V a_c vanishes (M_A nu_c' does not), and the body's
- * position is not needed: xpos is not read.
+ * Constant current (gm_on == 0): v_c_n is fixed and a_c = 0, so the
+ * Froude-Krylov term vanishes (M_A nu_c' does not); neither time nor the
+ * body's position is read, and the a_c terms are not even added.
+ *
+ * Gauss-Markov current (gm_on == 1): the callback reads t = d->time through
+ * mj_getState. MuJoCo sets d->time to each stage's time before calling it
+ * (RK4: t, t + h/2, t + h/2, t + h; mj_RungeKutta writes d->time = T[i-1]
+ * before each mj_forwardSkip; Euler and the implicit integrators: t), so each
+ * stage sees what the Python callback sees. With k = floor(t / P) and
+ * s = (t - k P) / P, x = (1 - s) x_k + s x_{k+1}, x' = (x_{k+1} - x_k) / P,
+ * v_c_n = V [ca cb, ca sb, sa] and a_c_n its time derivative, exactly as
+ * GaussMarkovCurrent.velocity / acceleration in ../currents.py. Python (which
+ * owns the random generator) hands over the samples x_{gm_k0} ...
+ * x_{gm_k0 + gm_n - 1} before every mj_step, enough for every stage of that
+ * step (a step may straddle one or several sample times); a stage whose
+ * segment is missing sets failed = 2 and does nothing (it never extrapolates).
  *
  * No MuJoCo header is used: Python passes raw pointers to the MjData arrays
  * (stable for the life of an MjData) and the addresses of mj_factorM and
  * mj_getState from the libmujoco that the `mujoco` package loaded. The mjModel
- * and mjData pointers are only compared, never dereferenced.
+ * and mjData pointers are only compared and handed back to MuJoCo, never
+ * dereferenced.
  *
  * The layout of uwsim_hydro_ctx must match _Context in __init__.py.
  */
@@ -51,9 +71,16 @@ typedef struct {
   double M_A_flu[36];   /* S6 M_A S6 */
   double D_l[36];
   double D_q[36];
-  double v_c_n[3];      /* constant current (m/s, NED) */
+  double v_c_n[3];      /* constant current (m/s, NED); unused when gm_on */
   double tau_cmd[6];    /* commanded wrench (FRD, about the origin) */
-  /* divergence report, cleared by Python */
+  /* Gauss-Markov current (gm_on = 1), see the head of this file */
+  int gm_on;
+  double rho_V;         /* rho * displaced volume (kg) */
+  double gm_period;     /* sample period P (s) */
+  double gm_k0;         /* index k of the first sample handed over (an integer) */
+  int gm_n;             /* number of samples handed over (0: none) */
+  const double* gm_x;   /* gm_n x 3, row-major: [V, beta, alpha] at t = (gm_k0 + i) P */
+  /* failure report, cleared by Python: 1 divergence, 2 Gauss-Markov segment missing */
   int failed;
   double fail_time;
   double fail_qvel[6];
@@ -85,6 +112,33 @@ static void matvec(int n, const double* A, const double* x, double* out) {
 
 static const double S3[3] = {1.0, -1.0, -1.0};
 
+/* v_c_n(t) and a_c_n(t) of the Gauss-Markov current, in the order of operations of
+ * GaussMarkovCurrent.velocity / acceleration. Returns 0 when t's segment was not
+ * handed over. */
+static int gauss_markov(const uwsim_hydro_ctx* c, double t, double v_c_n[3], double a_c_n[3]) {
+  const double P = c->gm_period;
+  const double k = floor(t / P);
+  const double i = k - c->gm_k0;
+  if (!(i >= 0.0 && i + 1.0 < (double)c->gm_n)) return 0; /* also catches NaN */
+  const double* x0 = c->gm_x + 3 * (long)i;
+  const double* x1 = x0 + 3;
+  const double s = (t - k * P) / P;
+  const double V = (1.0 - s) * x0[0] + s * x1[0];
+  const double beta = (1.0 - s) * x0[1] + s * x1[1];
+  const double alpha = (1.0 - s) * x0[2] + s * x1[2];
+  const double dV = (x1[0] - x0[0]) / P;
+  const double db = (x1[1] - x0[1]) / P;
+  const double da = (x1[2] - x0[2]) / P;
+  const double ca = cos(alpha), sa = sin(alpha), cb = cos(beta), sb = sin(beta);
+  v_c_n[0] = V * ca * cb;
+  v_c_n[1] = V * ca * sb;
+  v_c_n[2] = V * sa;
+  a_c_n[0] = dV * ca * cb - V * sa * da * cb - V * ca * sb * db;
+  a_c_n[1] = dV * ca * sb - V * sa * da * sb + V * ca * cb * db;
+  a_c_n[2] = dV * sa + V * ca * da;
+  return 1;
+}
+
 /* The MuJoCo passive callback (mjfGeneric). */
 void uwsim_hydro_passive(const void* m, void* d) {
   uwsim_hydro_ctx* c = active;
@@ -100,13 +154,28 @@ void uwsim_hydro_passive(const void* m, void* d) {
     }
   }
 
+  /* the current now: constant, or Gauss-Markov at this stage's time */
+  const double* v_c_n = c->v_c_n;
+  double gm_v[3], a_c_n[3];
+  if (c->gm_on) {
+    double t;
+    c->getState(m, d, &t, c->state_time);
+    if (!gauss_markov(c, t, gm_v, a_c_n)) {
+      c->failed = 2;
+      c->fail_time = t;
+      for (int k = 0; k < 6; k++) c->fail_qvel[k] = qvel[k];
+      return;
+    }
+    v_c_n = gm_v;
+  }
+
   const double* R = c->xmat; /* R_mj; R_nb[i][j] = S_i S_j R_mj[i][j] */
   double v_b[3], omega_b[3], v_c_b[3], nu_r[6];
   for (int i = 0; i < 3; i++) {
     v_b[i] = S3[i] * (R[i] * qvel[0] + R[3 + i] * qvel[1] + R[6 + i] * qvel[2]);
     omega_b[i] = S3[i] * qvel[3 + i];
     v_c_b[i] = 0.0; /* R_nb^T v_c_n */
-    for (int k = 0; k < 3; k++) v_c_b[i] += S3[k] * S3[i] * R[3 * k + i] * c->v_c_n[k];
+    for (int k = 0; k < 3; k++) v_c_b[i] += S3[k] * S3[i] * R[3 * k + i] * v_c_n[k];
     nu_r[i] = v_b[i] - v_c_b[i];
     nu_r[3 + i] = omega_b[i];
   }
@@ -139,10 +208,26 @@ void uwsim_hydro_passive(const void* m, void* d) {
     tau[3 + i] += m_b[i];
   }
 
-  /* + M_A nu_c',  nu_c' = [-omega_b x v_c_b, 0]  (Fossen 2011, eq. 10.8) */
+  /* + M_A nu_c',  nu_c' = [a_c_b - omega_b x v_c_b, 0]  (Fossen 2011, eq. 10.8, a_c added)
+   * + Froude-Krylov rho V a_c_b at the CB (seed 000, eqs. 5-7); a_c = 0 for a constant current */
   double wvc[3], nu_c_dot[6] = {0.0}, ma_nc[6];
   cross3(omega_b, v_c_b, wvc);
-  for (int i = 0; i < 3; i++) nu_c_dot[i] = -wvc[i];
+  if (c->gm_on) {
+    double a_c_b[3], f_fk[3], m_fk[3];
+    for (int i = 0; i < 3; i++) {
+      a_c_b[i] = 0.0; /* R_nb^T a_c_n */
+      for (int k = 0; k < 3; k++) a_c_b[i] += S3[k] * S3[i] * R[3 * k + i] * a_c_n[k];
+      nu_c_dot[i] = a_c_b[i] - wvc[i];
+      f_fk[i] = c->rho_V * a_c_b[i];
+    }
+    cross3(c->r_b, f_fk, m_fk);
+    for (int i = 0; i < 3; i++) {
+      tau[i] += f_fk[i];
+      tau[3 + i] += m_fk[i];
+    }
+  } else {
+    for (int i = 0; i < 3; i++) nu_c_dot[i] = -wvc[i];
+  }
   matvec(6, c->M_A, nu_c_dot, ma_nc);
   for (int i = 0; i < 6; i++) tau[i] += ma_nc[i];
 
