@@ -20,6 +20,10 @@ wrench: 12 states, 6 body-wrench inputs [X, Y, Z, K, M, N] bounded by +-(20, 5, 
     NMPC sqp-osqp      CasADi sqpmethod, Gauss-Newton Hessian, OSQP, 1 iteration per step
     NMPC sqp-qrqp      the same with qrqp (active set)                              (slow)
     NMPC ipopt         CasADi nlpsol IPOPT, exact Hessian, shifted warm start       (slow)
+    NMPC fatrop        CasADi nlpsol FATROP on the same NLP posed stage-wise (the structure-
+                       exploiting interior point), same iteration limit and tolerance, shifted
+                       warm start; slow like IPOPT: the time is the CasADi evaluations of the
+                       exact Hessian and Jacobian, not the solver's linear algebra   (slow)
     do-mpc ipopt       do-mpc 5.x MPC on the same discrete model (our RK4 as a CasADi function),
                        same horizon, weights, bounds, start state and IPOPT options (slow)
 
@@ -37,7 +41,9 @@ actuators: the LAUV on its propeller thrust (N) and four fin angles (rad), 5 inp
     linear MPC              actuator_dynamics "states", condensed
     linear MPC sparse       actuator_dynamics "states", sparse
     linear MPC /5           actuator_dynamics "states", condensed, Jacobians every 5th step
-    NMPC rti / sqp-osqp / sqp-qrqp (slow) / ipopt (slow)   as above, actuator_dynamics "states"
+    NMPC rti / sqp-osqp / sqp-qrqp (slow) / ipopt (slow) / fatrop (slow)   as above, actuator_dynamics
+                            "states" (FATROP's layout lifts copies of u_{k-1} into the states, as
+                            the fin rate limits and the Rd cost couple neighbouring inputs)
     NMPC rti none           RTI with actuator_dynamics "none"
   do-mpc is not run here: its MPC bounds each stage's inputs but has no hard bound on their
   change between stages (only a penalty, rterm; its constraints see one stage's x and u), so
@@ -210,13 +216,15 @@ def nmpc(settings: dict, **kw) -> NMPCController:
 
 
 def nmpc_methods(settings: dict, skip_slow: bool, **kw) -> dict:
-    """The NMPC's solver options on one problem: RTI, SQP on OSQP (and on qrqp, and IPOPT)."""
+    """The NMPC's solver options on one problem: RTI, SQP on OSQP (and on qrqp, IPOPT and FATROP)."""
     out = {"NMPC rti": nmpc(settings, solver="rti", **kw),
            "NMPC sqp-osqp": nmpc(settings, solver="sqp", qpsol="osqp", sqp_iterations=1, **kw)}
     if not skip_slow:
         out["NMPC sqp-qrqp"] = nmpc(settings, solver="sqp", qpsol="qrqp", sqp_iterations=1, **kw)
         out["NMPC ipopt"] = nmpc(settings, solver="ipopt", ipopt_max_iter=IPOPT["max_iter"], ipopt_tol=IPOPT["tol"],
                                  **kw)
+        out["NMPC fatrop"] = nmpc(settings, solver="fatrop", ipopt_max_iter=IPOPT["max_iter"],
+                                  ipopt_tol=IPOPT["tol"], **kw)
     return out
 
 
@@ -394,7 +402,7 @@ def main():
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--inputs", choices=["wrench", "actuators", "both"], default="both",
                     help="which case to run (both: wrench, then actuators)")
-    ap.add_argument("--skip-slow", action="store_true", help="leave out IPOPT, qrqp and do-mpc")
+    ap.add_argument("--skip-slow", action="store_true", help="leave out IPOPT, FATROP, qrqp and do-mpc")
     args = ap.parse_args()
     names = list(CASES) if args.inputs == "both" else [args.inputs]
     for name in names:

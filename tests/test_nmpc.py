@@ -1,10 +1,12 @@
-"""Nonlinear MPC: against the linear MPC on a linear model; fallback on forced and real failures."""
+"""Nonlinear MPC: against the linear MPC on a linear model; FATROP against IPOPT on the same NLP;
+fallback on forced and real failures."""
 
 import casadi as ca
 import numpy as np
 import pytest
 
-from uwsim import load_params
+from uwsim import ConfigError, Simulator, load_params
+from uwsim.controllers import make_controller
 from uwsim.controllers.base import ControlContext
 from uwsim.controllers.linear_mpc import (
     LinearMPCController,
@@ -13,7 +15,12 @@ from uwsim.controllers.linear_mpc import (
     dare_terminal_weight,
 )
 from uwsim.controllers.mpc_common import FallbackSettings, Setpoint
-from uwsim.controllers.nmpc import NMPCController, NMPCProblem, NMPCSettings
+from uwsim.controllers.nmpc import (
+    NMPCController,
+    NMPCProblem,
+    NMPCSettings,
+    NMPCSolution,
+)
 from uwsim.controllers.pid import OdinPidController
 from uwsim.prediction import PredictionModel, model_parameters, state_from
 
@@ -22,6 +29,7 @@ SOLVERS = {
     "rti": {"osqp": {"eps_abs": 1e-10, "eps_rel": 1e-10, "polishing": True, "max_iter": 200000}},
     "sqp": {"max_iter": 1, "qpsol_options": {"osqp": {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-10,
                                                       "polishing": True, "max_iter": 200000}}},
+    "fatrop": {"fatrop": {"tolerance": 1e-12, "max_iter": 500}},
 }
 
 
@@ -38,15 +46,17 @@ def linear_odin():
 
 
 @pytest.mark.parametrize("constrained", [False, True], ids=["free", "constrained"])
-@pytest.mark.parametrize("solver", ["ipopt", "rti", "sqp"])
+@pytest.mark.parametrize("solver", ["ipopt", "rti", "sqp", "fatrop"])
 def test_nmpc_on_linear_model_reproduces_linear_mpc(linear_odin, solver, constrained):
     """The NMPC's OCP with F(x, u) = Ad x + Bd u + cd is the linear MPC's QP: same inputs.
 
     With input, rate and soft pitch bounds active or not. The linear MPC is
-    solved by OSQP at eps 1e-10 (with polishing); IPOPT at tol 1e-12 (an
-    interior point: ~1e-6 of the scale near active bounds); the RTI and one
-    sqpmethod iteration are one QP from any guess, so exact up to OSQP.
-    Bound: 1e-4 of the input scale for IPOPT, 1e-6 for the QP-based ones.
+    solved by OSQP at eps 1e-10 (with polishing); IPOPT and FATROP at tol 1e-12
+    (interior points: ~1e-6 of the scale near active bounds; FATROP also keeps
+    its 1e-8 bound relaxation, measured 1e-7 of the input scale and 4e-7 of the
+    cost here); the RTI and one sqpmethod iteration are one QP from any guess,
+    so exact up to OSQP. Bound: 1e-4 of the input scale for the interior
+    points, 1e-6 for the QP-based ones.
     """
     F, Ad, Bd, cd, x_eq, u_eq = linear_odin
     N = 20
@@ -63,10 +73,184 @@ def test_nmpc_on_linear_model_reproduces_linear_mpc(linear_odin, solver, constra
     sol = nl.solve(nl.parameters(x0, x_eq, u_eq, u_eq, model_parameters()), nl.initial_guess(x0, u_eq))
     assert ref.ok and sol.ok, (ref.status, sol.status)
     scale = np.abs(ref.u).max()
-    tol = 1e-4 if solver == "ipopt" else 1e-6
+    tol = 1e-4 if solver in ("ipopt", "fatrop") else 1e-6
     np.testing.assert_allclose(sol.u, ref.u, atol=tol * scale)
     np.testing.assert_allclose(sol.x, ref.x, atol=tol * max(1.0, np.abs(ref.x).max()))
     assert sol.cost == pytest.approx(ref.cost, rel=1e-5)
+
+
+# ------------------------------------------------------------------ FATROP
+# The same NLP for both interior points. FATROP relaxes every inequality bound by 1e-8 (a fixed
+# bound_relax_factor it does not expose) and returns that relaxed problem's solution; IPOPT is set
+# to the same relaxation (its bound_relax_factor 1e-8, which it caps at constr_viol_tol, so that
+# is 1e-8 as well) and keeps it (honor_original_bounds no). Both to tol = 1e-12 (acceptable level
+# too). Tolerance: an interior point stopped at tol eps sits within O(sqrt(eps)) of the exact
+# optimum (a weakly active bound moves as sqrt(mu)), so the two solutions differ by at most
+# 2 sqrt(eps) = 2e-6 of the scale (inputs: per input, their largest magnitude; states:
+# max(1, |x|)) and the costs by 2e-6 relative. Measured: 3e-10 (linear model, constrained),
+# 8e-10 (with the obstacle), 4e-11 (LAUV); costs 2e-13, 1e-13, 9e-14. (IPOPT at its defaults,
+# relaxing by min(1e-8, constr_viol_tol) and moving the iterate back into the original bounds,
+# differs from FATROP by the relaxation alone: 1e-7 of the input scale and 4e-7 of the cost on
+# the constrained linear model, whose slack weights are steep.)
+EPS = 1e-12
+TIGHT = {"ipopt": {"ipopt": {"tol": EPS, "acceptable_tol": EPS, "compl_inf_tol": EPS, "constr_viol_tol": 1e-8,
+                             "bound_relax_factor": 1e-8, "honor_original_bounds": "no", "max_iter": 1000}},
+         "fatrop": {"fatrop": {"tolerance": EPS, "tol_acceptable": EPS, "max_iter": 1000}}}
+AGREE = 2 * EPS ** 0.5
+
+
+def assert_same_solution(a, b):
+    """Two solutions' inputs, states and costs (NMPCSolution fields u, x, cost) agree to AGREE of their scales."""
+    u_scale = np.maximum(np.abs(a.u).max(axis=0), 1e-3)
+    np.testing.assert_allclose(b.u / u_scale, a.u / u_scale, rtol=0, atol=AGREE)
+    np.testing.assert_allclose(b.x, a.x, rtol=0, atol=AGREE * max(1.0, np.abs(a.x).max()))
+    assert b.cost == pytest.approx(a.cost, rel=AGREE)
+
+
+def assert_stages_detected(problem):
+    """CasADi's structure detection (its stats after a solve) found N intervals, N + 1 stages, of the
+    sizes the stage-wise layout poses; at stage 0 it takes as many variables as states as x~_1 has
+    (so with lifted copies all of x_0, u_0), which only splits that stage's variables differently."""
+    st, L, N = problem.solver.stats(), problem.layout, problem.N
+    assert st["N"] == N and len(st["nx"]) == len(st["nu"]) == len(st["ng"]) == N + 1
+    assert st["nx"][1:] == L.nx[1:] and st["nu"][1:] == L.nu[1:] and st["ng"] == L.ng
+    assert st["nx"][0] + st["nu"][0] == L.nx[0] + L.nu[0] == problem.nx + problem.nu
+    assert len(L.nx) == N + 1 and sum(L.nx) + sum(L.nu) == len(L.z_from_w)
+    return st
+
+
+@pytest.mark.parametrize("case", ["free", "constrained", "obstacle"])
+def test_fatrop_reproduces_ipopt_on_linear_model(linear_odin, case):
+    """FATROP and IPOPT on the NLP of test_nmpc_on_linear_model_reproduces_linear_mpc (constrained:
+    input, rate and soft pitch bounds, so the rate bound's lifted copies of u_{k-1} are in play;
+    obstacle: those and a (static) ship in the way, 5 cm radius at (0.6, -0.31) m, whose soft
+    distance rows and slacks are stage-wise too: the plan passes 1.9 cm from its centre, the slack
+    taking 2.9 cm): the same inputs, states and cost (see TIGHT and AGREE), and the detected stages."""
+    F, Ad, Bd, _, x_eq, u_eq = linear_odin
+    N = 20
+    Q, R = np.ones(12), np.full(6, 1e-3)
+    P, _ = dare_terminal_weight(Ad, Bd, Q, R)
+    cons = dict(u_min=-np.ones(6) * 5, u_max=np.ones(6) * 5, du_max=np.ones(6) * 2,
+                soft=[(4, -0.01, 0.01)]) if case != "free" else {}
+    obstacle = {}
+    if case == "obstacle":
+        cons["n_obs"] = 1
+        obstacle = dict(obstacles=np.tile([0.6, -0.31], (N, 1, 1)), radii=np.array([0.05]), active=np.ones(1))
+    x0 = x_eq + np.r_[0.5, -0.3, 0.2, 0.1, -0.1, 0.3, 0.1, 0, 0, 0, 0.1, 0]
+    sols = {}
+    for solver in ("ipopt", "fatrop"):
+        nl = NMPCProblem(F, 12, 6, 12, N, Q, R, P, solver=solver, options=TIGHT[solver], **cons)
+        sols[solver] = nl.solve(nl.parameters(x0, x_eq, u_eq, u_eq, model_parameters(), **obstacle),
+                                nl.initial_guess(x0, u_eq))
+        assert sols[solver].ok, sols[solver].status
+    assert sols["fatrop"].status == "Success"
+    assert_same_solution(sols["ipopt"], sols["fatrop"])
+    st = assert_stages_detected(nl)
+    assert st["nx"][1] == (12 if case == "free" else 18)  # x_k and, with the rate bound, v_k = u_{k-1}
+    assert nl.layout.lifted == (case != "free")
+    if case != "free":
+        assert sols["fatrop"].slack_max > 0.01  # the soft pitch bound is active: the slacks are in play
+    if case == "obstacle":
+        assert sols["fatrop"].obstacle_slack_max > 0.01 and st["nu"][1] == 8  # u_k, s_k, o_k
+
+
+LAUV_TRACKING = {  # LAUV_STEP of test_closed_loop (lauv_nmpc's weights), body wrench and on the actuators
+    "wrench": dict(q_diag=(0, 0, 1, 10, 1, 10, 10, 1, 1, 0.1, 0.1, 0.1), r_diag=(0.01,) * 6,
+                   input_min=(-20, -5, -5, -1, -5, -5), input_max=(20, 5, 5, 1, 5, 5)),
+    "actuators": dict(inputs="actuators", q_diag=(0, 0, 1, 10, 3, 10, 10, 1, 1, 1, 1, 1), r_diag=(0.01, 1, 1, 1, 1),
+                      rd_diag=(0.001, 10, 10, 10, 10), terminal="stage"),
+}
+
+
+@pytest.mark.parametrize("inputs", list(LAUV_TRACKING))
+def test_fatrop_reproduces_ipopt_on_lauv_tracking(inputs):
+    """The LAUV at 1.5 m/s, 5 m, asked for 8 m and 30 deg (course reference, soft pitch bound 45 deg):
+    two controller steps (a cold start, then the shifted warm start) with IPOPT and with FATROP
+    give the same plan (see TIGHT and AGREE). On the actuators (17 states with the actuator lags;
+    fin rate limits and an Rd cost couple u_{k-1} and u_k, so the layout lifts copies of them) the
+    detected stages are 22 states + 6 controls; on the wrench 12 + 7 (6 inputs and the slack)."""
+    sim = Simulator("lauv", dt=0.01, integrator="RK4")
+    context = ControlContext(params=sim.params, dt=0.1, actuator_names=sim.actuators.names, actuators=sim.actuators)
+    settings = LAUV_TRACKING[inputs] | dict(
+        setpoint=Setpoint(position=(0, 0, 8.0), euler_deg=(0, 0, 30.0), nu=(1.5, 0, 0, 0, 0, 0)),
+        reference_kind="course", cruise_speed=1.5, follow_targets=False)
+    eta, nu = np.array([0, 0, 5.0, 0, 0, 0]), np.array([1.5, 0, 0, 0, 0, 0])
+    plans = {}
+    for solver in ("ipopt", "fatrop"):
+        ctrl = NMPCController(NMPCSettings(solver=solver, **settings))
+        ctrl._solver_options = lambda s=solver: TIGHT[s]  # the tight options of the comparison
+        ctrl.reset(context)
+        plans[solver] = []
+        for step in range(2):
+            _, info = ctrl(0.1 * step, eta, nu)
+            assert info.status == "ok", info.extra["solver_status"]
+            x, u, *_ = ctrl.tracking.unpack(ctrl._w["tracking"])
+            plans[solver].append(NMPCSolution(True, "", u, x, None, info.cost, 0, 0.0))
+    for a, b in zip(plans["ipopt"], plans["fatrop"]):
+        assert_same_solution(a, b)
+    assert np.abs(plans["ipopt"][0].u).max() > 0.1  # a real manoeuvre, not a zero plan
+    st = assert_stages_detected(ctrl.tracking)
+    nx, nu_ = (17, 5) if inputs == "actuators" else (12, 6)
+    assert ctrl.tracking.layout.lifted == (inputs == "actuators")
+    assert st["nx"][1:-1] == [nx + nu_ if inputs == "actuators" else nx] * 19
+    assert st["nu"][1:-1] == [nu_ + 1] * 19 and st["nx"][-1] == nx and st["nu"][-1] == 1
+
+
+def test_fatrop_refuses_a_hessian_coupling_stages(linear_odin, monkeypatch):
+    """CasADi gives FATROP only the stage blocks of the Hessian, so an Rd cost on u_k - u_{k-1} left
+    un-lifted (the Jacobian has no coupling, so CasADi's own check passes) must be refused, not
+    solved with a truncated Hessian (measured: ~500 iterations instead of 1, at N = 20 not
+    converged in 1000); lifted (the default) it builds, and agrees with IPOPT."""
+    F, _, _, _, x_eq, u_eq = linear_odin
+    args = (F, 12, 6, 12, 5, np.ones(12), np.full(6, 1e-3), np.eye(12))
+    monkeypatch.setattr(NMPCProblem, "_couples_inputs", lambda self: False)
+    with pytest.raises(ConfigError, match="Hessian"):
+        NMPCProblem(*args, Rd=np.full(6, 1.0), solver="fatrop")
+    monkeypatch.undo()
+    x0 = x_eq + np.r_[0.5, -0.3, 0.2, 0.1, -0.1, 0.3, 0.1, 0, 0, 0, 0.1, 0]
+    sols = []
+    for solver in ("ipopt", "fatrop"):
+        nl = NMPCProblem(*args, Rd=np.full(6, 1.0), solver=solver, options=TIGHT[solver])
+        sols.append(nl.solve(nl.parameters(x0, x_eq, u_eq, u_eq, model_parameters()), nl.initial_guess(x0, u_eq)))
+    assert nl.layout.lifted and sols[1].ok
+    assert_same_solution(*sols)
+
+
+def test_fatrop_closed_loop_on_lauv():
+    """lauv_nmpc_fatrop flying LAUV_STEP (heading 0 -> 30 deg, depth 5 -> 8 m at 1.5 m/s) for 3 s:
+    every step solved (status ok, FATROP's Success), and the heading within 2 deg of 30 by then
+    (lauv_nmpc, the same weights on the RTI, settles within 2 deg in 1.6 s)."""
+    sim = Simulator("lauv", dt=0.01, integrator="RK4")
+    sim.reset([0, 0, 5, 0, 0, 0], [1.5, 0, 0, 0, 0, 0])
+    ctrl = make_controller("lauv_nmpc_fatrop", {"setpoint": {"position": [0, 0, 8.0], "euler_deg": [0, 0, 30.0],
+                                                             "nu": [1.5, 0, 0, 0, 0, 0]}, "follow_targets": False})
+    ctrl.reset(ControlContext(params=sim.params, dt=0.1))
+    statuses = set()
+    for _ in range(30):
+        cmd, info = ctrl(sim.time, sim.eta, sim.nu)
+        statuses.add((info.status, info.extra["solver_status"]))
+        sim.apply_body_wrench(cmd.wrench_b)
+        sim.step(10)
+    assert statuses == {("ok", "Success")}
+    assert abs(np.degrees(sim.eta[5]) - 30.0) < 2.0 and sim.eta[2] > 5.5
+
+
+def test_fatrop_refuses_minimum_time():
+    """The minimum-time problem's free final time T is one variable of every stage: FATROP is refused
+    for it with a ConfigError naming the field, in the settings and in NMPCProblem."""
+    with pytest.raises(ConfigError) as exc:
+        NMPCSettings(solver="fatrop", mode="min_time")
+    assert exc.value.field == "mode"
+    with pytest.raises(ConfigError) as exc:
+        make_controller("lauv_nmpc_fatrop", {"mode": "min_time"})
+    assert "mode" in exc.value.field and "FATROP" in str(exc.value)
+    x, u, p, h = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("p", 1), ca.SX.sym("h")
+    F = ca.Function("F", [x, u, p, h], [x + h * ca.vertcat(x[1], u)])
+    with pytest.raises(ConfigError) as exc:
+        NMPCProblem(F, 2, 1, 1, 5, np.ones(2), np.ones(1), np.ones(2), solver="fatrop",
+                    min_time={"T_min": 1.0, "T_max": 5.0, "weight": 10.0})
+    assert exc.value.field == "mode"
+    NMPCSettings(solver="fatrop")  # tracking is fine
 
 
 # ----------------------------------------------------------------- fallback
@@ -135,13 +319,25 @@ def test_real_solver_failure_and_time_limit_fall_back():
             x = odin_step(x, cmd.wrench_b)
 
 
-def test_ipopt_iteration_limit_falls_back():
-    """IPOPT with max_iter = 1 from far away ends infeasible: fallback, not a crash."""
-    ctrl = NMPCController(NMPCSettings(solver="ipopt", ipopt_max_iter=1, **ODIN_MPC))
+@pytest.mark.parametrize("solver, status", [("ipopt", "Maximum_Iterations_Exceeded"), ("fatrop", "MaxIterExceeded")])
+def test_interior_point_iteration_limit_falls_back(solver, status):
+    """IPOPT or FATROP with max_iter = 1 from far away ends infeasible: fallback, not a crash."""
+    ctrl = NMPCController(NMPCSettings(solver=solver, ipopt_max_iter=1, **ODIN_MPC))
     ctrl.reset(ControlContext(params=load_params("odin"), dt=0.1))
     cmd, info = ctrl(0.0, np.array([0, 0, 5, 0, 0, 0.0]), np.zeros(6))
     assert info.status == "fallback_safe"
-    assert info.extra["solver_status"] == "Maximum_Iterations_Exceeded"
+    assert info.extra["solver_status"] == status
+    assert np.all(np.isfinite(cmd.wrench_b))
+
+
+def test_fatrop_exception_and_bad_option_fall_back():
+    """FATROP raising (here: an option it does not know, which CasADi only reports at the solve)
+    is a failed step through the fallback path, never an exception out of the controller."""
+    ctrl = NMPCController(NMPCSettings(solver="fatrop", horizon=5, **ODIN_MPC))
+    ctrl._solver_options = lambda: {"fatrop": {"max_wall_time": 1.0}}  # FATROP has no such option
+    ctrl.reset(ControlContext(params=load_params("odin"), dt=0.1))
+    cmd, info = ctrl(0.0, np.array([0, 0, 5, 0, 0, 0.0]), np.zeros(6))
+    assert info.status == "fallback_safe" and info.extra["solver_status"].startswith("solver error")
     assert np.all(np.isfinite(cmd.wrench_b))
 
 

@@ -25,7 +25,13 @@ one CasADi call. Solvers (``solver``):
   solution by one CasADi function (constraints, their Jacobian, the cost
   gradient), solved by OSQP set up once and updated in place (``Ax``, q, l, u),
   full steps. One QP suffices for tracking; dodging moving ships (a nonconvex
-  constraint whose side can flip) needs two or three.
+  constraint whose side can flip) needs two or three;
+* ``"fatrop"``: ``nlpsol`` FATROP (Vanroye et al., 2023), an interior point like IPOPT with
+  the exact Hessian, whose linear algebra is a Riccati recursion over the stages. It needs the
+  NLP posed stage-wise (:class:`StageLayout`): the same problem with the variables and rows
+  permuted into stage order, and where the rate bound or Rd couple u_{k-1} and u_k, lifted
+  copies v_k = u_{k-1} as extra states; CasADi's structure detection then finds the N + 1
+  stages. Not for the minimum-time mode (its T is shared by all stages). No wall-time limit.
 
 Warm start: the previous solution shifted one interval. :class:`NMPCController`
 wraps the problem with the prediction model (:mod:`uwsim.prediction`), the
@@ -38,7 +44,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Annotated, Literal
+from typing import Annotated, Literal, NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -92,6 +98,53 @@ class NMPCSolution:
     obstacle_slack_max: float = 0.0
 
 
+class _Rows(NamedTuple):
+    """A block of constraint rows: the stage (node) it belongs to, whether it is a block of
+    gap-closing dynamics x_{k+1} - F(x_k, u_k), its expression and bounds."""
+
+    stage: int
+    dynamics: bool
+    expr: ca.SX
+    lb: np.ndarray
+    ub: np.ndarray
+
+
+@dataclass
+class StageLayout:
+    """The NLP posed stage-wise for FATROP: z = [x_0, u_0, x~_1, u~_1, ..., x~_N, u~_N] with
+    x~_k = [x_k, v_k] (v_k a lifted copy of the scaled u_{k-1}, only where the rate bound or Rd
+    couple neighbouring inputs, k = 1..N-1) and u~_k = [u_k, s_k, o_k] (node k's soft-bound and
+    obstacle slacks, the goal slack at N), the rows per stage: the dynamics of x~_{k+1} first,
+    then the stage's own constraints (CasADi's structure detection wants each block of
+    gap-closing rows before the path rows of the stage it leaves).
+
+    Gathers: ``z = w[z_from_w]`` (copies take u_{k-1}'s entry), ``w = z[w_in_z]``,
+    ``g = g_z[g_rows]`` (the rows in the existing layout's order; the lifted rows
+    v_{k+1} - u_k are the others). ``nx``, ``nu``, ``ng``: the stage sizes as posed (N + 1 each);
+    the detected ones (``solver.stats()``) are the same except at stage 0, where CasADi counts as
+    many of its variables as states as x~_1 has (with the copies: all of x_0, u_0), a different
+    split of the same variables.
+    """
+
+    z_from_w: np.ndarray
+    w_in_z: np.ndarray
+    g_rows: np.ndarray
+    lbz: np.ndarray
+    ubz: np.ndarray
+    lbg: np.ndarray
+    ubg: np.ndarray
+    equality: list
+    nx: list
+    nu: list
+    ng: list
+    lifted: bool
+
+
+#: FATROP's return flags (IpSolverReturnFlag), as stats()["fatrop"]["return_flag"]
+FATROP_STATUS = {0: "Success", 1: "MaxIterExceeded", 2: "StopAtAcceptablePoint", 3: "LocalInfeasibility",
+                 4: "LineSearchFailed", 5: "ErrorInStepComputation", 6: "Unknown"}
+
+
 def _mat(w, n):
     w = np.asarray(w, float)
     return np.diag(w) if w.ndim == 1 else w
@@ -109,7 +162,7 @@ class NMPCProblem:
         n_obs: obstacle slots (positions given per step); ``obstacle_l2``/``_l1`` their weights.
         position_index: indices of the horizontal position in x for obstacles and the goal.
         min_time: None, or dict(T_min, T_max, weight): free final time, goal constraint.
-        solver: "ipopt", "sqp" or "rti"; ``options`` merged into the solver's options.
+        solver: "ipopt", "sqp", "rti" or "fatrop"; ``options`` merged into the solver's options.
     """
 
     def __init__(self, F, nx, nu, n_p, N, Q, R, P, *, Rd=None, u_min=None, u_max=None, du_max=None,
@@ -165,61 +218,11 @@ class NMPCProblem:
         self.n_par = i
         par = ca.SX.sym("par", self.n_par)
         P_ = {k: par[s] for k, s in self.p_slices.items()}
-        Xf, Uf, Sf, Of, Tf = self._split(w)
-        X = ca.reshape(Xf, nx, N + 1)
-        Us = ca.reshape(Uf, nu, N)  # scaled inputs (about [-1, 1])
-        U = ca.diag(ca.DM(self.u_scale)) @ Us
-        S = ca.reshape(Sf, ns, N) if ns else None
-        O = ca.reshape(Of[:N * no], no, N) if no else None
-        T = Tf[0] if self.min_time else None
-        h = T / N if self.min_time else None
-        Q, R, P, Rd = (ca.DM(m) for m in (self.Q, self.R, self.P, self.Rd))
-        r, u_ref, u_prev = P_["x_ref"], P_["u_ref"], P_["u_prev"]
-        J = 0
-        for k in range(1, N):
-            e = X[:, k] - r
-            J += ca.bilin(Q, e, e)
-        e = X[:, N] - r
-        J += ca.bilin(P, e, e)
-        for k in range(N):
-            du = U[:, k] - (u_prev if k == 0 else U[:, k - 1])
-            J += ca.bilin(R, U[:, k] - u_ref, U[:, k] - u_ref) + ca.bilin(Rd, du, du)
-        if ns:
-            J += w2 * ca.sumsqr(Sf) + w1 * ca.sum1(Sf)
-        if no or self.min_time:
-            J += w2o * ca.sumsqr(Of) + w1o * ca.sum1(Of)
-        if self.min_time:
-            J += self.min_time["weight"] * T
-        g, lbg, ubg = [], [], []
-        g.append(X[:, 0] - P_["x0"]); lbg += [0.0] * nx; ubg += [0.0] * nx
-        for k in range(N):
-            xn = F(X[:, k], U[:, k], P_["p"], h) if self.min_time else F(X[:, k], U[:, k], P_["p"])
-            g.append(X[:, k + 1] - xn); lbg += [0.0] * nx; ubg += [0.0] * nx
-        if self.du_max is not None:
-            for k in range(N):
-                du = U[:, k] - (u_prev if k == 0 else U[:, k - 1])
-                g.append(du / ca.DM(self.u_scale)); lbg += list(-self.du_max / self.u_scale)
-                ubg += list(self.du_max / self.u_scale)
-        for k in range(1, N + 1):
-            for j, (i, lo, hi) in enumerate(self.soft):
-                g.append(X[i, k] + S[j, k - 1]); lbg.append(lo); ubg.append(math.inf)
-                g.append(X[i, k] - S[j, k - 1]); lbg.append(-math.inf); ubg.append(hi)
-        pi = list(self.position_index)
-        obs = ca.reshape(P_["obs"], 2, N * no) if no else None
-        # distances (not squared) keep the constraint Jacobians of order one; obs_on = 0 switches a
-        # slot off (no ship, or out of range) so its row is just o >= 0
-        for k in range(1, N + 1):
-            for j in range(no):
-                c = obs[:, (k - 1) * no + j]
-                d = X[pi, k] - c
-                dist = ca.sqrt(ca.dot(d, d) + 1e-4)
-                g.append(P_["obs_on"][j] * (dist - P_["obs_r"][j]) + O[j, k - 1]); lbg.append(0.0)
-                ubg.append(math.inf)
-        if self.min_time:
-            d = X[pi, N] - P_["goal"]
-            g.append(ca.sqrt(ca.dot(d, d) + 1e-4) - Of[-1] - P_["goal_tol"]); lbg.append(-math.inf); ubg.append(0.0)
-        g = ca.vertcat(*g)
-        self.lbg, self.ubg = np.array(lbg, float), np.array(ubg, float)
+        weights = (w2, w1, w2o, w1o)
+        J, rows = self._formulate(F, w, P_, weights)
+        g = ca.vertcat(*[r.expr for r in rows])
+        self.lbg = np.concatenate([r.lb for r in rows])
+        self.ubg = np.concatenate([r.ub for r in rows])
         self.n_g = g.shape[0]
         lbw = np.full(n_w, -np.inf)
         ubw = np.full(n_w, np.inf)
@@ -235,8 +238,186 @@ class NMPCProblem:
         nlp = {"x": w, "p": par, "f": J, "g": g}
         if self.solver_name == "rti":
             self._build_rti(w, par, J, g, options)
+        elif self.solver_name == "fatrop":
+            self._build_fatrop(F, par, P_, weights, rows, options)
         else:
             self._build_nlpsol(nlp, w, par, J, options)
+
+    def _formulate(self, F, w, P_, weights, u_before=None):
+        """The cost and the constraint rows of the OCP on the decision vector ``w`` (a symbol, or
+        the stage-wise vector's entries gathered into this layout).
+
+        ``u_before[k]``: the input before u_k in the rate bound and the Rd cost (default: u_prev,
+        then u_{k-1} itself; FATROP's stage-wise form passes lifted copies of u_{k-1}). Rows come
+        in this layout's order: x_0 = x_meas, dynamics, rate bounds, soft bounds, obstacles, goal,
+        each tagged with its stage (the node whose x_k, u_k it constrains; dynamics: k for
+        x_{k+1} - F(x_k, u_k)).
+        """
+        w2, w1, w2o, w1o = weights
+        nx, nu, N, ns, no = self.nx, self.nu, self.N, self.ns, self.n_obs
+        Xf, Uf, Sf, Of, Tf = self._split(w)
+        X = ca.reshape(Xf, nx, N + 1)
+        Us = ca.reshape(Uf, nu, N)  # scaled inputs (about [-1, 1])
+        U = ca.diag(ca.DM(self.u_scale)) @ Us
+        S = ca.reshape(Sf, ns, N) if ns else None
+        O = ca.reshape(Of[:N * no], no, N) if no else None
+        T = Tf[0] if self.min_time else None
+        h = T / N if self.min_time else None
+        if u_before is None:
+            u_before = [P_["u_prev"]] + [U[:, k - 1] for k in range(1, N)]
+        Q, R, P, Rd = (ca.DM(m) for m in (self.Q, self.R, self.P, self.Rd))
+        r, u_ref = P_["x_ref"], P_["u_ref"]
+        J = 0
+        for k in range(1, N):
+            e = X[:, k] - r
+            J += ca.bilin(Q, e, e)
+        e = X[:, N] - r
+        J += ca.bilin(P, e, e)
+        for k in range(N):
+            du = U[:, k] - u_before[k]
+            J += ca.bilin(R, U[:, k] - u_ref, U[:, k] - u_ref) + ca.bilin(Rd, du, du)
+        if ns:
+            J += w2 * ca.sumsqr(Sf) + w1 * ca.sum1(Sf)
+        if no or self.min_time:
+            J += w2o * ca.sumsqr(Of) + w1o * ca.sum1(Of)
+        if self.min_time:
+            J += self.min_time["weight"] * T
+        rows = []
+
+        def add(stage, expr, lb, ub, dynamics=False):
+            n = expr.shape[0]
+            rows.append(_Rows(stage, dynamics, expr, np.broadcast_to(np.asarray(lb, float), (n,)).copy(),
+                              np.broadcast_to(np.asarray(ub, float), (n,)).copy()))
+
+        add(0, X[:, 0] - P_["x0"], 0.0, 0.0)
+        for k in range(N):
+            xn = F(X[:, k], U[:, k], P_["p"], h) if self.min_time else F(X[:, k], U[:, k], P_["p"])
+            add(k, X[:, k + 1] - xn, 0.0, 0.0, dynamics=True)
+        if self.du_max is not None:
+            for k in range(N):
+                du = U[:, k] - u_before[k]
+                add(k, du / ca.DM(self.u_scale), -self.du_max / self.u_scale, self.du_max / self.u_scale)
+        for k in range(1, N + 1):
+            for j, (i, lo, hi) in enumerate(self.soft):
+                add(k, X[i, k] + S[j, k - 1], lo, math.inf)
+                add(k, X[i, k] - S[j, k - 1], -math.inf, hi)
+        pi = list(self.position_index)
+        obs = ca.reshape(P_["obs"], 2, N * no) if no else None
+        # distances (not squared) keep the constraint Jacobians of order one; obs_on = 0 switches a
+        # slot off (no ship, or out of range) so its row is just o >= 0
+        for k in range(1, N + 1):
+            for j in range(no):
+                c = obs[:, (k - 1) * no + j]
+                d = X[pi, k] - c
+                dist = ca.sqrt(ca.dot(d, d) + 1e-4)
+                add(k, P_["obs_on"][j] * (dist - P_["obs_r"][j]) + O[j, k - 1], 0.0, math.inf)
+        if self.min_time:
+            d = X[pi, N] - P_["goal"]
+            add(N, ca.sqrt(ca.dot(d, d) + 1e-4) - Of[-1] - P_["goal_tol"], -math.inf, 0.0)
+        return J, rows
+
+    def _stage_layout(self, lifted):
+        """The stage-wise order of the variables (see :class:`StageLayout`), as index gathers."""
+        nx, nu, N, ns, no = self.nx, self.nu, self.N, self.ns, self.n_obs
+        iU0, iS0 = (N + 1) * nx, (N + 1) * nx + N * nu
+        iO0 = iS0 + N * ns
+        z_from_w, copy, nxs, nus = [], [], [], []
+        for k in range(N + 1):
+            blocks = [(np.arange(k * nx, (k + 1) * nx), False)]
+            if lifted and 1 <= k <= N - 1:
+                blocks.append((iU0 + (k - 1) * nu + np.arange(nu), True))  # v_k: a copy of u_{k-1}
+            n_state = sum(len(b) for b, _ in blocks)
+            if k < N:
+                blocks.append((iU0 + k * nu + np.arange(nu), False))
+            if k >= 1:
+                blocks.append((iS0 + (k - 1) * ns + np.arange(ns), False))
+                blocks.append((iO0 + (k - 1) * no + np.arange(no), False))
+            if k == N and self.n_goal_slack:
+                blocks.append((np.array([iO0 + N * no]), False))
+            for b, c in blocks:
+                z_from_w.extend(b.tolist())
+                copy.extend([c] * len(b))
+            nxs.append(n_state)
+            nus.append(sum(len(b) for b, _ in blocks) - n_state)
+        z_from_w, copy = np.array(z_from_w, dtype=np.int64), np.array(copy, bool)
+        w_in_z = np.full(self.n_w, -1, dtype=np.int64)
+        w_in_z[z_from_w[~copy]] = np.nonzero(~copy)[0]
+        assert np.all(w_in_z >= 0) and np.sum(~copy) == self.n_w  # a permutation of w, plus the copies
+        return z_from_w, copy, w_in_z, nxs, nus
+
+    def _couples_inputs(self) -> bool:
+        """Whether the rate bound or the Rd cost tie u_k to u_{k-1} (then FATROP's layout lifts
+        copies v_k = u_{k-1} into the states)."""
+        return self.du_max is not None or bool(np.any(self.Rd != 0.0))
+
+    def _build_fatrop(self, F, par, P_, weights, rows_w, options):
+        """FATROP on the same OCP, posed stage-wise (a permutation of w and of the rows, plus
+        lifted copies of the previous input where neighbouring inputs are coupled)."""
+        if self.min_time:
+            # T is one variable shared by every stage: FATROP's stages cannot hold it
+            raise ConfigError("solver 'fatrop' cannot solve the minimum-time problem (its final time T "
+                              "couples all stages); use ipopt, sqp or rti", field="mode")
+        nu, N = self.nu, self.N
+        lifted = self._couples_inputs()
+        z_from_w, copy, w_in_z, nxs, nus = self._stage_layout(lifted)
+        z = ca.SX.sym("z", len(z_from_w))
+        w_of_z = z[w_in_z.tolist()]
+        pos = np.nonzero(copy)[0].reshape(-1, nu) if lifted else None  # row k - 1: v_k's positions
+        D = ca.diag(ca.DM(self.u_scale))
+        V = {k: z[pos[k - 1].tolist()] for k in range(1, N)} if lifted else {}
+        u_before = [P_["u_prev"]] + [D @ V[k] for k in range(1, N)] if lifted else None
+        J, rows = self._formulate(F, w_of_z, P_, weights, u_before)
+        assert [r.expr.shape[0] for r in rows] == [r.expr.shape[0] for r in rows_w]
+        n_default = len(rows)
+        if lifted:  # v_{k+1} = u_k (scaled), gap-closing rows of stage k after x_{k+1}'s
+            iU = (N + 1) * self.nx + np.arange(N * nu).reshape(N, nu)  # u_k's entries of w
+            rows += [_Rows(k, True, V[k + 1] - z[w_in_z[iU[k]].tolist()], np.zeros(nu), np.zeros(nu))
+                     for k in range(N - 1)]
+        order = sorted(range(len(rows)), key=lambda b: (rows[b].stage, not rows[b].dynamics, b))
+        start = np.cumsum([0] + [r.expr.shape[0] for r in rows])
+        g_rows = np.zeros(self.n_g, dtype=np.int64)
+        at = 0
+        for b in order:
+            n = rows[b].expr.shape[0]
+            if b < n_default:
+                g_rows[start[b]:start[b] + n] = at + np.arange(n)
+            at += n
+        g = ca.vertcat(*[rows[b].expr for b in order])
+        lbg = np.concatenate([rows[b].lb for b in order])
+        ubg = np.concatenate([rows[b].ub for b in order])
+        dyn = np.concatenate([np.full(rows[b].expr.shape[0], rows[b].dynamics) for b in order])
+        ngs = [int(sum(r.expr.shape[0] for r in rows if r.stage == k and not r.dynamics)) for k in range(N + 1)]
+        lbz, ubz = self.lbw[z_from_w], self.ubw[z_from_w]
+        lbz[copy], ubz[copy] = -np.inf, np.inf  # the copies are tied by their equality rows
+        self.layout = StageLayout(z_from_w, w_in_z, g_rows, lbz, ubz, lbg, ubg,
+                                  [bool(e) for e in (dyn | (lbg == ubg))], nxs, nus, ngs, lifted)
+        opts = {"expand": True, "print_time": False, "error_on_fail": False,
+                "structure_detection": "auto", "equality": self.layout.equality,
+                "fatrop": {"print_level": 0, "max_iter": 100, "tolerance": 1e-6, "tol_acceptable": 1e-4}}
+        for key, value in options.items():
+            if isinstance(value, dict) and isinstance(opts.get(key), dict):
+                opts[key] = {**opts[key], **value}
+            else:
+                opts[key] = value
+        self.nlp_options = opts
+        self.solver = ca.nlpsol("nmpc", "fatrop", {"x": z, "p": par, "f": J, "g": g}, opts)
+        self._check_stage_structure()
+
+    def _check_stage_structure(self):
+        """The Lagrangian's Hessian (FATROP's own, as CasADi built it) must be block diagonal in
+        the stages: CasADi hands FATROP only those blocks, dropping entries outside them without
+        a word (the Jacobian's structure it checks itself). The gradients stay exact, so FATROP
+        still converges to the optimum, but as an inexact Newton method: an un-lifted Rd cost on
+        the linear ODIN model of tests/test_nmpc.py took ~500 iterations at N = 5 and hit 1000
+        at N = 20, against 1 with the lifted copies."""
+        L = self.layout
+        stage = np.repeat(np.arange(self.N + 1), np.add(L.nx, L.nu))
+        rows, cols = (np.asarray(a) for a in self.solver.get_function("nlp_hess_l").sparsity_out(1).get_triplet())
+        bad = stage[rows] != stage[cols]
+        if np.any(bad):
+            i, j = int(rows[bad][0]), int(cols[bad][0])
+            raise ConfigError(f"the OCP couples stages {stage[i]} and {stage[j]} in its Hessian (variables {i}, "
+                              f"{j} of the stage-wise layout): FATROP cannot solve it", field="solver")
 
     def _build_nlpsol(self, nlp, w, par, J, options):
         if self.solver_name == "ipopt":
@@ -264,7 +445,8 @@ class NMPCProblem:
                     "tol_pr": 1e-6, "tol_du": 1e-6}
             plugin = "sqpmethod"
         else:
-            raise ConfigError(f"unknown solver {self.solver_name!r}; expected ipopt, sqp or rti", field="solver")
+            raise ConfigError(f"unknown solver {self.solver_name!r}; expected ipopt, sqp, rti or fatrop",
+                              field="solver")
         for key, value in options.items():
             if isinstance(value, dict) and isinstance(opts.get(key), dict):
                 opts[key] = {**opts[key], **value}
@@ -404,6 +586,8 @@ class NMPCProblem:
                 if not ok:
                     break
             return w, status, ok, iters
+        if self.solver_name == "fatrop":
+            return self._solve_fatrop(par, w0)
         res = self.solver(x0=w0, p=par, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg)
         stats = self.solver.stats()
         status = str(stats.get("return_status", "unknown"))
@@ -425,6 +609,23 @@ class NMPCProblem:
                 ok = finite and self._violation(gv) < 1e-6
             ok = ok and finite
         return w, status, ok, iters
+
+    def _solve_fatrop(self, par, w0):
+        """FATROP on the stage-wise layout: w0 gathered into it, the solution gathered back."""
+        L = self.layout
+        res = self.solver(x0=w0[L.z_from_w], p=par, lbx=L.lbz, ubx=L.ubz, lbg=L.lbg, ubg=L.ubg)
+        stats = self.solver.stats()
+        z = np.asarray(res["x"]).ravel()
+        gz = np.asarray(res["g"]).ravel()
+        w = z[L.w_in_z]
+        flag = int(stats.get("fatrop", {}).get("return_flag", -1))
+        status = "exception" if stats.get("return_status") == -1 else FATROP_STATUS.get(flag, f"return flag {flag}")
+        finite = bool(np.all(np.isfinite(z)) and np.all(np.isfinite(gz)))
+        violation = max(float(np.max(L.lbg - gz, initial=0.0)), float(np.max(gz - L.ubg, initial=0.0)))
+        ok = status in ("Success", "StopAtAcceptablePoint")
+        if status == "MaxIterExceeded":
+            ok = violation < 1e-6  # as for IPOPT: an iterate that meets every constraint is a usable plan
+        return w, status, ok and finite, int(stats.get("iter_count", 0))
 
     def _rti_step(self, par, w_bar):
         g, Jv, grad = self._qp_data(w_bar, par)
@@ -504,11 +705,11 @@ class NMPCSettings:
 
     horizon: int = 20
     prediction_dt: Annotated[float, Positive()] | None = None
-    solver: Literal["ipopt", "sqp", "rti"] = "ipopt"
+    solver: Literal["ipopt", "sqp", "rti", "fatrop"] = "ipopt"
     qpsol: Literal["osqp", "qrqp"] = "osqp"
     sqp_iterations: Annotated[int, Positive()] = 1  # Gauss-Newton QPs per step ("sqp" and "rti")
-    ipopt_max_iter: int = 100
-    ipopt_tol: Annotated[float, Positive()] = 1e-6
+    ipopt_max_iter: int = 100  # iteration limit of the interior-point solvers ("ipopt" and "fatrop")
+    ipopt_tol: Annotated[float, Positive()] = 1e-6  # their convergence tolerance
     rk4_substeps: int = 1
     q_diag: tuple[float, ...] = (1.0,) * 12
     r_diag: tuple[float, ...] = (1e-3,) * 6
@@ -532,6 +733,12 @@ class NMPCSettings:
     obstacles: ObstacleSettings = ObstacleSettings()
     estimator: EstimatorSettings = EstimatorSettings()
     fallback: FallbackSettings = FallbackSettings()
+
+    def __post_init__(self):
+        if self.solver == "fatrop" and self.mode == "min_time":
+            raise ConfigError("the minimum-time problem's free final time T couples all stages, which FATROP's "
+                              "stage-wise structure cannot hold: use solver ipopt, sqp or rti with it",
+                              field="mode")
 
 
 class NMPCController:
@@ -564,6 +771,10 @@ class NMPCController:
             return {"ipopt": ip}
         if s.solver == "sqp":
             return {"qpsol": s.qpsol, "max_iter": s.sqp_iterations}
+        if s.solver == "fatrop":
+            # FATROP has no wall-time limit: a late solve is caught by the controller's
+            # fallback.max_solve_time check after it returns
+            return {"fatrop": {"max_iter": s.ipopt_max_iter, "tolerance": s.ipopt_tol}}
         return {"iterations": s.sqp_iterations}
 
     def _problem(self, min_time: bool):
@@ -769,4 +980,5 @@ class NMPCController:
 
 
 
-__all__ = ["MinTimeSettings", "NMPCController", "NMPCProblem", "NMPCSettings", "NMPCSolution", "ObstacleSettings"]
+__all__ = ["MinTimeSettings", "NMPCController", "NMPCProblem", "NMPCSettings", "NMPCSolution", "ObstacleSettings",
+           "StageLayout"]
