@@ -35,13 +35,12 @@ assembled as Y' Y with Y = blkdiag(F_k) Su and F_k' F_k = 2 Qb_k.
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from .linear_mpc import QPSolution, _as_matrix
+from .linear_mpc import QPSolution, _as_matrix, _osqp_solve, _set_problem_data
 
 
 def _csc(rows, cols, vals, shape):
@@ -82,25 +81,9 @@ class CondensedMPCProblem:
     def __init__(self, nx, nu, N, Q, R, P, *, Rd=None, u_min=None, u_max=None, du_max=None, soft=(),
                  slack_l2: float = 1e4, slack_l1: float = 1e2, Ad_mask=None, Bd_mask=None,
                  u_scale=None, osqp_settings: dict | None = None):
-        self.nx, self.nu, self.N = nx, nu, N
-        self.Q, self.R = _as_matrix(Q, nx), _as_matrix(R, nu)
-        self.P_N = _as_matrix(P, nx)
-        self.Rd = np.zeros((nu, nu)) if Rd is None else _as_matrix(Rd, nu)
-        self.soft = [(int(i), float(lo), float(hi)) for i, lo, hi in soft]
-        self.ns = len(self.soft)
-        self.slack_l2, self.slack_l1 = float(slack_l2), float(slack_l1)
-        self.u_min = np.full(nu, -np.inf) if u_min is None else np.asarray(u_min, float)
-        self.u_max = np.full(nu, np.inf) if u_max is None else np.asarray(u_max, float)
-        self.du_max = None if du_max is None else np.asarray(du_max, float) * np.ones(nu)
-        bound = np.maximum(np.abs(self.u_min), np.abs(self.u_max))
-        self.u_scale = np.where(np.isfinite(bound) & (bound > 0), bound, 1.0) if u_scale is None \
-            else np.asarray(u_scale, float) * np.ones(nu)
-        S = self.u_scale
-        self._R = S[:, None] * self.R * S[None, :]
-        self._Rd = S[:, None] * self.Rd * S[None, :]
+        _set_problem_data(self, nx, nu, N, Q, R, P, Rd, u_min, u_max, du_max, soft, slack_l2, slack_l1,
+                          Ad_mask, Bd_mask, u_scale)
         self._slack_scale = 1.0 / math.sqrt(2 * self.slack_l2) if self.slack_l2 > 0 else 1.0
-        self.Ad_mask = np.ones((nx, nx), bool) if Ad_mask is None else np.asarray(Ad_mask, bool)
-        self.Bd_mask = np.ones((nx, nu), bool) if Bd_mask is None else np.asarray(Bd_mask, bool)
         self.nU = N * nu
         self.n = self.nU + 2 * N * self.ns
         self._build(osqp_settings or {})
@@ -311,11 +294,7 @@ class CondensedMPCProblem:
     def solve(self, shift_warm_start: bool = True) -> QPSolution:
         if shift_warm_start:
             self.warm_start_shifted()
-        t0 = time.perf_counter()
-        res = self.solver.solve(raise_error=False)
-        elapsed = time.perf_counter() - t0
-        status = str(res.info.status)
-        ok = status in ("solved", "solved inaccurate") and res.x is not None and np.all(np.isfinite(res.x))
+        res, elapsed, status, ok = _osqp_solve(self.solver)
         nx, nu, N, nU = self.nx, self.nu, self.N, self.nU
         if ok:
             self._z, self._y = np.array(res.x), np.array(res.y)

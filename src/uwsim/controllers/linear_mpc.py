@@ -132,6 +132,43 @@ def _as_matrix(w, n: int) -> np.ndarray:
     return 0.5 * (w + w.T)
 
 
+def _osqp_solve(solver):
+    """(result, wall time s, status, ok) of one OSQP solve; ok: solved (accurately or not), finite."""
+    t0 = time.perf_counter()
+    res = solver.solve(raise_error=False)
+    elapsed = time.perf_counter() - t0
+    status = str(res.info.status)
+    ok = status in ("solved", "solved inaccurate") and res.x is not None and bool(np.all(np.isfinite(res.x)))
+    return res, elapsed, status, ok
+
+
+def _set_problem_data(qp, nx, nu, N, Q, R, P, Rd, u_min, u_max, du_max, soft, slack_l2, slack_l1,
+                      Ad_mask, Bd_mask, u_scale) -> None:
+    """The arguments of a linear MPC QP (:class:`LinearMPCProblem`, and the condensed one),
+    checked and normalized onto ``qp``: weight matrices, bounds, soft bounds, masks, and the
+    input scale with the weights of the scaled inputs (``_R``, ``_Rd``)."""
+    qp.nx, qp.nu, qp.N = nx, nu, N
+    qp.Q, qp.R = _as_matrix(Q, nx), _as_matrix(R, nu)
+    qp.P_N = _as_matrix(P, nx)
+    qp.Rd = np.zeros((nu, nu)) if Rd is None else _as_matrix(Rd, nu)
+    qp.soft = [(int(i), float(lo), float(hi)) for i, lo, hi in soft]
+    qp.ns = len(qp.soft)
+    qp.slack_l2, qp.slack_l1 = float(slack_l2), float(slack_l1)
+    qp.u_min = np.full(nu, -np.inf) if u_min is None else np.asarray(u_min, float)
+    qp.u_max = np.full(nu, np.inf) if u_max is None else np.asarray(u_max, float)
+    qp.du_max = None if du_max is None else np.asarray(du_max, float) * np.ones(nu)
+    # inputs are scaled inside to about [-1, 1] by their bounds: OSQP converges in far
+    # fewer iterations on such a problem (measured 10-20 instead of 600 at eps 1e-5)
+    bound = np.maximum(np.abs(qp.u_min), np.abs(qp.u_max))
+    qp.u_scale = (np.where(np.isfinite(bound) & (bound > 0), bound, 1.0) if u_scale is None
+                  else np.asarray(u_scale, float) * np.ones(nu))
+    S = qp.u_scale
+    qp._R = S[:, None] * qp.R * S[None, :]
+    qp._Rd = S[:, None] * qp.Rd * S[None, :]
+    qp.Ad_mask = np.ones((nx, nx), bool) if Ad_mask is None else np.asarray(Ad_mask, bool)
+    qp.Bd_mask = np.ones((nx, nu), bool) if Bd_mask is None else np.asarray(Bd_mask, bool)
+
+
 @dataclass
 class QPSolution:
     """What one solve of :class:`LinearMPCProblem` returned."""
@@ -164,26 +201,8 @@ class LinearMPCProblem:
     def __init__(self, nx, nu, N, Q, R, P, *, Rd=None, u_min=None, u_max=None, du_max=None, soft=(),
                  slack_l2: float = 1e4, slack_l1: float = 1e2, Ad_mask=None, Bd_mask=None,
                  u_scale=None, osqp_settings: dict | None = None):
-        self.nx, self.nu, self.N = nx, nu, N
-        self.Q, self.R = _as_matrix(Q, nx), _as_matrix(R, nu)
-        self.P_N = _as_matrix(P, nx)
-        self.Rd = np.zeros((nu, nu)) if Rd is None else _as_matrix(Rd, nu)
-        self.soft = [(int(i), float(lo), float(hi)) for i, lo, hi in soft]
-        self.ns = len(self.soft)
-        self.slack_l2, self.slack_l1 = float(slack_l2), float(slack_l1)
-        self.u_min = np.full(nu, -np.inf) if u_min is None else np.asarray(u_min, float)
-        self.u_max = np.full(nu, np.inf) if u_max is None else np.asarray(u_max, float)
-        self.du_max = None if du_max is None else np.asarray(du_max, float) * np.ones(nu)
-        # inputs are scaled inside to about [-1, 1] by their bounds: OSQP converges in far
-        # fewer iterations on such a problem (measured 10-20 instead of 600 at eps 1e-5)
-        bound = np.maximum(np.abs(self.u_min), np.abs(self.u_max))
-        self.u_scale = np.where(np.isfinite(bound) & (bound > 0), bound, 1.0) if u_scale is None \
-            else np.asarray(u_scale, float) * np.ones(nu)
-        S = self.u_scale
-        self._R = S[:, None] * self.R * S[None, :]
-        self._Rd = S[:, None] * self.Rd * S[None, :]
-        self.Ad_mask = np.ones((nx, nx), bool) if Ad_mask is None else np.asarray(Ad_mask, bool)
-        self.Bd_mask = np.ones((nx, nu), bool) if Bd_mask is None else np.asarray(Bd_mask, bool)
+        _set_problem_data(self, nx, nu, N, Q, R, P, Rd, u_min, u_max, du_max, soft, slack_l2, slack_l1,
+                          Ad_mask, Bd_mask, u_scale)
         self.n = (N + 1) * nx + N * nu + N * self.ns
         self._build(osqp_settings or {})
         self._z = None
@@ -368,11 +387,7 @@ class LinearMPCProblem:
     def solve(self, shift_warm_start: bool = True) -> QPSolution:
         if shift_warm_start:
             self.warm_start_shifted()
-        t0 = time.perf_counter()
-        res = self.solver.solve(raise_error=False)
-        elapsed = time.perf_counter() - t0
-        status = str(res.info.status)
-        ok = status in ("solved", "solved inaccurate") and res.x is not None and np.all(np.isfinite(res.x))
+        res, elapsed, status, ok = _osqp_solve(self.solver)
         nx, nu, N = self.nx, self.nu, self.N
         if ok:
             z = np.asarray(res.x).copy()

@@ -145,6 +145,14 @@ FATROP_STATUS = {0: "Success", 1: "MaxIterExceeded", 2: "StopAtAcceptablePoint",
                  4: "LineSearchFailed", 5: "ErrorInStepComputation", 6: "Unknown"}
 
 
+def _merged_options(defaults: dict, options: dict) -> dict:
+    """CasADi solver options: the defaults updated by ``options`` (nested dicts merged one level)."""
+    out = dict(defaults)
+    for key, value in options.items():
+        out[key] = {**out[key], **value} if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
 def _mat(w, n):
     w = np.asarray(w, float)
     return np.diag(w) if w.ndim == 1 else w
@@ -394,11 +402,7 @@ class NMPCProblem:
         opts = {"expand": True, "print_time": False, "error_on_fail": False,
                 "structure_detection": "auto", "equality": self.layout.equality,
                 "fatrop": {"print_level": 0, "max_iter": 100, "tolerance": 1e-6, "tol_acceptable": 1e-4}}
-        for key, value in options.items():
-            if isinstance(value, dict) and isinstance(opts.get(key), dict):
-                opts[key] = {**opts[key], **value}
-            else:
-                opts[key] = value
+        opts = _merged_options(opts, options)
         self.nlp_options = opts
         self.solver = ca.nlpsol("nmpc", "fatrop", {"x": z, "p": par, "f": J, "g": g}, opts)
         self._check_stage_structure()
@@ -447,11 +451,7 @@ class NMPCProblem:
         else:
             raise ConfigError(f"unknown solver {self.solver_name!r}; expected ipopt, sqp, rti or fatrop",
                               field="solver")
-        for key, value in options.items():
-            if isinstance(value, dict) and isinstance(opts.get(key), dict):
-                opts[key] = {**opts[key], **value}
-            else:
-                opts[key] = value
+        opts = _merged_options(opts, options)
         self.nlp_options = opts
         self.solver = ca.nlpsol("nmpc", plugin, nlp, opts)
 
