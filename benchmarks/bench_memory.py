@@ -1,24 +1,33 @@
-"""Memory of a long run: resident set size sampled while one hour of sim time is recorded.
+"""Memory of a long run, per record kind: no records, MCAP only, Rerun only, and both.
 
-Runs the default scenario for 3600 s of sim time (Euler at 10 ms, control at 0.1 s,
-so it finishes in about a minute) with MCAP, Rerun and plots on, sampling VmRSS
-every half second, and prints RSS at 10 %, 50 % and 100 % of the run. Flat memory
-means the logs stream to disk instead of accumulating.
+Runs the default scenario (``lauv_open_loop``, Euler at 10 ms, control at 0.1 s, plots off) for
+``--duration`` s of sim time once per record kind, each in a fresh interpreter started by this
+script (what one run leaves in the allocators would otherwise count against the next), samples
+VmRSS against sim time every 0.2 s of wall time, and prints one row per kind:
 
-    python benchmarks/bench_memory.py [--duration 3600]
+* RSS at 10 %, 50 % and 100 % of the sim time;
+* growth per simulated minute from 10 % to 100 %, and the least-squares slope over the second
+  half of the run (past the allocators' warm-up: the slope is the one to compare);
+* the records' sizes and the wall time.
+
+Flat memory (a slope near the "none" row) means the records stream to disk instead of accumulating.
+
+    python benchmarks/bench_memory.py [--duration 1800] [--kinds none mcap rrd both]
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
+import subprocess
+import sys
 import tempfile
 import threading
 import time
 from pathlib import Path
 
-from uwsim.runner import run_scenario
-from uwsim.scenario import ControlSpec, PhysicsSpec, load_scenario
+KINDS = {"none": (False, False), "mcap": (True, False), "rrd": (False, True), "both": (True, True)}
 
 
 def rss_mib() -> float:
@@ -28,38 +37,74 @@ def rss_mib() -> float:
     return float("nan")
 
 
-def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--duration", type=float, default=3600.0)
-    args = ap.parse_args()
+def child(kind: str, duration: float) -> dict:
+    """One run with the records of ``kind``; its samples as (sim time s, RSS MiB)."""
+    from uwsim.runner import Run
+    from uwsim.scenario import ControlSpec, Outputs, PhysicsSpec, load_scenario
+
     base = load_scenario("lauv_open_loop")
+    mcap, rrd = KINDS[kind]
     scenario = dataclasses.replace(
-        base, duration=args.duration, physics=PhysicsSpec(dt=0.01, integrator="Euler"),
-        control=ControlSpec(controller=base.control.controller, dt=0.1, settings=base.control.settings))
-    samples = []
-    done = threading.Event()
-
-    def sample():
-        t0 = time.perf_counter()
-        while not done.is_set():
-            samples.append((time.perf_counter() - t0, rss_mib()))
-            time.sleep(0.5)
-
-    thread = threading.Thread(target=sample, daemon=True)
+        base, duration=duration, physics=PhysicsSpec(dt=0.01, integrator="Euler"),
+        control=ControlSpec(controller=base.control.controller, dt=0.1, settings=base.control.settings),
+        outputs=Outputs(mcap=mcap, rrd=rrd, plots=False))
     with tempfile.TemporaryDirectory() as out:
+        run = Run(scenario, Path(out) / "run", progress=False)
+        samples, done = [], threading.Event()
+
+        def sample():
+            while not done.is_set():
+                samples.append((run.sim.time, rss_mib()))
+                time.sleep(0.2)
+
+        thread = threading.Thread(target=sample, daemon=True)
         thread.start()
-        summary = run_scenario(scenario, Path(out) / "run", progress=False)
+        summary = run.execute()
         done.set()
         thread.join()
-        sizes = {p.name: p.stat().st_size / 2**20 for p in (Path(out) / "run").iterdir()}
-    wall = summary["metrics"]["wall_time_s"]
-    print(f"{args.duration:.0f} s simulated in {wall:.1f} s ({summary['metrics']['real_time_factor']:.0f}x), "
-          f"status {summary['status']}")
-    for frac in (0.1, 0.5, 1.0):
-        t_at = frac * samples[-1][0]
-        rss = min(samples, key=lambda s: abs(s[0] - t_at))[1]
-        print(f"RSS at {frac:4.0%} of the run: {rss:7.1f} MiB")
-    print("files (MiB): " + ", ".join(f"{k} {v:.1f}" for k, v in sorted(sizes.items())))
+        samples.append((run.sim.time, rss_mib()))
+        sizes = {p.name: p.stat().st_size / 2**20 for p in (Path(out) / "run").iterdir()
+                 if p.suffix in (".mcap", ".rrd")}
+    return {"kind": kind, "samples": samples, "sizes": sizes, "wall": summary["metrics"]["wall_time_s"],
+            "status": summary["status"]}
+
+
+def analyse(res: dict, duration: float) -> dict:
+    import numpy as np
+
+    t, rss = (np.array(x) for x in zip(*res["samples"]))
+    at = {f: float(rss[np.argmin(abs(t - f * duration))]) for f in (0.1, 0.5, 1.0)}
+    late = t >= 0.5 * duration
+    slope = float(np.polyfit(t[late] / 60, rss[late], 1)[0]) if late.sum() > 2 else float("nan")
+    mean = (at[1.0] - at[0.1]) / (0.9 * duration / 60)
+    return {"at": at, "mean": mean, "slope": slope}
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--duration", type=float, default=1800.0)
+    ap.add_argument("--kinds", nargs="+", choices=list(KINDS), default=list(KINDS))
+    ap.add_argument("--child", choices=list(KINDS), help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.child:
+        print(json.dumps(child(args.child, args.duration)))
+        return
+    print(f"lauv_open_loop, {args.duration:.0f} s of sim time per kind (Euler 10 ms, control 0.1 s), "
+          f"each kind in a fresh process")
+    print(f"{'records':>7} | {'RSS 10 %':>8} {'50 %':>7} {'100 %':>7} MiB | {'10->100 %':>9} "
+          f"{'2nd half':>8} MiB/sim-min | {'wall s':>6} | files MiB")
+    for kind in args.kinds:
+        proc = subprocess.run([sys.executable, __file__, "--child", kind, "--duration", str(args.duration)],
+                              check=False, capture_output=True, text=True)
+        if proc.returncode != 0:
+            print(f"{kind:>7} | failed: {proc.stderr.strip().splitlines()[-1:]}")
+            continue
+        res = json.loads(proc.stdout.strip().splitlines()[-1])
+        a = analyse(res, args.duration)
+        files = ", ".join(f"{k} {v:.1f}" for k, v in sorted(res["sizes"].items())) or "-"
+        print(f"{kind:>7} | {a['at'][0.1]:8.1f} {a['at'][0.5]:7.1f} {a['at'][1.0]:7.1f}     | {a['mean']:9.3f} "
+              f"{a['slope']:8.3f}             | {res['wall']:6.1f} | {files}"
+              + ("" if res["status"] == "completed" else f" (status {res['status']})"))
 
 
 if __name__ == "__main__":

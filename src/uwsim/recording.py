@@ -1,7 +1,9 @@
 """Run records: an MCAP log Foxglove opens as it is, and a Rerun recording.
 
-Both are written as the run goes (nothing is held back in memory) and both
-take the same :class:`StepRecord` at every control step, stamped in sim time.
+Both are written as the run goes (nothing is held back in memory beyond a chunk's worth:
+MCAP's 1 MiB chunk, Rerun's rows of the last ``RerunRecorder.flush_steps`` control steps or
+``flush_seconds`` of wall time) and both take the same :class:`StepRecord` at every control
+step, stamped in sim time.
 
 MCAP: JSON messages with JSON schemas. Foxglove's well-known schemas
 (``foxglove.FrameTransform``, ``foxglove.PoseInFrame``, ``foxglove.SceneUpdate``)
@@ -18,6 +20,8 @@ from __future__ import annotations
 
 import json
 import math
+import time
+from array import array
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -316,8 +320,51 @@ def _json_default(x):
 
 
 # -------------------------------------------------------------------- Rerun
+_WIDTH = {"translation": 3, "quaternion": 4, "positions": 3, "origins": 3, "vectors": 3, "strips": 3,
+          "colors": 3, "radii": 1, "scalars": 1}
+"""Numbers per element of each component field the recorder sends (a strip's element is a point)."""
+
+
+class _Rows:
+    """The rows of one entity not yet sent: sim and wall time stamps (ns), and per component field its
+    numbers, flat, with how many elements each row has (about 2 KB a control step in all)."""
+
+    __slots__ = ("archetype", "fields", "t", "wall")
+
+    def __init__(self, archetype):
+        self.archetype, self.t, self.wall, self.fields = archetype, array("q"), array("q"), {}
+
+    def columns(self) -> list:
+        out = []
+        for name, (values, lengths) in self.fields.items():
+            data = np.frombuffer(values, dtype=float).reshape(-1, _WIDTH[name])
+            if _WIDTH[name] == 1:
+                data = data[:, 0]
+            if name == "colors":
+                data = data.astype(np.uint8)
+            counts = np.frombuffer(lengths, dtype=np.int64)
+            if name == "strips":  # one strip a row, its points
+                data, counts = np.split(data, np.cumsum(counts)[:-1]), np.ones(len(counts), dtype=np.int64)
+            out.extend(self.archetype.columns(**{name: data}).partition(counts))
+        return out
+
+
 class RerunRecorder:
-    """Streams StepRecords into a Rerun .rrd file (NED view, sim_time timeline)."""
+    """Streams StepRecords into a Rerun .rrd file (NED view, sim_time timeline).
+
+    The time-varying rows wait here as plain numbers (about 2 KB a control step) and go out as
+    columns, one chunk per entity, every ``flush_steps`` control steps or ``flush_seconds`` of wall
+    time, whichever comes first, and at ``close``. Each row carries the same components and the same
+    ``sim_time`` and ``log_time`` stamps as a ``log`` call would give it; only the chunking differs.
+    The reason: the file sink keeps an index entry (about 2 KiB) per chunk in memory until it
+    writes the file's footer at the end, and logging row by row lets Rerun's batcher cut a chunk
+    per entity every 200 ms of wall time (about 40 entities here), so memory grew with the wall
+    time a run took: 1-3 MiB per simulated minute at 10-20x real time. Holding longer in Rerun's
+    batcher instead costs about 3 KiB per pending row.
+    """
+
+    flush_steps = 1200  # rows per entity in a chunk: 2 min of sim time at 10 Hz control
+    flush_seconds = 10.0  # and at least this often, however slow the run
 
     def __init__(self, path: Path, scene: SceneDescription, recording_id: str):
         import rerun as rr
@@ -347,6 +394,9 @@ class RerunRecorder:
         for name, geom, _, _ in scene.fins:
             self._log_geoms(f"world/vehicle/fins/{name}", [geom])
         self._scene = scene
+        self._pending: dict[str, _Rows] = {}
+        self._steps = 0
+        self._last_send = time.monotonic()
 
     def _log_geoms(self, path: str, geoms: list):
         rr = self.rr
@@ -367,44 +417,76 @@ class RerunRecorder:
                                      quaternions=[quat], colors=[color])
             self.rec.log(f"{path}/{g.name}", arch, static=True)
 
+    def _row(self, path: str, archetype, t_ns: int, wall_ns: int, **fields):
+        """One row of ``archetype`` at ``path``; each field is its batch's numbers, flat."""
+        batches = {name: array("d", numbers) for name, numbers in fields.items()}  # a bad number raises here
+        rows = self._pending.get(path)
+        if rows is None:
+            rows = self._pending[path] = _Rows(archetype)
+        rows.t.append(t_ns)
+        rows.wall.append(wall_ns)
+        for name, batch in batches.items():
+            if name not in rows.fields:
+                rows.fields[name] = (array("d"), array("q"))
+            values, lengths = rows.fields[name]
+            values.extend(batch)
+            lengths.append(len(batch) // _WIDTH[name])
+
+    def _send(self):
+        """Every entity's waiting rows as one chunk each."""
+        rr, pending = self.rr, self._pending
+        self._pending, self._steps, self._last_send = {}, 0, time.monotonic()
+        for path, rows in pending.items():
+            if len(rows.t):
+                self.rec.send_columns(path, indexes=[
+                    rr.TimeColumn("sim_time", duration=np.frombuffer(rows.t, dtype="timedelta64[ns]")),
+                    rr.TimeColumn("log_time", timestamp=np.frombuffer(rows.wall, dtype="datetime64[ns]"))],
+                    columns=rows.columns())
+
     def log(self, r: StepRecord):
-        rr, rec = self.rr, self.rec
-        rec.set_time("sim_time", duration=r.t)
-        R_nb = frames.rotation_from_euler(*r.eta[3:])
-        q = frames.quat_from_rotation(R_nb)
-        rec.log("world/vehicle", rr.Transform3D(translation=r.eta[:3], quaternion=rr.Quaternion(
-            xyzw=[q[1], q[2], q[3], q[0]])))
-        rec.log("world/trail", rr.Points3D([r.eta[:3]], radii=0.05, colors=[255, 200, 0]))
-        rec.log("world/current", rr.Arrows3D(origins=[r.eta[:3]], vectors=[r.current_n * 5.0],
-                                             colors=[60, 140, 255]))
+        rr, row = self.rr, self._row
+        t, wall = round(1e9 * float(r.t)), time.time_ns()  # as set_time(duration=t) and log() stamp them
+        p = np.asarray(r.eta[:3], dtype=float).tolist()
+        w, x, y, z = frames.quat_from_rotation(frames.rotation_from_euler(*r.eta[3:]))
+        row("world/vehicle", rr.Transform3D, t, wall, translation=p, quaternion=(x, y, z, w))
+        row("world/trail", rr.Points3D, t, wall, positions=p, radii=(0.05,), colors=(255, 200, 0))
+        row("world/current", rr.Arrows3D, t, wall, origins=p,
+            vectors=(5.0 * np.asarray(r.current_n, dtype=float)).tolist(), colors=(60, 140, 255))
         for (name, _, pivot, axis), delta in zip(self._scene.fins, _or_empty(r.fin_angles)):
-            qf = frames.quat_from_rotation(_axis_angle(axis, float(delta)))
-            rec.log(f"world/vehicle/fins/{name}", rr.Transform3D(translation=pivot, quaternion=rr.Quaternion(
-                xyzw=[qf[1], qf[2], qf[3], qf[0]])))
+            w, x, y, z = frames.quat_from_rotation(_axis_angle(axis, float(delta)))
+            row(f"world/vehicle/fins/{name}", rr.Transform3D, t, wall,
+                translation=np.asarray(pivot, dtype=float).tolist(), quaternion=(x, y, z, w))
         if self._scene.thrusters and r.thrust is not None:
-            origins = [p for _, p, _ in self._scene.thrusters]
-            vectors = [-0.01 * f * e for (_, _, e), f in zip(self._scene.thrusters, r.thrust)]  # jet: 1 cm/N
-            rec.log("world/vehicle/thrust", rr.Arrows3D(origins=origins, vectors=vectors, colors=[255, 60, 60]))
+            origins = np.asarray([p_b for _, p_b, _ in self._scene.thrusters], dtype=float).ravel().tolist()
+            vectors = [c for (_, _, e), f in zip(self._scene.thrusters, r.thrust)
+                       for c in (-0.01 * f * np.asarray(e, dtype=float)).tolist()]  # jet: 1 cm/N
+            row("world/vehicle/thrust", rr.Arrows3D, t, wall, origins=origins, vectors=vectors, colors=(255, 60, 60))
         for name, (p_n, psi) in r.ships.items():
-            qs = frames.quat_from_rotation(frames.rotation_from_euler(0, 0, psi))
-            rec.log(f"world/ships/{name}", rr.Transform3D(translation=p_n, quaternion=rr.Quaternion(
-                xyzw=[qs[1], qs[2], qs[3], qs[0]])))
+            w, x, y, z = frames.quat_from_rotation(frames.rotation_from_euler(0, 0, psi))
+            row(f"world/ships/{name}", rr.Transform3D, t, wall, translation=np.asarray(p_n, dtype=float).tolist(),
+                quaternion=(x, y, z, w))
         if r.predicted_eta is not None and len(r.predicted_eta):
-            rec.log("world/prediction", rr.LineStrips3D([np.asarray(r.predicted_eta)[:, :3]], colors=[255, 80, 200]))
-        for i, name in enumerate(("x", "y", "z", "phi", "theta", "psi")):
-            rec.log(f"plots/eta/{name}", rr.Scalars([float(r.eta[i])]))
-        for i, name in enumerate(("u", "v", "w", "p", "q", "r")):
-            rec.log(f"plots/nu/{name}", rr.Scalars([float(r.nu[i])]))
-        for i, name in enumerate(("X", "Y", "Z", "K", "M", "N")):
-            rec.log(f"plots/wrench/{name}", rr.Scalars([float(r.wrench_b[i])]))
+            row("world/prediction", rr.LineStrips3D, t, wall,
+                strips=np.asarray(r.predicted_eta, dtype=float)[:, :3].ravel().tolist(), colors=(255, 80, 200))
+        for group, names, values in (("eta", ("x", "y", "z", "phi", "theta", "psi"), r.eta),
+                                     ("nu", ("u", "v", "w", "p", "q", "r"), r.nu),
+                                     ("wrench", ("X", "Y", "Z", "K", "M", "N"), r.wrench_b)):
+            for name, v in zip(names, values):
+                row(f"plots/{group}/{name}", rr.Scalars, t, wall, scalars=(float(v),))
         if r.actuator_command is not None:
             for name, c in zip(r.actuator_names, r.actuator_command):
-                rec.log(f"plots/actuators/command/{name}", rr.Scalars([float(c)]))
+                row(f"plots/actuators/command/{name}", rr.Scalars, t, wall, scalars=(float(c),))
         if r.actuator_actual is not None:
             for name, a in zip(r.actuator_names, r.actuator_actual):
-                rec.log(f"plots/actuators/actual/{name}", rr.Scalars([float(a)]))
-        rec.log("plots/controller/solve_time_ms", rr.Scalars([1e3 * r.solve_time]))
+                row(f"plots/actuators/actual/{name}", rr.Scalars, t, wall, scalars=(float(a),))
+        row("plots/controller/solve_time_ms", rr.Scalars, t, wall, scalars=(1e3 * r.solve_time,))
+        self._steps += 1
+        if self._steps >= self.flush_steps or time.monotonic() - self._last_send >= self.flush_seconds:
+            self._send()
 
     def close(self):
-        self.rec.flush()
-        self.rec.disconnect()
+        try:
+            self._send()
+        finally:
+            self.rec.flush()
+            self.rec.disconnect()
