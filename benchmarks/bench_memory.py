@@ -5,7 +5,7 @@ Runs the default scenario (``lauv_open_loop``, Euler at 10 ms, control at 0.1 s,
 script (what one run leaves in the allocators would otherwise count against the next), samples
 VmRSS against sim time every 0.2 s of wall time, and prints one row per kind:
 
-* RSS at 10 %, 50 % and 100 % of the sim time;
+* RSS at 10 %, 50 % and 100 % of the sim time, and once the records are closed;
 * growth per simulated minute from 10 % to 100 %, and the least-squares slope over the second
   half of the run (past the allocators' warm-up: the slope is the one to compare);
 * the records' sizes and the wall time.
@@ -62,10 +62,10 @@ def child(kind: str, duration: float) -> dict:
         summary = run.execute()
         done.set()
         thread.join()
-        samples.append((run.sim.time, rss_mib()))
+        closed = rss_mib()  # the records closed (Rerun's footer written, its index freed)
         sizes = {p.name: p.stat().st_size / 2**20 for p in (Path(out) / "run").iterdir()
                  if p.suffix in (".mcap", ".rrd")}
-    return {"kind": kind, "samples": samples, "sizes": sizes, "wall": summary["metrics"]["wall_time_s"],
+    return {"kind": kind, "samples": samples, "closed": closed, "sizes": sizes, "wall": summary["metrics"]["wall_time_s"],
             "status": summary["status"]}
 
 
@@ -73,6 +73,8 @@ def analyse(res: dict, duration: float) -> dict:
     import numpy as np
 
     t, rss = (np.array(x) for x in zip(*res["samples"]))
+    running = t < duration - 1e-6  # the last control step's time is duration - dt; then the records close
+    t, rss = t[running], rss[running]
     at = {f: float(rss[np.argmin(abs(t - f * duration))]) for f in (0.1, 0.5, 1.0)}
     late = t >= 0.5 * duration
     slope = float(np.polyfit(t[late] / 60, rss[late], 1)[0]) if late.sum() > 2 else float("nan")
@@ -91,7 +93,7 @@ def main():
         return
     print(f"lauv_open_loop, {args.duration:.0f} s of sim time per kind (Euler 10 ms, control 0.1 s), "
           f"each kind in a fresh process")
-    print(f"{'records':>7} | {'RSS 10 %':>8} {'50 %':>7} {'100 %':>7} MiB | {'10->100 %':>9} "
+    print(f"{'records':>7} | {'RSS 10 %':>8} {'50 %':>7} {'100 %':>7} {'closed':>7} MiB | {'10->100 %':>9} "
           f"{'2nd half':>8} MiB/sim-min | {'wall s':>6} | files MiB")
     for kind in args.kinds:
         proc = subprocess.run([sys.executable, __file__, "--child", kind, "--duration", str(args.duration)],
@@ -102,7 +104,8 @@ def main():
         res = json.loads(proc.stdout.strip().splitlines()[-1])
         a = analyse(res, args.duration)
         files = ", ".join(f"{k} {v:.1f}" for k, v in sorted(res["sizes"].items())) or "-"
-        print(f"{kind:>7} | {a['at'][0.1]:8.1f} {a['at'][0.5]:7.1f} {a['at'][1.0]:7.1f}     | {a['mean']:9.3f} "
+        print(f"{kind:>7} | {a['at'][0.1]:8.1f} {a['at'][0.5]:7.1f} {a['at'][1.0]:7.1f} {res['closed']:7.1f}     "
+              f"| {a['mean']:9.3f} "
               f"{a['slope']:8.3f}             | {res['wall']:6.1f} | {files}"
               + ("" if res["status"] == "completed" else f" (status {res['status']})"))
 
