@@ -634,6 +634,17 @@ class Fallback:
     def succeeded(self, plan_u: np.ndarray):
         self.plan_u, self.shift = np.array(plan_u, float), 0
 
+    def choose(self, solved: bool, plan_u, x, x_ref, nu_r, input_map, u_min, u_max, u_prev, du_max):
+        """(u, status): the plan's first input when ``solved``, else the fallback's (the shifted
+        plan, or the safe controller's wrench through the input map), always admissible."""
+        if solved:
+            self.succeeded(plan_u)
+            return admissible_input(plan_u[0], u_min, u_max, u_prev, du_max), "ok"
+        kind, value, status = self.next(x, x_ref)
+        if kind == "u":
+            return admissible_input(value, u_min, u_max, u_prev, du_max), status
+        return np.clip(input_map.steady_input(value, nu_r), u_min, u_max), status
+
     def next(self, x, x_ref):
         """(kind, value, status): ("u", input, "fallback_shift") or ("wrench", tau, "fallback_safe")."""
         if self.plan_u is not None and self.shift < min(self.settings.max_shift, len(self.plan_u) - 1):
@@ -809,16 +820,8 @@ class LinearMPCController:
             self.fail_next -= 1
             sol.ok, sol.status = False, "forced failure"
         nu_r = relative_velocity(x_v, p)
-        if sol.ok and not over_time:
-            u = admissible_input(sol.u[0], self.u_min, self.u_max, self.u_prev, self.du_step)
-            self.fallback.succeeded(sol.u)
-            status = "ok"
-        else:
-            kind, value, status = self.fallback.next(x_v, x_ref_v)
-            if kind == "u":
-                u = admissible_input(value, self.u_min, self.u_max, self.u_prev, self.du_step)
-            else:
-                u = np.clip(self.input_map.steady_input(value, nu_r), self.u_min, self.u_max)
+        u, status = self.fallback.choose(sol.ok and not over_time, sol.u, x_v, x_ref_v, nu_r, self.input_map,
+                                         self.u_min, self.u_max, self.u_prev, self.du_step)
         tau = self.input_map.wrench_numpy(self.outputs.sent(a, u), nu_r)
         self.u_prev = u
         self.estimator.applied(tau)

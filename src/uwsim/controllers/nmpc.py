@@ -68,7 +68,6 @@ from .mpc_common import (
     ActuatorDynamics,
     LaggedOutputs,
     actuator_lags,
-    admissible_input,
     relative_velocity,
     EstimatorSettings,
     FallbackSettings,
@@ -951,18 +950,9 @@ class NMPCController:
             self.fail_next -= 1
             sol.ok, sol.status = False, "forced failure"
         nu_r = relative_velocity(x_v, p)
-        if sol.ok and not over_time:
-            self._w[mode] = sol.w
-            u = admissible_input(sol.u[0], self.u_min, self.u_max, self.u_prev, self.du)
-            self.fallback.succeeded(sol.u)
-            status = "ok"
-        else:
-            self._w[mode] = None if not sol.ok else sol.w
-            kind, value, status = self.fallback.next(x_v, x_ref_v)
-            if kind == "u":
-                u = admissible_input(value, self.u_min, self.u_max, self.u_prev, self.du)
-            else:
-                u = np.clip(self.input_map.steady_input(value, nu_r), self.u_min, self.u_max)
+        self._w[mode] = sol.w if sol.ok else None
+        u, status = self.fallback.choose(sol.ok and not over_time, sol.u, x_v, x_ref_v, nu_r, self.input_map,
+                                         self.u_min, self.u_max, self.u_prev, self.du)
         tau = self.input_map.wrench_numpy(self.outputs.sent(a, u), nu_r)
         self.u_prev = u
         self.estimator.applied(tau)
