@@ -53,7 +53,7 @@ from .allocation import ALLOCATORS, ActuatorAllocator, AllocationResult
 from .catalog import vehicle_dir
 from .currents import ConstantCurrent, CurrentModel, FieldCurrent, GaussMarkovCurrent, as_current
 from .errors import ConfigError, SimulationDiverged
-from .mjutil import compile_model, passive_callback
+from .mjutil import compile_model, water_callback
 from .native import NativeHydro, NativeUnavailable
 from .params import VehicleParams, load_params
 
@@ -569,7 +569,7 @@ class Simulator:
         """A context within which MuJoCo's passive callback is this simulator's water callback."""
         if self._native is not None:
             return self._native.installed()
-        return passive_callback(self._passive)
+        return water_callback(self.data, self._passive)
 
     def _passive(self, m, d):
         """MuJoCo passive callback: never raises (an exception would abort MuJoCo)."""

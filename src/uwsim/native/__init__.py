@@ -57,7 +57,7 @@ import numpy as np
 
 from .. import frames
 from ..currents import GaussMarkovCurrent
-from ..mjutil import CALLBACK_LOCK, passive_callback
+from ..mjutil import CALLBACK_LOCK, water_callback
 
 SOURCE = Path(__file__).with_name("hydro.c")
 """The C source, shipped inside the package."""
@@ -258,6 +258,7 @@ class NativeHydro:
         self._activate = lib.activate
         self.callback = lib.passive
         """The ctypes function pointer to pass to ``mujoco.set_mjcb_passive``."""
+        self._data = data
         c = _Context()
         c.model = _address(model, "MjModel")
         c.data = _address(data, "MjData")
@@ -360,12 +361,13 @@ class NativeHydro:
         """Within the block the C callback is MuJoCo's passive callback and serves this context.
 
         Holds :data:`uwsim.mjutil.CALLBACK_LOCK`; puts back the previous callback
-        and context afterwards.
+        and context afterwards. Another MjData's calls go to the callback that was
+        in the slot before (:func:`uwsim.mjutil.water_callback`).
         """
         with CALLBACK_LOCK:
             previous_ctx = self._activate(self._ctx_address)
             try:
-                with passive_callback(self.callback):
+                with water_callback(self._data, self.callback):
                     yield
             finally:
                 self._activate(previous_ctx)
