@@ -93,11 +93,14 @@ def _validate(args) -> int:
 
 
 def _list(args) -> int:
-    from .catalog import vehicle_names
+    from .catalog import data_dir, vehicle_folders
     from .controllers import controller_names
     from .scenario import scenario_names
 
-    print("vehicles:    " + ", ".join(vehicle_names()))
+    shipped = data_dir("models")
+    vehicles = [name if folder.parent == shipped else f"{name} ({folder})"
+                for name, folder in sorted(vehicle_folders().items())]
+    print("vehicles:    " + ", ".join(vehicles))
     print("controllers: " + ", ".join(controller_names()))
     print("scenarios:   " + ", ".join(scenario_names()))
     return 0

@@ -26,7 +26,8 @@ class VehicleParams:
     """Parameters of one vehicle, FRD body frame about the body origin, SI units.
 
     Attributes (arrays are numpy, read-only by convention):
-        name: vehicle name; body: MJCF body the water acts on.
+        name: vehicle name; body: MJCF body the water acts on; folder: the vehicle
+            folder the parameters were read from ("" when built by hand).
         g: gravity (m/s^2); rho: water density (kg/m^3); volume: displaced volume (m^3).
         mass: rigid-body mass (kg); r_g, r_b: CG and CB (m, FRD).
         I_g: 3x3 inertia about the CG (kg m^2, FRD).
@@ -47,6 +48,7 @@ class VehicleParams:
     M_A: np.ndarray
     D_l: np.ndarray
     D_q: np.ndarray
+    folder: str = ""
     W: float = field(init=False)
     B: float = field(init=False)
     I_o: np.ndarray = field(init=False)
@@ -68,7 +70,7 @@ class VehicleParams:
 
     def replace(self, **changes) -> "VehicleParams":
         """A copy with some primary fields changed (derived ones are recomputed)."""
-        allowed = {f.name for f in dataclasses.fields(self) if f.init}
+        allowed = {f.name for f in dataclasses.fields(self) if f.init} - {"folder"}
         unknown = set(changes) - allowed
         if unknown:
             raise ConfigError(
@@ -151,12 +153,13 @@ def rigid_body_from_model(model: mujoco.MjModel, body: str, file: str):
 
 
 def load_params(vehicle: str) -> VehicleParams:
-    """Load the parameters of a shipped vehicle from its MJCF and hydrodynamics.toml."""
+    """Load a vehicle's parameters (by name or folder, ``uwsim.catalog.vehicle_dir``) from its
+    ``scene.xml`` (the rigid body) and ``hydrodynamics.toml`` (the water)."""
     folder = vehicle_dir(vehicle)
-    hydro_file = folder / "hydrodynamics.toml"
-    xml_file = folder / f"{vehicle}.xml"
+    xml_file = folder / "scene.xml"
     model = compile_model(path=str(xml_file))
-    return params_from_files(hydro_file, model, xml_file)
+    return dataclasses.replace(params_from_files(folder / "hydrodynamics.toml", model, xml_file),
+                               folder=str(folder))
 
 
 def params_from_files(hydro_file: Path, model: mujoco.MjModel, xml_file: Path) -> VehicleParams:

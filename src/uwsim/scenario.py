@@ -15,9 +15,9 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 
-from .catalog import data_dir, vehicle_dir, vehicle_names
+from .catalog import data_dir, declared_vehicle_name, is_path_like, vehicle_dir
 from .config import NonNegative, Positive, Vec, load_typed, read_toml
-from .errors import ConfigError
+from .errors import ConfigError, UnknownVehicleError
 
 Vec2 = Annotated[tuple, Vec(2)]
 Vec3 = Annotated[tuple, Vec(3)]
@@ -191,9 +191,10 @@ class Scenario:
     outputs: Outputs = Outputs()
 
     def __post_init__(self):
-        if self.vehicle not in vehicle_names():
-            raise ConfigError(f"unknown vehicle '{self.vehicle}'; expected one of {vehicle_names()}",
-                              field="vehicle")
+        try:
+            vehicle_dir(self.vehicle)
+        except UnknownVehicleError as exc:
+            raise UnknownVehicleError(exc.message, field="vehicle") from exc
         ratio = self.control.dt / self.physics.dt
         if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
             raise ConfigError(
@@ -240,16 +241,32 @@ def resolve_scenario_path(name_or_path: str) -> Path:
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Read and validate a scenario (a shipped name or a file path)."""
+    """Read and validate a scenario (a shipped name or a file path).
+
+    A vehicle or controller given as a relative path is taken from the scenario file's folder.
+    """
     path = resolve_scenario_path(str(name_or_path))
     table = read_toml(path)
+    vehicle = table.get("vehicle") if isinstance(table, dict) else None
+    if isinstance(vehicle, str) and is_path_like(vehicle):  # a folder next to the scenario file
+        try:
+            table = {**table, "vehicle": str(vehicle_dir(vehicle, relative_to=path.parent))}
+        except UnknownVehicleError as exc:
+            raise UnknownVehicleError(exc.message, file=str(path), field="vehicle") from exc
+    control = table.get("control") if isinstance(table, dict) else None
+    controller = control.get("controller") if isinstance(control, dict) else None
+    if isinstance(controller, str) and (controller.endswith(".toml") or is_path_like(controller)):
+        table = {**table, "control": {**control, "controller": str(path.parent / Path(controller).expanduser())}}
     scenario = load_typed(Scenario, table, file=str(path))
     from .controllers import load_controller_config  # validates the name and the settings
 
-    type_name, settings = load_controller_config(scenario.control.controller, scenario.control.settings,
-                                                 file=str(path), field="control", vehicle=scenario.vehicle)
+    from .controllers.open_loop import OpenLoopSettings
+
+    _, settings = load_controller_config(scenario.control.controller, scenario.control.settings,
+                                         file=str(path), field="control",
+                                         vehicle=declared_vehicle_name(scenario.vehicle))
     names = actuator_names(scenario.vehicle)
-    if type_name == "open_loop":
+    if isinstance(settings, OpenLoopSettings):
         for i, entry in enumerate(settings.schedule):
             if entry.actuators is not None and len(entry.actuators) != len(names):
                 raise ConfigError(f"expected {len(names)} actuator commands ({', '.join(names)}), "

@@ -42,6 +42,7 @@ actuators.
 from __future__ import annotations
 
 import math
+import os
 from numbers import Integral
 
 import mujoco
@@ -86,7 +87,8 @@ class Simulator:
     """One underwater vehicle in MuJoCo with exact Fossen hydrodynamics.
 
     Args:
-        vehicle: a shipped vehicle name (``uwsim.catalog.vehicle_names()``: "lauv", "odin").
+        vehicle: a vehicle name (``uwsim.catalog.vehicle_names()``: the shipped ones and
+            those in ``UWSIM_VEHICLE_PATH``) or the path of a vehicle folder ("./my_auv").
         dt: physics time step (s).
         integrator: MuJoCo's name: "Euler" (semi-implicit), "RK4", "implicitfast" or "implicit".
         current: None (still water), a constant NED water velocity (3-vector, m/s)
@@ -135,6 +137,7 @@ class Simulator:
         native: bool | None = None,
     ):
         folder = vehicle_dir(vehicle)  # raises UnknownVehicleError
+        vehicle = str(folder) if isinstance(vehicle, os.PathLike) else vehicle
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
             raise ConfigError(f"must be a positive number of seconds, found {dt!r}", field="dt")
         if integrator not in INTEGRATORS:

@@ -1,15 +1,25 @@
-"""Controllers and their settings files (``controllers/*.toml``).
+"""Controllers and their settings files (``controllers/*.toml``, or the user's own).
 
 A settings file names a controller ``type`` and its ``settings``; a scenario
-picks a file by name and may override settings. Both are validated against
-the type's settings dataclass.
+picks a file by shipped name or by path (relative to the scenario file) and may
+override settings. ``type`` is a shipped type (:data:`CONTROLLER_TYPES`), an
+import path ``"package.module:Class"`` (a ``module.py`` next to the settings
+file is found first), or the name of an entry point in the group
+``uwsim.controllers``. A user's class takes its settings as a dataclass named
+by its ``Settings`` attribute (validated like the shipped ones) or, without one,
+as a plain dict. The protocol it follows is :class:`Controller`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import importlib
+import importlib.metadata
+import importlib.util
+import sys
+from dataclasses import dataclass, is_dataclass
+from pathlib import Path
 
-from ..catalog import data_dir
+from ..catalog import data_dir, is_path_like
 from ..config import load_typed, read_toml
 from ..errors import ConfigError
 from .base import Command, ControlContext, Controller, ControllerInfo, Target
@@ -48,33 +58,97 @@ def controller_names() -> list[str]:
     return sorted(p.stem for p in data_dir("controllers").glob("*.toml"))
 
 
-def load_controller_config(name: str, overrides: dict | None = None, *, file: str | None = None,
-                           field: str = "control", vehicle: str | None = None):
-    """(type name, validated settings) of a shipped controller with per-scenario overrides.
-
-    ``vehicle``: the scenario's vehicle, checked against the file's ``vehicle`` when it names one.
-    """
+def controller_file(name: str, *, file: str | None = None, field: str = "control") -> Path:
+    """The settings file of a controller given by shipped name or by path (a ``.toml``)."""
+    if name.endswith(".toml") or is_path_like(name):
+        path = Path(name).expanduser()
+        if not path.is_file():
+            raise ConfigError(f"controller file not found: {path.absolute()}", file=file,
+                              field=f"{field}.controller")
+        return path
     path = data_dir("controllers") / f"{name}.toml"
     if not path.is_file():
-        raise ConfigError(f"unknown controller '{name}'; expected one of {controller_names()}",
-                          file=file, field=f"{field}.controller")
+        raise ConfigError(f"unknown controller '{name}'; expected one of {controller_names()} "
+                          f"or the path of a controller file", file=file, field=f"{field}.controller")
+    return path
+
+
+ENTRY_POINT_GROUP = "uwsim.controllers"
+
+
+def controller_type(type_name: str, *, file: str) -> tuple[type | None, type]:
+    """(settings dataclass or None, controller class) of a shipped type, an import path or an entry point."""
+    if type_name in CONTROLLER_TYPES:
+        return CONTROLLER_TYPES[type_name]
+    if ":" in type_name:
+        cls = _import_class(type_name, Path(file).parent, file=file)
+    else:
+        points = {ep.name: ep for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)}
+        if type_name not in points:
+            raise ConfigError(f"unknown controller type '{type_name}'; expected one of {list(CONTROLLER_TYPES)}, "
+                              f"an import path 'package.module:Class' or an entry point of group "
+                              f"'{ENTRY_POINT_GROUP}' (installed: {sorted(points)})", file=file, field="type")
+        try:
+            cls = points[type_name].load()
+        except Exception as exc:
+            raise ConfigError(f"entry point '{type_name}' failed to load: {type(exc).__name__}: {exc}",
+                              file=file, field="type") from exc
+    missing = [m for m in ("reset", "__call__") if not callable(getattr(cls, m, None))]
+    if not isinstance(cls, type) or missing:
+        raise ConfigError(f"'{type_name}' is not a controller class (needs reset(context) and "
+                          f"__call__(t, eta, nu); missing {missing or 'a class'})", file=file, field="type")
+    settings_cls = getattr(cls, "Settings", None)
+    if settings_cls is not None and not is_dataclass(settings_cls):
+        raise ConfigError(f"{cls.__name__}.Settings must be a dataclass", file=file, field="type")
+    return settings_cls, cls
+
+
+def _import_class(path: str, folder: Path, *, file: str) -> type:
+    """The class of ``"module:Class"``; ``module.py`` in ``folder`` (the settings file's) comes first."""
+    module_name, _, attr = path.partition(":")
+    local = folder / (module_name.replace(".", "/") + ".py")
+    try:
+        if local.is_file():
+            key = f"uwsim_user_controller_{abs(hash(str(local.resolve())))}"
+            module = sys.modules.get(key)
+            if module is None:
+                spec = importlib.util.spec_from_file_location(key, local)
+                module = importlib.util.module_from_spec(spec)
+                spec.loader.exec_module(module)
+                sys.modules[key] = module
+        else:
+            module = importlib.import_module(module_name)
+    except Exception as exc:
+        raise ConfigError(f"cannot import '{module_name}' (looked for {local} and on sys.path): "
+                          f"{type(exc).__name__}: {exc}", file=file, field="type") from exc
+    if not hasattr(module, attr):
+        raise ConfigError(f"module '{module_name}' has no '{attr}'", file=file, field="type")
+    return getattr(module, attr)
+
+
+def load_controller_config(name: str, overrides: dict | None = None, *, file: str | None = None,
+                           field: str = "control", vehicle: str | None = None):
+    """(controller class, validated settings) of a controller file with per-scenario overrides.
+
+    ``vehicle``: the name the scenario's vehicle declares (its ``hydrodynamics.toml``), checked
+    against the file's ``vehicle`` when it names one.
+    """
+    path = controller_file(name, file=file, field=field)
     spec = load_typed(ControllerFile, read_toml(path), file=str(path))
-    if spec.type not in CONTROLLER_TYPES:
-        raise ConfigError(f"unknown controller type '{spec.type}'; expected one of {list(CONTROLLER_TYPES)}",
-                          file=str(path), field="type")
+    settings_cls, cls = controller_type(spec.type, file=str(path))
     if vehicle is not None and spec.vehicle is not None and spec.vehicle != vehicle:
         raise ConfigError(f"controller '{name}' is tuned for vehicle '{spec.vehicle}', not '{vehicle}'",
                           file=file, field=f"{field}.controller")
-    settings_cls, _ = CONTROLLER_TYPES[spec.type]
     merged = _deep_merge(spec.settings or {}, overrides or {})
-    where = file or str(path)
-    return spec.type, load_typed(settings_cls, merged, file=where, path=f"{field}.settings")
+    if settings_cls is None:
+        return cls, merged
+    return cls, load_typed(settings_cls, merged, file=file or str(path), path=f"{field}.settings")
 
 
 def make_controller(name: str, overrides: dict | None = None, *, file: str | None = None) -> Controller:
     """Build a controller from its settings file and overrides."""
-    type_name, settings = load_controller_config(name, overrides, file=file)
-    return CONTROLLER_TYPES[type_name][1](settings)
+    cls, settings = load_controller_config(name, overrides, file=file)
+    return cls(settings)
 
 
 def _deep_merge(base: dict, top: dict) -> dict:
@@ -96,7 +170,9 @@ __all__ = [
     "NMPCController",
     "OdinPidController",
     "Target",
+    "controller_file",
     "controller_names",
+    "controller_type",
     "load_controller_config",
     "make_controller",
 ]

@@ -194,7 +194,7 @@ def actuator_input_map(params, actuators=None):
     from ..prediction import ActuatorInput
 
     if actuators is None:
-        return ActuatorInput(actuator_set_for(params.name, params.body, params.rho))
+        return ActuatorInput(actuator_set_for(params.folder or params.name, params.body, params.rho))
     return ActuatorInput(ActuatorSet(actuators.thrusters, actuators.fins, actuators.allocation, actuators.rho,
                                      actuators.source))
 
