@@ -64,10 +64,6 @@ class FossenModel:
         q = frames.quat_from_rotation(frames.rotation_from_euler(*eta_n[3:]))
         return np.concatenate([eta_n[:3], q, np.asarray(nu_b, dtype=float)])
 
-    @staticmethod
-    def eta_from(x) -> np.ndarray:
-        return np.concatenate([x[:3], frames.euler_from_rotation(frames.rotation_from_quat(x[3:7]))])
-
     def __call__(self, t, x):
         p_n, q_nb, nu_b = x[:3], x[3:7], x[7:13]
         R_nb = frames.rotation_from_quat(q_nb)

@@ -55,8 +55,6 @@ NP = 12
 """Model parameter size: v_c_n (3), a_c_n (3), d_b (6)."""
 STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
 """Names of the state entries, in order (Fossen's symbols)."""
-ANGLE_INDICES = (3, 4, 5)
-"""Indices of the Euler angles in x (wrapped when taking differences)."""
 
 P_CURRENT = slice(0, 3)
 P_CURRENT_ACCEL = slice(3, 6)
@@ -66,11 +64,6 @@ P_WRENCH = slice(6, 12)
 def model_parameters(v_c_n=(0.0, 0.0, 0.0), a_c_n=(0.0, 0.0, 0.0), d_b=(0.0,) * 6) -> np.ndarray:
     """The parameter vector p = [v_c_n, a_c_n, d_b] of :class:`PredictionModel`."""
     return np.concatenate([np.asarray(v_c_n, float), np.asarray(a_c_n, float), np.asarray(d_b, float)])
-
-
-def state_index(name: str) -> int:
-    """Index of a state by name ('x', ..., 'psi', 'u', ..., 'r')."""
-    return STATE_NAMES.index(name)
 
 
 # ---------------------------------------------------------------- input maps
@@ -524,13 +517,6 @@ class PredictionModel:
 def state_from(eta, nu) -> np.ndarray:
     """x = [eta, nu] (12)."""
     return np.concatenate([np.asarray(eta, float), np.asarray(nu, float)])
-
-
-def state_error(x, x_ref) -> np.ndarray:
-    """x - x_ref with the Euler angle differences wrapped to (-pi, pi]."""
-    e = np.asarray(x, float) - np.asarray(x_ref, float)
-    e[3:6] = frames.wrap_angle(e[3:6])
-    return e
 
 
 def unwrap_reference(x_ref, x) -> np.ndarray:

@@ -1,6 +1,6 @@
 """The Simulator: one vehicle in MuJoCo with Fossen's hydrodynamics added exactly.
 
-How the water enters MuJoCo (see ``../shared/DESIGN.md``, "what was measured"):
+How the water enters MuJoCo (the README's section of that name has the measurements):
 inside MuJoCo's passive-force callback, where ``qvel``, ``xmat`` and the
 joint-space inertia ``d.M`` are current,
 
@@ -298,11 +298,6 @@ class Simulator:
         """Hold a wrench tau = [X, Y, Z, K, M, N] (N, N m; FRD, about the body origin) until changed."""
         self._tau_cmd_b[:] = _finite_array(tau, (6,), "tau")
         self._hold_total_wrench()
-
-    @property
-    def body_wrench(self) -> np.ndarray:
-        """The commanded body wrench (FRD, about the origin) now held (actuators not included)."""
-        return self._tau_cmd_b.copy()
 
     def _hold_total_wrench(self) -> None:
         """The callback's wrench: the body wrench plus the actuator wrench of the last step."""
