@@ -20,10 +20,10 @@ def test_unknown_vehicle_names_the_choices():
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        ({"dt": 0.0}, "dt: must be a positive number"),
+        ({"dt": 0.0}, "dt: must be a positive"),
         ({"dt": float("nan")}, "dt: must be a positive"),
         ({"integrator": "rk4"}, "unknown integrator 'rk4'"),
-        ({"current": [0.1, 0.2]}, r"current: expected a 3-vector"),
+        ({"current": [0.1, 0.2]}, r"current: expected shape \(3,\)"),
         ({"current": [0.1, np.nan, 0]}, "current: non-finite"),
         ({"seed": -1}, "seed: must be a non-negative integer"),
         ({"overrides": {"M_A": np.ones((5, 5))}}, r"M_A: expected shape \(6, 6\)"),

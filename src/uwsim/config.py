@@ -12,11 +12,15 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import numbers
+import re
 import tomllib
 import types
 import typing
 from pathlib import Path
 from typing import Any, Literal, get_args, get_origin
+
+import numpy as np
 
 from .errors import ConfigError
 
@@ -52,6 +56,58 @@ def read_toml(path: Path) -> dict:
 
 def _describe(value) -> str:
     return f"{type(value).__name__} {value!r}"
+
+
+# ------------------------------------------------------- Python arguments
+def real_number(value, field: str, *, positive: bool = False, non_negative: bool = False) -> float:
+    """A real-number argument as a float, or a ConfigError naming ``field``.
+
+    Accepted: int, float and numpy's real scalars (``np.float32(0.01)``), finite.
+    Refused: bool (``True`` is not 1.0 s), str, None, arrays, NaN and infinities.
+    """
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ConfigError(f"expected a real number, found {_describe(value)}", field=field)
+    x = float(value)
+    if positive and not (math.isfinite(x) and x > 0):
+        raise ConfigError(f"must be a positive finite number, found {value!r}", field=field)
+    if non_negative and not (math.isfinite(x) and x >= 0):
+        raise ConfigError(f"must be a finite number >= 0, found {value!r}", field=field)
+    if not math.isfinite(x):
+        raise ConfigError(f"expected a finite number, found {value!r}", field=field)
+    return x
+
+
+def real_array(value, shape: tuple[int, ...], field: str) -> np.ndarray:
+    """An array argument of real numbers with the given shape (as floats), or a ConfigError
+    naming ``field``: strings, booleans, None, ragged or non-numeric entries and non-finite
+    values are refused."""
+    if isinstance(value, (str, bytes)):
+        raise ConfigError(f"expected numbers of shape {shape}, found {_describe(value)}", field=field)
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError) as exc:  # ragged nesting
+        raise ConfigError(f"expected numbers of shape {shape}, found {value!r}", field=field) from exc
+    if arr.dtype.kind not in "iuf":
+        raise ConfigError(f"expected numbers of shape {shape}, found {value!r}", field=field)
+    if arr.shape != shape:
+        raise ConfigError(f"expected shape {shape}, found {arr.shape}", field=field)
+    arr = arr.astype(float)
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(f"non-finite value in {arr.tolist()}", field=field)
+    return arr
+
+
+SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]{0,99}")
+"""Names that become file, folder, MJCF or record entity names: letters, digits, ``_-.``,
+no leading dot, at most 100 characters (no path separators, no NUL, nothing hidden)."""
+
+
+def check_safe_name(value: str, *, file: str | None = None, field: str) -> None:
+    """ConfigError unless ``value`` matches :data:`SAFE_NAME` (the message shows it, shortened)."""
+    if not SAFE_NAME.fullmatch(value):
+        shown = repr(value) if len(value) <= 60 else f"{value[:40]!r}... ({len(value)} characters)"
+        raise ConfigError(f"found {shown}, expected 1 to 100 letters, digits, '_', '-' or '.' "
+                          f"(not starting with '.')", file=file, field=field)
 
 
 def load_typed(cls, table: Any, *, file: str, path: str = ""):

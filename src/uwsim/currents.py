@@ -20,6 +20,7 @@ from typing import Callable
 
 import numpy as np
 
+from .config import real_array
 from .errors import ConfigError
 
 _ZERO3 = np.zeros(3)
@@ -38,20 +39,11 @@ class CurrentModel:
         raise NotImplementedError
 
 
-def _vector3(value, what: str) -> np.ndarray:
-    arr = np.array(value, dtype=float)
-    if arr.shape != (3,):
-        raise ConfigError(f"expected a 3-vector (NED, m/s), found shape {arr.shape}", field=what)
-    if not np.all(np.isfinite(arr)):
-        raise ConfigError(f"non-finite value {arr.tolist()}", field=what)
-    return arr
-
-
 class ConstantCurrent(CurrentModel):
     """A uniform, steady current v_c_n (m/s, NED)."""
 
     def __init__(self, v_c_n=(0.0, 0.0, 0.0)):
-        self.v_c_n = _vector3(v_c_n, "current")
+        self.v_c_n = real_array(v_c_n, (3,), "current")
 
     def velocity(self, t, p_n):
         return self.v_c_n

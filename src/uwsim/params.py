@@ -17,8 +17,9 @@ import numpy as np
 
 from . import frames
 from .catalog import vehicle_dir
-from .mjutil import compile_model
+from .config import real_array, real_number
 from .errors import ConfigError
+from .mjutil import compile_model
 
 
 @dataclass(frozen=True)
@@ -82,14 +83,14 @@ class VehicleParams:
 
 
 def _as_param(name, value, like):
+    """An override of parameter ``name`` in the kind of its present value ``like``."""
     if isinstance(like, np.ndarray):
-        arr = np.array(value, dtype=float)
-        if arr.shape != like.shape:
-            raise ConfigError(f"expected shape {like.shape}, found {arr.shape}", field=name)
-        return arr
+        return real_array(value, like.shape, name)
     if isinstance(like, str):
-        return str(value)
-    return float(value)
+        if not isinstance(value, str):
+            raise ConfigError(f"expected a str, found {type(value).__name__} {value!r}", field=name)
+        return value
+    return real_number(value, name)
 
 
 def validate(p: VehicleParams, source: str) -> None:

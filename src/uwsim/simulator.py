@@ -41,7 +41,6 @@ actuators.
 
 from __future__ import annotations
 
-import math
 from numbers import Integral
 
 import mujoco
@@ -52,6 +51,7 @@ from .actuators import ActuatorSet, ActuatorState, load_actuators
 from .allocation import ALLOCATORS, ActuatorAllocator, AllocationResult
 from .catalog import vehicle_dir
 from .currents import ConstantCurrent, CurrentModel, FieldCurrent, GaussMarkovCurrent, as_current
+from .config import real_array, real_number
 from .errors import ConfigError, SimulationDiverged
 from .mjutil import compile_model, passive_callback
 from .native import NativeHydro, NativeUnavailable
@@ -70,16 +70,18 @@ _BAD_STATE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWAR
                        mujoco.mjtWarning.mjWARN_BADQACC)
 
 
-def _finite_array(value, shape, what: str) -> np.ndarray:
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"expected numbers of shape {shape}, found {value!r}", field=what) from exc
-    if arr.shape != shape:
-        raise ConfigError(f"expected shape {shape}, found {arr.shape}", field=what)
-    if not np.all(np.isfinite(arr)):
-        raise ConfigError(f"non-finite value in {arr.tolist()}", field=what)
-    return arr
+def _name(value, field: str) -> str:
+    """A name argument (a str), or a ConfigError naming ``field``."""
+    if not isinstance(value, str):
+        raise ConfigError(f"expected a name (str), found {type(value).__name__} {value!r}", field=field)
+    return value
+
+
+def _count(value, field: str) -> int:
+    """A non-negative integer argument (bool refused), or a ConfigError naming ``field``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, Integral) or value < 0:
+        raise ConfigError(f"must be a non-negative integer, found {value!r}", field=field)
+    return int(value)
 
 
 class Simulator:
@@ -134,18 +136,22 @@ class Simulator:
         xml: str | None = None,
         native: bool | None = None,
     ):
-        folder = vehicle_dir(vehicle)  # raises UnknownVehicleError
-        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
-            raise ConfigError(f"must be a positive number of seconds, found {dt!r}", field="dt")
-        if integrator not in INTEGRATORS:
+        folder = vehicle_dir(_name(vehicle, "vehicle"))  # raises UnknownVehicleError
+        dt = real_number(dt, "dt", positive=True)
+        if _name(integrator, "integrator") not in INTEGRATORS:
             raise ConfigError(f"unknown integrator {integrator!r}; expected one of {list(INTEGRATORS)}",
                               field="integrator")
-        if not isinstance(seed, Integral) or seed < 0:
-            raise ConfigError(f"must be a non-negative integer, found {seed!r}", field="seed")
-        if not max_speed > 0:
-            raise ConfigError(f"must be positive, found {max_speed!r}", field="max_speed")
-        if native not in (None, True, False):
+        seed = _count(seed, "seed")
+        max_speed = real_number(max_speed, "max_speed", positive=True)
+        if not (native is None or isinstance(native, bool)):
             raise ConfigError(f"must be None, True or False, found {native!r}", field="native")
+        if overrides is not None and not isinstance(overrides, dict):
+            raise ConfigError(f"expected a dict of parameter changes, found {type(overrides).__name__} "
+                              f"{overrides!r}", field="overrides")
+        if xml is not None and not isinstance(xml, str):
+            raise ConfigError(f"expected MJCF text (str), found {type(xml).__name__}", field="xml")
+        if current is not None and not isinstance(current, CurrentModel):
+            current = real_array(current, (3,), "current")
 
         params = load_params(vehicle)
         if overrides:
@@ -268,8 +274,8 @@ class Simulator:
         Also clears the commanded wrench and the actuator commands and states (scheduled
         faults are kept) and restarts the current's random processes from the seed.
         """
-        eta_n = _finite_array(eta, (6,), "eta")
-        nu_b = _finite_array(nu, (6,), "nu")
+        eta_n = real_array(eta, (6,), "eta")
+        nu_b = real_array(nu, (6,), "nu")
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         qpos = frames.qpos_from_eta(eta_n)
@@ -293,7 +299,7 @@ class Simulator:
 
     def apply_body_wrench(self, tau) -> None:
         """Hold a wrench tau = [X, Y, Z, K, M, N] (N, N m; FRD, about the body origin) until changed."""
-        self._tau_cmd_b[:] = _finite_array(tau, (6,), "tau")
+        self._tau_cmd_b[:] = real_array(tau, (6,), "tau")
         self._hold_total_wrench()
 
     @property
@@ -335,14 +341,14 @@ class Simulator:
         held until the next call (call it at each control step). Returns the allocator's
         report: achieved wrench, components not met, lost degrees of freedom.
         """
-        tau = _finite_array(tau_b, (6,), "tau")
+        tau = real_array(tau_b, (6,), "tau")
         result = self.allocator(allocator).allocate(tau, self._nu_r_now(), self.time)
         self.set_actuator_commands(result.commands)
         return result
 
     def allocator(self, method: str = "qp") -> ActuatorAllocator:
         """The allocator :meth:`set_desired_wrench` uses for ``method`` (built once)."""
-        if method not in ALLOCATORS:
+        if _name(method, "allocator") not in ALLOCATORS:
             raise ConfigError(f"unknown allocator {method!r}; expected one of {list(ALLOCATORS)}",
                               field="allocator")
         if method not in self._allocators:
@@ -355,7 +361,8 @@ class Simulator:
         Units as its commands: thrust (N) or rotor speed (rad/s) for thrusters, angle (rad)
         for fins; ``value=0`` is a dead actuator. The allocators see the fault from its time on.
         """
-        self.actuators.set_fault(name, value, time)
+        self.actuators.set_fault(_name(name, "name"), real_number(value, "value"),
+                                 real_number(time, "time", non_negative=True))
         self._actuators_on = True
 
     def clear_faults(self, name: str | None = None) -> None:
@@ -411,8 +418,7 @@ class Simulator:
 
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps of ``dt``; raises SimulationDiverged if the state runs away."""
-        if not isinstance(n, Integral) or n < 0:
-            raise ConfigError(f"number of steps must be a non-negative integer, found {n!r}", field="n")
+        n = _count(n, "n")
         m, d = self.model, self.data
         if self._actuators_on:
             self._step_with_actuators(n)
@@ -658,10 +664,11 @@ class Simulator:
 
     def set_mocap_pose(self, body: str, p_n, psi: float = 0.0) -> None:
         """Place a kinematic (mocap) body, e.g. a ship, at NED position p_n (m) with heading psi (rad)."""
-        bid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, body)
+        bid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, _name(body, "body"))
         mocap = self.model.body_mocapid[bid] if bid >= 0 else -1
         if mocap < 0:
             raise ConfigError(f"'{body}' is not a mocap body of this scene", field="body")
+        p_n, psi = real_array(p_n, (3,), "p_n"), real_number(psi, "psi")
         self.data.mocap_pos[mocap] = frames.vector_flu_from_frd(p_n)
         self.data.mocap_quat[mocap] = frames.quat_from_rotation(
             frames.R_mj_from_R_nb(frames.rotation_from_euler(0.0, 0.0, psi)))
