@@ -16,8 +16,59 @@ from typing import Annotated, Any, Literal
 import numpy as np
 
 from .catalog import data_dir, vehicle_dir, vehicle_names
-from .config import NonNegative, Positive, Vec, load_typed, read_toml
+from .config import SAFE_NAME, NonNegative, Positive, Vec, check_safe_name, load_typed, read_toml
 from .errors import ConfigError
+
+# Sane upper bounds. Past them a number is a typing error, not a scenario: nothing in the
+# water is that big or fast, and the run would overflow or never end.
+MAX_COORDINATE_M = 1e5
+"""|coordinate| and size limit (m) of positions, paths and obstacles: 100 km. The records
+(MCAP, Rerun) draw in single precision, whose step at 1e5 m is already 8 mm."""
+MAX_SHIP_SPEED_M_S = 30.0
+"""A ship's speed (m/s): 58 kn, beyond the fastest ferries (about 40-50 kn)."""
+MAX_HULL_M = (500.0, 100.0)
+"""A ship's length and beam (m): the largest ships are about 400 m by 62 m."""
+MAX_DRAFT_M = 30.0
+"""A ship's draft (m): the deepest tankers draw about 25 m."""
+MAX_CURRENT_M_S = 10.0
+"""A current's speed component (m/s): the strongest tidal streams (Saltstraumen) reach about 10."""
+MAX_VEHICLE_SPEED_M_S = 30.0
+"""The start's body speed components (m/s), well under the runner's divergence limit (100)."""
+MAX_VEHICLE_TURN_DEG_S = 720.0
+"""The start's angular speed components (deg/s): two turns a second."""
+MAX_SUBSTEPS = 1_000_000
+"""Physics steps per control step. A physics step takes about 8 us (LAUV and ODIN, compiled
+water, a busy 2-core machine), so one control step then lasts about 8 s of wall time."""
+MAX_PHYSICS_STEPS = 1_000_000_000
+"""Physics steps in a whole run: about 2 h 15 min at 8 us a step before any controller or
+record time; beyond it a run is a mistake (and 1e308 s overflows the step count)."""
+
+def check_bound(values, limit: float, unit: str, field: str) -> None:
+    """ConfigError naming ``field`` unless every |value| <= ``limit`` (see the MAX_* constants)."""
+    worst = max((abs(v) for v in values), default=0.0)
+    if worst > limit:
+        raise ConfigError(f"found {list(values)}, expected values within +-{limit:g} {unit}", field=field)
+
+
+def check_steps(duration: float, control_dt: float, physics_dt: float) -> None:
+    """The run's time steps: control.dt an integer multiple of physics.dt and no longer than the
+    run, at most MAX_SUBSTEPS physics steps per control step and MAX_PHYSICS_STEPS in all."""
+    ratio = control_dt / physics_dt
+    if ratio > MAX_SUBSTEPS:
+        raise ConfigError(f"physics.dt = {physics_dt:g} s needs {ratio:.3g} physics steps per control step "
+                          f"(control.dt = {control_dt:g} s), expected at most {MAX_SUBSTEPS:.0e}",
+                          field="physics.dt")
+    if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
+        raise ConfigError(
+            f"control.dt = {control_dt} s is not an integer multiple of physics.dt = "
+            f"{physics_dt} s (ratio {ratio:.6g})", field="control.dt")
+    if control_dt > duration * (1 + 1e-9):
+        raise ConfigError(f"control.dt = {control_dt:g} s is longer than the whole run (duration = {duration:g} s)",
+                          field="control.dt")
+    if duration / physics_dt > MAX_PHYSICS_STEPS:
+        raise ConfigError(f"duration = {duration:g} s is {duration / physics_dt:.3g} physics steps of "
+                          f"{physics_dt:g} s, expected at most {MAX_PHYSICS_STEPS:.0e}", field="duration")
+
 
 Vec2 = Annotated[tuple, Vec(2)]
 Vec3 = Annotated[tuple, Vec(3)]
@@ -56,6 +107,11 @@ class InitialState:
     euler_deg: Vec3 = (0.0, 0.0, 0.0)
     linear_velocity: Vec3 = (0.0, 0.0, 0.0)
     angular_velocity_deg: Vec3 = (0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        check_bound(self.position, MAX_COORDINATE_M, "m", "position")
+        check_bound(self.linear_velocity, MAX_VEHICLE_SPEED_M_S, "m/s", "linear_velocity")
+        check_bound(self.angular_velocity_deg, MAX_VEHICLE_TURN_DEG_S, "deg/s", "angular_velocity_deg")
 
     @property
     def eta(self) -> np.ndarray:
@@ -108,6 +164,11 @@ class CurrentSpec:
                                   field=name)
         if self.speed is not None and self.speed.mean < 0:
             raise ConfigError(f"a speed must be >= 0, found mean = {self.speed.mean}", field="speed.mean")
+        check_bound(self.velocity, MAX_CURRENT_M_S, "m/s", "velocity")
+        check_bound(self.amplitude, MAX_CURRENT_M_S, "m/s", "amplitude")
+        if self.speed is not None:
+            check_bound((self.speed.mean, self.speed.sigma), MAX_CURRENT_M_S, "m/s", "speed")
+        check_bound((self.center_east, self.width), MAX_COORDINATE_M, "m", "center_east")
 
 
 @dataclass(frozen=True)
@@ -117,6 +178,10 @@ class Waypoint:
     position: Vec3
     tolerance: PositiveFloat = 1.0
     heading_deg: float | None = None
+
+    def __post_init__(self):
+        check_bound(self.position, MAX_COORDINATE_M, "m", "position")
+        check_bound((self.tolerance,), MAX_COORDINATE_M, "m", "tolerance")
 
 
 @dataclass(frozen=True)
@@ -139,12 +204,25 @@ class Obstacle:
     loop: bool = True
 
     def __post_init__(self):
+        check_safe_name(self.name, field="name")
         if self.type == "ship":
             if self.hull is None or len(self.path) < 2:
                 raise ConfigError("a ship needs hull = [length, beam] and a path of >= 2 points",
                                   field="hull" if self.hull is None else "path")
             if min(self.hull) <= 0:
                 raise ConfigError(f"hull sizes must be > 0, found {list(self.hull)}", field="hull")
+            for size, limit, what in zip(self.hull, MAX_HULL_M, ("length", "beam")):
+                if size > limit:
+                    raise ConfigError(f"a hull {what} of {size:g} m is beyond any ship's (at most {limit:g} m)",
+                                      field="hull")
+            if self.draft > MAX_DRAFT_M:
+                raise ConfigError(f"a draft of {self.draft:g} m is beyond any ship's (at most {MAX_DRAFT_M:g} m)",
+                                  field="draft")
+            if self.speed > MAX_SHIP_SPEED_M_S:
+                raise ConfigError(f"a ship speed of {self.speed:g} m/s is beyond any ship's "
+                                  f"(at most {MAX_SHIP_SPEED_M_S:g} m/s)", field="speed")
+            for i, point in enumerate(self.path):
+                check_bound(point, MAX_COORDINATE_M, "m", f"path[{i}]")
         else:
             if self.position is None:
                 raise ConfigError(f"a {self.type} needs a position", field="position")
@@ -152,6 +230,13 @@ class Obstacle:
             if len(self.size) != need or min(self.size) <= 0:
                 raise ConfigError(f"a {self.type} needs size = {need} positive numbers, found {list(self.size)}",
                                   field="size")
+            check_bound(self.position, MAX_COORDINATE_M, "m", "position")
+            check_bound(self.size, MAX_COORDINATE_M, "m", "size")
+
+    @property
+    def scene_names(self) -> tuple[str, ...]:
+        """The MJCF names this obstacle adds to the scene (see :func:`uwsim.world.compose_scene`)."""
+        return (self.name, f"{self.name}_hull") if self.type == "ship" else (self.name,)
 
 
 @dataclass(frozen=True)
@@ -191,17 +276,15 @@ class Scenario:
     outputs: Outputs = Outputs()
 
     def __post_init__(self):
+        check_safe_name(self.name, field="name")
         if self.vehicle not in vehicle_names():
             raise ConfigError(f"unknown vehicle '{self.vehicle}'; expected one of {vehicle_names()}",
                               field="vehicle")
-        ratio = self.control.dt / self.physics.dt
-        if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
-            raise ConfigError(
-                f"control.dt = {self.control.dt} s is not an integer multiple of physics.dt = "
-                f"{self.physics.dt} s (ratio {ratio:.6g})", field="control.dt")
-        names = [o.name for o in self.obstacles]
+        check_steps(self.duration, self.control.dt, self.physics.dt)
+        names = [n for o in self.obstacles for n in o.scene_names]
         if len(set(names)) != len(names):
-            raise ConfigError(f"obstacle names must be unique, found {names}", field="obstacles")
+            raise ConfigError(f"obstacle names must be unique (a ship also adds '<name>_hull'), found {names}",
+                              field="obstacles")
 
     @property
     def substeps(self) -> int:
@@ -228,38 +311,168 @@ def scenario_names() -> list[str]:
 
 
 def resolve_scenario_path(name_or_path: str) -> Path:
-    """A shipped scenario name ("lauv_dive") or a path to a TOML file."""
+    """A path to a scenario file, or a shipped scenario name ("lauv_dive").
+
+    A folder is never a scenario file: a folder ``./lauv_seed003`` (left by ``--out``) does
+    not hide the shipped scenario of that name.
+    """
     path = Path(name_or_path)
-    if path.suffix == ".toml" or path.exists():
-        return path
+    if path.is_file() or (path.suffix == ".toml" and not path.exists()):
+        return path  # a missing .toml is reported by read_toml, naming it
     shipped = data_dir("scenarios") / f"{name_or_path}.toml"
-    if shipped.is_file():
+    if SAFE_NAME.fullmatch(name_or_path) and shipped.is_file():
         return shipped
-    raise ConfigError(f"no scenario file or shipped scenario named '{name_or_path}'; "
-                      f"shipped: {', '.join(scenario_names())}", file=name_or_path)
+    what = "is a folder, not a scenario file, and names no" if path.is_dir() else "is no scenario file and no"
+    raise ConfigError(f"{what} shipped scenario; shipped: {', '.join(scenario_names())}", file=name_or_path)
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Read and validate a scenario (a shipped name or a file path)."""
+    """Read and validate a scenario (a shipped name or a file path), against its vehicle too:
+    controller settings, fault values, obstacle names and the start clear of obstacles."""
     path = resolve_scenario_path(str(name_or_path))
-    table = read_toml(path)
-    scenario = load_typed(Scenario, table, file=str(path))
+    file = str(path)
+    scenario = load_typed(Scenario, read_toml(path), file=file)
     from .controllers import load_controller_config  # validates the name and the settings
 
     type_name, settings = load_controller_config(scenario.control.controller, scenario.control.settings,
-                                                 file=str(path), field="control", vehicle=scenario.vehicle)
-    names = actuator_names(scenario.vehicle)
+                                                 file=file, field="control", vehicle=scenario.vehicle)
+    for check in (_check_controller, _check_faults, _check_obstacle_names, _check_start_clear):
+        try:
+            check(scenario, type_name, settings)
+        except ConfigError as exc:
+            if exc.file is not None:
+                raise
+            raise ConfigError(exc.message, file=file, field=exc.field) from exc
+    return scenario
+
+
+def _check_controller(scenario: Scenario, type_name: str, settings) -> None:
+    """The settings' vector lengths and bounds against the vehicle's inputs, as the controller's
+    reset sizes them (open loop: actuator commands; MPCs: one weight and bound per input)."""
     if type_name == "open_loop":
+        names = actuator_names(scenario.vehicle)
         for i, entry in enumerate(settings.schedule):
             if entry.actuators is not None and len(entry.actuators) != len(names):
                 raise ConfigError(f"expected {len(names)} actuator commands ({', '.join(names)}), "
-                                  f"found {len(entry.actuators)}", file=str(path),
-                                  field=f"control.settings.schedule[{i}].actuators")
+                                  f"found {len(entry.actuators)}", field=f"control.settings.schedule[{i}].actuators")
+    if type_name not in ("linear_mpc", "nmpc"):
+        return
+    n_u = mpc_input_count(settings, scenario.vehicle)
+    inputs = "actuators" if settings.inputs == "actuators" else "body-wrench inputs"
+    for name, allow_empty in (("r_diag", False), ("rd_diag", True)):
+        found = len(getattr(settings, name))
+        if found != n_u and not (allow_empty and found == 0):
+            raise ConfigError(f"expected {n_u} weights (one per input: {n_u} {inputs} of '{scenario.vehicle}')"
+                              f"{' or none' if allow_empty else ''}, found {found}", field=f"control.settings.{name}")
+
+
+def mpc_input_count(settings, vehicle: str) -> int:
+    """The number of inputs an MPC with these settings has on ``vehicle`` (6 body-wrench inputs,
+    or one per actuator), through the controllers' own ``input_setup``, which also checks the
+    input bounds (lengths, and input_min <= input_max with the actuators' own limits).
+
+    The state weights are always 12 (``q_diag``): the lagged actuator outputs that
+    ``actuator_dynamics = "states"`` adds to the model state are weighed through R, not Q."""
+    from .actuators import actuator_set_for
+    from .controllers.mpc_common import input_setup
+    from .params import load_params
+
+    try:
+        input_map, *_ = input_setup(settings, load_params(vehicle), None, actuator_set_for(vehicle))
+    except ConfigError as exc:
+        raise ConfigError(exc.message, field=f"control.settings.{exc.field}") from exc
+    return input_map.n_u
+
+
+def _check_faults(scenario: Scenario, type_name: str, settings) -> None:
+    """Each fault names an actuator of the vehicle and a stuck value within its range."""
+    from .actuators import actuator_set_for
+
+    if not scenario.faults:
+        return
+    actuators = actuator_set_for(scenario.vehicle)
     for i, fault in enumerate(scenario.faults):
-        if fault.actuator not in names:
+        if fault.actuator not in actuators.names:
             raise ConfigError(f"unknown actuator '{fault.actuator}' of vehicle '{scenario.vehicle}'; "
-                              f"expected one of {list(names)}", file=str(path), field=f"faults[{i}].actuator")
-    return scenario
+                              f"expected one of {list(actuators.names)}", field=f"faults[{i}].actuator")
+        try:
+            actuators.set_fault(fault.actuator, fault.value, fault.time)  # the run's own check
+        except ConfigError as exc:
+            raise ConfigError(exc.message, field=f"faults[{i}].value") from exc
+
+
+def _check_obstacle_names(scenario: Scenario, type_name: str, settings) -> None:
+    """Obstacle names must not be names of the vehicle's scene (its bodies, geoms, sites...)."""
+    taken = scene_names(scenario.vehicle)
+    for i, o in enumerate(scenario.obstacles):
+        clash = [n for n in o.scene_names if n in taken]
+        if clash:
+            raise ConfigError(f"'{clash[0]}' is already a name in the scene of vehicle '{scenario.vehicle}'; "
+                              f"expected a name not among {sorted(taken)}", field=f"obstacles[{i}].name")
+
+
+def _check_start_clear(scenario: Scenario, type_name: str, settings) -> None:
+    """No obstacle (a ship where it is at t = 0) may touch the vehicle's bounding sphere at the start."""
+    from .world import ship_from_obstacle
+
+    radius = vehicle_radius(scenario.vehicle)
+    p = np.asarray(scenario.initial.position, float)
+    for i, o in enumerate(scenario.obstacles):
+        if o.type == "ship":
+            ship = ship_from_obstacle(o)
+            center, psi = ship.pose_at(0.0)
+            c, s = math.cos(psi), math.sin(psi)
+            d = p - (center + ship.box_center_n)
+            local = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]])  # into the hull's frame
+            gap = _box_gap(local, ship.half_size_mj)
+        else:
+            gap = obstacle_gap(o, p)
+        if gap < radius:
+            raise ConfigError(f"the vehicle starts at {list(scenario.initial.position)}, {max(gap, 0.0):.3g} m from "
+                              f"this {o.type}: it must start clear of it by its bounding radius "
+                              f"({radius:.3g} m)", field=f"obstacles[{i}]")
+
+
+def _box_gap(d: np.ndarray, half: np.ndarray) -> float:
+    """Distance (m) from a point at offset d from a box's centre (in its axes) to the box (0 inside)."""
+    return float(np.linalg.norm(np.maximum(np.abs(d) - half, 0.0)))
+
+
+def obstacle_gap(o: Obstacle, p_n: np.ndarray) -> float:
+    """Distance (m) from NED point p_n to a static obstacle (0 inside). Boxes are axis-aligned and
+    cylinders vertical (MuJoCo's world axes are NED's up to signs, so half sizes carry over)."""
+    d = np.asarray(p_n, float) - np.asarray(o.position, float)
+    if o.type == "sphere":
+        return max(float(np.linalg.norm(d)) - o.size[0], 0.0)
+    if o.type == "box":
+        return _box_gap(d, np.asarray(o.size, float))
+    radial = max(float(np.hypot(d[0], d[1])) - o.size[0], 0.0)
+    axial = max(abs(float(d[2])) - o.size[1], 0.0)
+    return float(np.hypot(radial, axial))
+
+
+def scene_names(vehicle: str) -> frozenset[str]:
+    """Every name in a vehicle's compiled scene.xml (bodies, geoms, sites, joints, materials...)."""
+    from .mjutil import compile_model
+
+    model = compile_model(path=str(vehicle_dir(vehicle) / "scene.xml"))
+    return frozenset(n.decode() for n in model.names.split(b"\0") if n)
+
+
+def vehicle_radius(vehicle: str) -> float:
+    """Radius (m) of a sphere about the vehicle's body origin enclosing all its geoms."""
+    import mujoco
+
+    from .mjutil import compile_model
+    from .params import load_params
+
+    model = compile_model(path=str(vehicle_dir(vehicle) / "scene.xml"))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, load_params(vehicle).body)
+    origin = data.xpos[body]
+    return max(float(np.linalg.norm(data.geom_xpos[g] - origin) + model.geom_rbound[g])
+               for g in range(model.ngeom) if model.geom_bodyid[g] == body)
 
 
 def actuator_names(vehicle: str) -> tuple[str, ...]:

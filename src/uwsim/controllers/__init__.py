@@ -55,7 +55,7 @@ def load_controller_config(name: str, overrides: dict | None = None, *, file: st
     ``vehicle``: the scenario's vehicle, checked against the file's ``vehicle`` when it names one.
     """
     path = data_dir("controllers") / f"{name}.toml"
-    if not path.is_file():
+    if name not in controller_names():  # a name, never a path out of controllers/
         raise ConfigError(f"unknown controller '{name}'; expected one of {controller_names()}",
                           file=file, field=f"{field}.controller")
     spec = load_typed(ControllerFile, read_toml(path), file=str(path))

@@ -70,6 +70,7 @@ from .mpc_common import (
     SoftBound,
     blas_single_thread,
     check_actuator_names,
+    check_mpc_vectors,
     input_command,
     input_setup,
 )
@@ -584,7 +585,7 @@ class LinearMPCSettings:
     Empty bounds for wrench inputs: +-20 each.
     """
 
-    horizon: int = 20
+    horizon: Annotated[int, Positive()] = 20
     q_diag: tuple[float, ...] = (1.0,) * 12
     r_diag: tuple[float, ...] = (1e-3,) * 6
     rd_diag: tuple[float, ...] = ()
@@ -610,8 +611,11 @@ class LinearMPCSettings:
     fallback: FallbackSettings = FallbackSettings()
     eps_abs: Annotated[float, Positive()] = 1e-5
     eps_rel: Annotated[float, Positive()] = 1e-5
-    max_iter: int = 4000
+    max_iter: Annotated[int, Positive()] = 4000
     polish: bool = False
+
+    def __post_init__(self):
+        check_mpc_vectors(self)
 
 
 class Fallback:
@@ -851,14 +855,19 @@ class Seed003Settings:
     """
 
     pid: LauvPidSettings = LauvPidSettings(speed=1.5, depth=11.0)
-    prediction_horizon: int = 37
-    control_horizon: int = 4
+    prediction_horizon: Annotated[int, Positive()] = 37
+    control_horizon: Annotated[int, Positive()] = 4
     r_bar: Annotated[float, Positive()] = 20.0
     yaw_moment_per_rad: Annotated[float, Positive()] = 17.8
     rudder_max_deg: Annotated[float, Positive()] = 25.0
     rudder_rate_max_deg: Annotated[float, Positive()] = 60.0
     follow_targets: bool = False
     heading_deg: float = 0.0
+
+    def __post_init__(self):
+        if self.control_horizon > self.prediction_horizon:
+            raise ConfigError(f"control_horizon = {self.control_horizon} exceeds prediction_horizon = "
+                              f"{self.prediction_horizon} (Nc <= Np)", field="control_horizon")
 
 
 class LauvSeed003Controller:

@@ -109,7 +109,32 @@ class FallbackSettings:
     """
 
     max_solve_time: Annotated[float, NonNegative()] = 0.0
-    max_shift: int = 10
+    max_shift: Annotated[int, NonNegative()] = 10
+
+
+def check_mpc_vectors(settings) -> None:
+    """The vectors of an MPC's settings that need no vehicle (ConfigError naming the field):
+    12 state weights, weights >= 0, input bounds ordered where both are given, rates > 0.
+    Their lengths per input are checked against the vehicle with the scenario."""
+    if len(settings.q_diag) != len(STATE_NAMES):
+        raise ConfigError(f"expected {len(STATE_NAMES)} state weights ({', '.join(STATE_NAMES)}), "
+                          f"found {len(settings.q_diag)}", field="q_diag")
+    for name in ("q_diag", "r_diag", "rd_diag"):
+        values = getattr(settings, name)
+        if any(w < 0 for w in values):
+            raise ConfigError(f"weights must be >= 0, found {list(values)}", field=name)
+    lo, hi = settings.input_min, settings.input_max
+    if lo and hi:
+        if len(lo) != len(hi):
+            raise ConfigError(f"input_min has {len(lo)} entries and input_max {len(hi)}; expected one each "
+                              f"per input", field="input_max")
+        bad = [i for i, (a, b) in enumerate(zip(lo, hi)) if a > b]
+        if bad:
+            raise ConfigError(f"input_min[{bad[0]}] = {lo[bad[0]]} exceeds input_max[{bad[0]}] = {hi[bad[0]]}",
+                              field="input_min")
+    if any(not r > 0 for r in settings.input_rate_max):
+        raise ConfigError(f"rate limits must be > 0 (per second), found {list(settings.input_rate_max)}",
+                          field="input_rate_max")
 
 
 # ------------------------------------------------------------ references

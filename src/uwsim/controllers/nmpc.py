@@ -77,6 +77,7 @@ from .mpc_common import (
     SoftBound,
     blas_single_thread,
     check_actuator_names,
+    check_mpc_vectors,
     input_command,
     input_setup,
 )
@@ -651,7 +652,7 @@ class ObstacleSettings:
     """Moving ships as soft obstacles: the horizontal distance to each predicted ship centre
     must stay above ``radius`` + ``clearance`` (m); at most ``max_obstacles`` (0: none)."""
 
-    max_obstacles: int = 0
+    max_obstacles: Annotated[int, NonNegative()] = 0
     radius: Annotated[float, NonNegative()] = 5.0
     clearance: Annotated[float, NonNegative()] = 2.0
     weight: Annotated[float, Positive()] = 1e5
@@ -676,10 +677,14 @@ class MinTimeSettings:
     T_min: Annotated[float, Positive()] = 0.5
     T_max: Annotated[float, Positive()] = 6.0
     weight: Annotated[float, Positive()] = 1000.0
-    rk4_substeps: int = 2
+    rk4_substeps: Annotated[int, Positive()] = 2
     goal: Annotated[tuple, Vec(2)] | None = None
     goal_tolerance: Annotated[float, Positive()] = 0.5
     hold_radius: Annotated[float, Positive()] = 1.0
+
+    def __post_init__(self):
+        if self.T_min > self.T_max:
+            raise ConfigError(f"T_min = {self.T_min} s exceeds T_max = {self.T_max} s", field="T_min")
 
 
 @dataclass(frozen=True)
@@ -702,14 +707,14 @@ class NMPCSettings:
     limits bound the commands' change per step.
     """
 
-    horizon: int = 20
+    horizon: Annotated[int, Positive()] = 20
     prediction_dt: Annotated[float, Positive()] | None = None
     solver: Literal["ipopt", "sqp", "rti", "fatrop"] = "ipopt"
     qpsol: Literal["osqp", "qrqp"] = "osqp"
     sqp_iterations: Annotated[int, Positive()] = 1  # Gauss-Newton QPs per step ("sqp" and "rti")
-    ipopt_max_iter: int = 100  # iteration limit of the interior-point solvers ("ipopt" and "fatrop")
+    ipopt_max_iter: Annotated[int, Positive()] = 100  # iteration limit of the interior-point solvers ("ipopt" and "fatrop")
     ipopt_tol: Annotated[float, Positive()] = 1e-6  # their convergence tolerance
-    rk4_substeps: int = 1
+    rk4_substeps: Annotated[int, Positive()] = 1
     q_diag: tuple[float, ...] = (1.0,) * 12
     r_diag: tuple[float, ...] = (1e-3,) * 6
     rd_diag: tuple[float, ...] = ()
@@ -734,6 +739,7 @@ class NMPCSettings:
     fallback: FallbackSettings = FallbackSettings()
 
     def __post_init__(self):
+        check_mpc_vectors(self)
         if self.solver == "fatrop" and self.mode == "min_time":
             raise ConfigError("the minimum-time problem's free final time T couples all stages, which FATROP's "
                               "stage-wise structure cannot hold: use solver ipopt, sqp or rti with it",
