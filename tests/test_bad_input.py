@@ -189,3 +189,12 @@ def test_numpy_scalars_are_numbers():
     sim.step(np.int64(2))
     assert sim.time == pytest.approx(2 * sim.dt)
     assert sim.actuators.faults["thruster_h1"].value == 10.0
+
+
+def test_command_line_duration_is_checked_like_the_file(tmp_path, capsys):
+    """--duration 1e308 (an overflow in the runner before) is refused, naming --duration; no folder."""
+    out = tmp_path / "run"
+    assert main(["run", "odin_station_keeping", "--duration", "1e308", "--out", str(out), "--no-progress"]) == 2
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("uwsim: error: --duration: duration: ")
+    assert not out.exists()

@@ -191,6 +191,7 @@ class Obstacle:
     Static: position (m, NED) and size (m: sphere [radius]; box [half x, y, z];
     cylinder [radius, half height]). Ship: hull [length, beam] (m), draft (m),
     path of NED [north, east] points (m), speed (m/s), loop (restart at the start).
+    ``name`` matches :data:`uwsim.config.SAFE_NAME` and is no name of the vehicle's scene.
     """
 
     name: str
@@ -259,7 +260,10 @@ class Outputs:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A whole run: vehicle, start, water, goals, obstacles, controller, faults, outputs."""
+    """A whole run: vehicle, start, water, goals, obstacles, controller, faults, outputs.
+
+    ``name`` names the run folder: it matches :data:`uwsim.config.SAFE_NAME`.
+    """
 
     name: str
     vehicle: str
@@ -302,7 +306,10 @@ class Scenario:
             if seed < 0:
                 raise ConfigError(f"must be >= 0, found {seed}", field="--seed")
             changes["seed"] = int(seed)
-        return dataclasses.replace(self, **changes)
+        try:
+            return dataclasses.replace(self, **changes)
+        except ConfigError as exc:  # e.g. a duration shorter than the control period
+            raise ConfigError(f"{exc.field}: {exc.message}", field="--duration") from exc
 
 
 def scenario_names() -> list[str]:
