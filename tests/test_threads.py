@@ -44,10 +44,16 @@ def make_user():
     return model, data, calls, damper
 
 
-def simulator_run(current):
+def make_simulator(current):
+    """Built before the other thread steps: MuJoCo's compiler cannot run with a Python callback
+    in the slot, so a Simulator empties it while it compiles its model (uwsim.mjutil)."""
     sim = Simulator("lauv", dt=0.005, current=current)
     sim.reset(eta=[0, 0, 5, 0, 0, 0], nu=[1.0, 0, 0, 0, 0, 0.1])
     sim.apply_body_wrench([8.0, 0, 0, 0, 0, 0.5])
+    return sim
+
+
+def simulator_run(sim):
     sim.step(2000)
     return sim.eta.copy()
 
@@ -61,13 +67,14 @@ def test_user_callback_in_another_thread_keeps_working(current):
     try:
         alone_qpos, alone_calls = user_run(model, data, calls)
         assert alone_calls == USER_STEPS  # Euler: one passive call per step
-        sim_alone = simulator_run(current)
+        sim_alone = simulator_run(make_simulator(current))
 
         calls[0] = 0
         result = {}
+        sim = make_simulator(current)
         worker = threading.Thread(target=lambda: result.update(user=user_run(model, data, calls)))
         worker.start()
-        sim_eta = simulator_run(current)
+        sim_eta = simulator_run(sim)
         worker.join()
     finally:
         mujoco.set_mjcb_passive(None)

@@ -10,7 +10,10 @@ with its own passive callback) keep working: while a Simulator steps,
 :func:`water_callback` forwards every call for another MjData to the callback
 that was in the slot before. A callback *installed* by another thread while a
 Simulator steps would silently take the water away from it; that is detected
-when the block ends and raised as :class:`CallbackReplaced`.
+when the block ends and raised as :class:`CallbackReplaced`. Compiling a model
+(building a Simulator) still empties the slot for the compile: MuJoCo's compiler
+fails with any Python callback installed, so build Simulators before another
+thread starts stepping with a Python callback of its own.
 """
 
 from __future__ import annotations
