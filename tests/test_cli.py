@@ -173,7 +173,7 @@ def test_interrupted_run_leaves_readable_records(tmp_path):
     time.sleep(1.5)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 1, err
+    assert proc.returncode == 130, err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "interrupted"
     assert 0 < summary["metrics"]["sim_time_s"] < 600

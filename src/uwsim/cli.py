@@ -1,14 +1,29 @@
-"""The ``uwsim`` command line: run, validate, list, view.
+"""The ``uwsim`` command line: run, validate, list, view, repair.
 
-Exit codes: 0 success, 1 a run that did not complete (interrupted, diverged,
-controller error), 2 bad input (scenario, arguments, existing run folder).
+Exit codes, one per outcome:
+
+- 0: success (``run``: status ``completed``, even if a signal came after the
+  simulation ended: the records were still finished; ``repair``: records repaired
+  or nothing to repair);
+- 1: a run that failed (status ``diverged``, ``controller_error`` or ``error``);
+- 2: bad input: a scenario, an argument, an ``--out`` that exists and is not
+  empty, is claimed by another run (of two runs started into one folder, one
+  gets it), holds a killed run, or cannot be written;
+- 130: a run stopped by SIGINT (Ctrl-C), status ``interrupted``;
+- 143: a run stopped by SIGTERM, status ``interrupted`` (``stopped_by``: ``SIGTERM``).
+
+Either signal stops the run at its next control step (or within 1000 physics
+steps); every further signal is noted in ``summary.json`` and never cuts the
+close of the records, the plots or the summary short.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -33,13 +48,28 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("list", help="list shipped vehicles, controllers and scenarios")
     view = sub.add_parser("view", help="open a run's Rerun recording in the Rerun viewer")
     view.add_argument("run", type=Path, help="run folder (or its run.rrd)")
+    repair = sub.add_parser("repair", help="recover the records of a killed run (indexed run.mcap, run.rrd, "
+                                           "summary with status killed)")
+    repair.add_argument("run", type=Path, help="run folder")
     return p
 
 
+class _Terminated(BaseException):
+    """SIGTERM outside a run's own handling (before it starts or after it ends)."""
+
+
+def _terminate(signum, frame):
+    raise _Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; returns its exit code (see the module docstring)."""
     args = _parser().parse_args(argv)
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminate) if main_thread else None
     try:
-        return {"run": _run, "validate": _validate, "list": _list, "view": _view}[args.command](args)
+        return {"run": _run, "validate": _validate, "list": _list, "view": _view,
+                "repair": _repair}[args.command](args)
     except ConfigError as exc:
         print(f"uwsim: error: {exc}", file=sys.stderr)
         return 2
@@ -48,7 +78,13 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     except KeyboardInterrupt:
         print("uwsim: interrupted", file=sys.stderr)
-        return 130
+        return 128 + signal.SIGINT
+    except _Terminated:
+        print("uwsim: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def _run(args) -> int:
@@ -57,25 +93,64 @@ def _run(args) -> int:
 
     path = resolve_scenario_path(args.scenario)
     scenario = load_scenario(path).with_changes(duration=args.duration, seed=args.seed)
-    out = args.out or Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"{out} exists and is not a folder", field="--out")
-    if out.exists() and any(out.iterdir()) and not args.overwrite:
-        raise ConfigError(f"run folder already exists and is not empty: {out} (use --overwrite or another --out)",
-                          field="--out")
-    if args.overwrite and out.exists():
-        for name in ("run.mcap", "run.rrd", "summary.json", "states.png", "commands.png", "errors.png"):
-            (out / name).unlink(missing_ok=True)
-    print(f"uwsim: running {scenario.name} ({scenario.vehicle}, {scenario.duration:g} s) into {out}",
-          file=sys.stderr)
-    summary = run_scenario(scenario, out, source=str(path), progress=not args.no_progress)
+    with _claim_out(args, scenario.name) as folder:
+        out = folder.path
+        print(f"uwsim: running {scenario.name} ({scenario.vehicle}, {scenario.duration:g} s) into {out}",
+              file=sys.stderr)
+        try:
+            summary = run_scenario(scenario, out, source=str(path), progress=not args.no_progress, folder=folder)
+        except OSError as exc:
+            raise _out_error(exc, out) from None
     m = summary["metrics"]
     rtf = m.get("real_time_factor")
+    late = [f"{s['signal']} during {s['during']}" for s in summary["signals"]
+            if summary["status"] != "interrupted"]
     print(f"uwsim: {summary['status']}: {m['sim_time_s']:.2f} s simulated"
           + (f", {rtf:.1f}x real time" if rtf else "")
-          + (f"; {summary['message']}" if summary["message"] else ""), file=sys.stderr)
+          + (f"; {summary['message']}" if summary["message"] else "")
+          + (f"; {', '.join(late)} noted, records finished" if late else ""), file=sys.stderr)
     print(out)
-    return 0 if summary["status"] == "completed" else 1
+    return _exit_code(summary)
+
+
+def _claim_out(args, name: str):
+    """The claimed run folder: ``--out``, or ``runs/<name>-<time>`` (with ``-2``, ``-3``... when a
+    run started in the same second has it)."""
+    from .runfolder import FolderTaken, claim_run_folder
+
+    if args.out is not None:
+        return claim_run_folder(args.out, overwrite=args.overwrite, field="--out")
+    base = Path("runs") / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    for i in range(1, 100):
+        try:
+            return claim_run_folder(base if i == 1 else Path(f"{base}-{i}"), overwrite=False, field="--out")
+        except FolderTaken as exc:
+            taken = exc
+    raise taken
+
+
+def _exit_code(summary: dict) -> int:
+    """0 completed, 128 + the signal's number when stopped by a signal, 1 otherwise."""
+    if summary["status"] == "completed":
+        return 0
+    if summary["status"] == "interrupted":
+        return 128 + signal.Signals[summary["stopped_by"] or "SIGINT"].value
+    return 1
+
+
+def _out_error(exc: OSError, out: Path) -> Exception:
+    """An OSError writing into the run folder as a ConfigError naming --out (others unchanged)."""
+    if exc.filename is not None and Path(os.path.abspath(exc.filename)).is_relative_to(os.path.abspath(out)):
+        return ConfigError(f"cannot write {exc.filename}: {exc.strerror}", field="--out")
+    return exc
+
+
+def _repair(args) -> int:
+    from .repair import repair_run
+
+    report = repair_run(args.run)
+    print(f"uwsim: {report['message']}", file=sys.stderr)
+    return 0
 
 
 def _validate(args) -> int:

@@ -2,21 +2,25 @@
 
     state -> controller(t, eta, nu) -> command -> Simulator.step -> recorders
 
-Whatever stops the run (the end, Ctrl-C, a divergence, a controller error),
-the records written so far are closed properly and ``summary.json`` says what
-happened.
+Whatever stops the run (the end, Ctrl-C or SIGTERM, a divergence, a controller
+error), the records written so far are closed properly, the plots drawn and
+``summary.json`` says what happened. Signals are only noted while the records
+close, the plots are drawn and the summary is written, so these always finish.
+``summary.json`` says ``"running"`` from the start of a run to its end (a run
+killed outright leaves it so; ``uwsim repair`` then finishes its records).
 """
 
 from __future__ import annotations
 
-import json
 import math
+import os
 import platform
 import signal
 import sys
 import threading
 import time
 import uuid
+from contextlib import nullcontext
 from dataclasses import asdict, replace
 from pathlib import Path
 
@@ -28,6 +32,7 @@ from .currents import (ConstantCurrent, CurrentModel, FieldCurrent, GaussMarkovC
                        GaussMarkovCurrent)
 from .errors import ConfigError, SimulationDiverged, UwsimError
 from .recording import Geom, McapRecorder, RerunRecorder, SceneDescription, StepRecord, finite_or_null
+from .runfolder import RunFolder, claim_run_folder, write_json_atomic
 from .scenario import CurrentSpec, Scenario
 from .simulator import Simulator
 from .world import compose_scene, ships_positions_ne
@@ -124,10 +129,16 @@ class Run:
         thrusters = [(th.name, th.r_b, th.e_b) for th in self.sim.actuators.thrusters]
         return SceneDescription(self.scenario.vehicle, geoms, waypoints, obstacles, ships, fins, thrusters)
 
-    def execute(self) -> dict:
-        """Run to the end (or until stopped) and write the summary; returns it."""
+    def execute(self, folder: RunFolder | None = None) -> dict:
+        """Run to the end (or until stopped), close the records, draw the plots and write the
+        summary; returns it. ``folder`` is the claimed run folder (claimed here when None)."""
+        claim = nullcontext(folder) if folder is not None else claim_run_folder(self.out_dir, field="out_dir")
+        with claim, _StopSignals() as stop:
+            return self._execute(stop, _TestHolds.from_env(self.out_dir))
+
+    def _execute(self, stop: "_StopSignals", holds: "_TestHolds") -> dict:
+        """The run proper: signals only set ``stop``'s flags, so nothing below is cut short."""
         s, sim = self.scenario, self.sim
-        self.out_dir.mkdir(parents=True, exist_ok=True)
         scene = self._scene_description()
         recorders = []
         history = _Decimator()
@@ -139,7 +150,7 @@ class Run:
         bar = None
         info = ControllerInfo()
         command = Command(wrench_b=np.zeros(6))
-        stop = _StopOnSigint()
+        self._write_summary(self._summary("running", "", stats, 0.0, None, stop))
         try:
             if s.outputs.mcap:
                 recorders.append(McapRecorder(self.out_dir / "run.mcap", scene))
@@ -151,8 +162,7 @@ class Run:
             self.controller.reset(self.context)
             bar = _progress_bar(s.duration, self.progress)
             for k in range(n_control):
-                if stop.requested:
-                    raise KeyboardInterrupt
+                stop.check()
                 t = sim.time
                 ship_poses = self._move_ships(t)
                 eta, nu = sim.eta, sim.nu
@@ -163,11 +173,12 @@ class Run:
                     rec.log(record)
                 history.add((t, eta, nu, sim.applied_wrench))
                 self._account(stats, info, eta, nu, t)
-                sim.step(s.substeps)
+                self._advance(s.substeps, stop, lambda: holds.at("physics", k))
                 if bar is not None:
                     bar.show(sim.time, time.perf_counter() - wall0)
-        except KeyboardInterrupt:
-            status, message = "interrupted", f"interrupted by the user at t = {sim.time:.3f} s"
+        except (_Stopped, KeyboardInterrupt):
+            status = "interrupted"
+            message = f"interrupted by {stop.first or 'SIGINT'} at t = {sim.time:.3f} s"
         except SimulationDiverged as exc:
             status, message = "diverged", str(exc)
         except ControllerFailed as exc:
@@ -177,9 +188,10 @@ class Run:
         except Exception as exc:  # a bug or bad input: still leave readable records
             status, message = "error", f"{type(exc).__name__}: {exc}"
         finally:
-            stop.restore()
+            stop.phase = "close"
             if bar is not None:
                 bar.close()
+            holds.at("close")
             try:
                 final = self._final_record(recorders, history, status, info, command)
             except Exception as exc:  # the records up to here still get closed below
@@ -189,14 +201,43 @@ class Run:
             for rec in recorders:
                 rec.close()
         wall = time.perf_counter() - wall0
-        summary = self._summary(status, message, stats, wall, final)
-        (self.out_dir / "summary.json").write_text(
-            json.dumps(finite_or_null(summary), indent=2, allow_nan=False, default=_json_default))
-        if s.outputs.plots:
-            from .plots import write_plots
-
-            write_plots(self.out_dir, history.rows, self.targets)
+        stop.phase = "plots"
+        holds.at("plots")
+        plots = self._plots(history.rows)
+        stop.phase = "summary"
+        summary = self._summary(status, message, stats, wall, final, stop)
+        summary["plots"] = plots
+        self._write_summary(summary)
         return summary
+
+    def _advance(self, n: int, stop: "_StopSignals", after_first_chunk) -> None:
+        """``n`` physics steps in chunks of PHYSICS_CHUNK, looking at the stop flag between chunks
+        (a control period of very many physics steps still stops within one chunk)."""
+        done = 0
+        while done < n:
+            chunk = min(PHYSICS_CHUNK, n - done)
+            self.sim.step(chunk)
+            if done == 0:
+                after_first_chunk()
+            done += chunk
+            if done < n:
+                stop.check()
+
+    def _plots(self, rows) -> dict:
+        """Draw the plots (all of them, whatever signal arrives); what was written, or why not."""
+        if not self.scenario.outputs.plots:
+            return {"written": [], "error": None}
+        from .plots import write_plots
+
+        try:
+            written = write_plots(self.out_dir, rows, self.targets)
+        except Exception as exc:  # the records are closed already: say what failed, keep the run's status
+            return {"written": [], "error": f"{type(exc).__name__}: {exc}"}
+        return {"written": [p.name for p in written], "error": None}
+
+    def _write_summary(self, summary: dict) -> None:
+        write_json_atomic(self.out_dir / "summary.json", finite_or_null(summary), indent=2, allow_nan=False,
+                          default=_json_default)
 
     def _move_ships(self, t: float) -> dict:
         poses = {}
@@ -277,7 +318,7 @@ class Run:
         history.add((sim.time, eta, nu, sim.applied_wrench))
         return record
 
-    def _summary(self, status, message, stats, wall, final) -> dict:
+    def _summary(self, status, message, stats, wall, final, stop: "_StopSignals") -> dict:
         import mujoco
 
         s, sim = self.scenario, self.sim
@@ -312,6 +353,9 @@ class Run:
             "scenario_file": self.source,
             "status": status,
             "message": message,
+            "stopped_by": stop.first if status == "interrupted" else None,
+            "signals": list(stop.received),
+            "pid": os.getpid(),
             "seed": s.seed,
             "versions": {"uwsim": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
                          "python": sys.version.split()[0], "platform": platform.platform()},
@@ -319,28 +363,82 @@ class Run:
         }
 
 
-class _StopOnSigint:
-    """Turns the first Ctrl-C into a request to stop at the next control step.
+class _Stopped(Exception):
+    """Raised by the run loop itself when a stop signal was received (never by a handler)."""
 
-    Stopping between steps never cuts a record in half; a second Ctrl-C
-    interrupts at once. Only the main thread can own signal handlers.
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+PHYSICS_CHUNK = 1000
+"""Physics steps between two looks at the stop flag within one control period."""
+
+
+class _StopSignals:
+    """SIGINT and SIGTERM become requests to stop, for the whole run and its close.
+
+    The handler only notes the signal (and the phase of the run it came in); the run loop
+    stops at its next look (``check``: each control step, every PHYSICS_CHUNK physics steps).
+    No signal ever raises inside a recorder, the close of the records, the plots or the
+    summary, so these always finish. Only the main thread can own signal handlers: in
+    another thread nothing is installed (and Ctrl-C goes to the main thread).
     """
 
     def __init__(self):
-        self.requested = False
-        self._previous = None
+        self.received: list[dict] = []  # {"signal": "SIGINT", "during": "run" | "close" | "plots" | "summary"}
+        self.phase = "run"
+        self._previous = {}
+
+    def __enter__(self) -> "_StopSignals":
         if threading.current_thread() is threading.main_thread():
-            self._previous = signal.signal(signal.SIGINT, self._handle)
+            for sig in STOP_SIGNALS:
+                self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for sig, previous in self._previous.items():
+            signal.signal(sig, previous)
+        self._previous = {}
 
     def _handle(self, signum, frame):
-        if self.requested:
-            raise KeyboardInterrupt
-        self.requested = True
+        self.received.append({"signal": signal.Signals(signum).name, "during": self.phase})
 
-    def restore(self):
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous)
-            self._previous = None
+    @property
+    def first(self) -> str | None:
+        """The name of the first stop signal received, or None."""
+        return self.received[0]["signal"] if self.received else None
+
+    def check(self) -> None:
+        """Raise _Stopped when a stop signal has arrived."""
+        if self.received:
+            raise _Stopped
+
+
+class _TestHolds:
+    """Test-only pauses at chosen moments, so a test can send a signal exactly there.
+
+    ``UWSIM_TEST_HOLD="physics:3,close"`` pauses after the first chunk of physics of control
+    step 3, and before the records close (other moments: ``plots``). At each, the run writes
+    ``<run folder>/.hold-<moment>`` and waits until the test removes it (at most 120 s).
+    """
+
+    def __init__(self, out_dir: Path, spec: str):
+        self.out_dir = out_dir
+        self._pending = {item.strip() for item in spec.split(",") if item.strip()}
+
+    @classmethod
+    def from_env(cls, out_dir: Path) -> "_TestHolds":
+        return cls(out_dir, os.environ.get("UWSIM_TEST_HOLD", ""))
+
+    def at(self, moment: str, step: int | None = None) -> None:
+        key = moment if step is None else f"{moment}:{step}"
+        if key not in self._pending:
+            return
+        self._pending.discard(key)
+        marker = self.out_dir / f".hold-{moment}"
+        marker.write_text(key)
+        deadline = time.monotonic() + 120.0
+        while marker.exists() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        marker.unlink(missing_ok=True)
 
 
 class _Progress:
@@ -378,8 +476,12 @@ def _json_default(x):
     raise TypeError(f"not JSON serialisable: {type(x).__name__}")
 
 
-def run_scenario(scenario: Scenario, out_dir: Path, *, source: str = "", progress: bool = True) -> dict:
-    """Build and execute a run; returns the summary written to ``out_dir/summary.json``."""
+def run_scenario(scenario: Scenario, out_dir: Path, *, source: str = "", progress: bool = True,
+                 folder: RunFolder | None = None) -> dict:
+    """Build and execute a run; returns the summary written to ``out_dir/summary.json``.
+
+    ``folder``: ``out_dir`` already claimed (``runfolder.claim_run_folder``); claimed here when None.
+    """
     if not isinstance(scenario, Scenario):
         raise ConfigError("expected a uwsim.scenario.Scenario", field="scenario")
-    return Run(scenario, out_dir, source=source, progress=progress).execute()
+    return Run(scenario, out_dir, source=source, progress=progress).execute(folder)
