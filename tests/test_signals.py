@@ -1,0 +1,244 @@
+"""Signals and stops, through `uwsim run` in a subprocess: a signal at each chosen moment still
+leaves complete, readable records, and says so with one exit code per outcome.
+
+The moments are made exact with the runner's test hook ``UWSIM_TEST_HOLD``: the run pauses
+at the named moment and writes ``<run folder>/.hold-<moment>``; the test sends its signals
+while the run waits there, then removes the file. Time limits below are timeouts only.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+from mcap.records import Message
+from mcap.stream_reader import StreamReader
+
+ENV = os.environ | {"MUJOCO_GL": "egl", "PYTHONUNBUFFERED": "1"}
+TIMEOUT = 180  # s, for any one process: a hang fails the test, it measures nothing
+PLOTS = ("states.png", "commands.png", "errors.png")
+LAUV_MESSAGES_PER_STEP = 12  # /tf x 6 (base_link, 4 fins, the ferry) and one on each other topic
+
+
+def start(out: Path, *args, hold: str = "") -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "uwsim.cli", "run", *map(str, args), "--out", str(out),
+                             "--no-progress"], env=ENV | {"UWSIM_TEST_HOLD": hold},
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_for_hold(proc: subprocess.Popen, out: Path, moment: str) -> Path:
+    """The hold marker, once the run waits at ``moment``."""
+    marker = out / f".hold-{moment}"
+    deadline = time.monotonic() + TIMEOUT
+    while not marker.exists():
+        if proc.poll() is not None:
+            pytest.fail(f"run ended (exit {proc.returncode}) before the hold at {moment}: {proc.stderr.read()}")
+        if time.monotonic() > deadline:
+            proc.kill()
+            pytest.fail(f"no hold at {moment} within {TIMEOUT} s")
+        time.sleep(0.02)
+    return marker
+
+
+def signal_at(proc, out, moment, *signals):
+    """Send ``signals`` while the run waits at ``moment``, then let it go on."""
+    marker = wait_for_hold(proc, out, moment)
+    for sig in signals:
+        proc.send_signal(sig)
+    marker.unlink()
+
+
+def finish(proc) -> tuple[int, str]:
+    _, err = proc.communicate(timeout=TIMEOUT)
+    assert "Traceback" not in err, err
+    return proc.returncode, err
+
+
+def mcap_topics(path: Path) -> Counter:
+    """Messages per topic through make_reader (which needs a complete, indexed file)."""
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None, f"{path} has no summary section"
+        counts = Counter(channel.topic for _, channel, _ in reader.iter_messages())
+    assert sum(counts.values()) == summary.statistics.message_count
+    return counts
+
+
+def streamed_message_count(path: Path) -> int:
+    """Messages the streaming reader gets out of a (possibly cut) MCAP file."""
+    n = 0
+    with open(path, "rb") as f:
+        try:
+            for record in StreamReader(f).records:
+                n += isinstance(record, Message)
+        except Exception:  # the cut end
+            pass
+    return n
+
+
+def assert_records(out: Path, status: str, plots: bool = True) -> tuple[dict, Counter]:
+    """summary.json is whole with ``status``, run.mcap and run.rrd are complete and hold data."""
+    from rerun.chunk import RrdReader
+
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == status, summary["message"]
+    counts = mcap_topics(out / "run.mcap")
+    assert counts["/uwsim/state"] > 0 and counts["/scene"] == 1
+    assert "/world/vehicle" in RrdReader(str(out / "run.rrd")).store().schema().entity_paths()
+    if plots:
+        for name in PLOTS:
+            assert (out / name).stat().st_size > 0, name
+        assert summary["plots"] == {"written": list(PLOTS), "error": None}
+    assert not (out / ".uwsim.lock").exists()
+    return summary, counts
+
+
+def test_sigint_mid_run_stops_at_the_next_control_step(tmp_path):
+    out = tmp_path / "run"
+    proc = start(out, "lauv_open_loop", "--duration", 600, hold="physics:20")
+    signal_at(proc, out, "physics", signal.SIGINT)
+    rc, err = finish(proc)
+    assert rc == 130, err
+    summary, counts = assert_records(out, "interrupted")
+    assert summary["stopped_by"] == "SIGINT"
+    assert summary["signals"] == [{"signal": "SIGINT", "during": "run"}]
+    assert summary["metrics"]["sim_time_s"] == pytest.approx(21 * 0.05)  # steps 0..20 ran
+    assert counts["/uwsim/state"] == 21 + 1  # each step, and the state it stopped in
+
+
+def test_double_sigint_during_close_finishes_every_record(tmp_path):
+    """The issue's case: Ctrl-C, then two more while the records close (they only get noted)."""
+    out = tmp_path / "run"
+    proc = start(out, "odin_jet_drift", "--duration", 600, hold="physics:5,close")
+    signal_at(proc, out, "physics", signal.SIGINT)
+    signal_at(proc, out, "close", signal.SIGINT, signal.SIGINT)
+    rc, err = finish(proc)
+    assert rc == 130, err
+    summary, counts = assert_records(out, "interrupted")
+    during = [s["during"] for s in summary["signals"]]  # two signals sent at once may arrive as one
+    assert during in (["run", "close"], ["run", "close", "close"])
+    assert counts["/uwsim/state"] == 6 + 1
+
+
+def test_sigterm_is_a_stop_like_ctrl_c(tmp_path):
+    out = tmp_path / "run"
+    proc = start(out, "lauv_open_loop", "--duration", 600, hold="physics:10,close")
+    signal_at(proc, out, "physics", signal.SIGTERM)
+    signal_at(proc, out, "close", signal.SIGTERM, signal.SIGINT)
+    rc, err = finish(proc)
+    assert rc == 143, err
+    summary, counts = assert_records(out, "interrupted")
+    assert summary["stopped_by"] == "SIGTERM" and "SIGTERM" in summary["message"]
+    assert summary["signals"][0] == {"signal": "SIGTERM", "during": "run"}
+    # two different pending signals are handled in the order of their numbers, not of sending
+    assert sorted((s["signal"], s["during"]) for s in summary["signals"][1:]) == [("SIGINT", "close"),
+                                                                                  ("SIGTERM", "close")]
+    assert counts["/uwsim/state"] == 11 + 1
+
+
+def test_sigint_while_plots_are_drawn_still_draws_them_all(tmp_path):
+    """The simulation had ended: the run stays completed, every plot is drawn, the signal noted."""
+    out = tmp_path / "run"
+    proc = start(out, "lauv_open_loop", "--duration", 0.5, hold="plots")
+    signal_at(proc, out, "plots", signal.SIGINT, signal.SIGINT)
+    rc, err = finish(proc)
+    assert rc == 0, err
+    assert "SIGINT during plots noted" in err
+    summary, _ = assert_records(out, "completed")
+    assert summary["stopped_by"] is None
+    assert summary["signals"] in ([{"signal": "SIGINT", "during": "plots"}] * n for n in (1, 2))
+
+
+def test_sigint_is_seen_within_a_long_control_period(tmp_path):
+    """10 000 physics steps per control step: the stop comes after the first 1000 of them."""
+    text = (Path(__file__).parents[1] / "scenarios" / "lauv_open_loop.toml").read_text()
+    text = text.replace("dt = 0.01\n", "dt = 0.0005\n").replace("dt = 0.05\n", "dt = 5.0\n")
+    path = tmp_path / "long_period.toml"
+    path.write_text(text)
+    out = tmp_path / "run"
+    proc = start(out, path, "--duration", 600, hold="physics:0")
+    signal_at(proc, out, "physics", signal.SIGINT)
+    rc, err = finish(proc)
+    assert rc == 130, err
+    summary, _ = assert_records(out, "interrupted")
+    assert summary["metrics"]["sim_time_s"] == pytest.approx(1000 * 0.0005)  # within the first 5 s period
+
+
+def test_two_runs_into_one_folder_one_wins(tmp_path):
+    """Started together into one folder: one runs, the other (and an --overwrite) exit 2 at once."""
+    out = tmp_path / "run"
+    procs = [start(out, "lauv_open_loop", "--duration", 0.5, hold="close") for _ in range(2)]
+    loser = first_to_exit(procs)
+    rc, err = finish(loser)
+    assert rc == 2, err
+    assert "--out" in err and "in use by another uwsim run" in err and len(err.strip().splitlines()) == 1
+    winner = next(p for p in procs if p is not loser)
+    marker = wait_for_hold(winner, out, "close")
+    rc, err = finish(start(out, "lauv_open_loop", "--duration", 0.5, "--overwrite"))
+    assert rc == 2 and "in use by another uwsim run" in err, err
+    marker.unlink()
+    rc, err = finish(winner)
+    assert rc == 0, err
+    assert_records(out, "completed")
+
+
+def first_to_exit(procs: list) -> subprocess.Popen:
+    deadline = time.monotonic() + TIMEOUT
+    while time.monotonic() < deadline:
+        for p in procs:
+            if p.poll() is not None:
+                return p
+        time.sleep(0.02)
+    pytest.fail("no run exited")
+
+
+def test_killed_run_is_repaired(tmp_path):
+    """SIGKILL mid-run (1500 control steps logged): uwsim repair rewrites run.mcap complete with every
+    message the streaming reader recovers, run.rrd with its footer, and a summary saying killed."""
+    out = tmp_path / "run"
+    proc = start(out, "lauv_open_loop", "--duration", 600, hold="physics:1500")
+    wait_for_hold(proc, out, "physics")
+    proc.kill()
+    proc.communicate(timeout=TIMEOUT)
+    assert json.loads((out / "summary.json").read_text())["status"] == "running"
+    with open(out / "run.mcap", "rb") as f, pytest.raises(Exception):
+        make_reader(f).get_summary()
+    recoverable = streamed_message_count(out / "run.mcap")
+    logged = 2 + 1501 * LAUV_MESSAGES_PER_STEP  # the scene, then steps 0..1500
+    assert 0 < recoverable <= logged
+
+    rc, err = finish(start(out, "lauv_open_loop", "--duration", 0.5, "--overwrite"))
+    assert rc == 2 and "uwsim repair" in err, err
+    repair = subprocess.run([sys.executable, "-m", "uwsim.cli", "repair", str(out)], capture_output=True,
+                            text=True, timeout=TIMEOUT, env=ENV)
+    assert repair.returncode == 0, repair.stderr
+    summary, counts = assert_records(out, "killed", plots=False)
+    assert sum(counts.values()) == recoverable == summary["repair"]["mcap"]["messages"]
+    assert summary["metrics"]["sim_time_s"] == pytest.approx(0.05 * (counts["/uwsim/state"] - 1))
+    assert streamed_message_count(out / "run.mcap.partial") == recoverable  # the original is kept
+    again = subprocess.run([sys.executable, "-m", "uwsim.cli", "repair", str(out)], capture_output=True,
+                           text=True, timeout=TIMEOUT, env=ENV)
+    assert again.returncode == 0 and "nothing to repair" in again.stderr
+
+
+@pytest.mark.parametrize("where", ["read-only", "not a folder"])
+def test_unwritable_out_is_one_line_naming_out(tmp_path, where):
+    if where == "not a folder":
+        out = Path(os.devnull) / "run"
+    elif os.geteuid() == 0:  # root writes through file modes: sysfs refuses everyone
+        out = Path("/sys/uwsim-test/run")
+    else:
+        parent = tmp_path / "ro"
+        parent.mkdir(mode=0o555)
+        out = parent / "run"
+    rc, err = finish(start(out, "lauv_open_loop", "--duration", 0.5))
+    assert rc == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "--out" in lines[0] and str(out.parent) in lines[0], err
