@@ -63,10 +63,17 @@ def _terminate(signum, frame):
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run one command; returns its exit code (see the module docstring)."""
+    """Run one command; returns its exit code (see the module docstring).
+
+    The process's entry point: before a run starts, SIGINT and SIGTERM stop it at once (exit
+    130, 143); during the run, the runner's own handler turns them into a stop; once the
+    command has its outcome, they are ignored until the process exits, so the exit code is
+    always the outcome's.
+    """
     args = _parser().parse_args(argv)
     main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _terminate) if main_thread else None
+    if main_thread:
+        signal.signal(signal.SIGTERM, _terminate)
     try:
         return {"run": _run, "validate": _validate, "list": _list, "view": _view,
                 "repair": _repair}[args.command](args)
@@ -84,7 +91,8 @@ def main(argv: list[str] | None = None) -> int:
         return 128 + signal.SIGTERM
     finally:
         if main_thread:
-            signal.signal(signal.SIGTERM, previous)
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(sig, signal.SIG_IGN)
 
 
 def _run(args) -> int:

@@ -212,13 +212,19 @@ def _foxglove_primitives(geoms: list, t: float) -> dict:
 
 
 class McapRecorder:
-    """Streams StepRecords into an MCAP file (JSON encoding, chunked)."""
+    """Streams StepRecords into an MCAP file (JSON encoding, chunked).
+
+    Chunks of ``chunk_size`` bytes (before compression) reach the file as each fills: a run killed
+    outright keeps every complete chunk (``uwsim repair`` indexes them) and loses at most the last.
+    """
+
+    chunk_size = 64 * 1024  # about 4 s of sim of the LAUV scenario (mcap's default 1 MiB: about 60 s)
 
     def __init__(self, path: Path, scene: SceneDescription):
         from mcap.writer import Writer
 
         self._file = open(path, "wb")
-        self._writer = Writer(self._file)
+        self._writer = Writer(self._file, chunk_size=self.chunk_size)
         self._writer.start(profile="", library="uwsim")
         schema_ids = {}
         for name, schema in (FOXGLOVE_SCHEMAS | UWSIM_SCHEMAS).items():
