@@ -429,6 +429,8 @@ class _TestHolds:
         return cls(out_dir, os.environ.get("UWSIM_TEST_HOLD", ""))
 
     def at(self, moment: str, step: int | None = None) -> None:
+        if not self._pending:
+            return
         key = moment if step is None else f"{moment}:{step}"
         if key not in self._pending:
             return
