@@ -8,9 +8,10 @@ from scipy.integrate import solve_ivp
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from uwsim.catalog import vehicle_names  # noqa: E402
 from uwsim.fossen import FossenModel  # noqa: E402
 
-VEHICLES = ["lauv", "odin"]
+VEHICLES = vehicle_names()
 
 
 @pytest.fixture(params=VEHICLES)

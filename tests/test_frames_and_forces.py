@@ -145,19 +145,38 @@ def test_current_rate_of_constant_current_in_rotating_frame():
     np.testing.assert_allclose(rate, [0.0, -0.5, 0.0, 0, 0, 0])
 
 
-@pytest.mark.parametrize("name", ["lauv", "odin"])
-def test_shipped_parameters(name):
-    """Loaded parameters match the sources in models/<name>/README.md."""
-    p = load_params(name)
+def _lauv_sources(p):
+    assert p.mass == 18.0 and p.W == pytest.approx(176.58)
+    assert p.B == pytest.approx(177.58, abs=0.01)
+    np.testing.assert_allclose(p.r_b - p.r_g, [0, 0, -0.01])  # CB 1 cm above CG
+    assert p.D_l[1, 5] == -11.5 and p.D_l[5, 1] == 3.1 and p.D_q[4, 2] == -1.5
+
+
+def _odin_sources(p):
+    assert p.B == pytest.approx(p.W, rel=1e-12)
+    assert p.r_g[2] > p.r_b[2]  # CG below CB
+    np.testing.assert_allclose(np.diag(p.I_g), [5.46, 5.29, 5.72])
+    np.testing.assert_allclose(np.diag(p.M_A)[:3], 0.5 * 998 * 0.14, rtol=1e-12)
+
+
+def _bluerov2_sources(p):  # von Benzon et al. (2022), shared/reference/bluerov2.md
+    assert p.mass == 13.5 and p.g == 9.82 and p.rho == 1000.0 and p.volume == 0.0134
+    np.testing.assert_array_equal(np.diag(p.I_g), [0.26, 0.23, 0.37])
+    np.testing.assert_array_equal(p.r_b - p.r_g, [0, 0, -0.01])  # CB 1 cm above CG
+    np.testing.assert_array_equal(np.diag(p.M_A), [6.36, 7.12, 18.68, 0.189, 0.135, 0.222])
+    np.testing.assert_array_equal(np.diag(p.D_l), [13.7, 0, 33.0, 0, 0.8, 0])
+    np.testing.assert_array_equal(np.diag(p.D_q), [141.0, 217.0, 190.0, 1.19, 0.47, 1.5])
+    for m in (p.M_A, p.D_l, p.D_q):
+        assert np.count_nonzero(m - np.diag(np.diag(m))) == 0
+
+
+SHIPPED_SOURCES = {"lauv": _lauv_sources, "odin": _odin_sources, "bluerov2": _bluerov2_sources}
+"""Per shipped vehicle: checks of its loaded parameters against its README's sources."""
+
+
+def test_shipped_parameters(vehicle):
+    """Loaded parameters match the sources in models/<vehicle>/README.md."""
+    p = load_params(vehicle)
     assert p.M_RB.shape == (6, 6) and np.allclose(p.M_RB, p.M_RB.T)
     assert np.all(np.linalg.eigvalsh(p.M) > 0)
-    if name == "lauv":
-        assert p.mass == 18.0 and p.W == pytest.approx(176.58)
-        assert p.B == pytest.approx(177.58, abs=0.01)
-        np.testing.assert_allclose(p.r_b - p.r_g, [0, 0, -0.01])  # CB 1 cm above CG
-        assert p.D_l[1, 5] == -11.5 and p.D_l[5, 1] == 3.1 and p.D_q[4, 2] == -1.5
-    else:
-        assert p.B == pytest.approx(p.W, rel=1e-12)
-        assert p.r_g[2] > p.r_b[2]  # CG below CB
-        np.testing.assert_allclose(np.diag(p.I_g), [5.46, 5.29, 5.72])
-        np.testing.assert_allclose(np.diag(p.M_A)[:3], 0.5 * 998 * 0.14, rtol=1e-12)
+    SHIPPED_SOURCES[vehicle](p)

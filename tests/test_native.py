@@ -14,8 +14,9 @@ import pytest
 
 import uwsim
 from uwsim import native as uwsim_native
+from uwsim.catalog import vehicle_names
 
-VEHICLES = ("lauv", "odin")
+VEHICLES = vehicle_names()
 DT = 1e-3
 
 

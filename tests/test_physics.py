@@ -221,19 +221,33 @@ def test_small_roll_and_pitch_oscillation_periods(vehicle, axis):
 def test_unpowered_body_drifts_with_the_current(vehicle):
     """With damping, an unpowered neutrally buoyant body ends moving with the water.
 
-    The relative velocity decays at least as fast as exp(-t D_l / M) with a
-    slowest time constant < 10 s (LAUV surge: 19 kg / 2.4 N s/m = 7.9 s):
-    after 150 s the residual is < 0.5 e^-15 ~ 2e-7 m/s. Bound: 1e-5 m/s.
+    Each translational relative speed decays at least as fast as it would alone: with
+    linear damping as exp(-t D_l / M) (LAUV surge: 19 kg / 2.4 N s/m = 7.9 s, residual
+    ~2e-7 m/s after 150 s), without (BlueROV2 surge and sway) as the quadratic law's
+    v0 / (1 + D_q v0 t / M) < M / (D_q t) (BlueROV2 sway: 20.6 / (217 x 150) = 6.3e-4 m/s).
+    Bound: the root-sum-square of the three, floor 1e-5 m/s.
+
+    The rotation starts at rest and is driven only through couplings (the Munk moment of
+    unequal added masses); where a rotation has no linear damping (BlueROV2 roll and yaw) it
+    decays like 1/t, so it is held to the DOP853 solution of Fossen's equations instead:
+    RK4 at dt = 0.01 s, error O((omega dt)^4) ~ 1e-7 for the BlueROV2's 1.7 rad/s roll mode,
+    measured < 1e-9. Bound: 1e-6 rad/s.
     """
     params = load_params(vehicle)
     v_c_n = np.array([0.3, -0.2, 0.05])
+    eta0, t_end = [0, 0, 10, 0, 0, 0.4], 150.0
     sim = Simulator(vehicle, dt=0.01, integrator="RK4", current=v_c_n,
                     overrides={"volume": params.mass / params.rho})
-    sim.reset([0, 0, 10, 0, 0, 0.4])
+    sim.reset(eta0)
     sim.step(15_000)
+    M, d_l, d_q = np.diag(sim.params.M)[:3], np.diag(params.D_l)[:3], np.diag(params.D_q)[:3]
+    v0 = np.linalg.norm(v_c_n)
+    with np.errstate(divide="ignore"):
+        per_dof = np.minimum(v0 * np.exp(-t_end * d_l / M), M / (d_q * t_end))
     v_n = sim.R_nb @ sim.nu[:3]
-    np.testing.assert_allclose(v_n, v_c_n, atol=1e-5)
-    assert np.abs(sim.nu[3:]).max() < 1e-5
+    assert np.linalg.norm(v_n - v_c_n) < max(1e-5, float(np.linalg.norm(per_dof)))
+    ref = reference_solution(sim.params, eta0, np.zeros(6), np.zeros(6), v_c_n, t_end).y[:, -1]
+    assert np.abs(sim.nu[3:] - ref[10:]).max() < 1e-6
 
 
 def test_water_density_body_follows_accelerating_current_exactly(vehicle):

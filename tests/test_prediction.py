@@ -85,14 +85,17 @@ def test_disturbance_wrench_and_current_acceleration_enter_like_the_plant(vehicl
     np.testing.assert_allclose(model.f_numpy(x, tau, model_parameters(v_c, a_c))[6:], nu_dot, atol=1e-10)
 
 
-@pytest.mark.parametrize("vehicle, bound", [("lauv", 1e-6), ("odin", 2e-7)])
-def test_one_step_prediction_matches_simulator(vehicle, bound):
+ONE_STEP_BOUND = {"lauv": 1e-6, "odin": 2e-7, "bluerov2": 3e-7}
+"""Bound on the simulator's RK4 error over one control period, per shipped vehicle (below)."""
+
+
+def test_one_step_prediction_matches_simulator(vehicle):
     """RK4 prediction over one 0.1 s control period against uwsim.Simulator (RK4, body wrench, current).
 
     The model is integrated with 100 substeps (its own error is < 1e-9: halving
     the substeps changes it by less). The simulator's RK4 error over the
     period is what remains: measured 2.9e-7 (LAUV, whose roll accelerates at
-    ~10 rad/s^2 here) and 6e-8 (ODIN) at dt = 5 ms, shrinking ~8x per halving of
+    ~10 rad/s^2 here), 6e-8 (ODIN) and 9.6e-8 (BlueROV2) at dt = 5 ms, shrinking ~8x per halving of
     dt (MuJoCo's RK4 on the quaternion). Bounds: about 3x the measured error;
     the halving must cut the error by more than 5x (so it is integration error,
     not a model difference, which would not shrink).
@@ -112,7 +115,7 @@ def test_one_step_prediction_matches_simulator(vehicle, bound):
         e = x_pred - state_from(sim.eta, sim.nu)
         e[3:6] = frames.wrap_angle(e[3:6])
         errors.append(np.abs(e).max())
-    assert errors[1] < bound
+    assert errors[1] < ONE_STEP_BOUND[vehicle]
     assert errors[0] / errors[1] > 5.0
 
 
