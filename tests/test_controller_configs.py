@@ -4,23 +4,26 @@ import numpy as np
 import pytest
 
 from uwsim import ConfigError, load_params
+from uwsim.catalog import vehicle_names
 from uwsim.controllers import (
     CONTROLLER_TYPES,
     ControlContext,
     controller_names,
     make_controller,
+    read_controller_file,
 )
 
 
-def vehicle_for(name: str) -> str:
-    return "odin" if name.startswith("odin") else "lauv"
+def declared_vehicles(name: str) -> list[str]:
+    """The vehicle a settings file declares, or every vehicle for a file that declares none."""
+    return [v] if (v := read_controller_file(name)[1].vehicle) else vehicle_names()
 
 
-@pytest.mark.parametrize("name", controller_names())
-def test_shipped_controller_runs_one_step(name):
-    """Every controllers/*.toml builds, resets and returns a finite 6-vector wrench with status "ok"."""
+@pytest.mark.parametrize("name, vehicle", [(n, v) for n in controller_names() for v in declared_vehicles(n)])
+def test_shipped_controller_runs_one_step(name, vehicle):
+    """Every controllers/*.toml builds, resets for its vehicle and returns a finite 6-vector wrench
+    with status "ok"."""
     ctrl = make_controller(name)
-    vehicle = vehicle_for(name)
     ctrl.reset(ControlContext(params=load_params(vehicle), dt=0.1,
                               ship_positions=lambda t: np.array([[50.0, 50.0]])))
     nu = np.array([1.5, 0, 0, 0, 0, 0]) if vehicle == "lauv" else np.zeros(6)

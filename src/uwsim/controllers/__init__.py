@@ -7,12 +7,10 @@ the type's settings dataclass.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
-from ..catalog import data_dir
-from ..config import load_typed, read_toml
+from ..config import load_typed
 from ..errors import ConfigError
 from .base import Command, ControlContext, Controller, ControllerInfo, Target
+from .files import ControllerFile, controller_names, read_controller_file
 from .linear_mpc import (
     LauvSeed003Controller,
     LinearMPCController,
@@ -34,31 +32,13 @@ CONTROLLER_TYPES: dict[str, tuple[type, type]] = {
 """type name -> (settings dataclass, controller class)."""
 
 
-@dataclass(frozen=True)
-class ControllerFile:
-    name: str
-    type: str
-    description: str = ""
-    vehicle: str | None = None  # the vehicle these settings are tuned for (None: any)
-    settings: dict | None = None
-
-
-def controller_names() -> list[str]:
-    """Names of the shipped controller settings files."""
-    return sorted(p.stem for p in data_dir("controllers").glob("*.toml"))
-
-
 def load_controller_config(name: str, overrides: dict | None = None, *, file: str | None = None,
                            field: str = "control", vehicle: str | None = None):
     """(type name, validated settings) of a shipped controller with per-scenario overrides.
 
     ``vehicle``: the scenario's vehicle, checked against the file's ``vehicle`` when it names one.
     """
-    path = data_dir("controllers") / f"{name}.toml"
-    if not path.is_file():
-        raise ConfigError(f"unknown controller '{name}'; expected one of {controller_names()}",
-                          file=file, field=f"{field}.controller")
-    spec = load_typed(ControllerFile, read_toml(path), file=str(path))
+    path, spec = read_controller_file(name, file=file, field=f"{field}.controller")
     if spec.type not in CONTROLLER_TYPES:
         raise ConfigError(f"unknown controller type '{spec.type}'; expected one of {list(CONTROLLER_TYPES)}",
                           file=str(path), field="type")
@@ -89,6 +69,7 @@ __all__ = [
     "Command",
     "ControlContext",
     "Controller",
+    "ControllerFile",
     "ControllerInfo",
     "LauvPidController",
     "LauvSeed003Controller",
@@ -99,4 +80,5 @@ __all__ = [
     "controller_names",
     "load_controller_config",
     "make_controller",
+    "read_controller_file",
 ]

@@ -615,7 +615,8 @@ class LinearMPCSettings:
 
 
 class Fallback:
-    """Failed or over-time solves: the shifted previous plan, then the vehicle's PID.
+    """Failed or over-time solves: the shifted previous plan, then the safe controller
+    named by the settings (``FallbackSettings.controller``).
 
     ``status`` is what the runner counts: "fallback_shift" or "fallback_safe".
     """
@@ -627,7 +628,7 @@ class Fallback:
         self.shift = 0
 
     def reset(self, context: ControlContext):
-        self.safe = safe_controller_for(context.params)
+        self.safe = safe_controller_for(context.params, self.settings.controller)
         self.safe.reset(context)
         self.plan_u, self.shift = None, 0
 

@@ -104,12 +104,15 @@ class FallbackSettings:
     """What happens when a solve fails or runs over ``max_solve_time`` (s, 0: no limit).
 
     The shifted previous plan is played for at most ``max_shift`` steps (status
-    "fallback_shift"), then the vehicle's PID runs (status "fallback_safe") until a
-    solve succeeds again.
+    "fallback_shift"), then the safe controller runs (status "fallback_safe") until a
+    solve succeeds again. ``controller`` names its settings file (a PID type, e.g.
+    "odin_pid"); empty: the one shipped PID file that declares the vehicle
+    (:func:`uwsim.controllers.pid.safe_controller_for`).
     """
 
     max_solve_time: Annotated[float, NonNegative()] = 0.0
     max_shift: int = 10
+    controller: str = ""
 
 
 # ------------------------------------------------------------ references

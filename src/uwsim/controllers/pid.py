@@ -28,10 +28,11 @@ from typing import Annotated
 import numpy as np
 
 from .. import frames, hydro
-from ..config import NonNegative, Positive, Vec
+from ..config import NonNegative, Positive, Vec, load_typed
 from ..errors import ConfigError
 from ..prediction import state_from
 from .base import Command, ControlContext, ControllerInfo
+from .files import controller_names, read_controller_file
 from .mpc_common import ReferenceSource
 
 
@@ -220,11 +221,38 @@ class OdinPidController(_ReferenceTracker):
         return Command(wrench_b=np.concatenate([f_b, m_b]))
 
 
-def safe_controller_for(params):
-    """The PID that takes over when an MPC cannot solve (by vehicle kind)."""
-    if params.name == "lauv":
-        return LauvPidController()
-    return OdinPidController()
+SAFE_CONTROLLER_TYPES: dict[str, tuple[type, type]] = {
+    "lauv_pid": (LauvPidSettings, LauvPidController),
+    "odin_pid": (OdinPidSettings, OdinPidController),
+}
+"""Controller types an MPC may fall back to (they have ``track(x, x_ref)``): type -> (settings, class)."""
+
+
+def safe_controller_for(params, name: str = ""):
+    """The PID that takes over when an MPC cannot solve: the controller settings file ``name``
+    (an MPC's ``fallback.controller``), or, with none named, the one shipped file of a
+    :data:`SAFE_CONTROLLER_TYPES` type that declares ``vehicle = params.name``."""
+    field = "fallback.controller"
+    if not name:
+        declared = [n for n in controller_names() if _declares_safe_controller(n, params.name)]
+        if len(declared) != 1:
+            raise ConfigError(f"no fallback controller named, and {len(declared)} PID settings files declare "
+                              f"vehicle '{params.name}' ({declared}): name one in {field}", field=field)
+        name = declared[0]
+    path, spec = read_controller_file(name, field=field)
+    if spec.type not in SAFE_CONTROLLER_TYPES:
+        raise ConfigError(f"controller '{name}' has type '{spec.type}'; a fallback must be one of "
+                          f"{list(SAFE_CONTROLLER_TYPES)}", file=str(path), field="type")
+    if spec.vehicle is not None and spec.vehicle != params.name:
+        raise ConfigError(f"fallback controller '{name}' is tuned for vehicle '{spec.vehicle}', "
+                          f"not '{params.name}'", field=field)
+    settings_cls, controller_cls = SAFE_CONTROLLER_TYPES[spec.type]
+    return controller_cls(load_typed(settings_cls, spec.settings or {}, file=str(path), path="settings"))
+
+
+def _declares_safe_controller(name: str, vehicle: str) -> bool:
+    _, spec = read_controller_file(name)
+    return spec.type in SAFE_CONTROLLER_TYPES and spec.vehicle == vehicle
 
 
 __all__ = [
@@ -234,5 +262,6 @@ __all__ = [
     "OdinPidSettings",
     "Pid",
     "PidGains",
+    "SAFE_CONTROLLER_TYPES",
     "safe_controller_for",
 ]
