@@ -16,13 +16,13 @@ import importlib
 import importlib.metadata
 import importlib.util
 import sys
-from dataclasses import dataclass, is_dataclass
+from dataclasses import is_dataclass
 from pathlib import Path
 
-from ..catalog import data_dir, is_path_like
-from ..config import load_typed, read_toml
+from ..config import load_typed
 from ..errors import ConfigError
 from .base import Command, ControlContext, Controller, ControllerInfo, Target
+from .files import ControllerFile, controller_file, controller_names, read_controller_file
 from .linear_mpc import (
     LauvSeed003Controller,
     LinearMPCController,
@@ -42,35 +42,6 @@ CONTROLLER_TYPES: dict[str, tuple[type, type]] = {
     "lauv_seed003": (Seed003Settings, LauvSeed003Controller),
 }
 """type name -> (settings dataclass, controller class)."""
-
-
-@dataclass(frozen=True)
-class ControllerFile:
-    name: str
-    type: str
-    description: str = ""
-    vehicle: str | None = None  # the vehicle these settings are tuned for (None: any)
-    settings: dict | None = None
-
-
-def controller_names() -> list[str]:
-    """Names of the shipped controller settings files."""
-    return sorted(p.stem for p in data_dir("controllers").glob("*.toml"))
-
-
-def controller_file(name: str, *, file: str | None = None, field: str = "control") -> Path:
-    """The settings file of a controller given by shipped name or by path (a ``.toml``)."""
-    if name.endswith(".toml") or is_path_like(name):
-        path = Path(name).expanduser()
-        if not path.is_file():
-            raise ConfigError(f"controller file not found: {path.absolute()}", file=file,
-                              field=f"{field}.controller")
-        return path
-    path = data_dir("controllers") / f"{name}.toml"
-    if not path.is_file():
-        raise ConfigError(f"unknown controller '{name}'; expected one of {controller_names()} "
-                          f"or the path of a controller file", file=file, field=f"{field}.controller")
-    return path
 
 
 ENTRY_POINT_GROUP = "uwsim.controllers"
@@ -133,8 +104,7 @@ def load_controller_config(name: str, overrides: dict | None = None, *, file: st
     ``vehicle``: the name the scenario's vehicle declares (its ``hydrodynamics.toml``), checked
     against the file's ``vehicle`` when it names one.
     """
-    path = controller_file(name, file=file, field=field)
-    spec = load_typed(ControllerFile, read_toml(path), file=str(path))
+    path, spec = read_controller_file(name, file=file, field=f"{field}.controller")
     settings_cls, cls = controller_type(spec.type, file=str(path))
     if vehicle is not None and spec.vehicle is not None and spec.vehicle != vehicle:
         raise ConfigError(f"controller '{name}' is tuned for vehicle '{spec.vehicle}', not '{vehicle}'",
@@ -163,6 +133,7 @@ __all__ = [
     "Command",
     "ControlContext",
     "Controller",
+    "ControllerFile",
     "ControllerInfo",
     "LauvPidController",
     "LauvSeed003Controller",
