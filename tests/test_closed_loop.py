@@ -15,21 +15,25 @@ from uwsim.controllers.base import ControlContext
 DT = 0.1
 
 
-def run(vehicle, controller, eta0, nu0, duration, *, current=None, overrides=None, ships=None):
-    """(time (n,), states (n, 12) after each step, statuses) of a closed-loop run."""
+def run(vehicle, controller, eta0, nu0, duration, *, current=None, overrides=None, ships=None, extra=None):
+    """(time (n,), states (n, 12) after each step, statuses) of a closed-loop run, and with
+    ``extra`` the controller's info.extra[extra] of each step."""
     sim = Simulator(vehicle, dt=0.01, integrator="RK4", current=current)
     sim.reset(eta0, nu0)
     ctrl = make_controller(controller, overrides or {})
     ctrl.reset(ControlContext(params=sim.params, dt=DT, ship_positions=ships))
-    t, X, statuses = [], [], []
+    t, X, statuses, extras = [], [], [], []
     for _ in range(round(duration / DT)):
         cmd, info = ctrl(sim.time, sim.eta, sim.nu)
         statuses.append(info.status)
+        if extra is not None:
+            extras.append(info.extra[extra])
         sim.apply_body_wrench(cmd.wrench_b)
         sim.step(10)
         t.append(sim.time)
         X.append(np.concatenate([sim.eta, sim.nu]))
-    return np.array(t), np.array(X), statuses
+    out = np.array(t), np.array(X), statuses
+    return out if extra is None else (*out, extras)
 
 
 def settling_time(t, error, band):
@@ -137,16 +141,34 @@ def test_current_estimate_converges_to_the_true_current():
     np.testing.assert_allclose(info.extra["current_estimate_n"], [0.3, -0.2, 0.0], atol=1e-3)
 
 
+# the clearance test's margin below radius + clearance (m), see its docstring
+# ODIN's horizontal acceleration bound (m/s^2): braking from top speed, the 100 N thrust bound plus
+# the drag at top speed (equal to it), on both horizontal axes, over 139.7 kg + 69.9 kg added mass
+ODIN_ACCEL = 2 * 100.0 * np.sqrt(2) / (139.72 + 69.86)
+NODE_SPACING = 0.3  # s, odin_nmpc's prediction_dt
+# relative speed bound (m/s): ODIN's top speed, where drag balances the thrust bounds on each axis
+# (0.80, 0.80, 1.0 m/s: 1.51 m/s; measured 1.49 m/s in these runs), plus the faster ship's 1 m/s
+REL_SPEED = 1.52 + 1.0
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("speed, start", [(1.0, -15.0), (0.6, -8.0)])
 def test_obstacle_crossing_the_path_is_avoided_with_clearance(speed, start):
     """ODIN goes 20 m north while a ship (radius 3 m, clearance 1 m) crosses its path eastward.
 
-    The straight-line PID run comes within 2 m of the ship's centre (so the ship
-    really is in the way). The NMPC (odin_nmpc: Gauss-Newton SQP, 6 s horizon)
-    keeps at least 4 m minus 2 cm (the soft constraint's exact penalty lets a few
-    mm through and it is imposed at the 0.3 s nodes; measured 4.82 m and 4.00 m)
-    and still reaches the goal within 5 cm, in 25 s.
+    The straight-line PID run comes within 2 m of the ship's centre (so the ship really is in
+    the way). The NMPC (odin_nmpc: Gauss-Newton SQP, nodes 0.3 s apart) imposes 4 m at its nodes
+    tightened by NMPCProblem.inter_node_margin, so each plan keeps 4 m at all times up to:
+    - the soft constraint's slack, which the exact l1 penalty keeps at zero while its weight
+      exceeds the constraint's multiplier: asserted below 1 mm, and subtracted;
+    - the margin's second-order remainder a_max h^2 / 8 = 1.35 * 0.3^2 / 8 = 15 mm;
+    - this test sampling the distance every 0.1 s: near its minimum d(t) is a parabola of
+      curvature at most v_rel^2 / d, so a sample can miss the minimum by v_rel^2 dt^2 / (8 d)
+      = 2.52^2 * 0.1^2 / (8 * 4) = 2.0 mm.
+    Required: 4 m minus 17 mm minus the largest slack (measured 4.98 m and 4.31 m: the margin
+    assumes head-on closing, the ship passes abeam; before the margin, nodes only: 4.82 m and
+    3.997 m, 3.953 m on another machine). The goal is still reached: within 0.2 m (1 % of the
+    trip, a loose bound: this test is about the dodge; measured 1.5 and 2.4 cm) at 25 s.
     """
     ships = lambda t: np.array([[10.0, start + speed * t]])
     goal = [20.0, 0.0, 5.0]
@@ -157,12 +179,16 @@ def test_obstacle_crossing_the_path_is_avoided_with_clearance(speed, start):
     t, X, _ = run("odin", "odin_pid", [0, 0, 5, 0, 0, 0], np.zeros(6), 25.0, overrides={"position": goal},
                   ships=ships)
     assert min_distance(X, t) < 2.0
-    t, X, statuses = run("odin", "odin_nmpc", [0, 0, 5, 0, 0, 0], np.zeros(6), 25.0, ships=ships,
-                         overrides={"setpoint": {"position": goal}, "follow_targets": False,
-                                    "obstacles": {"max_obstacles": 1, "radius": 3.0, "clearance": 1.0}})
+    t, X, statuses, slack = run("odin", "odin_nmpc", [0, 0, 5, 0, 0, 0], np.zeros(6), 25.0, ships=ships,
+                                overrides={"setpoint": {"position": goal}, "follow_targets": False,
+                                           "obstacles": {"max_obstacles": 1, "radius": 3.0, "clearance": 1.0}},
+                                extra="obstacle_slack_max")
     assert set(statuses) == {"ok"}
-    assert min_distance(X, t) > 4.0 - 0.02
-    assert np.linalg.norm(X[-1, :3] - goal) < 0.05
+    assert max(slack) < 1e-3
+    remainder = ODIN_ACCEL * NODE_SPACING**2 / 8
+    sampling = REL_SPEED**2 * DT**2 / (8 * 4.0)
+    assert min_distance(X, t) > 4.0 - remainder - sampling - max(slack)
+    assert np.linalg.norm(X[-1, :3] - goal) < 0.2
 
 
 @pytest.mark.slow

@@ -7,14 +7,15 @@
     s.t. x_0 = x_meas,  x_{k+1} = F(x_k, u_k, p, h)  (RK4, h = dt, or T / N),
          u_min <= u_k <= u_max,  |u_k - u_{k-1}| <= du_max,
          lo - s <= x_k[i] <= hi + s                               (soft state bounds),
-         |p_k - c_jk|^2 + o_jk >= r_j^2                           (moving obstacles, soft),
+         |p_k - c_jk| + o_jk >= r_j + m_jk                        (moving obstacles, soft),
          |p_N - goal|^2 <= tol^2 + o_goal,  T_min <= T <= T_max   (minimum time),
 
 with the decision vector ``w = [x_0..x_N, u_0..u_{N-1}, s, o, (T)]`` and every
 per-step quantity (measured state, reference, input target, last input, model
 parameters such as the current estimate, obstacle predictions c_jk at the
 shooting nodes and their radii, goal) in one parameter vector, so a step is
-one CasADi call. Solvers (``solver``):
+one CasADi call. The obstacle margin m_jk makes the distance hold between the
+nodes too (:meth:`NMPCProblem.inter_node_margin`). Solvers (``solver``):
 
 * ``"ipopt"``: ``nlpsol`` IPOPT with the exact Hessian (the reference);
 * ``"sqp"``: ``nlpsol`` sqpmethod with a QP solver (OSQP or qrqp) and a
@@ -170,11 +171,16 @@ class NMPCProblem:
         position_index: indices of the horizontal position in x for obstacles and the goal.
         min_time: None, or dict(T_min, T_max, weight): free final time, goal constraint.
         solver: "ipopt", "sqp", "rti" or "fatrop"; ``options`` merged into the solver's options.
+        h: the node spacing (s) of a fixed-time ``F`` for the obstacles' inter-node margin
+            (None: distances imposed at the nodes only); with ``min_time`` it is T / N.
+        velocity_index: indices in x of the body-fixed linear velocity over ground (the margin's
+            vehicle speed).
     """
 
     def __init__(self, F, nx, nu, n_p, N, Q, R, P, *, Rd=None, u_min=None, u_max=None, du_max=None,
                  soft=(), slack_l2=1e4, slack_l1=1e2, n_obs=0, obstacle_l2=1e4, obstacle_l1=1e3,
-                 position_index=(0, 1), min_time=None, solver="ipopt", options=None, dt=None):
+                 position_index=(0, 1), min_time=None, solver="ipopt", options=None, dt=None, h=None,
+                 velocity_index=(6, 7, 8)):
         self.nx, self.nu, self.n_p, self.N = nx, nu, n_p, N
         self.Q, self.R, self.P = _mat(Q, nx), _mat(R, nu), _mat(P, nx)
         self.Rd = np.zeros((nu, nu)) if Rd is None else _mat(Rd, nu)
@@ -186,7 +192,8 @@ class NMPCProblem:
         self.min_time = min_time
         self.solver_name = solver
         self.position_index = tuple(position_index)
-        self.dt = dt
+        self.velocity_index = tuple(velocity_index)
+        self.dt, self.h = dt, h
         bound = np.maximum(np.abs(self.u_min), np.abs(self.u_max))
         self.u_scale = np.where(np.isfinite(bound) & (bound > 0), bound, 1.0)
         options = dict(options or {})
@@ -217,7 +224,7 @@ class NMPCProblem:
         w = ca.SX.sym("w", n_w)
         # parameters
         names = [("x0", nx), ("x_ref", nx), ("u_ref", nu), ("u_prev", nu), ("p", self.n_p),
-                 ("obs", N * no * 2), ("obs_r", no), ("obs_on", no), ("goal", 2), ("goal_tol", 1)]
+                 ("obs", N * no * 2), ("obs_r", no), ("obs_on", no), ("obs_step", N * no), ("goal", 2), ("goal_tol", 1)]
         self.p_slices, i = {}, 0
         for name, size in names:
             self.p_slices[name] = slice(i, i + size)
@@ -317,11 +324,34 @@ class NMPCProblem:
                 c = obs[:, (k - 1) * no + j]
                 d = X[pi, k] - c
                 dist = ca.sqrt(ca.dot(d, d) + 1e-4)
-                add(k, P_["obs_on"][j] * (dist - P_["obs_r"][j]) + O[j, k - 1], 0.0, math.inf)
+                margin = self.inter_node_margin(X[:, k], P_["obs_step"][(k - 1) * no + j], h)
+                add(k, P_["obs_on"][j] * (dist - P_["obs_r"][j] - margin) + O[j, k - 1], 0.0, math.inf)
         if self.min_time:
             d = X[pi, N] - P_["goal"]
             add(N, ca.sqrt(ca.dot(d, d) + 1e-4) - Of[-1] - P_["goal_tol"], -math.inf, 0.0)
         return J, rows
+
+    def inter_node_margin(self, x_k, ship_step, h=None):
+        """m_jk: how much closer than at node k the vehicle and ship j can come within half a node
+        spacing of it, so that |p - c_j| >= r_j + m_jk at the nodes keeps |p - c_j| >= r_j at every
+        time in between.
+
+        Every time between two nodes lies within h/2 of one of them, and the distance |p - c| changes
+        no faster than the relative speed |p' - c'| <= |p'| + |c'| (triangle inequality). |p'|, the
+        horizontal speed, is at most |v_b| (the body-fixed linear velocity over ground: R_nb is a
+        rotation), taken at node k; |c'| h/2 is half the ship's travel between its predicted
+        positions at the neighbouring nodes (``ship_step``, a parameter). Hence
+        m_jk = |v_b,k| h/2 + ship_step. What this leaves out is second order: the speed's change
+        over h/2 moves the vehicle a_max h^2/8 (ODIN: 100 N on each horizontal axis over its 140 kg
+        mass and 70 kg added mass, 0.68 m/s^2, plus drag: about 1 cm at h = 0.3 s). None without a node spacing (``h`` None and not in
+        minimum-time mode): the distance is imposed at the nodes only.
+        """
+        if h is None:
+            h = self.h
+        if h is None:
+            return 0.0
+        v = x_k[list(self.velocity_index)]
+        return 0.5 * h * ca.sqrt(ca.dot(v, v) + 1e-8) + ship_step
 
     def _stage_layout(self, lifted):
         """The stage-wise order of the variables (see :class:`StageLayout`), as index gathers."""
@@ -492,9 +522,11 @@ class NMPCProblem:
 
     # ------------------------------------------------------------- helpers
     def parameters(self, x0, x_ref, u_ref, u_prev, p, obstacles=None, radii=None, active=None,
-                   goal=(0.0, 0.0), goal_tol=1.0) -> np.ndarray:
+                   goal=(0.0, 0.0), goal_tol=1.0, ship_steps=None) -> np.ndarray:
         """Pack one step's parameters. obstacles: (N, n_obs, 2) NED [north, east] at the nodes
-        k = 1..N; radii (n_obs) the distances to keep; active (n_obs) 1/0 (default: all given)."""
+        k = 1..N; radii (n_obs) the distances to keep; active (n_obs) 1/0 (default: all given);
+        ship_steps (N, n_obs): each ship's travel over half a node spacing around node k, for
+        :meth:`inter_node_margin` (default 0: ships standing still)."""
         par = np.zeros(self.n_par)
         ps = self.p_slices
         par[ps["x0"]], par[ps["x_ref"]] = x0, x_ref
@@ -505,6 +537,7 @@ class NMPCProblem:
             par[ps["obs"]] = obs.reshape(-1)
             par[ps["obs_r"]] = 0.0 if radii is None else radii
             par[ps["obs_on"]] = 1.0 if active is None else active
+            par[ps["obs_step"]] = 0.0 if ship_steps is None else np.asarray(ship_steps, float).reshape(-1)
         par[ps["goal"]] = goal
         par[ps["goal_tol"]] = goal_tol
         return par
@@ -797,7 +830,8 @@ class NMPCController:
             du_max=self.du_node,
             soft=self.soft, slack_l2=s.slack_weight, slack_l1=s.slack_weight_l1,
             n_obs=s.obstacles.max_obstacles, obstacle_l2=s.obstacles.weight, obstacle_l1=s.obstacles.weight_l1,
-            min_time=mt, solver=s.solver, options=self._solver_options(), dt=self.dt)
+            min_time=mt, solver=s.solver, options=self._solver_options(), dt=self.dt,
+            h=None if min_time else self.h)
 
     def reset(self, context: ControlContext) -> None:
         s = self.settings
@@ -881,29 +915,34 @@ class NMPCController:
         return w
 
     def _obstacles(self, t: float, h: float, problem: NMPCProblem, x):
-        """Ship centres predicted at the shooting nodes (N, n_obs, 2), radii, on/off flags.
+        """Ship centres predicted at the shooting nodes (N, n_obs, 2), radii, on/off flags, and
+        each ship's travel within half a node spacing of each node (N, n_obs; the larger half of
+        its chords to the neighbouring nodes, for :meth:`NMPCProblem.inter_node_margin`).
 
         The nearest ships (now) fill the slots; ships beyond ``activation_range`` are off.
         """
         ob = self.settings.obstacles
         if problem.n_obs == 0:
-            return None, None, None
+            return None, None, None, None
         pos = np.zeros((problem.N, problem.n_obs, 2))
+        steps = np.zeros((problem.N, problem.n_obs))
         radii = np.full(problem.n_obs, ob.radius + ob.clearance)
         active = np.zeros(problem.n_obs)
         fn = self.context.ship_positions
         if fn is None:
-            return pos, radii, active
+            return pos, radii, active, steps
         now = np.asarray(fn(t), float).reshape(-1, 2)
         if now.size == 0:
-            return pos, radii, active
+            return pos, radii, active, steps
         dist = np.linalg.norm(now - x[:2], axis=1)
         order = [i for i in np.argsort(dist) if dist[i] <= ob.activation_range][:problem.n_obs]
-        for k in range(1, problem.N + 1):
-            ships = np.asarray(fn(t + k * h), float).reshape(-1, 2)
-            pos[k - 1, :len(order)] = ships[order]
+        nodes = np.array([np.asarray(fn(t + k * h), float).reshape(-1, 2)[order]
+                          for k in range(problem.N + 2)])  # (N + 2, len(order), 2): nodes 0..N+1
+        chords = np.linalg.norm(np.diff(nodes, axis=0), axis=2)  # (N + 1, len(order))
+        pos[:, :len(order)] = nodes[1:problem.N + 1]
+        steps[:, :len(order)] = 0.5 * np.maximum(chords[:-1], chords[1:])
         active[:len(order)] = 1.0
-        return pos, radii, active
+        return pos, radii, active, steps
 
     def __call__(self, t, eta, nu):
         with blas_single_thread():
@@ -941,9 +980,9 @@ class NMPCController:
             X0 = w0[:problem.nx]
             X0[:] = x  # the measured state is the first node (exactly so for the RTI)
         T_guess = w0[-1] if mode == "min_time" else problem.N * self.h
-        obs, radii, active = self._obstacles(t, T_guess / problem.N, problem, x)
+        obs, radii, active, ship_steps = self._obstacles(t, T_guess / problem.N, problem, x)
         par = problem.parameters(x, x_ref, u_ss, self.u_prev, p, obs, radii, active, goal,
-                                 s.min_time.goal_tolerance)
+                                 s.min_time.goal_tolerance, ship_steps)
         sol = problem.solve(par, w0)
         over_time = s.fallback.max_solve_time > 0 and sol.solve_time > s.fallback.max_solve_time
         if self.fail_next > 0:
