@@ -342,8 +342,9 @@ class NMPCProblem:
         rotation), taken at node k; |c'| h/2 is half the ship's travel between its predicted
         positions at the neighbouring nodes (``ship_step``, a parameter). Hence
         m_jk = |v_b,k| h/2 + ship_step. What this leaves out is second order: the speed's change
-        over h/2 moves the vehicle a_max h^2/8 (ODIN: 100 N on each horizontal axis over its 140 kg
-        mass and 70 kg added mass, 0.68 m/s^2, plus drag: about 1 cm at h = 0.3 s). None without a node spacing (``h`` None and not in
+        over h/2 moves the vehicle a_max h^2/8 (ODIN braking from top speed: 100 N of thrust and
+        100 N of drag on each horizontal axis over 140 kg mass and 70 kg added mass, 1.35 m/s^2:
+        15 mm at h = 0.3 s). Zero without a node spacing (``h`` None and not in
         minimum-time mode): the distance is imposed at the nodes only.
         """
         if h is None:
