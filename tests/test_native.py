@@ -265,14 +265,56 @@ def test_callback_stage_times_lie_within_the_step(integrator):
         assert sim.time == t + DT
 
 
-def test_gauss_markov_steps_straddle_sample_times():
-    """The cases above include steps whose stages fall in two or more segments."""
-    for period, straddling in ((0.4 * DT, 1.0), (3.7 * DT, 1 / 3.7)):
-        t = np.arange(3000) * DT
-        k_start, k_end = np.floor(t / period), np.floor((t + DT) / period)
-        assert np.mean(k_end > k_start) == pytest.approx(straddling, abs=0.01)
-    t = np.arange(3000) * DT
-    assert np.floor((t + DT) / (0.4 * DT)).max() - np.floor(t / (0.4 * DT)).min() > 7000
+def _gauss_markov_reference(current: uwsim.GaussMarkovCurrent, seed: int, t: np.ndarray) -> np.ndarray:
+    """v_c_n (len(t), 3) by the definition, independently of the class: samples x_0 = the means,
+    x_{k+1} the exact Ornstein-Uhlenbeck step over P (GaussMarkovChannel.step) with three normals
+    of default_rng(seed) per sample, joined linearly, then [V, beta, alpha] to NED."""
+    P, rng = current.sample_period, np.random.default_rng(seed)
+    k = np.floor(t / P).astype(int)
+    x = [np.array([c.mean for c in current.channels])]
+    for _ in range(k.max() + 1):
+        xi = rng.standard_normal(3)
+        x.append(np.array([c.step(x[-1][i], P, xi[i]) for i, c in enumerate(current.channels)]))
+    x = np.array(x)
+    s = (t / P - k)[:, None]
+    V, beta, alpha = ((1 - s) * x[k] + s * x[k + 1]).T
+    return np.stack([V * np.cos(alpha) * np.cos(beta), V * np.cos(alpha) * np.sin(beta), V * np.sin(alpha)], axis=1)
+
+
+@pytest.mark.parametrize("period, straddling", [(0.4 * DT, 1.0), (3.7 * DT, 1 / 3.7)])
+def test_gauss_markov_steps_straddle_sample_times(period, straddling):
+    """RK4 steps whose stages (t, t + dt/2, t + dt) fall in two or more segments of the current:
+    every step at P = 0.4 dt, one in 3.7 at P = 3.7 dt (counted from the simulators' own times).
+
+    Stepped side by side, the compiled simulator (segments handed over by
+    NativeHydro.hand_over, the window covering each step's [t, t + dt]) and the Python one
+    stay within round-off after every step (1e-9, as in test_native_matches_python_gauss_markov:
+    a stage current from the wrong segment shows at > 5e-4), and the Python current after each
+    step equals the definition's value (_gauss_markov_reference) to 1e-12 (a few ulps of the
+    interpolation and the exp / sqrt of the exact steps).
+    """
+    sims = [uwsim.Simulator("lauv", dt=DT, integrator="RK4", current=_gauss_markov(period), seed=3, native=flag)
+            for flag in (False, True)]
+    for sim in sims:
+        sim.reset(eta=[0, 0, 10, 0, 0, 0], nu=[1.0, 0, 0, 0, 0, 0])
+        sim.apply_body_wrench([5.0, 0, 1.0, 0, 0.5, 0.5])
+    py, c = sims
+    assert c.native and not py.native
+    t_start, t_end, v_py = [], [], []
+    for _ in range(300):
+        t_start.append(c.time)
+        for sim in sims:
+            sim.step(1)
+        t_end.append(c.time)
+        lo, hi = c._native.window
+        assert lo <= t_start[-1] / period and t_end[-1] / period < hi
+        np.testing.assert_allclose(c.data.qpos, py.data.qpos, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(c.data.qvel, py.data.qvel, rtol=0, atol=1e-9)
+        v_py.append(py.current_velocity_n)
+    t_start, t_end = np.array(t_start), np.array(t_end)
+    straddles = np.floor(t_end / period) > np.floor(t_start / period)
+    assert np.mean(straddles) == pytest.approx(straddling, abs=0.01)
+    np.testing.assert_allclose(v_py, _gauss_markov_reference(py.current, 3, t_end), rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("vehicle", VEHICLES)
