@@ -3,7 +3,9 @@
 import numpy as np
 import pytest
 
-from uwsim import ConfigError, load_params
+from uwsim import ConfigError, Simulator, load_params
+from uwsim.catalog import data_dir, vehicle_names
+from uwsim.config import read_toml
 from uwsim.controllers import (
     CONTROLLER_TYPES,
     ControlContext,
@@ -12,22 +14,44 @@ from uwsim.controllers import (
 )
 
 
-def vehicle_for(name: str) -> str:
-    return "odin" if name.startswith("odin") else "lauv"
+def controller_vehicles() -> list[tuple[str, str]]:
+    """(controller, vehicle) for every shipped settings file: the vehicle its ``vehicle`` field
+    names, or every vehicle when it names none (it is meant for any)."""
+    cases = []
+    for name in controller_names():
+        vehicle = read_toml(data_dir("controllers") / f"{name}.toml").get("vehicle")
+        cases += [(name, v) for v in ([vehicle] if vehicle else vehicle_names())]
+    return cases
 
 
-@pytest.mark.parametrize("name", controller_names())
-def test_shipped_controller_runs_one_step(name):
-    """Every controllers/*.toml builds, resets and returns a finite 6-vector wrench with status "ok"."""
+def command_bounds(actuators) -> tuple[np.ndarray, np.ndarray]:
+    """The actuator command ranges of actuators.toml, in ActuatorSet.names order: thrusters'
+    [command_min, command_max] (N, or rad/s for rotors), fins' +-angle_limit (rad)."""
+    lo = [t.command_min for t in actuators.thrusters] + [-f.angle_limit for f in actuators.fins]
+    hi = [t.command_max for t in actuators.thrusters] + [f.angle_limit for f in actuators.fins]
+    return np.array(lo), np.array(hi)
+
+
+@pytest.mark.parametrize("name, vehicle", controller_vehicles())
+def test_shipped_controller_runs_one_step(name, vehicle):
+    """Every controllers/*.toml builds, resets on its vehicle and returns status "ok" and a
+    command: a finite body wrench (6), or actuator commands, one per actuator and each finite
+    and within its range from the vehicle's actuators.toml (1e-9: round-off of a clipped value)."""
+    sim = Simulator(vehicle)
     ctrl = make_controller(name)
-    vehicle = vehicle_for(name)
-    ctrl.reset(ControlContext(params=load_params(vehicle), dt=0.1,
-                              ship_positions=lambda t: np.array([[50.0, 50.0]])))
+    ctrl.reset(ControlContext(params=sim.params, dt=0.1, actuator_names=sim.actuators.names,
+                              actuators=sim.actuators, ship_positions=lambda t: np.array([[50.0, 50.0]])))
     nu = np.array([1.5, 0, 0, 0, 0, 0]) if vehicle == "lauv" else np.zeros(6)
     cmd, info = ctrl(0.0, np.array([0.0, 0, 5, 0, 0, 0]), nu)
+    assert info.status == "ok"
+    assert cmd.wrench_b is not None or cmd.actuators is not None
     if cmd.wrench_b is not None:
         assert cmd.wrench_b.shape == (6,) and np.all(np.isfinite(cmd.wrench_b))
-    assert info.status == "ok"
+    if cmd.actuators is not None:
+        lo, hi = command_bounds(sim.actuators)
+        u = np.asarray(cmd.actuators, float)
+        assert u.shape == (len(sim.actuators.names),) and np.all(np.isfinite(u))
+        assert np.all(u >= lo - 1e-9) and np.all(u <= hi + 1e-9)
 
 
 def test_registry_covers_the_controllers():
