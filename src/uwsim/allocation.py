@@ -35,6 +35,7 @@ the wrench actually achieved (B u) and the components that could not be met.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 
@@ -44,6 +45,7 @@ import scipy.sparse as sp
 
 from .actuators import COMPONENTS, ActuatorSet
 from .errors import ConfigError
+from .solver_output import captured
 
 
 @dataclass(frozen=True)
@@ -59,6 +61,7 @@ class AllocationResult:
     upper: stuck by a fault, or fins without flow). failed: actuators stuck by a fault
     (known at vehicle level, :class:`ActuatorAllocator`; empty from the plain solvers).
     status: "solved" (or OSQP's status); iterations: solver iterations (0 for pinv).
+    messages: what the solver printed (captured, :mod:`uwsim.solver_output`; "" for pinv).
     solve_time_s: wall time of the call. commands: actuator commands (ActuatorSet order,
     command units) when allocated for a vehicle, else None.
     """
@@ -77,6 +80,7 @@ class AllocationResult:
     solve_time_s: float
     commands: np.ndarray | None = None
     failed: tuple[str, ...] = ()
+    messages: str = ""
 
     @property
     def met(self) -> bool:
@@ -357,12 +361,13 @@ class QPAllocator(_Allocator):
         t0 = time.perf_counter()
         tau, b = self._check(tau, lower, upper)
         q = -(self._BtW @ tau)
-        if self._osqp_bounds_key == b.key:
-            self._prob.update(q=q)
-        else:
-            self._prob.update(q=q, l=b.lo, u=b.hi)
-            self._osqp_bounds_key = b.key
-        x, status, iterations = self._osqp()
+        with captured() as printed:
+            if self._osqp_bounds_key == b.key:
+                self._prob.update(q=q)
+            else:
+                self._prob.update(q=q, l=b.lo, u=b.hi)
+                self._osqp_bounds_key = b.key
+            x, status, iterations = self._osqp()
         at_bound = None
         if x is None or not np.isfinite(x).all():
             u = self._fallback.solve(tau, b.lo, b.hi).u
@@ -375,7 +380,8 @@ class QPAllocator(_Allocator):
             else:
                 u, side = polished
                 at_bound = (side != 0) & b.free
-        return self._report(u, tau, b, status, iterations, t0, finish, at_bound)
+        result = self._report(u, tau, b, status, iterations, t0, finish, at_bound)
+        return dataclasses.replace(result, messages=printed.text) if printed.text else result
 
 
 ALLOCATORS = {"qp": QPAllocator, "pinv": PseudoInverseAllocator}

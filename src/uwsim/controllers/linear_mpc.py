@@ -46,6 +46,7 @@ import scipy.sparse as sp
 from .. import frames
 from ..config import NonNegative, Positive
 from ..errors import ConfigError
+from ..solver_output import captured
 from ..prediction import (
     NX,
     BodyWrenchInput,
@@ -811,10 +812,11 @@ class LinearMPCController:
             self.problem.set_terminal_weight(self._terminal(x_ref, u_ss, p))
             self._terminal_ready = True
         Ad, Bd, cd, fresh = self._discrete_model(x, p, lin)
-        t_update = time.perf_counter()
-        self.problem.update(Ad, Bd, cd, x, x_ref, u_ss, self.u_prev, update_matrices=fresh)
-        t_update = time.perf_counter() - t_update
-        sol = self.problem.solve(shift_warm_start=s.warm_start == "shift")
+        with captured() as printed:  # OSQP prints some errors whatever its verbose setting
+            t_update = time.perf_counter()
+            self.problem.update(Ad, Bd, cd, x, x_ref, u_ss, self.u_prev, update_matrices=fresh)
+            t_update = time.perf_counter() - t_update
+            sol = self.problem.solve(shift_warm_start=s.warm_start == "shift")
         over_time = s.fallback.max_solve_time > 0 and sol.solve_time > s.fallback.max_solve_time
         if self.fail_next > 0:
             self.fail_next -= 1
@@ -830,7 +832,7 @@ class LinearMPCController:
             status=status, solve_time=time.perf_counter() - t0, cost=sol.cost,
             predicted_eta=sol.x[1:, :6] if sol.ok else None,
             extra={"solver_status": sol.status, "iterations": sol.iterations, "qp_time": sol.solve_time,
-                   "qp_update_time": t_update,
+                   "qp_update_time": t_update, "solver_messages": printed.text,
                    "slack_max": sol.slack_max, "u": u, "reference": x_ref_v,
                    "current_estimate_n": p[0:3].copy(), "disturbance_estimate_b": p[6:12].copy(),
                    "actuator_outputs": a,
@@ -904,14 +906,16 @@ class LauvSeed003Controller:
         dx[2] = frames.wrap_angle(dx[2])
         x_aug = np.concatenate([dx, [y]])
         r = y + frames.wrap_angle(x_ref[5] - y)
-        dU, status = self.mpc.solve(x_aug, [r], [self.delta])
+        with captured() as printed:
+            dU, status = self.mpc.solve(x_aug, [r], [self.delta])
         ok = status in ("solved", "solved inaccurate") and np.all(np.isfinite(dU))
         if ok:
             self.delta = float(np.clip(self.delta + dU[0], self.mpc.u_lo[0], self.mpc.u_hi[0]))
         self.x_m_prev = x_m
         cmd.wrench_b[5] = self.settings.yaw_moment_per_rad * self.delta
         info = ControllerInfo(status="ok" if ok else "fallback_shift", solve_time=time.perf_counter() - t0,
-                              extra={"rudder": self.delta, "delta_u": dU, "reference": x_ref})
+                              extra={"rudder": self.delta, "delta_u": dU, "reference": x_ref,
+                                     "solver_status": status, "solver_messages": printed.text})
         return cmd, info
 
 

@@ -54,6 +54,7 @@ import scipy.sparse as sp
 
 from ..config import NonNegative, Positive, Vec
 from ..errors import ConfigError
+from ..solver_output import captured
 from ..prediction import (
     NP,
     NX,
@@ -96,6 +97,7 @@ class NMPCSolution:
     T: float = math.nan
     slack_max: float = 0.0
     obstacle_slack_max: float = 0.0
+    messages: str = ""  # what the solver printed (captured, uwsim.solver_output)
 
 
 class _Rows(NamedTuple):
@@ -429,7 +431,7 @@ class NMPCProblem:
         lbz[copy], ubz[copy] = -np.inf, np.inf  # the copies are tied by their equality rows
         self.layout = StageLayout(z_from_w, w_in_z, g_rows, lbz, ubz, lbg, ubg,
                                   [bool(e) for e in (dyn | (lbg == ubg))], nxs, nus, ngs, lifted)
-        opts = {"expand": True, "print_time": False, "error_on_fail": False,
+        opts = {"expand": True, "print_time": False, "show_eval_warnings": False, "error_on_fail": False,
                 "structure_detection": "auto", "equality": self.layout.equality,
                 "fatrop": {"print_level": 0, "max_iter": 100, "tolerance": 1e-6, "tol_acceptable": 1e-4}}
         opts = _merged_options(opts, options)
@@ -455,7 +457,7 @@ class NMPCProblem:
 
     def _build_nlpsol(self, nlp, w, par, J, options):
         if self.solver_name == "ipopt":
-            opts = {"expand": True, "print_time": False, "error_on_fail": False,
+            opts = {"expand": True, "print_time": False, "show_eval_warnings": False, "error_on_fail": False,
                     "ipopt": {"print_level": 0, "sb": "yes", "max_iter": 100, "tol": 1e-6,
                               "acceptable_tol": 1e-4, "mu_strategy": "adaptive"}}
             plugin = "ipopt"
@@ -466,14 +468,14 @@ class NMPCProblem:
             hess = ca.Function("hess_lag", [w, par, lam_f, lam_g], [H],
                                ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
             qpsol = options.pop("qpsol", "osqp")
-            qp_opts = {"error_on_fail": False}
+            qp_opts = {"error_on_fail": False, "verbose": False, "print_time": False}
             if qpsol == "osqp":
                 qp_opts["osqp"] = {"verbose": False, "eps_abs": 1e-5, "eps_rel": 1e-5, "polishing": False,
                                    "max_iter": 4000}
                 qp_opts["warm_start_primal"] = True
             elif qpsol == "qrqp":
                 qp_opts.update({"print_iter": False, "print_header": False, "print_info": False})
-            opts = {"expand": True, "print_time": False, "error_on_fail": False, "qpsol": qpsol,
+            opts = {"expand": True, "print_time": False, "show_eval_warnings": False, "error_on_fail": False, "qpsol": qpsol,
                     "qpsol_options": qp_opts, "hess_lag": hess, "max_iter": 1,
                     "print_header": False, "print_iteration": False, "print_status": False,
                     "tol_pr": 1e-6, "tol_du": 1e-6}
@@ -587,7 +589,8 @@ class NMPCProblem:
     def solve(self, par: np.ndarray, w0: np.ndarray) -> NMPCSolution:
         t0 = time.perf_counter()
         try:
-            w, status, ok, iters = self._solve(par, w0)
+            with captured() as printed:
+                w, status, ok, iters = self._solve(par, w0)
         except RuntimeError as exc:  # CasADi raises on NaN/inf inside a solver: a failed step, not a crash
             w, status, ok, iters = w0, f"solver error: {str(exc).splitlines()[0][:120]}", False, 0
         elapsed = time.perf_counter() - t0
@@ -598,7 +601,7 @@ class NMPCProblem:
         else:
             X, U = np.full((self.N + 1, self.nx), np.nan), np.full((self.N, self.nu), np.nan)
             T, smax, omax, cost = math.nan, math.nan, math.nan, math.nan
-        return NMPCSolution(ok, status, U, X, w, cost, iters, elapsed, T, smax, omax)
+        return NMPCSolution(ok, status, U, X, w, cost, iters, elapsed, T, smax, omax, printed.text)
 
     def _violation(self, g) -> float:
         """The largest violation of the constraints (all rows)."""
@@ -1001,7 +1004,7 @@ class NMPCController:
             predicted_eta=sol.x[1:, :6] if sol.ok else None,
             extra={"solver_status": sol.status, "iterations": sol.iterations, "nlp_time": sol.solve_time,
                    "mode": mode, "final_time": sol.T, "slack_max": sol.slack_max,
-                   "obstacle_slack_max": sol.obstacle_slack_max, "u": u, "reference": x_ref_v,
+                   "obstacle_slack_max": sol.obstacle_slack_max, "solver_messages": sol.messages, "u": u, "reference": x_ref_v,
                    "current_estimate_n": p[0:3].copy(), "disturbance_estimate_b": p[6:12].copy(),
                    "actuator_outputs": a,
                    "wrench_model_b": np.asarray(tau, float)})
