@@ -62,4 +62,10 @@
       <site name="imu" pos="0 0 0" size="0.01"/>
     </body>
   </worldbody>
+  <!-- the IMU as MuJoCo measures it at the imu site (FLU): specific force and angular rate;
+       uwsim.navigation adds the instrument's noise (sensors.toml). No effect on the physics. -->
+  <sensor>
+    <accelerometer name="imu_accelerometer" site="imu"/>
+    <gyro name="imu_gyro" site="imu"/>
+  </sensor>
 </mujoco>

@@ -67,6 +67,7 @@ class StepRecord:
     predicted_eta: np.ndarray | None = None
     controller_extra: dict = field(default_factory=dict)  # e.g. allocation_unmet
     ships: dict = field(default_factory=dict)  # name -> (p_n, psi)
+    navigation: object = None  # uwsim.navigation.loop.NavigationStep when [navigation] is set
 
 
 @dataclass(frozen=True)
@@ -298,6 +299,20 @@ class McapRecorder:
             "timestamp": ts, "status": r.controller_status, "solve_time": r.solve_time,
             "cost": None if not math.isfinite(r.cost) else r.cost,
             "predicted_eta": _list(r.predicted_eta), "extra": r.controller_extra})
+        if r.navigation is not None:
+            from .navigation.records import log_mcap
+
+            log_mcap(self, r.t, r.navigation)
+
+    def add_topic(self, topic: str, schema_name: str, schema: dict) -> None:
+        """Register one more topic and its JSON schema (uwsim.navigation's sensors)."""
+        if topic in self._channels:
+            return
+        schema_id = self._writer.register_schema(name=schema_name, encoding="jsonschema",
+                                                 data=json.dumps(schema).encode())
+        self._channels[topic] = self._writer.register_channel(topic=topic, message_encoding="json",
+                                                              schema_id=schema_id)
+        self.counts[topic] = 0
 
     def close(self):
         self._writer.finish()
@@ -486,6 +501,10 @@ class RerunRecorder:
             for name, a in zip(r.actuator_names, r.actuator_actual):
                 row(f"plots/actuators/actual/{name}", rr.Scalars, t, wall, scalars=(float(a),))
         row("plots/controller/solve_time_ms", rr.Scalars, t, wall, scalars=(1e3 * r.solve_time,))
+        if r.navigation is not None:
+            from .navigation.records import log_rerun
+
+            log_rerun(row, rr, t, wall, r.navigation)
         self._steps += 1
         if self._steps >= self.flush_steps or time.monotonic() - self._last_send >= self.flush_seconds:
             self._send()

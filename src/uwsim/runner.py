@@ -104,6 +104,12 @@ class Run:
                                       ship_positions=lambda t: ships_positions_ne(self.ships, t),
                                       actuator_names=self.sim.actuators.names, actuators=self.sim.actuators,
                                       actuator_outputs=self._actuator_outputs)
+        # --- navigation hook (uwsim.navigation): sensors, filter, the controller's input ---
+        self.navigation = None
+        if s.navigation is not None:
+            from .navigation.loop import Navigation
+
+            self.navigation = Navigation(s, self.sim)
 
     def _actuator_outputs(self) -> np.ndarray:
         """The actuators' outputs now: thrusts (N), then fin angles (rad)."""
@@ -160,15 +166,23 @@ class Run:
             for fault in s.faults:
                 sim.set_fault(fault.actuator, fault.value, fault.time)
             self.controller.reset(self.context)
+            if self.navigation is not None:
+                self.navigation.start()
             bar = _progress_bar(s.duration, self.progress)
             for k in range(n_control):
                 stop.check()
                 t = sim.time
                 ship_poses = self._move_ships(t)
                 eta, nu = sim.eta, sim.nu
-                command, info = self._control(t, eta, nu)
+                eta_c, nu_c = eta, nu
+                if self.navigation is not None:  # --- navigation hook ---
+                    self.navigation.step()
+                    eta_c, nu_c = self.navigation.controller_input(eta, nu)
+                command, info = self._control(t, eta_c, nu_c)
                 self._actuate(command, info)
                 record = self._record(t, eta, nu, command, info, ship_poses)
+                if self.navigation is not None:
+                    record.navigation = self.navigation.last
                 for rec in recorders:
                     rec.log(record)
                 history.add((t, eta, nu, sim.applied_wrench))
@@ -233,6 +247,13 @@ class Run:
             written = write_plots(self.out_dir, rows, self.targets)
         except Exception as exc:  # the records are closed already: say what failed, keep the run's status
             return {"written": [], "error": f"{type(exc).__name__}: {exc}"}
+        if self.navigation is not None:  # --- navigation hook ---
+            from .navigation.plots import write_navigation_plot
+
+            try:
+                written.append(write_navigation_plot(self.out_dir, self.navigation.history))
+            except Exception as exc:
+                return {"written": [p.name for p in written], "error": f"navigation plot: {type(exc).__name__}: {exc}"}
         return {"written": [p.name for p in written], "error": None}
 
     def _write_summary(self, summary: dict) -> None:
@@ -348,6 +369,9 @@ class Run:
                     metrics["final_heading_error_deg"] = float(
                         np.degrees(abs(frames.wrap_angle(final.eta[5] - goal.heading))))
             metrics["final_roll_pitch_deg"] = np.degrees(final.eta[3:5]).tolist()
+        if self.navigation is not None:  # --- navigation hook ---
+            mission = np.array([s.initial.position[:2]] + [t.position_n[:2] for t in self.targets])
+            metrics["navigation"] = self.navigation.metrics(mission)
         return {
             "scenario": asdict(s),
             "scenario_file": self.source,

@@ -250,6 +250,31 @@ class Fault:
 
 
 @dataclass(frozen=True)
+class NavigationSpec:
+    """[navigation]: the vehicle's sensors (``models/<vehicle>/sensors.toml``) and its
+    error-state EKF (uwsim.navigation) run alongside; ``controller_input`` chooses what the
+    controller is given: "truth" (the simulator's state) or "estimate" (the filter's).
+
+    fix_period: seconds between USBL fixes (default: the sensor's rate); dvl_outages: sim-time
+    windows [start, end] (s) without DVL bottom lock; initial_position_sigma (m) and
+    initial_velocity_sigma (m/s): the filter's initial uncertainty, its initial error drawn
+    from them with the seed.
+    """
+
+    controller_input: Literal["truth", "estimate"] = "truth"
+    fix_period: PositiveFloat | None = None
+    dvl_outages: tuple[Vec2, ...] = ()
+    initial_position_sigma: NonNegativeFloat = 1.0
+    initial_velocity_sigma: NonNegativeFloat = 0.05
+
+    def __post_init__(self):
+        for i, (a, b) in enumerate(self.dvl_outages):
+            if not 0 <= a < b:
+                raise ConfigError(f"expected [start, end] with 0 <= start < end, found [{a}, {b}]",
+                                  field=f"dvl_outages[{i}]")
+
+
+@dataclass(frozen=True)
 class Outputs:
     """Which records a run writes (the summary is always written)."""
 
@@ -278,6 +303,7 @@ class Scenario:
     obstacles: tuple[Obstacle, ...] = ()
     faults: tuple[Fault, ...] = ()
     outputs: Outputs = Outputs()
+    navigation: NavigationSpec | None = None
 
     def __post_init__(self):
         check_safe_name(self.name, field="name")

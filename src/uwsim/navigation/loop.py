@@ -1,0 +1,151 @@
+"""Navigation within a run: sensors sampled at each control step from the true motion, the
+filter updated with what reached the vehicle, and the controller's input chosen.
+
+    truth (simulator) -> SensorSuite -> readings -> ErrorStateEkf -> estimate
+    controller input = truth | estimate   ([navigation] controller_input)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import frames
+from ..catalog import vehicle_dir
+from .ekf import ErrorStateEkf, FilterNoise, exp_so3
+from .metrics import cross_track_errors, dead_reckoning_segments, drift_per_distance, rms
+from .sensors import GRAVITY_N, Measurement, SensorSuite, TruthSample
+from .specs import load_sensor_specs
+from .truth import check_imu_sensors, seabed_depth_n, truth_sample
+
+INITIAL_ERROR_STREAM = 7
+"""Index of the generator drawing the filter's initial error: default_rng([seed, 7])."""
+
+
+@dataclass
+class NavigationStep:
+    """What navigation produced at one control step (for the records and the metrics)."""
+
+    t: float
+    truth: TruthSample
+    readings: list[Measurement]
+    eta_hat: np.ndarray
+    nu_hat: np.ndarray
+    cov_eta_nu: np.ndarray  # 12x12
+    nees: float
+    aided_velocity: bool  # a bottom-lock DVL reading fused at this step
+    fixed: bool  # a USBL or GPS fix fused at this step
+
+
+@dataclass(frozen=True)
+class TrackRow:
+    """What the metrics and the plot keep of one step (a few numbers, so memory stays small)."""
+
+    t: float
+    eta_true: np.ndarray
+    eta_hat: np.ndarray
+    sigma_eta: np.ndarray  # standard deviations of eta's six components
+    aided_velocity: bool
+    fixed: bool
+    nees: float
+
+
+def initial_attitude_sigma(spec) -> np.ndarray:
+    """Initial attitude std (rad): roll and pitch from levelling on the accelerometer (bias / g),
+    yaw from the compass (its noise and bias)."""
+    level = spec.imu.accel_bias_sigma / GRAVITY_N[2]
+    yaw = float(np.hypot(spec.compass.noise_sigma, spec.compass.bias_sigma))
+    return np.array([level, level, yaw])
+
+
+class Navigation:
+    """Sensors and filter of one run (``scenario.navigation`` set)."""
+
+    def __init__(self, scenario, sim):
+        nav = scenario.navigation
+        self.spec = load_sensor_specs(scenario.vehicle)
+        check_imu_sensors(sim.model, str(vehicle_dir(scenario.vehicle) / f"{sim.params.body}.xml"))
+        self.use_estimate = nav.controller_input == "estimate"
+        self.seabed_depth = seabed_depth_n(sim.model)
+        self.sensors = SensorSuite(self.spec, seed=scenario.seed, rho=sim.params.rho, fix_period=nav.fix_period,
+                                   dvl_outages=nav.dvl_outages)
+        self.ekf = ErrorStateEkf(FilterNoise.from_specs(self.spec, sim.params.rho))
+        self.sim = sim
+        self.seed = scenario.seed
+        self.nav_spec = nav
+        self.history: list[TrackRow] = []
+        self.last: NavigationStep | None = None
+
+    def start(self) -> None:
+        """Initialize the filter at the run's start: truth plus an error drawn from its prior."""
+        truth = truth_sample(self.sim, self.seabed_depth)
+        rng = np.random.default_rng([self.seed, INITIAL_ERROR_STREAM])
+        sp, sv = self.nav_spec.initial_position_sigma, self.nav_spec.initial_velocity_sigma
+        s_att = initial_attitude_sigma(self.spec)
+        R_true = truth.R_nb
+        v_true = R_true @ truth.nu_b[:3]
+        self.ekf.initialize(truth.t, truth.eta_n[:3] + sp * rng.normal(size=3), v_true + sv * rng.normal(size=3),
+                            R_true @ exp_so3(s_att * rng.normal(size=3)), sp, sv, s_att)
+
+    def step(self) -> NavigationStep:
+        """Sample the sensors now, update the filter and note the step."""
+        truth = truth_sample(self.sim, self.seabed_depth)
+        readings = self.sensors.sample(truth)
+        before = dict(self.ekf.updates)
+        for m in readings:
+            self.ekf.process(m)
+        aided = any(m.sensor == "dvl" and m.mode == "bottom" for m in readings)
+        fixed = self.ekf.updates["usbl"] + self.ekf.updates["gps"] > before["usbl"] + before["gps"]
+        eta_hat, nu_hat = self.ekf.eta_nu(truth.t)
+        R = truth.R_nb
+        nees = self.ekf.nees(truth.eta_n[:3], R @ truth.nu_b[:3], R) if self.ekf.t == truth.t else float("nan")
+        step = NavigationStep(truth.t, truth, readings, eta_hat, nu_hat, self.ekf.eta_nu_covariance(), nees,
+                              aided, fixed)
+        self.history.append(TrackRow(truth.t, truth.eta_n, eta_hat, np.sqrt(np.diag(step.cov_eta_nu)[:6]), aided,
+                                     fixed, nees))
+        self.last = step
+        return step
+
+    def controller_input(self, eta: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(eta, nu) for the controller now: the truth given, or the estimate of the last step."""
+        if not self.use_estimate or self.last is None:
+            return eta, nu
+        return self.last.eta_hat.copy(), self.last.nu_hat.copy()
+
+    def metrics(self, mission_ne: np.ndarray | None) -> dict:
+        """Summary metrics: estimate errors, dead-reckoning drift per distance, cross-track errors
+        of the true and the estimated path against the mission's legs, NEES."""
+        if not self.history:
+            return {}
+        h = self.history
+        p_true = np.array([s.eta_true[:3] for s in h])
+        p_hat = np.array([s.eta_hat[:3] for s in h])
+        err = np.linalg.norm(p_hat - p_true, axis=1)
+        err_h = np.linalg.norm(p_hat[:, :2] - p_true[:, :2], axis=1)
+        psi_err = np.array([frames.wrap_angle(s.eta_hat[5] - s.eta_true[5]) for s in h])
+        segments = dead_reckoning_segments(np.array([s.aided_velocity for s in h]), np.array([s.fixed for s in h]))
+        drift = drift_per_distance(err_h, p_true, segments)
+        nees = np.array([s.nees for s in h])
+        nees = nees[np.isfinite(nees)]
+        out = {
+            "controller_input": "estimate" if self.use_estimate else "truth",
+            "position_error_rms_m": rms(err),
+            "position_error_final_m": float(err[-1]),
+            "position_error_max_m": float(err.max()),
+            "horizontal_error_rms_m": rms(err_h),
+            "heading_error_rms_deg": float(np.degrees(rms(psi_err))),
+            "dead_reckoning": drift,
+            "dead_reckoning_growth_per_distance_mean": (float(np.mean([d["growth_per_distance"] for d in drift]))
+                                                        if drift else None),
+            "nees_mean_9dof": float(nees.mean()) if nees.size else None,
+            "fusions": dict(self.ekf.updates),
+        }
+        if mission_ne is not None and len(mission_ne) >= 2:
+            xte_true = cross_track_errors(p_true[:, :2], mission_ne)
+            xte_hat = cross_track_errors(p_hat[:, :2], mission_ne)
+            out["cross_track_true_rms_m"] = rms(xte_true)
+            out["cross_track_true_max_m"] = float(xte_true.max())
+            out["cross_track_estimate_rms_m"] = rms(xte_hat)
+            out["cross_track_estimate_max_m"] = float(xte_hat.max())
+        return out

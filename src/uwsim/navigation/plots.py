@@ -1,0 +1,65 @@
+"""navigation.png: truth against estimate, and the estimate's errors inside their 3-sigma bounds."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .. import frames
+
+
+def write_navigation_plot(out_dir: Path, rows: list) -> Path:
+    """Draw the run's navigation plot from its :class:`uwsim.navigation.loop.TrackRow` list."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.array([r.t for r in rows])
+    eta = np.array([r.eta_true for r in rows])
+    eta_hat = np.array([r.eta_hat for r in rows])
+    sigma = np.array([r.sigma_eta for r in rows])
+    err = eta_hat - eta
+    err[:, 3:] = frames.wrap_angle(err[:, 3:])
+    unaided = np.array([not r.aided_velocity for r in rows])
+    fixes = t[np.array([r.fixed for r in rows])]
+    fig, axes = plt.subplots(2, 3, figsize=(15, 8))
+    panels = ((0, "north error (m)", 1.0), (1, "east error (m)", 1.0), (2, "depth error (m)", 1.0),
+              (5, "heading error (deg)", np.degrees(1.0)))
+    for ax, (i, label, scale) in zip(axes.ravel()[:4], panels):
+        ax.fill_between(t, -3 * scale * sigma[:, i], 3 * scale * sigma[:, i], color="tab:blue", alpha=0.2,
+                        label="3 sigma")
+        ax.plot(t, scale * err[:, i], color="tab:blue", lw=1, label="estimate - truth")
+        _shade(ax, t, unaided)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel(label)
+    axes[0, 0].legend(loc="upper left", fontsize=8)
+    ax = axes[1, 1]
+    ax.plot(t, np.linalg.norm(err[:, :3], axis=1), color="k", lw=1, label="|position error|")
+    ax.plot(t, 3 * np.linalg.norm(sigma[:, :3], axis=1), color="tab:blue", lw=1, ls="--", label="3 sigma (rss)")
+    for tf in fixes:
+        ax.axvline(tf, color="tab:orange", lw=0.8)
+    _shade(ax, t, unaided)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("position error (m); fixes in orange, no DVL lock grey")
+    ax.legend(loc="upper left", fontsize=8)
+    ax = axes[1, 2]
+    ax.plot(eta[:, 1], eta[:, 0], color="k", lw=1.2, label="truth")
+    ax.plot(eta_hat[:, 1], eta_hat[:, 0], color="tab:blue", lw=1, ls="--", label="estimate")
+    ax.set_xlabel("east (m)")
+    ax.set_ylabel("north (m)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = Path(out_dir) / "navigation.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def _shade(ax, t: np.ndarray, mask: np.ndarray) -> None:
+    """Grey spans where ``mask`` holds (no DVL bottom lock)."""
+    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(int), 0]))
+    for a, b in zip(edges[::2], edges[1::2]):
+        ax.axvspan(t[a], t[min(b, len(t)) - 1], color="0.85", zorder=0)

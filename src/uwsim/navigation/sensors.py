@@ -1,0 +1,238 @@
+"""Sensor models: what each instrument reads, given the true motion, with its noise.
+
+Frames and units (Fossen): NED world, FRD body, SI. Every sensor sits at the body origin
+(the ``imu`` site of the shipped vehicles); lever arms are not modelled.
+
+Each output is ``truth + bias + white noise``, clipped to the instrument's range, where the
+bias is drawn at switch-on from N(0, bias_sigma^2) and then walks,
+``b_k+1 = b_k + sigma_rw sqrt(dt) n_k`` (Farrell, *Aided Navigation*, 2008, sec. 4.9 and
+app. B: random walk, white noise). The IMU's white noise is a density N: a reading averaged
+over dt has standard deviation N / sqrt(dt). Every random number comes from a generator
+seeded with the scenario's seed and the sensor's own index: same seed, same readings.
+
+Each reading is stamped with the time it is valid for (``t_valid``) and the time it reaches
+the vehicle (``t_delivered = t_valid + latency``; for acoustic fixes plus the two-way travel
+time), and a run hands it over at the first control step at or after ``t_delivered``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import frames
+from .specs import DvlSpec, GpsSpec, ImuSpec, ScalarSpec, SensorSuiteSpec, UsblSpec
+
+GRAVITY_N = np.array([0.0, 0.0, 9.81])
+"""Gravity in NED (m/s^2), as the shipped MJCF models' option gravity = 9.81."""
+SENSOR_INDEX = {"imu": 1, "compass": 2, "pressure": 3, "dvl": 4, "usbl": 5, "gps": 6}
+"""Stable stream index of each sensor's random generator: default_rng([seed, index])."""
+
+
+@dataclass(frozen=True)
+class TruthSample:
+    """The true motion at time t (s).
+
+    eta_n: [x, y, z, phi, theta, psi] (m, rad); nu_b: [u, v, w, p, q, r] (FRD, m/s, rad/s);
+    f_b: specific force at the IMU (FRD, m/s^2): a - g, the acceleration relative to free fall;
+    v_c_n: water velocity (NED, m/s); seabed_depth: NED depth of the seabed (m) or None.
+    """
+
+    t: float
+    eta_n: np.ndarray
+    nu_b: np.ndarray
+    f_b: np.ndarray
+    v_c_n: np.ndarray
+    seabed_depth: float | None
+
+    @property
+    def R_nb(self) -> np.ndarray:
+        return frames.rotation_from_euler(*self.eta_n[3:])
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One reading. sensor: "imu" (value [f_b (3), omega_b (3)]), "compass" ([psi]), "pressure"
+    ([gauge pressure Pa, depth m]), "dvl" ([vx, vy, vz] FRD; mode "bottom" or "water"), "usbl"
+    ([x, y, z] NED), "gps" ([x, y] NED). sigma: the noise std per component it was made with."""
+
+    sensor: str
+    t_valid: float
+    t_delivered: float
+    value: np.ndarray
+    sigma: np.ndarray
+    mode: str = ""
+
+
+def specific_force_b(R_nb: np.ndarray, nu_b: np.ndarray, nu_dot_b: np.ndarray) -> np.ndarray:
+    """What an accelerometer at the body origin reads (FRD, m/s^2):
+    f_b = v_dot_b + omega_b x v_b - R_nb^T g_n (Farrell 2008, eq. 11.22 with the transport
+    terms of a flat, non-rotating Earth). At rest f_b = -R_nb^T g_n: the reaction to gravity."""
+    return nu_dot_b[:3] + frames.cross3(nu_b[3:], nu_b[:3]) - R_nb.T @ GRAVITY_N
+
+
+def pressure_from_depth(depth_m: float, rho_kg_m3: float, g: float = 9.81) -> float:
+    """Gauge pressure (Pa) of the water column: p = rho g z (hydrostatics)."""
+    return rho_kg_m3 * g * depth_m
+
+
+def depth_from_pressure(p_pa: float, rho_kg_m3: float, g: float = 9.81) -> float:
+    """Depth (m) from gauge pressure with the scenario's water density: z = p / (rho g)."""
+    return p_pa / (rho_kg_m3 * g)
+
+
+def dvl_velocity_b(truth: TruthSample, bottom_lock: bool) -> np.ndarray:
+    """Velocity the DVL measures (FRD): over ground, R_nb^T v_n = v_b, with bottom lock; relative
+    to the water, v_b - R_nb^T v_c_n, in water-track mode."""
+    v_b = truth.nu_b[:3]
+    return v_b if bottom_lock else v_b - truth.R_nb.T @ truth.v_c_n
+
+
+def bottom_lock(truth: TruthSample, spec: DvlSpec, outage: bool) -> bool:
+    """Bottom lock: the seabed within [altitude_min, altitude_max] below the body origin
+    (vertical distance) and no scripted outage."""
+    if outage or truth.seabed_depth is None:
+        return False
+    altitude = truth.seabed_depth - truth.eta_n[2]
+    return spec.altitude_min <= altitude <= spec.altitude_max
+
+
+def usbl_sigma(slant_range_m: float, spec: UsblSpec) -> float:
+    """USBL position noise std per axis (m): max(floor, fraction x slant range)."""
+    return max(spec.noise_floor, spec.noise_fraction * slant_range_m)
+
+
+class _Noise:
+    """White noise plus a random-walk bias on ``n`` channels, from one generator."""
+
+    def __init__(self, rng: np.random.Generator, n: int, bias_sigma, bias_random_walk):
+        self.rng = rng
+        self.rw = np.broadcast_to(np.asarray(bias_random_walk, dtype=float), (n,))
+        self.bias = self.rng.normal(0.0, 1.0, n) * np.asarray(bias_sigma, dtype=float)
+
+    def apply(self, truth: np.ndarray, white_sigma: np.ndarray, dt: float) -> np.ndarray:
+        """truth + bias + white noise; the bias first walks over dt (s)."""
+        self.bias = self.bias + self.rw * math.sqrt(dt) * self.rng.normal(0.0, 1.0, self.bias.shape)
+        return truth + self.bias + white_sigma * self.rng.normal(0.0, 1.0, self.bias.shape)
+
+
+class _Schedule:
+    """Sample times at ``rate`` (Hz), at most once per call (per control step)."""
+
+    def __init__(self, rate: float):
+        self.period = 1.0 / rate
+        self.next = 0.0
+        self.last: float | None = None
+
+    def due(self, t: float) -> float | None:
+        """The interval since the last sample (s) when a sample is due at t, else None."""
+        if t < self.next - 1e-9:
+            return None
+        dt = self.period if self.last is None else t - self.last
+        self.last = t
+        while self.next <= t + 1e-9:
+            self.next += self.period
+        return dt
+
+
+class SensorSuite:
+    """All of a vehicle's sensors, sampled at each control step from a :class:`TruthSample`.
+
+    rho: water density (kg/m^3) for the pressure sensor; fix_period: overrides the USBL rate
+    (s between fixes); dvl_outages: ((start, end), ...) sim-time windows without bottom lock;
+    noiseless: every noise and bias zero (for checks against the analytic values).
+    """
+
+    def __init__(self, spec: SensorSuiteSpec, *, seed: int, rho: float, fix_period: float | None = None,
+                 dvl_outages: tuple = (), noiseless: bool = False):
+        self.spec, self.rho, self.noiseless = spec, rho, noiseless
+        self.dvl_outages = tuple(dvl_outages)
+        k = 0.0 if noiseless else 1.0
+        rng = {name: np.random.default_rng([seed, idx]) for name, idx in SENSOR_INDEX.items()}
+        imu = spec.imu
+        self._imu = _Noise(rng["imu"], 6, k * np.r_[[imu.accel_bias_sigma] * 3, [imu.gyro_bias_sigma] * 3],
+                           k * np.r_[[imu.accel_bias_random_walk] * 3, [imu.gyro_bias_random_walk] * 3])
+        self._compass = self._scalar_noise(rng["compass"], spec.compass, 1, k)
+        self._pressure = self._scalar_noise(rng["pressure"], spec.pressure, 1, k)
+        self._dvl = _Noise(rng["dvl"], 3, k * spec.dvl.bias_sigma, k * spec.dvl.bias_random_walk)
+        self._usbl = _Noise(rng["usbl"], 3, 0.0, 0.0)
+        self._gps = _Noise(rng["gps"], 2, 0.0, 0.0)
+        usbl_rate = spec.usbl.rate if fix_period is None else 1.0 / fix_period
+        self._schedules = {"imu": _Schedule(imu.rate), "compass": _Schedule(spec.compass.rate),
+                           "pressure": _Schedule(spec.pressure.rate), "dvl": _Schedule(spec.dvl.rate),
+                           "usbl": _Schedule(usbl_rate), "gps": _Schedule(spec.gps.rate)}
+        self._k = k
+        self._pending: list[Measurement] = []
+
+    @staticmethod
+    def _scalar_noise(rng, spec: ScalarSpec, n: int, k: float) -> _Noise:
+        return _Noise(rng, n, k * spec.bias_sigma, k * spec.bias_random_walk)
+
+    def in_outage(self, t: float) -> bool:
+        """True within one of the scripted DVL outage windows."""
+        return any(a <= t < b for a, b in self.dvl_outages)
+
+    def sample(self, truth: TruthSample) -> list[Measurement]:
+        """Sample every sensor due at truth.t; return the readings delivered by then, oldest first."""
+        for name, make in (("imu", self._read_imu), ("compass", self._read_compass),
+                           ("pressure", self._read_pressure), ("dvl", self._read_dvl),
+                           ("usbl", self._read_usbl), ("gps", self._read_gps)):
+            dt = self._schedules[name].due(truth.t)
+            if dt is not None:
+                m = make(truth, dt)
+                if m is not None:
+                    self._pending.append(m)
+        ready = [m for m in self._pending if m.t_delivered <= truth.t + 1e-9]
+        self._pending = [m for m in self._pending if m.t_delivered > truth.t + 1e-9]
+        return sorted(ready, key=lambda m: m.t_valid)
+
+    def _read_imu(self, truth: TruthSample, dt: float) -> Measurement:
+        s: ImuSpec = self.spec.imu
+        sigma = self._k * np.r_[[s.accel_noise_density] * 3, [s.gyro_noise_density] * 3] / math.sqrt(dt)
+        value = self._imu.apply(np.concatenate([truth.f_b, truth.nu_b[3:]]), sigma, dt)
+        value = np.clip(value, -np.r_[[s.accel_range] * 3, [s.gyro_range] * 3],
+                        np.r_[[s.accel_range] * 3, [s.gyro_range] * 3])
+        return Measurement("imu", truth.t, truth.t + s.latency, value, sigma)
+
+    def _read_compass(self, truth: TruthSample, dt: float) -> Measurement:
+        s = self.spec.compass
+        sigma = np.array([self._k * s.noise_sigma])
+        psi = frames.wrap_angle(self._compass.apply(truth.eta_n[5:6], sigma, dt))
+        return Measurement("compass", truth.t, truth.t + s.latency, np.asarray(psi, dtype=float), sigma)
+
+    def _read_pressure(self, truth: TruthSample, dt: float) -> Measurement:
+        s = self.spec.pressure
+        sigma = np.array([self._k * s.noise_sigma])
+        p = self._pressure.apply(np.array([pressure_from_depth(truth.eta_n[2], self.rho)]), sigma, dt)
+        p = np.clip(p, s.range_min, s.range_max)
+        depth = depth_from_pressure(float(p[0]), self.rho)
+        sigma_depth = depth_from_pressure(float(sigma[0]), self.rho)
+        return Measurement("pressure", truth.t, truth.t + s.latency, np.array([p[0], depth]),
+                           np.array([sigma[0], sigma_depth]))
+
+    def _read_dvl(self, truth: TruthSample, dt: float) -> Measurement | None:
+        s = self.spec.dvl
+        lock = bottom_lock(truth, s, self.in_outage(truth.t))
+        if not lock and s.no_bottom == "drop":
+            return None
+        sigma = np.full(3, self._k * s.noise_sigma)
+        v = np.clip(self._dvl.apply(dvl_velocity_b(truth, lock), sigma, dt), -s.max_speed, s.max_speed)
+        return Measurement("dvl", truth.t, truth.t + s.latency, v, sigma, "bottom" if lock else "water")
+
+    def _read_usbl(self, truth: TruthSample, dt: float) -> Measurement | None:
+        s = self.spec.usbl
+        slant = float(np.linalg.norm(truth.eta_n[:3] - np.asarray(s.transceiver_position)))
+        if slant > s.max_range:
+            return None
+        sigma = np.full(3, self._k * usbl_sigma(slant, s))
+        p = self._usbl.apply(truth.eta_n[:3], sigma, dt)
+        return Measurement("usbl", truth.t, truth.t + s.latency + 2.0 * slant / s.sound_speed, p, sigma)
+
+    def _read_gps(self, truth: TruthSample, dt: float) -> Measurement | None:
+        s: GpsSpec = self.spec.gps
+        if truth.eta_n[2] > s.max_depth:
+            return None
+        sigma = np.full(2, self._k * s.noise_sigma)
+        return Measurement("gps", truth.t, truth.t + s.latency, self._gps.apply(truth.eta_n[:2], sigma, dt), sigma)
