@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import frames
-from .sensors import GRAVITY_N, Measurement
+from .sensors import Measurement, gravity_n
 from .specs import SensorSuiteSpec
 
 I3 = np.eye(3)
@@ -87,9 +87,9 @@ class FilterNoise:
     dvl_var: float
 
     @classmethod
-    def from_specs(cls, spec: SensorSuiteSpec, rho: float) -> "FilterNoise":
+    def from_specs(cls, spec: SensorSuiteSpec, rho: float, g: float) -> "FilterNoise":
         imu, c, pr, dvl = spec.imu, spec.compass, spec.pressure, spec.dvl
-        to_depth = 1.0 / (rho * GRAVITY_N[2])
+        to_depth = 1.0 / (rho * g)
         return cls(accel_density=imu.accel_noise_density, gyro_density=imu.gyro_noise_density,
                    accel_bias_rw=imu.accel_bias_random_walk, gyro_bias_rw=imu.gyro_bias_random_walk,
                    accel_bias_sigma=imu.accel_bias_sigma, gyro_bias_sigma=imu.gyro_bias_sigma,
@@ -101,8 +101,9 @@ class FilterNoise:
 class ErrorStateEkf:
     """The filter. Start it with :meth:`initialize`, feed it readings with :meth:`process`."""
 
-    def __init__(self, noise: FilterNoise):
+    def __init__(self, noise: FilterNoise, g: float):
         self.noise = noise
+        self.g_n = gravity_n(g)
         self.t: float | None = None
         self.p_n = np.zeros(3)
         self.v_n = np.zeros(3)
@@ -112,6 +113,9 @@ class ErrorStateEkf:
         self.P = np.eye(15)
         self._imu_last: np.ndarray | None = None  # [f_b, omega_b] of the last IMU reading
         self.updates = {"compass": 0, "pressure": 0, "dvl": 0, "usbl": 0, "gps": 0}
+        self._q_rate = np.diag(np.repeat([0.0, noise.accel_density ** 2, noise.gyro_density ** 2,
+                                          noise.accel_bias_rw ** 2, noise.gyro_bias_rw ** 2], 3))
+        """Process noise per second: Q = q_rate dt."""
 
     def initialize(self, t: float, p_n, v_n, R_nb, sigma_p: float, sigma_v: float, sigma_att) -> None:
         """Start at time t with the given estimate and standard deviations (m, m/s, rad per axis);
@@ -120,8 +124,9 @@ class ErrorStateEkf:
         self.p_n, self.v_n, self.R_nb = np.array(p_n, float), np.array(v_n, float), np.array(R_nb, float)
         self.b_a, self.b_g = np.zeros(3), np.zeros(3)
         n = self.noise
-        self.P = np.diag(np.r_[[sigma_p ** 2] * 3, [sigma_v ** 2] * 3, np.square(np.broadcast_to(sigma_att, 3)),
-                               [n.accel_bias_sigma ** 2] * 3, [n.gyro_bias_sigma ** 2] * 3])
+        self.P = np.diag(np.concatenate([np.full(3, sigma_p ** 2), np.full(3, sigma_v ** 2),
+                                         np.square(np.broadcast_to(sigma_att, 3)),
+                                         np.full(3, n.accel_bias_sigma ** 2), np.full(3, n.gyro_bias_sigma ** 2)]))
         self._imu_last = None
 
     # ---------------------------------------------------------------- propagation
@@ -137,8 +142,8 @@ class ErrorStateEkf:
         w_mean = 0.5 * (prev[3:] + imu[3:]) - self.b_g
         R0 = self.R_nb
         R1 = orthonormalize(R0 @ exp_so3(w_mean * dt))
-        a0 = R0 @ (prev[:3] - self.b_a) + GRAVITY_N
-        a1 = R1 @ (imu[:3] - self.b_a) + GRAVITY_N
+        a0 = R0 @ (prev[:3] - self.b_a) + self.g_n
+        a1 = R1 @ (imu[:3] - self.b_a) + self.g_n
         a_mean = 0.5 * (a0 + a1)
         self.p_n = self.p_n + self.v_n * dt + 0.5 * a_mean * dt ** 2
         self.v_n = self.v_n + a_mean * dt
@@ -150,11 +155,7 @@ class ErrorStateEkf:
         F[TH, TH] = exp_so3(w_mean * dt).T
         F[TH, BG] = -I3 * dt
         n = self.noise
-        q = np.r_[[n.accel_density ** 2 * dt] * 3, [n.gyro_density ** 2 * dt] * 3,
-                  [n.accel_bias_rw ** 2 * dt] * 3, [n.gyro_bias_rw ** 2 * dt] * 3]
-        Q = np.zeros((15, 15))
-        Q[3:, 3:] = np.diag(q)
-        self.P = F @ self.P @ F.T + Q
+        self.P = F @ self.P @ F.T + self._q_rate * dt
 
     # -------------------------------------------------------------------- updates
     def update(self, innovation: np.ndarray, H: np.ndarray, R: np.ndarray) -> float:
@@ -171,7 +172,7 @@ class ErrorStateEkf:
     def _inject(self, dx: np.ndarray) -> None:
         self.p_n = self.p_n + dx[P_]
         self.v_n = self.v_n + dx[V_]
-        self.R_nb = orthonormalize(self.R_nb @ exp_so3(dx[TH]))
+        self.R_nb = self.R_nb @ exp_so3(dx[TH])  # re-orthonormalized at each propagation
         self.b_a = self.b_a + dx[BA]
         self.b_g = self.b_g + dx[BG]
         G = np.eye(15)

@@ -15,7 +15,7 @@ from .. import frames
 from ..catalog import vehicle_dir
 from .ekf import ErrorStateEkf, FilterNoise, exp_so3
 from .metrics import cross_track_errors, dead_reckoning_segments, drift_per_distance, rms
-from .sensors import GRAVITY_N, Measurement, SensorSuite, TruthSample
+from .sensors import Measurement, SensorSuite, TruthSample
 from .specs import load_sensor_specs
 from .truth import check_imu_sensors, seabed_depth_n, truth_sample
 
@@ -51,10 +51,10 @@ class TrackRow:
     nees: float
 
 
-def initial_attitude_sigma(spec) -> np.ndarray:
+def initial_attitude_sigma(spec, g: float) -> np.ndarray:
     """Initial attitude std (rad): roll and pitch from levelling on the accelerometer (bias / g),
     yaw from the compass (its noise and bias)."""
-    level = spec.imu.accel_bias_sigma / GRAVITY_N[2]
+    level = spec.imu.accel_bias_sigma / g
     yaw = float(np.hypot(spec.compass.noise_sigma, spec.compass.bias_sigma))
     return np.array([level, level, yaw])
 
@@ -68,9 +68,11 @@ class Navigation:
         check_imu_sensors(sim.model, str(vehicle_dir(scenario.vehicle) / f"{sim.params.body}.xml"))
         self.use_estimate = nav.controller_input == "estimate"
         self.seabed_depth = seabed_depth_n(sim.model)
-        self.sensors = SensorSuite(self.spec, seed=scenario.seed, rho=sim.params.rho, fix_period=nav.fix_period,
+        rho, g = sim.params.rho, sim.params.g
+        self.g = g
+        self.sensors = SensorSuite(self.spec, seed=scenario.seed, rho=rho, g=g, fix_period=nav.fix_period,
                                    dvl_outages=nav.dvl_outages)
-        self.ekf = ErrorStateEkf(FilterNoise.from_specs(self.spec, sim.params.rho))
+        self.ekf = ErrorStateEkf(FilterNoise.from_specs(self.spec, rho, g), g)
         self.sim = sim
         self.seed = scenario.seed
         self.nav_spec = nav
@@ -82,7 +84,7 @@ class Navigation:
         truth = truth_sample(self.sim, self.seabed_depth)
         rng = np.random.default_rng([self.seed, INITIAL_ERROR_STREAM])
         sp, sv = self.nav_spec.initial_position_sigma, self.nav_spec.initial_velocity_sigma
-        s_att = initial_attitude_sigma(self.spec)
+        s_att = initial_attitude_sigma(self.spec, self.g)
         R_true = truth.R_nb
         v_true = R_true @ truth.nu_b[:3]
         self.ekf.initialize(truth.t, truth.eta_n[:3] + sp * rng.normal(size=3), v_true + sv * rng.normal(size=3),

@@ -25,8 +25,9 @@ import numpy as np
 from .. import frames
 from .specs import DvlSpec, GpsSpec, ImuSpec, ScalarSpec, SensorSuiteSpec, UsblSpec
 
-GRAVITY_N = np.array([0.0, 0.0, 9.81])
-"""Gravity in NED (m/s^2), as the shipped MJCF models' option gravity = 9.81."""
+def gravity_n(g: float) -> np.ndarray:
+    """Gravity in NED (m/s^2) of magnitude g (the vehicle's, from its MJCF option)."""
+    return np.array([0.0, 0.0, g])
 SENSOR_INDEX = {"imu": 1, "compass": 2, "pressure": 3, "dvl": 4, "usbl": 5, "gps": 6}
 """Stable stream index of each sensor's random generator: default_rng([seed, index])."""
 
@@ -66,19 +67,19 @@ class Measurement:
     mode: str = ""
 
 
-def specific_force_b(R_nb: np.ndarray, nu_b: np.ndarray, nu_dot_b: np.ndarray) -> np.ndarray:
+def specific_force_b(R_nb: np.ndarray, nu_b: np.ndarray, nu_dot_b: np.ndarray, g: float) -> np.ndarray:
     """What an accelerometer at the body origin reads (FRD, m/s^2):
     f_b = v_dot_b + omega_b x v_b - R_nb^T g_n (Farrell 2008, eq. 11.22 with the transport
     terms of a flat, non-rotating Earth). At rest f_b = -R_nb^T g_n: the reaction to gravity."""
-    return nu_dot_b[:3] + frames.cross3(nu_b[3:], nu_b[:3]) - R_nb.T @ GRAVITY_N
+    return nu_dot_b[:3] + frames.cross3(nu_b[3:], nu_b[:3]) - R_nb.T @ gravity_n(g)
 
 
-def pressure_from_depth(depth_m: float, rho_kg_m3: float, g: float = 9.81) -> float:
+def pressure_from_depth(depth_m: float, rho_kg_m3: float, g: float) -> float:
     """Gauge pressure (Pa) of the water column: p = rho g z (hydrostatics)."""
     return rho_kg_m3 * g * depth_m
 
 
-def depth_from_pressure(p_pa: float, rho_kg_m3: float, g: float = 9.81) -> float:
+def depth_from_pressure(p_pa: float, rho_kg_m3: float, g: float) -> float:
     """Depth (m) from gauge pressure with the scenario's water density: z = p / (rho g)."""
     return p_pa / (rho_kg_m3 * g)
 
@@ -140,20 +141,22 @@ class _Schedule:
 class SensorSuite:
     """All of a vehicle's sensors, sampled at each control step from a :class:`TruthSample`.
 
-    rho: water density (kg/m^3) for the pressure sensor; fix_period: overrides the USBL rate
+    rho: water density (kg/m^3) and g: gravity (m/s^2) for the pressure sensor; fix_period: overrides the USBL rate
     (s between fixes); dvl_outages: ((start, end), ...) sim-time windows without bottom lock;
     noiseless: every noise and bias zero (for checks against the analytic values).
     """
 
-    def __init__(self, spec: SensorSuiteSpec, *, seed: int, rho: float, fix_period: float | None = None,
+    def __init__(self, spec: SensorSuiteSpec, *, seed: int, rho: float, g: float, fix_period: float | None = None,
                  dvl_outages: tuple = (), noiseless: bool = False):
-        self.spec, self.rho, self.noiseless = spec, rho, noiseless
+        self.spec, self.rho, self.g, self.noiseless = spec, rho, g, noiseless
         self.dvl_outages = tuple(dvl_outages)
         k = 0.0 if noiseless else 1.0
         rng = {name: np.random.default_rng([seed, idx]) for name, idx in SENSOR_INDEX.items()}
         imu = spec.imu
-        self._imu = _Noise(rng["imu"], 6, k * np.r_[[imu.accel_bias_sigma] * 3, [imu.gyro_bias_sigma] * 3],
-                           k * np.r_[[imu.accel_bias_random_walk] * 3, [imu.gyro_bias_random_walk] * 3])
+        self._imu = _Noise(rng["imu"], 6, k * np.repeat([imu.accel_bias_sigma, imu.gyro_bias_sigma], 3),
+                           k * np.repeat([imu.accel_bias_random_walk, imu.gyro_bias_random_walk], 3))
+        self._imu_density = k * np.repeat([imu.accel_noise_density, imu.gyro_noise_density], 3)
+        self._imu_range = np.repeat([imu.accel_range, imu.gyro_range], 3)
         self._compass = self._scalar_noise(rng["compass"], spec.compass, 1, k)
         self._pressure = self._scalar_noise(rng["pressure"], spec.pressure, 1, k)
         self._dvl = _Noise(rng["dvl"], 3, k * spec.dvl.bias_sigma, k * spec.dvl.bias_random_walk)
@@ -176,24 +179,27 @@ class SensorSuite:
 
     def sample(self, truth: TruthSample) -> list[Measurement]:
         """Sample every sensor due at truth.t; return the readings delivered by then, oldest first."""
-        for name, make in (("imu", self._read_imu), ("compass", self._read_compass),
-                           ("pressure", self._read_pressure), ("dvl", self._read_dvl),
-                           ("usbl", self._read_usbl), ("gps", self._read_gps)):
+        for name in SENSOR_INDEX:
             dt = self._schedules[name].due(truth.t)
             if dt is not None:
-                m = make(truth, dt)
+                m = self.read(name, truth, dt)
                 if m is not None:
                     self._pending.append(m)
         ready = [m for m in self._pending if m.t_delivered <= truth.t + 1e-9]
         self._pending = [m for m in self._pending if m.t_delivered > truth.t + 1e-9]
         return sorted(ready, key=lambda m: m.t_valid)
 
+    def read(self, name: str, truth: TruthSample, dt: float) -> Measurement | None:
+        """One reading of sensor ``name`` now, ``dt`` (s) after its last, whatever its schedule
+        (None where it gives none: a dropped DVL ping, a GPS under water, a USBL out of range)."""
+        return {"imu": self._read_imu, "compass": self._read_compass, "pressure": self._read_pressure,
+                "dvl": self._read_dvl, "usbl": self._read_usbl, "gps": self._read_gps}[name](truth, dt)
+
     def _read_imu(self, truth: TruthSample, dt: float) -> Measurement:
         s: ImuSpec = self.spec.imu
-        sigma = self._k * np.r_[[s.accel_noise_density] * 3, [s.gyro_noise_density] * 3] / math.sqrt(dt)
-        value = self._imu.apply(np.concatenate([truth.f_b, truth.nu_b[3:]]), sigma, dt)
-        value = np.clip(value, -np.r_[[s.accel_range] * 3, [s.gyro_range] * 3],
-                        np.r_[[s.accel_range] * 3, [s.gyro_range] * 3])
+        sigma = self._imu_density / math.sqrt(dt)
+        value = np.clip(self._imu.apply(np.concatenate([truth.f_b, truth.nu_b[3:]]), sigma, dt),
+                        -self._imu_range, self._imu_range)
         return Measurement("imu", truth.t, truth.t + s.latency, value, sigma)
 
     def _read_compass(self, truth: TruthSample, dt: float) -> Measurement:
@@ -205,10 +211,10 @@ class SensorSuite:
     def _read_pressure(self, truth: TruthSample, dt: float) -> Measurement:
         s = self.spec.pressure
         sigma = np.array([self._k * s.noise_sigma])
-        p = self._pressure.apply(np.array([pressure_from_depth(truth.eta_n[2], self.rho)]), sigma, dt)
+        p = self._pressure.apply(np.array([pressure_from_depth(truth.eta_n[2], self.rho, self.g)]), sigma, dt)
         p = np.clip(p, s.range_min, s.range_max)
-        depth = depth_from_pressure(float(p[0]), self.rho)
-        sigma_depth = depth_from_pressure(float(sigma[0]), self.rho)
+        depth = depth_from_pressure(float(p[0]), self.rho, self.g)
+        sigma_depth = depth_from_pressure(float(sigma[0]), self.rho, self.g)
         return Measurement("pressure", truth.t, truth.t + s.latency, np.array([p[0], depth]),
                            np.array([sigma[0], sigma_depth]))
 
