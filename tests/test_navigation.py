@@ -274,7 +274,7 @@ def test_filter_nees_within_chi_square_bounds_over_seeded_runs(lauv_truth):
     """Filter consistency (Bar-Shalom, Li, Kirubarajan 2001, sec. 5.4.2): over N = 8 seeded runs
     (sensor noise, biases and the initial error all from the seed) along one 40 s LAUV trajectory
     (DVL outage 12-30 s, USBL fix every 15 s), N times the run-averaged 9-dof NEES at each step is
-    chi2(9 N) if the filter is consistent. Its two-sided 99 % interval is [5.2, 13.6] for the
+    chi2(9 N) if the filter is consistent. Its two-sided 99 % interval is [5.6, 13.3] for the
     average; 1 % of the 401 steps would fall outside by chance, and successive steps are
     correlated (outliers come in runs), so at least 95 % must be inside. The NEES over all runs
     and steps must also lie within [0.5, 1.5] x 9 (a filter over- or under-confident by a factor

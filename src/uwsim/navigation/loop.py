@@ -34,7 +34,7 @@ class NavigationStep:
     nu_hat: np.ndarray
     cov_eta_nu: np.ndarray  # 12x12
     nees: float
-    aided_velocity: bool  # a bottom-lock DVL reading fused at this step
+    aided_velocity: bool  # a bottom-lock DVL reading fused within the DVL's last sample period
     fixed: bool  # a USBL or GPS fix fused at this step
 
 
@@ -77,6 +77,7 @@ class Navigation:
         self.seed = scenario.seed
         self.nav_spec = nav
         self.history: list[TrackRow] = []
+        self._last_bottom_t = -np.inf
         self.last: NavigationStep | None = None
 
     def start(self) -> None:
@@ -97,7 +98,9 @@ class Navigation:
         before = dict(self.ekf.updates)
         for m in readings:
             self.ekf.process(m)
-        aided = any(m.sensor == "dvl" and m.mode == "bottom" for m in readings)
+        if any(m.sensor == "dvl" and m.mode == "bottom" for m in readings):
+            self._last_bottom_t = truth.t
+        aided = truth.t - self._last_bottom_t <= 1.0 / self.spec.dvl.rate + 1e-9
         fixed = self.ekf.updates["usbl"] + self.ekf.updates["gps"] > before["usbl"] + before["gps"]
         eta_hat, nu_hat = self.ekf.eta_nu(truth.t)
         R = truth.R_nb
