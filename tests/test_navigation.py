@@ -293,9 +293,10 @@ def test_filter_nees_within_chi_square_bounds_over_seeded_runs(lauv_truth):
 def test_dead_reckoning_scenario_on_estimate_runs(tmp_path):
     """The shipped lauv_dead_reckoning scenario cut to 35 s (fixes at 0 and 30 s; its DVL outage
     starts at 40 s, so DVL and fixes both fuse) runs on the estimate, writes navigation.png and
-    the navigation topics, and its position error stays under 3 m (the initial error is drawn
-    with sigma 1 m per axis, so its norm exceeds 3 m with probability 3 %... for this seed it is
-    0.3-1 m, and the fixes and the DVL keep it there)."""
+    the navigation topics, and its position error stays under 3 m: the initial error is drawn
+    with sigma 1 m per axis (its norm exceeds 3 sigma = 3 m with probability 2.9 %, chi with 3
+    dof), and with the DVL locked and fixes at 0 and 30 s the filter's 3-sigma bound stays
+    below 1 m after the first fix (measured error for seed 3: under 1.7 m)."""
     from mcap.reader import make_reader
 
     from uwsim.runner import run_scenario
