@@ -95,7 +95,8 @@ class Run:
         xml, self.ships = compose_scene(scenario)
         s = scenario
         self.sim = Simulator(s.vehicle, dt=s.physics.dt, integrator=s.physics.integrator,
-                             current=current_from_spec(s.current), seed=s.seed, xml=xml)
+                             current=current_from_spec(s.current), seed=s.seed, xml=xml,
+                             overrides=dict(s.vehicle_overrides) or None)
         self.controller = make_controller(s.control.controller, s.control.settings, file=source or None)
         self.targets = [Target(np.array(w.position), w.tolerance,
                                None if w.heading_deg is None else math.radians(w.heading_deg))
@@ -231,6 +232,7 @@ class Run:
 
         try:
             written = write_plots(self.out_dir, rows, self.targets)
+            written += getattr(self.controller, "write_plots", lambda out: [])(self.out_dir)  # e.g. plan vs run
         except Exception as exc:  # the records are closed already: say what failed, keep the run's status
             return {"written": [], "error": f"{type(exc).__name__}: {exc}"}
         return {"written": [p.name for p in written], "error": None}
@@ -338,6 +340,9 @@ class Run:
                 "statuses": stats["controller_statuses"],
             },
         }
+        plan_metrics = getattr(self.controller, "summary_metrics", dict)()  # e.g. the plan controller's
+        if plan_metrics:
+            metrics["plan"] = plan_metrics
         if final is not None:
             metrics["final_eta"] = final.eta.tolist()
             metrics["final_euler_deg"] = np.degrees(final.eta[3:]).tolist()

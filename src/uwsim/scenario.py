@@ -278,6 +278,7 @@ class Scenario:
     obstacles: tuple[Obstacle, ...] = ()
     faults: tuple[Fault, ...] = ()
     outputs: Outputs = Outputs()
+    vehicle_overrides: dict = field(default_factory=dict)  # VehicleParams fields, e.g. r_g = [0, 0, 0]
 
     def __post_init__(self):
         check_safe_name(self.name, field="name")
