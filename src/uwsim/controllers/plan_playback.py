@@ -66,6 +66,8 @@ class PlanController:
 
     def __init__(self, settings: PlanSettings):
         self.s = settings
+        self.plan = None
+        self.log_t, self.log_eta = [], []
 
     def reset(self, context: ControlContext) -> None:
         self.context = context
@@ -79,6 +81,7 @@ class PlanController:
             raise ValueError(f"command_scale needs {n} factors ({', '.join(context.actuator_names[:n])}), "
                              f"found {len(scale)}")
         self.scale = np.array(scale, float)
+        self.band_error = np.zeros(n)
 
     # ------------------------------------------------------------------ planning
     def _make_plan(self, eta0: np.ndarray):
@@ -131,7 +134,7 @@ class PlanController:
             wrench = np.r_[f_b, np.cross(self.context.params.r_b, f_b)]
         if self.s.closed_loop:
             thrust += self._feedback(eta, nu, eta_ref, nu_ref, R)
-        thrust = np.clip(thrust * self.scale, self.act.thrust_min, self.act.thrust_max)
+        thrust = self._through_dead_band(np.clip(thrust * self.scale, self.act.thrust_min, self.act.thrust_max), dt)
         err = np.r_[eta[:3] - eta_ref[:3], wrap_angle(eta[3:] - eta_ref[3:])]
         self.deviation = np.maximum(self.deviation, np.abs(err))
         self.log_t.append(t)
@@ -143,6 +146,17 @@ class PlanController:
         info = ControllerInfo(status="ok", solve_time=time.perf_counter() - t0, predicted_eta=preview,
                               extra={"reference_eta": eta_ref.tolist(), "plan_duration_s": self.plan.duration})
         return Command(wrench_b=wrench, actuators=commands), info
+
+    def _through_dead_band(self, c: np.ndarray, dt: float) -> np.ndarray:
+        """Commands inside a thruster's dead band (|c| < width gives no thrust) sent as pulses of +-width,
+        sigma-delta style: the accumulated impulse error stays within one width x dt (N s)."""
+        width = self.act.dead_band
+        inside = (np.abs(c) < width) & (c != 0)
+        wanted = c + self.band_error / dt
+        pulse = np.where(np.abs(wanted) >= width / 2, np.sign(wanted) * width, 0.0)
+        sent = np.where(inside, pulse, c)
+        self.band_error = np.where(inside, self.band_error + (c - sent) * dt, 0.0)
+        return sent
 
     def _feedback(self, eta, nu, eta_ref, nu_ref, R):
         """PD thrusts on the deviation from the plan, through the available thrusters (least norm)."""

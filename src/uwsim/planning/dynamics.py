@@ -47,6 +47,7 @@ class Actuation:
     time_constant: np.ndarray
     rate_limit: np.ndarray
     available: np.ndarray
+    dead_band: np.ndarray
     buoyancy_max: float = 0.0
 
     @classmethod
@@ -64,7 +65,7 @@ class Actuation:
         return cls(names, np.array(actuators.B_thrusters[:, :len(th)], float),
                    np.array([t.thrust_min for t in th]), np.array([t.thrust_max for t in th]),
                    np.array([t.time_constant for t in th]), np.array([t.rate_limit for t in th]),
-                   available, float(buoyancy_max))
+                   available, np.array([t.dead_band for t in th]), float(buoyancy_max))
 
     @property
     def B_available(self) -> np.ndarray:
