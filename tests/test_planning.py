@@ -80,7 +80,7 @@ def _execute(sim, plan_settings, duration, dt):
         ts.append(t)
         etas.append(sim.eta)
         refs.append(info.extra["reference_eta"])
-        sim.step(1)
+        sim.step(round(dt / sim.dt))
     return ctrl, np.array(ts), np.array(etas), np.array(refs)
 
 
@@ -129,6 +129,7 @@ def test_pure_surge_open_loop_in_the_ideal_fluid_follows_its_plan(ideal_sim):
     assert eta[-1, 0] == pytest.approx(2.0, abs=bound)
 
 
+@pytest.mark.slow
 def test_vertical_only_plan_reaches_the_seed_target_with_cg_at_cb():
     """Seed 002 §4.2 first example, real drag, CG = CB: the plan ends at (4, 3, 2, 0, 0, -90 deg)
     exactly (compositions of exponentials, round-off), and executed open loop it gets there."""
@@ -141,7 +142,7 @@ def test_vertical_only_plan_reaches_the_seed_target_with_cg_at_cb():
     assert np.allclose(eta_end, ETA_F, atol=1e-9) and np.allclose(nu_end, 0, atol=1e-12)
     assert not plan.actuation.available[:4].any()
     _, t, eta, ref = _execute(sim, PlanSettings(strategy="vertical_only", target_position=(4.0, 3.0, 2.0),
-                                                target_euler_deg=(0.0, 0.0, -90.0)), plan.duration + 1.0, 0.01)
+                                                target_euler_deg=(0.0, 0.0, -90.0)), plan.duration + 1.0, 0.02)
     # Open loop on a vehicle with no restoring moment (CG = CB): attitude errors are not corrected and
     # turn into position errors over the 5.4 m heave, so this bound is not derived; it checks that the
     # plan is executable through ODIN's thrusters (lag, rate limit, dead band) at all.
