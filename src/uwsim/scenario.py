@@ -304,6 +304,7 @@ class Scenario:
     faults: tuple[Fault, ...] = ()
     outputs: Outputs = Outputs()
     navigation: NavigationSpec | None = None
+    vehicle_overrides: dict = field(default_factory=dict)  # VehicleParams fields, e.g. r_g = [0, 0, 0]
 
     def __post_init__(self):
         check_safe_name(self.name, field="name")
@@ -375,7 +376,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     _, settings = load_controller_config(scenario.control.controller, scenario.control.settings,
                                          file=file, field="control",
                                          vehicle=declared_vehicle_name(scenario.vehicle))
-    for check in (_check_controller, _check_faults, _check_obstacle_names, _check_start_clear):
+    for check in (_check_vehicle_overrides, _check_controller, _check_faults, _check_obstacle_names,
+                  _check_start_clear):
         try:
             check(scenario, settings)
         except ConfigError as exc:
@@ -401,6 +403,19 @@ def _paths_from_file(table, path: Path):
     if isinstance(controller, str) and (controller.endswith(".toml") or is_path_like(controller)):
         table = {**table, "control": {**control, "controller": str(path.parent / Path(controller).expanduser())}}
     return table
+
+
+def _check_vehicle_overrides(scenario: Scenario, settings) -> None:
+    """``vehicle_overrides`` are VehicleParams fields of the right shape (as the Simulator takes them)."""
+    if not scenario.vehicle_overrides:
+        return
+    from .params import load_params
+
+    try:
+        load_params(scenario.vehicle).replace(**scenario.vehicle_overrides)
+    except ConfigError as exc:
+        key = exc.field if exc.field in scenario.vehicle_overrides else None
+        raise ConfigError(exc.message, field="vehicle_overrides" + (f".{key}" if key else "")) from exc
 
 
 def _check_controller(scenario: Scenario, settings) -> None:

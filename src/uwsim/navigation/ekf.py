@@ -154,7 +154,6 @@ class ErrorStateEkf:
         F[V_, BA] = -R0 * dt
         F[TH, TH] = exp_so3(w_mean * dt).T
         F[TH, BG] = -I3 * dt
-        n = self.noise
         self.P = F @ self.P @ F.T + self._q_rate * dt
 
     # -------------------------------------------------------------------- updates
