@@ -1,0 +1,325 @@
+"""Pictures of a run with MuJoCo's renderer: frames, and ``run.mp4`` from a run's records.
+
+Headless OpenGL: EGL first, then OSMesa (``MUJOCO_GL=egl`` or ``osmesa`` picks one);
+:class:`RenderUnavailable` says what failed when neither works.
+
+What is drawn besides the MuJoCo scene (as extra scene geoms, the physics model untouched):
+the underwater look (blue-green fog that swallows what is far, a tinted light), the
+trail of the vehicle, the predicted path of an MPC, the waypoints (the current one
+brighter), the ships' lanes, propeller blades turning at the rotor's speed, and the mounts
+that join thrusters standing off the hull to it. Cameras: ``chase`` (behind the vehicle,
+along its heading) and ``overview`` (from above the whole mission).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from . import frames
+from .errors import ConfigError, UwsimError
+
+CAMERAS = ("chase", "overview")
+WATER_RGB = (0.05, 0.28, 0.36)
+"""Fog and background colour of the water."""
+FOG_START_M, FOG_END_M = 6.0, 45.0
+"""Distance from the camera (m) where the fog starts, and where it hides everything."""
+TRAIL_RGBA = (1.0, 0.78, 0.0, 1.0)
+PREDICTION_RGBA = (1.0, 0.3, 0.8, 1.0)
+WAYPOINT_RGBA = (0.1, 0.9, 0.3, 0.35)
+LANE_RGBA = (0.9, 0.9, 0.9, 0.6)
+MOUNT_RGBA = (0.25, 0.25, 0.28, 1.0)
+BLADE_RGBA = (0.75, 0.7, 0.3, 1.0)
+
+
+class RenderUnavailable(UwsimError):
+    """No headless OpenGL context could be made (neither EGL nor OSMesa)."""
+
+
+# ----------------------------------------------------------------- GL context
+def _purge_pyopengl() -> None:
+    """Forget PyOpenGL so that it picks its platform again (it reads it once, at import)."""
+    for name in [m for m in sys.modules if m == "OpenGL" or m.startswith("OpenGL.")]:
+        del sys.modules[name]
+    os.environ.pop("PYOPENGL_PLATFORM", None)
+
+
+def _try_context(backend: str, width: int, height: int):
+    if backend == "egl":
+        from mujoco.egl import GLContext
+    elif backend == "osmesa":
+        from mujoco.osmesa import GLContext
+    else:
+        from mujoco.glfw import GLContext
+    context = GLContext(width, height)
+    context.make_current()
+    return context
+
+
+def open_gl_context(width: int, height: int):
+    """A current headless OpenGL context: ``MUJOCO_GL``'s backend, or EGL then OSMesa.
+
+    Raises RenderUnavailable naming each backend tried and why it failed.
+    """
+    wanted = os.environ.get("MUJOCO_GL", "").lower().strip()
+    backends = [wanted] if wanted in ("egl", "osmesa", "glfw") else ["egl", "osmesa"]
+    failures = []
+    for backend in backends:
+        try:
+            return _try_context(backend, width, height)
+        except Exception as exc:  # ImportError, OSError, RuntimeError from the GL libraries
+            failures.append(f"{backend}: {type(exc).__name__}: {exc}")
+            _purge_pyopengl()
+    raise RenderUnavailable(
+        "no OpenGL context for rendering (" + "; ".join(failures) + "). Headless rendering needs EGL "
+        "(a GPU driver or Mesa's libegl1) or OSMesa (libosmesa6); set MUJOCO_GL=egl or MUJOCO_GL=osmesa "
+        "to choose one")
+
+
+# ----------------------------------------------------------------- scene extras
+@dataclass
+class Overlay:
+    """What is drawn over the MuJoCo scene in one frame (NED, m)."""
+
+    trail_n: np.ndarray | None = None  # (K, 3) past positions
+    prediction_n: np.ndarray | None = None  # (K, 3) predicted positions
+    waypoints_n: np.ndarray | None = None  # (K, 3) remaining waypoints, the current first
+    waypoint_radius_m: float = 0.5
+    lanes_n: tuple = ()  # (K, 3) arrays: ship paths at the surface
+    rotor_angle_rad: float = 0.0  # propeller blade angle
+
+
+def _mj(p_n) -> np.ndarray:
+    return frames.S3 * np.asarray(p_n, dtype=float)
+
+
+def _add_geom(scene: mujoco.MjvScene, kind, size, pos, mat, rgba) -> mujoco.MjvGeom | None:
+    if scene.ngeom >= scene.maxgeom:
+        return None
+    g = scene.geoms[scene.ngeom]
+    mujoco.mjv_initGeom(g, kind, np.asarray(size, dtype=float), np.asarray(pos, dtype=float),
+                        np.asarray(mat, dtype=float).ravel(), np.asarray(rgba, dtype=np.float32))
+    g.category = mujoco.mjtCatBit.mjCAT_DECOR
+    scene.ngeom += 1
+    return g
+
+
+def _add_segment(scene, kind, width: float, a_mj, b_mj, rgba) -> None:
+    if np.linalg.norm(np.asarray(b_mj) - np.asarray(a_mj)) < 1e-6:
+        return
+    g = _add_geom(scene, kind, np.zeros(3), np.zeros(3), np.eye(3), rgba)
+    if g is not None:
+        mujoco.mjv_connector(g, kind, width, np.asarray(a_mj, dtype=float), np.asarray(b_mj, dtype=float))
+
+
+def _add_polyline(scene, points_n, width: float, rgba, max_segments: int = 400) -> None:
+    if points_n is None or len(points_n) < 2:
+        return
+    pts = _mj(points_n)
+    step = max(1, math.ceil((len(pts) - 1) / max_segments))
+    pts = np.vstack([pts[::step], pts[-1:]])
+    for a, b in zip(pts[:-1], pts[1:]):
+        _add_segment(scene, mujoco.mjtGeom.mjGEOM_CAPSULE, width, a, b, rgba)
+
+
+@dataclass(frozen=True)
+class _Mount:
+    """A thruster's mount: from the hull surface to the thruster (body FLU, m)."""
+
+    start_b: np.ndarray
+    end_b: np.ndarray
+    radius: float
+
+
+def _thruster_mounts(sim) -> list[_Mount]:
+    """Mounts of thrusters that stand off the vehicle's hull (its largest geom)."""
+    m, body = sim.model, sim._body_id
+    geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] == body]
+    hull = max(geoms, key=lambda g: m.geom_rbound[g])
+    reach = float(m.geom_size[hull][0])  # a sphere's radius, a capsule's or cylinder's radius
+    mounts = []
+    for th in sim.actuators.thrusters:
+        r_flu = frames.vector_flu_from_frd(th.r_b)
+        if th.type == "rotor":
+            continue
+        distance = float(np.linalg.norm(r_flu))
+        if distance > reach * 1.05:
+            mounts.append(_Mount(r_flu * (0.8 * reach / distance), r_flu, 0.015))
+    return mounts
+
+
+class FrameRenderer:
+    """Renders a :class:`uwsim.Simulator`'s present state, underwater, from a chosen camera.
+
+    Args:
+        sim: the simulator (its model and data are read, never changed, except the
+            offscreen buffer size in its visual options).
+        scenario: its scenario (waypoints, ships) or None; sets the overview camera.
+        width, height: image size (pixels).
+        underwater: fog and tint (False: MuJoCo's own look).
+    """
+
+    def __init__(self, sim, scenario=None, *, width: int = 640, height: int = 480, underwater: bool = True):
+        if not (16 <= int(width) <= 8192 and 16 <= int(height) <= 8192):
+            raise ConfigError(f"image size must be 16..8192 pixels, found {width} x {height}", field="resolution")
+        self.sim, self.scenario = sim, scenario
+        self.width, self.height = int(width), int(height)
+        m = sim.model
+        m.vis.global_.offwidth = max(m.vis.global_.offwidth, self.width)
+        m.vis.global_.offheight = max(m.vis.global_.offheight, self.height)
+        self._underwater = bool(underwater)
+        if self._underwater:
+            _tint_light(m)
+        self._gl = open_gl_context(self.width, self.height)
+        self._scene = mujoco.MjvScene(m, maxgeom=m.ngeom + 2000)
+        self._context = mujoco.MjrContext(m, mujoco.mjtFontScale.mjFONTSCALE_100)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
+        self._option = mujoco.MjvOption()
+        self._camera = mujoco.MjvCamera()
+        self._camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+        self._viewport = mujoco.MjrRect(0, 0, self.width, self.height)
+        self._rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        self._depth = np.empty((self.height, self.width), dtype=np.float32)
+        self._background = _water_gradient(self.height, self.width)
+        self._mounts = _thruster_mounts(sim)
+        self._propellers = [th for th in sim.actuators.thrusters if th.type == "rotor"]
+        self.vehicle_size_m = 2.0 * max(float(m.geom_rbound[g]) for g in range(m.ngeom)
+                                        if m.geom_bodyid[g] == sim._body_id)
+        self._overview = _overview_view(scenario, self.vehicle_size_m)
+
+    # ---------------------------------------------------------- cameras
+    def _place_camera(self, camera: str) -> None:
+        c, eta = self._camera, self.sim.eta
+        if camera == "chase":
+            c.lookat[:] = _mj(eta[:3])
+            c.distance = max(2.5, 3.0 * self.vehicle_size_m)
+            c.azimuth = -math.degrees(eta[5]) + 25.0  # behind, a little to one side the vehicle: MuJoCo's azimuth turns z-up
+            c.elevation = -18.0
+        elif camera == "overview":
+            center_n, span = self._overview
+            c.lookat[:] = _mj(center_n)
+            c.distance = 1.3 * span
+            c.azimuth, c.elevation = 200.0, -55.0
+        else:
+            raise ConfigError(f"unknown camera {camera!r}; expected one of {list(CAMERAS)}", field="camera")
+
+    # ---------------------------------------------------------- drawing
+    def _decorate(self, overlay: Overlay, camera: str) -> None:
+        s = self._scene
+        width = 0.03 if camera == "chase" else max(0.05, 0.004 * self._overview[1])
+        _add_polyline(s, overlay.trail_n, width, TRAIL_RGBA)
+        _add_polyline(s, overlay.prediction_n, width, PREDICTION_RGBA)
+        for lane in overlay.lanes_n:
+            _add_polyline(s, lane, 2 * width, LANE_RGBA)
+        if overlay.waypoints_n is not None:
+            for i, p in enumerate(overlay.waypoints_n):
+                rgba = WAYPOINT_RGBA if i else (0.1, 1.0, 0.3, 0.6)
+                _add_geom(s, mujoco.mjtGeom.mjGEOM_SPHERE, [overlay.waypoint_radius_m] * 3, _mj(p), np.eye(3), rgba)
+        self._draw_vehicle_parts(overlay.rotor_angle_rad)
+
+    def _draw_vehicle_parts(self, rotor_angle: float) -> None:
+        d, body = self.sim.data, self.sim._body_id
+        x_mj, R_mj = d.xpos[body].copy(), d.xmat[body].reshape(3, 3).copy()
+        for mount in self._mounts:
+            _add_segment(self._scene, mujoco.mjtGeom.mjGEOM_CAPSULE, mount.radius,
+                         x_mj + R_mj @ mount.start_b, x_mj + R_mj @ mount.end_b, MOUNT_RGBA)
+        for th in self._propellers:
+            self._draw_propeller(x_mj, R_mj, th, rotor_angle)
+
+    def _draw_propeller(self, x_mj, R_mj, thruster, rotor_angle: float, blades: int = 3) -> None:
+        """A hub and ``blades`` blades in the plane normal to the thrust axis."""
+        axis_b = frames.vector_flu_from_frd(thruster.e_b)
+        center = x_mj + R_mj @ (frames.vector_flu_from_frd(thruster.r_b) - 0.03 * axis_b)
+        normal = R_mj @ axis_b
+        u = np.cross(normal, [0.0, 0.0, 1.0] if abs(normal[2]) < 0.9 else [1.0, 0.0, 0.0])
+        u /= np.linalg.norm(u)
+        v = np.cross(normal, u)
+        _add_geom(self._scene, mujoco.mjtGeom.mjGEOM_SPHERE, [0.025] * 3, center, np.eye(3), MOUNT_RGBA)
+        for k in range(blades):
+            a = rotor_angle + 2 * math.pi * k / blades
+            radial = math.cos(a) * u + math.sin(a) * v
+            chord = np.cross(normal, radial)
+            R = np.column_stack([radial, chord, normal])
+            _add_geom(self._scene, mujoco.mjtGeom.mjGEOM_BOX, [0.045, 0.012, 0.003], center + 0.045 * radial,
+                      R, BLADE_RGBA)
+
+    def _apply_look(self) -> None:
+        self._scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
+
+    def render(self, camera: str = "chase", overlay: Overlay | None = None, **overlay_fields) -> np.ndarray:
+        """An RGB image (height, width, 3) uint8 of the simulator's present state.
+
+        ``overlay`` (or its fields as keywords: trail_n, prediction_n, waypoints_n, ...) is drawn too.
+        """
+        overlay = overlay or Overlay(**overlay_fields)
+        self._gl.make_current()
+        self._place_camera(camera)
+        m, d = self.sim.model, self.sim.data
+        mujoco.mjv_updateScene(m, d, self._option, None, self._camera, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+        self._apply_look()
+        self._decorate(overlay, camera)
+        mujoco.mjr_render(self._viewport, self._scene, self._context)
+        mujoco.mjr_readPixels(self._rgb, self._depth, self._viewport, self._context)
+        rgb = np.flipud(self._rgb)
+        if self._underwater:
+            rgb = self._through_water(rgb, np.flipud(self._depth), camera)
+        return np.ascontiguousarray(rgb)
+
+    def _through_water(self, rgb: np.ndarray, depth: np.ndarray, camera: str) -> np.ndarray:
+        """Blend each pixel towards the water's colour by its distance from the camera (linear fog
+        from FOG_START_M to FOG_END_M; for the overview camera, scaled by its distance), water
+        where nothing was drawn."""
+        m = self.sim.model
+        near, far = m.vis.map.znear * m.stat.extent, m.vis.map.zfar * m.stat.extent
+        distance = near * far / (far - depth.astype(float) * (far - near))  # OpenGL depth -> metres
+        start, end = FOG_START_M, FOG_END_M
+        if camera == "overview":
+            start, end = 0.8 * self._camera.distance, 2.5 * self._camera.distance
+        fog = np.clip((distance - start) / (end - start), 0.0, 1.0)[..., None]
+        fog = np.where(depth[..., None] >= 1.0, 1.0, fog)
+        return (rgb * (1.0 - fog) + self._background * fog).astype(np.uint8)
+
+    def close(self) -> None:
+        if self._gl is not None:
+            self._context.free()
+            self._gl.free()
+            self._gl = None
+
+
+def _tint_light(m: mujoco.MjModel) -> None:
+    """A blue-green head light in the model's visual options."""
+    m.vis.headlight.diffuse[:] = (0.45, 0.6, 0.65)
+    m.vis.headlight.ambient[:] = (0.2, 0.3, 0.33)
+
+
+def _water_gradient(height: int, width: int) -> np.ndarray:
+    """(height, width, 3) uint8 background: lighter water towards the top of the image."""
+    top, bottom = np.array(WATER_RGB) * 1.8, np.array(WATER_RGB) * 0.7
+    rows = np.linspace(0.0, 1.0, height)[:, None] * (bottom - top) + top
+    column = np.clip(255.0 * rows, 0, 255).astype(np.uint8)
+    return np.broadcast_to(column[:, None, :], (height, width, 3))
+
+
+def _overview_view(scenario, vehicle_size_m: float) -> tuple[np.ndarray, float]:
+    """(centre NED m, span m) of the mission: start, waypoints, obstacles, ship paths."""
+    points = []
+    if scenario is not None:
+        points.append(scenario.initial.position)
+        points += [w.position for w in scenario.waypoints]
+        for o in scenario.obstacles:
+            if o.type == "ship":
+                points += [(p[0], p[1], 0.0) for p in o.path]
+            else:
+                points.append(o.position)
+    if not points:
+        return np.zeros(3), 10.0 * vehicle_size_m
+    pts = np.array(points, dtype=float)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    return (lo + hi) / 2, max(float(np.linalg.norm(hi - lo)), 10.0 * vehicle_size_m)
