@@ -58,8 +58,9 @@ def test_rgb_array_render_shows_the_vehicle():
     env.reset(seed=0)
     image = env.render()
     assert image.shape == (72, 96, 3) and image.dtype == np.uint8
-    centre = image[24:48, 32:64].reshape(-1, 3).astype(int)
-    assert np.mean(centre[:, 0] - centre[:, 2]) > 40  # ODIN's orange hull fills the middle, not the water
+    orange = image[..., 0].astype(int) - image[..., 2] > 60  # ODIN's hull; the water is blue-green
+    assert orange[28:44, 40:56].mean() > 0.5  # the chase camera looks at the vehicle
+    assert not orange[:8].any() and not orange[-8:].any()
     env.close()
 
 
