@@ -43,15 +43,48 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, help="override the scenario's seed")
     run.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.add_argument("--video", action="store_true", help="also write run.mp4 (see 'uwsim render')")
+    _video_options(run)
     val = sub.add_parser("validate", help="check scenario files without running them")
     val.add_argument("files", nargs="+")
     sub.add_parser("list", help="list shipped vehicles, controllers and scenarios")
     view = sub.add_parser("view", help="open a run's Rerun recording in the Rerun viewer")
     view.add_argument("run", type=Path, help="run folder (or its run.rrd)")
+    render = sub.add_parser("render", help="write a run's video, run.mp4, replayed from its records")
+    render.add_argument("run", type=Path, help="run folder")
+    render.add_argument("--output", type=Path, help="video file (default: RUN/run.mp4)")
+    render.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _video_options(render)
     repair = sub.add_parser("repair", help="recover the records of a killed run (indexed run.mcap, run.rrd, "
                                            "summary with status killed)")
     repair.add_argument("run", type=Path, help="run folder")
     return p
+
+
+def _video_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--resolution", default="1280x480", help="video size WIDTHxHEIGHT in pixels (default 1280x480)")
+    parser.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
+    parser.add_argument("--speed", type=float, default=1.0, help="sim seconds per video second (default 1)")
+    parser.add_argument("--camera", default="both", help="chase, overview or both side by side (default both)")
+
+
+def _resolution(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ConfigError(f"expected WIDTHxHEIGHT such as 1280x480, found {text!r}", field="--resolution") from None
+    return width, height
+
+
+def _write_video(args, run_dir: Path, out: Path | None = None) -> dict:
+    from .video import render_run
+
+    width, height = _resolution(args.resolution)
+    report = render_run(run_dir, out, width=width, height=height, fps=args.fps, speed=args.speed,
+                        layout=args.camera, progress=not args.no_progress)
+    print(f"uwsim: wrote {report['path']} ({report['frames']} frames, {width}x{height} at {args.fps:g} fps, "
+          f"{report['s_per_frame']:.2f} s a frame)", file=sys.stderr)
+    return report
 
 
 class _Terminated(BaseException):
@@ -76,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGTERM, _terminate)
     try:
         return {"run": _run, "validate": _validate, "list": _list, "view": _view,
-                "repair": _repair}[args.command](args)
+                "repair": _repair, "render": _render}[args.command](args)
     except ConfigError as exc:
         print(f"uwsim: error: {exc}", file=sys.stderr)
         return 2
@@ -101,6 +134,12 @@ def _run(args) -> int:
 
     path = resolve_scenario_path(args.scenario)
     scenario = load_scenario(path).with_changes(duration=args.duration, seed=args.seed)
+    if args.video:
+        from .video import check_video_options
+
+        check_video_options(*_resolution(args.resolution), args.fps, args.speed, args.camera)
+        if not scenario.outputs.mcap:
+            raise ConfigError("--video replays run.mcap, but the scenario's [outputs] mcap is false", field="--video")
     with _claim_out(args, scenario.name) as folder:
         out = folder.path
         print(f"uwsim: running {scenario.name} ({scenario.vehicle}, {scenario.duration:g} s) into {out}",
@@ -117,6 +156,8 @@ def _run(args) -> int:
           + (f", {rtf:.1f}x real time" if rtf else "")
           + (f"; {summary['message']}" if summary["message"] else "")
           + (f"; {', '.join(late)} noted, records finished" if late else ""), file=sys.stderr)
+    if args.video and summary["status"] in ("completed", "interrupted"):
+        _write_video(args, out)
     print(out)
     return _exit_code(summary)
 
@@ -151,6 +192,11 @@ def _out_error(exc: OSError, out: Path) -> Exception:
     if exc.filename is not None and Path(os.path.abspath(exc.filename)).is_relative_to(os.path.abspath(out)):
         return ConfigError(f"cannot write {exc.filename}: {exc.strerror}", field="--out")
     return exc
+
+
+def _render(args) -> int:
+    _write_video(args, args.run, args.output)
+    return 0
 
 
 def _repair(args) -> int:

@@ -138,9 +138,14 @@ class _Mount:
     radius: float
 
 
+def vehicle_body_id(sim) -> int:
+    """MuJoCo id of the vehicle's body."""
+    return mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_BODY, sim.params.body)
+
+
 def _thruster_mounts(sim) -> list[_Mount]:
     """Mounts of thrusters that stand off the vehicle's hull (its largest geom)."""
-    m, body = sim.model, sim._body_id
+    m, body = sim.model, vehicle_body_id(sim)
     geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] == body]
     hull = max(geoms, key=lambda g: m.geom_rbound[g])
     reach = float(m.geom_size[hull][0])  # a sphere's radius, a capsule's or cylinder's radius
@@ -187,11 +192,12 @@ class FrameRenderer:
         self._viewport = mujoco.MjrRect(0, 0, self.width, self.height)
         self._rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
         self._depth = np.empty((self.height, self.width), dtype=np.float32)
-        self._background = _water_gradient(self.height, self.width)
+        self._background = np.flipud(_water_gradient(self.height, self.width))  # bottom-up, as read
         self._mounts = _thruster_mounts(sim)
         self._propellers = [th for th in sim.actuators.thrusters if th.type == "rotor"]
+        self._body = vehicle_body_id(sim)
         self.vehicle_size_m = 2.0 * max(float(m.geom_rbound[g]) for g in range(m.ngeom)
-                                        if m.geom_bodyid[g] == sim._body_id)
+                                        if m.geom_bodyid[g] == self._body)
         self._overview = _overview_view(scenario, self.vehicle_size_m)
 
     # ---------------------------------------------------------- cameras
@@ -225,7 +231,7 @@ class FrameRenderer:
         self._draw_vehicle_parts(overlay.rotor_angle_rad)
 
     def _draw_vehicle_parts(self, rotor_angle: float) -> None:
-        d, body = self.sim.data, self.sim._body_id
+        d, body = self.sim.data, self._body
         x_mj, R_mj = d.xpos[body].copy(), d.xmat[body].reshape(3, 3).copy()
         for mount in self._mounts:
             _add_segment(self._scene, mujoco.mjtGeom.mjGEOM_CAPSULE, mount.radius,
@@ -253,10 +259,12 @@ class FrameRenderer:
     def _apply_look(self) -> None:
         self._scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
 
-    def render(self, camera: str = "chase", overlay: Overlay | None = None, **overlay_fields) -> np.ndarray:
+    def render(self, camera: str = "chase", overlay: Overlay | None = None, label: str = "",
+               **overlay_fields) -> np.ndarray:
         """An RGB image (height, width, 3) uint8 of the simulator's present state.
 
-        ``overlay`` (or its fields as keywords: trail_n, prediction_n, waypoints_n, ...) is drawn too.
+        ``overlay`` (or its fields as keywords: trail_n, prediction_n, waypoints_n, ...) is drawn
+        too, and ``label`` in the top left corner.
         """
         overlay = overlay or Overlay(**overlay_fields)
         self._gl.make_current()
@@ -267,10 +275,15 @@ class FrameRenderer:
         self._decorate(overlay, camera)
         mujoco.mjr_render(self._viewport, self._scene, self._context)
         mujoco.mjr_readPixels(self._rgb, self._depth, self._viewport, self._context)
-        rgb = np.flipud(self._rgb)
-        if self._underwater:
-            rgb = self._through_water(rgb, np.flipud(self._depth), camera)
-        return np.ascontiguousarray(rgb)
+        picture = self._through_water(self._rgb, self._depth, camera) if self._underwater else self._rgb.copy()
+        if label:  # the text's pixels are those the overlay changed
+            mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_NORMAL, mujoco.mjtGridPos.mjGRID_TOPLEFT, self._viewport,
+                               label, "", self._context)
+            plain = self._rgb.copy()
+            mujoco.mjr_readPixels(self._rgb, None, self._viewport, self._context)
+            text = np.any(self._rgb != plain, axis=-1)
+            picture[text] = self._rgb[text]
+        return np.flipud(picture).copy()  # OpenGL's rows are bottom-up
 
     def _through_water(self, rgb: np.ndarray, depth: np.ndarray, camera: str) -> np.ndarray:
         """Blend each pixel towards the water's colour by its distance from the camera (linear fog

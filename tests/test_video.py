@@ -1,0 +1,79 @@
+"""run.mp4: rendered headless from a run's records, decoded back by ffmpeg (imageio-ffmpeg)."""
+
+
+import numpy as np
+import pytest
+
+from uwsim.cli import main
+from uwsim.render import RenderUnavailable, open_gl_context
+
+
+def _gl_available() -> str | None:
+    try:
+        open_gl_context(16, 16).free()
+    except RenderUnavailable as exc:
+        return str(exc)
+    return None
+
+
+@pytest.fixture(scope="module")
+def lauv_run(tmp_path_factory):
+    reason = _gl_available()
+    if reason:
+        pytest.skip(f"no headless OpenGL here: {reason}")
+    out = tmp_path_factory.mktemp("video") / "run"
+    code = main(["run", "lauv_seed003", "--out", str(out), "--duration", "3", "--no-progress", "--video",
+                 "--resolution", "160x120", "--fps", "4", "--camera", "chase"])
+    assert code == 0
+    return out
+
+
+def _decode(path):
+    import imageio_ffmpeg
+
+    frames = imageio_ffmpeg.read_frames(str(path))
+    meta = next(frames)
+    w, h = meta["size"]
+    return meta, [np.frombuffer(f, np.uint8).reshape(h, w, 3) for f in frames]
+
+
+def test_run_video_decodes_with_its_length_size_and_moving_frames(lauv_run):
+    meta, frames = _decode(lauv_run / "run.mp4")
+    assert meta["size"] == (160, 120) and meta["fps"] == 4
+    assert len(frames) == 13  # t = 0, 0.25, ..., 3 s
+    changes = [np.abs(a.astype(int) - b).mean() for a, b in zip(frames[:-1], frames[1:])]
+    assert min(changes) > 0.05  # the clock label and the trail change every frame
+    assert np.abs(frames[0].astype(int) - frames[-1]).mean() > 1.0
+
+
+def test_render_subcommand_both_cameras(lauv_run, tmp_path):
+    out = tmp_path / "both.mp4"
+    assert main(["render", str(lauv_run), "--output", str(out), "--resolution", "192x72", "--fps", "2",
+                 "--speed", "3", "--no-progress"]) == 0
+    meta, frames = _decode(out)
+    assert meta["size"] == (192, 72) and len(frames) == 3  # 0, 1.5, 3 s of sim at 3x
+    left, right = frames[0][:, :96], frames[0][:, 96:]
+    assert np.abs(left.astype(int) - right).mean() > 5  # chase and overview differ
+
+
+@pytest.mark.parametrize("args, field", [(["--resolution", "161x120"], "--resolution"),
+                                         (["--resolution", "big"], "--resolution"),
+                                         (["--fps", "0"], "--fps"), (["--camera", "top"], "--camera")])
+def test_bad_video_options_are_one_line_exit_2(tmp_path, capsys, args, field):
+    code = main(["run", "lauv_open_loop", "--out", str(tmp_path / "r"), "--video", *args])
+    assert code == 2
+    assert field in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
+
+
+def test_no_gl_says_so(monkeypatch):
+    import uwsim.render as render
+
+    def fail(backend, w, h):
+        raise OSError(f"lib{backend} not found")
+
+    monkeypatch.setattr(render, "_try_context", fail)
+    monkeypatch.setattr(render, "_purge_pyopengl", lambda: None)  # keep this process's PyOpenGL
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    with pytest.raises(RenderUnavailable, match="egl: OSError: libegl not found; osmesa: OSError"):
+        render.open_gl_context(16, 16)
