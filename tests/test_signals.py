@@ -22,7 +22,7 @@ from mcap.stream_reader import StreamReader
 
 ENV = os.environ | {"MUJOCO_GL": "egl", "PYTHONUNBUFFERED": "1"}
 TIMEOUT = 180  # s, for any one process: a hang fails the test, it measures nothing
-PLOTS = ("states.png", "commands.png", "errors.png")
+PLOTS = ("path.png", "states.png", "actuators.png", "commands.png", "errors.png")
 LAUV_MESSAGES_PER_STEP = 12  # /tf x 6 (base_link, 4 fins, the ferry) and one on each other topic
 
 

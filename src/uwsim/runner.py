@@ -230,7 +230,7 @@ class Run:
         from .plots import write_plots
 
         try:
-            written = write_plots(self.out_dir, rows, self.targets)
+            written = write_plots(self.out_dir, rows, self.targets, scenario=self.scenario)
         except Exception as exc:  # the records are closed already: say what failed, keep the run's status
             return {"written": [], "error": f"{type(exc).__name__}: {exc}"}
         return {"written": [p.name for p in written], "error": None}
