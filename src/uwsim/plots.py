@@ -339,11 +339,14 @@ def _errors_plot(run: _Series, path: Path) -> Path:
     if run.ships:
         ax = axes[3, 0]
         for ship in run.ships:
-            ax.plot(run.t, _ship_clearance(run, ship), label=f"to {ship.name}'s hull (horizontal)")
-        required = _setting(run.settings, "clearance")
-        if required is not None:
-            ax.axhline(required, color="r", ls="--", lw=1, label="required clearance")
-        ax.set_ylabel("ship clearance (m)")
+            ax.plot(run.t, _ship_clearance(run, ship), label=f"to {ship.name}'s hull outline")
+            centre = [np.linalg.norm(run.eta[i, :2] - ship.pose_at(t)[0][:2]) for i, t in enumerate(run.t)]
+            ax.plot(run.t, centre, label=f"to {ship.name}'s centre")
+        obstacles = _setting(run.settings, "obstacles")
+        if obstacles is not None and _setting(obstacles, "radius") is not None:
+            required = _setting(obstacles, "radius") + _setting(obstacles, "clearance")
+            ax.axhline(required, color="r", ls="--", lw=1, label="controller's radius + clearance (from the centre)")
+        ax.set_ylabel("ship distance (m)")
         ax.legend(fontsize=7)
     for ax in axes.ravel():
         ax.grid(alpha=0.3)
