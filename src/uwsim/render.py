@@ -16,9 +16,7 @@ from __future__ import annotations
 import math
 import os
 import sys
-import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import mujoco
 import numpy as np
