@@ -31,6 +31,7 @@ from .controllers import Command, ControlContext, ControllerInfo, Target, make_c
 from .currents import (ConstantCurrent, CurrentModel, FieldCurrent, GaussMarkovChannel,
                        GaussMarkovCurrent)
 from .errors import ConfigError, SimulationDiverged, UwsimError
+from .metrics import MissionMetrics
 from .recording import Geom, McapRecorder, RerunRecorder, SceneDescription, StepRecord, finite_or_null
 from .runfolder import RunFolder, claim_run_folder, write_json_atomic
 from .scenario import CurrentSpec, Scenario
@@ -104,6 +105,7 @@ class Run:
                                       ship_positions=lambda t: ships_positions_ne(self.ships, t),
                                       actuator_names=self.sim.actuators.names, actuators=self.sim.actuators,
                                       actuator_outputs=self._actuator_outputs)
+        self.mission = MissionMetrics([w.position for w in s.waypoints], [w.tolerance for w in s.waypoints])
 
     def _actuator_outputs(self) -> np.ndarray:
         """The actuators' outputs now: thrusts (N), then fin angles (rad)."""
@@ -301,6 +303,7 @@ class Run:
         dt = self.scenario.control.dt
         stats["path_length"] += float(np.linalg.norm(self.sim.R_nb @ nu[:3])) * dt
         stats["energy"] += abs(float(self.sim.applied_wrench @ self.sim.nu_r)) * dt
+        self.mission.add(t, eta, self.sim.fin_angles)
         if self.targets and stats["time_to_target"] is None:
             goal = self.targets[-1]
             if np.linalg.norm(eta[:3] - goal.position_n) <= goal.tolerance:
@@ -337,6 +340,7 @@ class Run:
                 "fallbacks": stats["fallbacks"],
                 "statuses": stats["controller_statuses"],
             },
+            **self.mission.result(),  # seed 003's metrics (uwsim.metrics)
         }
         if final is not None:
             metrics["final_eta"] = final.eta.tolist()
