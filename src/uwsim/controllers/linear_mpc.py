@@ -855,6 +855,14 @@ class Seed003Settings:
     N = ``yaw_moment_per_rad`` delta (default: two fins of lift constant 9.87 N/(rad (m/s)^2)
     at 1.5 m/s and 0.4 m aft, 2 x 9.87 x 1.5^2 x 0.4 = 17.8 N m/rad), so that R_bar has the
     seed's units. Np, Nc: prediction and control horizons (steps of the control period).
+
+    ``prediction_model``: "hull_fins" adds to the hull's linearization the plant's
+    actuators linearized at the trim (:mod:`uwsim.controllers.fin_linearization`): the
+    fins' lift from the sway and yaw rate at zero fin angle, and the wrench that the
+    scenario's ``allocator`` makes of the commanded yaw moment; "hull_fins_servo" (default)
+    also makes the rudder angle a state through the fins' servo lag (the largest fin time
+    constant), predicted from the controller's own commands; "hull" is the bare hull (the
+    fins as an ideal yaw moment), whose discrete model is unstable (eigenvalue 1.048).
     """
 
     pid: LauvPidSettings = LauvPidSettings(speed=1.5, depth=11.0)
@@ -866,6 +874,8 @@ class Seed003Settings:
     rudder_rate_max_deg: Annotated[float, Positive()] = 60.0
     follow_targets: bool = False
     heading_deg: float = 0.0
+    prediction_model: Literal["hull", "hull_fins", "hull_fins_servo"] = "hull_fins_servo"
+    allocator: Literal["qp", "pinv"] = "qp"
 
     def __post_init__(self):
         if self.control_horizon > self.prediction_horizon:
@@ -894,8 +904,18 @@ class LauvSeed003Controller:
         idx = [7, 11, 5]  # v, r, psi
         A = lin.A[np.ix_(idx, idx)]
         B = lin.B[idx, 5:6] * s.yaw_moment_per_rad
+        fins = getattr(context.actuators, "fins", ())
+        if s.prediction_model != "hull" and fins:
+            A, B = self._with_actuators(lin, idx, x_trim, u_trim, context.actuators)
+        self.servo_tau = max(f.time_constant for f in fins) if s.prediction_model == "hull_fins_servo" and fins else 0.0
+        if self.servo_tau > 0:  # delta' = (delta_c - delta) / tau: the rudder angle becomes a state
+            A = np.block([[A, B], [np.zeros((1, 3)), -np.ones((1, 1)) / self.servo_tau]])
+            B = np.vstack([np.zeros((3, 1)), [[1.0 / self.servo_tau]]])
         Am, Bm, _ = discretize_zoh(A, B, None, self.dt)
-        self.Am, self.Bm, self.Cm = Am, Bm, np.array([[0.0, 0.0, 1.0]])
+        self.Am, self.Bm = Am, Bm
+        self.Cm = np.eye(1, A.shape[0], 2)  # psi
+        self.servo_a = math.exp(-self.dt / self.servo_tau) if self.servo_tau > 0 else 0.0
+        self.delta_servo = 0.0  # the lagged rudder angle the model predicts (rad)
         dmax = math.radians(s.rudder_rate_max_deg) * self.dt
         self.mpc = DeltaUMPC(Am, Bm, self.Cm, s.prediction_horizon, s.control_horizon, s.r_bar,
                              u_min=-math.radians(s.rudder_max_deg), u_max=math.radians(s.rudder_max_deg),
@@ -903,12 +923,28 @@ class LauvSeed003Controller:
         self.delta = 0.0
         self.x_m_prev = None
 
+    def _with_actuators(self, lin, idx, x_trim, u_trim, actuators):
+        """(A, B) of (v, r, psi) with the actuators' wrench linearized at the trim:
+        x' = A_h x + B_h tau, tau = tau0 + J_nu nu_r + J_tau (N e_6) gives A = A_h + B_h J_nu
+        (on the v, r columns) and B = B_h J_tau e_6 yaw_moment_per_rad."""
+        from ..allocation import ActuatorAllocator
+        from .fin_linearization import actuator_jacobians
+
+        nu_r0, tau0 = x_trim[6:12], u_trim[:6]
+        J_nu, J_tau = actuator_jacobians(actuators, ActuatorAllocator(actuators, self.settings.allocator),
+                                         nu_r0, tau0)
+        B_h = lin.B[idx, :6]
+        A = lin.A[np.ix_(idx, idx)].copy()
+        A[:, :2] += B_h @ J_nu[:, [1, 5]]
+        B = B_h @ J_tau[:, 5:6] * self.settings.yaw_moment_per_rad
+        return A, B
+
     def __call__(self, t, eta, nu):
         t0 = time.perf_counter()
         x = state_from(eta, nu)
         x_ref = self.pid.reference(t, x)
         cmd = self.pid.track(x, x_ref)
-        x_m = np.array([nu[1], nu[5], eta[5]])
+        x_m = np.array([nu[1], nu[5], eta[5]] + ([self.delta_servo] if self.servo_tau > 0 else []))
         y = eta[5]
         if self.x_m_prev is None:
             self.x_m_prev = x_m.copy()
@@ -922,6 +958,7 @@ class LauvSeed003Controller:
         if ok:
             self.delta = float(np.clip(self.delta + dU[0], self.mpc.u_lo[0], self.mpc.u_hi[0]))
         self.x_m_prev = x_m
+        self.delta_servo = self.servo_a * self.delta_servo + (1.0 - self.servo_a) * self.delta  # exact ZOH lag
         cmd.wrench_b[5] = self.settings.yaw_moment_per_rad * self.delta
         info = ControllerInfo(status="ok" if ok else "fallback_shift", solve_time=time.perf_counter() - t0,
                               extra={"rudder": self.delta, "delta_u": dU, "reference": x_ref,
