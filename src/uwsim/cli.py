@@ -1,4 +1,4 @@
-"""The ``uwsim`` command line: run, validate, list, view, repair.
+"""The ``uwsim`` command line: run, sweep, validate, list, view, repair.
 
 Exit codes, one per outcome:
 
@@ -43,6 +43,14 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, help="override the scenario's seed")
     run.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sweep = sub.add_parser("sweep", help="run a parameter sweep (a sweep file) on Ray or one run after another")
+    sweep.add_argument("sweep", type=Path, help="sweep file (TOML: scenario, [grid] or [[points]])")
+    sweep.add_argument("--out", type=Path, help="sweep folder (default: sweeps_out/<file>-<time>)")
+    sweep.add_argument("--workers", type=int, help="parallel runs (default: one per core; 1: no Ray)")
+    sweep.add_argument("--address", help="address of a running Ray cluster")
+    sweep.add_argument("--resume", action="store_true", help="carry on a sweep in --out: run only unfinished points")
+    sweep.add_argument("--records", action="store_true", help="write run.mcap, run.rrd and plots for every run")
+    sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
     val = sub.add_parser("validate", help="check scenario files without running them")
     val.add_argument("files", nargs="+")
     sub.add_parser("list", help="list shipped vehicles, controllers and scenarios")
@@ -75,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     if main_thread:
         signal.signal(signal.SIGTERM, _terminate)
     try:
-        return {"run": _run, "validate": _validate, "list": _list, "view": _view,
+        return {"run": _run, "sweep": _sweep, "validate": _validate, "list": _list, "view": _view,
                 "repair": _repair}[args.command](args)
     except ConfigError as exc:
         print(f"uwsim: error: {exc}", file=sys.stderr)
@@ -119,6 +127,26 @@ def _run(args) -> int:
           + (f"; {', '.join(late)} noted, records finished" if late else ""), file=sys.stderr)
     print(out)
     return _exit_code(summary)
+
+
+def _sweep(args) -> int:
+    """0: every point completed; 1: some point failed (its row says why); 130: Ctrl-C."""
+    from .sweep import load_sweep, run_sweep
+
+    sweep = load_sweep(args.sweep)
+    if args.resume and args.out is None:
+        raise ConfigError("--resume needs the --out of the sweep to carry on", field="--resume")
+    out = args.out or Path("sweeps_out") / f"{args.sweep.stem}-{time.strftime('%Y%m%d-%H%M%S')}"
+    print(f"uwsim: sweep {args.sweep} ({len(sweep.points)} runs) into {out}", file=sys.stderr)
+    result = run_sweep(sweep, out, workers=args.workers, address=args.address, resume=args.resume,
+                       progress=not args.no_progress, records=args.records or None)
+    failed = [r for r in result.rows if r["status"] != "completed"]
+    print(f"uwsim: {len(result.rows)} of {len(sweep.points)} runs finished, {len(failed)} failed"
+          + ("; interrupted (carry on with --resume)" if result.interrupted else ""), file=sys.stderr)
+    print(out)
+    if result.interrupted:
+        return 128 + signal.SIGINT
+    return 1 if failed else 0
 
 
 def _claim_out(args, name: str):

@@ -341,8 +341,13 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     A vehicle or controller given as a relative path is taken from the scenario file's folder.
     """
     path = resolve_scenario_path(str(name_or_path))
+    return scenario_from_table(read_toml(path), path)
+
+
+def scenario_from_table(table: dict, path: Path) -> Scenario:
+    """:func:`load_scenario` of a scenario table read from (or changed after reading) ``path``."""
     file = str(path)
-    table = _paths_from_file(read_toml(path), path)
+    table = _paths_from_file(table, path)
     scenario = load_typed(Scenario, table, file=file)
     from .controllers import load_controller_config  # validates the name and the settings
 
