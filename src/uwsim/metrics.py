@@ -108,3 +108,22 @@ class MissionMetrics:
             angles = np.array([f for _, f in self.recent])
             out["fin_peak_to_peak_final_deg"] = float(np.degrees((angles.max(axis=0) - angles.min(axis=0)).max()))
         return out
+
+
+def settling_time(t: np.ndarray, y: np.ndarray, target: float, band: float) -> float | None:
+    """The first time (s) from which |y - target| <= band to the end of the record (None if
+    the last sample is outside the band): the settling time of a step response."""
+    outside = np.flatnonzero(np.abs(np.asarray(y, float) - target) > band)
+    if outside.size == 0:
+        return float(t[0])
+    if outside[-1] == len(t) - 1:
+        return None
+    return float(t[outside[-1] + 1])
+
+
+def overshoot(y: np.ndarray, y0: float, target: float) -> float:
+    """How far y goes past the target, in the direction of the step from y0 (units of y; 0 if
+    it never passes). For a regulation to the target from an offset y0, the largest excursion
+    to the other side."""
+    direction = np.sign(target - y0) or 1.0
+    return float(max(0.0, np.max(direction * (np.asarray(y, float) - target))))

@@ -113,11 +113,16 @@ def _point_values(raw: dict, file: str) -> tuple[tuple[str, ...], list[dict]]:
 
 
 def load_sweep(path: str | Path) -> Sweep:
-    """Read a sweep file and validate every point (module docstring); raises ConfigError
+    """Read a sweep file (a path, or the name of a shipped one in ``sweeps/``) and validate every point (module docstring); raises ConfigError
     naming the sweep file, the point and the field."""
     from .scenario import resolve_scenario_path, scenario_from_table
 
     path = Path(path)
+    if not path.exists() and path.suffix != ".toml":  # a shipped sweep by name: "seed003_horizon"
+        from .catalog import data_dir
+
+        shipped = data_dir("sweeps") / f"{path}.toml"
+        path = shipped if shipped.is_file() else path
     file = str(path)
     raw = read_toml(path)
     unknown = sorted(set(raw) - SWEEP_KEYS)
