@@ -1,11 +1,18 @@
-"""Frame conversions round-trip; force terms equal hand-derived values."""
+"""Frame conversions round-trip; the force terms (uwsim.terms, the one definition) equal
+hand-derived values and the reference's matrix forms (uwsim.fossen)."""
 
 import numpy as np
 import pytest
 
-from uwsim import frames, hydro, load_params
+from uwsim import fossen, frames, load_params, terms
 
 rng = np.random.default_rng(0)
+
+
+def value(dm) -> np.ndarray:
+    """A force term evaluated on numbers (a CasADi DM) as a flat numpy array."""
+    return dm.full().ravel()
+
 ANGLES = [rng.uniform([-np.pi, -1.5, -np.pi], [np.pi, 1.5, np.pi]) for _ in range(20)]
 
 
@@ -74,10 +81,10 @@ def test_coriolis_matrix_is_skew_and_matches_kirchhoff_form():
     """C(nu) of Fossen's Thm 3.2 is skew-symmetric (does no work) and C(nu) nu = Kirchhoff form."""
     M = random_spd()
     nu = rng.normal(size=6)
-    C = hydro.coriolis_matrix(M, nu)
+    C = fossen.coriolis_matrix(M, nu)
     np.testing.assert_allclose(C, -C.T, atol=1e-14)
-    np.testing.assert_allclose(C @ nu, hydro.coriolis_force(M, nu), atol=1e-12)
-    assert nu @ hydro.coriolis_force(M, nu) == pytest.approx(0.0, abs=1e-12)
+    np.testing.assert_allclose(C @ nu, value(terms.coriolis_force(M, nu)), atol=1e-12)
+    assert nu @ value(terms.coriolis_force(M, nu)) == pytest.approx(0.0, abs=1e-12)
 
 
 def test_coriolis_of_rigid_body_by_hand():
@@ -90,7 +97,7 @@ def test_coriolis_of_rigid_body_by_hand():
     nu = np.array([1.0, 0.5, 0.0, 0.2, 0.0, 0.3])
     v, w = nu[:3], nu[3:]
     expected = np.concatenate([m * np.cross(w, v), np.cross(w, I @ w)])
-    np.testing.assert_allclose(hydro.coriolis_force(M, nu), expected, atol=1e-15)
+    np.testing.assert_allclose(value(terms.coriolis_force(M, nu)), expected, atol=1e-15)
 
 
 def test_damping_with_couplings_by_hand():
@@ -100,7 +107,7 @@ def test_damping_with_couplings_by_hand():
     D_q = np.zeros((6, 6))
     D_q[5, 5], D_q[5, 1] = 9.1, 1.5
     nu = np.array([0.0, 0.2, 0.0, 0.0, 0.0, -0.1])
-    f = hydro.damping_force(D_l, D_q, nu)
+    f = value(terms.damping_force(D_l, D_q, nu))
     assert f[1] == pytest.approx(-(23.0 * 0.2 - 11.5 * -0.1))
     assert f[5] == pytest.approx(-(9.1 * 0.1 * -0.1 + 1.5 * 0.2 * 0.2))
     assert np.count_nonzero(f) == 2
@@ -122,7 +129,7 @@ def test_restoring_equals_fossen_euler_form():
         (zg * W - zb * B) * s(theta) + (xg * W - xb * B) * c(theta) * c(phi),
         -(xg * W - xb * B) * c(theta) * s(phi) - (yg * W - yb * B) * s(theta),
     ])
-    tau = hydro.restoring_wrench(W, B, np.array([xg, yg, zg]), np.array([xb, yb, zb]), R)
+    tau = value(terms.restoring_wrench(W, B, np.array([xg, yg, zg]), np.array([xb, yb, zb]), R[2, :]))
     np.testing.assert_allclose(tau, -g, atol=1e-12)
 
 
@@ -132,16 +139,15 @@ def test_fluid_acceleration_wrench_by_hand():
     a_b = np.array([0.1, -0.2, 0.3])
     r_b = np.array([0.0, 0.0, -0.1])
     nu_c_dot = np.array([0.1, -0.2, 0.3, 0.0, 0.0, 0.0])
-    tau = hydro.fluid_acceleration_wrench(10.0, r_b, M_A, a_b, nu_c_dot)
+    tau = value(terms.fluid_acceleration_wrench(10.0, r_b, M_A, a_b, nu_c_dot))
     np.testing.assert_allclose(tau[:3], 10.0 * a_b + [0.1, -0.4, 0.9])
     np.testing.assert_allclose(tau[3:], np.cross(r_b, 10.0 * a_b))
 
 
 def test_current_rate_of_constant_current_in_rotating_frame():
     """Yawing at r under a steady north current: d/dt (R^T v_c) = -omega x v_c_b."""
-    R = frames.rotation_from_euler(0, 0, 0.0)
     v_c_b = np.array([1.0, 0.0, 0.0])
-    rate = hydro.current_rate_body(np.zeros(3), v_c_b, np.array([0, 0, 0.5]), R)
+    rate = value(terms.current_rate_body(np.zeros(3), v_c_b, np.array([0, 0, 0.5])))
     np.testing.assert_allclose(rate, [0.0, -0.5, 0.0, 0, 0, 0])
 
 

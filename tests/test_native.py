@@ -253,8 +253,8 @@ def test_callback_stage_times_lie_within_the_step(integrator):
     """
     sim = uwsim.Simulator("lauv", dt=DT, integrator=integrator, current=_gauss_markov(0.01), native=False)
     seen = []
-    apply_water = sim._apply_water
-    sim._apply_water = lambda m, d: (seen.append(d.time), apply_water(m, d))
+    apply_water = sim.water._apply_water
+    sim.water._apply_water = lambda m, d: (seen.append(d.time), apply_water(m, d))
     for _ in range(20):
         t = sim.time
         seen.clear()
@@ -307,7 +307,7 @@ def test_gauss_markov_steps_straddle_sample_times(period, straddling):
         for sim in sims:
             sim.step(1)
         t_end.append(c.time)
-        lo, hi = c._native.window
+        lo, hi = c.water.native_hydro.window
         assert lo <= t_start[-1] / period and t_end[-1] / period < hi
         np.testing.assert_allclose(c.data.qpos, py.data.qpos, rtol=0, atol=1e-9)
         np.testing.assert_allclose(c.data.qvel, py.data.qvel, rtol=0, atol=1e-9)
@@ -350,7 +350,7 @@ def test_gauss_markov_same_seed_same_current_on_both_paths(integrator, period):
     other, hist_other = _run_gm("lauv", integrator, True, period, seed=10, steps=600, history=True)
     assert np.abs(hist_other - hist_c).max() > 1e-3
     # the samples in the C context: those of the definition, drawn from the seed
-    native = c._native
+    native = c.water.native_hydro
     k0, n = int(native._ctx.gm_k0), native._ctx.gm_n
     assert n >= 2 and k0 * period <= c.time
     rng = np.random.default_rng(9)
@@ -388,7 +388,7 @@ def test_gauss_markov_missing_segment_fails_loudly():
     """A stage whose segment was not handed over stops the run (never extrapolates)."""
     sim = uwsim.Simulator("lauv", dt=DT, current=_gauss_markov(0.01), native=True)
     sim.step(5)
-    sim._native._ctx.gm_n = 0  # as if the hand-over had been skipped
+    sim.water.native_hydro._ctx.gm_n = 0  # as if the hand-over had been skipped
     with pytest.raises(uwsim.SimulationDiverged, match="no Gauss-Markov segment for t = 0.005"):
         sim.step(5)
     assert sim.time == pytest.approx(0.006)  # the step it was found in ends, without water

@@ -6,7 +6,8 @@ import pytest
 from conftest import neutral_ideal, reference_solution, rotation_angle
 
 from uwsim import FieldCurrent, Simulator, load_params
-from uwsim import frames, hydro
+from uwsim import frames
+from uwsim.fossen import restoring_forces
 
 
 def random_case(seed):
@@ -127,7 +128,7 @@ def test_initial_acceleration_is_inverse_mass_times_wrench(vehicle, added_mass):
     sim.forward()
     p = sim.params
     R_nb = frames.rotation_from_euler(*eta0[3:])
-    expected = np.linalg.solve(p.M, tau + hydro.restoring_wrench(p.W, p.B, p.r_g, p.r_b, R_nb))
+    expected = np.linalg.solve(p.M, tau - restoring_forces(p.W, p.B, p.r_g, p.r_b, R_nb))
     np.testing.assert_allclose(sim.acceleration_b, expected, rtol=1e-9, atol=1e-12)
 
 
@@ -167,7 +168,8 @@ def test_neutral_body_at_rest_stays_at_rest(vehicle):
 
 
 def restoring_stiffness(p):
-    """G = d g(eta) / d eta at rest (6x6), by central differences of hydro.restoring_wrench.
+    """G = d g(eta) / d eta at rest (6x6), by central differences of the reference's g(eta)
+    (uwsim.fossen.restoring_forces, independent of uwsim.terms).
 
     g is smooth (sines and cosines); with h = 1e-6 the difference error is ~1e-12 N.
     """
@@ -176,8 +178,8 @@ def restoring_stiffness(p):
     for j in (3, 4, 5):
         e = np.zeros(3)
         e[j - 3] = h
-        g_plus = -hydro.restoring_wrench(p.W, p.B, p.r_g, p.r_b, frames.rotation_from_euler(*e))
-        g_minus = -hydro.restoring_wrench(p.W, p.B, p.r_g, p.r_b, frames.rotation_from_euler(*-e))
+        g_plus = restoring_forces(p.W, p.B, p.r_g, p.r_b, frames.rotation_from_euler(*e))
+        g_minus = restoring_forces(p.W, p.B, p.r_g, p.r_b, frames.rotation_from_euler(*-e))
         G[:, j] = (g_plus - g_minus) / (2 * h)
     return G
 

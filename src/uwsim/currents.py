@@ -13,15 +13,18 @@ the Simulator passes one derived from its seed, so a seed fixes the run.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 from dataclasses import dataclass
 from typing import Callable
 
+import casadi as ca
 import numpy as np
 
 from .config import real_array
 from .errors import ConfigError
+from .numeric import BufferedFunction
 
 _ZERO3 = np.zeros(3)
 
@@ -199,33 +202,45 @@ class GaussMarkovCurrent(CurrentModel):
             out[i] = ahead[i - 2]
         return out
 
-    @staticmethod
-    def _to_ned(V, beta, alpha):
-        ca = math.cos(alpha)
-        return np.array([V * ca * math.cos(beta), V * ca * math.sin(beta), V * math.sin(alpha)])
-
     def channel_values(self, t: float) -> np.ndarray:
         """[speed, direction, vertical angle] at time t (linear between samples)."""
         s = self._segment(t)
         return (1.0 - s) * self._x0 + s * self._x1
 
+    def _flow(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(v_c_n, a_c_n) at time t, from :func:`gauss_markov_function`."""
+        s = self._segment(t)
+        return self._evaluate(self._x0, self._x1, s, self.sample_period)
+
     def velocity(self, t, p_n):
-        return self._to_ned(*self.channel_values(t))
+        return self._flow(t)[0]
 
     def acceleration(self, t, p_n):
-        s = self._segment(t)
-        x = (1.0 - s) * self._x0 + s * self._x1
-        dx = (self._x1 - self._x0) / self.sample_period
-        V, beta, alpha = x
-        ca, sa, cb, sb = math.cos(alpha), math.sin(alpha), math.cos(beta), math.sin(beta)
-        dV, db, da = dx
-        return np.array(
-            [
-                dV * ca * cb - V * sa * da * cb - V * ca * sb * db,
-                dV * ca * sb - V * sa * da * sb + V * ca * cb * db,
-                dV * sa + V * ca * da,
-            ]
-        )
+        return self._flow(t)[1]
+
+    @functools.cached_property
+    def _evaluate(self) -> BufferedFunction:
+        return BufferedFunction(gauss_markov_function())
+
+
+@functools.cache
+def gauss_markov_function() -> ca.Function:
+    """(x0, x1, s, P) -> (v_c_n, a_c_n): the Gauss-Markov current within one segment.
+
+    The channels x = [V, beta, alpha] are joined linearly between the samples x0 and
+    x1, x = (1 - s) x0 + s x1 at s = (t - t_k) / P, and the current is
+    v_c_n = V [cos(alpha) cos(beta), cos(alpha) sin(beta), sin(alpha)] (Fossen 2011,
+    section 8.3); its acceleration a_c_n = dv_c_n/dt = (dv_c_n/ds) / P (uniform in space,
+    so the material derivative is the time derivative). Both the Python path (through
+    :class:`uwsim.numeric.BufferedFunction`) and the compiled callback (generated C)
+    evaluate this one Function.
+    """
+    x0, x1, s, P = ca.SX.sym("x0", 3), ca.SX.sym("x1", 3), ca.SX.sym("s"), ca.SX.sym("P")
+    V, beta, alpha = ca.vertsplit((1.0 - s) * x0 + s * x1)
+    v_c_n = V * ca.vertcat(ca.cos(alpha) * ca.cos(beta), ca.cos(alpha) * ca.sin(beta), ca.sin(alpha))
+    a_c_n = ca.jacobian(v_c_n, s) / P
+    return ca.Function("uwsim_gauss_markov", [x0, x1, s, P], [v_c_n, a_c_n],
+                       ["x0", "x1", "s", "P"], ["v_c_n", "a_c_n"])
 
 
 def as_current(current) -> CurrentModel:

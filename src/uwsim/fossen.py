@@ -1,7 +1,11 @@
-"""Fossen's 6DOF equations as a plain ODE, independent of MuJoCo.
+"""Fossen's 6DOF equations as a plain numpy ODE: the independent reference.
 
-Used as the reference the MuJoCo-stepped vehicle is checked against, and as
-the plant model anywhere a numpy model is handy. State
+The tests check the MuJoCo-stepped vehicle (whose water forces come from
+:mod:`uwsim.terms`) against a DOP853 integration of this module, so it is written
+apart from that definition, from the textbook's matrix forms (Fossen 2011, *Handbook
+of Marine Craft Hydrodynamics and Motion Control*): C(nu) as a matrix (Thm 3.2),
+D(nu_r) as a matrix, g(eta) from the gravity and buoyancy vectors (eq. 4.6), in numpy.
+Do not import :mod:`uwsim.terms` here. State
 
     x = [p_n (3, NED, m), q_nb (4, unit quaternion [w, x, y, z] of R_nb), nu (6, FRD)],
 
@@ -12,27 +16,58 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import frames, hydro
+from . import frames
 from .currents import CurrentModel, as_current
 from .params import VehicleParams
 
 
-def body_state_derivative(p: VehicleParams, t: float, p_n, R_nb, nu_b, tau_b, current: CurrentModel):
-    """nu' from (M_RB + M_A) nu' = tau + tau_hyd + tau_W - C_RB(nu) nu (Fossen 2011, eq. 10.2).
+def coriolis_matrix(M: np.ndarray, nu: np.ndarray) -> np.ndarray:
+    """C(nu) of a symmetric 6x6 inertia M (Fossen 2011, Thm 3.2, eq. 3.46; for C_A eq. 6.43).
 
-    tau_hyd (hydro.hydrodynamic_wrench) holds -C_A(nu_r) nu_r - D(nu_r) nu_r,
-    buoyancy, the Froude-Krylov force and M_A nu_c'; tau_W is the weight at the CG.
+    C = [[0, -S(M11 v + M12 w)], [-S(M11 v + M12 w), -S(M21 v + M22 w)]], skew-symmetric.
+    """
+    v, w = nu[:3], nu[3:]
+    S1 = frames.skew(M[:3, :3] @ v + M[:3, 3:] @ w)
+    S2 = frames.skew(M[3:, :3] @ v + M[3:, 3:] @ w)
+    return np.block([[np.zeros((3, 3)), -S1], [-S1, -S2]])
+
+
+def damping_matrix(D_l: np.ndarray, D_q: np.ndarray, nu_r: np.ndarray) -> np.ndarray:
+    """D(nu_r) = D_l + D_q diag(|nu_r|) (Fossen 2011, eqs. 6.59-6.61, positive convention)."""
+    return D_l + D_q * np.abs(nu_r)[None, :]
+
+
+def restoring_forces(W: float, B: float, r_g: np.ndarray, r_b: np.ndarray, R_nb: np.ndarray) -> np.ndarray:
+    """g(eta) = -[f_g + f_b, r_g x f_g + r_b x f_b] with f_g = R_nb^T [0, 0, W] and
+    f_b = -R_nb^T [0, 0, B] (Fossen 2011, eq. 4.6)."""
+    f_g = R_nb.T @ np.array([0.0, 0.0, W])
+    f_b = R_nb.T @ np.array([0.0, 0.0, -B])
+    return -np.concatenate([f_g + f_b, frames.skew(r_g) @ f_g + frames.skew(r_b) @ f_b])
+
+
+def body_state_derivative(p: VehicleParams, t: float, p_n, R_nb, nu_b, tau_b, current: CurrentModel):
+    """nu' from (Fossen 2011, eq. 10.2, with the fluid-acceleration force of seed 000, eqs. 5-7)
+
+        (M_RB + M_A) nu' = tau - C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r) nu_r - g(eta)
+                           + M_A nu_c' + [rho V a_c_b, r_b x rho V a_c_b],
+
+    with nu_r = nu - [R_nb^T v_c_n, 0] and nu_c' = [R_nb^T a_c_n - omega x R_nb^T v_c_n, 0]
+    (eq. 10.8 with the current's material acceleration a_c_n).
     """
     omega_b = nu_b[3:]
-    v_c_b = R_nb.T @ current.velocity(t, p_n)
-    a_c_n = current.acceleration(t, p_n)
+    v_c_b = R_nb.T @ np.asarray(current.velocity(t, p_n), dtype=float)
+    a_c_b = R_nb.T @ np.asarray(current.acceleration(t, p_n), dtype=float)
     nu_r = nu_b - np.concatenate([v_c_b, np.zeros(3)])
-    nu_c_dot = hydro.current_rate_body(a_c_n, v_c_b, omega_b, R_nb)
+    nu_c_dot = np.concatenate([a_c_b - frames.skew(omega_b) @ v_c_b, np.zeros(3)])
+    f_fk = p.rho * p.volume * a_c_b
     rhs = (
         tau_b
-        + hydro.hydrodynamic_wrench(p, nu_r, R_nb, R_nb.T @ a_c_n, nu_c_dot)
-        + hydro.gravity_wrench(p.W, p.r_g, R_nb)
-        - hydro.coriolis_force(p.M_RB, nu_b)
+        - coriolis_matrix(p.M_RB, nu_b) @ nu_b
+        - coriolis_matrix(p.M_A, nu_r) @ nu_r
+        - damping_matrix(p.D_l, p.D_q, nu_r) @ nu_r
+        - restoring_forces(p.W, p.B, p.r_g, p.r_b, R_nb)
+        + p.M_A @ nu_c_dot
+        + np.concatenate([f_fk, frames.skew(p.r_b) @ f_fk])
     )
     return np.linalg.solve(p.M, rhs)
 

@@ -1,8 +1,9 @@
-"""The MPCs' prediction model: Fossen's 6DOF equations written once in CasADi.
+"""The MPCs' prediction model: Fossen's 6DOF equations in CasADi.
 
-Built from the same :class:`uwsim.params.VehicleParams` as the plant, term for
-term the equations of :func:`uwsim.fossen.body_state_derivative` (Fossen 2011,
-eq. 10.2, with the fluid-acceleration force of seed 000, eqs. 5-7):
+Built from the same :class:`uwsim.params.VehicleParams` as the plant and from the
+same force terms (:mod:`uwsim.terms`, the one definition the plant's water callback
+is generated from), the equations of :func:`uwsim.fossen.body_state_derivative`
+(Fossen 2011, eq. 10.2, with the fluid-acceleration force of seed 000, eqs. 5-7):
 
     (M_RB + M_A) nu' = tau(u, nu_r) + d_b - C_RB(nu) nu - C_A(nu_r) nu_r
                        - D_l nu_r - D_q (|nu_r| o nu_r) + W and B at CG and CB
@@ -46,7 +47,7 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
-from . import frames
+from . import frames, terms
 from .params import VehicleParams
 
 NX = 12
@@ -272,17 +273,6 @@ class ActuatorInput(InputMap):
 
 
 # ------------------------------------------------------- symbolic dynamics
-def _skew_cross(a, b):
-    return ca.vertcat(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
-def _coriolis_force(M: np.ndarray, nu):
-    """C(nu) nu in Kirchhoff form (Fossen 2011, eq. 3.46 / 6.43): [w x p1, v x p1 + w x p2], p = M nu."""
-    p = ca.DM(M) @ nu
-    v, w = nu[0:3], nu[3:6]
-    return ca.vertcat(_skew_cross(w, p[0:3]), _skew_cross(v, p[0:3]) + _skew_cross(w, p[3:6]))
-
-
 def rotation_sym(phi, theta, psi):
     """R_nb(Theta) for ZYX Euler angles (Fossen 2011, eq. 2.18), CasADi."""
     cf, sf = ca.cos(phi), ca.sin(phi)
@@ -421,20 +411,12 @@ class PredictionModel:
         nu = x[6:12]
         omega = nu[3:6]
         v_c_n, a_c_n, d_b = p[P_CURRENT], p[P_CURRENT_ACCEL], p[P_WRENCH]
-        v_c_b = R.T @ v_c_n
-        a_c_b = R.T @ a_c_n
-        nu_r = nu - ca.vertcat(v_c_b, 0, 0, 0)
-        nu_c_dot = ca.vertcat(a_c_b - _skew_cross(omega, v_c_b), 0, 0, 0)  # Fossen 2011, eq. 10.8
+        v_c_b, a_c_b = R.T @ v_c_n, R.T @ a_c_n
+        nu_r = terms.relative_velocity(nu, v_c_b)
+        nu_c_dot = terms.current_rate_body(a_c_b, v_c_b, omega)
         down_b = R[2, :].T  # R_nb^T [0, 0, 1]
-        f_g = prm.W * down_b
-        f_b = -prm.B * down_b
-        f_fk = prm.rho * prm.volume * a_c_b
-        r_g, r_b = ca.DM(prm.r_g), ca.DM(prm.r_b)
-        restoring = ca.vertcat(f_g + f_b, _skew_cross(r_g, f_g) + _skew_cross(r_b, f_b))  # -g(eta), eq. 4.6
-        damping = -(ca.DM(prm.D_l) @ nu_r) - ca.DM(prm.D_q) @ (ca.fabs(nu_r) * nu_r)  # eqs. 6.59-6.61
-        fluid_accel = ca.vertcat(f_fk, _skew_cross(r_b, f_fk)) + ca.DM(prm.M_A) @ nu_c_dot  # seed 000, 5-7
-        rest = (d_b - _coriolis_force(prm.M_A, nu_r) + damping + restoring + fluid_accel
-                - _coriolis_force(prm.M_RB, nu))
+        rest = (d_b + terms.hydrodynamic_wrench(prm, nu_r, down_b, a_c_b, nu_c_dot)
+                + terms.gravity_wrench(prm.W, prm.r_g, down_b) - terms.coriolis_force(prm.M_RB, nu))
         return rest, nu_r
 
     # ------------------------------------------------------ discretization

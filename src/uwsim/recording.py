@@ -28,22 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from . import frames
-
-
-@dataclass(frozen=True)
-class Geom:
-    """A primitive in its parent's frame (FRD for the vehicle, NED for the world).
-
-    kind: "box" (size = half extents), "sphere" ([radius]), "cylinder" and
-    "capsule" ([radius, half length] along the local z axis).
-    """
-
-    name: str
-    kind: str
-    size: tuple
-    pos: np.ndarray
-    R: np.ndarray
-    rgba: tuple = (0.8, 0.8, 0.8, 1.0)
+from .geoms import Geom  # noqa: F401  (re-exported: the recorders draw Geom)
 
 
 @dataclass

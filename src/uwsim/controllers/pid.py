@@ -27,13 +27,18 @@ from typing import Annotated
 
 import numpy as np
 
-from .. import frames, hydro
+from .. import frames, terms
 from ..config import NonNegative, Positive, Vec, load_typed
 from ..errors import ConfigError
 from ..prediction import state_from
 from .base import Command, ControlContext, ControllerInfo
 from .files import controller_names, read_controller_file
 from .mpc_common import ReferenceSource
+
+
+def _restoring_feedforward(p, R_nb: np.ndarray) -> np.ndarray:
+    """g(eta) (6): the wrench that cancels weight and buoyancy (:func:`uwsim.terms.restoring_wrench`)."""
+    return -terms.restoring_wrench(p.W, p.B, p.r_g, p.r_b, R_nb[2, :]).full().ravel()
 
 
 @dataclass(frozen=True)
@@ -146,7 +151,7 @@ class LauvPidController(_ReferenceTracker):
         ff_x = p.D_l[0, 0] * x_ref[6] + p.D_q[0, 0] * abs(x_ref[6]) * x_ref[6] if s.drag_feedforward else 0.0
         X = self.speed(x_ref[6] - u, 0.0, dt, ff_x)
         theta_ref = -self.depth(x_ref[2] - eta[2], z_dot, dt)
-        ff = -hydro.restoring_wrench(p.W, p.B, p.r_g, p.r_b, R) if s.compensate_restoring else np.zeros(6)
+        ff = _restoring_feedforward(p, R) if s.compensate_restoring else np.zeros(6)
         M = self.pitch(theta_ref - eta[4], nu[4], dt, ff[4])
         K = self.roll(frames.wrap_angle(x_ref[3] - eta[3]), nu[3], dt, ff[3])
         N = self.heading(float(frames.wrap_angle(x_ref[5] - eta[5])), nu[5], dt)
@@ -214,7 +219,7 @@ class OdinPidController(_ReferenceTracker):
             i_max = 2.0 * self.limit[:3].max() / g.ki
             self._integral_n = np.clip(self._integral_n, -i_max, i_max)
         f_n = g.kp * e_n + g.ki * self._integral_n - g.kd * (v_n - R @ x_ref[6:9])
-        ff = -hydro.restoring_wrench(p.W, p.B, p.r_g, p.r_b, R) if s.compensate_restoring else np.zeros(6)
+        ff = _restoring_feedforward(p, R) if s.compensate_restoring else np.zeros(6)
         f_b = np.clip(R.T @ f_n + ff[:3], -self.limit[:3], self.limit[:3])
         e_att = frames.wrap_angle(x_ref[3:6] - eta[3:6])
         m_b = np.array([self.attitude[i](float(e_att[i]), nu[3 + i], dt, ff[3 + i]) for i in range(3)])

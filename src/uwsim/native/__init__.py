@@ -1,8 +1,10 @@
-"""Compiled hydrodynamics callback: ``hydro.c`` built on first use, loaded with ctypes.
+"""Compiled hydrodynamics callback: generated C and ``hydro.c`` built on first use, loaded with ctypes.
 
-The Python callback of :class:`uwsim.Simulator` costs tens of microseconds per
-call; the same work in C costs well under one. ``hydro.c`` does exactly what
-``Simulator._apply_water`` does for two currents:
+The physics of the compiled callback is generated, not written: the CasADi
+Functions of :mod:`uwsim.water_kernel` (built from the force terms of
+:mod:`uwsim.terms`) go through CasADi's code generator, and ``hydro.c`` (the glue:
+dispatch, divergence check, Gauss-Markov segment lookup) is appended to that
+code; the Python callback evaluates the same Functions. It serves two currents:
 
 * :class:`uwsim.currents.ConstantCurrent` (a fixed v_c_n, a_c = 0);
 * :class:`uwsim.currents.GaussMarkovCurrent` itself (not a subclass): v_c_n(t)
@@ -15,8 +17,9 @@ Every other current (:class:`uwsim.currents.FieldCurrent`, user models) needs
 arbitrary Python functions of time and position and runs the Python callback.
 
 It is compiled with the system C compiler (``cc -O2 -shared -fPIC``) into a
-per-user cache keyed by a hash of the source and the platform, so the compiler
-runs once per machine.
+per-user cache keyed by a hash of the source (generated and glue) and the
+platform, so the compiler runs once per machine and once per change of the
+equations; the exact C compiled is kept beside the library (``hydro-<key>.c``).
 
 The C code includes no MuJoCo header: it reads and writes the MjData arrays
 through raw pointers (numpy's ``.ctypes.data``, stable for the life of an
@@ -55,12 +58,13 @@ import math
 import mujoco
 import numpy as np
 
-from .. import frames
+from .. import terms
 from ..currents import GaussMarkovCurrent
 from ..mjutil import CALLBACK_LOCK, water_callback
+from ..water_kernel import generated_c
 
-SOURCE = Path(__file__).with_name("hydro.c")
-"""The C source, shipped inside the package."""
+GLUE = Path(__file__).with_name("hydro.c")
+"""The hand-written part of the C source (no physics), shipped inside the package."""
 
 
 class NativeUnavailable(RuntimeError):
@@ -83,21 +87,14 @@ class _Context(ctypes.Structure):
         ("qfrc_passive", ctypes.c_void_p),
         ("M", ctypes.c_void_p),
         ("M_index", ctypes.c_int * 21),
-        ("K_index", ctypes.c_int * 21),
         ("factorM", _FACTOR_M),
         ("getState", _GET_STATE),
         ("state_time", ctypes.c_int),
         ("max_speed", ctypes.c_double),
-        ("B", ctypes.c_double),
-        ("r_b", ctypes.c_double * 3),
-        ("M_A", ctypes.c_double * 36),
-        ("M_A_flu", ctypes.c_double * 36),
-        ("D_l", ctypes.c_double * 36),
-        ("D_q", ctypes.c_double * 36),
+        ("theta", ctypes.c_void_p),
         ("v_c_n", ctypes.c_double * 3),
         ("tau_cmd", ctypes.c_double * 6),
         ("gm_on", ctypes.c_int),
-        ("rho_V", ctypes.c_double),
         ("gm_period", ctypes.c_double),
         ("gm_k0", ctypes.c_double),
         ("gm_n", ctypes.c_int),
@@ -120,32 +117,43 @@ def _compiler() -> str:
     raise NativeUnavailable("no C compiler found (tried $CC, cc, gcc, clang)")
 
 
+def source() -> str:
+    """The C compiled: the generated water kernel, then the glue ``hydro.c``."""
+    return f"{generated_c()}\n/* ---- {GLUE.name} ---- */\n{GLUE.read_text()}"
+
+
 def _build() -> Path:
-    """Compile hydro.c into the cache (once per source, platform and compiler)."""
-    source = SOURCE.read_bytes()
+    """Compile :func:`source` into the cache (once per source, platform and compiler)."""
+    text = source()
+    source_bytes = text.encode()
     cc = _compiler()
     flags = ["-O2", "-shared", "-fPIC"]
     key = hashlib.sha256(
-        b"\0".join([source, platform.platform().encode(), platform.machine().encode(),
+        b"\0".join([source_bytes, platform.platform().encode(), platform.machine().encode(),
                     cc.encode(), " ".join(flags).encode()])
     ).hexdigest()[:16]
     target = _cache_dir() / f"hydro-{key}.so"
     if target.exists():
         return target
+    c_file = target.with_suffix(".c")
     tmp = None
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp_c = tempfile.mkstemp(suffix=".c", dir=target.parent)
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp_c, c_file)
         # build beside the target and rename: concurrent builders never see half a file
         fd, tmp = tempfile.mkstemp(suffix=".so", dir=target.parent)
         os.close(fd)
-        result = subprocess.run([cc, *flags, "-o", tmp, str(SOURCE), "-lm"],
+        result = subprocess.run([cc, *flags, "-o", tmp, str(c_file), "-lm"],
                                 capture_output=True, text=True, timeout=120)
         if result.returncode != 0:
             raise NativeUnavailable(f"{cc} exited with status {result.returncode} building "
-                                    f"{SOURCE.name}: {result.stderr.strip()}")
+                                    f"{c_file}: {result.stderr.strip()}")
         os.replace(tmp, target)
     except (OSError, subprocess.SubprocessError) as exc:
-        raise NativeUnavailable(f"cannot build {SOURCE.name} into {target.parent}: {exc}") from exc
+        raise NativeUnavailable(f"cannot build {c_file.name} into {target.parent}: {exc}") from exc
     finally:
         if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
@@ -236,8 +244,7 @@ class NativeHydro:
         params: its :class:`uwsim.params.VehicleParams`.
         qvel, xmat, qfrc_passive: views of the free joint's qvel, the body's xmat and
             the free joint's qfrc_passive inside ``data``.
-        M_index, K_index: the free joint's lower 6x6 block inside the sparse ``data.M``
-            and the same entries as ``6 i + j`` of a dense 6x6.
+        M_index: the free joint's lower 6x6 triangle (row by row) inside the sparse ``data.M``.
         v_c_n: a constant current (m/s, NED), or
         gauss_markov: a :class:`uwsim.currents.GaussMarkovCurrent` (exactly that
             class), whose segments :meth:`hand_over` gives the C side before each step;
@@ -249,7 +256,7 @@ class NativeHydro:
     GM_LOOKAHEAD = 16
     """Samples handed over at least per hand-over (fewer hand-overs; same path)."""
 
-    def __init__(self, model, data, params, *, qvel, xmat, qfrc_passive, M_index, K_index,
+    def __init__(self, model, data, params, *, qvel, xmat, qfrc_passive, M_index,
                  v_c_n=(0.0, 0.0, 0.0), gauss_markov: GaussMarkovCurrent | None = None,
                  max_speed: float):
         if gauss_markov is not None and type(gauss_markov) is not GaussMarkovCurrent:
@@ -267,19 +274,13 @@ class NativeHydro:
         c.qfrc_passive = _pointer(qfrc_passive)
         c.M = _pointer(data.M)
         c.M_index[:] = [int(i) for i in M_index]
-        c.K_index[:] = [int(i) for i in K_index]
         c.factorM = lib.factorM
         c.getState = lib.getState
         c.state_time = int(mujoco.mjtState.mjSTATE_TIME)
         c.max_speed = float(max_speed)
-        c.B = float(params.B)
-        c.r_b[:] = np.asarray(params.r_b, dtype=float).tolist()
-        c.M_A[:] = np.asarray(params.M_A, dtype=float).ravel().tolist()
-        c.M_A_flu[:] = frames.matrix6_flu_from_frd(params.M_A).ravel().tolist()
-        c.D_l[:] = np.asarray(params.D_l, dtype=float).ravel().tolist()
-        c.D_q[:] = np.asarray(params.D_q, dtype=float).ravel().tolist()
+        self._theta = terms.pack_parameters(params)
+        c.theta = self._theta.ctypes.data
         c.v_c_n[:] = np.asarray(v_c_n, dtype=float).tolist()
-        c.rho_V = float(params.rho * params.volume)
         self.gauss_markov = gauss_markov
         self.window = (math.inf, -math.inf)
         """(lo, hi): the samples handed over serve every time t with lo <= t / P < hi."""

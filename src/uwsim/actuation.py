@@ -1,0 +1,98 @@
+"""The actuation of one Simulator: its actuators, their allocators, faults and fin visuals.
+
+Once a command, a desired wrench or a fault has been given (:attr:`Actuation.on`),
+each physics step first advances the thrusters and fins over dt
+(:meth:`Actuation.step`), their wrench computed from their new states and the
+vehicle's velocity through the water at the step's start (fins: lift and drag from
+the flow); the Simulator holds the sum of the user's body wrench and that actuator
+wrench over the step (zero-order hold). Until then the vehicle is driven by the body
+wrench alone, exactly as without actuators.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from .actuators import ActuatorSet, ActuatorState, load_actuators
+from .allocation import ALLOCATORS, ActuatorAllocator, AllocationResult
+from .config import real_number
+from .errors import ConfigError
+
+
+class Actuation:
+    """Actuators of a vehicle folder placed in a compiled model.
+
+    Args:
+        folder: the vehicle folder (its ``actuators.toml``; none: no actuators).
+        model: the compiled scene; body: the vehicle body; rho: water density (kg/m^3).
+        vehicle: the vehicle's name, for messages.
+    """
+
+    def __init__(self, folder: Path, model: mujoco.MjModel, body: str, rho: float, vehicle: str):
+        self.actuators: ActuatorSet = load_actuators(folder, model, body, rho)
+        self.model, self.vehicle = model, vehicle
+        self.on = False
+        """True once commands, a desired wrench or a fault were given (since the last reset)."""
+        self._allocators: dict[str, ActuatorAllocator] = {}
+        self._fin_base_quats = np.array([model.geom_quat[f.geom_id].copy() if f.geom_id >= 0
+                                         else np.array([1.0, 0.0, 0.0, 0.0]) for f in self.actuators.fins])
+
+    def reset(self) -> None:
+        """Clear commands and states (scheduled faults are kept: then actuation stays on)."""
+        self.actuators.reset()
+        self.on = bool(self.actuators.faults)
+        self.show_fins()
+
+    def set_commands(self, values) -> None:
+        """Command the actuators until changed (array in name order, or a dict by name)."""
+        if self.actuators.n == 0:
+            raise ConfigError(f"vehicle '{self.vehicle}' has no actuators ({self.actuators.source})",
+                              field="commands")
+        self.actuators.set_commands(values)
+        self.on = True
+
+    def allocator(self, method: str = "qp") -> ActuatorAllocator:
+        """The allocator for ``method`` ("qp" or "pinv"), built once."""
+        if not isinstance(method, str) or method not in ALLOCATORS:
+            raise ConfigError(f"unknown allocator {method!r}; expected one of {list(ALLOCATORS)}",
+                              field="allocator")
+        if method not in self._allocators:
+            self._allocators[method] = ActuatorAllocator(self.actuators, method)
+        return self._allocators[method]
+
+    def set_desired_wrench(self, tau_b: np.ndarray, nu_r_b: np.ndarray, t: float,
+                           allocator: str = "qp") -> AllocationResult:
+        """Allocate tau_b (FRD) at the velocity through the water nu_r_b and time t; hold its commands."""
+        result = self.allocator(allocator).allocate(tau_b, nu_r_b, t)
+        self.set_commands(result.commands)
+        return result
+
+    def set_fault(self, name: str, value: float, time: float) -> None:
+        """From ``time`` (s) on, actuator ``name`` is stuck at ``value`` (its command units)."""
+        self.actuators.set_fault(name, real_number(value, "value"), real_number(time, "time", non_negative=True))
+        self.on = True
+
+    def clear_faults(self, name: str | None = None) -> None:
+        """Repair one actuator (by name) or all."""
+        self.actuators.clear_faults(name)
+
+    def step(self, dt: float, t: float, nu_r_b: np.ndarray) -> np.ndarray:
+        """Advance the actuators over dt from time t; their wrench (FRD, about the origin)."""
+        return self.actuators.step(dt, t, nu_r_b)
+
+    def state(self, t: float) -> ActuatorState:
+        """Commands, outputs, thrusts (N), fin angles (rad) and the applied actuator wrench."""
+        return self.actuators.state(t)
+
+    @property
+    def wrench_b(self) -> np.ndarray:
+        """Actuator wrench (FRD, about the origin) of the last physics step; zeros when off."""
+        return self.actuators.wrench_b if self.on else np.zeros(6)
+
+    def show_fins(self) -> None:
+        """Turn the fins' visual geoms to their angles (appearance only)."""
+        if self.actuators.n_fins:
+            self.actuators.fin_geom_quats(self.model, self._fin_base_quats)
