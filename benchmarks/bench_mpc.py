@@ -92,8 +92,8 @@ from uwsim.controllers.base import Command, ControlContext, ControllerInfo
 from uwsim.controllers.linear_mpc import (
     LinearMPCController,
     LinearMPCSettings,
-    dare_terminal_weight,
 )
+from uwsim.controllers.weights import dare_terminal_weight
 from uwsim.controllers.mpc_common import (
     Setpoint,
     SoftBound,

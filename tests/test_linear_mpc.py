@@ -11,11 +11,11 @@ from uwsim.controllers.linear_mpc import (
     LinearMPCProblem,
     LinearMPCSettings,
     condensed_solution,
-    dare_terminal_weight,
     delta_u_augment,
     delta_u_closed_form,
     delta_u_prediction,
 )
+from uwsim.controllers.weights import dare_terminal_weight
 from uwsim.controllers.mpc_common import Setpoint, SoftBound
 from uwsim.prediction import PredictionModel, model_parameters, state_from
 

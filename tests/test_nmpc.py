@@ -12,8 +12,8 @@ from uwsim.controllers.linear_mpc import (
     LinearMPCController,
     LinearMPCProblem,
     LinearMPCSettings,
-    dare_terminal_weight,
 )
+from uwsim.controllers.weights import dare_terminal_weight
 from uwsim.controllers.mpc_common import FallbackSettings, Setpoint
 from uwsim.controllers.nmpc import (
     NMPCController,

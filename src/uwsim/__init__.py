@@ -1,12 +1,28 @@
-"""uwsim: underwater vehicles in MuJoCo with exact Fossen hydrodynamics and MPC."""
+"""uwsim: underwater vehicles in MuJoCo with exact Fossen hydrodynamics and MPC.
+
+The names below are the public API. ``Simulator`` and ``load_params`` load MuJoCo, so they
+are imported on first use: importing a controller or the dynamics alone does not load it.
+"""
+
+import importlib
 
 from .catalog import vehicle_names
 from .currents import ConstantCurrent, FieldCurrent, GaussMarkovChannel, GaussMarkovCurrent
 from .errors import ConfigError, SimulationDiverged, UnknownVehicleError, UwsimError
-from .params import VehicleParams, load_params
-from .simulator import Simulator
+from .params import VehicleParams
 
 __version__ = "0.1.0"
+
+_ON_FIRST_USE = {"Simulator": ".simulator", "load_params": ".vehicle_files"}
+
+
+def __getattr__(name: str):
+    if name in _ON_FIRST_USE:
+        value = getattr(importlib.import_module(_ON_FIRST_USE[name], __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "Simulator",

@@ -446,6 +446,10 @@ class ActuatorSet:
         self._lag_cache: tuple[float, np.ndarray, np.ndarray] | None = None
         self.reset()
 
+    def copy_specification(self) -> "ActuatorSet":
+        """A new set of the same actuators (specifications shared) with fresh states and no faults."""
+        return ActuatorSet(self.thrusters, self.fins, self.allocation, self.rho, self.source)
+
     # ------------------------------------------------------------ building
     @classmethod
     def from_model(cls, model: mujoco.MjModel, body: str, file: Path, rho: float) -> "ActuatorSet":
@@ -716,7 +720,7 @@ def actuator_set_for(vehicle: str, body: str | None = None, rho: float | None = 
 
     folder = vehicle_dir(vehicle)
     if body is None or rho is None:
-        from .params import load_params
+        from .vehicle_files import load_params
 
         params = load_params(vehicle)
         body = params.body if body is None else body

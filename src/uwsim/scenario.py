@@ -408,7 +408,7 @@ def mpc_input_count(settings, vehicle: str) -> int:
     ``actuator_dynamics = "states"`` adds to the model state are weighed through R, not Q."""
     from .actuators import actuator_set_for
     from .controllers.mpc_common import input_setup
-    from .params import load_params
+    from .vehicle_files import load_params
 
     try:
         input_map, *_ = input_setup(settings, load_params(vehicle), None, actuator_set_for(vehicle))
@@ -497,7 +497,7 @@ def vehicle_radius(vehicle: str) -> float:
     import mujoco
 
     from .mjutil import compile_model
-    from .params import load_params
+    from .vehicle_files import load_params
 
     model = compile_model(path=str(vehicle_dir(vehicle) / "scene.xml"))
     data = mujoco.MjData(model)

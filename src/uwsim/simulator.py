@@ -27,7 +27,8 @@ from .currents import CurrentModel, as_current
 from .errors import ConfigError
 from .geoms import Geom, body_geoms
 from .mjutil import compile_model
-from .params import VehicleParams, load_params
+from .params import VehicleParams
+from .vehicle_files import load_params
 from .water import WaterEngine
 
 INTEGRATORS = {

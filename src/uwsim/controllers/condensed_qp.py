@@ -40,7 +40,8 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from .linear_mpc import QPSolution, _as_matrix, _osqp_solve, _set_problem_data
+from .qp import QPSolution, osqp_solve, set_problem_data
+from .weights import weight_matrix
 
 
 def _csc(rows, cols, vals, shape):
@@ -81,7 +82,7 @@ class CondensedMPCProblem:
     def __init__(self, nx, nu, N, Q, R, P, *, Rd=None, u_min=None, u_max=None, du_max=None, soft=(),
                  slack_l2: float = 1e4, slack_l1: float = 1e2, Ad_mask=None, Bd_mask=None,
                  u_scale=None, osqp_settings: dict | None = None):
-        _set_problem_data(self, nx, nu, N, Q, R, P, Rd, u_min, u_max, du_max, soft, slack_l2, slack_l1,
+        set_problem_data(self, nx, nu, N, Q, R, P, Rd, u_min, u_max, du_max, soft, slack_l2, slack_l1,
                           Ad_mask, Bd_mask, u_scale)
         self._slack_scale = 1.0 / math.sqrt(2 * self.slack_l2) if self.slack_l2 > 0 else 1.0
         self.nU = N * nu
@@ -202,7 +203,7 @@ class CondensedMPCProblem:
     # ----------------------------------------------------------------- update
     def set_terminal_weight(self, P_N: np.ndarray):
         """Change the terminal weight; it enters H and g at the next :meth:`update`."""
-        self.P_N = _as_matrix(P_N, self.nx)
+        self.P_N = weight_matrix(P_N, self.nx)
         self._terminal_factor = _weight_factor(self.P_N)
         rows = (self.N - 1) * self._stage_factor.shape[0] + self._terminal_factor.shape[0]
         self._Y = np.zeros((rows, self.nU))  # blkdiag(F_k) Su
@@ -294,7 +295,7 @@ class CondensedMPCProblem:
     def solve(self, shift_warm_start: bool = True) -> QPSolution:
         if shift_warm_start:
             self.warm_start_shifted()
-        res, elapsed, status, ok = _osqp_solve(self.solver)
+        res, elapsed, status, ok = osqp_solve(self.solver)
         nx, nu, N, nU = self.nx, self.nu, self.N, self.nU
         if ok:
             self._z, self._y = np.array(res.x), np.array(res.y)

@@ -56,26 +56,23 @@ from ..prediction import (
     state_from,
 )
 from .base import ControlContext, ControllerInfo
+from .condensed_qp import CondensedMPCProblem
 from .estimator import DisturbanceEstimator
+from .fallback import Fallback
 from .mpc_common import (
-    ActuatorDynamics,
     LaggedOutputs,
+    MPCSettings,
     actuator_lags,
-    admissible_input,
     relative_velocity,
-    EstimatorSettings,
-    FallbackSettings,
-    InputKind,
     ReferenceSource,
-    Setpoint,
-    SoftBound,
     blas_single_thread,
     check_actuator_names,
-    check_mpc_vectors,
     input_command,
     input_setup,
 )
-from .pid import LauvPidController, LauvPidSettings, safe_controller_for
+from .pid import LauvPidController, LauvPidSettings
+from .qp import QPSolution, osqp_solve, set_problem_data
+from .weights import dare_terminal_weight, setting_entries, state_weight, weight_matrix
 
 
 # ====================================================================== QP
@@ -122,69 +119,6 @@ class _Assembly:
         return M, positions
 
 
-def _as_matrix(w, n: int) -> np.ndarray:
-    """A weight as an n x n symmetric matrix (a vector is its diagonal)."""
-    w = np.asarray(w, float)
-    if w.ndim == 1:
-        if w.size != n:
-            raise ValueError(f"expected {n} weights, found {w.size}")
-        return np.diag(w)
-    if w.shape != (n, n) or not np.allclose(w, w.T, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(w).max())):
-        raise ValueError(f"a weight matrix must be symmetric {n} x {n}, found shape {w.shape}")
-    return 0.5 * (w + w.T)
-
-
-def _osqp_solve(solver):
-    """(result, wall time s, status, ok) of one OSQP solve; ok: solved (accurately or not), finite."""
-    t0 = time.perf_counter()
-    res = solver.solve(raise_error=False)
-    elapsed = time.perf_counter() - t0
-    status = str(res.info.status)
-    ok = status in ("solved", "solved inaccurate") and res.x is not None and bool(np.all(np.isfinite(res.x)))
-    return res, elapsed, status, ok
-
-
-def _set_problem_data(qp, nx, nu, N, Q, R, P, Rd, u_min, u_max, du_max, soft, slack_l2, slack_l1,
-                      Ad_mask, Bd_mask, u_scale) -> None:
-    """The arguments of a linear MPC QP (:class:`LinearMPCProblem`, and the condensed one),
-    checked and normalized onto ``qp``: weight matrices, bounds, soft bounds, masks, and the
-    input scale with the weights of the scaled inputs (``_R``, ``_Rd``)."""
-    qp.nx, qp.nu, qp.N = nx, nu, N
-    qp.Q, qp.R = _as_matrix(Q, nx), _as_matrix(R, nu)
-    qp.P_N = _as_matrix(P, nx)
-    qp.Rd = np.zeros((nu, nu)) if Rd is None else _as_matrix(Rd, nu)
-    qp.soft = [(int(i), float(lo), float(hi)) for i, lo, hi in soft]
-    qp.ns = len(qp.soft)
-    qp.slack_l2, qp.slack_l1 = float(slack_l2), float(slack_l1)
-    qp.u_min = np.full(nu, -np.inf) if u_min is None else np.asarray(u_min, float)
-    qp.u_max = np.full(nu, np.inf) if u_max is None else np.asarray(u_max, float)
-    qp.du_max = None if du_max is None else np.asarray(du_max, float) * np.ones(nu)
-    # inputs are scaled inside to about [-1, 1] by their bounds: OSQP converges in far
-    # fewer iterations on such a problem (measured 10-20 instead of 600 at eps 1e-5)
-    bound = np.maximum(np.abs(qp.u_min), np.abs(qp.u_max))
-    qp.u_scale = (np.where(np.isfinite(bound) & (bound > 0), bound, 1.0) if u_scale is None
-                  else np.asarray(u_scale, float) * np.ones(nu))
-    S = qp.u_scale
-    qp._R = S[:, None] * qp.R * S[None, :]
-    qp._Rd = S[:, None] * qp.Rd * S[None, :]
-    qp.Ad_mask = np.ones((nx, nx), bool) if Ad_mask is None else np.asarray(Ad_mask, bool)
-    qp.Bd_mask = np.ones((nx, nu), bool) if Bd_mask is None else np.asarray(Bd_mask, bool)
-
-
-@dataclass
-class QPSolution:
-    """What one solve of :class:`LinearMPCProblem` returned."""
-
-    ok: bool
-    status: str
-    u: np.ndarray  # (N, nu)
-    x: np.ndarray  # (N + 1, nx)
-    cost: float
-    iterations: int
-    solve_time: float
-    slack_max: float = 0.0
-
-
 class LinearMPCProblem:
     """The sparse linear MPC QP (see the module docstring), set up once on OSQP.
 
@@ -203,7 +137,7 @@ class LinearMPCProblem:
     def __init__(self, nx, nu, N, Q, R, P, *, Rd=None, u_min=None, u_max=None, du_max=None, soft=(),
                  slack_l2: float = 1e4, slack_l1: float = 1e2, Ad_mask=None, Bd_mask=None,
                  u_scale=None, osqp_settings: dict | None = None):
-        _set_problem_data(self, nx, nu, N, Q, R, P, Rd, u_min, u_max, du_max, soft, slack_l2, slack_l1,
+        set_problem_data(self, nx, nu, N, Q, R, P, Rd, u_min, u_max, du_max, soft, slack_l2, slack_l1,
                           Ad_mask, Bd_mask, u_scale)
         self.n = (N + 1) * nx + N * nu + N * self.ns
         self._build(osqp_settings or {})
@@ -314,7 +248,7 @@ class LinearMPCProblem:
     def set_terminal_weight(self, P_N: np.ndarray):
         """Change the terminal weight; it goes to OSQP (Px) with the next :meth:`update`, so that
         a step changing both the weight and the model refactors once."""
-        self.P_N = _as_matrix(P_N, self.nx)
+        self.P_N = weight_matrix(P_N, self.nx)
         pos, ii, jj = self._P_pos["P_N"]
         self._Px[pos] = 2 * self.P_N[ii, jj]
         self._P_changed = True
@@ -389,7 +323,7 @@ class LinearMPCProblem:
     def solve(self, shift_warm_start: bool = True) -> QPSolution:
         if shift_warm_start:
             self.warm_start_shifted()
-        res, elapsed, status, ok = _osqp_solve(self.solver)
+        res, elapsed, status, ok = osqp_solve(self.solver)
         nx, nu, N = self.nx, self.nu, self.N
         if ok:
             z = np.asarray(res.x).copy()
@@ -419,8 +353,8 @@ def condensed_solution(Ad, Bd, cd, x0, Q, R, P, x_ref, u_ref, N, Rd=None, u_prev
     minimiser solves H U = -g (normal equations, one dense solve).
     """
     nx, nu = Bd.shape
-    Q, R, P = _as_matrix(Q, nx), _as_matrix(R, nu), _as_matrix(P, nx)
-    Rd = np.zeros((nu, nu)) if Rd is None else _as_matrix(Rd, nu)
+    Q, R, P = weight_matrix(Q, nx), weight_matrix(R, nu), weight_matrix(P, nx)
+    Rd = np.zeros((nu, nu)) if Rd is None else weight_matrix(Rd, nu)
     u_prev = np.zeros(nu) if u_prev is None else np.asarray(u_prev, float)
     Sx = np.zeros((N * nx, nx))
     Su = np.zeros((N * nx, N * nu))
@@ -445,30 +379,6 @@ def condensed_solution(Ad, Bd, cd, x0, Q, R, P, x_ref, u_ref, N, Rd=None, u_prev
     H = Su.T @ Qb @ Su + Rb + D.T @ Rdb @ D
     g = Su.T @ Qb @ (Sx @ x0 + Sc - X_ref) - Rb @ U_ref - D.T @ Rdb @ d0
     return np.linalg.solve(H, -g).reshape(N, nu)
-
-
-def dare_terminal_weight(Ad, Bd, Q, R, eps: float = 1e-6):
-    """(P, K): the DARE solution and the LQR gain u = -K x (scipy.linalg.solve_discrete_are).
-
-    States with zero weight that nothing else depends on (an unweighted position:
-    its column of Ad is a unit vector) cannot change the cost-to-go, so they are
-    left out of the DARE and get zero rows and columns in P: exact, and it keeps
-    a terminal cost from pulling on where an AUV cruising on a heading ends up.
-    Other zero weights on undamped modes would make the DARE undetectable;
-    ``eps`` is added to Q's diagonal so a solution exists.
-    """
-    nx, nu = Bd.shape
-    Q, R = _as_matrix(Q, nx), _as_matrix(R, nu)
-    free = [j for j in range(nx) if Q[j, j] == 0 and not Q[j].any() and
-            np.array_equal(Ad[:, j], np.eye(nx)[:, j])]
-    keep = [j for j in range(nx) if j not in free]
-    A_, B_ = Ad[np.ix_(keep, keep)], Bd[keep]
-    Qe = Q[np.ix_(keep, keep)] + eps * np.eye(len(keep))
-    P_ = scipy.linalg.solve_discrete_are(A_, B_, Qe, R)
-    P = np.zeros((nx, nx))
-    P[np.ix_(keep, keep)] = 0.5 * (P_ + P_.T)
-    K = np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
-    return P, K
 
 
 # ============================================================ Delta-u (seed 003)
@@ -564,15 +474,12 @@ class DeltaUMPC:
 
 # ======================================================== the MPC controller
 @dataclass(frozen=True)
-class LinearMPCSettings:
+class LinearMPCSettings(MPCSettings):
     """A linear MPC on the prediction model, linearized about the measured state each step.
 
-    Units: SI, angles in radians inside the weights (``q_diag`` weighs the state error
-    [x, y, z, phi, theta, psi, u, v, w, p, q, r]); input vectors have one entry per
-    input of the input map (6 for a body wrench [X, Y, Z, K, M, N] in N and N m).
-    ``input_rate_max`` is per second (empty: none); ``rd_diag`` weighs the change of
-    each input per step. ``terminal = "dare"`` takes the DARE of the linearization at
-    the reference (recomputed at reset, or every step with ``terminal_update``).
+    The fields shared with the NMPC are :class:`uwsim.controllers.mpc_common.MPCSettings`'s.
+    The DARE terminal weight (``terminal = "dare"``) is recomputed at reset, or every step
+    with ``terminal_update``.
     ``relinearize_every``: 1 = new Jacobians every step; n: every n-th step; 0: once (then
     only q, l, u change and OSQP never refactors). ``formulation``: "condensed" (the states
     eliminated, :class:`uwsim.controllers.condensed_qp.CondensedMPCProblem`: a dense QP in
@@ -581,99 +488,16 @@ class LinearMPCSettings:
     (:class:`LinearMPCProblem`, states and inputs as variables); the same problem and
     solution either way. ``warm_start``: "shift" (the previous
     primal and dual solution moved one step) or "previous" (OSQP's own).
-    ``inputs``: "wrench" or "actuators" (the vehicle's thrusters and fins, with their own
-    bounds; see :class:`uwsim.controllers.nmpc.NMPCSettings`), ``actuator_dynamics`` as there.
-    Empty bounds for wrench inputs: +-20 each.
     """
 
-    horizon: Annotated[int, Positive()] = 20
-    q_diag: tuple[float, ...] = (1.0,) * 12
-    r_diag: tuple[float, ...] = (1e-3,) * 6
-    rd_diag: tuple[float, ...] = ()
-    inputs: InputKind = "wrench"
-    actuator_dynamics: ActuatorDynamics = "states"
-    input_min: tuple[float, ...] = ()
-    input_max: tuple[float, ...] = ()
-    input_rate_max: tuple[float, ...] = ()
-    soft_bounds: tuple[SoftBound, ...] = (SoftBound("theta", -60.0, 60.0),)
-    slack_weight: Annotated[float, Positive()] = 1e4
-    slack_weight_l1: Annotated[float, Positive()] = 1e3
-    terminal: Literal["dare", "stage"] = "dare"
     terminal_update: Literal["reset", "every_step"] = "reset"
     relinearize_every: Annotated[int, NonNegative()] = 1
     formulation: Literal["condensed", "sparse"] = "condensed"
     warm_start: Literal["shift", "previous"] = "shift"
-    setpoint: Setpoint = Setpoint()
-    follow_targets: bool = False
-    reference_kind: Literal["pose", "course"] = "pose"
-    cruise_speed: float = 0.0
-    steady_input_target: bool = True
-    estimator: EstimatorSettings = EstimatorSettings()
-    fallback: FallbackSettings = FallbackSettings()
     eps_abs: Annotated[float, Positive()] = 1e-5
     eps_rel: Annotated[float, Positive()] = 1e-5
     max_iter: Annotated[int, Positive()] = 4000
     polish: bool = False
-
-    def __post_init__(self):
-        check_mpc_vectors(self)
-
-
-class Fallback:
-    """Failed or over-time solves: the shifted previous plan, then the safe controller
-    named by the settings (``FallbackSettings.controller``).
-
-    ``status`` is what the runner counts: "fallback_shift" or "fallback_safe".
-    """
-
-    def __init__(self, settings: FallbackSettings):
-        self.settings = settings
-        self.safe = None
-        self.plan_u: np.ndarray | None = None
-        self.shift = 0
-
-    def reset(self, context: ControlContext):
-        self.safe = safe_controller_for(context.params, self.settings.controller)
-        self.safe.reset(context)
-        self.plan_u, self.shift = None, 0
-
-    def succeeded(self, plan_u: np.ndarray):
-        self.plan_u, self.shift = np.array(plan_u, float), 0
-
-    def choose(self, solved: bool, plan_u, x, x_ref, nu_r, input_map, u_min, u_max, u_prev, du_max):
-        """(u, status): the plan's first input when ``solved``, else the fallback's (the shifted
-        plan, or the safe controller's wrench through the input map), always admissible."""
-        if solved:
-            self.succeeded(plan_u)
-            return admissible_input(plan_u[0], u_min, u_max, u_prev, du_max), "ok"
-        kind, value, status = self.next(x, x_ref)
-        if kind == "u":
-            return admissible_input(value, u_min, u_max, u_prev, du_max), status
-        return np.clip(input_map.steady_input(value, nu_r), u_min, u_max), status
-
-    def next(self, x, x_ref):
-        """(kind, value, status): ("u", input, "fallback_shift") or ("wrench", tau, "fallback_safe")."""
-        if self.plan_u is not None and self.shift < min(self.settings.max_shift, len(self.plan_u) - 1):
-            self.shift += 1
-            return "u", self.plan_u[self.shift].copy(), "fallback_shift"
-        return "wrench", self.safe.track(x, x_ref).wrench_b, "fallback_safe"
-
-
-def _vector(values, n, what, default=None):
-    if len(values) == 0 and default is not None:
-        return np.full(n, default, float)
-    if len(values) != n:
-        raise ConfigError(f"expected {n} entries (one per input or state), found {len(values)}",
-                          field=what)
-    return np.asarray(values, float)
-
-
-def state_weight(q_diag, nx: int) -> np.ndarray:
-    """Q (nx x nx) from the 12 vehicle-state weights; actuator states (nx > 12) get none
-    (their commands are weighed by R)."""
-    q = np.zeros(nx)
-    q[:NX] = _vector(q_diag, NX, "q_diag")
-    return np.diag(q)
 
 
 def discrete_masks(model: PredictionModel):
@@ -726,13 +550,11 @@ class LinearMPCController:
                                      actuator_lags(self.input_map, s.actuator_dynamics))
         nx = self.model.nx
         self.Q = state_weight(s.q_diag, nx)
-        self.R = np.diag(_vector(s.r_diag, nu, "r_diag"))
-        self.Rd = np.diag(_vector(s.rd_diag, nu, "rd_diag", default=0.0))
+        self.R = np.diag(setting_entries(s.r_diag, nu, "r_diag"))
+        self.Rd = np.diag(setting_entries(s.rd_diag, nu, "rd_diag", default=0.0))
         du = None if rate is None else rate * self.dt
         soft = [b.bounds_si() for b in s.soft_bounds]
         Ad_mask, Bd_mask = discrete_masks(self.model)
-        from .condensed_qp import CondensedMPCProblem  # (it imports this module)
-
         problem_class = CondensedMPCProblem if s.formulation == "condensed" else LinearMPCProblem
         self.problem = problem_class(
             nx, nu, s.horizon, self.Q, self.R, self.Q, Rd=self.Rd, u_min=self.u_min, u_max=self.u_max,
@@ -931,15 +753,12 @@ class LauvSeed003Controller:
 
 __all__ = [
     "DeltaUMPC",
-    "Fallback",
     "LauvSeed003Controller",
     "LinearMPCController",
     "LinearMPCProblem",
     "LinearMPCSettings",
-    "QPSolution",
     "Seed003Settings",
     "condensed_solution",
-    "dare_terminal_weight",
     "delta_u_augment",
     "delta_u_closed_form",
     "delta_u_prediction",

@@ -140,6 +140,60 @@ def check_mpc_vectors(settings) -> None:
                           field="input_rate_max")
 
 
+InputKind = Literal["wrench", "actuators"]
+"""What an MPC's inputs are: the body wrench (6, N and N m), or the vehicle's real actuators
+(:class:`uwsim.prediction.ActuatorInput`: thrusts in N, then fin angles in rad, in the order
+of its actuators.toml), so that the MPC does the allocation itself."""
+
+ActuatorDynamics = Literal["states", "none"]
+"""How an MPC on a vehicle's actuators treats their first-order lags (servo and rotor time
+constants of its actuators.toml): "states" puts each lagged actuator's output into the model
+state (:class:`uwsim.prediction.PredictionModel` ``input_lag``), the inputs being its commands;
+"none" takes the inputs as applied at once."""
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """The settings both MPCs take (:class:`uwsim.controllers.linear_mpc.LinearMPCSettings`,
+    :class:`uwsim.controllers.nmpc.NMPCSettings` add their own).
+
+    Units: SI, angles in radians inside the weights (``q_diag`` weighs the state error
+    [x, y, z, phi, theta, psi, u, v, w, p, q, r]); input vectors have one entry per input
+    of the input map (6 for a body wrench [X, Y, Z, K, M, N] in N and N m).
+    ``input_rate_max`` is per second (empty: none); ``rd_diag`` weighs the change of each
+    input per step. ``inputs``: "wrench" (the body wrench) or "actuators" (the vehicle's
+    thrusters and fins with their own bounds; ``input_min`` / ``input_max`` /
+    ``input_rate_max`` may tighten them); empty bounds for wrench inputs: +-20 each.
+    ``actuator_dynamics`` (actuator inputs only): "states" models the actuators'
+    first-order lags as states, "none" takes the inputs as applied at once.
+    ``terminal = "dare"`` takes the DARE of the linearization at the reference.
+    """
+
+    horizon: Annotated[int, Positive()] = 20
+    q_diag: tuple[float, ...] = (1.0,) * 12
+    r_diag: tuple[float, ...] = (1e-3,) * 6
+    rd_diag: tuple[float, ...] = ()
+    inputs: InputKind = "wrench"
+    actuator_dynamics: ActuatorDynamics = "states"
+    input_min: tuple[float, ...] = ()
+    input_max: tuple[float, ...] = ()
+    input_rate_max: tuple[float, ...] = ()
+    soft_bounds: tuple[SoftBound, ...] = (SoftBound("theta", -60.0, 60.0),)
+    slack_weight: Annotated[float, Positive()] = 1e4
+    slack_weight_l1: Annotated[float, Positive()] = 1e3
+    terminal: Literal["dare", "stage"] = "dare"
+    setpoint: Setpoint = Setpoint()
+    follow_targets: bool = False
+    reference_kind: Literal["pose", "course"] = "pose"
+    cruise_speed: float = 0.0
+    steady_input_target: bool = True
+    estimator: EstimatorSettings = EstimatorSettings()
+    fallback: FallbackSettings = FallbackSettings()
+
+    def __post_init__(self):
+        check_mpc_vectors(self)
+
+
 # ------------------------------------------------------------ references
 class ReferenceSource:
     """The reference state: a fixed set-point, or the scenario's targets one after another.
@@ -199,11 +253,6 @@ def wrap_error(e: np.ndarray) -> np.ndarray:
 
 
 # ------------------------------------------------------------ inputs
-InputKind = Literal["wrench", "actuators"]
-"""What an MPC's inputs are: the body wrench (6, N and N m), or the vehicle's real actuators
-(:class:`uwsim.prediction.ActuatorInput`: thrusts in N, then fin angles in rad, in the order
-of its actuators.toml), so that the MPC does the allocation itself."""
-
 DEFAULT_INPUT_BOUND = 20.0
 """|u| bound of each input when ``input_min`` / ``input_max`` are left empty (wrench inputs)."""
 
@@ -216,15 +265,16 @@ def _entries(values, n, what):
 
 def actuator_input_map(params, actuators=None):
     """The ActuatorInput of the vehicle named by ``params``: from ``actuators`` (the plant's
-    ActuatorSet, whose specifications it copies, never its state) or else from the vehicle's
-    files (its actuators.toml placed on its scene.xml, :func:`uwsim.actuators.actuator_set_for`)."""
-    from ..actuators import ActuatorSet, actuator_set_for
+    ActuatorSet, whose specifications it copies, never its state), or else, with no actuators
+    given (a controller used outside a run), from the vehicle's files: its actuators.toml placed
+    on its scene.xml, which compiles the scene (:func:`uwsim.actuators.actuator_set_for`)."""
     from ..prediction import ActuatorInput
 
-    if actuators is None:
-        return ActuatorInput(actuator_set_for(params.folder or params.name, params.body, params.rho))
-    return ActuatorInput(ActuatorSet(actuators.thrusters, actuators.fins, actuators.allocation, actuators.rho,
-                                     actuators.source))
+    if actuators is not None:
+        return ActuatorInput(actuators.copy_specification())
+    from ..actuators import actuator_set_for  # loads MuJoCo: only without the plant's actuators
+
+    return ActuatorInput(actuator_set_for(params.folder or params.name, params.body, params.rho))
 
 
 def input_setup(settings, params, input_map=None, actuators=None):
@@ -301,12 +351,6 @@ def input_command(input_map, u, tau):
         return Command(actuators=input_map.commands(u))
     return Command(wrench_b=np.asarray(tau, float))
 
-
-ActuatorDynamics = Literal["states", "none"]
-"""How an MPC on a vehicle's actuators treats their first-order lags (servo and rotor time
-constants of its actuators.toml): "states" puts each lagged actuator's output into the model
-state (:class:`uwsim.prediction.PredictionModel` ``input_lag``), the inputs being its commands;
-"none" takes the inputs as applied at once."""
 
 
 def actuator_lags(input_map, dynamics: str):

@@ -65,24 +65,19 @@ from ..prediction import (
 )
 from .base import ControlContext, ControllerInfo
 from .estimator import DisturbanceEstimator
-from .linear_mpc import Fallback, _vector, dare_terminal_weight, state_weight
+from .fallback import Fallback
 from .mpc_common import (
-    ActuatorDynamics,
     LaggedOutputs,
+    MPCSettings,
     actuator_lags,
     relative_velocity,
-    EstimatorSettings,
-    FallbackSettings,
-    InputKind,
     ReferenceSource,
-    Setpoint,
-    SoftBound,
     blas_single_thread,
     check_actuator_names,
-    check_mpc_vectors,
     input_command,
     input_setup,
 )
+from .weights import dare_terminal_weight, setting_entries, state_weight
 
 
 @dataclass
@@ -725,8 +720,9 @@ class MinTimeSettings:
 
 
 @dataclass(frozen=True)
-class NMPCSettings:
-    """Nonlinear MPC (see the module docstring); weights as in :class:`LinearMPCSettings`.
+class NMPCSettings(MPCSettings):
+    """Nonlinear MPC (see the module docstring); the fields shared with the linear MPC are
+    :class:`uwsim.controllers.mpc_common.MPCSettings`'s.
 
     ``prediction_dt`` (s): spacing of the shooting nodes, default the control period; a
     longer spacing sees further with the same N (moving ships need a horizon of several
@@ -744,7 +740,6 @@ class NMPCSettings:
     limits bound the commands' change per step.
     """
 
-    horizon: Annotated[int, Positive()] = 20
     prediction_dt: Annotated[float, Positive()] | None = None
     solver: Literal["ipopt", "sqp", "rti", "fatrop"] = "ipopt"
     qpsol: Literal["osqp", "qrqp"] = "osqp"
@@ -752,31 +747,12 @@ class NMPCSettings:
     ipopt_max_iter: Annotated[int, Positive()] = 100  # iteration limit of the interior-point solvers ("ipopt" and "fatrop")
     ipopt_tol: Annotated[float, Positive()] = 1e-6  # their convergence tolerance
     rk4_substeps: Annotated[int, Positive()] = 1
-    q_diag: tuple[float, ...] = (1.0,) * 12
-    r_diag: tuple[float, ...] = (1e-3,) * 6
-    rd_diag: tuple[float, ...] = ()
-    inputs: InputKind = "wrench"
-    actuator_dynamics: ActuatorDynamics = "states"
-    input_min: tuple[float, ...] = ()
-    input_max: tuple[float, ...] = ()
-    input_rate_max: tuple[float, ...] = ()
-    soft_bounds: tuple[SoftBound, ...] = (SoftBound("theta", -60.0, 60.0),)
-    slack_weight: Annotated[float, Positive()] = 1e4
-    slack_weight_l1: Annotated[float, Positive()] = 1e3
-    terminal: Literal["dare", "stage"] = "dare"
-    setpoint: Setpoint = Setpoint()
-    follow_targets: bool = False
-    reference_kind: Literal["pose", "course"] = "pose"
-    cruise_speed: float = 0.0
-    steady_input_target: bool = True
     mode: Literal["tracking", "min_time"] = "tracking"
     min_time: MinTimeSettings = MinTimeSettings()
     obstacles: ObstacleSettings = ObstacleSettings()
-    estimator: EstimatorSettings = EstimatorSettings()
-    fallback: FallbackSettings = FallbackSettings()
 
     def __post_init__(self):
-        check_mpc_vectors(self)
+        super().__post_init__()
         if self.solver == "fatrop" and self.mode == "min_time":
             raise ConfigError("the minimum-time problem's free final time T couples all stages, which FATROP's "
                               "stage-wise structure cannot hold: use solver ipopt, sqp or rti with it",
@@ -856,8 +832,8 @@ class NMPCController:
             self.model = PredictionModel(context.params, self.input_map,
                                          actuator_lags(self.input_map, s.actuator_dynamics))
             self.Q = state_weight(s.q_diag, self.model.nx)
-            self.R = np.diag(_vector(s.r_diag, nu, "r_diag"))
-            self.Rd = np.diag(_vector(s.rd_diag, nu, "rd_diag", default=0.0))
+            self.R = np.diag(setting_entries(s.r_diag, nu, "r_diag"))
+            self.Rd = np.diag(setting_entries(s.rd_diag, nu, "rd_diag", default=0.0))
             self.du = None if rate is None else rate * self.dt  # per control period (applied inputs)
             self.du_node = None if rate is None else rate * self.h  # per node interval (the OCP)
             self.soft = [b.bounds_si() for b in s.soft_bounds]
