@@ -11,10 +11,10 @@ ODIN's eight thrusters, allocation matrix from the model's sites, thrust bounds 
 
 Cases, in one process, interleaved over ``--repeats`` repeats:
 
-* ``pinv``: :class:`uwsim.allocation.PseudoInverseAllocator` ``.solve`` (clipped);
-* ``qp``: :class:`uwsim.allocation.QPAllocator` ``.solve``: OSQP set up once,
+* ``pinv``: :class:`uwsim.plant.allocation.PseudoInverseAllocator` ``.solve`` (clipped);
+* ``qp``: :class:`uwsim.plant.allocation.QPAllocator` ``.solve``: OSQP set up once,
   ``update(q=...)`` in place, warm-started, then polished to the exact optimum;
-* ``qp vehicle``: :meth:`uwsim.allocation.ActuatorAllocator.allocate` (bounds from
+* ``qp vehicle``: :meth:`uwsim.plant.allocation.ActuatorAllocator.allocate` (bounds from
   faults and speed, commands out): what ``Simulator.set_desired_wrench`` calls.
 
 Prints median and 99th percentile microseconds per call, OSQP's median iterations,
@@ -33,7 +33,7 @@ import numpy as np
 import osqp
 
 import uwsim
-from uwsim.allocation import ActuatorAllocator, PseudoInverseAllocator, QPAllocator
+from uwsim.plant.allocation import ActuatorAllocator, PseudoInverseAllocator, QPAllocator
 
 TARGET_US = 100.0
 """Target median time of the OSQP allocator per call (microseconds)."""

@@ -39,8 +39,8 @@ def rss_mib() -> float:
 
 def child(kind: str, duration: float) -> dict:
     """One run with the records of ``kind``; its samples as (sim time s, RSS MiB)."""
-    from uwsim.runner import Run
-    from uwsim.scenario import ControlSpec, Outputs, PhysicsSpec, load_scenario
+    from uwsim.app.runner import Run
+    from uwsim.app.scenario import ControlSpec, Outputs, PhysicsSpec, load_scenario
 
     base = load_scenario("lauv_open_loop")
     mcap, rrd = KINDS[kind]

@@ -87,7 +87,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uwsim import Simulator, frames
+from uwsim import Simulator
+from uwsim.dynamics import frames
 from uwsim.controllers.base import Command, ControlContext, ControllerInfo
 from uwsim.controllers.linear_mpc import (
     LinearMPCController,
@@ -102,7 +103,7 @@ from uwsim.controllers.mpc_common import (
     wrap_error,
 )
 from uwsim.controllers.nmpc import NMPCController, NMPCSettings
-from uwsim.prediction import PredictionModel, model_parameters
+from uwsim.dynamics.prediction import PredictionModel, model_parameters
 
 DT, N = 0.1, 20
 SETPOINT = Setpoint(position=(0.0, 0.0, 8.0), euler_deg=(0.0, 0.0, 30.0), nu=(1.5, 0, 0, 0, 0, 0))

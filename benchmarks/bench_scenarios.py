@@ -1,6 +1,6 @@
 """Closed-loop real-time factor of full scenario runs, one per controller, in one process.
 
-Each run goes through uwsim.runner exactly as ``uwsim run`` does (physics, actuators,
+Each run goes through uwsim.app.runner exactly as ``uwsim run`` does (physics, actuators,
 allocation, controller, MCAP and Rerun recording, plots), with the controller swapped
 and its settings left at the file's defaults:
 
@@ -19,8 +19,8 @@ import dataclasses
 import tempfile
 from pathlib import Path
 
-from uwsim.runner import run_scenario
-from uwsim.scenario import load_scenario
+from uwsim.app.runner import run_scenario
+from uwsim.app.scenario import load_scenario
 
 CASES = {
     "odin_station_keeping": ["odin_pid", "odin_linear_mpc", "odin_nmpc_rti", "odin_nmpc"],

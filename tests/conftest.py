@@ -9,7 +9,7 @@ from scipy.integrate import solve_ivp
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from uwsim.catalog import vehicle_names  # noqa: E402
-from uwsim.fossen import FossenModel  # noqa: E402
+from uwsim.dynamics.fossen import FossenModel  # noqa: E402
 
 VEHICLES = vehicle_names()
 

@@ -12,11 +12,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from uwsim import ConfigError, Simulator, frames, load_params
-from uwsim.actuators import (ActuatorSet, dead_band, fin_flow_velocity, fin_forces, fin_plane_forces,
+from uwsim import ConfigError, Simulator, load_params
+from uwsim.dynamics import frames
+from uwsim.plant.actuators import (ActuatorSet, dead_band, fin_flow_velocity, fin_forces, fin_plane_forces,
                              first_order_lag, forces_wrench, rate_limited, rotor_speed_for_thrust, rotor_thrust)
-from uwsim.currents import as_current
-from uwsim.fossen import body_state_derivative
+from uwsim.dynamics.currents import as_current
+from uwsim.dynamics.fossen import body_state_derivative
 
 LAUV_NAMES = ("propeller", "fin_top", "fin_bottom", "fin_port", "fin_starboard")
 ODIN_NAMES = tuple(f"thruster_{s}{i}" for s in "hv" for i in range(1, 5))
@@ -238,7 +239,7 @@ def test_no_actuator_command_means_the_old_pure_body_wrench():
 def test_compiled_and_python_callbacks_agree_with_actuators():
     """Same actuator commands through the compiled and the Python water callback: the two
     evaluate the same equations in a different order, so they agree to round-off (1e-10)."""
-    from uwsim import native as uwsim_native
+    from uwsim.plant import native as uwsim_native
 
     reason = uwsim_native.unavailable_reason()
     if reason and os.environ.get("UWSIM_NO_NATIVE"):  # same policy as tests/test_native.py
@@ -368,7 +369,7 @@ def test_fins_turn_their_visual_geoms():
 def lauv_linearization(with_fins: bool) -> np.ndarray:
     """Eigenvalues of the LAUV's straight level run at 8.34 N (u = 1.43 m/s), neutral buoyancy.
 
-    State (nu, phi, theta); Fossen's ODE (uwsim.fossen) plus, with fins, the fin wrench at zero
+    State (nu, phi, theta); Fossen's ODE (uwsim.dynamics.fossen) plus, with fins, the fin wrench at zero
     angle (ActuatorSet.wrench); central differences with h = 1e-6 (error ~1e-10).
     """
     sim = Simulator("lauv", overrides=neutral("lauv"))

@@ -11,7 +11,7 @@ import pytest
 from scipy.optimize import lsq_linear
 
 from uwsim import ConfigError, Simulator, load_params
-from uwsim.allocation import (ActuatorAllocator, PseudoInverseAllocator, QPAllocator, allocation_matrix)
+from uwsim.plant.allocation import (ActuatorAllocator, PseudoInverseAllocator, QPAllocator, allocation_matrix)
 
 # Seed 002, eqs. 29-30, as printed there (vehicles.md): rows (X, Y, N) and (Z, K, M).
 TCM_H = np.array([[-0.707, 0.707, 0.707, -0.707],

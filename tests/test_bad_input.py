@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from uwsim import ConfigError, ConstantCurrent, Simulator, load_params
-from uwsim.actuators import actuator_set_for
-from uwsim.cli import main
+from uwsim.plant.actuators import actuator_set_for
+from uwsim.app.cli import main
 from uwsim.controllers import ControlContext, LinearMPCController, NMPCController, load_controller_config
-from uwsim.scenario import load_scenario, mpc_input_count, resolve_scenario_path, scenario_names
+from uwsim.app.scenario import load_scenario, mpc_input_count, resolve_scenario_path, scenario_names
 
 BAD = Path(__file__).parent / "bad_scenarios"
 BAD_FILES = sorted(BAD.glob("*.toml"))

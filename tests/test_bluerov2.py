@@ -10,7 +10,7 @@ that ArduSub's SUB_FRAME_VECTORED_6DOF motor factors imply.
 import numpy as np
 
 from uwsim import Simulator, load_params
-from uwsim.allocation import allocation_matrix
+from uwsim.plant.allocation import allocation_matrix
 
 # Gazebo bluerov2_heavy thruster positions (m), ROS body frame (FLU)
 POSITIONS_FLU = np.array([

@@ -11,14 +11,14 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from uwsim.recording import TOPICS
-from uwsim.scenario import load_scenario, scenario_names
+from uwsim.app.recording import TOPICS
+from uwsim.app.scenario import load_scenario, scenario_names
 
 ENV = os.environ | {"MUJOCO_GL": "egl", "PYTHONUNBUFFERED": "1"}
 
 
 def uwsim(*args, timeout=300):
-    return subprocess.run([sys.executable, "-m", "uwsim.cli", *map(str, args)], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "uwsim.app.cli", *map(str, args)], capture_output=True,
                           text=True, timeout=timeout, env=ENV)
 
 
@@ -165,7 +165,7 @@ def test_list_shows_the_catalogues():
 def test_interrupted_run_leaves_readable_records(tmp_path):
     """SIGINT mid-run: the run stops at the next control step and closes its records."""
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "uwsim.cli", "run", "lauv_open_loop", "--out", str(out),
+    proc = subprocess.Popen([sys.executable, "-m", "uwsim.app.cli", "run", "lauv_open_loop", "--out", str(out),
                              "--duration", "600", "--no-progress"], env=ENV, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
     while time.time() < deadline and not ((out / "run.mcap").exists() and (out / "run.mcap").stat().st_size > 0):
@@ -220,7 +220,7 @@ def test_readme_scenario_example_validates(tmp_path):
 
 def test_sim_time_stamps_never_step_back():
     """Just below a whole second the nanoseconds round up into the next second."""
-    from uwsim.recording import _stamp
+    from uwsim.app.recording import _stamp
 
     assert _stamp(2.9999999999999996) == {"sec": 3, "nsec": 0}
     assert _stamp(1.25) == {"sec": 1, "nsec": 250_000_000}

@@ -221,7 +221,7 @@ def test_odin_mpc_allocates_its_eight_thrusters(kind):
     from uwsim.controllers.linear_mpc import LinearMPCController, LinearMPCSettings
     from uwsim.controllers.mpc_common import Setpoint
     from uwsim.controllers.nmpc import NMPCController, NMPCSettings
-    from uwsim.prediction import LinearThrustInput
+    from uwsim.dynamics.prediction import LinearThrustInput
 
     sim = Simulator("odin", dt=0.01, integrator="RK4")
     B = odin_allocation_matrix(sim)

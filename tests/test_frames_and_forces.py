@@ -1,10 +1,11 @@
-"""Frame conversions round-trip; the force terms (uwsim.terms, the one definition) equal
-hand-derived values and the reference's matrix forms (uwsim.fossen)."""
+"""Frame conversions round-trip; the force terms (uwsim.dynamics.terms, the one definition) equal
+hand-derived values and the reference's matrix forms (uwsim.dynamics.fossen)."""
 
 import numpy as np
 import pytest
 
-from uwsim import fossen, frames, load_params, terms
+from uwsim import load_params
+from uwsim.dynamics import fossen, frames, terms
 
 rng = np.random.default_rng(0)
 

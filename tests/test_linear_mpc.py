@@ -17,7 +17,7 @@ from uwsim.controllers.linear_mpc import (
 )
 from uwsim.controllers.weights import dare_terminal_weight
 from uwsim.controllers.mpc_common import Setpoint, SoftBound
-from uwsim.prediction import PredictionModel, model_parameters, state_from
+from uwsim.dynamics.prediction import PredictionModel, model_parameters, state_from
 
 TIGHT = dict(eps_abs=1e-10, eps_rel=1e-10, polishing=True, max_iter=200000)
 """OSQP at (near) machine tolerance, so comparisons test the QP, not the solver's accuracy."""
@@ -219,7 +219,7 @@ def test_actuator_mpc_takes_the_plants_actuators_from_the_context(kind, monkeypa
     their input map from it and compile no vehicle model of their own; the map equals the
     one built from the vehicle's files (to 1e-15) and does not share the plant's state."""
     from uwsim import Simulator
-    from uwsim import actuators as actuators_module
+    from uwsim.plant import actuators as actuators_module
     from uwsim.controllers.mpc_common import actuator_input_map
     from uwsim.controllers.nmpc import NMPCController, NMPCSettings
 

@@ -1,4 +1,4 @@
-"""The compiled water callback (uwsim.native) against the Python reference path.
+"""The compiled water callback (uwsim.plant.native) against the Python reference path.
 
 If the compiled callback cannot be built here, every test fails with the reason;
 set UWSIM_NO_NATIVE=1 to skip them instead (for machines without a C compiler).
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import uwsim
-from uwsim import native as uwsim_native
+from uwsim.plant import native as uwsim_native
 from uwsim.catalog import vehicle_names
 
 VEHICLES = vehicle_names()

@@ -22,7 +22,7 @@ from uwsim.controllers.nmpc import (
     NMPCSolution,
 )
 from uwsim.controllers.pid import OdinPidController
-from uwsim.prediction import PredictionModel, model_parameters, state_from
+from uwsim.dynamics.prediction import PredictionModel, model_parameters, state_from
 
 SOLVERS = {
     "ipopt": {"ipopt": {"tol": 1e-12, "constr_viol_tol": 1e-12, "compl_inf_tol": 1e-12, "max_iter": 500}},

@@ -6,8 +6,8 @@ import pytest
 from conftest import neutral_ideal, reference_solution, rotation_angle
 
 from uwsim import FieldCurrent, Simulator, load_params
-from uwsim import frames
-from uwsim.fossen import restoring_forces
+from uwsim.dynamics import frames
+from uwsim.dynamics.fossen import restoring_forces
 
 
 def random_case(seed):
@@ -169,7 +169,7 @@ def test_neutral_body_at_rest_stays_at_rest(vehicle):
 
 def restoring_stiffness(p):
     """G = d g(eta) / d eta at rest (6x6), by central differences of the reference's g(eta)
-    (uwsim.fossen.restoring_forces, independent of uwsim.terms).
+    (uwsim.dynamics.fossen.restoring_forces, independent of uwsim.dynamics.terms).
 
     g is smooth (sines and cosines); with h = 1e-6 the difference error is ~1e-12 N.
     """

@@ -6,10 +6,11 @@ import pytest
 import scipy.linalg
 from scipy.integrate import solve_ivp
 
-from uwsim import Simulator, frames, load_params
-from uwsim.currents import as_current
-from uwsim.fossen import body_state_derivative
-from uwsim.prediction import (
+from uwsim import Simulator, load_params
+from uwsim.dynamics import frames
+from uwsim.dynamics.currents import as_current
+from uwsim.dynamics.fossen import body_state_derivative
+from uwsim.dynamics.prediction import (
     BodyWrenchInput,
     LinearThrustInput,
     PredictionModel,
@@ -44,7 +45,7 @@ def odin_allocation_matrix(sim):
 
 
 def test_casadi_dynamics_match_fossen(vehicle):
-    """f(x, u, p) against uwsim.fossen.body_state_derivative and eta' = J(eta) nu (Fossen eq. 2.40).
+    """f(x, u, p) against uwsim.dynamics.fossen.body_state_derivative and eta' = J(eta) nu (Fossen eq. 2.40).
 
     The same arithmetic in another order: agreement to round-off. Accelerations
     here are at most ~100 (LAUV roll), so 1e-10 absolute leaves a 1e3 margin over
@@ -201,7 +202,7 @@ def test_steady_input_holds_the_reference(vehicle):
 
 
 def test_actuator_input_wrench_matches_the_plant_actuators():
-    """ActuatorInput (CasADi) against uwsim.actuators' numpy fin and thruster forces, LAUV.
+    """ActuatorInput (CasADi) against uwsim.plant.actuators' numpy fin and thruster forces, LAUV.
 
     Random relative velocities (forward flow, 0.3-2.5 m/s, with sway, heave and turn rates),
     thrusts within +-50 N and fin angles within the MPC's bound min(angle_limit, stall); the
@@ -211,13 +212,13 @@ def test_actuator_input_wrench_matches_the_plant_actuators():
     equals the wrench model driven by the numpy wrench (current included). At rest the map is
     finite with finite derivatives (the smoothing) and the fins make no force.
     """
-    from uwsim.actuators import (
+    from uwsim.plant.actuators import (
         actuator_set_for,
         fin_flow_velocity,
         fin_forces,
         forces_wrench,
     )
-    from uwsim.prediction import ActuatorInput
+    from uwsim.dynamics.prediction import ActuatorInput
 
     act = actuator_set_for("lauv")
     amap = ActuatorInput(act)

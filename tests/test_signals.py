@@ -27,7 +27,7 @@ LAUV_MESSAGES_PER_STEP = 12  # /tf x 6 (base_link, 4 fins, the ferry) and one on
 
 
 def start(out: Path, *args, hold: str = "") -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "uwsim.cli", "run", *map(str, args), "--out", str(out),
+    return subprocess.Popen([sys.executable, "-m", "uwsim.app.cli", "run", *map(str, args), "--out", str(out),
                              "--no-progress"], env=ENV | {"UWSIM_TEST_HOLD": hold},
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
@@ -216,14 +216,14 @@ def test_killed_run_is_repaired(tmp_path):
 
     rc, err = finish(start(out, "lauv_open_loop", "--duration", 0.5, "--overwrite"))
     assert rc == 2 and "uwsim repair" in err, err
-    repair = subprocess.run([sys.executable, "-m", "uwsim.cli", "repair", str(out)], capture_output=True,
+    repair = subprocess.run([sys.executable, "-m", "uwsim.app.cli", "repair", str(out)], capture_output=True,
                             text=True, timeout=TIMEOUT, env=ENV)
     assert repair.returncode == 0, repair.stderr
     summary, counts = assert_records(out, "killed", plots=False)
     assert sum(counts.values()) == recoverable == summary["repair"]["mcap"]["messages"]
     assert summary["metrics"]["sim_time_s"] == pytest.approx(0.05 * (counts["/uwsim/state"] - 1))
     assert streamed_message_count(out / "run.mcap.partial") == recoverable  # the original is kept
-    again = subprocess.run([sys.executable, "-m", "uwsim.cli", "repair", str(out)], capture_output=True,
+    again = subprocess.run([sys.executable, "-m", "uwsim.app.cli", "repair", str(out)], capture_output=True,
                            text=True, timeout=TIMEOUT, env=ENV)
     assert again.returncode == 0 and "nothing to repair" in again.stderr
 

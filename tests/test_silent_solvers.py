@@ -1,4 +1,4 @@
-"""Every solver in uwsim.controllers and uwsim.allocation is silent by default (issue 9, section 4).
+"""Every solver in uwsim.controllers and uwsim.plant.allocation is silent by default (issue 9, section 4).
 
 OSQP, IPOPT, CasADi's sqpmethod and its QP solvers, FATROP and CasADi's own evaluation warnings
 print from C and C++, so the check is at file-descriptor level (pytest's capfd): nothing may reach
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from uwsim import Simulator
-from uwsim.allocation import ActuatorAllocator
+from uwsim.plant.allocation import ActuatorAllocator
 from uwsim.controllers import make_controller
 from uwsim.controllers.base import ControlContext
 from uwsim.solver_output import captured

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from uwsim import Simulator
-from uwsim.currents import ConstantCurrent, FieldCurrent
-from uwsim.mjutil import CallbackReplaced
+from uwsim.dynamics.currents import ConstantCurrent, FieldCurrent
+from uwsim.plant.mjutil import CallbackReplaced
 
 USER_XML = """
 <mujoco><option timestep="0.001"/>
@@ -46,7 +46,7 @@ def make_user():
 
 def make_simulator(current):
     """Built before the other thread steps: MuJoCo's compiler cannot run with a Python callback
-    in the slot, so a Simulator empties it while it compiles its model (uwsim.mjutil)."""
+    in the slot, so a Simulator empties it while it compiles its model (uwsim.plant.mjutil)."""
     sim = Simulator("lauv", dt=0.005, current=current)
     sim.reset(eta=[0, 0, 5, 0, 0, 0], nu=[1.0, 0, 0, 0, 0, 0.1])
     sim.apply_body_wrench([8.0, 0, 0, 0, 0, 0.5])

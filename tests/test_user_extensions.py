@@ -16,9 +16,9 @@ import pytest
 
 from uwsim import Simulator
 from uwsim.catalog import vehicle_dir, vehicle_names
-from uwsim.cli import main
+from uwsim.app.cli import main
 from uwsim.errors import ConfigError, UnknownVehicleError
-from uwsim.scenario import load_scenario
+from uwsim.app.scenario import load_scenario
 
 from conftest import reference_solution
 

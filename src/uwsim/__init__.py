@@ -7,13 +7,13 @@ are imported on first use: importing a controller or the dynamics alone does not
 import importlib
 
 from .catalog import vehicle_names
-from .currents import ConstantCurrent, FieldCurrent, GaussMarkovChannel, GaussMarkovCurrent
+from .dynamics.currents import ConstantCurrent, FieldCurrent, GaussMarkovChannel, GaussMarkovCurrent
 from .errors import ConfigError, SimulationDiverged, UnknownVehicleError, UwsimError
-from .params import VehicleParams
+from .dynamics.params import VehicleParams
 
 __version__ = "0.1.0"
 
-_ON_FIRST_USE = {"Simulator": ".simulator", "load_params": ".vehicle_files"}
+_ON_FIRST_USE = {"Simulator": ".plant.simulator", "load_params": ".plant.vehicle_files"}
 
 
 def __getattr__(name: str):

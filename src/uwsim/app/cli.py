@@ -27,7 +27,7 @@ import threading
 import time
 from pathlib import Path
 
-from .errors import ConfigError, UwsimError
+from ..errors import ConfigError, UwsimError
 
 DEFAULT_SCENARIO = "lauv_open_loop"
 
@@ -176,8 +176,8 @@ def _validate(args) -> int:
 
 
 def _list(args) -> int:
-    from .catalog import data_dir, vehicle_folders
-    from .controllers import controller_names
+    from ..catalog import data_dir, vehicle_folders
+    from ..controllers import controller_names
     from .scenario import scenario_names
 
     shipped = data_dir("models")

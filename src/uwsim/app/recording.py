@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import frames
-from .geoms import Geom  # noqa: F401  (re-exported: the recorders draw Geom)
+from ..dynamics import frames
+from ..plant.geoms import Geom
 
 
 @dataclass

@@ -19,7 +19,7 @@ import warnings
 from collections import Counter
 from pathlib import Path
 
-from .errors import ConfigError
+from ..errors import ConfigError
 from .runfolder import LOCK_NAME, lock_owner, write_json_atomic
 
 FINISHED = ("completed", "interrupted", "diverged", "controller_error", "error")

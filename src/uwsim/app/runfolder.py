@@ -15,7 +15,7 @@ import socket
 import tempfile
 from pathlib import Path
 
-from .errors import ConfigError
+from ..errors import ConfigError
 
 LOCK_NAME = ".uwsim.lock"
 RECORD_NAMES = ("run.mcap", "run.rrd", "summary.json", "states.png", "commands.png", "errors.png")

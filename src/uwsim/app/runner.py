@@ -26,15 +26,17 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, frames
-from .controllers import Command, ControlContext, ControllerInfo, Target, make_controller
-from .currents import (ConstantCurrent, CurrentModel, FieldCurrent, GaussMarkovChannel,
+from .. import __version__
+from ..dynamics import frames
+from ..controllers import Command, ControlContext, ControllerInfo, Target, make_controller
+from ..dynamics.currents import (ConstantCurrent, CurrentModel, FieldCurrent, GaussMarkovChannel,
                        GaussMarkovCurrent)
-from .errors import ConfigError, SimulationDiverged, UwsimError
-from .recording import Geom, McapRecorder, RerunRecorder, SceneDescription, StepRecord, finite_or_null
+from ..errors import ConfigError, SimulationDiverged, UwsimError
+from ..plant.geoms import Geom
+from .recording import McapRecorder, RerunRecorder, SceneDescription, StepRecord, finite_or_null
 from .runfolder import RunFolder, claim_run_folder, write_json_atomic
 from .scenario import CurrentSpec, Scenario
-from .simulator import Simulator
+from ..plant.simulator import Simulator
 from .world import compose_scene, ships_positions_ne
 
 
@@ -485,5 +487,5 @@ def run_scenario(scenario: Scenario, out_dir: Path, *, source: str = "", progres
     ``folder``: ``out_dir`` already claimed (``runfolder.claim_run_folder``); claimed here when None.
     """
     if not isinstance(scenario, Scenario):
-        raise ConfigError("expected a uwsim.scenario.Scenario", field="scenario")
+        raise ConfigError("expected a uwsim.app.scenario.Scenario", field="scenario")
     return Run(scenario, out_dir, source=source, progress=progress).execute(folder)

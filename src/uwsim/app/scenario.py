@@ -15,9 +15,9 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 
-from .catalog import data_dir, declared_vehicle_name, is_path_like, vehicle_dir
-from .config import SAFE_NAME, NonNegative, Positive, Vec, check_safe_name, load_typed, read_toml
-from .errors import ConfigError, UnknownVehicleError
+from ..catalog import data_dir, declared_vehicle_name, is_path_like, vehicle_dir
+from ..config import SAFE_NAME, NonNegative, Positive, Vec, check_safe_name, load_typed, read_toml
+from ..errors import ConfigError, UnknownVehicleError
 
 # Sane upper bounds. Past them a number is a typing error, not a scenario: nothing in the
 # water is that big or fast, and the run would overflow or never end.
@@ -90,7 +90,7 @@ class ControlSpec:
     name from ``controllers/*.toml``; settings: per-scenario overrides of its settings;
     allocator: what becomes of a controller's body wrench: "none" applies it to the body
     as it is (ideal actuation), "qp" or "pinv" shares it out to the vehicle's thrusters
-    and fins (uwsim.allocation), with their limits, lags and faults. Actuator commands
+    and fins (uwsim.plant.allocation), with their limits, lags and faults. Actuator commands
     from a controller go to the actuators directly, whatever the allocator."""
 
     controller: str = "open_loop"
@@ -236,7 +236,7 @@ class Obstacle:
 
     @property
     def scene_names(self) -> tuple[str, ...]:
-        """The MJCF names this obstacle adds to the scene (see :func:`uwsim.world.compose_scene`)."""
+        """The MJCF names this obstacle adds to the scene (see :func:`uwsim.app.world.compose_scene`)."""
         return (self.name, f"{self.name}_hull") if self.type == "ship" else (self.name,)
 
 
@@ -344,7 +344,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     file = str(path)
     table = _paths_from_file(read_toml(path), path)
     scenario = load_typed(Scenario, table, file=file)
-    from .controllers import load_controller_config  # validates the name and the settings
+    from ..controllers import load_controller_config  # validates the name and the settings
 
     _, settings = load_controller_config(scenario.control.controller, scenario.control.settings,
                                          file=file, field="control",
@@ -380,7 +380,7 @@ def _paths_from_file(table, path: Path):
 def _check_controller(scenario: Scenario, settings) -> None:
     """The settings' vector lengths and bounds against the vehicle's inputs, as the controller's
     reset sizes them (open loop: actuator commands; MPCs: one weight and bound per input)."""
-    from .controllers import LinearMPCSettings, NMPCSettings, OpenLoopSettings
+    from ..controllers import LinearMPCSettings, NMPCSettings, OpenLoopSettings
 
     if isinstance(settings, OpenLoopSettings):
         names = actuator_names(scenario.vehicle)
@@ -406,9 +406,9 @@ def mpc_input_count(settings, vehicle: str) -> int:
 
     The state weights are always 12 (``q_diag``): the lagged actuator outputs that
     ``actuator_dynamics = "states"`` adds to the model state are weighed through R, not Q."""
-    from .actuators import actuator_set_for
-    from .controllers.mpc_common import input_setup
-    from .vehicle_files import load_params
+    from ..plant.actuators import actuator_set_for
+    from ..controllers.mpc_common import input_setup
+    from ..plant.vehicle_files import load_params
 
     try:
         input_map, *_ = input_setup(settings, load_params(vehicle), None, actuator_set_for(vehicle))
@@ -419,7 +419,7 @@ def mpc_input_count(settings, vehicle: str) -> int:
 
 def _check_faults(scenario: Scenario, settings) -> None:
     """Each fault names an actuator of the vehicle and a stuck value within its range."""
-    from .actuators import actuator_set_for
+    from ..plant.actuators import actuator_set_for
 
     if not scenario.faults:
         return
@@ -486,7 +486,7 @@ def obstacle_gap(o: Obstacle, p_n: np.ndarray) -> float:
 
 def scene_names(vehicle: str) -> frozenset[str]:
     """Every name in a vehicle's compiled scene.xml (bodies, geoms, sites, joints, materials...)."""
-    from .mjutil import compile_model
+    from ..plant.mjutil import compile_model
 
     model = compile_model(path=str(vehicle_dir(vehicle) / "scene.xml"))
     return frozenset(n.decode() for n in model.names.split(b"\0") if n)
@@ -496,8 +496,8 @@ def vehicle_radius(vehicle: str) -> float:
     """Radius (m) of a sphere about the vehicle's body origin enclosing all its geoms."""
     import mujoco
 
-    from .mjutil import compile_model
-    from .vehicle_files import load_params
+    from ..plant.mjutil import compile_model
+    from ..plant.vehicle_files import load_params
 
     model = compile_model(path=str(vehicle_dir(vehicle) / "scene.xml"))
     data = mujoco.MjData(model)
@@ -510,7 +510,7 @@ def vehicle_radius(vehicle: str) -> float:
 
 def actuator_names(vehicle: str) -> tuple[str, ...]:
     """A vehicle's actuator names in their documented order (thrusters, then fins)."""
-    from .actuators import load_actuator_file
+    from ..plant.actuators import load_actuator_file
 
     path = vehicle_dir(vehicle) / "actuators.toml"
     if not path.is_file():

@@ -18,8 +18,8 @@ import numpy as np
 os.environ.setdefault("MUJOCO_GL", "disable")
 from dm_control import mjcf  # noqa: E402
 
-from . import frames
-from .catalog import vehicle_dir
+from ..dynamics import frames
+from ..catalog import vehicle_dir
 from .scenario import Obstacle, Scenario
 
 FREEBOARD_M = 1.0

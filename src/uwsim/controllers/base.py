@@ -8,7 +8,7 @@ from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
-from ..params import VehicleParams
+from ..dynamics.params import VehicleParams
 
 
 @dataclass(frozen=True)
@@ -26,7 +26,7 @@ class ControlContext:
 
     ship_positions(t) gives the NED [north, east] of every moving ship at time t
     (the obstacles a controller may predict). actuators is the plant's
-    uwsim.actuators.ActuatorSet (geometry and limits, to be read, not stepped;
+    uwsim.plant.actuators.ActuatorSet (geometry and limits, to be read, not stepped;
     None: a controller builds its own from the vehicle's files), and
     actuator_outputs() gives the actuators' measured outputs now, in its order:
     thrust (N) of each thruster, then angle (rad) of each fin.

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..prediction import NP, P_CURRENT, P_WRENCH, BodyWrenchInput, PredictionModel
+from ..dynamics.prediction import NP, P_CURRENT, P_WRENCH, BodyWrenchInput, PredictionModel
 from .mpc_common import EstimatorSettings
 
 

@@ -16,7 +16,7 @@ of the unconstrained problem is the LQR's for any N. :func:`condensed_solution`
 is the same problem's closed form (for the tests).
 
 :class:`LinearMPCController` linearizes the prediction model
-(:mod:`uwsim.prediction`) about the measured state and the last input every
+(:mod:`uwsim.dynamics.prediction`) about the measured state and the last input every
 step, discretizes it exactly (zero-order hold, matrix exponential), and
 tracks a reference with the steady input that holds it as input target (so
 with a correct current estimate there is no offset).
@@ -43,11 +43,11 @@ import osqp
 import scipy.linalg
 import scipy.sparse as sp
 
-from .. import frames
+from ..dynamics import frames
 from ..config import NonNegative, Positive
 from ..errors import ConfigError
 from ..solver_output import captured
-from ..prediction import (
+from ..dynamics.prediction import (
     NX,
     BodyWrenchInput,
     InputMap,
@@ -523,7 +523,7 @@ class LinearMPCController:
     """Linearized MPC on OSQP (see the module docstring); body-wrench output.
 
     ``input_map`` (default: the body wrench) decides what the MPC's inputs are;
-    e.g. :class:`uwsim.prediction.LinearThrustInput` makes it allocate ODIN's
+    e.g. :class:`uwsim.dynamics.prediction.LinearThrustInput` makes it allocate ODIN's
     eight thrusters itself.
     """
 

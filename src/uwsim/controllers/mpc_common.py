@@ -12,10 +12,10 @@ from typing import Annotated, Literal
 
 import numpy as np
 
-from .. import frames
+from ..dynamics import frames
 from ..config import NonNegative, Positive, Vec
 from ..errors import ConfigError
-from ..prediction import STATE_NAMES, unwrap_reference
+from ..dynamics.prediction import STATE_NAMES, unwrap_reference
 from .base import ControlContext, Target
 
 StateName = Literal["x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r"]
@@ -142,13 +142,13 @@ def check_mpc_vectors(settings) -> None:
 
 InputKind = Literal["wrench", "actuators"]
 """What an MPC's inputs are: the body wrench (6, N and N m), or the vehicle's real actuators
-(:class:`uwsim.prediction.ActuatorInput`: thrusts in N, then fin angles in rad, in the order
+(:class:`uwsim.dynamics.prediction.ActuatorInput`: thrusts in N, then fin angles in rad, in the order
 of its actuators.toml), so that the MPC does the allocation itself."""
 
 ActuatorDynamics = Literal["states", "none"]
 """How an MPC on a vehicle's actuators treats their first-order lags (servo and rotor time
 constants of its actuators.toml): "states" puts each lagged actuator's output into the model
-state (:class:`uwsim.prediction.PredictionModel` ``input_lag``), the inputs being its commands;
+state (:class:`uwsim.dynamics.prediction.PredictionModel` ``input_lag``), the inputs being its commands;
 "none" takes the inputs as applied at once."""
 
 
@@ -267,12 +267,12 @@ def actuator_input_map(params, actuators=None):
     """The ActuatorInput of the vehicle named by ``params``: from ``actuators`` (the plant's
     ActuatorSet, whose specifications it copies, never its state), or else, with no actuators
     given (a controller used outside a run), from the vehicle's files: its actuators.toml placed
-    on its scene.xml, which compiles the scene (:func:`uwsim.actuators.actuator_set_for`)."""
-    from ..prediction import ActuatorInput
+    on its scene.xml, which compiles the scene (:func:`uwsim.plant.actuators.actuator_set_for`)."""
+    from ..dynamics.prediction import ActuatorInput
 
     if actuators is not None:
         return ActuatorInput(actuators.copy_specification())
-    from ..actuators import actuator_set_for  # loads MuJoCo: only without the plant's actuators
+    from ..plant.actuators import actuator_set_for  # loads MuJoCo: only without the plant's actuators
 
     return ActuatorInput(actuator_set_for(params.folder or params.name, params.body, params.rho))
 
@@ -288,7 +288,7 @@ def input_setup(settings, params, input_map=None, actuators=None):
     per actuator), can only tighten them. For other maps they are the bounds, one entry per
     input (empty: +-20, no rate limit).
     """
-    from ..prediction import ActuatorInput, BodyWrenchInput
+    from ..dynamics.prediction import ActuatorInput, BodyWrenchInput
 
     if input_map is None:
         input_map = (actuator_input_map(params, actuators) if settings.inputs == "actuators"
@@ -318,7 +318,7 @@ def input_setup(settings, params, input_map=None, actuators=None):
 
 def check_actuator_names(input_map, context) -> None:
     """Refuse an actuator input map whose actuators are not the vehicle's (ControlContext.actuator_names)."""
-    from ..prediction import ActuatorInput
+    from ..dynamics.prediction import ActuatorInput
 
     if (isinstance(input_map, ActuatorInput) and context.actuator_names
             and tuple(context.actuator_names) != input_map.names):
@@ -344,7 +344,7 @@ def admissible_input(u, u_min, u_max, u_prev, du_max):
 def input_command(input_map, u, tau):
     """The controller's Command for inputs u: actuator commands (their order and units, a rotor's
     speed for its thrust) for an ActuatorInput, else the body wrench tau."""
-    from ..prediction import ActuatorInput
+    from ..dynamics.prediction import ActuatorInput
     from .base import Command
 
     if isinstance(input_map, ActuatorInput):
@@ -356,7 +356,7 @@ def input_command(input_map, u, tau):
 def actuator_lags(input_map, dynamics: str):
     """The time constants (s) of an ActuatorInput's actuators (thrusters, then fins) when
     ``dynamics`` is "states", else None (no actuator states)."""
-    from ..prediction import ActuatorInput
+    from ..dynamics.prediction import ActuatorInput
 
     if dynamics != "states" or not isinstance(input_map, ActuatorInput):
         return None

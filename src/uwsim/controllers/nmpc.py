@@ -35,7 +35,7 @@ nodes too (:meth:`NMPCProblem.inter_node_margin`). Solvers (``solver``):
   stages. Not for the minimum-time mode (its T is shared by all stages). No wall-time limit.
 
 Warm start: the previous solution shifted one interval. :class:`NMPCController`
-wraps the problem with the prediction model (:mod:`uwsim.prediction`), the
+wraps the problem with the prediction model (:mod:`uwsim.dynamics.prediction`), the
 reference source, the disturbance estimator, the obstacle predictions of
 ``ControlContext.ship_positions`` and the fallback (shifted plan, then PID).
 """
@@ -55,7 +55,7 @@ import scipy.sparse as sp
 from ..config import NonNegative, Positive, Vec
 from ..errors import ConfigError
 from ..solver_output import captured
-from ..prediction import (
+from ..dynamics.prediction import (
     NP,
     NX,
     BodyWrenchInput,
@@ -764,7 +764,7 @@ class NMPCController:
 
     Inputs: ``input_map`` if given (as in the linear MPC), else ``settings.inputs`` (the body
     wrench, or the vehicle's actuators, built at reset from ``ControlContext.params.name``).
-    Output: the body wrench, or actuator commands for an :class:`uwsim.prediction.ActuatorInput`
+    Output: the body wrench, or actuator commands for an :class:`uwsim.dynamics.prediction.ActuatorInput`
     (then ``info.extra["wrench_model_b"]`` is the wrench the model expects of them).
     """
 

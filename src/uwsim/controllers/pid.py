@@ -27,17 +27,17 @@ from typing import Annotated
 
 import numpy as np
 
-from .. import frames, terms
+from ..dynamics import frames, terms
 from ..config import NonNegative, Positive, Vec, load_typed
 from ..errors import ConfigError
-from ..prediction import state_from
+from ..dynamics.prediction import state_from
 from .base import Command, ControlContext, ControllerInfo
 from .files import controller_names, read_controller_file
 from .mpc_common import ReferenceSource
 
 
 def _restoring_feedforward(p, R_nb: np.ndarray) -> np.ndarray:
-    """g(eta) (6): the wrench that cancels weight and buoyancy (:func:`uwsim.terms.restoring_wrench`)."""
+    """g(eta) (6): the wrench that cancels weight and buoyancy (:func:`uwsim.dynamics.terms.restoring_wrench`)."""
     return -terms.restoring_wrench(p.W, p.B, p.r_g, p.r_b, R_nb[2, :]).full().ravel()
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import scipy.linalg
 
 from ..errors import ConfigError
-from ..prediction import NX
+from ..dynamics.prediction import NX
 
 
 def weight_matrix(w, n: int) -> np.ndarray:

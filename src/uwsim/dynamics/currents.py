@@ -22,8 +22,8 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
-from .config import real_array
-from .errors import ConfigError
+from ..config import real_array
+from ..errors import ConfigError
 from .numeric import BufferedFunction
 
 _ZERO3 = np.zeros(3)
@@ -232,7 +232,7 @@ def gauss_markov_function() -> ca.Function:
     v_c_n = V [cos(alpha) cos(beta), cos(alpha) sin(beta), sin(alpha)] (Fossen 2011,
     section 8.3); its acceleration a_c_n = dv_c_n/dt = (dv_c_n/ds) / P (uniform in space,
     so the material derivative is the time derivative). Both the Python path (through
-    :class:`uwsim.numeric.BufferedFunction`) and the compiled callback (generated C)
+    :class:`uwsim.dynamics.numeric.BufferedFunction`) and the compiled callback (generated C)
     evaluate this one Function.
     """
     x0, x1, s, P = ca.SX.sym("x0", 3), ca.SX.sym("x1", 3), ca.SX.sym("s"), ca.SX.sym("P")

@@ -1,11 +1,11 @@
 """Fossen's 6DOF equations as a plain numpy ODE: the independent reference.
 
 The tests check the MuJoCo-stepped vehicle (whose water forces come from
-:mod:`uwsim.terms`) against a DOP853 integration of this module, so it is written
+:mod:`uwsim.dynamics.terms`) against a DOP853 integration of this module, so it is written
 apart from that definition, from the textbook's matrix forms (Fossen 2011, *Handbook
 of Marine Craft Hydrodynamics and Motion Control*): C(nu) as a matrix (Thm 3.2),
 D(nu_r) as a matrix, g(eta) from the gravity and buoyancy vectors (eq. 4.6), in numpy.
-Do not import :mod:`uwsim.terms` here. State
+Do not import :mod:`uwsim.dynamics.terms` here. State
 
     x = [p_n (3, NED, m), q_nb (4, unit quaternion [w, x, y, z] of R_nb), nu (6, FRD)],
 

@@ -2,7 +2,7 @@
 
 One source of truth per number: mass, inertia and CG are read from the compiled
 MJCF; density, volume, CB, added mass and damping from ``hydrodynamics.toml``
-(:mod:`uwsim.vehicle_files` reads a vehicle folder into :class:`VehicleParams`).
+(:mod:`uwsim.plant.vehicle_files` reads a vehicle folder into :class:`VehicleParams`).
 Nothing here touches MuJoCo.
 """
 
@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import frames
-from .config import real_array, real_number
-from .errors import ConfigError
+from ..config import real_array, real_number
+from ..errors import ConfigError
 
 
 @dataclass(frozen=True)

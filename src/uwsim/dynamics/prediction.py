@@ -1,8 +1,8 @@
 """The MPCs' prediction model: Fossen's 6DOF equations in CasADi.
 
-Built from the same :class:`uwsim.params.VehicleParams` as the plant and from the
-same force terms (:mod:`uwsim.terms`, the one definition the plant's water callback
-is generated from), the equations of :func:`uwsim.fossen.body_state_derivative`
+Built from the same :class:`uwsim.dynamics.params.VehicleParams` as the plant and from the
+same force terms (:mod:`uwsim.dynamics.terms`, the one definition the plant's water callback
+is generated from), the equations of :func:`uwsim.dynamics.fossen.body_state_derivative`
 (Fossen 2011, eq. 10.2, with the fluid-acceleration force of seed 000, eqs. 5-7):
 
     (M_RB + M_A) nu' = tau(u, nu_r) + d_b - C_RB(nu) nu - C_A(nu_r) nu_r
@@ -30,7 +30,7 @@ actuator models): :class:`BodyWrenchInput` (``tau = u``, 6 inputs) and
 :class:`LinearThrustInput` (``tau = B u``, e.g. ODIN's eight thrusters with an
 allocation matrix computed from the model's thruster sites) and
 :class:`ActuatorInput` (a vehicle's real actuators from its
-:class:`uwsim.actuators.ActuatorSet`: thrusts in N and fin angles in rad, the fin
+:class:`uwsim.plant.actuators.ActuatorSet`: thrusts in N and fin angles in rad, the fin
 forces depending on ``nu_r``; e.g. the LAUV's propeller and four fins).
 
 Provided: the continuous dynamics ``f(x, u, p)``, RK4 discretization (with a
@@ -149,15 +149,15 @@ def _wrench_columns(r_b, e_b):
 class ActuatorInput(InputMap):
     """A vehicle's own actuators: u = [thrust of each thruster (N), angle of each fin (rad)].
 
-    Built from an :class:`uwsim.actuators.ActuatorSet` (order: its :attr:`names`, thrusters
-    then fins). The wrench is, term for term, that of :mod:`uwsim.actuators`:
+    Built from an :class:`uwsim.plant.actuators.ActuatorSet` (order: its :attr:`names`, thrusters
+    then fins). The wrench is, term for term, that of :mod:`uwsim.plant.actuators`:
 
         tau = sum_thrusters [e_b T; r_b x e_b T] + sum_fins [F; r_fin x F],
         F = F_x c + F_n n  (n = hinge x chord),  (v_x, v_n) = (c, n) . (v_r + omega x r_fin),
         F_x = -(L v_n + D v_x) V,  F_n = (L v_x - D v_n) V,
         L = k_L alpha,  D = k_D alpha^2,  alpha = delta - atan2(v_n, v_x),
 
-    (:func:`uwsim.actuators.fin_plane_forces`), with two differences, both so that the
+    (:func:`uwsim.plant.actuators.fin_plane_forces`), with two differences, both so that the
     map is smooth for the NLP solvers:
 
     * no stall clip of the lift: the MPC bounds each fin angle by min(angle_limit,

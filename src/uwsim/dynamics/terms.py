@@ -4,19 +4,19 @@ Craft Hydrodynamics and Motion Control*).
 This module is the one definition of the water forces. Every function is written in
 CasADi and takes numbers (numpy arrays, floats) or CasADi symbols alike, so that
 
-* the MPCs' prediction model (:mod:`uwsim.prediction`) calls them on its symbols with
+* the MPCs' prediction model (:mod:`uwsim.dynamics.prediction`) calls them on its symbols with
   the vehicle's numbers baked in;
-* the water callback (:mod:`uwsim.water_kernel`) calls them on symbols for the state
+* the water callback (:mod:`uwsim.plant.water_kernel`) calls them on symbols for the state
   *and* the parameters, and that one CasADi function is both compiled to C (the
-  compiled callback, :mod:`uwsim.native`) and evaluated in place on numpy buffers
+  compiled callback, :mod:`uwsim.plant.native`) and evaluated in place on numpy buffers
   (the Python callback);
 * the PID's restoring feed-forward evaluates :func:`restoring_wrench` numerically.
 
 **A new force term is added here, and only here**: write it as a function below, add
 it to :func:`hydrodynamic_wrench`, and name any new coefficient of
-:class:`uwsim.params.VehicleParams` in :data:`WATER_PARAMETERS`. The C, the Python
+:class:`uwsim.dynamics.params.VehicleParams` in :data:`WATER_PARAMETERS`. The C, the Python
 path and the prediction model all follow. (The test oracles do not: the DOP853
-reference :mod:`uwsim.fossen` and the hand-computed force tests are written apart.)
+reference :mod:`uwsim.dynamics.fossen` and the hand-computed force tests are written apart.)
 
 All quantities are in the body frame FRD (world vectors in NED), SI units; wrenches
 are ``[X, Y, Z, K, M, N]`` about the body origin, as forces *on* the vehicle. The
@@ -45,7 +45,7 @@ WATER_PARAMETERS = {
     "rho": (),
     "volume": (),
 }
-"""The :class:`uwsim.params.VehicleParams` fields :func:`hydrodynamic_wrench` reads, with
+"""The :class:`uwsim.dynamics.params.VehicleParams` fields :func:`hydrodynamic_wrench` reads, with
 their shapes: the parameters of the compiled callback, packed by :func:`pack_parameters`."""
 
 
@@ -128,7 +128,7 @@ def hydrodynamic_wrench(p, nu_r_b, down_b, a_c_b, nu_c_dot_b):
 
     tau_hyd = -C_A(nu_r) nu_r - D(nu_r) nu_r + buoyancy + tau_FK + M_A nu_c'.
     ``p`` holds the :data:`WATER_PARAMETERS` as attributes (a
-    :class:`uwsim.params.VehicleParams`, or :func:`symbolic_parameters`); gravity is not
+    :class:`uwsim.dynamics.params.VehicleParams`, or :func:`symbolic_parameters`); gravity is not
     included (MuJoCo applies it to the rigid body).
     """
     return (

@@ -18,8 +18,8 @@ import numpy as np
 
 from .actuators import ActuatorSet, ActuatorState, load_actuators
 from .allocation import ALLOCATORS, ActuatorAllocator, AllocationResult
-from .config import real_number
-from .errors import ConfigError
+from ..config import real_number
+from ..errors import ConfigError
 
 
 class Actuation:

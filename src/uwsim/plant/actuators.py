@@ -43,9 +43,9 @@ from typing import Annotated, Literal, Mapping
 import mujoco
 import numpy as np
 
-from . import frames
-from .config import NonNegative, Positive, load_typed, read_toml
-from .errors import ConfigError
+from ..dynamics import frames
+from ..config import NonNegative, Positive, load_typed, read_toml
+from ..errors import ConfigError
 
 COMPONENTS = ("X", "Y", "Z", "K", "M", "N")
 """Names of the body wrench components, FRD, about the origin (N, N m)."""
@@ -715,7 +715,7 @@ def actuator_set_for(vehicle: str, body: str | None = None, rho: float | None = 
 
     ``body`` and ``rho`` default to the vehicle's parameters (``uwsim.load_params``).
     """
-    from .catalog import vehicle_dir
+    from ..catalog import vehicle_dir
     from .mjutil import compile_model
 
     folder = vehicle_dir(vehicle)

@@ -1,7 +1,7 @@
 """Control allocation: share a desired body wrench among a vehicle's actuators.
 
 The allocation matrix B (6 x n) is computed from the actuator sites in the
-compiled model (:mod:`uwsim.actuators`), never typed in: column j is the body
+compiled model (:mod:`uwsim.plant.actuators`), never typed in: column j is the body
 wrench [e_j; r_j x e_j] (FRD, about the origin) of 1 N from actuator j, so that
 tau = B u (Fossen 2011, Ch. 12, control allocation: tau = T u). The variables u
 are forces in newtons:
@@ -9,7 +9,7 @@ are forces in newtons:
 * a thruster's thrust, along its site's z axis; bounds [thrust_min, thrust_max];
 * a fin's lift for flow along the body x axis at the surge speed U through the
   water, along hinge x chord at the fin's centre. The linear fin model gives
-  lift = lift_constant U^2 delta (:func:`uwsim.actuators.fin_forces` for small
+  lift = lift_constant U^2 delta (:func:`uwsim.plant.actuators.fin_forces` for small
   angles), so the fin's bounds are +-lift_constant U^2 min(angle limit, stall
   angle): the matrix stays constant and only the bounds depend on speed. Below
   ``min_fin_speed`` (and going backward) a fin gets no share.
@@ -44,8 +44,8 @@ import osqp
 import scipy.sparse as sp
 
 from .actuators import COMPONENTS, ActuatorSet
-from .errors import ConfigError
-from .solver_output import captured
+from ..errors import ConfigError
+from ..solver_output import captured
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import frames
+from ..dynamics import frames
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ from contextlib import contextmanager
 
 import mujoco
 
-from .errors import UwsimError
+from ..errors import UwsimError
 
 CALLBACK_LOCK = threading.RLock()
 

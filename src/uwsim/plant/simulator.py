@@ -2,9 +2,9 @@
 
 The Simulator owns the MjModel and MjData, checks its arguments, binds the vehicle
 body, writes rigid-body overrides into the model and gives the state in Fossen's
-conventions. The water is :class:`uwsim.water.WaterEngine`'s (the passive callback,
+conventions. The water is :class:`uwsim.plant.water.WaterEngine`'s (the passive callback,
 compiled or Python, its Gauss-Markov hand-over and health checks); the actuators are
-:class:`uwsim.actuation.Actuation`'s (commands, allocation, faults). Each physics step
+:class:`uwsim.plant.actuation.Actuation`'s (commands, allocation, faults). Each physics step
 with actuators on first advances them over dt and holds their wrench, plus the user's
 body wrench, over the step (zero-order hold); the callback sees that sum.
 """
@@ -17,17 +17,17 @@ from numbers import Integral
 import mujoco
 import numpy as np
 
-from . import frames
+from ..dynamics import frames
 from .actuation import Actuation
 from .actuators import ActuatorSet, ActuatorState
 from .allocation import ActuatorAllocator, AllocationResult
-from .catalog import vehicle_dir
-from .config import real_array, real_number
-from .currents import CurrentModel, as_current
-from .errors import ConfigError
+from ..catalog import vehicle_dir
+from ..config import real_array, real_number
+from ..dynamics.currents import CurrentModel, as_current
+from ..errors import ConfigError
 from .geoms import Geom, body_geoms
 from .mjutil import compile_model
-from .params import VehicleParams
+from ..dynamics.params import VehicleParams
 from .vehicle_files import load_params
 from .water import WaterEngine
 
@@ -65,20 +65,20 @@ class Simulator:
         dt: physics time step (s).
         integrator: MuJoCo's name: "Euler" (semi-implicit), "RK4", "implicitfast" or "implicit".
         current: None (still water), a constant NED water velocity (3-vector, m/s)
-            or a :class:`uwsim.currents.CurrentModel`.
+            or a :class:`uwsim.dynamics.currents.CurrentModel`.
         seed: seed of every random process in the run (currents); same seed, same run.
         overrides: parameter changes, e.g. ``{"D_l": np.zeros((6, 6))}``; keys are
-            :class:`uwsim.params.VehicleParams` fields. Rigid-body ones (mass, r_g,
+            :class:`uwsim.dynamics.params.VehicleParams` fields. Rigid-body ones (mass, r_g,
             I_g) are written into the MuJoCo model.
         max_speed: a linear (m/s) or angular (rad/s) speed above this stops the
             run with :class:`SimulationDiverged`.
         xml: optional MJCF text of a composed scene containing the vehicle body
             (default: the vehicle's ``scene.xml``).
-        native: run the water callback compiled (:mod:`uwsim.native`). None: when
-            the current is a :class:`uwsim.currents.ConstantCurrent` or a
-            :class:`uwsim.currents.GaussMarkovCurrent` (that class itself, not a
+        native: run the water callback compiled (:mod:`uwsim.plant.native`). None: when
+            the current is a :class:`uwsim.dynamics.currents.ConstantCurrent` or a
+            :class:`uwsim.dynamics.currents.GaussMarkovCurrent` (that class itself, not a
             subclass) and the C code builds here, else Python (``native_reason``
-            says why: a :class:`uwsim.currents.FieldCurrent` or any other model is
+            says why: a :class:`uwsim.dynamics.currents.FieldCurrent` or any other model is
             arbitrary Python code of time and position); True: required,
             ConfigError with the reason otherwise; False: Python. Both paths give
             the same run to round-off, and the same current for the same seed.
@@ -397,7 +397,7 @@ class Simulator:
             frames.R_mj_from_R_nb(frames.rotation_from_euler(0.0, 0.0, psi)))
 
     def body_geoms(self, body: str | None = None) -> list[Geom]:
-        """The visible geoms (:class:`uwsim.geoms.Geom`) of a body (default: the vehicle) in its
+        """The visible geoms (:class:`uwsim.plant.geoms.Geom`) of a body (default: the vehicle) in its
         frame, Fossen FRD: what the recorders draw."""
         bid = self._body_id if body is None else mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, body)
         return body_geoms(self.model, bid)

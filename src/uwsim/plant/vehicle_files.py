@@ -1,4 +1,4 @@
-"""A vehicle folder read into :class:`uwsim.params.VehicleParams`.
+"""A vehicle folder read into :class:`uwsim.dynamics.params.VehicleParams`.
 
 The rigid body (mass, CG, inertia) comes from the compiled MJCF (``scene.xml``), the
 water (density, volume, CB, added mass, damping) from ``hydrodynamics.toml``; the two
@@ -14,11 +14,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from . import frames
-from .catalog import vehicle_dir
-from .errors import ConfigError
+from ..dynamics import frames
+from ..catalog import vehicle_dir
+from ..errors import ConfigError
 from .mjutil import compile_model
-from .params import VehicleParams, validate
+from ..dynamics.params import VehicleParams, validate
 
 
 def _matrix6(table: dict, section: str, file: str) -> np.ndarray:

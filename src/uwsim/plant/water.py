@@ -10,17 +10,17 @@ inside the passive callback, where ``qvel``, ``xmat`` and the joint-space inerti
 2. the velocity-dependent water forces (C_A, damping, buoyancy, current,
    Froude-Krylov) and the commanded wrench are added to ``qfrc_passive``.
 
-Both are one CasADi Function (:mod:`uwsim.water_kernel`, from the force terms of
-:mod:`uwsim.terms`), run one of two ways:
+Both are one CasADi Function (:mod:`uwsim.plant.water_kernel`, from the force terms of
+:mod:`uwsim.dynamics.terms`), run one of two ways:
 
-* compiled (:mod:`uwsim.native`: that Function as generated C) for a
-  :class:`~uwsim.currents.ConstantCurrent` or a :class:`~uwsim.currents.GaussMarkovCurrent`;
+* compiled (:mod:`uwsim.plant.native`: that Function as generated C) for a
+  :class:`~uwsim.dynamics.currents.ConstantCurrent` or a :class:`~uwsim.dynamics.currents.GaussMarkovCurrent`;
   for the latter the Python side keeps the random generator and, before each
   ``mj_step``, hands the C context the samples of every segment that the step's stages
   (times t to t + dt) fall in;
 * in Python (the same Function evaluated in place on numpy buffers, the current
   evaluated in Python): any current, the only path for a
-  :class:`~uwsim.currents.FieldCurrent` or any other model (arbitrary Python
+  :class:`~uwsim.dynamics.currents.FieldCurrent` or any other model (arbitrary Python
   functions of time and position).
 
 The callback is global to the process, so the engine installs its own only while its
@@ -35,13 +35,13 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from . import frames, terms
-from .currents import ConstantCurrent, CurrentModel, FieldCurrent, GaussMarkovCurrent
-from .errors import ConfigError, SimulationDiverged
+from ..dynamics import frames, terms
+from ..dynamics.currents import ConstantCurrent, CurrentModel, FieldCurrent, GaussMarkovCurrent
+from ..errors import ConfigError, SimulationDiverged
 from .mjutil import water_callback
 from .native import NativeHydro, NativeUnavailable
-from .numeric import BufferedFunction
-from .params import VehicleParams
+from ..dynamics.numeric import BufferedFunction
+from ..dynamics.params import VehicleParams
 from .water_kernel import relative_velocity_function, water_function
 
 _BAD_STATE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,

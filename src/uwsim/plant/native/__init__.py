@@ -1,19 +1,19 @@
 """Compiled hydrodynamics callback: generated C and ``hydro.c`` built on first use, loaded with ctypes.
 
 The physics of the compiled callback is generated, not written: the CasADi
-Functions of :mod:`uwsim.water_kernel` (built from the force terms of
-:mod:`uwsim.terms`) go through CasADi's code generator, and ``hydro.c`` (the glue:
+Functions of :mod:`uwsim.plant.water_kernel` (built from the force terms of
+:mod:`uwsim.dynamics.terms`) go through CasADi's code generator, and ``hydro.c`` (the glue:
 dispatch, divergence check, Gauss-Markov segment lookup) is appended to that
 code; the Python callback evaluates the same Functions. It serves two currents:
 
-* :class:`uwsim.currents.ConstantCurrent` (a fixed v_c_n, a_c = 0);
-* :class:`uwsim.currents.GaussMarkovCurrent` itself (not a subclass): v_c_n(t)
+* :class:`uwsim.dynamics.currents.ConstantCurrent` (a fixed v_c_n, a_c = 0);
+* :class:`uwsim.dynamics.currents.GaussMarkovCurrent` itself (not a subclass): v_c_n(t)
   and its rate a_c_n(t) are computed in C at each stage's time ``d->time``
   from the samples that Python hands over before every ``mj_step``
   (:meth:`NativeHydro.hand_over`), with the relative velocity, M_A nu_c' and
   the Froude-Krylov force rho V a_c at the centre of buoyancy.
 
-Every other current (:class:`uwsim.currents.FieldCurrent`, user models) needs
+Every other current (:class:`uwsim.dynamics.currents.FieldCurrent`, user models) needs
 arbitrary Python functions of time and position and runs the Python callback.
 
 It is compiled with the system C compiler (``cc -O2 -shared -fPIC``) into a
@@ -58,8 +58,8 @@ import math
 import mujoco
 import numpy as np
 
-from .. import terms
-from ..currents import GaussMarkovCurrent
+from ...dynamics import terms
+from ...dynamics.currents import GaussMarkovCurrent
 from ..mjutil import CALLBACK_LOCK, water_callback
 from ..water_kernel import generated_c
 
@@ -241,12 +241,12 @@ class NativeHydro:
 
     Args:
         model, data: the Simulator's MjModel and MjData.
-        params: its :class:`uwsim.params.VehicleParams`.
+        params: its :class:`uwsim.dynamics.params.VehicleParams`.
         qvel, xmat, qfrc_passive: views of the free joint's qvel, the body's xmat and
             the free joint's qfrc_passive inside ``data``.
         M_index: the free joint's lower 6x6 triangle (row by row) inside the sparse ``data.M``.
         v_c_n: a constant current (m/s, NED), or
-        gauss_markov: a :class:`uwsim.currents.GaussMarkovCurrent` (exactly that
+        gauss_markov: a :class:`uwsim.dynamics.currents.GaussMarkovCurrent` (exactly that
             class), whose segments :meth:`hand_over` gives the C side before each step;
         max_speed: divergence threshold.
 
@@ -361,9 +361,9 @@ class NativeHydro:
     def installed(self):
         """Within the block the C callback is MuJoCo's passive callback and serves this context.
 
-        Holds :data:`uwsim.mjutil.CALLBACK_LOCK`; puts back the previous callback
+        Holds :data:`uwsim.plant.mjutil.CALLBACK_LOCK`; puts back the previous callback
         and context afterwards. Another MjData's calls go to the callback that was
-        in the slot before (:func:`uwsim.mjutil.water_callback`).
+        in the slot before (:func:`uwsim.plant.mjutil.water_callback`).
         """
         with CALLBACK_LOCK:
             previous_ctx = self._activate(self._ctx_address)

@@ -1,8 +1,8 @@
 /* The compiled hydrodynamics passive callback of uwsim: the glue around generated code.
  *
- * The physics is not written here. It comes from the force terms of ../terms.py
+ * The physics is not written here. It comes from the force terms of ../../dynamics/terms.py
  * through ../water_kernel.py, compiled by CasADi's code generator into the
- * functions this file calls (uwsim.native prepends that generated code to this
+ * functions this file calls (uwsim.plant.native prepends that generated code to this
  * file before compiling):
  *
  *   uwsim_water_still(qvel, xmat, v_c_n, a_c_n, tau_cmd, theta) -> (qfrc, K)
@@ -10,7 +10,7 @@
  *   uwsim_water_accelerating(...) -> (qfrc, K)
  *       a current with acceleration (GaussMarkovCurrent);
  *   uwsim_gauss_markov(x0, x1, s, P) -> (v_c_n, a_c_n)
- *       the Gauss-Markov current within one segment (../currents.py).
+ *       the Gauss-Markov current within one segment (../../dynamics/currents.py).
  *
  * qfrc is added to the free joint's qfrc_passive and K (the lower triangle of
  * T^T M_A T, row by row) to its 6x6 block of d->M, which is then re-factored.
@@ -60,7 +60,7 @@ typedef struct {
   getState_fn getState;
   int state_time;       /* mjSTATE_TIME */
   double max_speed;
-  const double* theta;  /* the packed water parameters (uwsim.terms.pack_parameters) */
+  const double* theta;  /* the packed water parameters (uwsim.dynamics.terms.pack_parameters) */
   double v_c_n[3];      /* constant current (m/s, NED); unused when gm_on */
   double tau_cmd[6];    /* commanded wrench (FRD, about the origin) */
   /* Gauss-Markov current (gm_on = 1), see the head of this file */
