@@ -15,7 +15,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from uwsim.sweep import load_sweep, run_sweep, set_dotted
+from uwsim.app.sweep import load_sweep, run_sweep, set_dotted
 
 HERE = Path(__file__).resolve().parents[1] / "sweeps"
 

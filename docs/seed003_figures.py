@@ -20,9 +20,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 from mcap.reader import make_reader
 
-from uwsim.metrics import overshoot, settling_time
-from uwsim.runner import run_scenario
-from uwsim.scenario import load_scenario
+from uwsim.app.metrics import overshoot, settling_time
+from uwsim.app.runner import run_scenario
+from uwsim.app.scenario import load_scenario
 
 DOCS = Path(__file__).resolve().parent
 NP, RBAR = "control.settings.prediction_horizon", "control.settings.r_bar"

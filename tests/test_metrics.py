@@ -1,12 +1,12 @@
-"""Seed 003's mission metrics (uwsim.metrics) on prescribed histories with known answers."""
+"""Seed 003's mission metrics (uwsim.app.metrics) on prescribed histories with known answers."""
 
 import math
 
 import numpy as np
 import pytest
 
-from uwsim.frames import wrap_angle
-from uwsim.metrics import MissionMetrics, distance_to_segment, overshoot, settling_time
+from uwsim.dynamics.frames import wrap_angle
+from uwsim.app.metrics import MissionMetrics, distance_to_segment, overshoot, settling_time
 
 W = np.array([[10.0, 0.0, 5.0], [10.0, 10.0, 5.0], [0.0, 10.0, 5.0]])
 DT = 0.1

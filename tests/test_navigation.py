@@ -22,7 +22,7 @@ from uwsim.navigation.metrics import cross_track_errors, dead_reckoning_segments
 from uwsim.navigation.sensors import SensorSuite, TruthSample, specific_force_b
 from uwsim.navigation.specs import load_sensor_specs
 from uwsim.navigation.truth import seabed_depth_n, truth_sample
-from uwsim.simulator import Simulator
+from uwsim.plant.simulator import Simulator
 
 VEHICLES = ("lauv", "odin", "bluerov2")
 
@@ -299,8 +299,8 @@ def test_dead_reckoning_scenario_on_estimate_runs(tmp_path):
     below 1 m after the first fix (measured error for seed 3: under 1.7 m)."""
     from mcap.reader import make_reader
 
-    from uwsim.runner import run_scenario
-    from uwsim.scenario import load_scenario
+    from uwsim.app.runner import run_scenario
+    from uwsim.app.scenario import load_scenario
 
     sc = load_scenario("lauv_dead_reckoning").with_changes(duration=35.0)
     summary = run_scenario(dataclasses.replace(sc, outputs=dataclasses.replace(sc.outputs, rrd=False)),
@@ -322,8 +322,8 @@ def test_truth_input_leaves_the_run_unchanged(tmp_path):
     each control step) and leaves the trajectory as it was to round-off: after 3 s of seed 003's
     mission within 1e-6 m and rad (measured ~4e-10: the forward pass is not bit-neutral with the
     actuators on). Without [navigation] the hook does nothing at all."""
-    from uwsim.runner import Run
-    from uwsim.scenario import NavigationSpec, load_scenario
+    from uwsim.app.runner import Run
+    from uwsim.app.scenario import NavigationSpec, load_scenario
 
     base = load_scenario("lauv_seed003").with_changes(duration=3.0)
     off = dataclasses.replace(base, outputs=dataclasses.replace(base.outputs, mcap=False, rrd=False, plots=False))

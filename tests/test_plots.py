@@ -1,10 +1,10 @@
-"""The plots (uwsim.plots): every file drawn, references and units where a reader expects them."""
+"""The plots (uwsim.app.plots): every file drawn, references and units where a reader expects them."""
 
 import json
 
 import numpy as np
 
-from uwsim.cli import main
+from uwsim.app.cli import main
 
 
 def test_a_ship_run_draws_every_plot_with_clearance_and_actuators(tmp_path):
@@ -25,7 +25,7 @@ def test_current_waypoint_and_flat_axes():
 
     matplotlib.use("Agg")
     from uwsim.controllers import Target
-    from uwsim.plots import _current_targets, _pad_flat_axis
+    from uwsim.app.plots import _current_targets, _pad_flat_axis
 
     targets = [Target(np.array([10.0, 0, 0]), 1.0), Target(np.array([10.0, 10, 0]), 1.0)]
     p = np.array([[0, 0, 0], [9.5, 0, 0], [10, 5, 0], [10, 9.5, 0]], dtype=float)

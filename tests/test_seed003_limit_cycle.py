@@ -12,8 +12,8 @@ import dataclasses
 
 import pytest
 
-from uwsim.runner import run_scenario
-from uwsim.scenario import load_scenario
+from uwsim.app.runner import run_scenario
+from uwsim.app.scenario import load_scenario
 
 BOUND_DEG = 1.0
 

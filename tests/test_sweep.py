@@ -13,9 +13,9 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from uwsim.cli import main
+from uwsim.app.cli import main
 from uwsim.errors import ConfigError
-from uwsim.sweep import load_sweep, run_sweep
+from uwsim.app.sweep import load_sweep, run_sweep
 
 NP, RBAR = "control.settings.prediction_horizon", "control.settings.r_bar"
 METRICS = ("yaw_total_deviation_rad", "fin_total_deviation_rad", "energy_proxy_J", "path_length_m")
@@ -129,7 +129,7 @@ def test_ctrl_c_keeps_finished_rows_and_resume_runs_the_rest(tmp_path):
     sweep = _small(tmp_path, duration=15.0)
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1] / "src")}
-    cmd = [sys.executable, "-c", "import sys; from uwsim.cli import main; sys.exit(main(sys.argv[1:]))",
+    cmd = [sys.executable, "-c", "import sys; from uwsim.app.cli import main; sys.exit(main(sys.argv[1:]))",
            "sweep", str(sweep), "--out", str(out), "--workers", "1", "--no-progress"]
     proc = subprocess.Popen(cmd, env=env, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120

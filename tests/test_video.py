@@ -4,8 +4,8 @@
 import numpy as np
 import pytest
 
-from uwsim.cli import main
-from uwsim.render import RenderUnavailable, open_gl_context
+from uwsim.app.cli import main
+from uwsim.app.render import RenderUnavailable, open_gl_context
 
 
 def _gl_available() -> str | None:
@@ -67,7 +67,7 @@ def test_bad_video_options_are_one_line_exit_2(tmp_path, capsys, args, field):
 
 
 def test_no_gl_says_so(monkeypatch):
-    import uwsim.render as render
+    import uwsim.app.render as render
 
     def fail(backend, w, h):
         raise OSError(f"lib{backend} not found")

@@ -1,7 +1,7 @@
 """The wrench of a vehicle's actuators linearized about a trim, through the plant's own
 actuator model: the allocator that turns a desired body wrench into commands
-(:class:`uwsim.allocation.ActuatorAllocator`) and the fins' lift and drag from the flow
-over them (:func:`uwsim.actuators.fin_forces`).
+(:class:`uwsim.plant.allocation.ActuatorAllocator`) and the fins' lift and drag from the flow
+over them (:func:`uwsim.dynamics.actuator_models.fin_forces`).
 
 About a trim (nu_r0, tau0) the actuators' wrench is
 
@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..actuators import fin_flow_velocity, fin_forces, forces_wrench, rotor_thrust
+from ..dynamics.actuator_models import fin_flow_velocity, fin_forces, forces_wrench, rotor_thrust
 
 
 def actuator_wrench(actuators, commands: np.ndarray, nu_r_b: np.ndarray) -> np.ndarray:

@@ -27,7 +27,7 @@ from typing import Annotated, Literal
 import numpy as np
 
 from ..config import NonNegative, Vec
-from ..frames import rotation_from_euler, wrap_angle
+from ..dynamics.frames import rotation_from_euler, wrap_angle
 from ..planning.dynamics import Actuation
 from ..planning.motions import plan_motion
 from ..planning.segments import Limits

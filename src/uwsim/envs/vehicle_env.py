@@ -16,12 +16,12 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .. import frames
+from ..dynamics import frames
 from ..errors import ConfigError, SimulationDiverged
-from ..runner import current_from_spec
-from ..scenario import Scenario, load_scenario
-from ..simulator import Simulator
-from ..world import compose_scene
+from ..app.runner import current_from_spec
+from ..app.scenario import Scenario, load_scenario
+from ..plant.simulator import Simulator
+from ..app.world import compose_scene
 
 TASKS = ("waypoints", "station_keeping")
 ACTIONS = ("actuators", "wrench")
@@ -51,7 +51,7 @@ class UnderwaterEnv(gym.Env):
     """One uwsim scenario as a Gymnasium environment.
 
     Args:
-        scenario: a :class:`uwsim.scenario.Scenario`, a scenario file path or a shipped name.
+        scenario: a :class:`uwsim.app.scenario.Scenario`, a scenario file path or a shipped name.
         task: "waypoints" (reach the scenario's waypoints in turn), "station_keeping" (hold
             the first waypoint, or the start when there is none, and its heading) or None:
             waypoints when the first waypoint is farther from the start than its tolerance.
@@ -177,7 +177,7 @@ class UnderwaterEnv(gym.Env):
         if self.render_mode != "rgb_array":
             return None
         if self._renderer is None:
-            from ..render import FrameRenderer
+            from ..app.render import FrameRenderer
 
             self._renderer = FrameRenderer(self.sim, self.scenario, width=self._size[0], height=self._size[1])
         remaining = self._targets[self._target_index:]

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import frames
+from ..dynamics import frames
 from .sensors import Measurement, gravity_n
 from .specs import SensorSuiteSpec
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import frames
+from ..dynamics import frames
 from ..catalog import vehicle_dir
 from .ekf import ErrorStateEkf, FilterNoise, exp_so3
 from .metrics import cross_track_errors, dead_reckoning_segments, drift_per_distance, rms

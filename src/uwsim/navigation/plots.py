@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import frames
+from ..dynamics import frames
 
 
 def write_navigation_plot(out_dir: Path, rows: list) -> Path:

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import frames
-from ..recording import FOXGLOVE_SCHEMAS
+from ..dynamics import frames
+from ..app.recording import FOXGLOVE_SCHEMAS
 
 _TIME = {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}}
 _NUMS = {"type": "array", "items": {"type": "number"}}
@@ -73,7 +73,7 @@ def reading_message(m) -> dict:
 
 
 def log_mcap(recorder, t: float, step) -> None:
-    """Write one control step's readings and estimate into a :class:`uwsim.recording.McapRecorder`."""
+    """Write one control step's readings and estimate into a :class:`uwsim.app.recording.McapRecorder`."""
     for m in step.readings:
         topic, schema = SENSOR_TOPICS[m.sensor]
         recorder.add_topic(topic, schema, NAVIGATION_SCHEMAS[schema])
@@ -96,7 +96,7 @@ ETA_NAMES = ("x", "y", "z", "phi", "theta", "psi")
 
 
 def log_rerun(row, rr, t_ns: int, wall_ns: int, step) -> None:
-    """Rows of one control step for :class:`uwsim.recording.RerunRecorder` (its ``_row``)."""
+    """Rows of one control step for :class:`uwsim.app.recording.RerunRecorder` (its ``_row``)."""
     p_hat = step.eta_hat[:3].tolist()
     w, x, y, z = frames.quat_from_rotation(frames.rotation_from_euler(*step.eta_hat[3:]))
     row("world/estimate", rr.Transform3D, t_ns, wall_ns, translation=p_hat, quaternion=(x, y, z, w))

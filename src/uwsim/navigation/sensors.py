@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import frames
+from ..dynamics import frames
 from .specs import DvlSpec, GpsSpec, ImuSpec, ScalarSpec, SensorSuiteSpec, UsblSpec
 
 def gravity_n(g: float) -> np.ndarray:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from .. import frames
+from ..dynamics import frames
 from ..errors import ConfigError
 from .sensors import TruthSample
 

@@ -17,16 +17,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..hydro import coriolis_force, damping_force, restoring_wrench
-from ..params import VehicleParams
+from ..dynamics import terms
+from ..dynamics.params import VehicleParams
 
 WRENCH_NAMES = ("X", "Y", "Z", "K", "M", "N")
 
 
 def required_wrench(p: VehicleParams, R_nb: np.ndarray, nu_b: np.ndarray, nu_dot_b: np.ndarray) -> np.ndarray:
-    """The body wrench (FRD, N and N m about the origin) that produces nu' at (R_nb, nu) in still water."""
-    return (p.M @ nu_dot_b + coriolis_force(p.M_RB, nu_b) + coriolis_force(p.M_A, nu_b)
-            - damping_force(p.D_l, p.D_q, nu_b) - restoring_wrench(p.W, p.B, p.r_g, p.r_b, R_nb))
+    """The body wrench (FRD, N and N m about the origin) that produces nu' at (R_nb, nu) in still water
+    (the force terms of :mod:`uwsim.dynamics.terms`, evaluated)."""
+    down_b = np.asarray(R_nb)[2]
+    tau = (p.M @ nu_dot_b + terms.coriolis_force(p.M_RB, nu_b) + terms.coriolis_force(p.M_A, nu_b)
+           - terms.damping_force(p.D_l, p.D_q, nu_b) - terms.restoring_wrench(p.W, p.B, p.r_g, p.r_b, down_b))
+    return np.asarray(tau, dtype=float).ravel()
 
 
 @dataclass(frozen=True)
@@ -52,7 +55,7 @@ class Actuation:
 
     @classmethod
     def from_actuators(cls, actuators, use: tuple[str, ...] | None = None, buoyancy_max: float = 0.0):
-        """From a :class:`uwsim.actuators.ActuatorSet`; ``use``: names (or name prefixes) to use, None: all."""
+        """From a :class:`uwsim.plant.actuators.ActuatorSet`; ``use``: names (or name prefixes) to use, None: all."""
         th = actuators.thrusters
         names = tuple(t.name for t in th)
         if use is None:

@@ -17,8 +17,8 @@ import math
 
 import numpy as np
 
-from ..frames import rotation_from_euler
-from ..params import VehicleParams
+from ..dynamics.frames import rotation_from_euler
+from ..dynamics.params import VehicleParams
 from .dynamics import Actuation
 from .segments import DecouplingPlan, Limits, PlanInfeasible, plan_segments
 from .vector_fields import coordinate_motion, pure_motion

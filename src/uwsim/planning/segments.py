@@ -24,8 +24,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import UwsimError
-from ..frames import euler_from_rotation, skew
-from ..params import VehicleParams
+from ..dynamics.frames import euler_from_rotation, skew
+from ..dynamics.params import VehicleParams
 from .dynamics import WRENCH_NAMES, Actuation, allocate, largest_multiple, required_wrench
 from .time_law import JUNCTION_S, PiecewiseLinearAcceleration, bang_bang
 
@@ -253,7 +253,7 @@ class DecouplingPlan:
 def plan_segments(specs: list[tuple[str, str, np.ndarray]], eta0_n: np.ndarray, p: VehicleParams,
                   act: Actuation, lim: Limits = Limits()) -> DecouplingPlan:
     """Chain (name, kind, twist_b) specs from eta0 at rest, each timed as fast as the inputs allow."""
-    from ..frames import rotation_from_euler
+    from ..dynamics.frames import rotation_from_euler
 
     R, pos = rotation_from_euler(*eta0_n[3:]), np.asarray(eta0_n[:3], float)
     timed = []

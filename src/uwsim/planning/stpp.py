@@ -5,7 +5,7 @@ eta_T = (6, 4, 1, 0, 0, 0) in about 25 s) run a thrust plan computed before the 
 no feedback: a few constant thrust arcs joined by 0.9 s linear junctions, the arcs' levels
 and switching times optimized for time. Here the same parametrization is solved with
 CasADi and IPOPT on the real-fluid model (added mass, quadratic and linear drag, CG below
-CB: uwsim.prediction, the same model as the plant):
+CB: uwsim.dynamics.prediction, the same model as the plant):
 
     thrust(t): 0 -> T_1 (0.9 s ramp), T_1 held d_1, ramp to T_2, ..., T_K held d_K, ramp to 0
     minimize  sum_k d_k + eps |T|^2   over T_k in R^8 (all eight thrusters), d_k >= 0
@@ -22,9 +22,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..frames import rotation_from_euler
-from ..params import VehicleParams
-from ..prediction import NP, LinearThrustInput, PredictionModel
+from ..dynamics.frames import rotation_from_euler
+from ..dynamics.params import VehicleParams
+from ..dynamics.prediction import NP, LinearThrustInput, PredictionModel
 from ..solver_output import captured
 from .segments import PlanInfeasible
 from .time_law import JUNCTION_S

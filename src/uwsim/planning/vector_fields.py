@@ -12,7 +12,7 @@ rad/s at unit parameter speed). For such fields eq. 18 gives the covariant deriv
 
     nabla_V V = G^-1 C(V) V = (M^-1 (Omega x M nu), J^-1 (Omega x J Omega + nu x M nu))
 
-(the second form for G = diag(M, J)); ``uwsim.hydro.coriolis_force`` computes ``C(V) V``
+(the second form for G = diag(M, J)); ``uwsim.dynamics.terms.coriolis_force`` computes ``C(V) V``
 for any symmetric G (Kirchhoff's form). V is a decoupling vector field (Definition 4.1)
 if and only if V and nabla_V V both lie in the span of the input vector fields (Bullo and
 Lewis 2005, quoted in §4.1), i.e. G V and C(V) V both lie in the span of the wrenches
@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..hydro import coriolis_force
+from ..dynamics.terms import coriolis_force
 
 AXES = ("surge", "sway", "heave", "roll", "pitch", "yaw")
 """Names of the six pure motions I^-1_1 .. I^-1_6 (body axes, FRD)."""
@@ -38,7 +38,7 @@ def input_vector_fields(G: np.ndarray, B_wrench: np.ndarray) -> np.ndarray:
 
 def covariant_derivative(G: np.ndarray, V_b: np.ndarray) -> np.ndarray:
     """nabla_V V of the left-invariant vector field V (a body twist), seed 002 eq. 18."""
-    return np.linalg.solve(G, coriolis_force(G, np.asarray(V_b, float)))
+    return np.linalg.solve(G, np.asarray(coriolis_force(G, np.asarray(V_b, float)), dtype=float).ravel())
 
 
 def span_residual(basis: np.ndarray, v: np.ndarray) -> float:

@@ -27,23 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import frames
-
-
-@dataclass(frozen=True)
-class Geom:
-    """A primitive in its parent's frame (FRD for the vehicle, NED for the world).
-
-    kind: "box" (size = half extents), "sphere" ([radius]), "cylinder" and
-    "capsule" ([radius, half length] along the local z axis).
-    """
-
-    name: str
-    kind: str
-    size: tuple
-    pos: np.ndarray
-    R: np.ndarray
-    rgba: tuple = (0.8, 0.8, 0.8, 1.0)
+from ..dynamics import frames
+from ..plant.geoms import Geom
 
 
 @dataclass
@@ -300,7 +285,7 @@ class McapRecorder:
             "cost": None if not math.isfinite(r.cost) else r.cost,
             "predicted_eta": _list(r.predicted_eta), "extra": r.controller_extra})
         if r.navigation is not None:
-            from .navigation.records import log_mcap
+            from ..navigation.records import log_mcap
 
             log_mcap(self, r.t, r.navigation)
 
@@ -502,7 +487,7 @@ class RerunRecorder:
                 row(f"plots/actuators/actual/{name}", rr.Scalars, t, wall, scalars=(float(a),))
         row("plots/controller/solve_time_ms", rr.Scalars, t, wall, scalars=(1e3 * r.solve_time,))
         if r.navigation is not None:
-            from .navigation.records import log_rerun
+            from ..navigation.records import log_rerun
 
             log_rerun(row, rr, t, wall, r.navigation)
         self._steps += 1

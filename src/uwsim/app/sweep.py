@@ -35,8 +35,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from .config import read_toml
-from .errors import ConfigError
+from ..config import read_toml
+from ..errors import ConfigError
 
 SWEEP_KEYS = {"scenario", "duration", "replicates", "records", "grid", "points", "description"}
 FINISHED = ("completed", "diverged", "controller_error", "error")
@@ -119,7 +119,7 @@ def load_sweep(path: str | Path) -> Sweep:
 
     path = Path(path)
     if not path.exists() and path.suffix != ".toml":  # a shipped sweep by name: "seed003_horizon"
-        from .catalog import data_dir
+        from ..catalog import data_dir
 
         shipped = data_dir("sweeps") / f"{path}.toml"
         path = shipped if shipped.is_file() else path

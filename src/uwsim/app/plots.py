@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .frames import wrap_angle
+from ..dynamics.frames import wrap_angle
 
 
 def write_plots(out_dir: Path, rows: list, targets: list, scenario=None) -> list[Path]:
@@ -71,7 +71,7 @@ def _controller_settings(scenario):
     if scenario is None:
         return None
     try:
-        from .controllers import load_controller_config
+        from ..controllers import load_controller_config
 
         _, settings = load_controller_config(scenario.control.controller, scenario.control.settings,
                                              file=None, field="control")
@@ -229,7 +229,7 @@ def _pad_flat_axis(ax, values: np.ndarray, half_span: float) -> None:
 
 def _actuator_units(run: _Series):
     """Per actuator: (label unit, scale to that unit, limits in command units or None)."""
-    from .actuators import actuator_set_for
+    from ..plant.actuators import actuator_set_for
 
     acts = None
     if run.scenario is not None:

@@ -26,16 +26,18 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, frames
-from .controllers import Command, ControlContext, ControllerInfo, Target, make_controller
-from .currents import (ConstantCurrent, CurrentModel, FieldCurrent, GaussMarkovChannel,
+from .. import __version__
+from ..dynamics import frames
+from ..controllers import Command, ControlContext, ControllerInfo, Target, make_controller
+from ..dynamics.currents import (ConstantCurrent, CurrentModel, FieldCurrent, GaussMarkovChannel,
                        GaussMarkovCurrent)
-from .errors import ConfigError, SimulationDiverged, UwsimError
+from ..errors import ConfigError, SimulationDiverged, UwsimError
+from ..plant.geoms import Geom
+from .recording import McapRecorder, RerunRecorder, SceneDescription, StepRecord, finite_or_null
 from .metrics import MissionMetrics
-from .recording import Geom, McapRecorder, RerunRecorder, SceneDescription, StepRecord, finite_or_null
 from .runfolder import RunFolder, claim_run_folder, write_json_atomic
 from .scenario import CurrentSpec, Scenario
-from .simulator import Simulator
+from ..plant.simulator import Simulator
 from .world import compose_scene, ships_positions_ne
 
 
@@ -109,7 +111,7 @@ class Run:
         # --- navigation hook (uwsim.navigation): sensors, filter, the controller's input ---
         self.navigation = None
         if s.navigation is not None:
-            from .navigation.loop import Navigation
+            from ..navigation.loop import Navigation
 
             self.navigation = Navigation(s, self.sim)
         self.mission = MissionMetrics([w.position for w in s.waypoints], [w.tolerance for w in s.waypoints])
@@ -252,7 +254,7 @@ class Run:
         except Exception as exc:  # the records are closed already: say what failed, keep the run's status
             return {"written": [], "error": f"{type(exc).__name__}: {exc}"}
         if self.navigation is not None:  # --- navigation hook ---
-            from .navigation.plots import write_navigation_plot
+            from ..navigation.plots import write_navigation_plot
 
             try:
                 written.append(write_navigation_plot(self.out_dir, self.navigation.history))
@@ -363,7 +365,7 @@ class Run:
                 "fallbacks": stats["fallbacks"],
                 "statuses": stats["controller_statuses"],
             },
-            **self.mission.result(),  # seed 003's metrics (uwsim.metrics)
+            **self.mission.result(),  # seed 003's metrics (uwsim.app.metrics)
         }
         plan_metrics = getattr(self.controller, "summary_metrics", dict)()  # e.g. the plan controller's
         if plan_metrics:
@@ -518,5 +520,5 @@ def run_scenario(scenario: Scenario, out_dir: Path, *, source: str = "", progres
     ``folder``: ``out_dir`` already claimed (``runfolder.claim_run_folder``); claimed here when None.
     """
     if not isinstance(scenario, Scenario):
-        raise ConfigError("expected a uwsim.scenario.Scenario", field="scenario")
+        raise ConfigError("expected a uwsim.app.scenario.Scenario", field="scenario")
     return Run(scenario, out_dir, source=source, progress=progress).execute(folder)

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from . import frames
-from .errors import ConfigError, UwsimError
+from ..dynamics import frames
+from ..errors import ConfigError, UwsimError
 
 CAMERAS = ("chase", "overview")
 WATER_RGB = (0.05, 0.28, 0.36)

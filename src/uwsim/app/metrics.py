@@ -29,7 +29,7 @@ from collections import deque
 
 import numpy as np
 
-from .frames import wrap_angle
+from ..dynamics.frames import wrap_angle
 
 
 def distance_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:

@@ -20,8 +20,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from . import frames
-from .errors import ConfigError
+from ..dynamics import frames
+from ..errors import ConfigError
 
 LAYOUTS = ("both", "chase", "overview")
 """``both``: the chase camera left, the overview right, each half the width."""
@@ -69,7 +69,7 @@ def read_records(mcap_path: Path) -> RunRecords:
 
 
 def _scenario_of(run_dir: Path):
-    from .config import load_typed
+    from ..config import load_typed
     from .scenario import Scenario
 
     summary_path = run_dir / "summary.json"
@@ -100,7 +100,7 @@ class _Replay:
     def __init__(self, scenario, records: RunRecords, width: int, height: int, layout: str):
         from .render import FrameRenderer
         from .runner import current_from_spec
-        from .simulator import Simulator
+        from ..plant.simulator import Simulator
         from .world import compose_scene
 
         xml, self.ships = compose_scene(scenario)
