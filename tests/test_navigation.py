@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from uwsim import frames, hydro
+from uwsim.dynamics import fossen, frames
 from uwsim.errors import ConfigError
 from uwsim.navigation.ekf import ErrorStateEkf, FilterNoise, exp_so3, heading_jacobian, log_so3
 from uwsim.navigation.loop import initial_attitude_sigma
@@ -44,7 +44,7 @@ def test_accelerometer_at_rest_reads_reaction_to_gravity(vehicle):
     sim.reset(eta, np.zeros(6))
     R = frames.rotation_from_euler(*eta[3:])
     p = sim.params
-    sim.apply_body_wrench(-hydro.restoring_wrench(p.W, p.B, p.r_g, p.r_b, R))
+    sim.apply_body_wrench(fossen.restoring_forces(p.W, p.B, p.r_g, p.r_b, R))  # holds off -g(eta)
     truth = truth_sample(sim, seabed_depth_n(sim.model))
     assert np.abs(sim.acceleration_b).max() < 1e-9  # the precondition: really at rest
     np.testing.assert_allclose(truth.f_b, -R.T @ np.array([0.0, 0.0, p.g]), atol=1e-9)
