@@ -86,65 +86,32 @@ def _or_empty(a):
     return () if a is None else a
 
 
-def _axis_angle(axis, angle: float) -> np.ndarray:
-    """Rotation matrix of ``angle`` (rad) about the unit vector ``axis`` (Rodrigues)."""
-    K = frames.skew(np.asarray(axis, dtype=float))
-    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * K @ K
-
-
-def _list(a):
-    return None if a is None else np.asarray(a, dtype=float).tolist()
-
-
 # --------------------------------------------------------------------- MCAP
+_SCHEMA_DIR = Path(__file__).with_name("foxglove_schemas")
+
+
+def _official_schema(name: str) -> dict:
+    """Foxglove's official JSON schema of ``foxglove.<name>``, vendored from ``@foxglove/schemas``
+    (``foxglove_schemas/README.md`` says which version and how)."""
+    return json.loads((_SCHEMA_DIR / f"{name}.json").read_text())
+
+
+FOXGLOVE_SCHEMAS = {f"foxglove.{name}": _official_schema(name)
+                    for name in ("FrameTransforms", "PoseInFrame", "SceneUpdate")}
+"""Foxglove's own JSON schemas, as embedded in run.mcap."""
+
 _TIME = {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}}
-_VEC3 = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
-_QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
-_POSE = {"type": "object", "properties": {"position": _VEC3, "orientation": _QUAT}}
-_COLOR = {"type": "object", "properties": {k: {"type": "number"} for k in "rgba"}}
-_PRIM = {"type": "object", "properties": {"pose": _POSE, "size": _VEC3, "color": _COLOR}}
-
-FOXGLOVE_SCHEMAS = {
-    "foxglove.FrameTransform": {
-        "title": "foxglove.FrameTransform", "type": "object",
-        "properties": {"timestamp": _TIME, "parent_frame_id": {"type": "string"},
-                       "child_frame_id": {"type": "string"}, "translation": _VEC3, "rotation": _QUAT},
-    },
-    "foxglove.PoseInFrame": {
-        "title": "foxglove.PoseInFrame", "type": "object",
-        "properties": {"timestamp": _TIME, "frame_id": {"type": "string"}, "pose": _POSE},
-    },
-    "foxglove.SceneUpdate": {
-        "title": "foxglove.SceneUpdate", "type": "object",
-        "properties": {
-            "deletions": {"type": "array", "items": {"type": "object"}},
-            "entities": {"type": "array", "items": {"type": "object", "properties": {
-                "timestamp": _TIME, "frame_id": {"type": "string"}, "id": {"type": "string"},
-                "lifetime": _TIME, "frame_locked": {"type": "boolean"},
-                "metadata": {"type": "array", "items": {"type": "object"}},
-                "arrows": {"type": "array", "items": {"type": "object"}},
-                "cubes": {"type": "array", "items": _PRIM},
-                "spheres": {"type": "array", "items": _PRIM},
-                "cylinders": {"type": "array", "items": _PRIM},
-                "lines": {"type": "array", "items": {"type": "object"}},
-                "triangles": {"type": "array", "items": {"type": "object"}},
-                "texts": {"type": "array", "items": {"type": "object"}},
-                "models": {"type": "array", "items": {"type": "object"}},
-            }}},
-        },
-    },
-}
-
 _NUM_ARRAY = {"type": "array", "items": {"type": "number"}}
 UWSIM_SCHEMAS = {
     "uwsim.State": {"title": "uwsim.State", "type": "object", "description":
-                    "eta = [x, y, z (m, NED), phi, theta, psi (rad)]; nu, nu_r = [u, v, w (m/s), p, q, r (rad/s)], "
-                    "body FRD; nu_r relative to the water",
+                    "t: sim time (s); eta = [x, y, z (m, NED), phi, theta, psi (rad)]; nu, nu_r = [u, v, w (m/s), "
+                    "p, q, r (rad/s)], body FRD; nu_r relative to the water",
                     "properties": {"timestamp": _TIME, "t": {"type": "number"}, "eta": _NUM_ARRAY,
                                    "nu": _NUM_ARRAY, "nu_r": _NUM_ARRAY}},
     "uwsim.Actuators": {"title": "uwsim.Actuators", "type": "object", "description":
-                        "actuator commands and actual values, in the order of 'names' (N or rad)",
-                        "properties": {"timestamp": _TIME, "names": {"type": "array", "items": {"type": "string"}},
+                        "t: sim time (s); actuator commands and actual values, in the order of 'names' (N or rad)",
+                        "properties": {"timestamp": _TIME, "t": {"type": "number"},
+                                       "names": {"type": "array", "items": {"type": "string"}},
                                        "command": _NUM_ARRAY, "actual": _NUM_ARRAY}},
     "uwsim.Wrench": {"title": "uwsim.Wrench", "type": "object", "description":
                      "applied body wrench [X, Y, Z (N), K, M, N (N m)], FRD, about the body origin",
@@ -153,18 +120,20 @@ UWSIM_SCHEMAS = {
                       "water velocity at the vehicle (m/s, NED)",
                       "properties": {"timestamp": _TIME, "velocity_ned": _NUM_ARRAY}},
     "uwsim.ControllerInfo": {"title": "uwsim.ControllerInfo", "type": "object", "description":
-                             "status, solve time (s), cost, predicted poses (rows of eta), and extra "
-                             "details (e.g. allocation_unmet: wrench components the allocator could not meet)",
-                             "properties": {"timestamp": _TIME, "status": {"type": "string"},
+                             "t: sim time (s); status, solve time (s), cost, predicted poses (rows of eta), and "
+                             "extra details (e.g. allocation_unmet: wrench components the allocator could not meet)",
+                             "properties": {"timestamp": _TIME, "t": {"type": "number"}, "status": {"type": "string"},
                                             "solve_time": {"type": "number"}, "cost": {"type": ["number", "null"]},
                                             "predicted_eta": {"type": ["array", "null"]},
                                             "extra": {"type": "object"}}},
 }
 
 TOPICS = {
-    "/tf": "foxglove.FrameTransform",
+    "/tf": "foxglove.FrameTransforms",
     "/vehicle/pose": "foxglove.PoseInFrame",
     "/scene": "foxglove.SceneUpdate",
+    "/scene/trail": "foxglove.SceneUpdate",
+    "/scene/prediction": "foxglove.SceneUpdate",
     "/uwsim/state": "uwsim.State",
     "/uwsim/actuators": "uwsim.Actuators",
     "/uwsim/wrench": "uwsim.Wrench",
@@ -173,8 +142,277 @@ TOPICS = {
 }
 """MCAP topic -> schema name."""
 
+TIME_MODES = ("sim", "wall")
+"""``[outputs] time``: stamps from 0 (sim time) or from the wall clock at the run's start plus sim time."""
 
-def _foxglove_primitives(geoms: list, t: float) -> dict:
+_PRIMITIVES = ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models")
+
+
+def _num(x: float) -> str:
+    """One number as JSON (null when not finite: JSON has no NaN)."""
+    x = float(x)
+    return repr(x) if math.isfinite(x) else "null"
+
+
+def _array(values: list) -> str:
+    """A JSON array of a list of Python floats (``repr`` of such a list is JSON unless it holds an
+    ``inf`` or a ``nan``, the only float reprs with an n)."""
+    text = repr(values)
+    return text if "n" not in text else "[" + ",".join(map(_num, values)) + "]"
+
+
+def _xyz(v) -> str:
+    """A JSON {x, y, z} of three Python floats."""
+    text = '{"x":%r,"y":%r,"z":%r}' % tuple(v)
+    return text if "n" not in text else '{"x":%s,"y":%s,"z":%s}' % tuple(map(_num, v))
+
+
+def _xyzw(q) -> str:
+    """A JSON quaternion {x, y, z, w} of four Python floats."""
+    text = '{"x":%r,"y":%r,"z":%r,"w":%r}' % tuple(q)
+    return text if "n" not in text else '{"x":%s,"y":%s,"z":%s,"w":%s}' % tuple(map(_num, q))
+
+
+def quat_from_euler(phi: float, theta: float, psi: float) -> tuple:
+    """(x, y, z, w) of R_nb = Rz(psi) Ry(theta) Rx(phi) (Fossen's ZYX Euler angles), closed form."""
+    cr, sr = math.cos(0.5 * phi), math.sin(0.5 * phi)
+    cp, sp = math.cos(0.5 * theta), math.sin(0.5 * theta)
+    cy, sy = math.cos(0.5 * psi), math.sin(0.5 * psi)
+    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy,
+            cr * cp * cy + sr * sp * sy)
+
+
+def _quat_axis_angle(axis, angle: float) -> tuple:
+    """(x, y, z, w) of a rotation by ``angle`` (rad) about the unit vector ``axis``."""
+    s = math.sin(0.5 * float(angle))
+    return (s * float(axis[0]), s * float(axis[1]), s * float(axis[2]), math.cos(0.5 * float(angle)))
+
+
+_WORLD_NED = (1.0, 0.0, 0.0, 0.0)  # world (z up) -> ned: half a turn about north
+_STAMP_MARK = "\u0000stamp"  # stands for a timestamp in a message serialised once, replaced at each publish
+_STAMP_MARK_JSON = json.dumps(_STAMP_MARK)
+_LINE_MARK = "\u0000line"  # stands for a line primitive written as JSON directly
+_IDENTITY_POSE = {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
+
+
+def _entity(ts: dict, frame_id: str, entity_id: str, frame_locked: bool, **primitives) -> dict:
+    """A foxglove.SceneEntity with every field the official schema requires (no lifetime limit)."""
+    entity = {"timestamp": ts, "frame_id": frame_id, "id": entity_id, "lifetime": {"sec": 0, "nsec": 0},
+              "frame_locked": frame_locked, "metadata": [], **{kind: [] for kind in _PRIMITIVES}}
+    entity.update(primitives)
+    return entity
+
+
+def _line_strip(points: list, rgba, thickness: float) -> dict:
+    """A foxglove.LinePrimitive (LINE_STRIP) through ``points`` ((x, y, z) tuples), in metres."""
+    return {"type": 0, "pose": _IDENTITY_POSE, "thickness": thickness, "scale_invariant": False,
+            "points": [{"x": p[0], "y": p[1], "z": p[2]} for p in points],
+            "color": dict(zip("rgba", map(float, rgba))), "colors": [], "indices": []}
+
+
+class McapRecorder:
+    """Streams StepRecords into an MCAP file through Foxglove's SDK writer (JSON messages, chunked).
+
+    Every control step writes one ``/tf`` message holding the whole transform tree (``world`` ->
+    ``ned`` -> ``base_link`` -> each fin, ``ned`` -> each ship), so a viewer opened at any point
+    of the file has it; ``/vehicle/pose``, and the ``uwsim.*`` topics; the predicted path, when
+    the controller has one, as a ``/scene/prediction`` line strip. Every ``scene_period`` seconds
+    of sim time (and at the first and last step) the scene (``/scene``: vehicle, fins, ships in
+    their own moving frames, waypoints, obstacles) and the trail so far (``/scene/trail``, a line
+    strip of at most ``trail_points`` points) are published again.
+
+    Stamps (MCAP log times and each message's ``timestamp``) are sim time, or with ``time="wall"``
+    the wall clock at the recorder's start plus sim time (Foxglove then shows the run's date);
+    ``uwsim.*`` messages also carry sim time itself in ``t``. Chunks of ``chunk_size`` bytes
+    (before compression) reach the file as each fills: a run killed outright keeps every complete
+    chunk (``uwsim repair`` indexes them).
+    """
+
+    chunk_size = 64 * 1024  # about 4 s of sim of the LAUV scenario
+    scene_period = 1.0  # s of sim time between republished scenes and trails
+    trail_points = 2000  # the trail keeps every point until then, then every second one, and so on
+
+    def __init__(self, path: Path, scene: SceneDescription, *, time_mode: str = "sim"):
+        import foxglove
+        from foxglove.mcap import MCAPCompression, MCAPWriteOptions
+
+        if time_mode not in TIME_MODES:
+            raise ValueError(f"time_mode: expected one of {TIME_MODES}, found {time_mode!r}")
+        self._foxglove = foxglove
+        self._context = foxglove.Context()
+        options = MCAPWriteOptions(chunk_size=self.chunk_size, compression=MCAPCompression.Zstd,
+                                   compression_threads=0)
+        self._writer = foxglove.open_mcap(Path(path), allow_overwrite=True, context=self._context,
+                                          writer_options=options)
+        self._origin_ns = time.time_ns() if time_mode == "wall" else 0
+        self._channels, self.counts = {}, {}
+        for topic, name in TOPICS.items():
+            self.add_topic(topic, name, (FOXGLOVE_SCHEMAS | UWSIM_SCHEMAS)[name])
+        self._scene = scene
+        self._fins = [(name, _floats(pivot), _floats(axis)) for name, _, pivot, axis in scene.fins]
+        self._names = {"world": '"world"', "ned": '"ned"', "base_link": '"base_link"'}
+        self._actuator_names: tuple = (None, "[]")  # (names, their JSON), cached
+        self._trail: list = []
+        self._trail_stride, self._trail_seen, self._trail_published = 1, 0, 0
+        self._next_scene, self._last_t = -math.inf, 0.0
+        self._scene_json: str | None = None  # /scene serialised once, with _STAMP_MARK for its stamps
+
+    # --- stamps and writing
+    def _ns(self, t: float) -> int:
+        return self._origin_ns + round(t * 1e9)
+
+    def stamp(self, t: float) -> dict:
+        """The ``timestamp`` of a message at sim time ``t`` (s), as this recorder stamps them."""
+        sec, nsec = divmod(self._ns(t), 1_000_000_000)
+        return {"sec": sec, "nsec": nsec}
+
+    def _put(self, topic: str, ns: int, data: str) -> None:
+        self._channels[topic].log(data.encode(), log_time=ns)
+        self.counts[topic] += 1
+
+    def _write(self, topic: str, t: float, msg: dict) -> None:
+        """One message (a dict) at sim time ``t``; non-finite numbers become null."""
+        try:
+            data = json.dumps(msg, allow_nan=False, default=_json_default)
+        except ValueError:  # NaN or infinity somewhere: JSON has no such numbers, write null
+            data = json.dumps(finite_or_null(msg), allow_nan=False, default=_json_default)
+        self._put(topic, self._ns(t), data)
+
+    def add_topic(self, topic: str, schema_name: str, schema: dict) -> None:
+        """Register one more topic and its JSON schema (uwsim.navigation's sensors)."""
+        if topic in self._channels:
+            return
+        fg = self._foxglove
+        self._channels[topic] = fg.Channel(topic, message_encoding="json", context=self._context,
+                                           schema=fg.Schema(name=schema_name, encoding="jsonschema",
+                                                            data=json.dumps(schema).encode()))
+        self.counts[topic] = 0
+
+    def _frame(self, name: str) -> str:
+        quoted = self._names.get(name)
+        if quoted is None:
+            quoted = self._names[name] = json.dumps(name)
+        return quoted
+
+    # --- one control step
+    def log(self, r: StepRecord):
+        ns = self._ns(r.t)
+        sec, nsec = divmod(ns, 1_000_000_000)
+        ts = '{"sec":%d,"nsec":%d}' % (sec, nsec)
+        p = np.asarray(r.eta[:3], dtype=float).tolist()
+        q = quat_from_euler(*np.asarray(r.eta[3:], dtype=float).tolist())
+        self._put("/tf", ns, self._transforms(ts, r, p, q))
+        self._put("/vehicle/pose", ns, '{"timestamp":%s,"frame_id":"ned","pose":{"position":%s,"orientation":%s}}'
+                  % (ts, _xyz(p), _xyzw(q)))
+        self._put("/uwsim/state", ns, '{"timestamp":%s,"t":%s,"eta":%s,"nu":%s,"nu_r":%s}' % (
+            ts, _num(float(r.t)), _array(_floats(r.eta)), _array(_floats(r.nu)), _array(_floats(r.nu_r))))
+        self._put("/uwsim/actuators", ns, '{"timestamp":%s,"t":%s,"names":%s,"command":%s,"actual":%s}' % (
+            ts, _num(float(r.t)), self._names_json(r.actuator_names), _array(_floats(r.actuator_command)),
+            _array(_floats(r.actuator_actual))))
+        self._put("/uwsim/wrench", ns, '{"timestamp":%s,"wrench":%s}' % (ts, _array(_floats(r.wrench_b))))
+        self._put("/uwsim/current", ns, '{"timestamp":%s,"velocity_ned":%s}' % (ts, _array(_floats(r.current_n))))
+        self._put("/uwsim/controller", ns, self._controller(ts, r))
+        self._add_to_trail(p)
+        if r.predicted_eta is not None and len(r.predicted_eta):
+            points = np.asarray(r.predicted_eta, dtype=float)[:, :3].tolist()
+            self._write("/scene/prediction", r.t, {"deletions": [], "entities": [_entity(
+                self.stamp(r.t), "ned", "prediction", False, lines=[_line_strip(points, (1.0, 0.3, 0.8, 1.0), 0.08)])]})
+        if r.t >= self._next_scene:
+            self._publish_scene(r.t)
+        self._last_t = r.t
+        if r.navigation is not None:
+            from ..navigation.records import log_mcap
+
+            log_mcap(self, r.t, r.navigation)
+
+    def _transforms(self, ts: str, r: StepRecord, p: list, q: tuple) -> str:
+        """The whole transform tree at one step, as a foxglove.FrameTransforms message."""
+        frame = self._frame
+        tf = '{"timestamp":%s,"parent_frame_id":%s,"child_frame_id":%s,"translation":%s,"rotation":%s}'
+        out = [tf % (ts, frame("world"), frame("ned"), _xyz((0.0, 0.0, 0.0)), _xyzw(_WORLD_NED)),
+               tf % (ts, frame("ned"), frame("base_link"), _xyz(p), _xyzw(q))]
+        for (name, pivot, axis), delta in zip(self._fins, _or_empty(r.fin_angles)):
+            out.append(tf % (ts, frame("base_link"), frame(name), _xyz(pivot), _xyzw(_quat_axis_angle(axis, delta))))
+        for name, (p_n, psi) in r.ships.items():
+            out.append(tf % (ts, frame("ned"), frame(name), _xyz(_floats(p_n)),
+                             _xyzw(quat_from_euler(0.0, 0.0, float(psi)))))
+        return '{"transforms":[' + ",".join(out) + "]}"
+
+    def _names_json(self, names) -> str:
+        cached, text = self._actuator_names
+        if names != cached:
+            text = json.dumps(list(names))
+            self._actuator_names = (names, text)
+        return text
+
+    def _controller(self, ts: str, r: StepRecord) -> str:
+        predicted = ("null" if r.predicted_eta is None else
+                     "[" + ",".join(_array(row) for row in np.asarray(r.predicted_eta, dtype=float).tolist()) + "]")
+        try:
+            extra = json.dumps(r.controller_extra, allow_nan=False, default=_json_default)
+        except ValueError:  # a non-finite number: null
+            extra = json.dumps(finite_or_null(r.controller_extra), allow_nan=False, default=_json_default)
+        return ('{"timestamp":%s,"t":%s,"status":%s,"solve_time":%s,"cost":%s,"predicted_eta":%s,"extra":%s}'
+                % (ts, _num(float(r.t)), json.dumps(str(r.controller_status)), _num(float(r.solve_time)),
+                   _num(float(r.cost)), predicted, extra))
+
+    # --- the trail and the scene
+    def _add_to_trail(self, p: list) -> None:
+        """Every ``stride``-th position (as JSON); when ``trail_points`` are held, every second one is dropped."""
+        if self._trail_seen % self._trail_stride == 0 and all(map(math.isfinite, p)):
+            self._trail.append(_xyz(p))
+            if len(self._trail) >= self.trail_points:
+                self._trail = self._trail[::2]
+                self._trail_stride *= 2
+        self._trail_seen += 1
+
+    def _publish_scene(self, t: float) -> None:
+        """The scene and the trail so far, stamped ``t``; the next ones due ``scene_period`` later."""
+        if self._scene_json is None:
+            self._scene_json = json.dumps(self._scene_message(_STAMP_MARK), allow_nan=False, default=_json_default)
+        self._put("/scene", self._ns(t), self._scene_json.replace(_STAMP_MARK_JSON, json.dumps(self.stamp(t))))
+        self._publish_trail(t)
+        self._next_scene = t + self.scene_period
+
+    def _scene_message(self, ts) -> dict:
+        """The /scene message (what does not move, or moves with its frame), its entities stamped ``ts``."""
+        sc = self._scene
+        entities = [_entity(ts, "base_link", "vehicle", True, **_foxglove_primitives(sc.vehicle_geoms))]
+        world_geoms = list(sc.obstacles) + [
+            Geom(f"waypoint_{i}", "sphere", (0.3,), np.asarray(p), np.eye(3), (0.1, 0.8, 0.2, 1.0))
+            for i, p in enumerate(sc.waypoints_n)]
+        entities.append(_entity(ts, "ned", "world", False, **_foxglove_primitives(world_geoms)))
+        for name, geom, _, _ in sc.fins:
+            entities.append(_entity(ts, name, name, True, **_foxglove_primitives([geom])))
+        for name, geom in sc.ships:  # in the ship's own frame, which /tf moves every step
+            entities.append(_entity(ts, name, name, True, **_foxglove_primitives([geom])))
+        return {"deletions": [], "entities": entities}
+
+    def _publish_trail(self, t: float) -> None:
+        """The trail so far as one line strip (once it has two points)."""
+        if len(self._trail) >= 2:
+            line = ('{"type":0,"pose":%s,"thickness":0.05,"scale_invariant":false,"points":[%s],'
+                    '"color":{"r":1.0,"g":0.78,"b":0.0,"a":1.0},"colors":[],"indices":[]}'
+                    % (json.dumps(_IDENTITY_POSE), ",".join(self._trail)))
+            entity = json.dumps(_entity(self.stamp(t), "ned", "trail", False, lines=[_LINE_MARK]))
+            self._put("/scene/trail", self._ns(t),
+                      '{"deletions":[],"entities":[%s]}' % entity.replace(json.dumps(_LINE_MARK), line))
+        self._trail_published = self._trail_seen
+
+    def close(self):
+        try:
+            if self._trail_seen > self._trail_published:  # the end of the trail
+                self._publish_trail(self._last_t)
+        finally:
+            self._writer.close()
+
+
+def _floats(a) -> list:
+    """A vector as a list of Python floats (empty for None)."""
+    return [] if a is None else np.asarray(a, dtype=float).ravel().tolist()
+
+
+def _foxglove_primitives(geoms: list) -> dict:
     """Foxglove cubes, spheres and cylinders for a list of Geom (full sizes)."""
     out = {"cubes": [], "spheres": [], "cylinders": []}
     for g in geoms:
@@ -195,113 +433,6 @@ def _foxglove_primitives(geoms: list, t: float) -> dict:
                     out["spheres"].append({"pose": {"position": _vec(p), "orientation": _quat_xyzw(g.R)},
                                            "size": _vec([2 * r] * 3), "color": color})
     return out
-
-
-class McapRecorder:
-    """Streams StepRecords into an MCAP file (JSON encoding, chunked).
-
-    Chunks of ``chunk_size`` bytes (before compression) reach the file as each fills: a run killed
-    outright keeps every complete chunk (``uwsim repair`` indexes them) and loses at most the last.
-    """
-
-    chunk_size = 64 * 1024  # about 4 s of sim of the LAUV scenario (mcap's default 1 MiB: about 60 s)
-
-    def __init__(self, path: Path, scene: SceneDescription):
-        from mcap.writer import Writer
-
-        self._file = open(path, "wb")
-        self._writer = Writer(self._file, chunk_size=self.chunk_size)
-        self._writer.start(profile="", library="uwsim")
-        schema_ids = {}
-        for name, schema in (FOXGLOVE_SCHEMAS | UWSIM_SCHEMAS).items():
-            schema_ids[name] = self._writer.register_schema(name=name, encoding="jsonschema",
-                                                            data=json.dumps(schema).encode())
-        self._channels = {topic: self._writer.register_channel(topic=topic, message_encoding="json",
-                                                               schema_id=schema_ids[name])
-                          for topic, name in TOPICS.items()}
-        self.counts = {topic: 0 for topic in TOPICS}
-        self._scene = scene
-        self._scene_written = False
-
-    def _write(self, topic: str, t: float, msg: dict):
-        ns = int(round(t * 1e9))
-        try:
-            data = json.dumps(msg, allow_nan=False, default=_json_default)
-        except ValueError:  # NaN or infinity somewhere: JSON has no such numbers, write null
-            data = json.dumps(finite_or_null(msg), allow_nan=False, default=_json_default)
-        self._writer.add_message(self._channels[topic], log_time=ns, publish_time=ns, data=data.encode())
-        self.counts[topic] += 1
-
-    def _write_scene(self, t: float):
-        ts = _stamp(t)
-        sc = self._scene
-        self._write("/tf", t, {"timestamp": ts, "parent_frame_id": "world", "child_frame_id": "ned",
-                               "translation": _vec([0, 0, 0]), "rotation": {"x": 1.0, "y": 0.0, "z": 0.0, "w": 0.0}})
-        entities = [{"timestamp": ts, "frame_id": "base_link", "id": "vehicle", "lifetime": _stamp(0),
-                     "frame_locked": True, "metadata": [], "arrows": [], "lines": [], "triangles": [],
-                     "texts": [], "models": [], **_foxglove_primitives(sc.vehicle_geoms, t)}]
-        world_geoms = list(sc.obstacles) + [
-            Geom(f"waypoint_{i}", "sphere", (0.3,), np.asarray(p), np.eye(3), (0.1, 0.8, 0.2, 1.0))
-            for i, p in enumerate(sc.waypoints_n)]
-        entities.append({"timestamp": ts, "frame_id": "ned", "id": "world", "lifetime": _stamp(0),
-                         "frame_locked": False, "metadata": [], "arrows": [], "lines": [], "triangles": [],
-                         "texts": [], "models": [], **_foxglove_primitives(world_geoms, t)})
-        for name, geom, _, _ in sc.fins:
-            entities.append({"timestamp": ts, "frame_id": name, "id": name, "lifetime": _stamp(0),
-                             "frame_locked": True, "metadata": [], "arrows": [], "lines": [], "triangles": [],
-                             "texts": [], "models": [], **_foxglove_primitives([geom], t)})
-        for name, geom in sc.ships:
-            entities.append({"timestamp": ts, "frame_id": name, "id": name, "lifetime": _stamp(0),
-                             "frame_locked": True, "metadata": [], "arrows": [], "lines": [], "triangles": [],
-                             "texts": [], "models": [], **_foxglove_primitives([geom], t)})
-        self._write("/scene", t, {"deletions": [], "entities": entities})
-
-    def log(self, r: StepRecord):
-        if not self._scene_written:
-            self._write_scene(r.t)
-            self._scene_written = True
-        ts = _stamp(r.t)
-        R_nb = frames.rotation_from_euler(*r.eta[3:])
-        self._write("/tf", r.t, {"timestamp": ts, "parent_frame_id": "ned", "child_frame_id": "base_link",
-                                 "translation": _vec(r.eta[:3]), "rotation": _quat_xyzw(R_nb)})
-        for (name, _, pivot, axis), delta in zip(self._scene.fins, _or_empty(r.fin_angles)):
-            self._write("/tf", r.t, {"timestamp": ts, "parent_frame_id": "base_link", "child_frame_id": name,
-                                     "translation": _vec(pivot), "rotation": _quat_xyzw(_axis_angle(axis, delta))})
-        for name, (p_n, psi) in r.ships.items():
-            self._write("/tf", r.t, {"timestamp": ts, "parent_frame_id": "ned", "child_frame_id": name,
-                                     "translation": _vec(p_n),
-                                     "rotation": _quat_xyzw(frames.rotation_from_euler(0, 0, psi))})
-        self._write("/vehicle/pose", r.t, {"timestamp": ts, "frame_id": "ned", "pose": {
-            "position": _vec(r.eta[:3]), "orientation": _quat_xyzw(R_nb)}})
-        self._write("/uwsim/state", r.t, {"timestamp": ts, "t": r.t, "eta": _list(r.eta), "nu": _list(r.nu),
-                                          "nu_r": _list(r.nu_r)})
-        self._write("/uwsim/actuators", r.t, {"timestamp": ts, "names": list(r.actuator_names),
-                                              "command": _list(r.actuator_command) or [],
-                                              "actual": _list(r.actuator_actual) or []})
-        self._write("/uwsim/wrench", r.t, {"timestamp": ts, "wrench": _list(r.wrench_b)})
-        self._write("/uwsim/current", r.t, {"timestamp": ts, "velocity_ned": _list(r.current_n)})
-        self._write("/uwsim/controller", r.t, {
-            "timestamp": ts, "status": r.controller_status, "solve_time": r.solve_time,
-            "cost": None if not math.isfinite(r.cost) else r.cost,
-            "predicted_eta": _list(r.predicted_eta), "extra": r.controller_extra})
-        if r.navigation is not None:
-            from ..navigation.records import log_mcap
-
-            log_mcap(self, r.t, r.navigation)
-
-    def add_topic(self, topic: str, schema_name: str, schema: dict) -> None:
-        """Register one more topic and its JSON schema (uwsim.navigation's sensors)."""
-        if topic in self._channels:
-            return
-        schema_id = self._writer.register_schema(name=schema_name, encoding="jsonschema",
-                                                 data=json.dumps(schema).encode())
-        self._channels[topic] = self._writer.register_channel(topic=topic, message_encoding="json",
-                                                              schema_id=schema_id)
-        self.counts[topic] = 0
-
-    def close(self):
-        self._writer.finish()
-        self._file.close()
 
 
 def finite_or_null(x):
@@ -328,12 +459,12 @@ def _json_default(x):
 # -------------------------------------------------------------------- Rerun
 _WIDTH = {"translation": 3, "quaternion": 4, "positions": 3, "origins": 3, "vectors": 3, "strips": 3,
           "colors": 3, "radii": 1, "scalars": 1}
-"""Numbers per element of each component field the recorder sends (a strip's element is a point)."""
+"""Numbers per element of each component field of :meth:`RerunRecorder.row` (a strip's element is a point)."""
 
 
 class _Rows:
     """The rows of one entity not yet sent: sim and wall time stamps (ns), and per component field its
-    numbers, flat, with how many elements each row has (about 2 KB a control step in all)."""
+    numbers, flat, with how many elements each row has."""
 
     __slots__ = ("archetype", "fields", "t", "wall")
 
@@ -355,18 +486,94 @@ class _Rows:
         return out
 
 
-class RerunRecorder:
-    """Streams StepRecords into a Rerun .rrd file (NED view, sim_time timeline).
+def quats_from_euler(euler: np.ndarray) -> np.ndarray:
+    """(K, 4) quaternions x, y, z, w of (K, 3) ZYX Euler angles (phi, theta, psi), vectorized."""
+    c, s = np.cos(0.5 * euler), np.sin(0.5 * euler)
+    cr, cp, cy, sr, sp, sy = c[:, 0], c[:, 1], c[:, 2], s[:, 0], s[:, 1], s[:, 2]
+    return np.stack([sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy,
+                     cr * cp * cy + sr * sp * sy], axis=1)
 
-    The time-varying rows wait here as plain numbers (about 2 KB a control step) and go out as
-    columns, one chunk per entity, every ``flush_steps`` control steps or ``flush_seconds`` of wall
-    time, whichever comes first, and at ``close``. Each row carries the same components and the same
-    ``sim_time`` and ``log_time`` stamps as a ``log`` call would give it; only the chunking differs.
-    The reason: the file sink keeps an index entry (about 2 KiB) per chunk in memory until it
-    writes the file's footer at the end, and logging row by row lets Rerun's batcher cut a chunk
-    per entity every 200 ms of wall time (about 40 entities here), so memory grew with the wall
-    time a run took: 1-3 MiB per simulated minute at 10-20x real time. Holding longer in Rerun's
-    batcher instead costs about 3 KiB per pending row.
+
+def _quats_axis_angle(axis, angles: np.ndarray) -> np.ndarray:
+    """(K, 4) quaternions x, y, z, w of rotations by ``angles`` (rad) about the unit vector ``axis``."""
+    half = 0.5 * np.asarray(angles, dtype=float)
+    return np.column_stack([np.outer(np.sin(half), np.asarray(axis, dtype=float)), np.cos(half)])
+
+
+def _wrap_deg(angles: np.ndarray) -> np.ndarray:
+    """Angles (rad) wrapped to [-180, 180) degrees."""
+    return (np.degrees(angles) + 180.0) % 360.0 - 180.0
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """Where each quantity sits in a step's row of numbers (fixed for a run at its first step)."""
+
+    actuators: tuple  # actuator names
+    n_fins: int
+    n_thrust: int
+    ships: tuple  # ship names, in the scene's order
+
+    @property
+    def n_act(self) -> int:
+        return len(self.actuators)
+
+    @property
+    def width(self) -> int:
+        return 22 + 2 * self.n_act + self.n_fins + self.n_thrust + 4 * len(self.ships)
+
+    def slices(self) -> dict:
+        """Name -> slice of a row: eta, nu, wrench, current, solve, command, actual, fins, thrust, ships."""
+        sizes = (("eta", 6), ("nu", 6), ("wrench", 6), ("current", 3), ("solve", 1), ("command", self.n_act),
+                 ("actual", self.n_act), ("fins", self.n_fins), ("thrust", self.n_thrust),
+                 ("ships", 4 * len(self.ships)))
+        out, i = {}, 0
+        for name, n in sizes:
+            out[name] = slice(i, i + n)
+            i += n
+        return out
+
+
+def default_blueprint(scene: SceneDescription):
+    """The Rerun blueprint of a run: the 3D scene (whole, and following the vehicle in its body frame)
+    and one time-series view per unit: position (m), attitude (deg, wrapped), velocity (m/s), rates
+    (deg/s), force (N), moment (N m), the actuators (commands and outputs; fins in deg) and the solve
+    time (ms)."""
+    import rerun.blueprint as rrb
+
+    history = rrb.VisibleTimeRange("sim_time", start=rrb.TimeRangeBoundary.infinite(),
+                                   end=rrb.TimeRangeBoundary.cursor_relative())
+    # the trail shows all history up to the time cursor; everything else shows the latest
+    trail = {"world/trail": rrb.archetypes.VisibleTimeRanges([history])}
+    views = [rrb.TimeSeriesView(origin=origin, name=name) for origin, name in (
+        ("plots/eta", "position (m, NED)"), ("plots/attitude_deg", "attitude (deg)"),
+        ("plots/nu", "velocity (m/s, body)"), ("plots/rates_deg", "angular rates (deg/s)"),
+        ("plots/wrench/force", "force (N, body)"), ("plots/wrench/moment", "moment (N m, body)"))]
+    fins = [name for name, _, _, _ in scene.fins]
+    thrusters = [name for name, _, _ in scene.thrusters]
+    for names, title in ((thrusters, "thrusters: command and output (N; rotor: rad/s)"),
+                         (fins, "fins: command and output (deg)")):
+        if names:
+            views.append(rrb.TimeSeriesView(origin="plots/actuators", name=title, contents=[
+                f"$origin/{kind}/{n}" for n in names for kind in ("command", "actual")]))
+    views.append(rrb.TimeSeriesView(origin="plots/controller", name="controller solve time (ms)"))
+    return rrb.Blueprint(rrb.Horizontal(
+        rrb.Vertical(rrb.Spatial3DView(origin="world", name="3D (NED)", overrides=trail),
+                     rrb.Spatial3DView(origin="world/vehicle", contents=["/world/**"], name="following the vehicle",
+                                       overrides=trail)),
+        rrb.Grid(*views), column_shares=[2, 3]))
+
+
+class RerunRecorder:
+    """Streams StepRecords into a Rerun .rrd file (NED view, ``sim_time`` and ``log_time`` timelines).
+
+    Each control step is kept as one row of plain numbers (its layout, :class:`_Layout`, fixed at
+    the first step) and the rows go out as whole columns, one chunk per entity, every
+    ``flush_steps`` control steps or ``flush_seconds`` of wall time, whichever comes first, and at
+    ``close``: quaternions, degrees and arrows are computed per column, so a step costs a few list
+    operations. The reason for chunks this large: the file sink keeps an index entry (about 2 KiB)
+    per chunk in memory until it writes the file's footer, so many small chunks made memory grow with
+    the wall time a run took. Other callers (uwsim.navigation) add rows through :meth:`row`.
     """
 
     flush_steps = 1200  # rows per entity in a chunk: 2 min of sim time at 10 Hz control
@@ -374,20 +581,10 @@ class RerunRecorder:
 
     def __init__(self, path: Path, scene: SceneDescription, recording_id: str):
         import rerun as rr
-        import rerun.blueprint as rrb
 
         self.rr = rr
         self.rec = rr.RecordingStream("uwsim", recording_id=recording_id)
-        history = rrb.VisibleTimeRange("sim_time", start=rrb.TimeRangeBoundary.infinite(),
-                                       end=rrb.TimeRangeBoundary.cursor_relative())
-        # the trail shows all history up to the time cursor; everything else shows the latest
-        blueprint = rrb.Blueprint(rrb.Horizontal(
-            rrb.Spatial3DView(origin="world", name="3D (NED)",
-                              overrides={"world/trail": rrb.archetypes.VisibleTimeRanges([history])}),
-            rrb.Vertical(rrb.TimeSeriesView(origin="plots/eta", name="pose"),
-                         rrb.TimeSeriesView(origin="plots/nu", name="velocity"),
-                         rrb.TimeSeriesView(origin="plots/controller", name="controller"))))
-        self.rec.save(str(path), default_blueprint=blueprint)
+        self.rec.save(str(path), default_blueprint=default_blueprint(scene))
         rec = self.rec
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_DOWN, static=True)
         self._log_geoms("world/vehicle/geoms", scene.vehicle_geoms)
@@ -400,8 +597,11 @@ class RerunRecorder:
         for name, geom, _, _ in scene.fins:
             self._log_geoms(f"world/vehicle/fins/{name}", [geom])
         self._scene = scene
+        self._fin_names = {name for name, _, _, _ in scene.fins}
+        self._layout: _Layout | None = None
+        self._t, self._wall, self._values = array("q"), array("q"), array("d")
+        self._predictions: list = []  # (t_ns, wall_ns, (H, 3) points)
         self._pending: dict[str, _Rows] = {}
-        self._steps = 0
         self._last_send = time.monotonic()
 
     def _log_geoms(self, path: str, geoms: list):
@@ -423,7 +623,48 @@ class RerunRecorder:
                                      quaternions=[quat], colors=[color])
             self.rec.log(f"{path}/{g.name}", arch, static=True)
 
-    def _row(self, path: str, archetype, t_ns: int, wall_ns: int, **fields):
+    # --- one control step
+    def log(self, r: StepRecord):
+        t, wall = round(1e9 * float(r.t)), time.time_ns()  # as set_time(duration=t) and log() stamp them
+        if self._layout is None:
+            self._layout = _Layout(tuple(r.actuator_names), len(_or_empty(r.fin_angles)),
+                                   len(_or_empty(r.thrust)) if self._scene.thrusters else 0,
+                                   tuple(name for name, _ in self._scene.ships))
+        self._t.append(t)
+        self._wall.append(wall)
+        self._values.extend(self._numbers(r))
+        if r.predicted_eta is not None and len(r.predicted_eta):
+            self._predictions.append((t, wall, np.asarray(r.predicted_eta, dtype=float)[:, :3]))
+        if r.navigation is not None:
+            from ..navigation.records import log_rerun
+
+            log_rerun(self.row, self.rr, t, wall, r.navigation)
+        if len(self._t) >= self.flush_steps or time.monotonic() - self._last_send >= self.flush_seconds:
+            self._send()
+
+    def _numbers(self, r: StepRecord) -> array:
+        """A step's row: eta, nu, wrench, current, solve time, commands, outputs, fins, thrusts, ships."""
+        lay = self._layout
+        row = array("d", np.asarray(r.eta, dtype=float))
+        row.extend(np.asarray(r.nu, dtype=float))
+        row.extend(np.asarray(r.wrench_b, dtype=float))
+        row.extend(np.asarray(r.current_n, dtype=float))
+        row.append(float(r.solve_time))
+        for name, values, n in (("actuator_command", r.actuator_command, lay.n_act),
+                                ("actuator_actual", r.actuator_actual, lay.n_act),
+                                ("fin_angles", r.fin_angles, lay.n_fins), ("thrust", r.thrust, lay.n_thrust)):
+            values = np.full(n, np.nan) if values is None else np.asarray(values, dtype=float).ravel()
+            if len(values) != n:
+                raise ValueError(f"StepRecord.{name} has {len(values)} values at t = {r.t:.3f} s; "
+                                 f"the run's first step had {n}")
+            row.extend(values)
+        for name in lay.ships:
+            p_n, psi = r.ships[name]
+            row.extend(np.asarray(p_n, dtype=float))
+            row.append(float(psi))
+        return row
+
+    def row(self, path: str, archetype, t_ns: int, wall_ns: int, **fields):
         """One row of ``archetype`` at ``path``; each field is its batch's numbers, flat."""
         batches = {name: array("d", numbers) for name, numbers in fields.items()}  # a bad number raises here
         rows = self._pending.get(path)
@@ -438,61 +679,86 @@ class RerunRecorder:
             values.extend(batch)
             lengths.append(len(batch) // _WIDTH[name])
 
+    # --- columns
+    def _indexes(self, t, wall) -> list:
+        rr = self.rr
+        return [rr.TimeColumn("sim_time", duration=np.asarray(t, dtype=np.int64).view("timedelta64[ns]")),
+                rr.TimeColumn("log_time", timestamp=np.asarray(wall, dtype=np.int64).view("datetime64[ns]"))]
+
     def _send(self):
         """Every entity's waiting rows as one chunk each."""
-        rr, pending = self.rr, self._pending
-        self._pending, self._steps, self._last_send = {}, 0, time.monotonic()
+        self._last_send = time.monotonic()
+        if len(self._t):
+            self._send_steps(np.frombuffer(self._t, dtype=np.int64), np.frombuffer(self._wall, dtype=np.int64),
+                             np.frombuffer(self._values, dtype=float).reshape(len(self._t), self._layout.width))
+            self._t, self._wall, self._values = array("q"), array("q"), array("d")
+        if self._predictions:
+            t, wall, strips = zip(*self._predictions)
+            self.rec.send_columns("world/prediction", indexes=self._indexes(t, wall), columns=[
+                *self.rr.LineStrips3D.columns(strips=list(strips)),
+                *self.rr.LineStrips3D.columns(colors=np.tile([255, 80, 200], (len(t), 1)).astype(np.uint8))])
+            self._predictions = []
+        pending, self._pending = self._pending, {}
         for path, rows in pending.items():
-            if len(rows.t):
-                self.rec.send_columns(path, indexes=[
-                    rr.TimeColumn("sim_time", duration=np.frombuffer(rows.t, dtype="timedelta64[ns]")),
-                    rr.TimeColumn("log_time", timestamp=np.frombuffer(rows.wall, dtype="datetime64[ns]"))],
-                    columns=rows.columns())
+            self.rec.send_columns(path, indexes=self._indexes(rows.t, rows.wall), columns=rows.columns())
 
-    def log(self, r: StepRecord):
-        rr, row = self.rr, self._row
-        t, wall = round(1e9 * float(r.t)), time.time_ns()  # as set_time(duration=t) and log() stamp them
-        p = np.asarray(r.eta[:3], dtype=float).tolist()
-        w, x, y, z = frames.quat_from_rotation(frames.rotation_from_euler(*r.eta[3:]))
-        row("world/vehicle", rr.Transform3D, t, wall, translation=p, quaternion=(x, y, z, w))
-        row("world/trail", rr.Points3D, t, wall, positions=p, radii=(0.05,), colors=(255, 200, 0))
-        row("world/current", rr.Arrows3D, t, wall, origins=p,
-            vectors=(5.0 * np.asarray(r.current_n, dtype=float)).tolist(), colors=(60, 140, 255))
-        for (name, _, pivot, axis), delta in zip(self._scene.fins, _or_empty(r.fin_angles)):
-            w, x, y, z = frames.quat_from_rotation(_axis_angle(axis, float(delta)))
-            row(f"world/vehicle/fins/{name}", rr.Transform3D, t, wall,
-                translation=np.asarray(pivot, dtype=float).tolist(), quaternion=(x, y, z, w))
-        if self._scene.thrusters and r.thrust is not None:
-            origins = np.asarray([p_b for _, p_b, _ in self._scene.thrusters], dtype=float).ravel().tolist()
-            vectors = [c for (_, _, e), f in zip(self._scene.thrusters, r.thrust)
-                       for c in (-0.01 * f * np.asarray(e, dtype=float)).tolist()]  # jet: 1 cm/N
-            row("world/vehicle/thrust", rr.Arrows3D, t, wall, origins=origins, vectors=vectors, colors=(255, 60, 60))
-        for name, (p_n, psi) in r.ships.items():
-            w, x, y, z = frames.quat_from_rotation(frames.rotation_from_euler(0, 0, psi))
-            row(f"world/ships/{name}", rr.Transform3D, t, wall, translation=np.asarray(p_n, dtype=float).tolist(),
-                quaternion=(x, y, z, w))
-        if r.predicted_eta is not None and len(r.predicted_eta):
-            row("world/prediction", rr.LineStrips3D, t, wall,
-                strips=np.asarray(r.predicted_eta, dtype=float)[:, :3].ravel().tolist(), colors=(255, 80, 200))
-        for group, names, values in (("eta", ("x", "y", "z", "phi", "theta", "psi"), r.eta),
-                                     ("nu", ("u", "v", "w", "p", "q", "r"), r.nu),
-                                     ("wrench", ("X", "Y", "Z", "K", "M", "N"), r.wrench_b)):
-            for name, v in zip(names, values):
-                row(f"plots/{group}/{name}", rr.Scalars, t, wall, scalars=(float(v),))
-        if r.actuator_command is not None:
-            for name, c in zip(r.actuator_names, r.actuator_command):
-                row(f"plots/actuators/command/{name}", rr.Scalars, t, wall, scalars=(float(c),))
-        if r.actuator_actual is not None:
-            for name, a in zip(r.actuator_names, r.actuator_actual):
-                row(f"plots/actuators/actual/{name}", rr.Scalars, t, wall, scalars=(float(a),))
-        row("plots/controller/solve_time_ms", rr.Scalars, t, wall, scalars=(1e3 * r.solve_time,))
-        if r.navigation is not None:
-            from ..navigation.records import log_rerun
+    def _send_steps(self, t: np.ndarray, wall: np.ndarray, x: np.ndarray) -> None:
+        """The steps' columns: the vehicle, its trail, the current, fins, thrust arrows, ships, plots."""
+        rr, send, sc, lay = self.rr, self.rec.send_columns, self._scene, self._layout
+        idx, k, col = self._indexes(t, wall), len(t), self._layout.slices()
 
-            log_rerun(row, rr, t, wall, r.navigation)
-        self._steps += 1
-        if self._steps >= self.flush_steps or time.monotonic() - self._last_send >= self.flush_seconds:
-            self._send()
+        def rgb(c, n=k):
+            return np.tile(np.asarray(c, dtype=np.uint8), (n, 1))
+
+        eta = x[:, col["eta"]]
+        p = np.ascontiguousarray(eta[:, :3])
+        send("world/vehicle", indexes=idx, columns=rr.Transform3D.columns(
+            translation=p, quaternion=quats_from_euler(eta[:, 3:])))
+        send("world/trail", indexes=idx, columns=rr.Points3D.columns(
+            positions=p, radii=np.full(k, 0.05), colors=rgb((255, 200, 0))))
+        send("world/current", indexes=idx, columns=rr.Arrows3D.columns(
+            origins=p, vectors=5.0 * x[:, col["current"]], colors=rgb((60, 140, 255))))
+        fins = x[:, col["fins"]]
+        for i, (name, _, pivot, axis) in enumerate(sc.fins[:lay.n_fins]):
+            send(f"world/vehicle/fins/{name}", indexes=idx, columns=rr.Transform3D.columns(
+                translation=np.tile(np.asarray(pivot, dtype=float), (k, 1)),
+                quaternion=_quats_axis_angle(axis, fins[:, i])))
+        if lay.n_thrust:
+            origins = np.asarray([r_b for _, r_b, _ in sc.thrusters], dtype=float)
+            axes = np.asarray([e_b for _, _, e_b in sc.thrusters], dtype=float)
+            jets = -0.01 * x[:, col["thrust"], None] * axes[None]  # a jet of 1 cm per newton
+            n = lay.n_thrust
+            send("world/vehicle/thrust", indexes=idx, columns=rr.Arrows3D.columns(
+                origins=np.tile(origins, (k, 1)), vectors=jets.reshape(-1, 3),
+                colors=rgb((255, 60, 60), k * n)).partition(np.full(k, n)))
+        ships = x[:, col["ships"]].reshape(k, -1, 4)
+        for i, name in enumerate(lay.ships):
+            yaw = np.zeros((k, 3))
+            yaw[:, 2] = ships[:, i, 3]
+            send(f"world/ships/{name}", indexes=idx, columns=rr.Transform3D.columns(
+                translation=np.ascontiguousarray(ships[:, i, :3]), quaternion=quats_from_euler(yaw)))
+        self._send_plots(idx, x, col)
+
+    def _send_plots(self, idx: list, x: np.ndarray, col: dict) -> None:
+        """Time series, one unit per group: m, deg, m/s, deg/s, N, N m, actuators (fins in deg), ms."""
+        eta, nu, wrench = x[:, col["eta"]], x[:, col["nu"]], x[:, col["wrench"]]
+        series = {"plots/eta": (("x", "y", "z"), eta[:, :3]),
+                  "plots/attitude_deg": (("phi", "theta", "psi"), _wrap_deg(eta[:, 3:])),
+                  "plots/nu": (("u", "v", "w"), nu[:, :3]),
+                  "plots/rates_deg": (("p", "q", "r"), np.degrees(nu[:, 3:])),
+                  "plots/wrench/force": (("X", "Y", "Z"), wrench[:, :3]),
+                  "plots/wrench/moment": (("K", "M", "N"), wrench[:, 3:]),
+                  "plots/controller": (("solve_time_ms",), 1e3 * x[:, col["solve"]])}
+        names = self._layout.actuators
+        fin = np.array([n in self._fin_names for n in names], dtype=bool)
+        for kind in ("command", "actual"):
+            values = x[:, col[kind]].copy()
+            values[:, fin] = np.degrees(values[:, fin])
+            series[f"plots/actuators/{kind}"] = (names, values)
+        for group, (labels, values) in series.items():
+            for j, label in enumerate(labels):
+                self.rec.send_columns(f"{group}/{label}", indexes=idx,
+                                      columns=self.rr.Scalars.columns(scalars=np.ascontiguousarray(values[:, j])))
 
     def close(self):
         try:

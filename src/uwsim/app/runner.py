@@ -164,7 +164,7 @@ class Run:
         self._write_summary(self._summary("running", "", stats, 0.0, None, stop))
         try:
             if s.outputs.mcap:
-                recorders.append(McapRecorder(self.out_dir / "run.mcap", scene))
+                recorders.append(McapRecorder(self.out_dir / "run.mcap", scene, time_mode=s.outputs.time))
             if s.outputs.rrd:
                 recorders.append(RerunRecorder(self.out_dir / "run.rrd", scene, recording_id=str(uuid.uuid4())))
             sim.reset(s.initial.eta, s.initial.nu)

@@ -281,6 +281,7 @@ class Outputs:
     mcap: bool = True
     rrd: bool = True
     plots: bool = True
+    time: Literal["sim", "wall"] = "sim"  # MCAP stamps from 0, or from the wall clock at the run's start
 
 
 @dataclass(frozen=True)

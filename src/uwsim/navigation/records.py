@@ -1,7 +1,7 @@
 """Navigation in the run records: each sensor on its own MCAP topic and in Rerun beside the truth.
 
 MCAP: ``/navigation/estimate/pose`` (``foxglove.PoseInFrame``) and a ``/tf`` frame
-``base_link_estimate`` (``foxglove.FrameTransform``), so Foxglove draws the estimate next to
+``base_link_estimate`` (``foxglove.FrameTransforms``), so Foxglove draws the estimate next to
 ``base_link``; Foxglove has no schema for these instruments, so each has a typed JSON schema
 of its own: ``uwsim.Imu``, ``uwsim.Heading``, ``uwsim.Pressure``, ``uwsim.Dvl``,
 ``uwsim.PositionFix`` (USBL, GPS) and ``uwsim.NavigationEstimate`` (eta, nu, covariance).
@@ -57,10 +57,10 @@ def _quat_xyzw(R: np.ndarray) -> dict:
     return {"x": x, "y": y, "z": z, "w": w}
 
 
-def reading_message(m) -> dict:
-    """The MCAP message of one sensor reading."""
+def reading_message(m, stamp=_stamp) -> dict:
+    """The MCAP message of one sensor reading; ``stamp(t)`` gives its ``timestamp``."""
     v = np.asarray(m.value, dtype=float)
-    base = {"timestamp": _stamp(m.t_delivered), "t_valid": m.t_valid}
+    base = {"timestamp": stamp(m.t_delivered), "t_valid": m.t_valid}
     if m.sensor == "imu":
         return base | {"specific_force": v[:3].tolist(), "angular_rate": v[3:].tolist()}
     if m.sensor == "compass":
@@ -77,18 +77,19 @@ def log_mcap(recorder, t: float, step) -> None:
     for m in step.readings:
         topic, schema = SENSOR_TOPICS[m.sensor]
         recorder.add_topic(topic, schema, NAVIGATION_SCHEMAS[schema])
-        recorder._write(topic, m.t_delivered, reading_message(m))
+        recorder._write(topic, m.t_delivered, reading_message(m, recorder.stamp))
     R = frames.rotation_from_euler(*step.eta_hat[3:])
     pose = {"position": dict(zip("xyz", step.eta_hat[:3].tolist())), "orientation": _quat_xyzw(R)}
     recorder.add_topic("/navigation/estimate/pose", "foxglove.PoseInFrame", FOXGLOVE_SCHEMAS["foxglove.PoseInFrame"])
-    recorder._write("/navigation/estimate/pose", t, {"timestamp": _stamp(t), "frame_id": "ned", "pose": pose})
-    recorder._write("/tf", t, {"timestamp": _stamp(t), "parent_frame_id": "ned",
-                               "child_frame_id": "base_link_estimate", "translation": pose["position"],
-                               "rotation": pose["orientation"]})
+    stamp = recorder.stamp(t)
+    recorder._write("/navigation/estimate/pose", t, {"timestamp": stamp, "frame_id": "ned", "pose": pose})
+    recorder._write("/tf", t, {"transforms": [{"timestamp": stamp, "parent_frame_id": "ned",
+                                               "child_frame_id": "base_link_estimate", "translation": pose["position"],
+                                               "rotation": pose["orientation"]}]})
     recorder.add_topic("/navigation/estimate", "uwsim.NavigationEstimate",
                        NAVIGATION_SCHEMAS["uwsim.NavigationEstimate"])
     recorder._write("/navigation/estimate", t, {
-        "timestamp": _stamp(t), "t_valid": t, "eta": step.eta_hat.tolist(), "nu": step.nu_hat.tolist(),
+        "timestamp": stamp, "t_valid": t, "eta": step.eta_hat.tolist(), "nu": step.nu_hat.tolist(),
         "covariance": step.cov_eta_nu.ravel().tolist(), "nees": step.nees if np.isfinite(step.nees) else None})
 
 
@@ -96,7 +97,7 @@ ETA_NAMES = ("x", "y", "z", "phi", "theta", "psi")
 
 
 def log_rerun(row, rr, t_ns: int, wall_ns: int, step) -> None:
-    """Rows of one control step for :class:`uwsim.app.recording.RerunRecorder` (its ``_row``)."""
+    """Rows of one control step for :class:`uwsim.app.recording.RerunRecorder` (its ``row``)."""
     p_hat = step.eta_hat[:3].tolist()
     w, x, y, z = frames.quat_from_rotation(frames.rotation_from_euler(*step.eta_hat[3:]))
     row("world/estimate", rr.Transform3D, t_ns, wall_ns, translation=p_hat, quaternion=(x, y, z, w))

@@ -1,0 +1,110 @@
+"""What recording costs a run: each scenario with its default outputs against all outputs off.
+
+Both variants run through ``uwsim.app.runner.run_scenario`` exactly as ``uwsim run`` does, in one
+process, interleaved (on, off, on, off, ...), so drift in the machine's load hits both alike.
+Printed per scenario: the median wall time of each variant, their ratio, and the share of a
+recorded run's wall time that recording takes, ``1 - off / on`` (records are MCAP, Rerun and the
+PNG plots with the default outputs).
+
+    python benchmarks/bench_recording.py [--duration 20] [--repeats 3] [--no-plots] [scenario ...]
+
+Also the start-up time: from a fresh interpreter to the first physics step, split into the import
+of ``uwsim.app.runner``, building the run (model compile, C build check, controller) and the
+recorders' set-up (``--startup``, run in subprocesses so that every import is cold).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+DEFAULT = ["lauv_open_loop", "lauv_seed003", "odin_station_keeping"]
+
+_STARTUP = r"""
+import time, tempfile, pathlib
+t0 = time.perf_counter()
+from uwsim.app.runner import Run, McapRecorder, RerunRecorder
+from uwsim.app.scenario import load_scenario
+t1 = time.perf_counter()
+s = load_scenario({name!r})
+run = Run(s, pathlib.Path(tempfile.mkdtemp()), progress=False)
+t2 = time.perf_counter()
+scene = run._scene_description()
+out = pathlib.Path(tempfile.mkdtemp())
+recs = [McapRecorder(out / "run.mcap", scene), RerunRecorder(out / "run.rrd", scene, recording_id="x")]
+t3 = time.perf_counter()
+run.sim.reset(s.initial.eta, s.initial.nu)
+run.sim.step(1)
+t4 = time.perf_counter()
+for r in recs:
+    r.close()
+print(t1 - t0, t2 - t1, t3 - t2, t4 - t3)
+"""
+
+
+def _timed_run(scenario, records: bool, plots: bool) -> float:
+    from uwsim.app.runner import run_scenario
+
+    outputs = dataclasses.replace(scenario.outputs, mcap=records, rrd=records, plots=records and plots)
+    with tempfile.TemporaryDirectory() as out:
+        t0 = time.perf_counter()
+        summary = run_scenario(dataclasses.replace(scenario, outputs=outputs), Path(out) / "run", progress=False)
+        wall = time.perf_counter() - t0
+    if summary["status"] != "completed":
+        raise RuntimeError(f"{scenario.name}: {summary['status']}: {summary['message']}")
+    return wall
+
+
+def bench_share(names, duration, repeats, plots):
+    from uwsim.app.scenario import load_scenario
+
+    print("| scenario | sim s | wall on (s) | wall off (s) | on / off | recording share of run |")
+    print("|---|---|---|---|---|---|")
+    for name in names:
+        s = load_scenario(name)
+        s = s.with_changes(duration=duration or s.duration)
+        _timed_run(s, False, plots)  # warm: compiled callback, controller code, imports
+        on, off = [], []
+        for _ in range(repeats):
+            on.append(_timed_run(s, True, plots))
+            off.append(_timed_run(s, False, plots))
+        m_on, m_off = statistics.median(on), statistics.median(off)
+        print(f"| {name} | {s.duration:g} | {m_on:.2f} | {m_off:.2f} | {m_on / m_off:.2f} | "
+              f"{100 * (1 - m_off / m_on):.0f} % |", flush=True)
+
+
+def bench_startup(names, repeats):
+    print("| scenario | import (s) | build run (s) | recorders (s) | first step (s) | total (s) |")
+    print("|---|---|---|---|---|---|")
+    for name in names:
+        rows = []
+        for _ in range(repeats):
+            out = subprocess.run([sys.executable, "-c", _STARTUP.format(name=name)], capture_output=True,
+                                 text=True, check=True).stdout.split()
+            rows.append([float(v) for v in out])
+        med = [statistics.median(c) for c in zip(*rows)]
+        print(f"| {name} | " + " | ".join(f"{v:.2f}" for v in med) + f" | {sum(med):.2f} |", flush=True)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("scenarios", nargs="*", default=DEFAULT)
+    ap.add_argument("--duration", type=float, help="override each scenario's duration (s)")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--no-plots", action="store_true", help="MCAP and Rerun only, no PNG plots")
+    ap.add_argument("--startup", action="store_true", help="measure the start-up instead")
+    args = ap.parse_args()
+    if args.startup:
+        bench_startup(args.scenarios, args.repeats)
+    else:
+        bench_share(args.scenarios, args.duration, args.repeats, not args.no_plots)
+
+
+if __name__ == "__main__":
+    main()
