@@ -64,7 +64,7 @@ def test_mcap_and_rerun_records_read_back(tmp_path):
         assert schemas[channel.schema_id].name == TOPICS[channel.topic]
         assert schemas[channel.schema_id].encoding == "jsonschema"
     names = {s.name for s in schemas.values()}
-    assert {"foxglove.FrameTransform", "foxglove.PoseInFrame", "foxglove.SceneUpdate"} <= names
+    assert {"foxglove.FrameTransforms", "foxglove.PoseInFrame", "foxglove.SceneUpdate"} <= names
     count = {}
     for _, topic, _, _ in messages:
         count[topic] = count.get(topic, 0) + 1
@@ -72,8 +72,12 @@ def test_mcap_and_rerun_records_read_back(tmp_path):
         assert count[topic] == steps, topic
     ships = sum(o.type == "ship" for o in scenario.obstacles)
     fins = 4  # the LAUV's fins are frames of their own, turned by their angles
-    assert count["/tf"] == 1 + steps * (1 + ships + fins)  # world->ned once; base_link, fins, ships each step
-    assert count["/scene"] == 1
+    assert count["/tf"] == steps  # the whole tree each step: world->ned, base_link, fins, ships
+    trees = [m for _, topic, m, _ in messages if topic == "/tf"]
+    assert all(len(m["transforms"]) == 2 + fins + ships for m in trees)
+    assert {(tf["parent_frame_id"], tf["child_frame_id"]) for tf in trees[-1]["transforms"]} >= {
+        ("world", "ned"), ("ned", "base_link"), ("base_link", "fin_top"), ("ned", "ferry")}
+    assert count["/scene"] == 2 and count["/scene/trail"] == 1  # at t = 0 and 1 s (the trail once it has 2 points)
     states = [m for _, topic, m, _ in messages if topic == "/uwsim/state"]
     stamps = [ns for _, topic, _, ns in messages if topic == "/uwsim/state"]
     assert stamps == sorted(stamps) and stamps[0] == 0  # sim time, nanoseconds

@@ -23,7 +23,8 @@ from mcap.stream_reader import StreamReader
 ENV = os.environ | {"MUJOCO_GL": "egl", "PYTHONUNBUFFERED": "1"}
 TIMEOUT = 180  # s, for any one process: a hang fails the test, it measures nothing
 PLOTS = ("path.png", "states.png", "actuators.png", "commands.png", "errors.png")
-LAUV_MESSAGES_PER_STEP = 12  # /tf x 6 (base_link, 4 fins, the ferry) and one on each other topic
+LAUV_MESSAGES_PER_STEP = 7  # /tf (the whole tree), /vehicle/pose and the five /uwsim topics
+SCENE_PERIOD = 1.0  # s of sim time between /scene (and /scene/trail) messages
 
 
 def start(out: Path, *args, hold: str = "") -> subprocess.Popen:
@@ -90,7 +91,8 @@ def assert_records(out: Path, status: str, plots: bool = True) -> tuple[dict, Co
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == status, summary["message"]
     counts = mcap_topics(out / "run.mcap")
-    assert counts["/uwsim/state"] > 0 and counts["/scene"] == 1
+    assert counts["/uwsim/state"] > 0
+    assert 1 <= counts["/scene"] <= 2 + summary["metrics"]["sim_time_s"] / SCENE_PERIOD  # the first and one a second
     assert "/world/vehicle" in RrdReader(str(out / "run.rrd")).store().schema().entity_paths()
     if plots:
         for name in PLOTS:
@@ -211,7 +213,8 @@ def test_killed_run_is_repaired(tmp_path):
     with open(out / "run.mcap", "rb") as f, pytest.raises(Exception):
         make_reader(f).get_summary()
     recoverable = streamed_message_count(out / "run.mcap")
-    logged = 2 + 1501 * LAUV_MESSAGES_PER_STEP  # the scene, then steps 0..1500
+    scenes = 1 + 1500 * 0.05 / SCENE_PERIOD  # scene and trail at most this often each
+    logged = 1501 * LAUV_MESSAGES_PER_STEP + 2 * scenes  # steps 0..1500
     assert 0 < recoverable <= logged
 
     rc, err = finish(start(out, "lauv_open_loop", "--duration", 0.5, "--overwrite"))

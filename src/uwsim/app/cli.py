@@ -56,8 +56,15 @@ def _parser() -> argparse.ArgumentParser:
     val = sub.add_parser("validate", help="check scenario files without running them")
     val.add_argument("files", nargs="+")
     sub.add_parser("list", help="list shipped vehicles, controllers and scenarios")
-    view = sub.add_parser("view", help="open a run's Rerun recording in the Rerun viewer")
+    view = sub.add_parser("view", help="open a run's Rerun recording in the Rerun viewer (native, web or headless)")
     view.add_argument("run", type=Path, help="run folder (or its run.rrd)")
+    how = view.add_mutually_exclusive_group()
+    how.add_argument("--web", action="store_true", help="serve the web viewer (prints its URL; Ctrl-C stops it)")
+    how.add_argument("--screenshot", type=Path, metavar="OUT.png",
+                     help="no window: render the recording headless and save a PNG (needs a Vulkan driver; "
+                          "a software one such as Mesa's lavapipe will do)")
+    view.add_argument("--time", type=float, help="with --screenshot: the sim time (s) shown (default: the end)")
+    view.add_argument("--port", type=int, default=9090, help="with --web: the web viewer's HTTP port (default 9090)")
     render = sub.add_parser("render", help="write a run's video, run.mp4, replayed from its records")
     render.add_argument("run", type=Path, help="run folder")
     render.add_argument("--output", type=Path, help="video file (default: RUN/run.mp4)")
@@ -267,10 +274,23 @@ def _view(args) -> int:
     rrd = args.run / "run.rrd" if args.run.is_dir() else args.run
     if not rrd.is_file():
         raise ConfigError(f"no Rerun recording at {rrd}", field="run")
+    if args.time is not None and args.screenshot is None:
+        raise ConfigError("--time goes with --screenshot", field="--time")
+    if args.screenshot is not None:
+        from .rerun_view import screenshot
+
+        report = screenshot(rrd, args.screenshot, time_s=args.time)
+        print(f"uwsim: wrote {report['path']} ({report['width']}x{report['height']}, sim time "
+              f"{report['time_s']:.2f} s)", file=sys.stderr)
+        return 0
     import subprocess
 
+    command = [sys.executable, "-m", "rerun", str(rrd)]
+    if args.web:
+        command += ["--web-viewer", "--web-viewer-port", str(args.port)]
+        print(f"uwsim: serving the web viewer at http://localhost:{args.port} (Ctrl-C stops it)", file=sys.stderr)
     try:
-        return subprocess.call([sys.executable, "-m", "rerun", str(rrd)], env=os.environ.copy())
+        return subprocess.call(command, env=os.environ.copy())
     except KeyboardInterrupt:
         return 0
 

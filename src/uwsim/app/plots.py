@@ -97,11 +97,11 @@ def _read_mcap(path: Path) -> dict | None:
                 data = json.loads(msg.data)
                 if channel.topic == "/uwsim/actuators":
                     out["names"] = tuple(data["names"])
-                    out["t"].append(msg.log_time * 1e-9)
+                    out["t"].append(data.get("t", msg.log_time * 1e-9))  # sim time (older runs: the stamp)
                     out["command"].append(data["command"])
                     out["actual"].append(data["actual"])
                 else:
-                    out["t_ctrl"].append(msg.log_time * 1e-9)
+                    out["t_ctrl"].append(data.get("t", msg.log_time * 1e-9))
                     out["solve_ms"].append(1e3 * (data["solve_time"] or 0.0))
                     out["status"].append(data["status"])
     except Exception:  # an unreadable record: the other plots still get drawn

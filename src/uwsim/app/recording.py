@@ -535,7 +535,7 @@ class _Layout:
 
 
 def default_blueprint(scene: SceneDescription):
-    """The Rerun blueprint of a run: the 3D scene (whole, and following the vehicle in its body frame)
+    """The Rerun blueprint of a run: the 3D scene (whole, and a camera tracking the vehicle)
     and one time-series view per unit: position (m), attitude (deg, wrapped), velocity (m/s), rates
     (deg/s), force (N), moment (N m), the actuators (commands and outputs; fins in deg) and the solve
     time (ms)."""
@@ -559,8 +559,8 @@ def default_blueprint(scene: SceneDescription):
     views.append(rrb.TimeSeriesView(origin="plots/controller", name="controller solve time (ms)"))
     return rrb.Blueprint(rrb.Horizontal(
         rrb.Vertical(rrb.Spatial3DView(origin="world", name="3D (NED)", overrides=trail),
-                     rrb.Spatial3DView(origin="world/vehicle", contents=["/world/**"], name="following the vehicle",
-                                       overrides=trail)),
+                     rrb.Spatial3DView(origin="world", name="following the vehicle", overrides=trail,
+                                       eye_controls=rrb.archetypes.EyeControls3D(tracking_entity="world/vehicle"))),
         rrb.Grid(*views), column_shares=[2, 3]))
 
 

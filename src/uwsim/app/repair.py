@@ -124,7 +124,7 @@ def _copy_mcap(f, out) -> dict:
     writer = Writer(out)
     writer.start(profile="", library="uwsim repair")
     schemas, channels, per_topic, topics = {}, {}, Counter(), {}
-    last_state_ns, stopped = None, None
+    last_state, stopped = None, None
     try:
         for record in StreamReader(f).records:
             if isinstance(record, Schema):
@@ -138,13 +138,22 @@ def _copy_mcap(f, out) -> dict:
                                    record.publish_time, record.sequence)
                 per_topic[topics[record.channel_id]] += 1
                 if topics[record.channel_id] == "/uwsim/state":
-                    last_state_ns = record.log_time
+                    last_state = record
     except Exception as exc:  # the cut end: an incomplete record or chunk
         stopped = f"{type(exc).__name__} {exc}".strip()
     writer.finish()
     return {"messages": sum(per_topic.values()), "per_topic": dict(per_topic),
-            "last_sim_time_s": None if last_state_ns is None else last_state_ns / 1e9,
+            "last_sim_time_s": None if last_state is None else _sim_time(last_state),
             "stopped_reading": stopped}
+
+
+def _sim_time(state) -> float:
+    """The sim time (s) of a /uwsim/state message: its ``t`` (its log time is the wall clock with
+    ``[outputs] time = "wall"``)."""
+    try:
+        return float(json.loads(state.data)["t"])
+    except (ValueError, KeyError, TypeError):
+        return state.log_time / 1e9
 
 
 def _repair_rrd(path: Path) -> dict | None:

@@ -59,7 +59,7 @@ def read_records(mcap_path: Path) -> RunRecords:
                 names = tuple(msg["names"])
                 actual.append(msg["actual"])
             elif msg.get("predicted_eta"):
-                pred_t.append(message.log_time * 1e-9)
+                pred_t.append(msg.get("t", message.log_time * 1e-9))  # sim time (older runs: the stamp)
                 pred.append(np.array(msg["predicted_eta"], dtype=float)[:, :3])
     if not t:
         raise ConfigError(f"{mcap_path} holds no /uwsim/state messages", field="run")
