@@ -11,10 +11,11 @@ import pytest
 import uwsim
 
 PACKAGE = Path(uwsim.__file__).parent
-LAYER = {"dynamics": 1, "plant": 2, "controllers": 2, "app": 3}
+LAYER = {"dynamics": 1, "plant": 2, "controllers": 2, "planning": 2, "navigation": 2, "app": 3, "envs": 4}
 """Rank of each subpackage; the modules at the package root (errors, config, catalog,
 solver_output) are the foundation, rank 0. The plant and the controllers are side by side:
-neither imports the other at module level."""
+neither imports the other at module level; the planner (seed 002) and navigation (sensors
+and the filter) sit beside them; the Gymnasium environments wrap the application."""
 
 
 def _module_name(path: Path) -> str:

@@ -321,7 +321,7 @@ class McapRecorder:
             self._publish_scene(r.t)
         self._last_t = r.t
         if r.navigation is not None:
-            from ..navigation.records import log_mcap
+            from .navigation_records import log_mcap
 
             log_mcap(self, r.t, r.navigation)
 
@@ -636,7 +636,7 @@ class RerunRecorder:
         if r.predicted_eta is not None and len(r.predicted_eta):
             self._predictions.append((t, wall, np.asarray(r.predicted_eta, dtype=float)[:, :3]))
         if r.navigation is not None:
-            from ..navigation.records import log_rerun
+            from .navigation_records import log_rerun
 
             log_rerun(self.row, self.rr, t, wall, r.navigation)
         if len(self._t) >= self.flush_steps or time.monotonic() - self._last_send >= self.flush_seconds:

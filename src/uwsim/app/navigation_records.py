@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..dynamics import frames
-from ..app.recording import FOXGLOVE_SCHEMAS
+from .recording import FOXGLOVE_SCHEMAS
 
 _TIME = {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}}
 _NUMS = {"type": "array", "items": {"type": "number"}}
