@@ -34,7 +34,9 @@ from .errors import ConfigError, SimulationDiverged, UwsimError
 from .recording import Geom, McapRecorder, RerunRecorder, SceneDescription, StepRecord, finite_or_null
 from .runfolder import RunFolder, claim_run_folder, write_json_atomic
 from .scenario import CurrentSpec, Scenario
-from .simulator import Simulator
+from .flow_forecast import FlowForecast
+from .mission_metrics import MissionMetrics
+from .pointmass import make_plant
 from .world import compose_scene, ships_positions_ne
 
 
@@ -94,7 +96,7 @@ class Run:
         self.progress = progress
         xml, self.ships = compose_scene(scenario)
         s = scenario
-        self.sim = Simulator(s.vehicle, dt=s.physics.dt, integrator=s.physics.integrator,
+        self.sim = make_plant(s.vehicle, dt=s.physics.dt, integrator=s.physics.integrator,
                              current=current_from_spec(s.current), seed=s.seed, xml=xml)
         self.controller = make_controller(s.control.controller, s.control.settings, file=source or None)
         self.targets = [Target(np.array(w.position), w.tolerance,
@@ -103,7 +105,10 @@ class Run:
         self.context = ControlContext(params=self.sim.params, dt=s.control.dt, targets=self.targets,
                                       ship_positions=lambda t: ships_positions_ne(self.ships, t),
                                       actuator_names=self.sim.actuators.names, actuators=self.sim.actuators,
-                                      actuator_outputs=self._actuator_outputs)
+                                      actuator_outputs=self._actuator_outputs,
+                                      current_forecast=FlowForecast.from_spec(s.current),
+                                      static_obstacles=tuple(o for o in s.obstacles if o.type != "ship"))
+        self.mission = MissionMetrics(self.targets, self.ships, self.context.static_obstacles)
 
     def _actuator_outputs(self) -> np.ndarray:
         """The actuators' outputs now: thrusts (N), then fin angles (rad)."""
@@ -301,6 +306,7 @@ class Run:
         dt = self.scenario.control.dt
         stats["path_length"] += float(np.linalg.norm(self.sim.R_nb @ nu[:3])) * dt
         stats["energy"] += abs(float(self.sim.applied_wrench @ self.sim.nu_r)) * dt
+        self.mission.update(t, eta, self.sim.nu_r)
         if self.targets and stats["time_to_target"] is None:
             goal = self.targets[-1]
             if np.linalg.norm(eta[:3] - goal.position_n) <= goal.tolerance:
@@ -338,6 +344,7 @@ class Run:
                 "statuses": stats["controller_statuses"],
             },
         }
+        metrics["mission"] = self.mission.summary()
         if final is not None:
             metrics["final_eta"] = final.eta.tolist()
             metrics["final_euler_deg"] = np.degrees(final.eta[3:]).tolist()

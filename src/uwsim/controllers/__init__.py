@@ -31,6 +31,7 @@ from .linear_mpc import (
 )
 from .nmpc import NMPCController, NMPCSettings
 from .open_loop import OpenLoopController, OpenLoopSettings
+from .pointmass_mpc import PointMassMPC, PointMassMPCSettings
 from .pid import LauvPidController, LauvPidSettings, OdinPidController, OdinPidSettings
 
 CONTROLLER_TYPES: dict[str, tuple[type, type]] = {
@@ -40,6 +41,7 @@ CONTROLLER_TYPES: dict[str, tuple[type, type]] = {
     "linear_mpc": (LinearMPCSettings, LinearMPCController),
     "nmpc": (NMPCSettings, NMPCController),
     "lauv_seed003": (Seed003Settings, LauvSeed003Controller),
+    "pointmass_mpc": (PointMassMPCSettings, PointMassMPC),
 }
 """type name -> (settings dataclass, controller class)."""
 

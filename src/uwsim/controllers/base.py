@@ -29,7 +29,10 @@ class ControlContext:
     uwsim.actuators.ActuatorSet (geometry and limits, to be read, not stepped;
     None: a controller builds its own from the vehicle's files), and
     actuator_outputs() gives the actuators' measured outputs now, in its order:
-    thrust (N) of each thruster, then angle (rad) of each fin.
+    thrust (N) of each thruster, then angle (rad) of each fin. current_forecast is the
+    scenario's known current (a uwsim.flow_forecast.FlowForecast, None: not given) and
+    static_obstacles its spheres, boxes and cylinders (uwsim.scenario.Obstacle), for a
+    controller that predicts them.
     """
 
     params: VehicleParams
@@ -39,6 +42,8 @@ class ControlContext:
     actuator_names: Sequence[str] = ()
     actuators: object | None = None
     actuator_outputs: Callable[[], np.ndarray] | None = None
+    current_forecast: object | None = None
+    static_obstacles: Sequence[object] = ()
 
 
 @dataclass

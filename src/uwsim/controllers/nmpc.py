@@ -7,15 +7,18 @@
     s.t. x_0 = x_meas,  x_{k+1} = F(x_k, u_k, p, h)  (RK4, h = dt, or T / N),
          u_min <= u_k <= u_max,  |u_k - u_{k-1}| <= du_max,
          lo - s <= x_k[i] <= hi + s                               (soft state bounds),
-         |p_k - c_jk| + o_jk >= r_j + m_jk                        (moving obstacles, soft),
+         d_j(p_k - c_jk) + o_jk >= r_j + m_jk                     (obstacles, soft),
          |p_N - goal|^2 <= tol^2 + o_goal,  T_min <= T <= T_max   (minimum time),
 
 with the decision vector ``w = [x_0..x_N, u_0..u_{N-1}, s, o, (T)]`` and every
 per-step quantity (measured state, reference, input target, last input, model
 parameters such as the current estimate, obstacle predictions c_jk at the
 shooting nodes and their radii, goal) in one parameter vector, so a step is
-one CasADi call. The obstacle margin m_jk makes the distance hold between the
-nodes too (:meth:`NMPCProblem.inter_node_margin`). Solvers (``solver``):
+one CasADi call. d_j is the distance to an axis-aligned rectangle of half sizes
+b_j (a parameter; b_j = 0 for ships and round obstacles: the distance to the
+centre), d_j(d) = |max(|d| - b_j, 0)|. The obstacle margin m_jk makes the
+distance hold between the nodes too (:meth:`NMPCProblem.inter_node_margin`).
+Solvers (``solver``):
 
 * ``"ipopt"``: ``nlpsol`` IPOPT with the exact Hessian (the reference);
 * ``"sqp"``: ``nlpsol`` sqpmethod with a QP solver (OSQP or qrqp) and a
@@ -178,12 +181,14 @@ class NMPCProblem:
             (None: distances imposed at the nodes only); with ``min_time`` it is T / N.
         velocity_index: indices in x of the body-fixed linear velocity over ground (the margin's
             vehicle speed).
+        speed_bound: a bound (m/s) on the horizontal speed over ground for the margin, for a model
+            whose state holds no velocity (None: |x[velocity_index]| at the node).
     """
 
     def __init__(self, F, nx, nu, n_p, N, Q, R, P, *, Rd=None, u_min=None, u_max=None, du_max=None,
                  soft=(), slack_l2=1e4, slack_l1=1e2, n_obs=0, obstacle_l2=1e4, obstacle_l1=1e3,
                  position_index=(0, 1), min_time=None, solver="ipopt", options=None, dt=None, h=None,
-                 velocity_index=(6, 7, 8)):
+                 velocity_index=(6, 7, 8), speed_bound=None):
         self.nx, self.nu, self.n_p, self.N = nx, nu, n_p, N
         self.Q, self.R, self.P = _mat(Q, nx), _mat(R, nu), _mat(P, nx)
         self.Rd = np.zeros((nu, nu)) if Rd is None else _mat(Rd, nu)
@@ -196,6 +201,7 @@ class NMPCProblem:
         self.solver_name = solver
         self.position_index = tuple(position_index)
         self.velocity_index = tuple(velocity_index)
+        self.speed_bound = speed_bound
         self.dt, self.h = dt, h
         bound = np.maximum(np.abs(self.u_min), np.abs(self.u_max))
         self.u_scale = np.where(np.isfinite(bound) & (bound > 0), bound, 1.0)
@@ -227,7 +233,7 @@ class NMPCProblem:
         w = ca.SX.sym("w", n_w)
         # parameters
         names = [("x0", nx), ("x_ref", nx), ("u_ref", nu), ("u_prev", nu), ("p", self.n_p),
-                 ("obs", N * no * 2), ("obs_r", no), ("obs_on", no), ("obs_step", N * no), ("goal", 2), ("goal_tol", 1)]
+                 ("obs", N * no * 2), ("obs_r", no), ("obs_on", no), ("obs_step", N * no), ("obs_half", no * 2), ("goal", 2), ("goal_tol", 1)]
         self.p_slices, i = {}, 0
         for name, size in names:
             self.p_slices[name] = slice(i, i + size)
@@ -320,12 +326,13 @@ class NMPCProblem:
                 add(k, X[i, k] - S[j, k - 1], -math.inf, hi)
         pi = list(self.position_index)
         obs = ca.reshape(P_["obs"], 2, N * no) if no else None
+        half = ca.reshape(P_["obs_half"], 2, no) if no else None
         # distances (not squared) keep the constraint Jacobians of order one; obs_on = 0 switches a
         # slot off (no ship, or out of range) so its row is just o >= 0
         for k in range(1, N + 1):
             for j in range(no):
                 c = obs[:, (k - 1) * no + j]
-                d = X[pi, k] - c
+                d = ca.fmax(ca.fabs(X[pi, k] - c) - half[:, j], 0.0)  # = X - c for b_j = 0 (outside)
                 dist = ca.sqrt(ca.dot(d, d) + 1e-4)
                 margin = self.inter_node_margin(X[:, k], P_["obs_step"][(k - 1) * no + j], h)
                 add(k, P_["obs_on"][j] * (dist - P_["obs_r"][j] - margin) + O[j, k - 1], 0.0, math.inf)
@@ -336,13 +343,14 @@ class NMPCProblem:
 
     def inter_node_margin(self, x_k, ship_step, h=None):
         """m_jk: how much closer than at node k the vehicle and ship j can come within half a node
-        spacing of it, so that |p - c_j| >= r_j + m_jk at the nodes keeps |p - c_j| >= r_j at every
-        time in between.
+        spacing of it, so that d_j(p - c_j) >= r_j + m_jk at the nodes keeps d_j(p - c_j) >= r_j at
+        every time in between.
 
-        Every time between two nodes lies within h/2 of one of them, and the distance |p - c| changes
-        no faster than the relative speed |p' - c'| <= |p'| + |c'| (triangle inequality). |p'|, the
+        Every time between two nodes lies within h/2 of one of them, and the distance d_j(p - c) (to
+        a point, or to a rectangle: the distance to a convex set is 1-Lipschitz) changes no faster
+        than the relative speed |p' - c'| <= |p'| + |c'| (triangle inequality). |p'|, the
         horizontal speed, is at most |v_b| (the body-fixed linear velocity over ground: R_nb is a
-        rotation), taken at node k; |c'| h/2 is half the ship's travel between its predicted
+        rotation), taken at node k, or ``speed_bound`` where the model gives one; |c'| h/2 is half the ship's travel between its predicted
         positions at the neighbouring nodes (``ship_step``, a parameter). Hence
         m_jk = |v_b,k| h/2 + ship_step. What this leaves out is second order: the speed's change
         over h/2 moves the vehicle a_max h^2/8 (ODIN braking from top speed: 100 N of thrust and
@@ -354,6 +362,8 @@ class NMPCProblem:
             h = self.h
         if h is None:
             return 0.0
+        if self.speed_bound is not None:
+            return 0.5 * h * self.speed_bound + ship_step
         v = x_k[list(self.velocity_index)]
         return 0.5 * h * ca.sqrt(ca.dot(v, v) + 1e-8) + ship_step
 
@@ -526,11 +536,12 @@ class NMPCProblem:
 
     # ------------------------------------------------------------- helpers
     def parameters(self, x0, x_ref, u_ref, u_prev, p, obstacles=None, radii=None, active=None,
-                   goal=(0.0, 0.0), goal_tol=1.0, ship_steps=None) -> np.ndarray:
+                   goal=(0.0, 0.0), goal_tol=1.0, ship_steps=None, half_sizes=None) -> np.ndarray:
         """Pack one step's parameters. obstacles: (N, n_obs, 2) NED [north, east] at the nodes
         k = 1..N; radii (n_obs) the distances to keep; active (n_obs) 1/0 (default: all given);
         ship_steps (N, n_obs): each ship's travel over half a node spacing around node k, for
-        :meth:`inter_node_margin` (default 0: ships standing still)."""
+        :meth:`inter_node_margin` (default 0: ships standing still); half_sizes (n_obs, 2) the
+        rectangles' half sizes b_j (default 0: round obstacles)."""
         par = np.zeros(self.n_par)
         ps = self.p_slices
         par[ps["x0"]], par[ps["x_ref"]] = x0, x_ref
@@ -542,6 +553,7 @@ class NMPCProblem:
             par[ps["obs_r"]] = 0.0 if radii is None else radii
             par[ps["obs_on"]] = 1.0 if active is None else active
             par[ps["obs_step"]] = 0.0 if ship_steps is None else np.asarray(ship_steps, float).reshape(-1)
+            par[ps["obs_half"]] = 0.0 if half_sizes is None else np.asarray(half_sizes, float).reshape(-1)
         par[ps["goal"]] = goal
         par[ps["goal_tol"]] = goal_tol
         return par

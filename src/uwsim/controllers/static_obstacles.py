@@ -1,0 +1,66 @@
+"""Static obstacles (sphere, cylinder, box) as the MPCs' soft horizontal constraints.
+
+Each obstacle that the vehicle's depth band meets becomes one slot of
+:class:`uwsim.controllers.nmpc.NMPCProblem`'s obstacle constraint
+
+    d_j(p_k - c_j) + o_jk >= r_j + m_jk,     d_j(d) = |max(|d| - b_j, 0)|
+
+with c_j its centre (NED north, east), b_j the half sizes of its horizontal footprint and
+r_j = rho_j + clearance + vehicle radius:
+
+* vertical cylinder [radius R, half height]: b = 0, rho = R (its footprint, exactly);
+* sphere [radius R]: b = 0, rho = R (the vertical cylinder around it: conservative by at most
+  R - sqrt(R^2 - dz^2) at a depth offset dz);
+* axis-aligned box [half x, y, z]: b = (half x, half y), rho = 0 (the footprint, exactly).
+
+An obstacle is kept when the vehicle's depth is within its vertical half extent plus
+``r_j`` of its centre (it is above or below it otherwise). The margin m_jk
+(:meth:`~uwsim.controllers.nmpc.NMPCProblem.inter_node_margin`, with no obstacle motion)
+makes the clearance hold between the shooting nodes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """A static obstacle's horizontal footprint: centre (NED north, east, m), half sizes b (m)
+    and the distance r (m) to keep from it (its radius rho + clearance + vehicle radius)."""
+
+    name: str
+    center_ne: np.ndarray
+    half_ne: np.ndarray
+    keep_m: float
+
+
+def vertical_half_extent(obstacle) -> float:
+    """Half the obstacle's height (m): sphere R, cylinder its half height, box its half z."""
+    return float(obstacle.size[0] if obstacle.type == "sphere" else obstacle.size[-1])
+
+
+def footprint(obstacle, clearance_m: float, vehicle_radius_m: float) -> Footprint:
+    """The constraint data of one static obstacle (see the module docstring)."""
+    c = np.asarray(obstacle.position[:2], float)
+    if obstacle.type == "box":
+        half, rho = np.asarray(obstacle.size[:2], float), 0.0
+    else:
+        half, rho = np.zeros(2), float(obstacle.size[0])
+    return Footprint(obstacle.name, c, half, rho + clearance_m + vehicle_radius_m)
+
+
+def footprints_at_depth(obstacles, depth_m: float, clearance_m: float, vehicle_radius_m: float) -> list[Footprint]:
+    """The footprints of the obstacles whose vertical extent, widened by the distance to keep,
+    holds ``depth_m`` (NED z, m), in the scenario's order."""
+    out = []
+    for o in obstacles:
+        f = footprint(o, clearance_m, vehicle_radius_m)
+        if abs(depth_m - float(o.position[2])) <= vertical_half_extent(o) + f.keep_m:
+            out.append(f)
+    return out
+
+
+__all__ = ["Footprint", "footprint", "footprints_at_depth", "vertical_half_extent"]
