@@ -10,8 +10,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from uwsim.catalog import vehicle_names  # noqa: E402
 from uwsim.fossen import FossenModel  # noqa: E402
+from uwsim.pointmass import is_point_mass  # noqa: E402
 
-VEHICLES = vehicle_names()
+VEHICLES = [v for v in vehicle_names() if not is_point_mass(v)]  # Fossen vehicles (not seed 001's point mass)
 
 
 @pytest.fixture(params=VEHICLES)

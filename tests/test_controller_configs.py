@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from uwsim import ConfigError, Simulator, load_params
+from uwsim import ConfigError, load_params
 from uwsim.catalog import vehicle_names
+from uwsim.pointmass import make_plant
 from uwsim.controllers import (
     CONTROLLER_TYPES,
     ControlContext,
@@ -29,6 +30,8 @@ def command_bounds(actuators) -> tuple[np.ndarray, np.ndarray]:
     [command_min, command_max] (N, or rad/s for rotors), fins' +-angle_limit (rad)."""
     lo = [t.command_min for t in actuators.thrusters] + [-f.angle_limit for f in actuators.fins]
     hi = [t.command_max for t in actuators.thrusters] + [f.angle_limit for f in actuators.fins]
+    if not lo:  # the point mass: velocity inputs, bounded by its controller alone
+        return np.full(actuators.n, -np.inf), np.full(actuators.n, np.inf)
     return np.array(lo), np.array(hi)
 
 
@@ -37,7 +40,7 @@ def test_shipped_controller_runs_one_step(name, vehicle):
     """Every controllers/*.toml builds, resets on its vehicle and returns status "ok" and a
     command: a finite body wrench (6), or actuator commands, one per actuator and each finite
     and within its range from the vehicle's actuators.toml (1e-9: round-off of a clipped value)."""
-    sim = Simulator(vehicle)
+    sim = make_plant(vehicle)
     ctrl = make_controller(name)
     ctrl.reset(ControlContext(params=sim.params, dt=0.1, actuator_names=sim.actuators.names,
                               actuators=sim.actuators, ship_positions=lambda t: np.array([[50.0, 50.0]])))

@@ -15,8 +15,9 @@ import pytest
 import uwsim
 from uwsim import native as uwsim_native
 from uwsim.catalog import vehicle_names
+from uwsim.pointmass import is_point_mass
 
-VEHICLES = vehicle_names()
+VEHICLES = [v for v in vehicle_names() if not is_point_mass(v)]  # the Fossen vehicles
 DT = 1e-3
 
 

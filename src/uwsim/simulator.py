@@ -57,6 +57,7 @@ from .errors import ConfigError, SimulationDiverged
 from .mjutil import compile_model, water_callback
 from .native import NativeHydro, NativeUnavailable
 from .params import VehicleParams, load_params
+from .pointmass import is_point_mass
 
 INTEGRATORS = {
     "Euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -157,6 +158,10 @@ class Simulator:
             current = real_array(current, (3,), "current")
 
         params = load_params(vehicle)
+        if is_point_mass(vehicle):
+            raise ConfigError("this folder declares the point-mass model: build it with "
+                              "uwsim.pointmass.PointMassSimulator (or make_plant)",
+                              file=str(vehicle_dir(vehicle) / "hydrodynamics.toml"), field="vehicle.model")
         if overrides:
             params = params.replace(**overrides)
         self.params: VehicleParams = params
