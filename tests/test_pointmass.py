@@ -72,7 +72,7 @@ def test_plant_rejects_a_wrench():
 def point_mass_mpc(overrides=None, targets=(), obstacles=()):
     ctrl = make_controller("pointmass_mpc", overrides or {})
     ctrl.reset(ControlContext(params=load_params("pointmass"), dt=0.05, targets=targets, current_forecast=JET,
-                              static_obstacles=obstacles))
+                              static_obstacles=obstacles, vehicle_radius=0.05))
     return ctrl
 
 
@@ -184,7 +184,7 @@ def test_obstacle_clearance_holds_at_and_between_nodes(obstacle):
     asserted active there (the plan is pressed against it), and the slack ~0."""
     p0, goal, t0 = np.array([0.0, -1.0]), np.array([0.0, 1.5]), 0.0
     ctrl = point_mass_mpc(obstacles=(obstacle,))
-    keep = ctrl.settings.clearance + ctrl.settings.vehicle_radius
+    keep = ctrl.settings.clearance + ctrl.context.vehicle_radius
     sol = ctrl.plan(t0, p0, 1.0, np.array([0.0, 0.0, 1.0]), goal)
     assert sol.ok, sol.status
     assert sol.obstacle_slack_max < 1e-6

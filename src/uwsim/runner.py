@@ -33,7 +33,7 @@ from .currents import (ConstantCurrent, CurrentModel, FieldCurrent, GaussMarkovC
 from .errors import ConfigError, SimulationDiverged, UwsimError
 from .recording import Geom, McapRecorder, RerunRecorder, SceneDescription, StepRecord, finite_or_null
 from .runfolder import RunFolder, claim_run_folder, write_json_atomic
-from .scenario import CurrentSpec, Scenario
+from .scenario import CurrentSpec, Scenario, vehicle_radius
 from .flow_forecast import FlowForecast
 from .mission_metrics import MissionMetrics
 from .pointmass import make_plant
@@ -107,7 +107,8 @@ class Run:
                                       actuator_names=self.sim.actuators.names, actuators=self.sim.actuators,
                                       actuator_outputs=self._actuator_outputs,
                                       current_forecast=FlowForecast.from_spec(s.current),
-                                      static_obstacles=tuple(o for o in s.obstacles if o.type != "ship"))
+                                      static_obstacles=tuple(o for o in s.obstacles if o.type != "ship"),
+                                      vehicle_radius=vehicle_radius(s.vehicle))
         self.mission = MissionMetrics(self.targets, self.ships, self.context.static_obstacles)
 
     def _actuator_outputs(self) -> np.ndarray:

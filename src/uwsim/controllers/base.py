@@ -32,7 +32,8 @@ class ControlContext:
     thrust (N) of each thruster, then angle (rad) of each fin. current_forecast is the
     scenario's known current (a uwsim.flow_forecast.FlowForecast, None: not given) and
     static_obstacles its spheres, boxes and cylinders (uwsim.scenario.Obstacle), for a
-    controller that predicts them.
+    controller that predicts them; vehicle_radius (m) bounds the vehicle's geoms about its
+    origin (the distance its centre must keep from an obstacle's surface to clear it).
     """
 
     params: VehicleParams
@@ -44,6 +45,7 @@ class ControlContext:
     actuator_outputs: Callable[[], np.ndarray] | None = None
     current_forecast: object | None = None
     static_obstacles: Sequence[object] = ()
+    vehicle_radius: float = 0.0
 
 
 @dataclass

@@ -68,6 +68,7 @@ from ..prediction import (
 )
 from .base import ControlContext, ControllerInfo
 from .estimator import DisturbanceEstimator
+from .static_obstacles import fill_slots, footprints_at_depth
 from .linear_mpc import Fallback, _vector, dare_terminal_weight, state_weight
 from .mpc_common import (
     ActuatorDynamics,
@@ -698,8 +699,10 @@ class NMPCProblem:
 # ================================================================ controller
 @dataclass(frozen=True)
 class ObstacleSettings:
-    """Moving ships as soft obstacles: the horizontal distance to each predicted ship centre
-    must stay above ``radius`` + ``clearance`` (m); at most ``max_obstacles`` (0: none)."""
+    """Moving ships and the scenario's static obstacles as soft obstacles: the horizontal
+    distance to each predicted ship centre must stay above ``radius`` + ``clearance`` (m), that to
+    a static obstacle's footprint above ``clearance`` + the vehicle's radius; at most
+    ``max_obstacles`` slots (0: none), ships first."""
 
     max_obstacles: Annotated[int, NonNegative()] = 0
     radius: Annotated[float, NonNegative()] = 5.0
@@ -712,8 +715,10 @@ class ObstacleSettings:
 @dataclass(frozen=True)
 class MinTimeSettings:
     """Go-to-goal in minimum time: free final time T in [T_min, T_max] (s), cost weight on T,
-    goal tolerance (m, horizontal); the goal is the last target, or ``goal`` (NED north, east).
-    Within ``hold_radius`` (m) of the goal the controller switches to holding it.
+    goal tolerance (m, horizontal); the goal is ``goal`` (NED north, east), else each target in
+    turn (with ``follow_targets``: the next once the vehicle is within a target's tolerance),
+    else the last target. Within ``hold_radius`` (m) of the last goal the controller switches to
+    holding it (at rest: the reference's velocities are zero).
     ``weight`` (cost per second) must dominate the stage costs of a full-thrust plan
     (e.g. ODIN: R = 1e-3 at 100 N on three axes over 20 nodes is ~600), or the
     optimum trades time for thrust and is slower than plain tracking.
@@ -902,12 +907,18 @@ class NMPCController:
 
     # ----------------------------------------------------------------- step
     def _goal(self):
+        """The minimum-time goal (NED north, east) and whether it is the mission's last: the
+        settings' ``goal``; else, following the targets, the first not yet reached (the
+        reference source takes them in order); else the last target."""
         g = self.settings.min_time.goal
         if g is not None:
-            return np.array(g, float)
+            return np.array(g, float), True
+        if self.reference.goal is not None:
+            last = self.reference.index >= len(self.reference.targets) - 1
+            return np.asarray(self.reference.goal.position_n, float)[:2], last
         if self.context.targets:
-            return np.asarray(self.context.targets[-1].position_n, float)[:2]
-        return self.settings.setpoint.state()[:2]
+            return np.asarray(self.context.targets[-1].position_n, float)[:2], True
+        return self.settings.setpoint.state()[:2], True
 
     def _cold_start(self, problem: NMPCProblem, x, x_ref, p, mode):
         """An initial guess without a previous solution: the vehicle's PID rolled out on the
@@ -937,25 +948,31 @@ class NMPCController:
         return w
 
     def _obstacles(self, t: float, h: float, problem: NMPCProblem, x):
-        """Ship centres predicted at the shooting nodes (N, n_obs, 2), radii, on/off flags, and
+        """Ship centres predicted at the shooting nodes (N, n_obs, 2), radii, on/off flags,
         each ship's travel within half a node spacing of each node (N, n_obs; the larger half of
-        its chords to the neighbouring nodes, for :meth:`NMPCProblem.inter_node_margin`).
+        its chords to the neighbouring nodes, for :meth:`NMPCProblem.inter_node_margin`), and the
+        slots' rectangle half sizes (n_obs, 2).
 
-        The nearest ships (now) fill the slots; ships beyond ``activation_range`` are off.
+        The nearest ships (now) fill the slots; ships beyond ``activation_range`` are off. The
+        scenario's static obstacles met at the vehicle's depth take the slots left
+        (:mod:`uwsim.controllers.static_obstacles`: the distance kept from their surface is
+        ``clearance`` plus the vehicle's radius), nearest first.
         """
         ob = self.settings.obstacles
         if problem.n_obs == 0:
-            return None, None, None, None
+            return None, None, None, None, None
         pos = np.zeros((problem.N, problem.n_obs, 2))
         steps = np.zeros((problem.N, problem.n_obs))
         radii = np.full(problem.n_obs, ob.radius + ob.clearance)
         active = np.zeros(problem.n_obs)
+        half = np.zeros((problem.n_obs, 2))
+        statics = footprints_at_depth(self.context.static_obstacles, float(x[2]), ob.clearance,
+                                      self.context.vehicle_radius)
         fn = self.context.ship_positions
-        if fn is None:
-            return pos, radii, active, steps
-        now = np.asarray(fn(t), float).reshape(-1, 2)
+        now = np.zeros((0, 2)) if fn is None else np.asarray(fn(t), float).reshape(-1, 2)
         if now.size == 0:
-            return pos, radii, active, steps
+            fill_slots((pos, radii, active, half), 0, statics, x[:2])
+            return pos, radii, active, steps, half
         dist = np.linalg.norm(now - x[:2], axis=1)
         order = [i for i in np.argsort(dist) if dist[i] <= ob.activation_range][:problem.n_obs]
         nodes = np.array([np.asarray(fn(t + k * h), float).reshape(-1, 2)[order]
@@ -964,7 +981,8 @@ class NMPCController:
         pos[:, :len(order)] = nodes[1:problem.N + 1]
         steps[:, :len(order)] = 0.5 * np.maximum(chords[:-1], chords[1:])
         active[:len(order)] = 1.0
-        return pos, radii, active, steps
+        fill_slots((pos, radii, active, half), len(order), statics, x[:2])
+        return pos, radii, active, steps, half
 
     def __call__(self, t, eta, nu):
         with blas_single_thread():
@@ -979,8 +997,8 @@ class NMPCController:
         mode = "tracking"
         goal = np.zeros(2)
         if s.mode == "min_time":
-            goal = self._goal()
-            if np.linalg.norm(x_v[:2] - goal) <= s.min_time.hold_radius:
+            goal, last = self._goal()
+            if last and np.linalg.norm(x_v[:2] - goal) <= s.min_time.hold_radius:
                 self._holding = True
             if self._holding:
                 x_ref_v[:2] = goal
@@ -1002,9 +1020,9 @@ class NMPCController:
             X0 = w0[:problem.nx]
             X0[:] = x  # the measured state is the first node (exactly so for the RTI)
         T_guess = w0[-1] if mode == "min_time" else problem.N * self.h
-        obs, radii, active, ship_steps = self._obstacles(t, T_guess / problem.N, problem, x)
+        obs, radii, active, ship_steps, half = self._obstacles(t, T_guess / problem.N, problem, x)
         par = problem.parameters(x, x_ref, u_ss, self.u_prev, p, obs, radii, active, goal,
-                                 s.min_time.goal_tolerance, ship_steps)
+                                 s.min_time.goal_tolerance, ship_steps, half)
         sol = problem.solve(par, w0)
         over_time = s.fallback.max_solve_time > 0 and sol.solve_time > s.fallback.max_solve_time
         if self.fail_next > 0:

@@ -42,7 +42,7 @@ from ..flow_forecast import FlowForecast
 from ..frames import rotation_from_euler
 from .base import Command, ControlContext, ControllerInfo
 from .nmpc import NMPCProblem
-from .static_obstacles import footprints_at_depth
+from .static_obstacles import fill_slots, footprints_at_depth
 
 NX, NU, NP = 3, 2, 3  # [x, y, tau]; [u1, u2]; [r_N, r_E, forecast on (1) or off (0)]
 
@@ -55,7 +55,7 @@ class PointMassMPCSettings:
     forecast: the known current along the horizon (else a constant estimate).
     flow_speed_bound: a bound (m/s) on the current's speed for the inter-node obstacle margin
     (None: the forecast's own bound). clearance: distance (m) kept from obstacle surfaces beyond
-    the vehicle's radius ``vehicle_radius``. max_obstacles: static obstacle slots.
+    the vehicle's radius (``ControlContext.vehicle_radius``). max_obstacles: static obstacle slots.
     """
 
     horizon: Annotated[int, Positive()] = 40
@@ -69,7 +69,6 @@ class PointMassMPCSettings:
     residual_time_constant: Annotated[float, Positive()] = 0.5
     flow_speed_bound: Annotated[float, NonNegative()] | None = None
     clearance: Annotated[float, NonNegative()] = 0.05
-    vehicle_radius: Annotated[float, NonNegative()] = 0.05
     max_obstacles: Annotated[int, NonNegative()] = 2
     obstacle_weight: Annotated[float, Positive()] = 1e4
     obstacle_weight_l1: Annotated[float, Positive()] = 1e3
@@ -157,19 +156,16 @@ class PointMassMPC:
         self._t_last = t
         return np.array([self.residual_n[0], self.residual_n[1], 1.0 if s.forecast else 0.0])
 
-    def _obstacles(self, depth: float):
+    def _obstacles(self, depth: float):  # static: every node the same
         """Slots of the static obstacles met at this depth: centres at every node, radii, flags, half sizes."""
         pb, s = self.problem, self.settings
-        found = footprints_at_depth(self.context.static_obstacles, depth, s.clearance, s.vehicle_radius)
+        found = footprints_at_depth(self.context.static_obstacles, depth, s.clearance, self.context.vehicle_radius)
         if len(found) > pb.n_obs:
             raise ConfigError(f"the scenario has {len(found)} obstacles at this depth, the controller "
                               f"{pb.n_obs} slots", field="control.settings.max_obstacles")
-        centres = np.zeros((pb.N, pb.n_obs, 2))
-        radii, active, half = np.zeros(pb.n_obs), np.zeros(pb.n_obs), np.zeros((pb.n_obs, 2))
-        for j, f in enumerate(found):
-            centres[:, j] = f.center_ne
-            radii[j], active[j], half[j] = f.keep_m, 1.0, f.half_ne
-        return centres, radii, active, half
+        slots = (np.zeros((pb.N, pb.n_obs, 2)), np.zeros(pb.n_obs), np.zeros(pb.n_obs), np.zeros((pb.n_obs, 2)))
+        fill_slots(slots, 0, found, np.zeros(2))
+        return slots
 
     def _cold_start(self, x0: np.ndarray, goal: np.ndarray, par_p: np.ndarray) -> np.ndarray:
         """A feasible guess: the input pointing at the goal, clipped to the bounds, rolled out."""

@@ -63,4 +63,15 @@ def footprints_at_depth(obstacles, depth_m: float, clearance_m: float, vehicle_r
     return out
 
 
-__all__ = ["Footprint", "footprint", "footprints_at_depth", "vertical_half_extent"]
+def fill_slots(slots, first: int, footprints: list[Footprint], p_ne: np.ndarray) -> None:
+    """Put the footprints nearest to ``p_ne`` (NED north, east) into the obstacle slots from
+    ``first`` on: ``slots`` = (centres (N, n_obs, 2), radii, on/off flags, half sizes (n_obs, 2)),
+    filled in place; those beyond the last slot are left out."""
+    centres, radii, active, half = slots
+    gap = lambda f: float(np.linalg.norm(np.maximum(np.abs(p_ne - f.center_ne) - f.half_ne, 0.0)))  # noqa: E731
+    for j, f in zip(range(first, len(radii)), sorted(footprints, key=gap)):
+        centres[:, j] = f.center_ne
+        radii[j], active[j], half[j] = f.keep_m, 1.0, f.half_ne
+
+
+__all__ = ["Footprint", "fill_slots", "footprint", "footprints_at_depth", "vertical_half_extent"]
