@@ -1044,6 +1044,8 @@ class NMPCController:
                    "current_estimate_n": p[0:3].copy(), "disturbance_estimate_b": p[6:12].copy(),
                    "actuator_outputs": a,
                    "wrench_model_b": np.asarray(tau, float)})
+        if s.mode == "min_time":
+            info.extra["goal_ne"] = goal  # the waypoint (north, east) the minimum-time goal aims at
         return input_command(self.input_map, u, tau), info
 
 

@@ -1,0 +1,75 @@
+"""Missions of seed 000 in kind on the 6DOF NMPC: the minimum-time goal taken through the
+waypoints in order, and static obstacles kept clear between the shooting nodes. (Boxes are
+checked on the point mass, tests/test_pointmass.py: met head-on, a box's flat face leaves the
+Gauss-Newton SQP no sideways gradient and ODIN stops in front of it, clear but stuck.)"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from uwsim import Simulator
+from uwsim.controllers import make_controller
+from uwsim.controllers.base import ControlContext, Target
+from uwsim.scenario import Obstacle, obstacle_gap, vehicle_radius
+
+DT = 0.1
+
+
+def closed_loop(controller, overrides, eta0, duration, targets=(), obstacles=()):
+    """Positions (n, 3) after each control step, the statuses and info.extra of each step."""
+    sim = Simulator("odin", dt=0.01, integrator="RK4")
+    sim.reset(eta0, np.zeros(6))
+    ctrl = make_controller(controller, overrides)
+    ctrl.reset(ControlContext(params=sim.params, dt=DT, targets=targets, static_obstacles=obstacles,
+                              vehicle_radius=vehicle_radius("odin")))
+    P, statuses, extras = [], [], []
+    for _ in range(round(duration / DT)):
+        cmd, info = ctrl(sim.time, sim.eta, sim.nu)
+        statuses.append(info.status)
+        extras.append(info.extra)
+        sim.apply_body_wrench(cmd.wrench_b)
+        sim.step(10)
+        P.append(sim.eta[:3].copy())
+    return np.array(P), statuses, extras
+
+
+def test_minimum_time_aims_at_each_waypoint_in_order():
+    """In minimum-time mode with follow_targets the goal constraint aims at the first waypoint not
+    yet reached, in the mission's order, and holds only the last: from (0, 3) the second waypoint
+    (4, 4) is nearer than the first (4, 0), yet the goal is the first; within the first's
+    tolerance it is the second; within hold_radius of the second the controller holds it."""
+    sim = Simulator("odin")
+    targets = [Target(np.array([4.0, 0.0, 5.0]), 0.3), Target(np.array([4.0, 4.0, 5.0]), 0.3)]
+    ctrl = make_controller("odin_nmpc_rti", {"mode": "min_time", "follow_targets": True,
+                                             "min_time": {"hold_radius": 0.2}})
+    ctrl.reset(ControlContext(params=sim.params, dt=DT, targets=targets))
+    seen = []
+    for p in ([0.0, 3.0], [3.9, 0.1], [4.0, 3.9]):
+        _, info = ctrl(0.0, np.array([p[0], p[1], 5.0, 0, 0, 0]), np.zeros(6))
+        seen.append((info.extra["mode"], tuple(info.extra["goal_ne"])))
+    assert seen == [("min_time", (4.0, 0.0)), ("min_time", (4.0, 4.0)), ("tracking", (4.0, 4.0))]
+
+
+@pytest.mark.parametrize("obstacle", [
+    Obstacle("pillar", "cylinder", position=(4.0, 0.2, 5.0), size=(0.6, 3.0)),
+    Obstacle("rock", "sphere", position=(4.0, 0.2, 5.0), size=(0.6,)),
+])
+def test_static_obstacle_is_kept_clear_at_and_between_nodes(obstacle):
+    """ODIN goes 8 m north (odin_nmpc, nodes 0.3 s apart) past an obstacle on its route. Its
+    centre must keep clearance 0.5 m + its radius (0.36 m) from the surface at the nodes plus the
+    inter-node margin |v| h/2; between nodes the distance can then fall short only by the
+    second-order term a_max h^2/8 = 2 cm (ODIN braking at 1.35 m/s^2, tests/test_closed_loop.py)
+    and by sampling the closed loop at 0.1 s: v^2 dt^2 / (8 d) < 1 mm here."""
+    goal = [8.0, 0.0, 5.0]
+    P, statuses, extras = closed_loop(
+        "odin_nmpc", {"setpoint": {"position": goal}, "follow_targets": False,
+                      "obstacles": {"max_obstacles": 1, "clearance": 0.5}},
+        [0.0, 0.0, 5.0, 0, 0, 0], 20.0, obstacles=(obstacle,))
+    assert set(statuses) == {"ok"}
+    slack = max(e["obstacle_slack_max"] for e in extras)
+    keep = 0.5 + vehicle_radius("odin")
+    gaps = np.array([obstacle_gap(obstacle, p) for p in P])
+    assert gaps.min() >= keep - 0.02 - 1e-3 - slack, (gaps.min(), slack)
+    assert gaps.min() < keep + 0.3  # the obstacle was in the way: the constraint was (nearly) active
+    assert np.linalg.norm(P[-1] - goal) < 0.2
