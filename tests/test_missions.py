@@ -73,3 +73,28 @@ def test_static_obstacle_is_kept_clear_at_and_between_nodes(obstacle):
     assert gaps.min() >= keep - 0.02 - 1e-3 - slack, (gaps.min(), slack)
     assert gaps.min() < keep + 0.3  # the obstacle was in the way: the constraint was (nearly) active
     assert np.linalg.norm(P[-1] - goal) < 0.2
+
+
+def test_mission_metrics_against_hand_values():
+    """A vehicle moving north at 1 m/s through the water, sampled every 0.1 s for 3 s, waypoints at
+    1 m and 2 m (tolerance 1e-6), a ship standing 10 m east with its 12 m hull along east: waypoint
+    times 1.0 s and 2.0 s; int |u|^2 = 3 m^2/s (exact: u held); the distance integral
+    int_0^1 (1 - t)^2 + int_1^2 (2 - t)^2 + int_2^3 (t - 2)^2 = 1, which the trapezoidal rule
+    over-estimates by exactly h^2/12 * f'' * 3 s = 0.005; the hull box's nearest end is 10 - 6 = 4 m
+    away (the vehicle inside the ship's draft, abeam of its beam)."""
+    from uwsim.mission_metrics import MissionMetrics
+    from uwsim.world import Ship
+
+    targets = [Target(np.array([1.0, 0.0, 1.0]), 1e-6), Target(np.array([2.0, 0.0, 1.0]), 1e-6)]
+    ship = Ship("moored", np.array([[1.5, 10.0], [1.5, 11.0]]), speed=0.0, loop=False, length=12.0, beam=4.0,
+                draft=3.0)
+    m = MissionMetrics(targets, [ship], [])
+    for k in range(31):
+        t = 0.1 * k
+        m.update(t, np.array([t, 0.0, 1.0, 0, 0, 0]), np.array([1.0, 0, 0, 0, 0, 0]))
+    out = m.summary()
+    assert out["waypoint_times_s"] == pytest.approx([1.0, 2.0], abs=1e-12)
+    assert out["all_waypoints_reached"]
+    assert out["water_speed_sq_integral_m2_s"] == pytest.approx(3.0, abs=1e-12)
+    assert out["goal_distance_sq_integral_m2_s"] == pytest.approx(1.005, abs=1e-12)
+    assert out["min_ship_clearance_m"]["moored"] == pytest.approx(4.0, abs=1e-12)

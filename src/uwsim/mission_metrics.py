@@ -5,8 +5,10 @@ the last after all are). For seed 001's point mass their sum is the closed-loop 
 MPC's cost J = integral of |u|^2 + |p - p_d|^2.
 
 Sampled at the control steps, so a time is known to within one control period and a clearance
-is the smallest over those samples (the NMPC's own constraint holds between them too). The speed integral is
-taken up to the last control step (the command held over each step, as the plant holds it).
+is the smallest over those samples (the NMPC's own constraint holds between them too). The
+integrals are taken up to the last control step: the speed term exactly (the command is held over each step,
+as the plant holds it), the distance term by the trapezoidal rule, each step's to the goal it
+made for.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ class MissionMetrics:
     def update(self, t: float, eta_n: np.ndarray, nu_r_b: np.ndarray) -> None:
         """One control step at time t (s): pose eta_n (NED), body velocity through the water nu_r_b."""
         p = np.asarray(eta_n[:3], float)
+        distance_before = self._goal_distance_sq(p)  # to the goal the last step made for
         k = len(self.reached)
         if k < len(self.targets) and np.linalg.norm(p - self.targets[k].position_n) <= self.targets[k].tolerance:
             self.reached.append(float(t))
@@ -50,13 +53,19 @@ class MissionMetrics:
             self.ship_clearance[ship.name] = min(self.ship_clearance[ship.name], ship_hull_gap(ship, t, p))
         for o in self.static:
             self.obstacle_clearance[o.name] = min(self.obstacle_clearance[o.name], obstacle_gap(o, p))
-        if self._t_last is not None:  # rectangle rule over the step just ended
-            self.speed_sq_integral += self._speed_sq * (t - self._t_last)  # the speed held since then
-            self.distance_sq_integral += self._distance_sq * (t - self._t_last)
+        if self._t_last is not None:  # over the step just ended:
+            dt = t - self._t_last
+            self.speed_sq_integral += self._speed_sq * dt  # the speed commanded, held: exact
+            self.distance_sq_integral += 0.5 * (self._distance_sq + distance_before) * dt  # trapezoid, O(dt^2)
         self._t_last, self._speed_sq = float(t), float(np.dot(nu_r_b[:3], nu_r_b[:3]))
-        if self.targets:
-            goal = self.targets[min(len(self.reached), len(self.targets) - 1)].position_n
-            self._distance_sq = float(np.sum((p[:2] - goal[:2]) ** 2))
+        self._distance_sq = self._goal_distance_sq(p)  # to the goal the next step makes for
+
+    def _goal_distance_sq(self, p_n: np.ndarray) -> float:
+        """Squared horizontal distance (m^2) to the first waypoint not reached (the last after all)."""
+        if not self.targets:
+            return 0.0
+        goal = self.targets[min(len(self.reached), len(self.targets) - 1)].position_n
+        return float(np.sum((p_n[:2] - goal[:2]) ** 2))
 
     def summary(self) -> dict:
         """JSON-ready: waypoint_times_s (None for one not reached), all_waypoints_reached, the
