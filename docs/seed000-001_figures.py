@@ -77,7 +77,7 @@ def main():
                         "solve_median_ms": m["controller"]["solve_time_median_ms"],
                         "real_time_factor": m["real_time_factor"]}
     # the whole 8 s mission solved once (collocation, IPOPT): a lower bound on any closed loop's J
-    J_opt, t_o, u_o, P_o = collocation_optimum(np.array([0.0, -1.0]), 0.0, np.array([2.0, 1.0]), 8.0, 1600)
+    J_opt, t_o, u_o, P_o = collocation_optimum(np.array([0.0, -1.0]), 0.0, np.array([2.0, 1.0]), 8.0, 400)
     numbers["goal_mission_optimum_J"] = J_opt
 
     fig, ax = plt.subplots(figsize=(6, 5))

@@ -217,3 +217,34 @@ def test_crossflow_scenario_reaches_the_goal_clear_of_the_pillar(tmp_path):
     assert m["mission"]["all_waypoints_reached"]
     assert m["mission"]["min_obstacle_clearance_m"]["pillar"] >= 0.1 - 1e-3
     assert m["final_position_error_m"] < 0.05
+
+
+def closed_loop_cost(name):
+    """The closed-loop value of J (mission metrics) of a shipped scenario, no records written."""
+    import dataclasses
+    import tempfile
+
+    from uwsim.runner import run_scenario
+    from uwsim.scenario import load_scenario
+
+    sc = load_scenario(name)
+    sc = dataclasses.replace(sc, outputs=dataclasses.replace(sc.outputs, mcap=False, rrd=False, plots=False))
+    summary = run_scenario(sc, Path(tempfile.mkdtemp()) / "run", progress=False)
+    assert summary["status"] == "completed" and summary["metrics"]["controller"]["fallbacks"] == 0
+    assert summary["metrics"]["mission"]["all_waypoints_reached"]
+    mi = summary["metrics"]["mission"]
+    return mi["water_speed_sq_integral_m2_s"] + mi["goal_distance_sq_integral_m2_s"]
+
+
+def test_closed_loop_with_forecast_is_near_the_mission_optimum():
+    """pointmass_aguiar_goal's closed loop (2 s horizon, re-solved every 0.05 s) against the whole
+    8 s mission solved once by collocation (400 intervals, IPOPT; 4e-5 above its value at 1600):
+    the optimum bounds J from
+    below up to the closed-loop metric's trapezoid error (h^2/12 int f'' ~ 1e-3 here); with the
+    flow forecast the loop is within 0.5 % of it (0.03 % measured); with a constant estimated
+    current instead it is worse by more than 0.02 (0.057 measured: 20x the forecast's excess)."""
+    J_opt = collocation_optimum(np.array([0.0, -1.0]), 0.0, np.array([2.0, 1.0]), 8.0, 400)[0]
+    J_forecast = closed_loop_cost("pointmass_aguiar_goal")
+    J_constant = closed_loop_cost("pointmass_aguiar_goal_no_forecast")
+    assert J_opt - 2e-3 <= J_forecast <= 1.005 * J_opt, (J_opt, J_forecast)
+    assert J_constant > J_forecast + 0.02, (J_constant, J_forecast)
