@@ -98,3 +98,36 @@ def test_mission_metrics_against_hand_values():
     assert out["water_speed_sq_integral_m2_s"] == pytest.approx(3.0, abs=1e-12)
     assert out["goal_distance_sq_integral_m2_s"] == pytest.approx(1.005, abs=1e-12)
     assert out["min_ship_clearance_m"]["moored"] == pytest.approx(4.0, abs=1e-12)
+
+
+def test_current_forecast_along_the_horizon_improves_station_keeping():
+    """ODIN holds (0, 0, 5) for 12 s while a tidal current sin-swings east at 0.5 m/s amplitude
+    (period 30 s). odin_nmpc_rti with ``forecast`` puts the known field into its model along
+    the horizon, and its estimator then estimates only the residual: its current estimate
+    (forecast + residual) stays within 1 cm/s of the truth (3 mm/s rms measured, after the first
+    2 s), and it holds the position ten times closer (0.16 mm rms measured) than the same MPC
+    holding its estimated current constant over the horizon (13.9 mm), whose estimate lags a
+    current that keeps changing (0.10 m/s rms)."""
+    from uwsim.currents import FieldCurrent
+    from uwsim.flow_forecast import FlowForecast
+
+    forecast = FlowForecast("tidal", (0.0, 0.0, 0.0), (0.0, 0.5, 0.0), 30.0)
+    current = FieldCurrent(lambda t, p: forecast.velocity_n(t, p[1]), lambda t, p: forecast.acceleration_n(t, p[1]))
+    errors, residuals = {}, {}
+    for use in (True, False):
+        sim = Simulator("odin", dt=0.01, integrator="RK4", current=current)
+        sim.reset([0.0, 0.0, 5.0, 0, 0, 0], np.zeros(6))
+        ctrl = make_controller("odin_nmpc_rti", {"forecast": use, "follow_targets": False,
+                                                 "setpoint": {"position": [0.0, 0.0, 5.0]}})
+        ctrl.reset(ControlContext(params=sim.params, dt=DT, current_forecast=forecast))
+        err, res = [], []
+        for _ in range(120):
+            cmd, info = ctrl(sim.time, sim.eta, sim.nu)
+            assert info.status == "ok"
+            res.append(np.linalg.norm(info.extra["current_estimate_n"] - current.velocity(sim.time, sim.eta[:3])))
+            sim.apply_body_wrench(cmd.wrench_b)
+            sim.step(10)
+            err.append(np.linalg.norm(sim.eta[:3] - [0.0, 0.0, 5.0]))
+        errors[use], residuals[use] = np.sqrt(np.mean(np.square(err))), np.sqrt(np.mean(np.square(res[20:])))
+    assert residuals[True] < 0.01 < residuals[False]
+    assert errors[True] < 0.1 * errors[False]

@@ -54,6 +54,25 @@ class FlowForecast:
         """A bound on the forecast's speed (m/s): |velocity| + |amplitude| (|gain| <= 1)."""
         return float(np.linalg.norm(self.base_n) + np.linalg.norm(self.amplitude_n))
 
+    def acceleration_n(self, t: float, east: float) -> np.ndarray:
+        """dv_c/dt (m/s^2, NED) at (t, east): for these fields (northward or uniform, varying in
+        east only) the local derivative is the material one, since v_c . grad v_c = v_E dv/dy and
+        the jet has v_E = 0 (a uniform tidal field has no gradient)."""
+        w = 2.0 * math.pi / self.period_s
+        if self.kind == "constant":
+            rate = 0.0
+        elif self.kind == "tidal":
+            rate = w * math.cos(w * t)
+        else:
+            rate = -w * math.exp(-(((east - self.center_east_m) / self.width_m) ** 2)) * math.sin(w * t)
+        return np.asarray(self.amplitude_n, float) * rate
+
+    def model_parameters(self, t: float, p_n) -> np.ndarray:
+        """The forecast as the prediction model's parameters p = [v_c_n, a_c_n, d_b = 0]
+        (:func:`uwsim.prediction.model_parameters`) at time t (s) and NED position p_n (m)."""
+        east = float(p_n[1])
+        return np.concatenate([self.velocity_n(t, east), self.acceleration_n(t, east), np.zeros(6)])
+
     def velocity_n(self, t, east):
         """NED current (3 entries; a CasADi column for symbolic arguments) at time ``t`` (s) and
         east coordinate ``east`` (m), the only position the shipped fields depend on."""

@@ -50,13 +50,16 @@ class DisturbanceEstimator:
         self.P = np.eye(n) * self.settings.initial_std ** 2
         self._prev = None
 
-    def update(self, x_meas: np.ndarray, tau_applied: np.ndarray | None = None) -> np.ndarray:
+    def update(self, x_meas: np.ndarray, tau_applied: np.ndarray | None = None,
+               known: np.ndarray | None = None) -> np.ndarray:
         """Take the new measurement x_k (and the wrench that will be held until the next
-        call); returns the parameter estimate for the prediction from x_k."""
+        call); returns the parameter estimate for the prediction from x_k. ``known``: parameters
+        known at x_k (a current forecast, NP entries), added to the estimate in the prediction,
+        so that what is estimated is the residual the forecast leaves."""
         x_meas = np.asarray(x_meas, float)
         if self.active and self._prev is not None:
-            x_prev, tau_prev = self._prev
-            xn, H = (v.full() for v in self._G(x_prev, tau_prev, self.p))
+            x_prev, tau_prev, known_prev = self._prev
+            xn, H = (v.full() for v in self._G(x_prev, tau_prev, self.p + known_prev))
             xn = xn.ravel()
             y = x_meas[6:12] - xn[6:12]
             s = self.settings
@@ -70,10 +73,11 @@ class DisturbanceEstimator:
                 if speed > s.max_current:
                     self.p[P_CURRENT] *= s.max_current / speed
         self._pending = x_meas
+        self._pending_known = np.zeros(NP) if known is None else np.asarray(known, float).copy()
         if tau_applied is not None:
             self.applied(tau_applied)
         return self.p.copy()
 
     def applied(self, tau_b: np.ndarray):
         """Tell the estimator the wrench actually held from the last measurement on."""
-        self._prev = (self._pending, np.asarray(tau_b, float).copy())
+        self._prev = (self._pending, np.asarray(tau_b, float).copy(), self._pending_known)

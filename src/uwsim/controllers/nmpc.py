@@ -182,6 +182,9 @@ class NMPCProblem:
             (None: distances imposed at the nodes only); with ``min_time`` it is T / N.
         velocity_index: indices in x of the body-fixed linear velocity over ground (the margin's
             vehicle speed).
+        node_parameters: the model parameters and the input target given per interval ((N, n_p)
+            and (N, nu), e.g. a current forecast along the horizon and the inputs that hold the
+            reference in it) instead of one vector for all.
         speed_bound: a bound (m/s) on the horizontal speed over ground for the margin, for a model
             whose state holds no velocity (None: |x[velocity_index]| at the node).
     """
@@ -189,7 +192,7 @@ class NMPCProblem:
     def __init__(self, F, nx, nu, n_p, N, Q, R, P, *, Rd=None, u_min=None, u_max=None, du_max=None,
                  soft=(), slack_l2=1e4, slack_l1=1e2, n_obs=0, obstacle_l2=1e4, obstacle_l1=1e3,
                  position_index=(0, 1), min_time=None, solver="ipopt", options=None, dt=None, h=None,
-                 velocity_index=(6, 7, 8), speed_bound=None):
+                 velocity_index=(6, 7, 8), speed_bound=None, node_parameters=False):
         self.nx, self.nu, self.n_p, self.N = nx, nu, n_p, N
         self.Q, self.R, self.P = _mat(Q, nx), _mat(R, nu), _mat(P, nx)
         self.Rd = np.zeros((nu, nu)) if Rd is None else _mat(Rd, nu)
@@ -203,6 +206,7 @@ class NMPCProblem:
         self.position_index = tuple(position_index)
         self.velocity_index = tuple(velocity_index)
         self.speed_bound = speed_bound
+        self.node_parameters = bool(node_parameters)
         self.dt, self.h = dt, h
         bound = np.maximum(np.abs(self.u_min), np.abs(self.u_max))
         self.u_scale = np.where(np.isfinite(bound) & (bound > 0), bound, 1.0)
@@ -233,7 +237,9 @@ class NMPCProblem:
         n_w = (N + 1) * nx + N * nu + N * ns + N * no + self.n_goal_slack + (1 if self.min_time else 0)
         w = ca.SX.sym("w", n_w)
         # parameters
-        names = [("x0", nx), ("x_ref", nx), ("u_ref", nu), ("u_prev", nu), ("p", self.n_p),
+        n_p = self.n_p * (N if self.node_parameters else 1)  # one p per interval, or one for all
+        n_uref = nu * (N if self.node_parameters else 1)
+        names = [("x0", nx), ("x_ref", nx), ("u_ref", n_uref), ("u_prev", nu), ("p", n_p),
                  ("obs", N * no * 2), ("obs_r", no), ("obs_on", no), ("obs_step", N * no), ("obs_half", no * 2), ("goal", 2), ("goal_tol", 1)]
         self.p_slices, i = {}, 0
         for name, size in names:
@@ -299,7 +305,8 @@ class NMPCProblem:
         J += ca.bilin(P, e, e)
         for k in range(N):
             du = U[:, k] - u_before[k]
-            J += ca.bilin(R, U[:, k] - u_ref, U[:, k] - u_ref) + ca.bilin(Rd, du, du)
+            u_ref_k = u_ref[k * nu:(k + 1) * nu] if self.node_parameters else u_ref
+            J += ca.bilin(R, U[:, k] - u_ref_k, U[:, k] - u_ref_k) + ca.bilin(Rd, du, du)
         if ns:
             J += w2 * ca.sumsqr(Sf) + w1 * ca.sum1(Sf)
         if no or self.min_time:
@@ -315,7 +322,8 @@ class NMPCProblem:
 
         add(0, X[:, 0] - P_["x0"], 0.0, 0.0)
         for k in range(N):
-            xn = F(X[:, k], U[:, k], P_["p"], h) if self.min_time else F(X[:, k], U[:, k], P_["p"])
+            pk = P_["p"][k * self.n_p:(k + 1) * self.n_p] if self.node_parameters else P_["p"]
+            xn = F(X[:, k], U[:, k], pk, h) if self.min_time else F(X[:, k], U[:, k], pk)
             add(k, X[:, k + 1] - xn, 0.0, 0.0, dynamics=True)
         if self.du_max is not None:
             for k in range(N):
@@ -546,8 +554,9 @@ class NMPCProblem:
         par = np.zeros(self.n_par)
         ps = self.p_slices
         par[ps["x0"]], par[ps["x_ref"]] = x0, x_ref
-        par[ps["u_ref"]], par[ps["u_prev"]] = u_ref, u_prev
-        par[ps["p"]] = p
+        par[ps["u_ref"]] = np.broadcast_to(u_ref, (self.N, self.nu)).reshape(-1) if self.node_parameters else u_ref
+        par[ps["u_prev"]] = u_prev
+        par[ps["p"]] = np.broadcast_to(p, (self.N, self.n_p)).reshape(-1) if self.node_parameters else p
         if self.n_obs and obstacles is not None:
             obs = np.asarray(obstacles, float)
             par[ps["obs"]] = obs.reshape(-1)
@@ -749,6 +758,10 @@ class NMPCSettings:
     longer spacing sees further with the same N (moving ships need a horizon of several
     seconds to be dodged in time); the warm start then moves by a fraction of a node.
 
+    ``forecast``: put the scenario's known current (``ControlContext.current_forecast``) into the
+    model along the horizon, each interval's at its time and its warm-start position, and let
+    the estimator estimate only the residual the forecast leaves (held over the horizon).
+
     ``inputs``: "wrench" (the body wrench, 6) or "actuators" (the vehicle's thrusters and
     fins from its actuators.toml: thrusts in N, fin angles in rad; the MPC allocates them and
     returns actuator commands, a rotor's speed for its thrust). With actuators the input
@@ -787,6 +800,7 @@ class NMPCSettings:
     cruise_speed: float = 0.0
     steady_input_target: bool = True
     mode: Literal["tracking", "min_time"] = "tracking"
+    forecast: bool = False
     min_time: MinTimeSettings = MinTimeSettings()
     obstacles: ObstacleSettings = ObstacleSettings()
     estimator: EstimatorSettings = EstimatorSettings()
@@ -858,7 +872,7 @@ class NMPCController:
             soft=self.soft, slack_l2=s.slack_weight, slack_l1=s.slack_weight_l1,
             n_obs=s.obstacles.max_obstacles, obstacle_l2=s.obstacles.weight, obstacle_l1=s.obstacles.weight_l1,
             min_time=mt, solver=s.solver, options=self._solver_options(), dt=self.dt,
-            h=None if min_time else self.h)
+            h=None if min_time else self.h, node_parameters=s.forecast)
 
     def reset(self, context: ControlContext) -> None:
         s = self.settings
@@ -984,6 +998,18 @@ class NMPCController:
         fill_slots((pos, radii, active, half), len(order), statics, x[:2])
         return pos, radii, active, steps, half
 
+    def _forecast(self, t: float, p_n: np.ndarray) -> np.ndarray:
+        """The scenario's current forecast as model parameters at (t, p_n); zero without ``forecast``."""
+        if not self.settings.forecast or self.context.current_forecast is None:
+            return np.zeros(NP)
+        return self.context.current_forecast.model_parameters(t, p_n)
+
+    def _node_parameters(self, t: float, h: float, w0: np.ndarray, problem: NMPCProblem, p_residual) -> np.ndarray:
+        """(N, NP): interval k's parameters, the forecast at its start (time t + k h, position of
+        the warm start's node k) plus the estimated residual (held over the horizon)."""
+        X = w0[:(problem.N + 1) * problem.nx].reshape(problem.N + 1, problem.nx)
+        return np.array([p_residual + self._forecast(t + k * h, X[k, :3]) for k in range(problem.N)])
+
     def __call__(self, t, eta, nu):
         with blas_single_thread():
             return self._step(t, eta, nu)
@@ -992,7 +1018,9 @@ class NMPCController:
         t0 = time.perf_counter()
         s = self.settings
         x_v = state_from(eta, nu)
-        p = self.estimator.update(x_v)
+        known = self._forecast(t, x_v[:3])
+        p_residual = self.estimator.update(x_v, known=known)
+        p = p_residual + known
         x_ref_v = self.reference(t, x_v)
         mode = "tracking"
         goal = np.zeros(2)
@@ -1021,7 +1049,12 @@ class NMPCController:
             X0[:] = x  # the measured state is the first node (exactly so for the RTI)
         T_guess = w0[-1] if mode == "min_time" else problem.N * self.h
         obs, radii, active, ship_steps, half = self._obstacles(t, T_guess / problem.N, problem, x)
-        par = problem.parameters(x, x_ref, u_ss, self.u_prev, p, obs, radii, active, goal,
+        p_model, u_target = p, u_ss
+        if s.forecast:  # the current along the horizon, and the inputs that hold the reference in it
+            p_model = self._node_parameters(t, T_guess / problem.N, w0, problem, p_residual)
+            u_target = np.array([np.clip(self.model.steady_input(x_ref_v, pk), self.u_min, self.u_max)
+                                 if s.steady_input_target else u_ss for pk in p_model])
+        par = problem.parameters(x, x_ref, u_target, self.u_prev, p_model, obs, radii, active, goal,
                                  s.min_time.goal_tolerance, ship_steps, half)
         sol = problem.solve(par, w0)
         over_time = s.fallback.max_solve_time > 0 and sol.solve_time > s.fallback.max_solve_time
