@@ -42,7 +42,8 @@ def run(name: str):
 
         def __call__(self, t, eta, nu):
             cmd, info = inner(t, eta, nu)
-            rows.append((t, eta[0], eta[1], *cmd.actuators))
+            u = cmd.actuators if cmd.actuators is not None else (math.nan, math.nan)
+            rows.append((t, eta[0], eta[1], *u))
             return cmd, info
 
     r.controller = Logged()
@@ -132,6 +133,31 @@ def main():
     ax.legend()
     fig.tight_layout()
     fig.savefig(OUT / "pointmass_goal_distance.png", dpi=80)
+    plt.close(fig)
+    odin = {name: run(name) for name in ("odin_tidal_goal", "odin_tidal_goal_no_forecast")}
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    for (name, (summary, t, p, _)), style in zip(odin.items(), ("-", "--")):
+        label = "forecast along the horizon" if name == "odin_tidal_goal" else "constant estimated current"
+        ax.plot(p[:, 1], p[:, 0], style, label=label)
+        ax2.semilogy(t, np.maximum(np.linalg.norm(p - [15.0, 0.0], axis=1), 1e-5), style, label=label)
+        hold = t >= 20.0
+        m = summary["metrics"]
+        numbers[name] = {"time_to_goal_s": m["time_to_target_s"], "fallbacks": m["controller"]["fallbacks"],
+                         "energy_proxy_J": m["energy_proxy_J"], "path_length_m": m["path_length_m"],
+                         "final_error_m": m["final_position_error_m"],
+                         "hold_rms_m": float(np.sqrt(np.mean(np.sum((p[hold] - [15.0, 0.0]) ** 2, axis=1)))),
+                         "max_east_en_route_m": float(np.abs(p[~hold, 1]).max())}
+    ax.plot([0.0], [0.0], "ko")
+    ax.plot([0.0], [15.0], "r*", ms=12)
+    ax.set_xlabel("east y (m)")
+    ax.set_ylabel("north x (m)")
+    ax.set_title("ODIN in a 0.5 m/s tidal current (east-west, 30 s)")
+    ax.legend(fontsize=8)
+    ax2.set_xlabel("t (s)")
+    ax2.set_ylabel("horizontal distance to goal (m)")
+    ax2.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(OUT / "odin_tidal_forecast.png", dpi=80)
     plt.close(fig)
     print(json.dumps(numbers, indent=1, default=float))
 
