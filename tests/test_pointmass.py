@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from uwsim.controllers import ControlContext, Target, make_controller
+from uwsim.controllers import ControlContext, make_controller
 from uwsim.currents import FieldCurrent
 from uwsim.flow_forecast import FlowForecast
 from uwsim.params import load_params
@@ -239,8 +239,8 @@ def closed_loop_cost(name):
 def test_closed_loop_with_forecast_is_near_the_mission_optimum():
     """pointmass_aguiar_goal's closed loop (2 s horizon, re-solved every 0.05 s) against the whole
     8 s mission solved once by collocation (400 intervals, IPOPT; 4e-5 above its value at 1600):
-    the optimum bounds J from
-    below up to the closed-loop metric's trapezoid error (h^2/12 int f'' ~ 1e-3 here); with the
+    the optimum bounds J from below up to the closed-loop metric's trapezoid error
+    (h^2/12 int f'' ~ 1e-3 here); with the
     flow forecast the loop is within 0.5 % of it (0.03 % measured); with a constant estimated
     current instead it is worse by more than 0.02 (0.057 measured: 20x the forecast's excess)."""
     J_opt = collocation_optimum(np.array([0.0, -1.0]), 0.0, np.array([2.0, 1.0]), 8.0, 400)[0]

@@ -138,7 +138,8 @@ class PointMassMPC:
         if not targets:
             return p_ne.copy()
         while (self.goal_index < len(targets) - 1
-               and np.linalg.norm(p_ne - targets[self.goal_index].position_n[:2]) <= targets[self.goal_index].tolerance):
+               and np.linalg.norm(p_ne - targets[self.goal_index].position_n[:2])
+               <= targets[self.goal_index].tolerance):
             self.goal_index += 1
         return np.asarray(targets[self.goal_index].position_n[:2], float)
 
@@ -156,7 +157,7 @@ class PointMassMPC:
         self._t_last = t
         return np.array([self.residual_n[0], self.residual_n[1], 1.0 if s.forecast else 0.0])
 
-    def _obstacles(self, depth: float):  # static: every node the same
+    def _obstacles(self, depth: float):
         """Slots of the static obstacles met at this depth: centres at every node, radii, flags, half sizes."""
         pb, s = self.problem, self.settings
         found = footprints_at_depth(self.context.static_obstacles, depth, s.clearance, self.context.vehicle_radius)
