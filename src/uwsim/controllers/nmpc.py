@@ -240,7 +240,8 @@ class NMPCProblem:
         n_p = self.n_p * (N if self.node_parameters else 1)  # one p per interval, or one for all
         n_uref = nu * (N if self.node_parameters else 1)
         names = [("x0", nx), ("x_ref", nx), ("u_ref", n_uref), ("u_prev", nu), ("p", n_p),
-                 ("obs", N * no * 2), ("obs_r", no), ("obs_on", no), ("obs_step", N * no), ("obs_half", no * 2), ("goal", 2), ("goal_tol", 1)]
+                 ("obs", N * no * 2), ("obs_r", no), ("obs_on", no), ("obs_step", N * no), ("obs_half", no * 2),
+                 ("goal", 2), ("goal_tol", 1)]
         self.p_slices, i = {}, 0
         for name, size in names:
             self.p_slices[name] = slice(i, i + size)
@@ -359,8 +360,9 @@ class NMPCProblem:
         a point, or to a rectangle: the distance to a convex set is 1-Lipschitz) changes no faster
         than the relative speed |p' - c'| <= |p'| + |c'| (triangle inequality). |p'|, the
         horizontal speed, is at most |v_b| (the body-fixed linear velocity over ground: R_nb is a
-        rotation), taken at node k, or ``speed_bound`` where the model gives one; |c'| h/2 is half the ship's travel between its predicted
-        positions at the neighbouring nodes (``ship_step``, a parameter). Hence
+        rotation), taken at node k, or ``speed_bound`` where the model gives one; |c'| h/2 is half
+        the ship's travel between its predicted positions at the neighbouring nodes (``ship_step``,
+        a parameter; 0 for a static obstacle). Hence
         m_jk = |v_b,k| h/2 + ship_step. What this leaves out is second order: the speed's change
         over h/2 moves the vehicle a_max h^2/8 (ODIN braking from top speed: 100 N of thrust and
         100 N of drag on each horizontal axis over 140 kg mass and 70 kg added mass, 1.35 m/s^2:
