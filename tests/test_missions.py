@@ -131,3 +131,32 @@ def test_current_forecast_along_the_horizon_improves_station_keeping():
         errors[use], residuals[use] = np.sqrt(np.mean(np.square(err))), np.sqrt(np.mean(np.square(res[20:])))
     assert residuals[True] < 0.01 < residuals[False]
     assert errors[True] < 0.1 * errors[False]
+
+
+@pytest.mark.parametrize("spec", [
+    {"type": "constant", "velocity": [0.2, -0.1, 0.0]},
+    {"type": "tidal", "velocity": [0.0, 0.1, 0.0], "amplitude": [0.1, 0.15, 0.0], "period": 120.0},
+    {"type": "jet", "amplitude": [1.1, 0.0, 0.0], "period": 1.0, "center_east": 0.2, "width": 0.3},
+])
+def test_forecast_is_the_plant_current(spec):
+    """The forecast a controller gets (uwsim.flow_forecast) is the field the plant feels (the
+    runner's current_from_spec), for the deterministic current types, at arbitrary times and
+    places (to round-off); numbers and CasADi symbols give the same values. Its acceleration is
+    the plant's material one: exact for the tidal field, against the plant's central differences
+    (h_t = 1e-4 s: truncation h^2/6 (2 pi)^3 1.1 ~ 5e-7 m/s^2) for the jet."""
+    import casadi as ca
+
+    from uwsim.flow_forecast import FlowForecast
+    from uwsim.runner import current_from_spec
+    from uwsim.scenario import CurrentSpec
+
+    cs = CurrentSpec(**{k: tuple(v) if isinstance(v, list) else v for k, v in spec.items()})
+    plant, forecast = current_from_spec(cs), FlowForecast.from_spec(cs)
+    t_s, e_s = ca.SX.sym("t"), ca.SX.sym("e")
+    symbolic = ca.Function("f", [t_s, e_s], [forecast.velocity_n(t_s, e_s)])
+    rng = np.random.default_rng(0)
+    for t, n, e in zip(rng.uniform(0, 200, 5), rng.uniform(-5, 5, 5), rng.uniform(-1, 1, 5)):
+        p = np.array([n, e, 3.0])
+        assert np.allclose(forecast.velocity_n(t, e), plant.velocity(t, p), atol=1e-14)
+        assert np.allclose(np.asarray(symbolic(t, e)).ravel(), plant.velocity(t, p), atol=1e-14)
+        assert np.allclose(forecast.acceleration_n(t, e), plant.acceleration(t, p), atol=1e-6)
