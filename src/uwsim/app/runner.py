@@ -36,8 +36,10 @@ from ..plant.geoms import Geom
 from .recording import McapRecorder, RerunRecorder, SceneDescription, StepRecord, finite_or_null
 from .metrics import MissionMetrics
 from .runfolder import RunFolder, claim_run_folder, write_json_atomic
-from .scenario import CurrentSpec, Scenario
-from ..plant.simulator import Simulator
+from .scenario import CurrentSpec, Scenario, vehicle_radius
+from ..dynamics.flow_forecast import FlowForecast
+from .mission_metrics import TrafficMetrics
+from ..plant.pointmass import make_plant
 from .world import compose_scene, ships_positions_ne
 
 
@@ -97,9 +99,9 @@ class Run:
         self.progress = progress
         xml, self.ships = compose_scene(scenario)
         s = scenario
-        self.sim = Simulator(s.vehicle, dt=s.physics.dt, integrator=s.physics.integrator,
-                             current=current_from_spec(s.current), seed=s.seed, xml=xml,
-                             overrides=dict(s.vehicle_overrides) or None)
+        self.sim = make_plant(s.vehicle, dt=s.physics.dt, integrator=s.physics.integrator,
+                              current=current_from_spec(s.current), seed=s.seed, xml=xml,
+                              overrides=dict(s.vehicle_overrides) or None)
         self.controller = make_controller(s.control.controller, s.control.settings, file=source or None)
         self.targets = [Target(np.array(w.position), w.tolerance,
                                None if w.heading_deg is None else math.radians(w.heading_deg))
@@ -107,7 +109,10 @@ class Run:
         self.context = ControlContext(params=self.sim.params, dt=s.control.dt, targets=self.targets,
                                       ship_positions=lambda t: ships_positions_ne(self.ships, t),
                                       actuator_names=self.sim.actuators.names, actuators=self.sim.actuators,
-                                      actuator_outputs=self._actuator_outputs)
+                                      actuator_outputs=self._actuator_outputs,
+                                      current_forecast=FlowForecast.from_spec(s.current),
+                                      static_obstacles=tuple(o for o in s.obstacles if o.type != "ship"),
+                                      vehicle_radius=vehicle_radius(s.vehicle))
         # --- navigation hook (uwsim.navigation): sensors, filter, the controller's input ---
         self.navigation = None
         if s.navigation is not None:
@@ -115,6 +120,7 @@ class Run:
 
             self.navigation = Navigation(s, self.sim)
         self.mission = MissionMetrics([w.position for w in s.waypoints], [w.tolerance for w in s.waypoints])
+        self.traffic = TrafficMetrics(self.targets, self.ships, self.context.static_obstacles)
 
     def _actuator_outputs(self) -> np.ndarray:
         """The actuators' outputs now: thrusts (N), then fin angles (rad)."""
@@ -329,6 +335,7 @@ class Run:
         stats["path_length"] += float(np.linalg.norm(self.sim.R_nb @ nu[:3])) * dt
         stats["energy"] += abs(float(self.sim.applied_wrench @ self.sim.nu_r)) * dt
         self.mission.add(t, eta, self.sim.fin_angles)
+        self.traffic.update(t, eta, self.sim.nu_r)
         if self.targets and stats["time_to_target"] is None:
             goal = self.targets[-1]
             if np.linalg.norm(eta[:3] - goal.position_n) <= goal.tolerance:
@@ -370,6 +377,7 @@ class Run:
         plan_metrics = getattr(self.controller, "summary_metrics", dict)()  # e.g. the plan controller's
         if plan_metrics:
             metrics["plan"] = plan_metrics
+        metrics["mission"] = self.traffic.summary()
         if final is not None:
             metrics["final_eta"] = final.eta.tolist()
             metrics["final_euler_deg"] = np.degrees(final.eta[3:]).tolist()

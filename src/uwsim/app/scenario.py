@@ -504,7 +504,7 @@ def _check_start_clear(scenario: Scenario, settings) -> None:
             c, s = math.cos(psi), math.sin(psi)
             d = p - (center + ship.box_center_n)
             local = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]])  # into the hull's frame
-            gap = _box_gap(local, ship.half_size_mj)
+            gap = box_gap(local, ship.half_size_mj)
         else:
             gap = obstacle_gap(o, p)
         if gap < radius:
@@ -513,7 +513,7 @@ def _check_start_clear(scenario: Scenario, settings) -> None:
                               f"({radius:.3g} m)", field=f"obstacles[{i}]")
 
 
-def _box_gap(d: np.ndarray, half: np.ndarray) -> float:
+def box_gap(d: np.ndarray, half: np.ndarray) -> float:
     """Distance (m) from a point at offset d from a box's centre (in its axes) to the box (0 inside)."""
     return float(np.linalg.norm(np.maximum(np.abs(d) - half, 0.0)))
 
@@ -525,7 +525,7 @@ def obstacle_gap(o: Obstacle, p_n: np.ndarray) -> float:
     if o.type == "sphere":
         return max(float(np.linalg.norm(d)) - o.size[0], 0.0)
     if o.type == "box":
-        return _box_gap(d, np.asarray(o.size, float))
+        return box_gap(d, np.asarray(o.size, float))
     radial = max(float(np.hypot(d[0], d[1])) - o.size[0], 0.0)
     axial = max(abs(float(d[2])) - o.size[1], 0.0)
     return float(np.hypot(radial, axial))

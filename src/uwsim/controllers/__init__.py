@@ -32,6 +32,7 @@ from .linear_mpc import (
 from .nmpc import NMPCController, NMPCSettings
 from .open_loop import OpenLoopController, OpenLoopSettings
 from .plan_playback import PlanController, PlanSettings
+from .pointmass_mpc import PointMassMPC, PointMassMPCSettings
 from .pid import LauvPidController, LauvPidSettings, OdinPidController, OdinPidSettings
 
 CONTROLLER_TYPES: dict[str, tuple[type, type]] = {
@@ -42,6 +43,7 @@ CONTROLLER_TYPES: dict[str, tuple[type, type]] = {
     "nmpc": (NMPCSettings, NMPCController),
     "lauv_seed003": (Seed003Settings, LauvSeed003Controller),
     "plan": (PlanSettings, PlanController),
+    "pointmass_mpc": (PointMassMPCSettings, PointMassMPC),
 }
 """type name -> (settings dataclass, controller class)."""
 

@@ -29,7 +29,11 @@ class ControlContext:
     uwsim.plant.actuators.ActuatorSet (geometry and limits, to be read, not stepped;
     None: a controller builds its own from the vehicle's files), and
     actuator_outputs() gives the actuators' measured outputs now, in its order:
-    thrust (N) of each thruster, then angle (rad) of each fin.
+    thrust (N) of each thruster, then angle (rad) of each fin. current_forecast is the
+    scenario's known current (a uwsim.dynamics.flow_forecast.FlowForecast, None: not given) and
+    static_obstacles its spheres, boxes and cylinders (uwsim.app.scenario.Obstacle), for a
+    controller that predicts them; vehicle_radius (m) bounds the vehicle's geoms about its
+    origin (the distance its centre must keep from an obstacle's surface to clear it).
     """
 
     params: VehicleParams
@@ -39,6 +43,9 @@ class ControlContext:
     actuator_names: Sequence[str] = ()
     actuators: object | None = None
     actuator_outputs: Callable[[], np.ndarray] | None = None
+    current_forecast: object | None = None
+    static_obstacles: Sequence[object] = ()
+    vehicle_radius: float = 0.0
 
 
 @dataclass

@@ -7,15 +7,18 @@
     s.t. x_0 = x_meas,  x_{k+1} = F(x_k, u_k, p, h)  (RK4, h = dt, or T / N),
          u_min <= u_k <= u_max,  |u_k - u_{k-1}| <= du_max,
          lo - s <= x_k[i] <= hi + s                               (soft state bounds),
-         |p_k - c_jk| + o_jk >= r_j + m_jk                        (moving obstacles, soft),
+         d_j(p_k - c_jk) + o_jk >= r_j + m_jk                     (obstacles, soft),
          |p_N - goal|^2 <= tol^2 + o_goal,  T_min <= T <= T_max   (minimum time),
 
 with the decision vector ``w = [x_0..x_N, u_0..u_{N-1}, s, o, (T)]`` and every
 per-step quantity (measured state, reference, input target, last input, model
 parameters such as the current estimate, obstacle predictions c_jk at the
 shooting nodes and their radii, goal) in one parameter vector, so a step is
-one CasADi call. The obstacle margin m_jk makes the distance hold between the
-nodes too (:meth:`NMPCProblem.inter_node_margin`). Solvers (``solver``):
+one CasADi call. d_j is the distance to an axis-aligned rectangle of half sizes
+b_j (a parameter; b_j = 0 for ships and round obstacles: the distance to the
+centre), d_j(d) = |max(|d| - b_j, 0)|. The obstacle margin m_jk makes the
+distance hold between the nodes too (:meth:`NMPCProblem.inter_node_margin`).
+Solvers (``solver``):
 
 * ``"ipopt"``: ``nlpsol`` IPOPT with the exact Hessian (the reference);
 * ``"sqp"``: ``nlpsol`` sqpmethod with a QP solver (OSQP or qrqp) and a
@@ -66,6 +69,7 @@ from ..dynamics.prediction import (
 from .base import ControlContext, ControllerInfo
 from .estimator import DisturbanceEstimator
 from .fallback import Fallback
+from .static_obstacles import fill_slots, footprints_at_depth
 from .mpc_common import (
     LaggedOutputs,
     MPCSettings,
@@ -173,12 +177,17 @@ class NMPCProblem:
             (None: distances imposed at the nodes only); with ``min_time`` it is T / N.
         velocity_index: indices in x of the body-fixed linear velocity over ground (the margin's
             vehicle speed).
+        node_parameters: the model parameters and the input target given per interval ((N, n_p)
+            and (N, nu), e.g. a current forecast along the horizon and the inputs that hold the
+            reference in it) instead of one vector for all.
+        speed_bound: a bound (m/s) on the horizontal speed over ground for the margin, for a model
+            whose state holds no velocity (None: |x[velocity_index]| at the node).
     """
 
     def __init__(self, F, nx, nu, n_p, N, Q, R, P, *, Rd=None, u_min=None, u_max=None, du_max=None,
                  soft=(), slack_l2=1e4, slack_l1=1e2, n_obs=0, obstacle_l2=1e4, obstacle_l1=1e3,
                  position_index=(0, 1), min_time=None, solver="ipopt", options=None, dt=None, h=None,
-                 velocity_index=(6, 7, 8)):
+                 velocity_index=(6, 7, 8), speed_bound=None, node_parameters=False):
         self.nx, self.nu, self.n_p, self.N = nx, nu, n_p, N
         self.Q, self.R, self.P = _mat(Q, nx), _mat(R, nu), _mat(P, nx)
         self.Rd = np.zeros((nu, nu)) if Rd is None else _mat(Rd, nu)
@@ -191,6 +200,8 @@ class NMPCProblem:
         self.solver_name = solver
         self.position_index = tuple(position_index)
         self.velocity_index = tuple(velocity_index)
+        self.speed_bound = speed_bound
+        self.node_parameters = bool(node_parameters)
         self.dt, self.h = dt, h
         bound = np.maximum(np.abs(self.u_min), np.abs(self.u_max))
         self.u_scale = np.where(np.isfinite(bound) & (bound > 0), bound, 1.0)
@@ -221,8 +232,11 @@ class NMPCProblem:
         n_w = (N + 1) * nx + N * nu + N * ns + N * no + self.n_goal_slack + (1 if self.min_time else 0)
         w = ca.SX.sym("w", n_w)
         # parameters
-        names = [("x0", nx), ("x_ref", nx), ("u_ref", nu), ("u_prev", nu), ("p", self.n_p),
-                 ("obs", N * no * 2), ("obs_r", no), ("obs_on", no), ("obs_step", N * no), ("goal", 2), ("goal_tol", 1)]
+        n_p = self.n_p * (N if self.node_parameters else 1)  # one p per interval, or one for all
+        n_uref = nu * (N if self.node_parameters else 1)
+        names = [("x0", nx), ("x_ref", nx), ("u_ref", n_uref), ("u_prev", nu), ("p", n_p),
+                 ("obs", N * no * 2), ("obs_r", no), ("obs_on", no), ("obs_step", N * no), ("obs_half", no * 2),
+                 ("goal", 2), ("goal_tol", 1)]
         self.p_slices, i = {}, 0
         for name, size in names:
             self.p_slices[name] = slice(i, i + size)
@@ -287,7 +301,8 @@ class NMPCProblem:
         J += ca.bilin(P, e, e)
         for k in range(N):
             du = U[:, k] - u_before[k]
-            J += ca.bilin(R, U[:, k] - u_ref, U[:, k] - u_ref) + ca.bilin(Rd, du, du)
+            u_ref_k = u_ref[k * nu:(k + 1) * nu] if self.node_parameters else u_ref
+            J += ca.bilin(R, U[:, k] - u_ref_k, U[:, k] - u_ref_k) + ca.bilin(Rd, du, du)
         if ns:
             J += w2 * ca.sumsqr(Sf) + w1 * ca.sum1(Sf)
         if no or self.min_time:
@@ -303,7 +318,8 @@ class NMPCProblem:
 
         add(0, X[:, 0] - P_["x0"], 0.0, 0.0)
         for k in range(N):
-            xn = F(X[:, k], U[:, k], P_["p"], h) if self.min_time else F(X[:, k], U[:, k], P_["p"])
+            pk = P_["p"][k * self.n_p:(k + 1) * self.n_p] if self.node_parameters else P_["p"]
+            xn = F(X[:, k], U[:, k], pk, h) if self.min_time else F(X[:, k], U[:, k], pk)
             add(k, X[:, k + 1] - xn, 0.0, 0.0, dynamics=True)
         if self.du_max is not None:
             for k in range(N):
@@ -315,12 +331,13 @@ class NMPCProblem:
                 add(k, X[i, k] - S[j, k - 1], -math.inf, hi)
         pi = list(self.position_index)
         obs = ca.reshape(P_["obs"], 2, N * no) if no else None
+        half = ca.reshape(P_["obs_half"], 2, no) if no else None
         # distances (not squared) keep the constraint Jacobians of order one; obs_on = 0 switches a
         # slot off (no ship, or out of range) so its row is just o >= 0
         for k in range(1, N + 1):
             for j in range(no):
                 c = obs[:, (k - 1) * no + j]
-                d = X[pi, k] - c
+                d = ca.fmax(ca.fabs(X[pi, k] - c) - half[:, j], 0.0)  # = X - c for b_j = 0 (outside)
                 dist = ca.sqrt(ca.dot(d, d) + 1e-4)
                 margin = self.inter_node_margin(X[:, k], P_["obs_step"][(k - 1) * no + j], h)
                 add(k, P_["obs_on"][j] * (dist - P_["obs_r"][j] - margin) + O[j, k - 1], 0.0, math.inf)
@@ -331,14 +348,16 @@ class NMPCProblem:
 
     def inter_node_margin(self, x_k, ship_step, h=None):
         """m_jk: how much closer than at node k the vehicle and ship j can come within half a node
-        spacing of it, so that |p - c_j| >= r_j + m_jk at the nodes keeps |p - c_j| >= r_j at every
-        time in between.
+        spacing of it, so that d_j(p - c_j) >= r_j + m_jk at the nodes keeps d_j(p - c_j) >= r_j at
+        every time in between.
 
-        Every time between two nodes lies within h/2 of one of them, and the distance |p - c| changes
-        no faster than the relative speed |p' - c'| <= |p'| + |c'| (triangle inequality). |p'|, the
+        Every time between two nodes lies within h/2 of one of them, and the distance d_j(p - c) (to
+        a point, or to a rectangle: the distance to a convex set is 1-Lipschitz) changes no faster
+        than the relative speed |p' - c'| <= |p'| + |c'| (triangle inequality). |p'|, the
         horizontal speed, is at most |v_b| (the body-fixed linear velocity over ground: R_nb is a
-        rotation), taken at node k; |c'| h/2 is half the ship's travel between its predicted
-        positions at the neighbouring nodes (``ship_step``, a parameter). Hence
+        rotation), taken at node k, or ``speed_bound`` where the model gives one; |c'| h/2 is half
+        the ship's travel between its predicted positions at the neighbouring nodes (``ship_step``,
+        a parameter; 0 for a static obstacle). Hence
         m_jk = |v_b,k| h/2 + ship_step. What this leaves out is second order: the speed's change
         over h/2 moves the vehicle a_max h^2/8 (ODIN braking from top speed: 100 N of thrust and
         100 N of drag on each horizontal axis over 140 kg mass and 70 kg added mass, 1.35 m/s^2:
@@ -349,6 +368,8 @@ class NMPCProblem:
             h = self.h
         if h is None:
             return 0.0
+        if self.speed_bound is not None:
+            return 0.5 * h * self.speed_bound + ship_step
         v = x_k[list(self.velocity_index)]
         return 0.5 * h * ca.sqrt(ca.dot(v, v) + 1e-8) + ship_step
 
@@ -521,22 +542,25 @@ class NMPCProblem:
 
     # ------------------------------------------------------------- helpers
     def parameters(self, x0, x_ref, u_ref, u_prev, p, obstacles=None, radii=None, active=None,
-                   goal=(0.0, 0.0), goal_tol=1.0, ship_steps=None) -> np.ndarray:
+                   goal=(0.0, 0.0), goal_tol=1.0, ship_steps=None, half_sizes=None) -> np.ndarray:
         """Pack one step's parameters. obstacles: (N, n_obs, 2) NED [north, east] at the nodes
         k = 1..N; radii (n_obs) the distances to keep; active (n_obs) 1/0 (default: all given);
         ship_steps (N, n_obs): each ship's travel over half a node spacing around node k, for
-        :meth:`inter_node_margin` (default 0: ships standing still)."""
+        :meth:`inter_node_margin` (default 0: ships standing still); half_sizes (n_obs, 2) the
+        rectangles' half sizes b_j (default 0: round obstacles)."""
         par = np.zeros(self.n_par)
         ps = self.p_slices
         par[ps["x0"]], par[ps["x_ref"]] = x0, x_ref
-        par[ps["u_ref"]], par[ps["u_prev"]] = u_ref, u_prev
-        par[ps["p"]] = p
+        par[ps["u_ref"]] = np.broadcast_to(u_ref, (self.N, self.nu)).reshape(-1) if self.node_parameters else u_ref
+        par[ps["u_prev"]] = u_prev
+        par[ps["p"]] = np.broadcast_to(p, (self.N, self.n_p)).reshape(-1) if self.node_parameters else p
         if self.n_obs and obstacles is not None:
             obs = np.asarray(obstacles, float)
             par[ps["obs"]] = obs.reshape(-1)
             par[ps["obs_r"]] = 0.0 if radii is None else radii
             par[ps["obs_on"]] = 1.0 if active is None else active
             par[ps["obs_step"]] = 0.0 if ship_steps is None else np.asarray(ship_steps, float).reshape(-1)
+            par[ps["obs_half"]] = 0.0 if half_sizes is None else np.asarray(half_sizes, float).reshape(-1)
         par[ps["goal"]] = goal
         par[ps["goal_tol"]] = goal_tol
         return par
@@ -681,8 +705,10 @@ class NMPCProblem:
 # ================================================================ controller
 @dataclass(frozen=True)
 class ObstacleSettings:
-    """Moving ships as soft obstacles: the horizontal distance to each predicted ship centre
-    must stay above ``radius`` + ``clearance`` (m); at most ``max_obstacles`` (0: none)."""
+    """Moving ships and the scenario's static obstacles as soft obstacles: the horizontal
+    distance to each predicted ship centre must stay above ``radius`` + ``clearance`` (m), that to
+    a static obstacle's footprint above ``clearance`` + the vehicle's radius; at most
+    ``max_obstacles`` slots (0: none), ships first."""
 
     max_obstacles: Annotated[int, NonNegative()] = 0
     radius: Annotated[float, NonNegative()] = 5.0
@@ -695,8 +721,10 @@ class ObstacleSettings:
 @dataclass(frozen=True)
 class MinTimeSettings:
     """Go-to-goal in minimum time: free final time T in [T_min, T_max] (s), cost weight on T,
-    goal tolerance (m, horizontal); the goal is the last target, or ``goal`` (NED north, east).
-    Within ``hold_radius`` (m) of the goal the controller switches to holding it.
+    goal tolerance (m, horizontal); the goal is ``goal`` (NED north, east), else each target in
+    turn (with ``follow_targets``: the next once the vehicle is within a target's tolerance),
+    else the last target. Within ``hold_radius`` (m) of the last goal the controller switches to
+    holding it (at rest: the reference's velocities are zero).
     ``weight`` (cost per second) must dominate the stage costs of a full-thrust plan
     (e.g. ODIN: R = 1e-3 at 100 N on three axes over 20 nodes is ~600), or the
     optimum trades time for thrust and is slower than plain tracking.
@@ -728,6 +756,10 @@ class NMPCSettings(MPCSettings):
     longer spacing sees further with the same N (moving ships need a horizon of several
     seconds to be dodged in time); the warm start then moves by a fraction of a node.
 
+    ``forecast``: put the scenario's known current (``ControlContext.current_forecast``) into the
+    model along the horizon, each interval's at its time and its warm-start position, and let
+    the estimator estimate only the residual the forecast leaves (held over the horizon).
+
     ``inputs``: "wrench" (the body wrench, 6) or "actuators" (the vehicle's thrusters and
     fins from its actuators.toml: thrusts in N, fin angles in rad; the MPC allocates them and
     returns actuator commands, a rotor's speed for its thrust). With actuators the input
@@ -748,6 +780,7 @@ class NMPCSettings(MPCSettings):
     ipopt_tol: Annotated[float, Positive()] = 1e-6  # their convergence tolerance
     rk4_substeps: Annotated[int, Positive()] = 1
     mode: Literal["tracking", "min_time"] = "tracking"
+    forecast: bool = False
     min_time: MinTimeSettings = MinTimeSettings()
     obstacles: ObstacleSettings = ObstacleSettings()
 
@@ -817,7 +850,7 @@ class NMPCController:
             soft=self.soft, slack_l2=s.slack_weight, slack_l1=s.slack_weight_l1,
             n_obs=s.obstacles.max_obstacles, obstacle_l2=s.obstacles.weight, obstacle_l1=s.obstacles.weight_l1,
             min_time=mt, solver=s.solver, options=self._solver_options(), dt=self.dt,
-            h=None if min_time else self.h)
+            h=None if min_time else self.h, node_parameters=s.forecast)
 
     def reset(self, context: ControlContext) -> None:
         s = self.settings
@@ -866,12 +899,18 @@ class NMPCController:
 
     # ----------------------------------------------------------------- step
     def _goal(self):
+        """The minimum-time goal (NED north, east) and whether it is the mission's last: the
+        settings' ``goal``; else, following the targets, the first not yet reached (the
+        reference source takes them in order); else the last target."""
         g = self.settings.min_time.goal
         if g is not None:
-            return np.array(g, float)
+            return np.array(g, float), True
+        if self.reference.goal is not None:
+            last = self.reference.index >= len(self.reference.targets) - 1
+            return np.asarray(self.reference.goal.position_n, float)[:2], last
         if self.context.targets:
-            return np.asarray(self.context.targets[-1].position_n, float)[:2]
-        return self.settings.setpoint.state()[:2]
+            return np.asarray(self.context.targets[-1].position_n, float)[:2], True
+        return self.settings.setpoint.state()[:2], True
 
     def _cold_start(self, problem: NMPCProblem, x, x_ref, p, mode):
         """An initial guess without a previous solution: the vehicle's PID rolled out on the
@@ -901,25 +940,31 @@ class NMPCController:
         return w
 
     def _obstacles(self, t: float, h: float, problem: NMPCProblem, x):
-        """Ship centres predicted at the shooting nodes (N, n_obs, 2), radii, on/off flags, and
+        """Ship centres predicted at the shooting nodes (N, n_obs, 2), radii, on/off flags,
         each ship's travel within half a node spacing of each node (N, n_obs; the larger half of
-        its chords to the neighbouring nodes, for :meth:`NMPCProblem.inter_node_margin`).
+        its chords to the neighbouring nodes, for :meth:`NMPCProblem.inter_node_margin`), and the
+        slots' rectangle half sizes (n_obs, 2).
 
-        The nearest ships (now) fill the slots; ships beyond ``activation_range`` are off.
+        The nearest ships (now) fill the slots; ships beyond ``activation_range`` are off. The
+        scenario's static obstacles met at the vehicle's depth take the slots left
+        (:mod:`uwsim.controllers.static_obstacles`: the distance kept from their surface is
+        ``clearance`` plus the vehicle's radius), nearest first.
         """
         ob = self.settings.obstacles
         if problem.n_obs == 0:
-            return None, None, None, None
+            return None, None, None, None, None
         pos = np.zeros((problem.N, problem.n_obs, 2))
         steps = np.zeros((problem.N, problem.n_obs))
         radii = np.full(problem.n_obs, ob.radius + ob.clearance)
         active = np.zeros(problem.n_obs)
+        half = np.zeros((problem.n_obs, 2))
+        statics = footprints_at_depth(self.context.static_obstacles, float(x[2]), ob.clearance,
+                                      self.context.vehicle_radius)
         fn = self.context.ship_positions
-        if fn is None:
-            return pos, radii, active, steps
-        now = np.asarray(fn(t), float).reshape(-1, 2)
+        now = np.zeros((0, 2)) if fn is None else np.asarray(fn(t), float).reshape(-1, 2)
         if now.size == 0:
-            return pos, radii, active, steps
+            fill_slots((pos, radii, active, half), 0, statics, x[:2])
+            return pos, radii, active, steps, half
         dist = np.linalg.norm(now - x[:2], axis=1)
         order = [i for i in np.argsort(dist) if dist[i] <= ob.activation_range][:problem.n_obs]
         nodes = np.array([np.asarray(fn(t + k * h), float).reshape(-1, 2)[order]
@@ -928,7 +973,20 @@ class NMPCController:
         pos[:, :len(order)] = nodes[1:problem.N + 1]
         steps[:, :len(order)] = 0.5 * np.maximum(chords[:-1], chords[1:])
         active[:len(order)] = 1.0
-        return pos, radii, active, steps
+        fill_slots((pos, radii, active, half), len(order), statics, x[:2])
+        return pos, radii, active, steps, half
+
+    def _forecast(self, t: float, p_n: np.ndarray) -> np.ndarray:
+        """The scenario's current forecast as model parameters at (t, p_n); zero without ``forecast``."""
+        if not self.settings.forecast or self.context.current_forecast is None:
+            return np.zeros(NP)
+        return self.context.current_forecast.model_parameters(t, p_n)
+
+    def _node_parameters(self, t: float, h: float, w0: np.ndarray, problem: NMPCProblem, p_residual) -> np.ndarray:
+        """(N, NP): interval k's parameters, the forecast at its start (time t + k h, position of
+        the warm start's node k) plus the estimated residual (held over the horizon)."""
+        X = w0[:(problem.N + 1) * problem.nx].reshape(problem.N + 1, problem.nx)
+        return np.array([p_residual + self._forecast(t + k * h, X[k, :3]) for k in range(problem.N)])
 
     def __call__(self, t, eta, nu):
         with blas_single_thread():
@@ -938,13 +996,15 @@ class NMPCController:
         t0 = time.perf_counter()
         s = self.settings
         x_v = state_from(eta, nu)
-        p = self.estimator.update(x_v)
+        known = self._forecast(t, x_v[:3])
+        p_residual = self.estimator.update(x_v, known=known)
+        p = p_residual + known
         x_ref_v = self.reference(t, x_v)
         mode = "tracking"
         goal = np.zeros(2)
         if s.mode == "min_time":
-            goal = self._goal()
-            if np.linalg.norm(x_v[:2] - goal) <= s.min_time.hold_radius:
+            goal, last = self._goal()
+            if last and np.linalg.norm(x_v[:2] - goal) <= s.min_time.hold_radius:
                 self._holding = True
             if self._holding:
                 x_ref_v[:2] = goal
@@ -966,9 +1026,14 @@ class NMPCController:
             X0 = w0[:problem.nx]
             X0[:] = x  # the measured state is the first node (exactly so for the RTI)
         T_guess = w0[-1] if mode == "min_time" else problem.N * self.h
-        obs, radii, active, ship_steps = self._obstacles(t, T_guess / problem.N, problem, x)
-        par = problem.parameters(x, x_ref, u_ss, self.u_prev, p, obs, radii, active, goal,
-                                 s.min_time.goal_tolerance, ship_steps)
+        obs, radii, active, ship_steps, half = self._obstacles(t, T_guess / problem.N, problem, x)
+        p_model, u_target = p, u_ss
+        if s.forecast:  # the current along the horizon, and the inputs that hold the reference in it
+            p_model = self._node_parameters(t, T_guess / problem.N, w0, problem, p_residual)
+            u_target = np.array([np.clip(self.model.steady_input(x_ref_v, pk), self.u_min, self.u_max)
+                                 if s.steady_input_target else u_ss for pk in p_model])
+        par = problem.parameters(x, x_ref, u_target, self.u_prev, p_model, obs, radii, active, goal,
+                                 s.min_time.goal_tolerance, ship_steps, half)
         sol = problem.solve(par, w0)
         over_time = s.fallback.max_solve_time > 0 and sol.solve_time > s.fallback.max_solve_time
         if self.fail_next > 0:
@@ -990,6 +1055,8 @@ class NMPCController:
                    "current_estimate_n": p[0:3].copy(), "disturbance_estimate_b": p[6:12].copy(),
                    "actuator_outputs": a,
                    "wrench_model_b": np.asarray(tau, float)})
+        if s.mode == "min_time":
+            info.extra["goal_ne"] = goal  # the waypoint (north, east) the minimum-time goal aims at
         return input_command(self.input_map, u, tau), info
 
 

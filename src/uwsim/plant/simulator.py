@@ -29,6 +29,7 @@ from .geoms import Geom, body_geoms
 from .mjutil import compile_model
 from ..dynamics.params import VehicleParams
 from .vehicle_files import load_params
+from .pointmass import is_point_mass
 from .water import WaterEngine
 
 INTEGRATORS = {
@@ -128,6 +129,10 @@ class Simulator:
             current = real_array(current, (3,), "current")
 
         params = load_params(vehicle)
+        if is_point_mass(vehicle):
+            raise ConfigError("this folder declares the point-mass model: build it with "
+                              "uwsim.plant.pointmass.PointMassSimulator (or make_plant)",
+                              file=str(vehicle_dir(vehicle) / "hydrodynamics.toml"), field="vehicle.model")
         if overrides:
             params = params.replace(**overrides)
         self.params: VehicleParams = params

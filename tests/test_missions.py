@@ -1,0 +1,162 @@
+"""Missions of seed 000 in kind on the 6DOF NMPC: the minimum-time goal taken through the
+waypoints in order, and static obstacles kept clear between the shooting nodes. (Boxes are
+checked on the point mass, tests/test_pointmass.py: met head-on, a box's flat face leaves the
+Gauss-Newton SQP no sideways gradient and ODIN stops in front of it, clear but stuck.)"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from uwsim import Simulator
+from uwsim.controllers import make_controller
+from uwsim.controllers.base import ControlContext, Target
+from uwsim.app.scenario import Obstacle, obstacle_gap, vehicle_radius
+
+DT = 0.1
+
+
+def closed_loop(controller, overrides, eta0, duration, targets=(), obstacles=()):
+    """Positions (n, 3) after each control step, the statuses and info.extra of each step."""
+    sim = Simulator("odin", dt=0.01, integrator="RK4")
+    sim.reset(eta0, np.zeros(6))
+    ctrl = make_controller(controller, overrides)
+    ctrl.reset(ControlContext(params=sim.params, dt=DT, targets=targets, static_obstacles=obstacles,
+                              vehicle_radius=vehicle_radius("odin")))
+    P, statuses, extras = [], [], []
+    for _ in range(round(duration / DT)):
+        cmd, info = ctrl(sim.time, sim.eta, sim.nu)
+        statuses.append(info.status)
+        extras.append(info.extra)
+        sim.apply_body_wrench(cmd.wrench_b)
+        sim.step(10)
+        P.append(sim.eta[:3].copy())
+    return np.array(P), statuses, extras
+
+
+def test_minimum_time_aims_at_each_waypoint_in_order():
+    """In minimum-time mode with follow_targets the goal constraint aims at the first waypoint not
+    yet reached, in the mission's order, and holds only the last: from (0, 3) the second waypoint
+    (4, 4) is nearer than the first (4, 0), yet the goal is the first; within the first's
+    tolerance it is the second; within hold_radius of the second the controller holds it."""
+    sim = Simulator("odin")
+    targets = [Target(np.array([4.0, 0.0, 5.0]), 0.3), Target(np.array([4.0, 4.0, 5.0]), 0.3)]
+    ctrl = make_controller("odin_nmpc_rti", {"mode": "min_time", "follow_targets": True,
+                                             "min_time": {"hold_radius": 0.2}})
+    ctrl.reset(ControlContext(params=sim.params, dt=DT, targets=targets))
+    seen = []
+    for p in ([0.0, 3.0], [3.9, 0.1], [4.0, 3.9]):
+        _, info = ctrl(0.0, np.array([p[0], p[1], 5.0, 0, 0, 0]), np.zeros(6))
+        seen.append((info.extra["mode"], tuple(info.extra["goal_ne"])))
+    assert seen == [("min_time", (4.0, 0.0)), ("min_time", (4.0, 4.0)), ("tracking", (4.0, 4.0))]
+
+
+@pytest.mark.parametrize("obstacle", [
+    Obstacle("pillar", "cylinder", position=(4.0, 0.2, 5.0), size=(0.6, 3.0)),
+    Obstacle("rock", "sphere", position=(4.0, 0.2, 5.0), size=(0.6,)),
+])
+def test_static_obstacle_is_kept_clear_at_and_between_nodes(obstacle):
+    """ODIN goes 8 m north (odin_nmpc, nodes 0.3 s apart) past an obstacle on its route. Its
+    centre must keep clearance 0.5 m + its radius (0.36 m) from the surface at the nodes plus the
+    inter-node margin |v| h/2; between nodes the distance can then fall short only by the
+    second-order term a_max h^2/8 = 2 cm (ODIN braking at 1.35 m/s^2, tests/test_closed_loop.py)
+    and by sampling the closed loop at 0.1 s: v^2 dt^2 / (8 d) < 1 mm here."""
+    goal = [8.0, 0.0, 5.0]
+    P, statuses, extras = closed_loop(
+        "odin_nmpc", {"setpoint": {"position": goal}, "follow_targets": False,
+                      "obstacles": {"max_obstacles": 1, "clearance": 0.5}},
+        [0.0, 0.0, 5.0, 0, 0, 0], 20.0, obstacles=(obstacle,))
+    assert set(statuses) == {"ok"}
+    slack = max(e["obstacle_slack_max"] for e in extras)
+    keep = 0.5 + vehicle_radius("odin")
+    gaps = np.array([obstacle_gap(obstacle, p) for p in P])
+    assert gaps.min() >= keep - 0.02 - 1e-3 - slack, (gaps.min(), slack)
+    assert gaps.min() < keep + 0.3  # the obstacle was in the way: the constraint was (nearly) active
+    assert np.linalg.norm(P[-1] - goal) < 0.2
+
+
+def test_mission_metrics_against_hand_values():
+    """A vehicle moving north at 1 m/s through the water, sampled every 0.1 s for 3 s, waypoints at
+    1 m and 2 m (tolerance 1e-6), a ship standing 10 m east with its 12 m hull along east: waypoint
+    times 1.0 s and 2.0 s; int |u|^2 = 3 m^2/s (exact: u held); the distance integral
+    int_0^1 (1 - t)^2 + int_1^2 (2 - t)^2 + int_2^3 (t - 2)^2 = 1, which the trapezoidal rule
+    over-estimates by exactly h^2/12 * f'' * 3 s = 0.005; the hull box's nearest end is 10 - 6 = 4 m
+    away (the vehicle inside the ship's draft, abeam of its beam)."""
+    from uwsim.app.mission_metrics import TrafficMetrics
+    from uwsim.app.world import Ship
+
+    targets = [Target(np.array([1.0, 0.0, 1.0]), 1e-6), Target(np.array([2.0, 0.0, 1.0]), 1e-6)]
+    ship = Ship("moored", np.array([[1.5, 10.0], [1.5, 11.0]]), speed=0.0, loop=False, length=12.0, beam=4.0,
+                draft=3.0)
+    m = TrafficMetrics(targets, [ship], [])
+    for k in range(31):
+        t = 0.1 * k
+        m.update(t, np.array([t, 0.0, 1.0, 0, 0, 0]), np.array([1.0, 0, 0, 0, 0, 0]))
+    out = m.summary()
+    assert out["waypoint_times_s"] == pytest.approx([1.0, 2.0], abs=1e-12)
+    assert out["all_waypoints_reached"]
+    assert out["water_speed_sq_integral_m2_s"] == pytest.approx(3.0, abs=1e-12)
+    assert out["goal_distance_sq_integral_m2_s"] == pytest.approx(1.005, abs=1e-12)
+    assert out["min_ship_clearance_m"]["moored"] == pytest.approx(4.0, abs=1e-12)
+
+
+def test_current_forecast_along_the_horizon_improves_station_keeping():
+    """ODIN holds (0, 0, 5) for 12 s while a tidal current sin-swings east at 0.5 m/s amplitude
+    (period 30 s). odin_nmpc_rti with ``forecast`` puts the known field into its model along
+    the horizon, and its estimator then estimates only the residual: its current estimate
+    (forecast + residual) stays within 1 cm/s of the truth (3 mm/s rms measured, after the first
+    2 s), and it holds the position ten times closer (0.16 mm rms measured) than the same MPC
+    holding its estimated current constant over the horizon (13.9 mm), whose estimate lags a
+    current that keeps changing (0.10 m/s rms)."""
+    from uwsim.dynamics.currents import FieldCurrent
+    from uwsim.dynamics.flow_forecast import FlowForecast
+
+    forecast = FlowForecast("tidal", (0.0, 0.0, 0.0), (0.0, 0.5, 0.0), 30.0)
+    current = FieldCurrent(lambda t, p: forecast.velocity_n(t, p[1]), lambda t, p: forecast.acceleration_n(t, p[1]))
+    errors, residuals = {}, {}
+    for use in (True, False):
+        sim = Simulator("odin", dt=0.01, integrator="RK4", current=current)
+        sim.reset([0.0, 0.0, 5.0, 0, 0, 0], np.zeros(6))
+        ctrl = make_controller("odin_nmpc_rti", {"forecast": use, "follow_targets": False,
+                                                 "setpoint": {"position": [0.0, 0.0, 5.0]}})
+        ctrl.reset(ControlContext(params=sim.params, dt=DT, current_forecast=forecast))
+        err, res = [], []
+        for _ in range(120):
+            cmd, info = ctrl(sim.time, sim.eta, sim.nu)
+            assert info.status == "ok"
+            res.append(np.linalg.norm(info.extra["current_estimate_n"] - current.velocity(sim.time, sim.eta[:3])))
+            sim.apply_body_wrench(cmd.wrench_b)
+            sim.step(10)
+            err.append(np.linalg.norm(sim.eta[:3] - [0.0, 0.0, 5.0]))
+        errors[use], residuals[use] = np.sqrt(np.mean(np.square(err))), np.sqrt(np.mean(np.square(res[20:])))
+    assert residuals[True] < 0.01 < residuals[False]
+    assert errors[True] < 0.1 * errors[False]
+
+
+@pytest.mark.parametrize("spec", [
+    {"type": "constant", "velocity": [0.2, -0.1, 0.0]},
+    {"type": "tidal", "velocity": [0.0, 0.1, 0.0], "amplitude": [0.1, 0.15, 0.0], "period": 120.0},
+    {"type": "jet", "amplitude": [1.1, 0.0, 0.0], "period": 1.0, "center_east": 0.2, "width": 0.3},
+])
+def test_forecast_is_the_plant_current(spec):
+    """The forecast a controller gets (uwsim.dynamics.flow_forecast) is the field the plant feels (the
+    runner's current_from_spec), for the deterministic current types, at arbitrary times and
+    places (to round-off); numbers and CasADi symbols give the same values. Its acceleration is
+    the plant's material one: exact for the tidal field, against the plant's central differences
+    (h_t = 1e-4 s: truncation h^2/6 (2 pi)^3 1.1 ~ 5e-7 m/s^2) for the jet."""
+    import casadi as ca
+
+    from uwsim.dynamics.flow_forecast import FlowForecast
+    from uwsim.app.runner import current_from_spec
+    from uwsim.app.scenario import CurrentSpec
+
+    cs = CurrentSpec(**{k: tuple(v) if isinstance(v, list) else v for k, v in spec.items()})
+    plant, forecast = current_from_spec(cs), FlowForecast.from_spec(cs)
+    t_s, e_s = ca.SX.sym("t"), ca.SX.sym("e")
+    symbolic = ca.Function("f", [t_s, e_s], [forecast.velocity_n(t_s, e_s)])
+    rng = np.random.default_rng(0)
+    for t, n, e in zip(rng.uniform(0, 200, 5), rng.uniform(-5, 5, 5), rng.uniform(-1, 1, 5)):
+        p = np.array([n, e, 3.0])
+        assert np.allclose(forecast.velocity_n(t, e), plant.velocity(t, p), atol=1e-14)
+        assert np.allclose(np.asarray(symbolic(t, e)).ravel(), plant.velocity(t, p), atol=1e-14)
+        assert np.allclose(forecast.acceleration_n(t, e), plant.acceleration(t, p), atol=1e-6)
