@@ -233,6 +233,8 @@ def make_plant(vehicle: str, **kwargs):
     """The plant a vehicle folder declares: :class:`PointMassSimulator` for ``model = "point_mass"``,
     else :class:`uwsim.Simulator`."""
     if is_point_mass(vehicle):
+        if kwargs.pop("overrides", None):
+            raise ConfigError("the point-mass model has no vehicle parameters to override", field="vehicle_overrides")
         return PointMassSimulator(vehicle, **kwargs)
     from .simulator import Simulator
 
