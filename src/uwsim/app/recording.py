@@ -500,3 +500,38 @@ class RerunRecorder:
         finally:
             self.rec.flush()
             self.rec.disconnect()
+
+
+REFERENCE_PATH_SCHEMA = {
+    "title": "uwsim.ReferencePath", "type": "object", "description":
+    "a path planned before the run, written once: t (s from the start) and eta = [x, y, z (m, NED), "
+    "phi, theta, psi (rad)] at each t",
+    "properties": {"timestamp": _TIME, "t": _NUM_ARRAY, "eta": {"type": "array", "items": _NUM_ARRAY}}}
+
+
+def log_reference_path(recorder, t: np.ndarray, eta: np.ndarray, color=(0.2, 0.75, 1.0)) -> None:
+    """A planned path (e.g. seed 002's plans), once at the start, so a viewer shows plan against run.
+
+    MCAP: ``/plan`` (uwsim.ReferencePath: every t and eta) and ``/plan/scene`` (a Foxglove line strip
+    in ``ned``). Rerun: the static line strip ``world/plan`` and ``plots/eta/plan/<x..psi>`` on the
+    ``sim_time`` timeline, beside the executed ``plots/eta/<x..psi>`` in the pose view."""
+    t, eta = np.asarray(t, dtype=float), np.asarray(eta, dtype=float)
+    if isinstance(recorder, McapRecorder):
+        recorder.add_topic("/plan", "uwsim.ReferencePath", REFERENCE_PATH_SCHEMA)
+        recorder.add_topic("/plan/scene", "foxglove.SceneUpdate", FOXGLOVE_SCHEMAS["foxglove.SceneUpdate"])
+        recorder._write("/plan", 0.0, {"timestamp": _stamp(0.0), "t": t.tolist(), "eta": eta.tolist()})
+        line = {"type": 0, "pose": {"position": _vec([0, 0, 0]), "orientation": _quat_xyzw(np.eye(3))},
+                "thickness": 0.03, "scale_invariant": False, "points": [_vec(p) for p in eta[:, :3]],
+                "color": dict(zip("rgba", (*color, 1.0))), "colors": [], "indices": []}
+        recorder._write("/plan/scene", 0.0, {"deletions": [], "entities": [{
+            "timestamp": _stamp(0.0), "frame_id": "ned", "id": "plan", "lifetime": _stamp(0), "frame_locked": False,
+            "metadata": [], "arrows": [], "cubes": [], "spheres": [], "cylinders": [], "lines": [line],
+            "triangles": [], "texts": [], "models": []}]})
+    elif isinstance(recorder, RerunRecorder):
+        rr = recorder.rr
+        recorder.rec.log("world/plan", rr.LineStrips3D([eta[:, :3]], colors=[[int(255 * c) for c in color]],
+                                                       radii=0.02), static=True)
+        sim_time = rr.TimeColumn("sim_time", duration=np.round(t * 1e9).astype("timedelta64[ns]"))
+        for i, name in enumerate(("x", "y", "z", "phi", "theta", "psi")):
+            recorder.rec.send_columns(f"plots/eta/plan/{name}", indexes=[sim_time],
+                                      columns=rr.Scalars.columns(scalars=eta[:, i]))

@@ -33,7 +33,8 @@ from ..dynamics.currents import (ConstantCurrent, CurrentModel, FieldCurrent, Ga
                        GaussMarkovCurrent)
 from ..errors import ConfigError, SimulationDiverged, UwsimError
 from ..plant.geoms import Geom
-from .recording import McapRecorder, RerunRecorder, SceneDescription, StepRecord, finite_or_null
+from .recording import (McapRecorder, RerunRecorder, SceneDescription, StepRecord, finite_or_null,
+                        log_reference_path)
 from .metrics import MissionMetrics
 from .runfolder import RunFolder, claim_run_folder, write_json_atomic
 from .scenario import CurrentSpec, Scenario
@@ -107,7 +108,11 @@ class Run:
         self.context = ControlContext(params=self.sim.params, dt=s.control.dt, targets=self.targets,
                                       ship_positions=lambda t: ships_positions_ne(self.ships, t),
                                       actuator_names=self.sim.actuators.names, actuators=self.sim.actuators,
-                                      actuator_outputs=self._actuator_outputs)
+                                      actuator_outputs=self._actuator_outputs,
+                                      initial_eta=np.array(s.initial.eta, float))
+        prepare = getattr(self.controller, "prepare", None)  # e.g. a plan made before the run: an
+        if prepare is not None:  # infeasible one is a bad scenario (ConfigError, exit 2), not a run that fails
+            prepare(self.context)
         # --- navigation hook (uwsim.navigation): sensors, filter, the controller's input ---
         self.navigation = None
         if s.navigation is not None:
@@ -171,6 +176,11 @@ class Run:
             for fault in s.faults:
                 sim.set_fault(fault.actuator, fault.value, fault.time)
             self.controller.reset(self.context)
+            reference_path = getattr(self.controller, "reference_path", None)  # e.g. the plan controller's
+            if reference_path is not None:
+                t_ref, eta_ref = reference_path()
+                for rec in recorders:
+                    log_reference_path(rec, t_ref, eta_ref)
             if self.navigation is not None:
                 self.navigation.start()
             bar = _progress_bar(s.duration, self.progress)

@@ -29,7 +29,9 @@ class ControlContext:
     uwsim.plant.actuators.ActuatorSet (geometry and limits, to be read, not stepped;
     None: a controller builds its own from the vehicle's files), and
     actuator_outputs() gives the actuators' measured outputs now, in its order:
-    thrust (N) of each thruster, then angle (rad) of each fin.
+    thrust (N) of each thruster, then angle (rad) of each fin. initial_eta is the pose the
+    run starts from (the scenario's [initial] eta; None where no run set it), for controllers
+    that plan before the first step (uwsim.controllers.plan_playback).
     """
 
     params: VehicleParams
@@ -39,6 +41,7 @@ class ControlContext:
     actuator_names: Sequence[str] = ()
     actuators: object | None = None
     actuator_outputs: Callable[[], np.ndarray] | None = None
+    initial_eta: np.ndarray | None = None
 
 
 @dataclass

@@ -1,10 +1,12 @@
 """Plan playback (seed 002): a motion planned before the run, executed as thrust commands.
 
-On its first call the controller plans from the measured pose (at rest) to ``target``:
-``strategy`` "stpp" (time-efficient thrust arcs, :mod:`uwsim.planning.stpp`) or a
-concatenation of decoupling vector fields ("vertical_only", "horizontal_only",
-"pure_motions", :mod:`uwsim.planning.motions`). A plan that no timing makes feasible stops
-the run with the planner's reason (:class:`uwsim.planning.PlanInfeasible`).
+Before the run the controller plans from the run's initial pose (``ControlContext.initial_eta``,
+at rest) to ``target``: ``strategy`` "stpp" (time-efficient thrust arcs,
+:mod:`uwsim.planning.stpp`) or a concatenation of decoupling vector fields ("vertical_only",
+"horizontal_only", "pure_motions", :mod:`uwsim.planning.motions`). The runner calls
+:meth:`PlanController.prepare` when it builds the run, so a plan that no timing makes feasible
+is a bad scenario (:class:`uwsim.planning.PlanInfeasible`, a ConfigError: ``uwsim run`` exits 2
+with the segment and the shortfall) before anything is recorded, not a controller error.
 
 Open loop (the seed's pool tests) it commands each thruster c = T(t + dt/2) + tau_thr T'(t + dt/2):
 the planned thrust at the middle of the control period plus the lead that cancels the
@@ -27,6 +29,7 @@ from typing import Annotated, Literal
 import numpy as np
 
 from ..config import NonNegative, Vec
+from ..errors import ConfigError
 from ..dynamics.frames import rotation_from_euler, wrap_angle
 from ..planning.dynamics import Actuation
 from ..planning.motions import plan_motion
@@ -66,25 +69,40 @@ class PlanController:
     def __init__(self, settings: PlanSettings):
         self.s = settings
         self.plan = None
+        self._planned_for = None
         self.log_t, self.log_eta = [], []
 
-    def reset(self, context: ControlContext) -> None:
-        self.context = context
-        self.plan = None
-        self.log_t, self.log_eta = [], []
-        self.deviation = np.zeros(6)
-        self.plan_time_s = 0.0
+    def prepare(self, context: ControlContext) -> None:
+        """Plan from ``context.initial_eta`` (at rest) to the target; raises PlanInfeasible naming the
+        segment and the shortfall. :meth:`reset` with the same context keeps this plan."""
+        if context.initial_eta is None:
+            raise ConfigError("the plan controller plans from the run's initial pose before the first step: "
+                              "ControlContext.initial_eta is not set", field="initial_eta")
+        if context.actuators is None:
+            raise ConfigError("the plan controller needs the plant's actuators (ControlContext.actuators)",
+                              field="actuators")
         n = len(context.actuators.thrusters)
         scale = self.s.command_scale or (1.0,) * n
         if len(scale) != n:
-            raise ValueError(f"command_scale needs {n} factors ({', '.join(context.actuator_names[:n])}), "
-                             f"found {len(scale)}")
+            raise ConfigError(f"command_scale needs {n} factors ({', '.join(context.actuator_names[:n])}), "
+                              f"found {len(scale)}", field="command_scale")
         self.scale = np.array(scale, float)
-        self.band_error = np.zeros(n)
+        t0 = time.perf_counter()
+        self.plan = self._make_plan(context, np.asarray(context.initial_eta, float))
+        self.plan_time_s = time.perf_counter() - t0
+        self._planned_for = context
+
+    def reset(self, context: ControlContext) -> None:
+        if self._planned_for is not context:
+            self.prepare(context)
+        self.context = context
+        self.log_t, self.log_eta = [], []
+        self.deviation = np.zeros(6)
+        self.band_error = np.zeros(len(context.actuators.thrusters))
 
     # ------------------------------------------------------------------ planning
-    def _make_plan(self, eta0: np.ndarray):
-        s, ctx = self.s, self.context
+    def _make_plan(self, ctx: ControlContext, eta0: np.ndarray):
+        s = self.s
         p = ctx.params
         if s.planning_drag_scale != 1.0:
             p = p.replace(D_l=p.D_l * s.planning_drag_scale, D_q=p.D_q * s.planning_drag_scale)
@@ -93,14 +111,14 @@ class PlanController:
             from ..planning.stpp import StppSettings, plan_stpp
 
             plan = plan_stpp(p, ctx.actuators, eta0, target, StppSettings(arcs=s.stpp_arcs))
-            self.available = np.ones(len(ctx.actuators.thrusters), bool)
-            self.buoyancy = False
+            self.inputs_used = Actuation.from_actuators(ctx.actuators)
         else:
             plan = plan_motion(s.strategy, eta0, target, p, ctx.actuators, buoyancy_max=s.buoyancy_max,
                                limits=Limits(max_parasitic_tilt_deg=s.max_parasitic_tilt_deg
                                              if s.strategy == "horizontal_only" else 0.0))
-            self.available = plan.actuation.available
-            self.buoyancy = plan.actuation.buoyancy_max > 0
+            self.inputs_used = plan.actuation
+        self.available = self.inputs_used.available
+        self.buoyancy = self.inputs_used.buoyancy_max > 0
         self.act = Actuation.from_actuators(ctx.actuators)
         self.target = target
         return plan
@@ -120,19 +138,17 @@ class PlanController:
     # ------------------------------------------------------------------ control
     def __call__(self, t, eta, nu):
         t0 = time.perf_counter()
-        if self.plan is None:
-            self.plan = self._make_plan(np.asarray(eta, float))
-            self.plan_time_s = time.perf_counter() - t0
         dt = self.context.dt
         thrust, buoy = self._inputs(t + dt / 2)
         eta_ref, nu_ref = self.plan.reference(min(t, self.plan.duration))
         R = rotation_from_euler(*eta[3:])
-        wrench = np.zeros(6)
-        if buoy:
-            f_b = R[2, :] * buoy
-            wrench = np.r_[f_b, np.cross(self.context.params.r_b, f_b)]
         if self.s.closed_loop:
-            thrust += self._feedback(eta, nu, eta_ref, nu_ref, R)
+            d_thrust, d_buoy = self._feedback(eta, nu, eta_ref, nu_ref, R)
+            thrust, buoy = thrust + d_thrust, buoy + d_buoy
+        wrench = np.zeros(6)
+        if self.buoyancy:
+            f_b = R[2, :] * float(np.clip(buoy, -self.s.buoyancy_max, self.s.buoyancy_max))
+            wrench = np.r_[f_b, np.cross(self.context.params.r_b, f_b)]
         thrust = self._through_dead_band(np.clip(thrust * self.scale, self.act.thrust_min, self.act.thrust_max), dt)
         err = np.r_[eta[:3] - eta_ref[:3], wrap_angle(eta[3:] - eta_ref[3:])]
         self.deviation = np.maximum(self.deviation, np.abs(err))
@@ -157,15 +173,24 @@ class PlanController:
         self.band_error = np.where(inside, self.band_error + (c - sent) * dt, 0.0)
         return sent
 
-    def _feedback(self, eta, nu, eta_ref, nu_ref, R):
-        """PD thrusts on the deviation from the plan, through the available thrusters (least norm)."""
+    def _feedback(self, eta, nu, eta_ref, nu_ref, R) -> tuple[np.ndarray, float]:
+        """(thrusts, buoyancy force): a PD on the deviation from the plan through the plan's inputs (least
+        norm): the available thrusters and, where the plan has one, the buoyancy control (the H set's
+        only input on depth)."""
         e_b = np.r_[R.T @ (eta_ref[:3] - eta[:3]), rotation_error_b(R, rotation_from_euler(*eta_ref[3:]))]
         tau_b = np.array(self.s.kp) * e_b + np.array(self.s.kd) * (nu_ref - nu)
-        out = np.zeros(len(self.available))
-        out[self.available] = np.linalg.pinv(self.act.B[:, self.available]) @ tau_b
-        return out
+        u = np.linalg.pinv(self.inputs_used.input_columns(R, self.context.params.r_b)) @ tau_b
+        n_av = int(self.available.sum())
+        thrust = np.zeros(len(self.available))
+        thrust[self.available] = u[:n_av]
+        return thrust, float(u[n_av]) if self.buoyancy else 0.0
 
     # ------------------------------------------------------------------ run hooks
+    def reference_path(self, dt: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+        """(t, eta) of the whole plan every ``dt`` s and at its end: the recorders' reference path."""
+        t = np.append(np.arange(0.0, self.plan.duration, dt), self.plan.duration)
+        return t, np.array([self.plan.reference(tk)[0] for tk in t])
+
     def summary_metrics(self) -> dict:
         """Plan duration, executed final pose error and largest deviation from the plan per component."""
         if self.plan is None or not self.log_eta:
@@ -194,10 +219,10 @@ class PlanController:
         from ..planning.figures import write_fig2
 
         t_exec = np.array(self.log_t)
-        t_plan = np.linspace(0.0, max(t_exec[-1], self.plan.duration), 600)
+        t_plan = np.linspace(0.0, max(t_exec[-1], self.plan.duration), 2000)
         eta_plan = np.array([self.plan.reference(min(tk, self.plan.duration))[0] for tk in t_plan])
         mode = "closed loop" if self.s.closed_loop else "open loop"
         title = (f"{self.s.strategy} to {np.round(self.target[:3], 2).tolist()}, "
                  f"{np.round(np.degrees(self.target[3:]), 1).tolist()} deg ({mode}); plan {self.plan.duration:.1f} s")
         return [write_fig2(Path(out_dir) / "plan_vs_execution.png", t_exec, np.array(self.log_eta), t_plan,
-                           eta_plan, title)]
+                           eta_plan, title, plan_end=self.plan.duration)]

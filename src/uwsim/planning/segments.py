@@ -23,19 +23,22 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import UwsimError
+from ..errors import ConfigError
 from ..dynamics.frames import euler_from_rotation, skew
 from ..dynamics.params import VehicleParams
 from .dynamics import WRENCH_NAMES, Actuation, allocate, largest_multiple, required_wrench
 from .time_law import JUNCTION_S, PiecewiseLinearAcceleration, bang_bang
 
 
-class PlanInfeasible(UwsimError, ValueError):
-    """No timing of a planned segment fits the vehicle's inputs; the message says which and by how much."""
+class PlanInfeasible(ConfigError):
+    """No timing of a planned segment fits the vehicle's inputs; the message says which and by how much.
+
+    A bad scenario (its [control.settings] ask for a motion the vehicle cannot make): the runner plans
+    before the run starts, so ``uwsim run`` exits 2 with this one-line message."""
 
     def __init__(self, message: str, *, segment: str | None = None):
         self.segment = segment
-        super().__init__(message)
+        super().__init__(message, field="control.settings")
 
 
 def so3_exp(omega: np.ndarray) -> np.ndarray:

@@ -155,8 +155,12 @@ def plan_stpp(p: VehicleParams, actuators, eta0_n, eta_T_n, settings: StppSettin
     opti.set_initial(T, np.column_stack(guess))
     opti.set_initial(d, np.full(K, 3.0))
     opti.set_initial(X, np.linspace(x0, xT, 2 * K + 2).T)
+    # L-BFGS instead of the exact Hessian: the Hessian of the nested RK4 steps took most of the solve
+    # (its construction, then 33 ms an iteration: 10.5 s in all); L-BFGS reaches the same optimum (10.153 s,
+    # the same arcs to 1e-3 s) in 2.9 s on this 2-core machine.
     opti.solver("ipopt", {"expand": True, "print_time": False},
-                {"max_iter": settings.max_iter, "print_level": 0, "tol": 1e-8, "acceptable_tol": 1e-6})
+                {"max_iter": settings.max_iter, "print_level": 0, "tol": 1e-8, "acceptable_tol": 1e-6,
+                 "hessian_approximation": "limited-memory"})
     with captured():
         try:
             sol = opti.solve()
