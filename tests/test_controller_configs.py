@@ -40,7 +40,8 @@ def test_shipped_controller_runs_one_step(name, vehicle):
     sim = Simulator(vehicle)
     ctrl = make_controller(name)
     ctrl.reset(ControlContext(params=sim.params, dt=0.1, actuator_names=sim.actuators.names,
-                              actuators=sim.actuators, ship_positions=lambda t: np.array([[50.0, 50.0]])))
+                              actuators=sim.actuators, ship_positions=lambda t: np.array([[50.0, 50.0]]),
+                              initial_eta=np.array([0.0, 0, 5, 0, 0, 0])))
     nu = np.array([1.5, 0, 0, 0, 0, 0]) if vehicle == "lauv" else np.zeros(6)
     cmd, info = ctrl(0.0, np.array([0.0, 0, 5, 0, 0, 0]), nu)
     assert info.status == "ok"
