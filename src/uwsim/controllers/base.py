@@ -34,6 +34,8 @@ class ControlContext:
     static_obstacles its spheres, boxes and cylinders (uwsim.app.scenario.Obstacle), for a
     controller that predicts them; vehicle_radius (m) bounds the vehicle's geoms about its
     origin (the distance its centre must keep from an obstacle's surface to clear it).
+    initial_eta is the pose the run starts from (the scenario's [initial] eta; None where no
+    run set it), for controllers that plan before the first step (uwsim.controllers.plan_playback).
     """
 
     params: VehicleParams
@@ -46,6 +48,7 @@ class ControlContext:
     current_forecast: object | None = None
     static_obstacles: Sequence[object] = ()
     vehicle_radius: float = 0.0
+    initial_eta: np.ndarray | None = None
 
 
 @dataclass
