@@ -7,6 +7,11 @@ vehicle's velocity through the water at the step's start (fins: lift and drag fr
 the flow); the Simulator holds the sum of the user's body wrench and that actuator
 wrench over the step (zero-order hold). Until then the vehicle is driven by the body
 wrench alone, exactly as without actuators.
+
+The actuators step in C (:class:`uwsim.plant.native.NativeActuators`, inside the compiled
+loop of physics steps) whenever the water callback runs compiled, unless asked otherwise;
+else in Python (:class:`uwsim.plant.actuators.ActuatorSet`, the reference and the fallback).
+Both give the same run to round-off.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ import numpy as np
 
 from .actuators import ActuatorSet, ActuatorState, load_actuators
 from .allocation import ALLOCATORS, ActuatorAllocator, AllocationResult
+from .native import NativeActuators, NativeUnavailable
 from ..config import real_number
 from ..errors import ConfigError
 
@@ -36,9 +42,28 @@ class Actuation:
         self.model, self.vehicle = model, vehicle
         self.on = False
         """True once commands, a desired wrench or a fault were given (since the last reset)."""
+        self.native: NativeActuators | None = None
+        """The compiled actuator step, or None (Python): see :meth:`choose_path`."""
+        self.native_reason: str | None = "not chosen yet"
+        """Why the actuators step in Python (None when they step compiled)."""
         self._allocators: dict[str, ActuatorAllocator] = {}
         self._fin_base_quats = np.array([model.geom_quat[f.geom_id].copy() if f.geom_id >= 0
                                          else np.array([1.0, 0.0, 0.0, 0.0]) for f in self.actuators.fins])
+
+    def choose_path(self, choice: bool | None, water_reason: str | None) -> None:
+        """Step compiled or in Python: ``choice`` None (compiled when the water callback is,
+        ``water_reason`` None), True (required: ConfigError otherwise) or False (Python)."""
+        if choice is False:
+            self.native, self.native_reason = None, "native_actuators=False was asked for"
+        elif water_reason is not None:
+            self.native, self.native_reason = None, f"the water callback runs in Python: {water_reason}"
+        else:
+            try:
+                self.native, self.native_reason = NativeActuators(self.actuators), None
+            except NativeUnavailable as exc:
+                self.native, self.native_reason = None, str(exc)
+        if choice and self.native is None:
+            raise ConfigError(f"compiled actuators unavailable: {self.native_reason}", field="native_actuators")
 
     def reset(self) -> None:
         """Clear commands and states (scheduled faults are kept: then actuation stays on)."""

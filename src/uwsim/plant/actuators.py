@@ -317,7 +317,18 @@ class ActuatorSet:
         self._f_kd = np.array([f.drag_constant for f in fi])
         self._f_stall = np.array([f.stall_angle for f in fi])
         self._faults: dict[int, Fault] = {}
-        self._lag_cache: tuple[float, np.ndarray, np.ndarray] | None = None
+        # the states, commands and per-step constants live in these arrays for the set's life
+        # (written in place): the compiled step (uwsim.plant.native) reads and writes them too
+        self._cmd = np.zeros(self.n)
+        self._x = np.zeros(nt)
+        self._delta = np.zeros(self.n_fins)
+        self._alpha = np.zeros(self.n_fins)
+        self._wrench = np.zeros(6)
+        self._fault_time = np.full(self.n, math.inf)  # stuck from this time on (s); inf: never
+        self._fault_value = np.zeros(self.n)
+        self._t_gain, self._t_step = np.zeros(nt), np.zeros(nt)
+        self._f_gain, self._f_step = np.zeros(self.n_fins), np.zeros(self.n_fins)
+        self._lag_dt: float | None = None
         self.reset()
 
     def copy_specification(self) -> "ActuatorSet":
@@ -394,11 +405,8 @@ class ActuatorSet:
 
     def reset(self) -> None:
         """All commands and states to zero (faults are kept: they are scheduled by time)."""
-        self._cmd = np.zeros(self.n)
-        self._x = np.zeros(self.n_thrusters)
-        self._delta = np.zeros(self.n_fins)
-        self._alpha = np.zeros(self.n_fins)
-        self._wrench = np.zeros(6)
+        for state in (self._cmd, self._x, self._delta, self._alpha, self._wrench):
+            state.fill(0.0)
         self._time = 0.0
 
     def set_commands(self, values) -> None:
@@ -429,7 +437,7 @@ class ActuatorSet:
                                   field="commands")
             if not np.all(np.isfinite(new)):
                 raise ConfigError(f"non-finite command in {new.tolist()}", field="commands")
-        self._cmd = new
+        self._cmd[:] = new
 
     @property
     def commands(self) -> np.ndarray:
@@ -479,13 +487,17 @@ class ActuatorSet:
             raise ConfigError(f"a stuck value of {value!r} is outside the actuator's range [{lo:.4g}, {hi:.4g}]",
                               field=f"fault.{name}")
         self._faults[i] = Fault(value, time)
+        self._fault_time[i], self._fault_value[i] = time, value
 
     def clear_faults(self, name: str | None = None) -> None:
         """Repair one actuator (by name) or all."""
         if name is None:
             self._faults.clear()
+            self._fault_time.fill(math.inf)
         else:
-            self._faults.pop(self.index(name), None)
+            i = self.index(name)
+            self._faults.pop(i, None)
+            self._fault_time[i] = math.inf
 
     @property
     def faults(self) -> dict[str, Fault]:
@@ -502,14 +514,17 @@ class ActuatorSet:
         return tuple(self.names[i] for i in sorted(stuck))
 
     # ------------------------------------------------------------ stepping
-    def _lags(self, dt: float):
-        """(lag gains, rate steps) of thrusters and fins for a step of dt (cached)."""
-        cache = self._lag_cache
-        if cache is None or cache[0] != dt:
-            cache = (dt, 1.0 - np.exp(-dt / self._t_tau), 1.0 - np.exp(-dt / self._f_tau),
-                     self._t_rate * dt, self._f_rate * dt)
-            self._lag_cache = cache
-        return cache[1:]
+    def prepare_step(self, dt: float) -> None:
+        """Set the per-step constants for steps of dt (s), when dt changed: the lag gains
+        1 - exp(-dt / tau) (the lag's zero-order-hold discretisation) and the largest changes
+        rate_limit dt, of thrusters and fins."""
+        if self._lag_dt == dt:
+            return
+        self._t_gain[:] = 1.0 - np.exp(-dt / self._t_tau)
+        self._f_gain[:] = 1.0 - np.exp(-dt / self._f_tau)
+        self._t_step[:] = self._t_rate * dt
+        self._f_step[:] = self._f_rate * dt
+        self._lag_dt = dt
 
     def step(self, dt: float, t: float, nu_r_b: np.ndarray) -> np.ndarray:
         """Advance the actuators over [t, t + dt] and return the wrench to hold over that step.
@@ -519,7 +534,8 @@ class ActuatorSet:
         states and the body velocity relative to the water ``nu_r_b`` at t.
         """
         # the steps of dead_band, first_order_lag, rate_limited written out (speed)
-        a_t, a_f, s_t, s_f = self._lags(dt)
+        self.prepare_step(dt)
+        a_t, a_f, s_t, s_f = self._t_gain, self._f_gain, self._t_step, self._f_step
         nt = self.n_thrusters
         stuck = self.stuck_at(t) if self._faults else {}
         lo, hi = self._t_cmd_lo, self._t_cmd_hi
@@ -527,19 +543,19 @@ class ActuatorSet:
             target = np.minimum(np.maximum(self._cmd[:nt], lo), hi)
             target[np.abs(target) < self._t_db] = 0.0
             dx = np.minimum(np.maximum(a_t * (target - self._x), -s_t), s_t)
-            self._x = np.minimum(np.maximum(self._x + dx, lo), hi)
+            self._x[:] = np.minimum(np.maximum(self._x + dx, lo), hi)
         if self.n_fins:
             lim = self._f_lim
             target = np.minimum(np.maximum(self._cmd[nt:], -lim), lim)
             dd = np.minimum(np.maximum(a_f * (target - self._delta), -s_f), s_f)
-            self._delta = np.minimum(np.maximum(self._delta + dd, -lim), lim)
+            self._delta[:] = np.minimum(np.maximum(self._delta + dd, -lim), lim)
         for i, value in stuck.items():
             if i < nt:
                 self._x[i] = value
             else:
                 self._delta[i - nt] = value
         self._time = t + dt
-        self._wrench = self.wrench(nu_r_b)
+        self._wrench[:] = self.wrench(nu_r_b)
         return self._wrench
 
     def wrench(self, nu_r_b: np.ndarray) -> np.ndarray:
@@ -547,7 +563,7 @@ class ActuatorSet:
         tau = self.B_thrusters @ self._thrust_of(self._x) if self.n_thrusters else np.zeros(6)
         if self.n_fins:
             nu_r_b = np.asarray(nu_r_b, dtype=float)
-            F_x, F_n, self._alpha = fin_plane_forces(nu_r_b @ self._f_Bx, nu_r_b @ self._f_Bn, self._delta,
+            F_x, F_n, self._alpha[:] = fin_plane_forces(nu_r_b @ self._f_Bx, nu_r_b @ self._f_Bn, self._delta,
                                                      self._f_kl, self._f_kd, self._f_stall)
             tau = tau + self._f_Bx @ F_x + self._f_Bn @ F_n
         return tau

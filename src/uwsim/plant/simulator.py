@@ -82,6 +82,11 @@ class Simulator:
             arbitrary Python code of time and position); True: required,
             ConfigError with the reason otherwise; False: Python. Both paths give
             the same run to round-off, and the same current for the same seed.
+        native_actuators: step the thrusters and fins in C, in the compiled loop of
+            physics steps. None: whenever the water callback runs compiled; True:
+            required (ConfigError otherwise); False: Python
+            (:meth:`uwsim.plant.actuators.ActuatorSet.step`, the reference). Both paths
+            give the same run to round-off; :attr:`compute_paths` says which ran.
 
     Conventions (Fossen): ``eta = [x, y, z, phi, theta, psi]`` is the NED position (m)
     of the body origin and ZYX Euler angles (rad); ``nu = [u, v, w, p, q, r]`` is the
@@ -108,6 +113,7 @@ class Simulator:
         max_speed: float = 100.0,
         xml: str | None = None,
         native: bool | None = None,
+        native_actuators: bool | None = None,
     ):
         vehicle = str(vehicle) if isinstance(vehicle, os.PathLike) else vehicle
         folder = vehicle_dir(_name(vehicle, "vehicle"))  # raises UnknownVehicleError
@@ -117,8 +123,9 @@ class Simulator:
                               field="integrator")
         seed = _count(seed, "seed")
         max_speed = real_number(max_speed, "max_speed", positive=True)
-        if not (native is None or isinstance(native, bool)):
-            raise ConfigError(f"must be None, True or False, found {native!r}", field="native")
+        for flag, where in ((native, "native"), (native_actuators, "native_actuators")):
+            if not (flag is None or isinstance(flag, bool)):
+                raise ConfigError(f"must be None, True or False, found {flag!r}", field=where)
         if overrides is not None and not isinstance(overrides, dict):
             raise ConfigError(f"expected a dict of parameter changes, found {type(overrides).__name__} "
                               f"{overrides!r}", field="overrides")
@@ -155,6 +162,7 @@ class Simulator:
                                  dof_adr=self._dof_adr, current=self.current, max_speed=self.max_speed,
                                  native=native, vehicle=vehicle)
         self.native_reason = self.water.native_reason
+        self.actuation.choose_path(native_actuators, self.native_reason)
         self._tau_cmd_b = np.zeros(6)
         self.reset()
 
@@ -293,9 +301,21 @@ class Simulator:
         self.water.check_health()
 
     def _step_with_actuators(self, n: int) -> None:
-        """n physics steps, each: actuators over dt, their wrench held (zero-order hold), mj_step."""
+        """n physics steps, each: actuators over dt, their wrench held (zero-order hold), mj_step.
+
+        Compiled (the loop in C) when :attr:`actuation` has its native step, else here in Python.
+        """
         m, d, dt = self.model, self.data, self.dt
         water, actuation, user = self.water, self.actuation, self._tau_cmd_b
+        if actuation.native is not None:
+            self.actuators.prepare_step(dt)
+            with water.installed():
+                water.run_native(n, actuation.native, user)
+            if n:
+                actuation.native.finish(float(d.time))
+                water.hold_wrench(user + self.actuators.wrench_b)
+            actuation.show_fins()
+            return
         with water.installed():
             for _ in range(n):
                 tau_a = actuation.step(dt, float(d.time), water.relative_velocity())
@@ -313,6 +333,14 @@ class Simulator:
             with self.water.installed():
                 mujoco.mj_forward(self.model, self.data)
         self.water.check_health()
+
+    @property
+    def compute_paths(self) -> dict[str, str | None]:
+        """Which code runs the water and the actuators: "compiled" or "python" each, and
+        why Python where it is (``water_reason``, ``actuators_reason``; None when compiled)."""
+        return {"water": "compiled" if self.water.native else "python", "water_reason": self.native_reason,
+                "actuators": "compiled" if self.actuation.native is not None else "python",
+                "actuators_reason": self.actuation.native_reason}
 
     @property
     def native(self) -> bool:

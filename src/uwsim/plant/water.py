@@ -171,43 +171,40 @@ class WaterEngine:
 
     def step(self, n: int) -> None:
         """n plain ``mj_step`` with the water (stops at the first failure)."""
-        m, d, native = self.model, self.data, self.native_hydro
+        if self.native_hydro is not None:
+            with self.installed():
+                self.run_native(n)
+            return
+        m, d = self.model, self.data
         with self.installed():
-            if native is None:
-                for _ in range(n):
-                    mujoco.mj_step(m, d)
-                    if self.failure is not None:
-                        break
-            elif native.gauss_markov is None:
-                for _ in range(n):
-                    mujoco.mj_step(m, d)
-                    if native.failed:
-                        break
-            else:
-                self._step_native_gauss_markov(n)
-
-    def _step_native_gauss_markov(self, n: int) -> None:
-        """n compiled steps in a Gauss-Markov current: hand segments over when a step needs them.
-
-        A step from t calls the callback at times within [t, t + dt] (RK4: t, t + dt/2,
-        t + dt/2, t + dt); the samples handed over serve t / P in [lo, hi). The same
-        floating-point t / P decides here and in C, so a step is handed over whatever its
-        stages need (one segment to spare at the top), straddling a sample time or several.
-        """
-        m, d, native = self.model, self.data, self.native_hydro
-        h, P = float(m.opt.timestep), native.sample_period
-        lo, hi = native.window
-        for _ in range(n):
-            t = d.time
-            if not (lo <= t / P and (t + h) / P < hi):
-                try:
-                    lo, hi = native.hand_over(t, t + h)
-                except Exception as exc:  # as the Python callback's: raised by check_health
-                    self.failure = exc
+            for _ in range(n):
+                mujoco.mj_step(m, d)
+                if self.failure is not None:
                     break
-            mujoco.mj_step(m, d)
-            if native.failed:
-                break
+
+    def run_native(self, n: int, actuators=None, tau_user_b: np.ndarray | None = None) -> None:
+        """n compiled steps, the loop in C (:meth:`NativeHydro.run`; inside :meth:`installed`).
+
+        With ``actuators`` (a :class:`uwsim.plant.native.NativeActuators`) each step first
+        advances them and holds ``tau_user_b`` plus their wrench. In a Gauss-Markov current the
+        C loop returns before a step whose samples are not handed over; they are handed over
+        here and the loop goes on. A step from t calls the callback at times within [t, t + dt]
+        (RK4: t, t + dt/2, t + dt/2, t + dt); the samples handed over serve t / P in [lo, hi).
+        The same floating-point t / P decides in C and in Python, so a step is handed over
+        whatever its stages need (one segment to spare at the top), straddling a sample time
+        or several.
+        """
+        native, d = self.native_hydro, self.data
+        h = float(self.model.opt.timestep)
+        done = native.run(n, actuators, tau_user_b)
+        while done < n and not native.failed:
+            t = d.time
+            try:
+                native.hand_over(t, t + h)
+            except Exception as exc:  # as the Python callback's: raised by check_health
+                self.failure = exc
+                return
+            done += native.run(n - done, actuators, tau_user_b)
 
     def prepare(self, t_last_offset: float) -> bool:
         """Before a single compiled step (offset dt) or forward (0): hand Gauss-Markov segments over.

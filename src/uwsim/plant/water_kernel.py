@@ -97,10 +97,11 @@ def relative_velocity_function() -> ca.Function:
 
 def generated_c() -> str:
     """C source of the callback's Functions, for :mod:`uwsim.plant.native`: ``uwsim_water_still``,
-    ``uwsim_water_accelerating`` and ``uwsim_gauss_markov`` (:func:`uwsim.dynamics.currents.
-    gauss_markov_function`), and the work sizes ``UWSIM_SZ_ARG``, ``_RES``, ``_IW``, ``_W``
-    that a caller's arrays need."""
-    functions = [water_function(False), water_function(True), gauss_markov_function()]
+    ``uwsim_water_accelerating``, ``uwsim_gauss_markov`` (:func:`uwsim.dynamics.currents.
+    gauss_markov_function`) and ``uwsim_relative_velocity`` (the actuators' flow), and the
+    work sizes ``UWSIM_SZ_ARG``, ``_RES``, ``_IW``, ``_W`` that a caller's arrays need."""
+    functions = [water_function(False), water_function(True), gauss_markov_function(),
+                 relative_velocity_function()]
     cg = ca.CodeGenerator("uwsim_kernel.c", {"with_header": False, "casadi_real": "double"})
     for f in functions:
         cg.add(f)

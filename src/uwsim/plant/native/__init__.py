@@ -65,6 +65,8 @@ from ..water_kernel import generated_c
 
 GLUE = Path(__file__).with_name("hydro.c")
 """The hand-written part of the C source (no physics), shipped inside the package."""
+ACTUATORS = Path(__file__).with_name("actuators.c")
+"""The thrusters and fins in C (the equations of :class:`uwsim.plant.actuators.ActuatorSet`)."""
 
 
 class NativeUnavailable(RuntimeError):
@@ -102,7 +104,19 @@ class _Context(ctypes.Structure):
         ("failed", ctypes.c_int),
         ("fail_time", ctypes.c_double),
         ("fail_qvel", ctypes.c_double * 6),
+        ("step", _FACTOR_M),
     ]
+
+
+class _Actuators(ctypes.Structure):
+    """Mirror of ``uwsim_actuators`` in actuators.c (same fields, same order): pointers to arrays."""
+
+    _fields_ = [("n_thrusters", ctypes.c_int), ("n_fins", ctypes.c_int)] + [
+        (name, ctypes.c_void_p) for name in (
+            "command", "fault_time", "fault_value",
+            "x", "t_gain", "t_step", "t_lo", "t_hi", "t_dead_band", "t_rotor", "t_k", "t_min", "t_max", "B_t",
+            "delta", "alpha", "f_gain", "f_step", "f_limit", "f_lift", "f_drag", "f_stall", "f_Bx", "f_Bn",
+            "wrench")]
 
 
 def _cache_dir() -> Path:
@@ -118,8 +132,9 @@ def _compiler() -> str:
 
 
 def source() -> str:
-    """The C compiled: the generated water kernel, then the glue ``hydro.c``."""
-    return f"{generated_c()}\n/* ---- {GLUE.name} ---- */\n{GLUE.read_text()}"
+    """The C compiled: the generated water kernel, the actuators ``actuators.c``, then the glue ``hydro.c``."""
+    return "\n".join([generated_c(), f"/* ---- {ACTUATORS.name} ---- */", ACTUATORS.read_text(),
+                      f"/* ---- {GLUE.name} ---- */", GLUE.read_text()])
 
 
 def _build() -> Path:
@@ -182,6 +197,7 @@ class _Library:
         mj = _libmujoco()
         try:
             self.factorM = ctypes.cast(mj.mj_factorM, _FACTOR_M)
+            self.step = ctypes.cast(mj.mj_step, _FACTOR_M)
             self.getState = ctypes.cast(mj.mj_getState, _GET_STATE)
         except AttributeError as exc:
             raise NativeUnavailable(f"libmujoco {mujoco.__version__} lacks a function: {exc}") from exc
@@ -190,8 +206,14 @@ class _Library:
             lib = ctypes.CDLL(str(path))
             self.activate = lib.uwsim_hydro_activate
             self.passive = lib.uwsim_hydro_passive
+            self.run = lib.uwsim_hydro_run
+            self.actuators_step = lib.uwsim_actuators_step
         except (OSError, AttributeError) as exc:
             raise NativeUnavailable(f"cannot load {path}: {exc}") from exc
+        self.run.restype = ctypes.c_int
+        self.run.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_double]
+        self.actuators_step.restype = None
+        self.actuators_step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p]
         self.activate.restype = ctypes.c_void_p
         self.activate.argtypes = [ctypes.c_void_p]
         self.passive.restype = None
@@ -263,6 +285,7 @@ class NativeHydro:
             raise NativeUnavailable(f"expected a GaussMarkovCurrent, found {type(gauss_markov).__name__}")
         lib = load()
         self._activate = lib.activate
+        self._run = lib.run
         self.callback = lib.passive
         """The ctypes function pointer to pass to ``mujoco.set_mjcb_passive``."""
         self._data = data
@@ -275,6 +298,7 @@ class NativeHydro:
         c.M = _pointer(data.M)
         c.M_index[:] = [int(i) for i in M_index]
         c.factorM = lib.factorM
+        c.step = lib.step
         c.getState = lib.getState
         c.state_time = int(mujoco.mjtState.mjSTATE_TIME)
         c.max_speed = float(max_speed)
@@ -292,6 +316,7 @@ class NativeHydro:
             c.gm_n = 0
         self._ctx = c
         self._ctx_address = ctypes.addressof(c)
+        self._model = model
         self._pointees = (model, data)  # alive as long as the context points into them
 
     @property
@@ -357,6 +382,35 @@ class NativeHydro:
         """Forget a divergence (on reset): the callback acts again."""
         self._ctx.failed = 0
 
+    RUN_CHUNK = 1 << 30
+    """Most steps one C call takes (its count is a C int)."""
+
+    def run(self, n: int, actuators: "NativeActuators | None" = None, tau_user_b: np.ndarray | None = None) -> int:
+        """Up to n physics steps run in C, no Python between them (inside :meth:`installed`).
+
+        With ``actuators``, each step first advances them (``uwsim_actuators_step``) at the
+        velocity through the water at the step's start and holds ``tau_user_b`` (FRD) plus their
+        wrench over the step. Returns the steps taken: fewer than n after a failed step, or
+        (Gauss-Markov current) before a step whose samples are not handed over yet, which the
+        caller hands over (:meth:`hand_over`) before calling again.
+        """
+        h = float(self._model.opt.timestep)
+        act = None if actuators is None else actuators.address
+        user = None if actuators is None else _pointer(tau_user_b)
+        done = 0
+        while done < n:
+            chunk = min(n - done, self.RUN_CHUNK)
+            taken = self._run(self._ctx_address, act, user, chunk, h)
+            done += taken
+            if taken < chunk:
+                break
+        return done
+
+    @property
+    def body_wrench(self) -> np.ndarray:
+        """The wrench (FRD, about the origin) the callback applies now."""
+        return np.array(self._ctx.tau_cmd)
+
     @contextlib.contextmanager
     def installed(self):
         """Within the block the C callback is MuJoCo's passive callback and serves this context.
@@ -372,3 +426,53 @@ class NativeHydro:
                     yield
             finally:
                 self._activate(previous_ctx)
+
+
+class NativeActuators:
+    """The compiled step of an :class:`uwsim.plant.actuators.ActuatorSet` (``actuators.c``).
+
+    The C code reads and writes the set's own arrays (commands, faults, states, the angles of
+    attack and the wrench), so the set shows the compiled steps' results as its own, and
+    commands and faults given to it are seen by the next compiled step. Its constants (limits,
+    gains, the wrench columns) are copied here once. Raises NativeUnavailable when the library
+    cannot be built or loaded.
+    """
+
+    def __init__(self, actuators):
+        lib = load()
+        self._step = lib.actuators_step
+        self.actuators = a = actuators
+        constants = {
+            "t_lo": a._t_cmd_lo, "t_hi": a._t_cmd_hi, "t_dead_band": a._t_db, "t_k": a._t_k,
+            "t_min": a._t_min, "t_max": a._t_max, "B_t": a.B_thrusters,
+            "f_limit": a._f_lim, "f_lift": a._f_kl, "f_drag": a._f_kd, "f_stall": a._f_stall,
+            "f_Bx": a._f_Bx, "f_Bn": a._f_Bn,
+        }
+        self._constants = {k: np.ascontiguousarray(v, dtype=np.float64) for k, v in constants.items()}
+        self._constants["t_rotor"] = np.ascontiguousarray(a._t_rotor, dtype=np.intc)
+        buffers = {
+            "command": a._cmd, "fault_time": a._fault_time, "fault_value": a._fault_value,
+            "x": a._x, "t_gain": a._t_gain, "t_step": a._t_step,
+            "delta": a._delta, "alpha": a._alpha, "f_gain": a._f_gain, "f_step": a._f_step,
+            "wrench": a._wrench,
+        }
+        c = _Actuators(n_thrusters=a.n_thrusters, n_fins=a.n_fins)
+        for name, array in buffers.items():
+            setattr(c, name, _pointer(array))
+        for name, array in self._constants.items():
+            setattr(c, name, array.ctypes.data)
+        self._ctx = c
+        self.address = ctypes.addressof(c)
+
+    def step(self, dt: float, t: float, nu_r_b: np.ndarray) -> np.ndarray:
+        """:meth:`ActuatorSet.step` in C: advance over [t, t + dt] at nu_r_b (FRD); the wrench."""
+        a = self.actuators
+        a.prepare_step(dt)
+        nu_r = np.ascontiguousarray(nu_r_b, dtype=np.float64)
+        self._step(self.address, float(t), nu_r.ctypes.data)
+        self.finish(t + dt)
+        return a._wrench
+
+    def finish(self, t: float) -> None:
+        """After compiled steps ending at time t (s): the set's state is of time t."""
+        self.actuators._time = t

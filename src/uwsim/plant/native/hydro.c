@@ -16,8 +16,13 @@
  * T^T M_A T, row by row) to its 6x6 block of d->M, which is then re-factored.
  * The Python callback (../water.py) evaluates the very same functions.
  *
+ *   uwsim_relative_velocity(qvel, xmat, v_c_n) -> nu_r
+ *       the body velocity through the water (FRD), as ../water.py's relative_velocity.
+ *
  * What stays here is plumbing: dispatch by model and data, the divergence
- * check, and the Gauss-Markov segment lookup. With a Gauss-Markov current the
+ * check, the Gauss-Markov segment lookup, and uwsim_hydro_run, the loop of physics
+ * steps run without Python between them (each step optionally first advancing the
+ * actuators of actuators.c, which the build puts before this file). With a Gauss-Markov current the
  * callback reads t = d->time through mj_getState. MuJoCo sets d->time to each
  * stage's time before calling it (RK4: t, t + h/2, t + h/2, t + h;
  * mj_RungeKutta writes d->time = T[i-1] before each mj_forwardSkip; Euler and
@@ -42,6 +47,7 @@
 #include <stddef.h>
 
 typedef void (*factorM_fn)(const void* m, void* d);
+typedef void (*step_fn)(const void* m, void* d);
 typedef void (*getState_fn)(const void* m, const void* d, double* state, int sig);
 typedef int (*kernel_fn)(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 
@@ -73,6 +79,7 @@ typedef struct {
   int failed;
   double fail_time;
   double fail_qvel[6];
+  step_fn step;         /* mj_step */
 } uwsim_hydro_ctx;
 
 static uwsim_hydro_ctx* active;
@@ -143,4 +150,57 @@ void uwsim_hydro_passive(const void* m, void* d) {
   for (int i = 0; i < 6; i++) c->qfrc_passive[i] += qfrc[i];
   for (int n = 0; n < 21; n++) c->M[c->M_index[n]] += K[n];
   c->factorM(m, d);
+}
+
+/* True when the Gauss-Markov samples handed over serve every stage of a step of h from t:
+ * gm_k0 <= t / P and (t + h) / P < gm_k0 + gm_n - 2, the test of NativeHydro.window in Python. */
+static int window_covers(const uwsim_hydro_ctx* c, double t, double h) {
+  const double P = c->gm_period;
+  return c->gm_k0 <= t / P && (t + h) / P < c->gm_k0 + (double)(c->gm_n - 2);
+}
+
+/* The body velocity through the water nu_r (FRD) now, at time t; 0 when the Gauss-Markov
+ * segment of t is missing (then failed = 2, as in the callback). */
+static int relative_velocity(uwsim_hydro_ctx* c, double t, double nu_r[6]) {
+  const double* v_c_n = c->v_c_n;
+  double gm_v[3], gm_a[3];
+  if (c->gm_on) {
+    if (!gauss_markov(c, t, gm_v, gm_a)) {
+      c->failed = 2;
+      c->fail_time = t;
+      for (int k = 0; k < 6; k++) c->fail_qvel[k] = c->qvel[k];
+      return 0;
+    }
+    v_c_n = gm_v;
+  }
+  const double* arg[UWSIM_SZ_ARG] = {c->qvel, c->xmat, v_c_n};
+  double* res[UWSIM_SZ_RES] = {nu_r};
+  call_kernel(uwsim_relative_velocity, arg, res);
+  return 1;
+}
+
+/* Up to n physics steps of h (s) with this context's water; returns the number taken.
+ *
+ * With actuators (act not NULL) each step first advances them over [t, t + h] at the
+ * velocity through the water at t and holds tau_user + their wrench over the step
+ * (zero-order hold), as Simulator._step_with_actuators does in Python. Stops after a
+ * step that failed, and before a step whose Gauss-Markov samples were not handed over
+ * (Python hands them over and calls again). The context must be active and the
+ * callback installed. */
+int uwsim_hydro_run(uwsim_hydro_ctx* c, const uwsim_actuators* act, const double* tau_user,
+                    int n, double h) {
+  for (int k = 0; k < n; k++) {
+    double t;
+    c->getState(c->model, c->data, &t, c->state_time);
+    if (c->gm_on && !window_covers(c, t, h)) return k;
+    if (act != NULL) {
+      double nu_r[6];
+      if (!relative_velocity(c, t, nu_r)) return k;
+      uwsim_actuators_step(act, t, nu_r);
+      for (int i = 0; i < 6; i++) c->tau_cmd[i] = tau_user[i] + act->wrench[i];
+    }
+    c->step(c->model, c->data);
+    if (c->failed) return k + 1;
+  }
+  return n;
 }
