@@ -7,8 +7,14 @@ the Simulator's own MjModel/MjData:
   (the model of a Simulator, gravity off so the unbuoyed body stays clear of the seabed);
 * ``mj_step nstep``: plain ``mujoco.mj_step(m, d, nstep=N)``, no callback, no Python loop;
 * ``Simulator python``: ``Simulator.step(N)`` with the Python water callback (native=False);
-* ``Simulator native``: ``Simulator.step(N)`` with the compiled callback;
+* ``native, Python loop``: the compiled callback installed and ``mj_step`` called N times
+  from Python (the body-wrench step before the loop moved into C);
+* ``Simulator native``: ``Simulator.step(N)`` with the compiled callback (the loop in C);
 * ``native step(1) loop``: ``Simulator.step(1)`` called N times (per-call overhead included);
+* ``actuators python``: ``Simulator.step(N)`` through the vehicle's actuators (all of them
+  commanded, LAUV: propeller and four fins; ODIN: eight thrusters) stepped in Python every
+  physics step over the compiled callback (``native_actuators=False``: the path before);
+* ``actuators native``: the same with the actuators stepped in C in the compiled loop;
 * ``GM python``: ``Simulator.step(N)`` in a Gauss-Markov current (speed, direction and
   vertical angle sampled every 0.5 s, joined linearly), Python callback (native=False);
 * ``GM native``: the same current on the compiled callback (segments handed over from
@@ -16,10 +22,12 @@ the Simulator's own MjModel/MjData:
 
 The constant-current cases use the current [0.2, -0.1, 0] m/s (NED).
 All in one process, the cases interleaved, ``--repeats`` repeats of ``--steps`` steps
-(the Python callback cases run a tenth of them, they are slow); the table shows the
-median microseconds per step, steps per second, and the ratio to the mj_step loop.
+(the Python callback and Python actuator cases run a tenth of them, they are slow); the
+table shows the median microseconds per step, steps per second, and the median over the
+repeats of each repeat's ratio to the mj_step loop (robust to a machine whose load
+changes between repeats).
 
-    python benchmarks/bench_step.py [--steps 5000] [--repeats 5]
+    python benchmarks/bench_step.py [--steps 5000] [--repeats 5] [--dt 0.001]
 """
 
 from __future__ import annotations
@@ -45,6 +53,14 @@ def _start(sim: uwsim.Simulator) -> None:
     sim.apply_body_wrench([20.0, 1.0, -1.0, 0.1, 0.5, -0.5])
 
 
+def _start_actuated(sim: uwsim.Simulator) -> None:
+    """:func:`_start`, and every actuator commanded to 40 % of its range, signs alternating."""
+    _start(sim)
+    act = sim.actuators
+    highs = [t.command_max for t in act.thrusters] + [f.angle_limit for f in act.fins]
+    sim.set_actuator_commands([0.4 * hi * (-1) ** i for i, hi in enumerate(highs)])
+
+
 def _timed(fn, n: int) -> float:
     t0 = time.perf_counter()
     fn(n)
@@ -61,17 +77,22 @@ def gauss_markov() -> uwsim.GaussMarkovCurrent:
     )
 
 
-def bench(vehicle: str, integrator: str, steps: int, repeats: int) -> dict[str, float]:
-    """Median seconds per step of each case."""
+def bench(vehicle: str, integrator: str, steps: int, repeats: int, dt: float) -> dict[str, tuple[float, float]]:
+    """Each case's (median seconds per step, median ratio to the mj_step loop)."""
     current = [0.2, -0.1, 0.0]
-    py = uwsim.Simulator(vehicle, dt=DT, integrator=integrator, current=current, native=False)
-    nat = uwsim.Simulator(vehicle, dt=DT, integrator=integrator, current=current, native=True)
-    gm_py = uwsim.Simulator(vehicle, dt=DT, integrator=integrator, current=gauss_markov(), native=False)
-    gm_nat = uwsim.Simulator(vehicle, dt=DT, integrator=integrator, current=gauss_markov(), native=True)
+    py = uwsim.Simulator(vehicle, dt=dt, integrator=integrator, current=current, native=False)
+    nat = uwsim.Simulator(vehicle, dt=dt, integrator=integrator, current=current, native=True)
+    act_py = uwsim.Simulator(vehicle, dt=dt, integrator=integrator, current=current, native=True,
+                             native_actuators=False)
+    act_nat = uwsim.Simulator(vehicle, dt=dt, integrator=integrator, current=current, native=True,
+                              native_actuators=True)
+    gm_py = uwsim.Simulator(vehicle, dt=dt, integrator=integrator, current=gauss_markov(), native=False)
+    gm_nat = uwsim.Simulator(vehicle, dt=dt, integrator=integrator, current=gauss_markov(), native=True)
     assert nat.native and gm_nat.native and not py.native and not gm_py.native
+    assert act_py.compute_paths["actuators"] == "python" and act_nat.compute_paths["actuators"] == "compiled"
     # the plain baseline: the same model without water, and without gravity so that the
     # unbuoyed body does not fall onto the seabed (contacts would add cost of their own)
-    plain = uwsim.Simulator(vehicle, dt=DT, integrator=integrator, current=current, native=False)
+    plain = uwsim.Simulator(vehicle, dt=dt, integrator=integrator, current=current, native=False)
     plain.model.opt.gravity[:] = 0.0
     m, d = plain.model, plain.data
 
@@ -86,41 +107,54 @@ def bench(vehicle: str, integrator: str, steps: int, repeats: int) -> dict[str, 
         for _ in range(n):
             nat.step(1)
 
+    def native_python_loop(n):
+        with nat.water.installed():
+            for _ in range(n):
+                mujoco.mj_step(nat.model, nat.data)
+
+    few = max(steps // 10, 1)
     cases = {
-        "mj_step loop": (mj_loop, steps, plain),
-        "mj_step nstep": (mj_nstep, steps, plain),
-        "Simulator python": (py.step, max(steps // 10, 1), py),
-        "Simulator native": (nat.step, steps, nat),
-        "native step(1) loop": (native_loop, steps, nat),
-        "GM python": (gm_py.step, max(steps // 10, 1), gm_py),
-        "GM native": (gm_nat.step, steps, gm_nat),
+        "mj_step loop": (mj_loop, steps, plain, _start),
+        "mj_step nstep": (mj_nstep, steps, plain, _start),
+        "Simulator python": (py.step, few, py, _start),
+        "native, Python loop": (native_python_loop, steps, nat, _start),
+        "Simulator native": (nat.step, steps, nat, _start),
+        "native step(1) loop": (native_loop, steps, nat, _start),
+        "actuators python": (act_py.step, few, act_py, _start_actuated),
+        "actuators native": (act_nat.step, steps, act_nat, _start_actuated),
+        "GM python": (gm_py.step, few, gm_py, _start),
+        "GM native": (gm_nat.step, steps, gm_nat, _start),
     }
     times = {name: [] for name in cases}
     for _ in range(repeats):
-        for name, (fn, n, sim) in cases.items():
-            _start(sim)  # no callback is installed outside step(): mj_step stays plain
+        for name, (fn, n, sim, start) in cases.items():
+            start(sim)  # no callback is installed outside step(): mj_step stays plain
             times[name].append(_timed(fn, n))
-    return {name: statistics.median(t) for name, t in times.items()}
+    base = times["mj_step loop"]
+    return {name: (statistics.median(t), statistics.median(x / b for x, b in zip(t, base)))
+            for name, t in times.items()}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=5000)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--dt", type=float, default=DT)
+    parser.add_argument("--vehicles", nargs="+", default=list(VEHICLES))
+    parser.add_argument("--integrators", nargs="+", default=list(INTEGRATORS))
     args = parser.parse_args()
 
     print(f"mujoco {mujoco.__version__}, numpy {np.__version__}, Python {platform.python_version()}, "
           f"{platform.machine()} {platform.processor() or ''}".rstrip())
-    print(f"dt = {DT} s, {args.repeats} interleaved repeats of {args.steps} steps, medians\n")
+    print(f"dt = {args.dt} s, {args.repeats} interleaved repeats of {args.steps} steps, medians\n")
     row = "| {:7} | {:10} | {:20} | {:>8} | {:>9} | {:>14} |"
     print(row.format("vehicle", "integrator", "case", "us/step", "steps/s", "x mj_step loop"))
     print(row.format("-" * 7, "-" * 10, "-" * 20, "-" * 8, "-" * 9, "-" * 14))
-    for vehicle in VEHICLES:
-        for integrator in INTEGRATORS:
-            result = bench(vehicle, integrator, args.steps, args.repeats)
-            base = result["mj_step loop"]
-            for name, t in result.items():
-                print(row.format(vehicle, integrator, name, f"{t * 1e6:.2f}", f"{1 / t:.0f}", f"{t / base:.2f}"))
+    for vehicle in args.vehicles:
+        for integrator in args.integrators:
+            result = bench(vehicle, integrator, args.steps, args.repeats, args.dt)
+            for name, (t, ratio) in result.items():
+                print(row.format(vehicle, integrator, name, f"{t * 1e6:.2f}", f"{1 / t:.0f}", f"{ratio:.2f}"))
 
 
 if __name__ == "__main__":

@@ -385,13 +385,18 @@ def test_gauss_markov_samples_ahead_leave_the_path_unchanged():
 
 
 def test_gauss_markov_missing_segment_fails_loudly():
-    """A stage whose segment was not handed over stops the run (never extrapolates)."""
+    """A stage whose segment was not handed over stops the run (never extrapolates).
+
+    The C loop of steps checks the samples itself before each step (and returns to Python
+    for a hand-over); forward() trusts Python's record of them, so emptying the buffer
+    behind Python's back leaves the callback without its segment.
+    """
     sim = uwsim.Simulator("lauv", dt=DT, current=_gauss_markov(0.01), native=True)
     sim.step(5)
     sim.water.native_hydro._ctx.gm_n = 0  # as if the hand-over had been skipped
     with pytest.raises(uwsim.SimulationDiverged, match="no Gauss-Markov segment for t = 0.005"):
-        sim.step(5)
-    assert sim.time == pytest.approx(0.006)  # the step it was found in ends, without water
+        sim.forward()
+    assert sim.time == pytest.approx(0.005)
     with pytest.raises(uwsim.SimulationDiverged):  # stays failed until reset
         sim.step(1)
     sim.reset()
