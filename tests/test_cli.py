@@ -50,6 +50,12 @@ def test_every_shipped_scenario_validates_and_runs(name, tmp_path):
     assert summary["status"] == "completed"
     assert summary["metrics"]["sim_time_s"] == pytest.approx(0.5, abs=1e-6)
     assert summary["versions"]["mujoco"]
+    paths = summary["compute_paths"]  # which code ran the water and the actuators, and why
+    for part in ("water", "actuators"):
+        assert paths[part] in ("compiled", "python")
+        assert (paths[f"{part}_reason"] is None) == (paths[part] == "compiled"), paths
+    if name == "lauv_open_loop" and not os.environ.get("UWSIM_NO_NATIVE"):
+        assert paths["water"] == paths["actuators"] == "compiled", paths
 
 
 def test_mcap_and_rerun_records_read_back(tmp_path):

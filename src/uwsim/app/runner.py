@@ -392,6 +392,7 @@ class Run:
             "signals": list(stop.received),
             "pid": os.getpid(),
             "seed": s.seed,
+            "compute_paths": sim.compute_paths,  # water and actuators: "compiled" or "python", and why
             "versions": {"uwsim": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
                          "python": sys.version.split()[0], "platform": platform.platform()},
             "metrics": metrics,

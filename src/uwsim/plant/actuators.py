@@ -13,8 +13,11 @@ actuator (one source of truth per number):
   about the hinge axis. Its lift and drag come from the flow over the fin
   relative to the water (current included).
 
-Actuator dynamics are simulated here, in Python, once per physics step, and the
-resulting body wrench is held over that step (zero-order hold). For each step of
+Actuator dynamics are simulated once per physics step, and the resulting body wrench
+is held over that step (zero-order hold): here, in Python (:meth:`ActuatorSet.step`, the
+reference, and the path without a C compiler), or by the same equations in C inside the
+compiled loop of physics steps (``native/actuators.c``, driven by
+:class:`uwsim.plant.native.NativeActuators` on this set's own arrays). For each step of
 ``dt`` each actuator
 
 1. takes its command, saturated (thrust, rotor speed or angle limits) and with

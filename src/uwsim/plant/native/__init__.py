@@ -382,8 +382,8 @@ class NativeHydro:
         """Forget a divergence (on reset): the callback acts again."""
         self._ctx.failed = 0
 
-    RUN_CHUNK = 1 << 30
-    """Most steps one C call takes (its count is a C int)."""
+    RUN_CHUNK = 4096
+    """Most steps one C call takes: Python's signal handlers (Ctrl-C) run between calls."""
 
     def run(self, n: int, actuators: "NativeActuators | None" = None, tau_user_b: np.ndarray | None = None) -> int:
         """Up to n physics steps run in C, no Python between them (inside :meth:`installed`).
