@@ -70,7 +70,7 @@ def test_compiled_actuator_step_equals_the_python_step(vehicle):
     sim = uwsim.Simulator(vehicle, dt=DT)
     py = sim.actuators.copy_specification()
     c_set = sim.actuators.copy_specification()
-    compiled = uwsim_native.NativeActuators(c_set)
+    compiled = uwsim_native.NativeActuators(c_set, np.zeros(6))
     lo, hi = _ranges(py)
     stuck = py.names[-1]
     for act in (py, c_set):

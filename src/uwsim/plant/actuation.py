@@ -25,6 +25,7 @@ from .actuators import ActuatorSet, ActuatorState, load_actuators
 from .allocation import ALLOCATORS, ActuatorAllocator, AllocationResult
 from .native import NativeActuators, NativeUnavailable
 from ..config import real_number
+from ..dynamics import frames
 from ..errors import ConfigError
 
 
@@ -47,19 +48,19 @@ class Actuation:
         self.native_reason: str | None = "not chosen yet"
         """Why the actuators step in Python (None when they step compiled)."""
         self._allocators: dict[str, ActuatorAllocator] = {}
-        self._fin_base_quats = np.array([model.geom_quat[f.geom_id].copy() if f.geom_id >= 0
-                                         else np.array([1.0, 0.0, 0.0, 0.0]) for f in self.actuators.fins])
+        self._fin_visuals = _FinVisuals(model, self.actuators)
 
-    def choose_path(self, choice: bool | None, water_reason: str | None) -> None:
+    def choose_path(self, choice: bool | None, water_reason: str | None, tau_user_b: np.ndarray) -> None:
         """Step compiled or in Python: ``choice`` None (compiled when the water callback is,
-        ``water_reason`` None), True (required: ConfigError otherwise) or False (Python)."""
+        ``water_reason`` None), True (required: ConfigError otherwise) or False (Python).
+        ``tau_user_b``: the Simulator's held body wrench (FRD), applied besides the actuators'."""
         if choice is False:
             self.native, self.native_reason = None, "native_actuators=False was asked for"
         elif water_reason is not None:
             self.native, self.native_reason = None, f"the water callback runs in Python: {water_reason}"
         else:
             try:
-                self.native, self.native_reason = NativeActuators(self.actuators), None
+                self.native, self.native_reason = NativeActuators(self.actuators, tau_user_b), None
             except NativeUnavailable as exc:
                 self.native, self.native_reason = None, str(exc)
         if choice and self.native is None:
@@ -119,5 +120,29 @@ class Actuation:
 
     def show_fins(self) -> None:
         """Turn the fins' visual geoms to their angles (appearance only)."""
-        if self.actuators.n_fins:
-            self.actuators.fin_geom_quats(self.model, self._fin_base_quats)
+        self._fin_visuals.show(self.model, self.actuators.fin_angles)
+
+
+class _FinVisuals:
+    """The fins' visual geoms turned about their hinges by the fin angles (appearance only).
+
+    A turn by delta about the unit hinge a (FLU) is the quaternion q_t = [cos(delta/2),
+    sin(delta/2) a], and the quaternion product is bilinear, so the geom's quaternion
+    q_t q_0 = cos(delta/2) q_0 + sin(delta/2) ([0, a] q_0) for its quaternion q_0 at zero
+    angle: [0, a] q_0 is computed once, and each showing is two scaled sums.
+    """
+
+    def __init__(self, model: mujoco.MjModel, actuators: ActuatorSet):
+        shown = [j for j, fin in enumerate(actuators.fins) if fin.geom_id >= 0]
+        self.fins = np.array(shown, dtype=int)
+        self.geoms = np.array([actuators.fins[j].geom_id for j in shown], dtype=int)
+        self.q0 = model.geom_quat[self.geoms].copy()
+        self.q_hinge = np.zeros_like(self.q0)
+        for k, j in enumerate(shown):
+            hinge = np.concatenate([[0.0], frames.vector_flu_from_frd(actuators.fins[j].hinge_b)])
+            mujoco.mju_mulQuat(self.q_hinge[k], hinge, self.q0[k])
+
+    def show(self, model: mujoco.MjModel, fin_angles: np.ndarray) -> None:
+        if len(self.geoms):
+            half = 0.5 * fin_angles[self.fins, None]
+            model.geom_quat[self.geoms] = np.cos(half) * self.q0 + np.sin(half) * self.q_hinge

@@ -578,21 +578,6 @@ class ActuatorSet:
                              thrust=self.thrust, fin_angles=self._delta.copy(), fin_alpha=self._alpha.copy(),
                              wrench_b=self._wrench.copy(), failed=self.failed_names(t))
 
-    def fin_geom_quats(self, model: mujoco.MjModel, base_quats: np.ndarray) -> None:
-        """Turn each fin's visual geom by its angle about the hinge (appearance only).
-
-        ``base_quats`` (n_fins, 4) are the geoms' quaternions at zero angle (FLU).
-        """
-        for j, fin in enumerate(self.fins):
-            if fin.geom_id < 0:
-                continue
-            axis_flu = frames.vector_flu_from_frd(fin.hinge_b)
-            half = 0.5 * self._delta[j]
-            q_turn = np.concatenate([[math.cos(half)], math.sin(half) * axis_flu])
-            out = np.empty(4)
-            mujoco.mju_mulQuat(out, q_turn, base_quats[j])
-            model.geom_quat[fin.geom_id] = out
-
 
 def load_actuators(vehicle_folder: Path, model: mujoco.MjModel, body: str, rho: float) -> ActuatorSet:
     """The ActuatorSet of a vehicle folder's actuators.toml, or an empty one when there is none."""

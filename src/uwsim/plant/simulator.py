@@ -162,8 +162,8 @@ class Simulator:
                                  dof_adr=self._dof_adr, current=self.current, max_speed=self.max_speed,
                                  native=native, vehicle=vehicle)
         self.native_reason = self.water.native_reason
-        self.actuation.choose_path(native_actuators, self.native_reason)
         self._tau_cmd_b = np.zeros(6)
+        self.actuation.choose_path(native_actuators, self.native_reason, self._tau_cmd_b)
         self.reset()
 
     # ------------------------------------------------------------------ set-up
@@ -310,7 +310,7 @@ class Simulator:
         if actuation.native is not None:
             self.actuators.prepare_step(dt)
             with water.installed():
-                water.run_native(n, actuation.native, user)
+                water.run_native(n, actuation.native)
             if n:
                 actuation.native.finish(float(d.time))
                 water.hold_wrench(user + self.actuators.wrench_b)

@@ -182,11 +182,11 @@ class WaterEngine:
                 if self.failure is not None:
                     break
 
-    def run_native(self, n: int, actuators=None, tau_user_b: np.ndarray | None = None) -> None:
+    def run_native(self, n: int, actuators=None) -> None:
         """n compiled steps, the loop in C (:meth:`NativeHydro.run`; inside :meth:`installed`).
 
         With ``actuators`` (a :class:`uwsim.plant.native.NativeActuators`) each step first
-        advances them and holds ``tau_user_b`` plus their wrench. In a Gauss-Markov current the
+        advances them and holds their user's body wrench plus theirs. In a Gauss-Markov current the
         C loop returns before a step whose samples are not handed over; they are handed over
         here and the loop goes on. A step from t calls the callback at times within [t, t + dt]
         (RK4: t, t + dt/2, t + dt/2, t + dt); the samples handed over serve t / P in [lo, hi).
@@ -196,7 +196,7 @@ class WaterEngine:
         """
         native, d = self.native_hydro, self.data
         h = float(self.model.opt.timestep)
-        done = native.run(n, actuators, tau_user_b)
+        done = native.run(n, actuators)
         while done < n and not native.failed:
             t = d.time
             try:
@@ -204,7 +204,7 @@ class WaterEngine:
             except Exception as exc:  # as the Python callback's: raised by check_health
                 self.failure = exc
                 return
-            done += native.run(n - done, actuators, tau_user_b)
+            done += native.run(n - done, actuators)
 
     def prepare(self, t_last_offset: float) -> bool:
         """Before a single compiled step (offset dt) or forward (0): hand Gauss-Markov segments over.

@@ -385,18 +385,17 @@ class NativeHydro:
     RUN_CHUNK = 4096
     """Most steps one C call takes: Python's signal handlers (Ctrl-C) run between calls."""
 
-    def run(self, n: int, actuators: "NativeActuators | None" = None, tau_user_b: np.ndarray | None = None) -> int:
+    def run(self, n: int, actuators: "NativeActuators | None" = None) -> int:
         """Up to n physics steps run in C, no Python between them (inside :meth:`installed`).
 
         With ``actuators``, each step first advances them (``uwsim_actuators_step``) at the
-        velocity through the water at the step's start and holds ``tau_user_b`` (FRD) plus their
-        wrench over the step. Returns the steps taken: fewer than n after a failed step, or
-        (Gauss-Markov current) before a step whose samples are not handed over yet, which the
-        caller hands over (:meth:`hand_over`) before calling again.
+        velocity through the water at the step's start and holds their user's body wrench
+        plus their wrench over the step. Returns the steps taken: fewer than n after a failed
+        step, or (Gauss-Markov current) before a step whose samples are not handed over yet,
+        which the caller hands over (:meth:`hand_over`) before calling again.
         """
         h = float(self._model.opt.timestep)
-        act = None if actuators is None else actuators.address
-        user = None if actuators is None else _pointer(tau_user_b)
+        act, user = (None, None) if actuators is None else (actuators.address, actuators.user_wrench_address)
         done = 0
         while done < n:
             chunk = min(n - done, self.RUN_CHUNK)
@@ -434,11 +433,12 @@ class NativeActuators:
     The C code reads and writes the set's own arrays (commands, faults, states, the angles of
     attack and the wrench), so the set shows the compiled steps' results as its own, and
     commands and faults given to it are seen by the next compiled step. Its constants (limits,
-    gains, the wrench columns) are copied here once. Raises NativeUnavailable when the library
-    cannot be built or loaded.
+    gains, the wrench columns) are copied here once. ``tau_user_b`` is the body wrench (FRD,
+    6 floats, held in place by its owner) applied besides theirs in :meth:`NativeHydro.run`.
+    Raises NativeUnavailable when the library cannot be built or loaded.
     """
 
-    def __init__(self, actuators):
+    def __init__(self, actuators, tau_user_b: np.ndarray):
         lib = load()
         self._step = lib.actuators_step
         self.actuators = a = actuators
@@ -463,6 +463,8 @@ class NativeActuators:
             setattr(c, name, array.ctypes.data)
         self._ctx = c
         self.address = ctypes.addressof(c)
+        self._tau_user_b = tau_user_b
+        self.user_wrench_address = _pointer(tau_user_b)
 
     def step(self, dt: float, t: float, nu_r_b: np.ndarray) -> np.ndarray:
         """:meth:`ActuatorSet.step` in C: advance over [t, t + dt] at nu_r_b (FRD); the wrench."""
