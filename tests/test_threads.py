@@ -44,12 +44,15 @@ def make_user():
     return model, data, calls, damper
 
 
-def make_simulator(current):
+def make_simulator(current, actuators=False):
     """Built before the other thread steps: MuJoCo's compiler cannot run with a Python callback
-    in the slot, so a Simulator empties it while it compiles its model (uwsim.plant.mjutil)."""
+    in the slot, so a Simulator empties it while it compiles its model (uwsim.plant.mjutil).
+    ``actuators``: driven through its propeller and fins too (the compiled loop steps them)."""
     sim = Simulator("lauv", dt=0.005, current=current)
     sim.reset(eta=[0, 0, 5, 0, 0, 0], nu=[1.0, 0, 0, 0, 0, 0.1])
     sim.apply_body_wrench([8.0, 0, 0, 0, 0, 0.5])
+    if actuators:
+        sim.set_actuator_commands([150.0, 0.05, -0.05, 0.02, 0.0])
     return sim
 
 
@@ -58,20 +61,21 @@ def simulator_run(sim):
     return sim.eta.copy()
 
 
+@pytest.mark.parametrize("actuators", [False, True], ids=["wrench", "actuators"])
 @pytest.mark.parametrize("current", [ConstantCurrent([0.2, 0.0, 0.0]),  # compiled callback
                                      FieldCurrent(lambda t, p: np.array([0.2, 0.1 * np.sin(t), 0.0]))],
                          ids=["compiled", "python"])
-def test_user_callback_in_another_thread_keeps_working(current):
+def test_user_callback_in_another_thread_keeps_working(current, actuators):
     model, data, calls, damper = make_user()
     mujoco.set_mjcb_passive(damper)
     try:
         alone_qpos, alone_calls = user_run(model, data, calls)
         assert alone_calls == USER_STEPS  # Euler: one passive call per step
-        sim_alone = simulator_run(make_simulator(current))
+        sim_alone = simulator_run(make_simulator(current, actuators))
 
         calls[0] = 0
         result = {}
-        sim = make_simulator(current)
+        sim = make_simulator(current, actuators)
         worker = threading.Thread(target=lambda: result.update(user=user_run(model, data, calls)))
         worker.start()
         sim_eta = simulator_run(sim)
