@@ -16,6 +16,16 @@ code; the Python callback evaluates the same Functions. It serves two currents:
 Every other current (:class:`uwsim.dynamics.currents.FieldCurrent`, user models) needs
 arbitrary Python functions of time and position and runs the Python callback.
 
+The same library runs the physics steps themselves in a C loop (:meth:`NativeHydro.run`,
+``uwsim_hydro_run`` calling ``mj_step``), optionally advancing a vehicle's thrusters and
+fins before each step (``actuators.c``, the equations of
+:class:`uwsim.plant.actuators.ActuatorSet` written again in C, driven by
+:class:`NativeActuators`); Python is back between calls only to hand Gauss-Markov
+samples over. A MuJoCo error (``mju_error``) inside those ``mj_step`` calls is outside the
+Python bindings' error interception, so it ends the process as MuJoCo's default handler
+does, where a Python loop would raise ``mujoco.FatalError`` (none was found to occur in a
+vehicle scene, even with a 1 KiB arena).
+
 It is compiled with the system C compiler (``cc -O2 -shared -fPIC``) into a
 per-user cache keyed by a hash of the source (generated and glue) and the
 platform, so the compiler runs once per machine and once per change of the
