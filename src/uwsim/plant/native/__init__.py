@@ -22,9 +22,10 @@ fins before each step (``actuators.c``, the equations of
 :class:`uwsim.plant.actuators.ActuatorSet` written again in C, driven by
 :class:`NativeActuators`); Python is back between calls only to hand Gauss-Markov
 samples over. A MuJoCo error (``mju_error``) inside those ``mj_step`` calls is outside the
-Python bindings' error interception, so it ends the process as MuJoCo's default handler
-does, where a Python loop would raise ``mujoco.FatalError`` (none was found to occur in a
-vehicle scene, even with a 1 KiB arena).
+Python bindings' error interception (they catch errors around their own calls only), so it
+would not become ``mujoco.FatalError`` as in a Python loop but take MuJoCo's default
+handling; none could be provoked in a vehicle scene (a 1 KiB arena still steps), so that
+path is untested.
 
 It is compiled with the system C compiler (``cc -O2 -shared -fPIC``) into a
 per-user cache keyed by a hash of the source (generated and glue) and the
