@@ -34,12 +34,16 @@ assembled as Y' Y with Y = blkdiag(F_k) Su and F_k' F_k = 2 Qb_k.
 
 from __future__ import annotations
 
+import functools
 import math
 
+import casadi as ca
 import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from .codegen import CompiledFunction, built, from_build
+from .dense_qp import SOLVERS
 from .qp import QPSolution, osqp_solve, set_problem_data
 from .weights import weight_matrix
 
@@ -70,6 +74,71 @@ def _weight_factor(W: np.ndarray) -> np.ndarray:
     return np.sqrt(2 * lam[keep])[:, None] * V[:, keep].T
 
 
+def condensing_function(nx: int, nu: int, N: int) -> ca.Function:
+    """The LTI condensing for code generation: (Ad, B, cd, x0, X_ref, Q, P_N) ->
+    (H_x, q_x, e_cost, W, Su) with B = Bd (masked, scaled), X_ref (nx x N) the references
+    of x_1..x_N, and
+
+        Su (N nx x N nu), block (k, j) = Phi_{k-j} = Ad^{k-j} B for j <= k,
+        W = [w_1 .. w_N], the free response (w_{k+1} = Ad w_k + cd, w_0 = x0),
+        H_x = Su' 2 Qb Su, q_x = Su' 2 Qb e, e_cost = e' Qb e,  e = w - X_ref,
+
+    Qb = blkdiag(Q, .., Q, P_N). H_x's block (i, j), i >= j, delta = i - j:
+    C_delta[N - 2 - i] + Phi_{N-1-i}' 2 P_N Phi_{N-1-j}, where the prefix sums
+    C_delta[L] = sum_{m <= L} Phi_m' 2 Q Phi_{m+delta} come from the block Toeplitz structure
+    of an LTI Su (about N^2 (nu^2 nx) operations instead of N^3); q_x by the adjoint
+    recursion lambda_k = 2 W_k e_k + Ad' lambda_{k+1}, q_j = B' lambda_j.
+    """
+    Ad, B, cd, x0 = ca.MX.sym("Ad", nx, nx), ca.MX.sym("B", nx, nu), ca.MX.sym("cd", nx), ca.MX.sym("x0", nx)
+    X_ref, Q, P_N = ca.MX.sym("X_ref", nx, N), ca.MX.sym("Q", nx, nx), ca.MX.sym("P_N", nx, nx)
+    Phi = [B]
+    for _ in range(N - 1):
+        Phi.append(Ad @ Phi[-1])
+    w, x = [], x0
+    for _ in range(N):
+        x = Ad @ x + cd
+        w.append(x)
+    QPhi = [2 * Q @ P for P in Phi[:N - 1]]
+    PPhi = [2 * P_N @ P for P in Phi]
+    blocks = [[None] * N for _ in range(N)]
+    for delta in range(N):
+        prefix, acc = [], 0
+        for m in range(N - 1 - delta):
+            acc = acc + Phi[m].T @ QPhi[m + delta]
+            prefix.append(acc)
+        for i in range(delta, N):
+            j = i - delta
+            block = Phi[N - 1 - i].T @ PPhi[N - 1 - j]
+            if N - 2 - i >= 0:
+                block = block + prefix[N - 2 - i]
+            blocks[i][j] = block
+            blocks[j][i] = block.T
+    e = [w[k] - X_ref[:, k] for k in range(N)]
+    weight = [2 * Q @ e[k] for k in range(N - 1)] + [2 * P_N @ e[N - 1]]
+    lam, q = weight[N - 1], [None] * N
+    q[N - 1] = B.T @ lam
+    for k in range(N - 2, -1, -1):
+        lam = weight[k] + Ad.T @ lam
+        q[k] = B.T @ lam
+    e_cost = 0.5 * sum(ca.dot(e[k], weight[k]) for k in range(N))
+    zero = ca.MX(nx, nu)
+    Su = ca.blockcat([[Phi[k - j] if j <= k else zero for j in range(N)] for k in range(N)])
+    return ca.Function(f"condensing_{nx}_{nu}_{N}", [Ad, B, cd, x0, X_ref, Q, P_N],
+                       [ca.blockcat(blocks), ca.vertcat(*q), e_cost, ca.horzcat(*w), Su],
+                       ["Ad", "B", "cd", "x0", "X_ref", "Q", "P_N"], ["H_x", "q_x", "e_cost", "W", "Su"])
+
+
+@functools.lru_cache(maxsize=None)
+def _condensing_build(nx: int, nu: int, N: int):
+    return built(condensing_function(nx, nu, N))
+
+
+def compiled_condensing(nx: int, nu: int, N: int) -> CompiledFunction:
+    """:func:`condensing_function` compiled (:mod:`uwsim.controllers.codegen`; generated and
+    built once per size and process), with its own buffers."""
+    return from_build(*_condensing_build(nx, nu, N))
+
+
 class CondensedMPCProblem:
     """The condensed linear MPC QP (see the module docstring), set up once on OSQP.
 
@@ -77,17 +146,37 @@ class CondensedMPCProblem:
     same arguments and methods; ``QPSolution.x`` is the prediction x0, w + Su U.
     Default OSQP settings: those of LinearMPCProblem, but no OSQP scaling and a
     termination check every 4 iterations (``osqp_settings`` override them).
+
+    ``qp_solver``: "osqp" (the sparse KKT form above, updated in place) or a dense solver
+    of :data:`uwsim.controllers.dense_qp.SOLVERS` ("daqp", "proxsuite", "piqp", "qpoases")
+    on the same problem written densely (bounds on U and the slacks as simple bounds).
+    ``codegen``: with one model for the whole horizon, the condensing (Su, w, H, q) runs
+    as compiled C (:func:`condensing_function`; :attr:`condensing_path` says "compiled" or
+    "casadi" where no C compiler is found); a sequence of models, or ``codegen=False``,
+    takes the numpy path (:attr:`condensing_path` "numpy").
     """
 
     def __init__(self, nx, nu, N, Q, R, P, *, Rd=None, u_min=None, u_max=None, du_max=None, soft=(),
                  slack_l2: float = 1e4, slack_l1: float = 1e2, Ad_mask=None, Bd_mask=None,
-                 u_scale=None, osqp_settings: dict | None = None):
+                 u_scale=None, osqp_settings: dict | None = None, qp_solver: str = "osqp", codegen: bool = True):
         set_problem_data(self, nx, nu, N, Q, R, P, Rd, u_min, u_max, du_max, soft, slack_l2, slack_l1,
                           Ad_mask, Bd_mask, u_scale)
+        if qp_solver != "osqp" and qp_solver not in SOLVERS:
+            raise ValueError(f"unknown qp_solver {qp_solver!r}: osqp or one of {sorted(SOLVERS)}")
         self._slack_scale = 1.0 / math.sqrt(2 * self.slack_l2) if self.slack_l2 > 0 else 1.0
         self.nU = N * nu
         self.n = self.nU + 2 * N * self.ns
+        self._condense = None
         self._build(osqp_settings or {})
+        self.qp_solver = qp_solver
+        self._dense = None if qp_solver == "osqp" else SOLVERS[qp_solver]()
+        if self._dense is not None:
+            self._build_dense()
+        if codegen:
+            self._condense = compiled_condensing(nx, nu, N)
+            self._condense.inputs[5][...] = self.Q
+            self._condense.inputs[6][...] = self.P_N
+        self.condensing_path = "numpy"
         self._z = None
 
     # ------------------------------------------------------------------ build
@@ -126,6 +215,7 @@ class CondensedMPCProblem:
                 H_const[k, :, k + 1, :] = -2 * Rd_
                 H_const[k + 1, :, k, :] = -2 * Rd_.T
         H_const = H_const.reshape(nU, nU)
+        self._H_const = H_const
         su = self._su_pattern()
         Q_pattern = np.zeros((N, nx, nx))
         Q_pattern[:] = self.Q != 0
@@ -174,6 +264,9 @@ class CondensedMPCProblem:
         self._A_su_pos = position[first_su:first_su + bi.size]
         self._A_from_pred = (stage[bi] * (1 + nU) + 1 + bj) * (nx + 1) + state[bi]  # Su_k[i] in _pred
         self._soft_w_from_pred = stage * (1 + nU) * (nx + 1) + state  # w_k[i] in _pred
+        self._soft_w_from_W = stage * nx + state  # w_k[i] in W (nx x N, column-major)
+        self._soft_su_from_Su = bj * (N * nx) + stage[bi] * nx + state[bi]  # Su_k[i] in Su (column-major)
+        self._soft_entries = ((bound_row[bi] - self.r_soft.start) // 3, bj)  # (soft bound, column) of Su's
 
         l = np.full(m, -np.inf)
         u = np.full(m, np.inf)
@@ -204,6 +297,8 @@ class CondensedMPCProblem:
     def set_terminal_weight(self, P_N: np.ndarray):
         """Change the terminal weight; it enters H and g at the next :meth:`update`."""
         self.P_N = weight_matrix(P_N, self.nx)
+        if self._condense is not None:
+            self._condense.inputs[6][...] = self.P_N
         self._terminal_factor = _weight_factor(self.P_N)
         rows = (self.N - 1) * self._stage_factor.shape[0] + self._terminal_factor.shape[0]
         self._Y = np.zeros((rows, self.nU))  # blkdiag(F_k) Su
@@ -227,10 +322,52 @@ class CondensedMPCProblem:
         np.matmul(F, SuT[:N - 1].transpose(0, 2, 1), out=Y[:r].reshape(N - 1, F.shape[0], nU))
         np.dot(F_N, SuT[N - 1].T, out=Y[r:])
         np.matmul(Y.T, Y, out=self._H)
+        self._write_hessian()
+
+    def _write_hessian(self):
+        """P's input block (OSQP's data) from H = Su' 2 Qb Su and the constant part."""
         P_u = self._Px[:self._nPu]
         np.take(self._H, self._P_from_H, out=P_u)
         P_u += self._P_const
         self._hessian_stale = False
+
+    def _condense_numpy(self, Ad, Bd, cd, X_ref, new_model: bool):
+        """The condensing in numpy (any model sequence): w, Su into _pred, H into _H; returns
+        (q_x = 2 Su' Qb e, e' Qb e) with e = w - X_ref."""
+        nx, N, nU = self.nx, self.N, self.nU
+        if new_model:
+            self._M[:, :nx, :nx] = np.swapaxes(np.where(self.Ad_mask, Ad, 0.0), -1, -2)
+            self._pred_B[:] = np.swapaxes(np.where(self.Bd_mask, Bd, 0.0) * self.u_scale, -1, -2)
+        self._M[:, nx, :nx] = cd
+        self._predict(new_model)
+        if new_model or self._hessian_stale:
+            self._hessian()
+        e = self._pred[:, 0, :nx] - X_ref[1:]
+        F, F_N, Fe = self._stage_factor, self._terminal_factor, self._Fe
+        r = (N - 1) * F.shape[0]
+        np.matmul(e[:N - 1], F.T, out=Fe[:r].reshape(N - 1, F.shape[0]))
+        np.dot(F_N, e[N - 1], out=Fe[r:])
+        self._soft_w = self._pred.ravel()[self._soft_w_from_pred]
+        self._soft_su = self._pred.ravel()[self._A_from_pred]
+        return self._Y.T @ Fe, 0.5 * float(Fe @ Fe)
+
+    def _condense_compiled(self, Ad, Bd, x0, cd, X_ref, new_model: bool):
+        """:meth:`_condense_numpy` for one model, by the compiled :func:`condensing_function`."""
+        f = self._condense
+        Ad_in, B_in, cd_in, x0_in, X_ref_in = f.inputs[:5]
+        if new_model:
+            Ad_in[...] = np.where(self.Ad_mask, Ad, 0.0)
+            B_in[...] = np.where(self.Bd_mask, Bd, 0.0) * self.u_scale
+        cd_in[:] = cd
+        x0_in[:] = x0
+        X_ref_in.reshape(self.nx, self.N, order="F")[...] = X_ref[1:].T
+        H_x, q_x, e_cost, W, Su = f()
+        if new_model or self._hessian_stale:
+            self._H[...] = H_x.reshape(self.nU, self.nU, order="F")
+            self._write_hessian()
+        self._soft_w = W.ravel(order="F")[self._soft_w_from_W]
+        self._soft_su = Su.ravel(order="F")[self._soft_su_from_Su]
+        return q_x, float(e_cost[0])
 
     def update(self, Ad, Bd, cd, x0, x_ref, u_ref, u_prev, update_matrices: bool = True):
         """Write one step's data into the QP (in place).
@@ -240,75 +377,126 @@ class CondensedMPCProblem:
         update_matrices=False keeps Ad and Bd (so Su, H and A) as they are: only q, l, u
         change (through w, with the new x0 and cd).
         """
-        nx, nu, N, nU = self.nx, self.nu, self.N, self.nU
+        nu, N, nU = self.nu, self.N, self.nU
         S = self.u_scale
-        if update_matrices:
-            self._M[:, :nx, :nx] = np.swapaxes(np.where(self.Ad_mask, Ad, 0.0), -1, -2)
-            self._pred_B[:] = np.swapaxes(np.where(self.Bd_mask, Bd, 0.0) * S, -1, -2)
-        self._M[:, nx, :nx] = cd
         x0 = np.array(x0, float)
-        self._x0_h[:nx] = x0
-        self._predict(update_matrices)
+        X_ref = np.broadcast_to(np.asarray(x_ref, float), (N + 1, self.nx))
         new_hessian = update_matrices or self._hessian_stale
-        if new_hessian:
-            self._hessian()
-        X_ref = np.broadcast_to(np.asarray(x_ref, float), (N + 1, nx))
+        one_model = np.ndim(Ad) == 2 and np.ndim(Bd) == 2 and np.ndim(cd) == 1
+        if self._condense is not None and one_model:
+            self.condensing_path = self._condense.path
+            q_x, e_cost = self._condense_compiled(Ad, Bd, x0, cd, X_ref, update_matrices)
+        else:
+            self.condensing_path = "numpy"
+            self._x0_h[:self.nx] = x0
+            q_x, e_cost = self._condense_numpy(Ad, Bd, cd, X_ref, update_matrices)
         U_ref = np.broadcast_to(np.asarray(u_ref, float) / S, (N, nu))
         u_prev = np.asarray(u_prev, float) / S
-        e = self._pred[:, 0, :nx] - X_ref[1:]
-        F, F_N, Fe = self._stage_factor, self._terminal_factor, self._Fe
-        r = (N - 1) * F.shape[0]
-        np.matmul(e[:N - 1], F.T, out=Fe[:r].reshape(N - 1, F.shape[0]))
-        np.dot(F_N, e[N - 1], out=Fe[r:])
         q = self._q
-        np.dot(self._Y.T, Fe, out=q[:nU])  # 2 Su' Qb (w - X_ref)
+        q[:nU] = q_x
         q_u = q[:nU].reshape(N, nu)
         RU = U_ref @ self._R
         q_u -= 2 * RU
         q_u[0] -= 2 * self._Rd @ u_prev
         # the terms without z: |w - X_ref|_Qb^2 + |U_ref|_Rb^2 + |u_prev|_Rd^2
-        self._cost_constant = 0.5 * float(Fe @ Fe) + float(np.vdot(U_ref, RU)) + float(u_prev @ self._Rd @ u_prev)
+        self._cost_constant = e_cost + float(np.vdot(U_ref, RU)) + float(u_prev @ self._Rd @ u_prev)
         l, u = self._l, self._u
         if self.r_du is not None:
             s = self.r_du.start
             l[s:s + nu] = u_prev - self.du_max / S
             u[s:s + nu] = u_prev + self.du_max / S
         if self.ns:
-            w = self._pred.ravel()[self._soft_w_from_pred]
             soft = self.r_soft
-            l[soft.start:soft.stop:3] = self._soft_lo - w
-            u[soft.start:soft.stop:3] = self._soft_hi - w
+            l[soft.start:soft.stop:3] = self._soft_lo - self._soft_w
+            u[soft.start:soft.stop:3] = self._soft_hi - self._soft_w
         self._x0 = x0
         if update_matrices:
-            self._Ax[self._A_su_pos] = self._pred.ravel()[self._A_from_pred]
+            self._Ax[self._A_su_pos] = self._soft_su
+        if self._dense is not None:
+            if update_matrices:
+                self._dense_A[self._dense_soft] = self._soft_su
+        elif update_matrices:
             self.solver.update(q=q, l=l, u=u, Px=self._Px, Ax=self._Ax)
         elif new_hessian:
             self.solver.update(q=q, l=l, u=u, Px=self._Px)
         else:
             self.solver.update(q=q, l=l, u=u)
 
+    # ------------------------------------------------------------ dense form
+    def _build_dense(self):
+        """The dense form for :mod:`uwsim.controllers.dense_qp`: H (n x n), the general rows
+        (input rate, soft bounds: their Su part set by :meth:`update`) and the simple bounds."""
+        nU, n, N, ns = self.nU, self.n, self.N, self.ns
+        self._H_dense = np.eye(n) * (2 * self.slack_l2 * self._slack_scale**2)
+        rows = []
+        if self.r_du is not None:
+            rows.append(np.eye(nU, n) - np.eye(nU, n, k=-self.nu))
+        soft = np.zeros((N * ns, n))
+        a_col = nU + 2 * np.arange(N * ns)
+        soft[np.arange(N * ns), a_col] = self._slack_scale
+        soft[np.arange(N * ns), a_col + 1] = -self._slack_scale
+        rows.append(soft)
+        self._dense_A = np.ascontiguousarray(np.vstack(rows))
+        bound, column = self._soft_entries
+        self._dense_soft = (bound + (nU if self.r_du is not None else 0), column)
+        self._z_lo = np.r_[self._l[self.r_u], np.zeros(n - nU)]
+        self._z_hi = np.r_[self._u[self.r_u], np.full(n - nU, np.inf)]
+        general = np.r_[np.arange(self.r_du.start, self.r_du.stop) if self.r_du is not None else [],
+                        np.arange(self.r_soft.start, self.r_soft.stop, 3)].astype(np.int64)
+        self._general_rows = general
+
+    def _solve_dense(self):
+        """(ok, status, z, iterations, objective, seconds) of the dense solver on this step's data."""
+        H = self._H_dense
+        np.add(self._H, self._H_const, out=H[:self.nU, :self.nU])
+        rows = self._general_rows
+        r = self._dense.solve(H, self._q, self._dense_A, self._z_lo, self._z_hi, self._l[rows], self._u[rows])
+        return r.ok, r.status, r.z, r.iterations, r.objective, r.solve_time
+
+    def _solve_osqp(self, shift_warm_start: bool):
+        if shift_warm_start:
+            self.warm_start_shifted()
+        res, elapsed, status, ok = osqp_solve(self.solver)
+        if ok:
+            self._y = np.array(res.y)
+        return ok, status, res.x, int(res.info.iter), float(res.info.obj_val), elapsed
+
     def warm_start_shifted(self):
         """Warm start from the previous solution moved one step forward (primal and dual)."""
         if self._z is not None:
             self.solver.warm_start(x=self._z[self._z_shift], y=self._y[self._y_shift])
 
-    def solve(self, shift_warm_start: bool = True) -> QPSolution:
-        if shift_warm_start:
-            self.warm_start_shifted()
-        res, elapsed, status, ok = osqp_solve(self.solver)
-        nx, nu, N, nU = self.nx, self.nu, self.N, self.nU
-        if ok:
-            self._z, self._y = np.array(res.x), np.array(res.y)
-            X = np.empty((N + 1, nx))
-            X[0] = self._x0
+    def _prediction(self) -> np.ndarray:
+        """X (N + 1, nx) = [x0; w + Su U] for the solution self._z."""
+        nx, N, nU = self.nx, self.N, self.nU
+        X = np.empty((N + 1, nx))
+        X[0] = self._x0
+        if self.condensing_path == "numpy":
             self._v[1:] = self._z[:nU]
             X[1:] = self._v @ self._pred[:, :, :nx]
+        else:
+            _, _, _, W, Su = self._condense.outputs
+            Su = Su.reshape(N * nx, nU, order="F")
+            X[1:] = W.reshape(nx, N, order="F").T + (Su @ self._z[:nU]).reshape(N, nx)
+        return X
+
+    def solve(self, shift_warm_start: bool = True) -> QPSolution:
+        """Solve this step's QP (OSQP warm-started from the shifted solution with
+        ``shift_warm_start``; a dense solver warm-starts itself)."""
+        if self._dense is not None:
+            ok, status, z, iterations, objective, elapsed = self._solve_dense()
+        else:
+            ok, status, z, iterations, objective, elapsed = self._solve_osqp(shift_warm_start)
+        nx, nu, N, nU = self.nx, self.nu, self.N, self.nU
+        if ok:
+            self._z = np.array(z)
+            X = self._prediction()
             slack = self._slack_scale * float(self._z[nU:].max()) if self.ns else 0.0
             U = self._z[:nU].reshape(N, nu) * self.u_scale
-            cost = float(res.info.obj_val) + self._cost_constant
+            cost = objective + self._cost_constant
         else:
             X, U, slack, cost = np.full((N + 1, nx), np.nan), np.full((N, nu), np.nan), math.nan, math.nan
-        return QPSolution(ok, status, U, X, cost, int(res.info.iter), elapsed, slack)
+        return QPSolution(ok, status, U, X, cost, iterations, elapsed, slack)
 
 
 __all__ = ["CondensedMPCProblem"]

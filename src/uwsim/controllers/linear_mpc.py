@@ -33,6 +33,7 @@ the sway / yaw-rate / yaw states for heading).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import dataclass
@@ -49,6 +50,7 @@ from ..errors import ConfigError
 from ..solver_output import captured
 from ..dynamics.prediction import (
     NX,
+    ZOH_SQUARINGS,
     BodyWrenchInput,
     InputMap,
     PredictionModel,
@@ -56,6 +58,7 @@ from ..dynamics.prediction import (
     state_from,
 )
 from .base import ControlContext, ControllerInfo
+from .codegen import compile_function
 from .condensed_qp import CondensedMPCProblem
 from .estimator import DisturbanceEstimator
 from .fallback import Fallback
@@ -73,6 +76,10 @@ from .mpc_common import (
 from .pid import LauvPidController, LauvPidSettings
 from .qp import QPSolution, osqp_solve, set_problem_data
 from .weights import dare_terminal_weight, setting_entries, state_weight, weight_matrix
+
+
+_NO_OUTPUT = type("NoOutput", (), {"text": ""})()
+"""What a step without captured solver output reports (no text)."""
 
 
 # ====================================================================== QP
@@ -488,6 +495,13 @@ class LinearMPCSettings(MPCSettings):
     (:class:`LinearMPCProblem`, states and inputs as variables); the same problem and
     solution either way. ``warm_start``: "shift" (the previous
     primal and dual solution moved one step) or "previous" (OSQP's own).
+    ``qp_solver`` (condensed formulation): "daqp" (dense dual active set, exact; the
+    default, 4-7x faster than OSQP on the LAUV's condensed QPs, benchmarks/bench_linear_qp.py),
+    "osqp", "proxsuite", "piqp" or "qpoases" (:mod:`uwsim.controllers.dense_qp`). ``codegen``:
+    the per-step pipeline (linearization, exact ZOH discretization, condensing) as C generated
+    by CasADi, built on first use and cached (:mod:`uwsim.controllers.codegen`; CasADi's own
+    evaluation where no C compiler is found); the controller's info says which path ran
+    (``extra["pipeline"]``).
     """
 
     terminal_update: Literal["reset", "every_step"] = "reset"
@@ -498,6 +512,8 @@ class LinearMPCSettings(MPCSettings):
     eps_rel: Annotated[float, Positive()] = 1e-5
     max_iter: Annotated[int, Positive()] = 4000
     polish: bool = False
+    qp_solver: Literal["daqp", "osqp", "proxsuite", "piqp", "qpoases"] = "daqp"
+    codegen: bool = True
 
 
 def discrete_masks(model: PredictionModel):
@@ -555,14 +571,18 @@ class LinearMPCController:
         du = None if rate is None else rate * self.dt
         soft = [b.bounds_si() for b in s.soft_bounds]
         Ad_mask, Bd_mask = discrete_masks(self.model)
-        problem_class = CondensedMPCProblem if s.formulation == "condensed" else LinearMPCProblem
+        condensed = s.formulation == "condensed"
+        problem_class = CondensedMPCProblem if condensed else LinearMPCProblem
+        options = dict(qp_solver=s.qp_solver, codegen=s.codegen) if condensed else {}
         self.problem = problem_class(
             nx, nu, s.horizon, self.Q, self.R, self.Q, Rd=self.Rd, u_min=self.u_min, u_max=self.u_max,
             du_max=du, soft=soft, slack_l2=s.slack_weight, slack_l1=s.slack_weight_l1,
             Ad_mask=Ad_mask, Bd_mask=Bd_mask,
             osqp_settings=dict(eps_abs=s.eps_abs, eps_rel=s.eps_rel, max_iter=s.max_iter, polishing=s.polish,
                                **({"time_limit": s.fallback.max_solve_time} if s.fallback.max_solve_time > 0
-                                  else {})))
+                                  else {})), **options)
+        self._model_fn = (compile_function(self.model.discrete_linearization_function(self.dt))
+                          if s.codegen and s.relinearize_every == 1 else None)
         self.estimator = DisturbanceEstimator(context.params, self.dt, s.estimator)
         self.reference.reset(context)
         self.fallback.reset(context)
@@ -606,6 +626,28 @@ class LinearMPCController:
         f0 = self.model.f_numpy(x, u, p)
         return Ad, Bd, G @ (f0 - A @ x - B @ u), False
 
+    def _compiled_model(self, x, p, x_ref_v):
+        """(Ad, Bd, cd, u_ss) from the compiled model function, or None where |A dt|_1 is
+        beyond its exact range (then the step takes the numpy path)."""
+        f = self._model_fn
+        for buffer, value in zip(f.inputs, (x, self.u_prev, p, x_ref_v[:NX])):
+            buffer[:] = value
+        Ad, Bd, cd, u_ss, norm = f()
+        if norm[0] > 2.0 ** (ZOH_SQUARINGS - 1):
+            return None
+        return Ad.copy(), Bd.copy(), cd.copy(), u_ss.copy()
+
+    @property
+    def _prints(self) -> bool:
+        return self.settings.formulation == "sparse" or self.settings.qp_solver == "osqp"
+
+    def _pipeline(self, model) -> str:
+        """Which path this step's model and condensing took: "compiled", "casadi" (no C
+        compiler: CasADi evaluated the same functions) or "numpy"."""
+        model_path = self._model_fn.path if model is not None else "numpy"
+        condensing = getattr(self.problem, "condensing_path", "sparse")
+        return f"model {model_path}, condensing {condensing}, qp {getattr(self.problem, 'qp_solver', 'osqp')}"
+
     def _terminal(self, x_ref, u_ss, p):
         if self.settings.terminal == "stage":
             return self.Q
@@ -628,8 +670,12 @@ class LinearMPCController:
         x_ref_v = self.reference(t, x_v)
         a = self.outputs.now()
         x = self.model.augment(x_v, a)
-        lin = None
-        if self._linearization_due():
+        lin = model = None
+        if self._model_fn is not None:
+            model = self._compiled_model(x, p, x_ref_v)
+        if model is not None:
+            u_ss = model[3]
+        elif self._linearization_due():
             lin, u_ss = self.model.linearize_with_steady_input(x, self.u_prev, p, x_ref_v)
         else:
             u_ss = self.model.steady_input(x_ref_v, p)
@@ -638,8 +684,9 @@ class LinearMPCController:
         if not self._terminal_ready or s.terminal_update == "every_step":
             self.problem.set_terminal_weight(self._terminal(x_ref, u_ss, p))
             self._terminal_ready = True
-        Ad, Bd, cd, fresh = self._discrete_model(x, p, lin)
-        with captured() as printed:  # OSQP prints some errors whatever its verbose setting
+        Ad, Bd, cd, fresh = (*model[:3], True) if model is not None else self._discrete_model(x, p, lin)
+        # OSQP prints some errors whatever its verbose setting; the dense solvers print nothing
+        with captured() if self._prints else contextlib.nullcontext(_NO_OUTPUT) as printed:
             t_update = time.perf_counter()
             self.problem.update(Ad, Bd, cd, x, x_ref, u_ss, self.u_prev, update_matrices=fresh)
             t_update = time.perf_counter() - t_update
@@ -659,7 +706,7 @@ class LinearMPCController:
             status=status, solve_time=time.perf_counter() - t0, cost=sol.cost,
             predicted_eta=sol.x[1:, :6] if sol.ok else None,
             extra={"solver_status": sol.status, "iterations": sol.iterations, "qp_time": sol.solve_time,
-                   "qp_update_time": t_update, "solver_messages": printed.text,
+                   "qp_update_time": t_update, "solver_messages": printed.text, "pipeline": self._pipeline(model),
                    "slack_max": sol.slack_max, "u": u, "reference": x_ref_v,
                    "current_estimate_n": p[0:3].copy(), "disturbance_estimate_b": p[6:12].copy(),
                    "actuator_outputs": a,

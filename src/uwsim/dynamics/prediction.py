@@ -323,6 +323,41 @@ def discretize_zoh(A: np.ndarray, B: np.ndarray, c: np.ndarray | None, dt: float
     return E[:nx, :nx], E[:nx, nx:nx + nu], E[:nx, -1]
 
 
+ZOH_SQUARINGS = 5
+"""Squarings in :func:`discretize_zoh_sym`: its Taylor series is exact to rounding for
+|A dt|_1 <= 2^(ZOH_SQUARINGS - 1) (16; the LAUV's |A dt|_1 is 1-4 at dt = 0.1 s)."""
+ZOH_ORDER = 15
+"""Taylor order in :func:`discretize_zoh_sym`: truncation below 1e-18 relative for |X|_1 <= 1/2."""
+
+
+def discretize_zoh_sym(A, B, c, dt: float, squarings: int = ZOH_SQUARINGS):
+    """:func:`discretize_zoh` in CasADi (for code generation): (Ad, Bd, cd, |A dt|_1).
+
+    Scaling and squaring on the state block alone: with X = A h, h = dt / 2^s, Taylor
+    series give E = e^X = I + X G and G = sum_{k <= 15} X^k / (k + 1)! (Paterson-Stockmeyer
+    in X^4: six matrix products), so that Gamma(h) = int_0^h e^{A t} dt = h G; then s times
+    E(2h) = E(h)^2 and Gamma(2h) = (I + E(h)) Gamma(h). Ad = E(dt), Bd = Gamma(dt) B,
+    cd = Gamma(dt) c. Accurate to rounding while |A dt|_1 <= 2^(s - 1) (the last output,
+    for the caller to check).
+    """
+    eye = ca.DM.eye(A.shape[0])
+    h = float(dt) / 2**squarings
+    X = A * h
+    powers = [eye, X, X @ X]
+    powers.append(powers[2] @ X)
+    X4 = powers[2] @ powers[2]
+    coefficient = [1.0 / math.factorial(k + 1) for k in range(ZOH_ORDER + 1)]
+    G = 0
+    for block in range((ZOH_ORDER + 1) // 4 - 1, -1, -1):  # G = B_0 + X^4 (B_1 + X^4 (B_2 + X^4 B_3))
+        B_i = sum(coefficient[4 * block + j] * powers[j] for j in range(4))
+        G = B_i if block == (ZOH_ORDER + 1) // 4 - 1 else B_i + X4 @ G
+    E, Gamma = eye + X @ G, G * h
+    for _ in range(squarings):
+        E, Gamma = E @ E, (eye + E) @ Gamma
+    norm = ca.mmax(ca.sum1(ca.fabs(A))) * float(dt)
+    return E, Gamma @ B, Gamma @ c, norm
+
+
 @dataclass(frozen=True)
 class Linearization:
     """x' ~ A x + B u + c about (x0, u0): A = df/dx, B = df/du, c = f(x0, u0) - A x0 - B u0."""
@@ -450,6 +485,17 @@ class PredictionModel:
         """(Ad, Bd, cd): exact ZOH discretization of the linearization about (x0, u0)."""
         lin = self.linearize(x0, u0, p)
         return discretize_zoh(lin.A, lin.B, lin.c, dt)
+
+    def discrete_linearization_function(self, dt: float) -> ca.Function:
+        """(x, u, p, x_ref) -> (Ad, Bd, cd, u_ss, |A dt|_1): the linear MPC's model in one
+        Function for code generation: :attr:`jac_and_steady` about (x, u), discretized by
+        :func:`discretize_zoh_sym` (exact ZOH), and the steady input of x_ref (12 states)."""
+        x, u, p, x_ref = (ca.MX.sym(n, k) for n, k in (("x", self.nx), ("u", self.nu), ("p", NP), ("x_ref", NX)))
+        f0, A, B, u_ss = self.jac_and_steady(x, u, p, x_ref)
+        A, B = ca.densify(A), ca.densify(B)  # dense products are faster in the generated C
+        Ad, Bd, cd, norm = discretize_zoh_sym(A, B, f0 - A @ x - B @ u, dt)
+        return ca.Function("linear_mpc_model", [x, u, p, x_ref], [Ad, Bd, cd, u_ss, norm],
+                           ["x", "u", "p", "x_ref"], ["Ad", "Bd", "cd", "u_ss", "norm"])
 
     # ------------------------------------------------------------ numerics
     def f_numpy(self, x, u, p) -> np.ndarray:

@@ -1,0 +1,142 @@
+"""Dense QP solvers for the condensed linear MPC QP, behind one call.
+
+The condensed problem (:class:`uwsim.controllers.condensed_qp.CondensedMPCProblem`) in
+dense form:
+
+    min 0.5 z' H z + q' z   s.t.   z_lo <= z <= z_hi,   a_lo <= A z <= a_hi,
+
+H (n x n) positive definite, the bounds +-inf where absent. :data:`SOLVERS` maps a name
+to a class with ``solve(H, q, A, z_lo, z_hi, a_lo, a_hi) -> DenseResult``; each keeps what
+it needs between calls (a warm start from the previous solution where the solver takes
+one). DAQP (dual active set, Arnström et al. 2022) is the default: exact to its
+tolerances, fastest on the LAUV's problems (benchmarks/bench_linear_qp.py). The others
+(proxsuite's dense ProxQP, PIQP's dense interior point, qpOASES through CasADi's conic
+interface) are there to be compared; each is imported when first used.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+BIG = 1e30
+"""Infinite bounds as the solvers take them."""
+
+
+@dataclass
+class DenseResult:
+    """One dense solve: ok (solved, finite), status text, z, iterations, objective, wall time."""
+
+    ok: bool
+    status: str
+    z: np.ndarray
+    iterations: int
+    objective: float
+    solve_time: float
+
+
+def _finite(b: np.ndarray) -> np.ndarray:
+    return np.clip(b, -BIG, BIG)
+
+
+class DaqpSolver:
+    """DAQP, warm-started from the previous step's active set (its multipliers)."""
+
+    def __init__(self):
+        import daqp
+
+        self._daqp = daqp
+        self._lam = None
+
+    def solve(self, H, q, A, z_lo, z_hi, a_lo, a_hi) -> DenseResult:
+        t0 = time.perf_counter()
+        upper = _finite(np.concatenate([z_hi, a_hi]))
+        lower = _finite(np.concatenate([z_lo, a_lo]))
+        kw = {} if self._lam is None else {"dual_start": self._lam}
+        x, fval, flag, info = self._daqp.solve(H, q, A, upper, lower, None, **kw)
+        elapsed = time.perf_counter() - t0
+        ok = flag == 1 and bool(np.all(np.isfinite(x)))
+        self._lam = np.array(info["lam"]) if ok else None
+        return DenseResult(ok, "solved" if ok else f"daqp exitflag {flag}", np.array(x), int(info["iterations"]),
+                           float(fval), elapsed)
+
+
+class ProxsuiteSolver:
+    """proxsuite's dense ProxQP with box constraints, warm-started from its previous result."""
+
+    def __init__(self, eps_abs: float = 1e-9):
+        import proxsuite
+
+        self._proxsuite, self._qp, self.eps_abs = proxsuite, None, eps_abs
+
+    def solve(self, H, q, A, z_lo, z_hi, a_lo, a_hi) -> DenseResult:
+        px = self._proxsuite.proxqp
+        t0 = time.perf_counter()
+        n, m = H.shape[0], A.shape[0]
+        args = (H, q, None, None, A, _finite(a_lo), _finite(a_hi), _finite(z_lo), _finite(z_hi))
+        if self._qp is None:
+            self._qp = px.dense.QP(n, 0, m, True)
+            self._qp.settings.eps_abs, self._qp.settings.verbose = self.eps_abs, False
+            self._qp.init(*args)
+        else:
+            self._qp.settings.initial_guess = px.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            self._qp.update(*args)
+        self._qp.solve()
+        res = self._qp.results
+        ok = res.info.status == px.QPSolverOutput.PROXQP_SOLVED
+        return DenseResult(ok, str(res.info.status), np.array(res.x), int(res.info.iter), float(res.info.objValue),
+                           time.perf_counter() - t0)
+
+
+class PiqpSolver:
+    """PIQP's dense interior point (no warm start: interior-point methods take none)."""
+
+    def __init__(self):
+        import piqp
+
+        self._piqp, self._solver = piqp, None
+
+    def solve(self, H, q, A, z_lo, z_hi, a_lo, a_hi) -> DenseResult:
+        t0 = time.perf_counter()
+        args = dict(P=H, c=q, G=A, h_l=_finite(a_lo), h_u=_finite(a_hi), x_l=_finite(z_lo), x_u=_finite(z_hi))
+        if self._solver is None:
+            self._solver = self._piqp.DenseSolver()
+            self._solver.settings.verbose = False
+            self._solver.setup(**args)
+        else:
+            self._solver.update(**args)
+        status = self._solver.solve()
+        res = self._solver.result
+        ok = status == self._piqp.PIQP_SOLVED
+        return DenseResult(ok, str(status), np.array(res.x), int(res.info.iter), float(res.info.primal_obj),
+                           time.perf_counter() - t0)
+
+
+class QpoasesSolver:
+    """qpOASES (online active set) through CasADi's conic interface, dense."""
+
+    def __init__(self):
+        self._conic = None
+
+    def solve(self, H, q, A, z_lo, z_hi, a_lo, a_hi) -> DenseResult:
+        import casadi as ca
+
+        t0 = time.perf_counter()
+        if self._conic is None:
+            self._conic = ca.conic("condensed", "qpoases",
+                                   {"h": ca.Sparsity.dense(*H.shape), "a": ca.Sparsity.dense(*A.shape)},
+                                   {"printLevel": "none", "sparse": False, "error_on_fail": False})
+        r = self._conic(h=H, g=q, a=A, lbx=z_lo, ubx=z_hi, lba=a_lo, uba=a_hi)
+        stats = self._conic.stats()
+        z = np.asarray(r["x"]).ravel()
+        ok = bool(stats.get("success")) and bool(np.all(np.isfinite(z)))
+        return DenseResult(ok, str(stats.get("return_status")), z, int(stats.get("iter_count", -1)),
+                           float(r["cost"]), time.perf_counter() - t0)
+
+
+SOLVERS = {"daqp": DaqpSolver, "proxsuite": ProxsuiteSolver, "piqp": PiqpSolver, "qpoases": QpoasesSolver}
+"""The dense solvers by name (``LinearMPCSettings.qp_solver``); "osqp" is the condensed problem's own."""
+
+__all__ = ["SOLVERS", "DenseResult", "DaqpSolver", "PiqpSolver", "ProxsuiteSolver", "QpoasesSolver"]
