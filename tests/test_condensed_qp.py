@@ -245,3 +245,43 @@ def test_default_settings_agree_with_the_tight_solution(seed, nx, nu, N, options
 def test_indefinite_state_weight_is_rejected():
     with pytest.raises(ValueError, match="positive semidefinite"):
         CondensedMPCProblem(3, 1, 5, np.diag([1.0, -1.0, 1.0]), [1.0], np.eye(3))
+
+
+@pytest.mark.parametrize("qp_solver", ["daqp", "proxsuite"])
+@pytest.mark.parametrize("seed, nx, nu, N, options", [CASES[0], CASES[2], CASES[5], CASES[7]])
+def test_dense_solvers_give_the_sparse_solution(qp_solver, seed, nx, nu, N, options):
+    """The dense solvers on the condensed problem: the tight sparse solution within the
+    module's tolerances (DAQP is exact to its 1e-6 primal tolerance, proxsuite runs at 1e-9).
+    PIQP (benchmarks only) is left out: on case 2 it stops 5e-5 of u_scale from the optimum
+    even at tolerances 1e-9 (measured)."""
+    kwargs, args = make_case(seed, nx, nu, N, **options)
+    sparse = LinearMPCProblem(**kwargs, osqp_settings=TIGHT)
+    dense = CondensedMPCProblem(**kwargs, qp_solver=qp_solver)
+    for qp in (sparse, dense):
+        qp.update(*args)
+    assert_same(sparse.solve(), dense.solve(), sparse.u_scale)
+
+
+@pytest.mark.parametrize("seed, nx, nu, N, options", [CASES[0], CASES[2], CASES[9]])
+def test_compiled_condensing_equals_numpy(seed, nx, nu, N, options, monkeypatch):
+    """One model for the horizon: the compiled condensing (C, or CasADi where no compiler)
+    writes the same QP as the numpy path, to rounding; so the solutions agree."""
+    kwargs, args = make_case(seed, nx, nu, N, **options)
+    compiled = CondensedMPCProblem(**kwargs, qp_solver="daqp")
+    numpy_path = CondensedMPCProblem(**kwargs, qp_solver="daqp", codegen=False)
+    for qp in (compiled, numpy_path):
+        qp.update(*args)
+    assert compiled.condensing_path in ("compiled", "casadi") and numpy_path.condensing_path == "numpy"
+    scale = max(1.0, np.abs(numpy_path._H).max())
+    np.testing.assert_allclose(compiled._H, numpy_path._H, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(compiled._q, numpy_path._q, rtol=0, atol=1e-12 * max(1.0, np.abs(numpy_path._q).max()))
+    a, b = compiled.solve(), numpy_path.solve()
+    np.testing.assert_allclose(a.u, b.u, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-9 * max(1.0, np.abs(b.x).max()))
+    assert a.cost == pytest.approx(b.cost, rel=1e-10, abs=1e-10)
+
+
+def test_unknown_qp_solver_is_refused():
+    kwargs, _ = make_case(0, 6, 3, 5)
+    with pytest.raises(ValueError, match="qp_solver"):
+        CondensedMPCProblem(**kwargs, qp_solver="nope")

@@ -91,19 +91,24 @@ class ProxsuiteSolver:
 
 
 class PiqpSolver:
-    """PIQP's dense interior point (no warm start: interior-point methods take none)."""
+    """PIQP's dense interior point (no warm start: interior-point methods take none), at
+    tolerances 1e-9 (its defaults stop ~5e-5 of u_scale from the optimum here)."""
 
-    def __init__(self):
+    TOLERANCES = ("eps_abs", "eps_rel", "eps_duality_gap_abs", "eps_duality_gap_rel")
+
+    def __init__(self, eps: float = 1e-9):
         import piqp
 
-        self._piqp, self._solver = piqp, None
+        self._piqp, self._solver, self.eps = piqp, None, eps
 
     def solve(self, H, q, A, z_lo, z_hi, a_lo, a_hi) -> DenseResult:
         t0 = time.perf_counter()
-        args = dict(P=H, c=q, G=A, h_l=_finite(a_lo), h_u=_finite(a_hi), x_l=_finite(z_lo), x_u=_finite(z_hi))
+        args = dict(P=H, c=q, G=A, h_l=a_lo, h_u=a_hi, x_l=z_lo, x_u=z_hi)  # PIQP takes infinities
         if self._solver is None:
             self._solver = self._piqp.DenseSolver()
             self._solver.settings.verbose = False
+            for name in self.TOLERANCES:
+                setattr(self._solver.settings, name, self.eps)
             self._solver.setup(**args)
         else:
             self._solver.update(**args)

@@ -47,7 +47,7 @@ import scipy.sparse as sp
 from ..dynamics import frames
 from ..config import NonNegative, Positive
 from ..errors import ConfigError
-from ..solver_output import captured
+from ..solver_output import Capture, captured
 from ..dynamics.prediction import (
     NX,
     ZOH_SQUARINGS,
@@ -76,10 +76,6 @@ from .mpc_common import (
 from .pid import LauvPidController, LauvPidSettings
 from .qp import QPSolution, osqp_solve, set_problem_data
 from .weights import dare_terminal_weight, setting_entries, state_weight, weight_matrix
-
-
-_NO_OUTPUT = type("NoOutput", (), {"text": ""})()
-"""What a step without captured solver output reports (no text)."""
 
 
 # ====================================================================== QP
@@ -686,7 +682,7 @@ class LinearMPCController:
             self._terminal_ready = True
         Ad, Bd, cd, fresh = (*model[:3], True) if model is not None else self._discrete_model(x, p, lin)
         # OSQP prints some errors whatever its verbose setting; the dense solvers print nothing
-        with captured() if self._prints else contextlib.nullcontext(_NO_OUTPUT) as printed:
+        with captured() if self._prints else contextlib.nullcontext(Capture()) as printed:
             t_update = time.perf_counter()
             self.problem.update(Ad, Bd, cd, x, x_ref, u_ss, self.u_prev, update_matrices=fresh)
             t_update = time.perf_counter() - t_update
