@@ -10,12 +10,12 @@ wrench: 12 states, 6 body-wrench inputs [X, Y, Z, K, M, N] bounded by +-(20, 5, 
   N, N m; quadratic tracking cost with the DARE terminal weight, no rate bounds and no soft
   bounds (so that do-mpc gets exactly the same problem). The commands go to
   sim.apply_body_wrench.
-    linear MPC         condensed QP (the default formulation) on DAQP (the default QP solver),
-                       relinearized and exactly discretized every step, model and condensing
-                       compiled (CasADi code generation, the default)
-    linear MPC osqp / proxsuite / piqp    the same on that QP solver
-    linear MPC osqp python    OSQP, model and condensing in Python/numpy (the default before
-                       code generation and DAQP)
+    linear MPC         the defaults: condensed QP, relinearized and exactly discretized every
+                       step, the model step compiled (CasADi code generation), qp_solver "auto"
+                       (DAQP here: input bounds only)
+    linear MPC daqp / osqp / proxsuite / piqp    the same on that QP solver
+    linear MPC osqp python    OSQP, model step in Python (CasADi call, scipy expm): the default
+                       before code generation and DAQP
     linear MPC sparse  the same, sparse QP (states and inputs as variables, Ax updated in place)
     linear MPC /5      condensed, Jacobians renewed every 5th step (q, l, u and cd every step)
     linear MPC /0      condensed, linearized once (first step): only q, l, u change, OSQP never
@@ -224,7 +224,8 @@ def linear_variants(settings: dict, **kw) -> dict:
     """The condensed linear MPC's QP solvers and pipelines beside the default (DAQP, compiled):
     OSQP on the compiled pipeline, the other dense solvers, and the Python pipeline on OSQP
     (the state before code generation and DAQP)."""
-    out = {f"linear MPC {name}": linear(settings, qp_solver=name, **kw) for name in ("osqp", "proxsuite", "piqp")}
+    out = {f"linear MPC {name}": linear(settings, qp_solver=name, **kw)
+           for name in ("daqp", "osqp", "proxsuite", "piqp")}
     out["linear MPC osqp python"] = linear(settings, qp_solver="osqp", codegen=False, **kw)
     return out
 
@@ -265,7 +266,7 @@ def actuator_methods(skip_slow: bool) -> dict:
     return {
         "linear MPC none": linear(ACTUATORS, actuator_dynamics="none"),
         "linear MPC none sparse": linear(ACTUATORS, actuator_dynamics="none", formulation="sparse"),
-        "linear MPC": linear(ACTUATORS, actuator_dynamics="states"),
+        "linear MPC": linear(ACTUATORS, actuator_dynamics="states"),  # qp_solver auto: OSQP (rate, soft bounds)
         **linear_variants(ACTUATORS, actuator_dynamics="states"),
         "linear MPC sparse": linear(ACTUATORS, actuator_dynamics="states", formulation="sparse"),
         "linear MPC /5": linear(ACTUATORS, actuator_dynamics="states", relinearize_every=5),

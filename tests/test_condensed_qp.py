@@ -267,8 +267,8 @@ def test_compiled_condensing_equals_numpy(seed, nx, nu, N, options, monkeypatch)
     """One model for the horizon: the compiled condensing (C, or CasADi where no compiler)
     writes the same QP as the numpy path, to rounding; so the solutions agree."""
     kwargs, args = make_case(seed, nx, nu, N, **options)
-    compiled = CondensedMPCProblem(**kwargs, qp_solver="daqp")
-    numpy_path = CondensedMPCProblem(**kwargs, qp_solver="daqp", codegen=False)
+    compiled = CondensedMPCProblem(**kwargs, qp_solver="daqp", codegen=True)
+    numpy_path = CondensedMPCProblem(**kwargs, qp_solver="daqp")
     for qp in (compiled, numpy_path):
         qp.update(*args)
     assert compiled.condensing_path in ("compiled", "casadi") and numpy_path.condensing_path == "numpy"

@@ -161,7 +161,7 @@ def test_closed_loop_inputs_respect_bounds_exactly():
 
 
 def test_compiled_pipeline_and_daqp_fly_the_python_pipeline_on_osqp():
-    """The default step (compiled model and condensing, DAQP) against the Python pipeline on
+    """The compiled model with DAQP against the Python pipeline on
     OSQP, both in closed loop on the RK4 model for 30 steps with rate and soft bounds: the same
     inputs to OSQP's accuracy. OSQP stops within ~1e-4 of u_scale of the optimum at its
     default eps 1e-5 (tests/test_condensed_qp.py), DAQP at the optimum; bound 1e-3 of the input
@@ -171,7 +171,7 @@ def test_compiled_pipeline_and_daqp_fly_the_python_pipeline_on_osqp():
                                  setpoint=Setpoint(position=(3, -2, 7), euler_deg=(0, 0, 60)),
                                  soft_bounds=(SoftBound("theta", -30, 30),))
     params = load_params("odin")
-    fast = LinearMPCController(settings)
+    fast = LinearMPCController(LinearMPCSettings(**{**settings.__dict__, "qp_solver": "daqp"}))
     slow = LinearMPCController(LinearMPCSettings(**{**settings.__dict__, "qp_solver": "osqp", "codegen": False}))
     for ctrl in (fast, slow):
         ctrl.reset(ControlContext(params=params, dt=0.1))
@@ -179,8 +179,8 @@ def test_compiled_pipeline_and_daqp_fly_the_python_pipeline_on_osqp():
     x = state_from([0, 0, 5, 0, 0, 0], np.zeros(6))
     for _ in range(30):
         (cmd, info), (cmd_slow, info_slow) = fast(0.0, x[:6], x[6:]), slow(0.0, x[:6], x[6:])
-        assert info.extra["pipeline"].startswith("model compiled, condensing compiled, qp daqp") or \
-            "casadi" in info.extra["pipeline"]
+        assert info.extra["pipeline"] in ("model compiled, condensing numpy, qp daqp",
+                                          "model casadi, condensing numpy, qp daqp")
         assert info_slow.extra["pipeline"] == "model numpy, condensing numpy, qp osqp"
         np.testing.assert_allclose(cmd.wrench_b, cmd_slow.wrench_b, rtol=0, atol=1e-3 * 30.0)
         x = np.asarray(F(x, cmd.wrench_b, np.zeros(12))).ravel()

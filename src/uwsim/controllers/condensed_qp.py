@@ -150,15 +150,19 @@ class CondensedMPCProblem:
     ``qp_solver``: "osqp" (the sparse KKT form above, updated in place) or a dense solver
     of :data:`uwsim.controllers.dense_qp.SOLVERS` ("daqp", "proxsuite", "piqp", "qpoases")
     on the same problem written densely (bounds on U and the slacks as simple bounds).
-    ``codegen``: with one model for the whole horizon, the condensing (Su, w, H, q) runs
-    as compiled C (:func:`condensing_function`; :attr:`condensing_path` says "compiled" or
-    "casadi" where no C compiler is found); a sequence of models, or ``codegen=False``,
-    takes the numpy path (:attr:`condensing_path` "numpy").
+    ``codegen`` (off by default): with one model for the whole horizon, the condensing (Su,
+    w, H, q) runs as compiled C (:func:`condensing_function`; :attr:`condensing_path` says
+    "compiled" or "casadi" where no C compiler is found); otherwise, or for a sequence of
+    models, the numpy path (:attr:`condensing_path` "numpy"). Measured on the LAUV sizes
+    (nx 12 / 17, N = 20) the compiled condensing is slower than numpy's (460 against 260 us
+    an update): CasADi's MX code for the N^2 block products is 570 kB of C with a 146k-double
+    work vector (and takes 20-45 s to compile at -O2); it stays as an option until that is
+    written compactly (map / mapaccum over the blocks).
     """
 
     def __init__(self, nx, nu, N, Q, R, P, *, Rd=None, u_min=None, u_max=None, du_max=None, soft=(),
                  slack_l2: float = 1e4, slack_l1: float = 1e2, Ad_mask=None, Bd_mask=None,
-                 u_scale=None, osqp_settings: dict | None = None, qp_solver: str = "osqp", codegen: bool = True):
+                 u_scale=None, osqp_settings: dict | None = None, qp_solver: str = "osqp", codegen: bool = False):
         set_problem_data(self, nx, nu, N, Q, R, P, Rd, u_min, u_max, du_max, soft, slack_l2, slack_l1,
                           Ad_mask, Bd_mask, u_scale)
         if qp_solver != "osqp" and qp_solver not in SOLVERS:
