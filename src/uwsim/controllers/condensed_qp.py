@@ -338,7 +338,7 @@ class CondensedMPCProblem:
     def _condense_numpy(self, Ad, Bd, cd, X_ref, new_model: bool):
         """The condensing in numpy (any model sequence): w, Su into _pred, H into _H; returns
         (q_x = 2 Su' Qb e, e' Qb e) with e = w - X_ref."""
-        nx, N, nU = self.nx, self.N, self.nU
+        nx, N = self.nx, self.N
         if new_model:
             self._M[:, :nx, :nx] = np.swapaxes(np.where(self.Ad_mask, Ad, 0.0), -1, -2)
             self._pred_B[:] = np.swapaxes(np.where(self.Bd_mask, Bd, 0.0) * self.u_scale, -1, -2)
