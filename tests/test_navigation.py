@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import mujoco
 import numpy as np
 import pytest
 from scipy.stats import chi2
@@ -21,7 +22,7 @@ from uwsim.navigation.loop import initial_attitude_sigma
 from uwsim.navigation.metrics import cross_track_errors, dead_reckoning_segments
 from uwsim.navigation.sensors import SensorSuite, TruthSample, specific_force_b
 from uwsim.navigation.specs import load_sensor_specs
-from uwsim.navigation.truth import seabed_depth_n, truth_sample
+from uwsim.navigation.truth import forwarded, seabed_depth_n, truth_sample
 from uwsim.plant.simulator import Simulator
 
 VEHICLES = ("lauv", "odin", "bluerov2")
@@ -46,7 +47,8 @@ def test_accelerometer_at_rest_reads_reaction_to_gravity(vehicle):
     p = sim.params
     sim.apply_body_wrench(fossen.restoring_forces(p.W, p.B, p.r_g, p.r_b, R))  # holds off -g(eta)
     truth = truth_sample(sim, seabed_depth_n(sim.model))
-    assert np.abs(sim.acceleration_b).max() < 1e-9  # the precondition: really at rest
+    with forwarded(sim, mujoco.MjData(sim.model)):
+        assert np.abs(sim.acceleration_b).max() < 1e-9  # the precondition: really at rest
     np.testing.assert_allclose(truth.f_b, -R.T @ np.array([0.0, 0.0, p.g]), atol=1e-9)
     np.testing.assert_allclose(truth.nu_b[3:], 0.0, atol=1e-12)
 
@@ -60,8 +62,11 @@ def test_accelerometer_in_motion_matches_kinematics():
     sim.apply_body_wrench([5, 1, 2, 0.1, 0.2, 0.3])
     sim.step(7)
     truth = truth_sample(sim, None)
-    np.testing.assert_allclose(truth.f_b, specific_force_b(sim.R_nb, sim.nu, sim.acceleration_b, sim.params.g), atol=1e-9)
-    np.testing.assert_allclose(truth.nu_b, sim.nu, atol=1e-12)
+    with forwarded(sim, mujoco.MjData(sim.model)):  # nu' at this state (the step left its start's)
+        expected = specific_force_b(sim.R_nb, sim.nu, sim.acceleration_b, sim.params.g)
+        nu = sim.nu
+    np.testing.assert_allclose(truth.f_b, expected, atol=1e-9)
+    np.testing.assert_allclose(truth.nu_b, nu, atol=1e-12)
 
 
 def test_noiseless_dvl_pressure_compass_gps_usbl_against_analytic():
@@ -317,11 +322,11 @@ def test_dead_reckoning_scenario_on_estimate_runs(tmp_path):
             "/navigation/usbl", "/navigation/estimate", "/navigation/estimate/pose"} <= topics
 
 
-def test_truth_input_leaves_the_run_unchanged(tmp_path):
-    """[navigation] with controller_input = "truth" samples sensors (one extra MuJoCo forward pass
-    each control step) and leaves the trajectory as it was to round-off: after 3 s of seed 003's
-    mission within 1e-6 m and rad (measured ~4e-10: the forward pass is not bit-neutral with the
-    actuators on). Without [navigation] the hook does nothing at all."""
+def test_truth_input_leaves_the_run_bit_identical(tmp_path):
+    """[navigation] with controller_input = "truth" samples every sensor each control step and
+    leaves the trajectory bit for bit as it is without [navigation]: after 3 s of seed 003's
+    mission the final eta and nu are equal, difference 0 (the IMU's forward pass runs between a
+    save of the simulator's MjData and its restore, so no state that feeds the next step changes)."""
     from uwsim.app.runner import Run
     from uwsim.app.scenario import NavigationSpec, load_scenario
 
@@ -332,6 +337,6 @@ def test_truth_input_leaves_the_run_unchanged(tmp_path):
     for i, sc in enumerate((off, on)):
         run = Run(sc, tmp_path / str(i), progress=False)
         run.execute()
-        finals.append(np.concatenate([run.sim.eta, run.sim.nu]))
-    np.testing.assert_allclose(finals[1], finals[0], atol=1e-6, rtol=0)
-    assert run.navigation is not None and run.navigation.history
+        finals.append(np.concatenate([run.sim.eta, run.sim.nu, run.sim.data.qpos, run.sim.data.qvel]))
+    assert np.array_equal(finals[1], finals[0]), np.abs(finals[1] - finals[0]).max()
+    assert run.navigation is not None and len(run.navigation.history) == 30  # sensed at 0, 0.1, ..., 2.9 s

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 from ..dynamics import frames
@@ -74,6 +75,7 @@ class Navigation:
                                    dvl_outages=nav.dvl_outages)
         self.ekf = ErrorStateEkf(FilterNoise.from_specs(self.spec, rho, g), g)
         self.sim = sim
+        self._scratch = mujoco.MjData(sim.model)  # the state saved around each IMU forward pass
         self.seed = scenario.seed
         self.nav_spec = nav
         self.history: list[TrackRow] = []
@@ -82,7 +84,7 @@ class Navigation:
 
     def start(self) -> None:
         """Initialize the filter at the run's start: truth plus an error drawn from its prior."""
-        truth = truth_sample(self.sim, self.seabed_depth)
+        truth = truth_sample(self.sim, self.seabed_depth, self._scratch)
         rng = np.random.default_rng([self.seed, INITIAL_ERROR_STREAM])
         sp, sv = self.nav_spec.initial_position_sigma, self.nav_spec.initial_velocity_sigma
         s_att = initial_attitude_sigma(self.spec, self.g)
@@ -93,7 +95,7 @@ class Navigation:
 
     def step(self) -> NavigationStep:
         """Sample the sensors now, update the filter and note the step."""
-        truth = truth_sample(self.sim, self.seabed_depth)
+        truth = truth_sample(self.sim, self.seabed_depth, self._scratch)
         readings = self.sensors.sample(truth)
         before = dict(self.ekf.updates)
         for m in readings:

@@ -5,9 +5,15 @@ sensors at the vehicle's IMU site (declared in the vehicle MJCF, FLU frame), aft
 pass at the current state (a physics step leaves its sensor values at the state it started
 from). With the water's added mass inside MuJoCo's inertia (see the README), MuJoCo's
 acceleration is the vehicle's full acceleration, so the accelerometer is exact.
+
+Sensing leaves the run bit-identical: the forward pass runs on the simulator's MjData (where its
+water callback acts) between a copy of that MjData into a scratch one and the copy back
+(``mujoco.mj_copyData``), so the next step starts from exactly the state the last one left.
 """
 
 from __future__ import annotations
+
+from contextlib import contextmanager
 
 import mujoco
 import numpy as np
@@ -37,12 +43,26 @@ def check_imu_sensors(model: mujoco.MjModel, file: str) -> None:
                               f"for the IMU)", file=file, field="sensor")
 
 
-def truth_sample(sim, seabed_depth: float | None) -> TruthSample:
-    """The simulator's state now as a :class:`TruthSample` (runs one forward pass)."""
-    sim.forward()
-    data = sim.data
-    f_flu = data.sensor(ACCELEROMETER).data
-    omega_flu = data.sensor(GYRO).data
-    eta, nu = sim.eta, sim.nu
-    return TruthSample(t=sim.time, eta_n=eta, nu_b=np.concatenate([nu[:3], frames.S3 * omega_flu]),
-                       f_b=frames.S3 * f_flu, v_c_n=sim.current_velocity_n, seabed_depth=seabed_depth)
+@contextmanager
+def forwarded(sim, scratch: mujoco.MjData):
+    """A context in which ``sim.data`` holds a forward pass at the current state (positions,
+    accelerations and sensors of this state, not of the last step's start); on leaving it the
+    MjData is restored bit for bit from ``scratch`` (module doc)."""
+    model, data = sim.model, sim.data
+    mujoco.mj_copyData(scratch, model, data)
+    try:
+        sim.forward()
+        yield
+    finally:
+        mujoco.mj_copyData(data, model, scratch)
+
+
+def truth_sample(sim, seabed_depth: float | None, scratch: mujoco.MjData | None = None) -> TruthSample:
+    """The simulator's state now as a :class:`TruthSample`, ``sim.data`` left as it was.
+    ``scratch``: an MjData of ``sim.model`` to save the state into (a new one when None)."""
+    with forwarded(sim, scratch if scratch is not None else mujoco.MjData(sim.model)):
+        f_flu = sim.data.sensor(ACCELEROMETER).data.copy()
+        omega_flu = sim.data.sensor(GYRO).data.copy()
+        eta, nu, v_c_n, t = sim.eta, sim.nu, sim.current_velocity_n, sim.time
+    return TruthSample(t=t, eta_n=eta, nu_b=np.concatenate([nu[:3], frames.S3 * omega_flu]),
+                       f_b=frames.S3 * f_flu, v_c_n=v_c_n, seabed_depth=seabed_depth)
