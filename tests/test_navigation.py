@@ -1,8 +1,8 @@
 """Navigation: sensor models against analytic values, noise statistics within derived bounds,
 the error-state EKF's consistency over seeded runs, and a scenario run on the estimate.
 
-Tolerances are derived in each test's docstring. The seeded set for the NEES check is a plain
-loop over seeds in this test (the sweep machinery is not used).
+Tolerances are derived in each test's docstring. The seeded set for the NEES check runs through
+the sweep machinery (sweeps/navigation_nees.toml, sequential executor).
 """
 
 from __future__ import annotations
@@ -17,8 +17,7 @@ from scipy.stats import chi2
 
 from uwsim.dynamics import fossen, frames
 from uwsim.errors import ConfigError
-from uwsim.navigation.ekf import ErrorStateEkf, FilterNoise, exp_so3, heading_jacobian, log_so3
-from uwsim.navigation.loop import initial_attitude_sigma
+from uwsim.navigation.ekf import exp_so3, heading_jacobian, log_so3
 from uwsim.navigation.metrics import cross_track_errors, dead_reckoning_segments
 from uwsim.navigation.sensors import SensorSuite, TruthSample, specific_force_b
 from uwsim.navigation.specs import load_sensor_specs
@@ -72,7 +71,7 @@ def test_accelerometer_in_motion_matches_kinematics():
 def test_noiseless_dvl_pressure_compass_gps_usbl_against_analytic():
     """Noiseless suite on an unpowered LAUV in a 0.5 m/s current: the DVL with bottom lock reads
     the velocity over ground (nu[:3], not nu_r[:3]); without lock (scripted outage) the velocity
-    through the water (sim.nu_r); the pressure depth is z with the vehicle's water density;
+    through the water (nu_r); the pressure depth is z with the vehicle's water density;
     the compass psi; USBL latency = processing + 2 range / c; no GPS below the surface, a GPS
     fix at it. Exact arithmetic of the same numbers: 1e-12."""
     sim = Simulator("lauv", dt=0.01, current=[0.5, -0.2, 0.0])
@@ -81,14 +80,16 @@ def test_noiseless_dvl_pressure_compass_gps_usbl_against_analytic():
     spec = load_sensor_specs("lauv")
     suite = SensorSuite(spec, seed=1, rho=sim.params.rho, g=sim.params.g, dvl_outages=((1.0, 2.0),), noiseless=True)
     truth = truth_sample(sim, seabed_depth_n(sim.model))
+    with forwarded(sim, mujoco.MjData(sim.model)):  # the velocities at this state's attitude
+        nu, nu_r = sim.nu, sim.nu_r
     dvl = suite.read("dvl", truth, 0.2)
     assert dvl.mode == "bottom"
-    np.testing.assert_allclose(dvl.value, sim.nu[:3], atol=1e-12)
-    assert np.linalg.norm(sim.nu[:3] - sim.nu_r[:3]) > 0.4  # over ground and through water differ
+    np.testing.assert_allclose(dvl.value, nu[:3], atol=1e-12)
+    assert np.linalg.norm(nu[:3] - nu_r[:3]) > 0.4  # over ground and through water differ
     suite.dvl_outages = ((0.0, 10.0),)
     water = suite.read("dvl", truth, 0.2)
     assert water.mode == "water"
-    np.testing.assert_allclose(water.value, sim.nu_r[:3], atol=1e-12)
+    np.testing.assert_allclose(water.value, nu_r[:3], atol=1e-12)
     pressure = suite.read("pressure", truth, 0.1)
     assert pressure.value[1] == pytest.approx(truth.eta_n[2], abs=1e-12)
     assert pressure.value[0] == pytest.approx(sim.params.rho * sim.params.g * truth.eta_n[2], rel=1e-12)
@@ -243,56 +244,37 @@ def test_sensor_spec_errors_name_file_and_field(tmp_path):
         load_sensor_specs(str(folder))
 
 
-@pytest.fixture(scope="module")
-def lauv_truth():
-    """40 s of an LAUV turning under a constant wrench in a current (physics 0.01 s), sampled at 10 Hz."""
-    sim = Simulator("lauv", dt=0.01, current=[0.2, 0.1, 0.0])
-    seabed = seabed_depth_n(sim.model)
-    sim.reset([0, 0, 11, 0, 0, 0], [1.5, 0, 0, 0, 0, 0])
-    sim.apply_body_wrench([8.34, 0, 0, 0, 0, 0.8])
-    truths = [truth_sample(sim, seabed)]
-    for _ in range(400):
-        sim.step(10)
-        truths.append(truth_sample(sim, seabed))
-    return sim.params.rho, sim.params.g, truths
+def test_filter_nees_within_chi_square_bounds_over_a_seeded_sweep(tmp_path):
+    """Filter consistency (Bar-Shalom, Li, Kirubarajan 2001, sec. 5.4.2) through the sweep
+    machinery: the shipped sweeps/navigation_nees.toml (lauv_dead_reckoning cut to 40 s, flown on
+    the estimate; DVL outage 12-30 s, USBL fix every 15 s; replicates = 8: seeds 3..10, sensor
+    noise, biases and the initial error all from the seed), run one after another in this process
+    (workers = 1, no Ray). For a consistent filter 8 times the run-averaged 9-dof NEES at a step
+    is chi2(72): its two-sided 99 % interval for the average is chi2.ppf([0.005, 0.995], 72) / 8 =
+    [5.6, 13.3]. 1 % of the 400 steps would fall outside by chance and successive steps are
+    correlated (outliers come in runs), so at least 95 % must be inside. The NEES over all runs and
+    steps must lie within [0.5, 1.5] x 9 (a filter over- or under-confident by a factor 1.5 in
+    variance fails). Each run's summary keeps its NEES series and its single-run summary."""
+    import json
+    import sys
 
+    from uwsim.app.sweep import run_sweep
 
-def _filter_run(seed, rho, g, truths, spec):
-    """One seeded run of sensors and filter along the truth; the NEES of each step."""
-    suite = SensorSuite(spec, seed=seed, rho=rho, g=g, fix_period=15.0, dvl_outages=((12.0, 30.0),))
-    ekf = ErrorStateEkf(FilterNoise.from_specs(spec, rho, g), g)
-    rng = np.random.default_rng([seed, 7])
-    t0, s_att = truths[0], initial_attitude_sigma(spec, g)
-    R0 = t0.R_nb
-    ekf.initialize(0.0, t0.eta_n[:3] + rng.normal(size=3), R0 @ t0.nu_b[:3] + 0.05 * rng.normal(size=3),
-                   R0 @ exp_so3(s_att * rng.normal(size=3)), 1.0, 0.05, s_att)
-    nees = []
-    for truth in truths:
-        for m in suite.sample(truth):
-            ekf.process(m)
-        R = truth.R_nb
-        nees.append(ekf.nees(truth.eta_n[:3], R @ truth.nu_b[:3], R))
-    return np.array(nees)
-
-
-def test_filter_nees_within_chi_square_bounds_over_seeded_runs(lauv_truth):
-    """Filter consistency (Bar-Shalom, Li, Kirubarajan 2001, sec. 5.4.2): over N = 8 seeded runs
-    (sensor noise, biases and the initial error all from the seed) along one 40 s LAUV trajectory
-    (DVL outage 12-30 s, USBL fix every 15 s), N times the run-averaged 9-dof NEES at each step is
-    chi2(9 N) if the filter is consistent. Its two-sided 99 % interval is [5.6, 13.3] for the
-    average; 1 % of the 401 steps would fall outside by chance, and successive steps are
-    correlated (outliers come in runs), so at least 95 % must be inside. The NEES over all runs
-    and steps must also lie within [0.5, 1.5] x 9 (a filter over- or under-confident by a factor
-    1.5 in variance fails)."""
-    rho, g, truths = lauv_truth
-    spec = load_sensor_specs("lauv")
-    n_runs = 8
-    nees = np.array([_filter_run(seed, rho, g, truths, spec) for seed in range(n_runs)])
-    mean = nees.mean(axis=0)
-    lo, hi = chi2.ppf([0.005, 0.995], 9 * n_runs) / n_runs
-    inside = np.mean((mean >= lo) & (mean <= hi))
-    assert inside >= 0.95, (inside, lo, hi)
-    assert 0.5 * 9 <= nees.mean() <= 1.5 * 9, nees.mean()
+    result = run_sweep("navigation_nees", tmp_path, workers=1, progress=False)
+    assert "ray" not in sys.modules or not sys.modules["ray"].is_initialized()  # the sequential executor
+    assert [r["status"] for r in result.rows] == ["completed"] * 8 and [r["seed"] for r in result.rows] == list(range(3, 11))
+    (nees,) = result.nees
+    assert nees["runs"] == 8 and nees["steps"] == 400 and nees["dof"] == 9
+    np.testing.assert_allclose(nees["interval_99"], chi2.ppf([0.005, 0.995], 72) / 8, rtol=1e-12)
+    assert nees["fraction_inside_99"] >= 0.95, nees
+    assert 0.5 * 9 <= nees["mean"] <= 1.5 * 9, nees["mean"]
+    assert json.loads((tmp_path / "nees_consistency.json").read_text())[0]["fraction_inside_99"] == nees["fraction_inside_99"]
+    assert tmp_path / "nees.png" in result.plots
+    run = json.loads((tmp_path / "runs" / result.rows[0]["id"] / "summary.json").read_text())
+    assert len(run["navigation_nees"]["nees"]) == 400
+    single = run["metrics"]["navigation"]["nees"]
+    np.testing.assert_allclose(single["interval_99"], chi2.ppf([0.005, 0.995], 9), rtol=1e-12)
+    assert result.rows[0]["navigation.nees.fraction_inside_99"] == single["fraction_inside_99"]
 
 
 def test_dead_reckoning_scenario_on_estimate_runs(tmp_path):

@@ -414,6 +414,7 @@ class Run:
             "versions": {"uwsim": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
                          "python": sys.version.split()[0], "platform": platform.platform()},
             "metrics": metrics,
+            **({"navigation_nees": self.navigation.nees_series()} if self.navigation is not None else {}),
         }
 
 

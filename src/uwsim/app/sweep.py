@@ -16,8 +16,10 @@ runs. The runs go to Ray (:func:`run_sweep` with ``workers`` > 1 or an ``address
 after another; each writes ``runs/<id>/summary.json`` under the sweep's folder, and the
 sweep writes one row per run to ``results.csv`` and ``results.parquet`` as each run ends
 (the point's values, seed, status, message, wall time, every summary metric), and at the
-end a plot of each seed 003 metric against each swept field. A failing run is a row with
-its status and message; Ctrl-C stops the sweep and keeps the finished rows; ``resume``
+end a plot of each seed 003 metric against each swept field. Runs with ``[navigation]`` also
+give the filter's consistency per point over its replicates (``nees_consistency.json`` and
+``nees.png``: the run-averaged NEES against its chi-square interval, see
+:func:`nees_consistency_by_point`). A failing run is a row with its status and message; Ctrl-C stops the sweep and keeps the finished rows; ``resume``
 runs only the points without a finished row.
 """
 
@@ -31,6 +33,7 @@ import math
 import os
 import signal
 import time
+import dataclasses
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -330,6 +333,7 @@ class SweepResult:
     out_dir: Path
     interrupted: bool
     plots: list[Path]
+    nees: list[dict] = dataclasses.field(default_factory=list)
 
 
 def run_sweep(sweep: str | Path | Sweep, out_dir: str | Path, *, workers: int | None = None,
@@ -380,8 +384,43 @@ def run_sweep(sweep: str | Path | Sweep, out_dir: str | Path, *, workers: int | 
             bar.close()
         signal.signal(signal.SIGINT, previous)
     rows = _save(rows_by_id, sweep, out)
-    plots = [] if interrupted else write_sweep_plots(rows, sweep.fields, out)
-    return SweepResult(rows, out, interrupted, plots)
+    plots, nees = [], []
+    if not interrupted:
+        plots = write_sweep_plots(rows, sweep.fields, out)
+        nees = nees_consistency_by_point(rows, sweep, out)
+        if nees:
+            from ..navigation.plots import write_nees_plot
+
+            plots.append(write_nees_plot(out, nees))
+    return SweepResult(rows, out, interrupted, plots, nees)
+
+
+def nees_consistency_by_point(rows: list[dict], sweep: Sweep, out: Path) -> list[dict]:
+    """For each point whose completed runs recorded a NEES series (``navigation_nees`` in their
+    summary.json), the run-averaged NEES test over its replicates
+    (:func:`uwsim.navigation.metrics.nees_consistency`: R runs, chi2 with R * 9 dof), with the
+    point's values and the run-averaged series; written to ``nees_consistency.json``. [] when no
+    run has navigation."""
+    from ..navigation.metrics import nees_consistency
+
+    done = {r["id"] for r in rows if r.get("status") == "completed"}
+    by_point: dict[int, list[dict]] = {}
+    for p in sweep.points:
+        summary_path = out / "runs" / p.id / "summary.json"
+        if p.id in done and summary_path.is_file():
+            series = json.loads(summary_path.read_text()).get("navigation_nees")
+            if series is not None:
+                by_point.setdefault(p.index, []).append(series)
+    results = []
+    for index, runs in sorted(by_point.items()):
+        nees = [[math.nan if v is None else v for v in r["nees"]] for r in runs]
+        values = next(p.values for p in sweep.points if p.index == index)
+        results.append({"point": index, "values": values, **nees_consistency(nees, runs[0]["t"])})
+    if results:
+        tmp = out / "nees_consistency.json.tmp"
+        tmp.write_text(json.dumps(results, indent=1, default=str, allow_nan=False))
+        os.replace(tmp, out / "nees_consistency.json")
+    return results
 
 
 def _bar(total: int, done: int, enabled: bool):
@@ -394,15 +433,20 @@ def _bar(total: int, done: int, enabled: bool):
 
 
 # ------------------------------------------------------------------ plots
+def _hashable(value):
+    """A swept value as a dict key: a list or table (e.g. a list of windows) as its JSON text."""
+    return json.dumps(value) if isinstance(value, (list, dict)) else value
+
+
 def metric_series(rows: list[dict], field: str, metric: str, others: tuple[str, ...]):
-    """{values of the other fields: (x, mean of metric over replicates)} over the completed
-    rows with a finite metric, x sorted."""
+    """{values of the other fields (lists as JSON text): (x, mean of metric over replicates)}
+    over the completed rows with a finite metric, x sorted."""
     groups: dict[tuple, dict] = {}
     for r in rows:
         y = r.get(metric)
         if r.get("status") != "completed" or not isinstance(y, (int, float)) or not math.isfinite(y):
             continue
-        key = tuple((o, r.get(o)) for o in others)
+        key = tuple((o, _hashable(r.get(o))) for o in others)
         groups.setdefault(key, {}).setdefault(r[field], []).append(float(y))
     return {k: (sorted(v), [sum(v[x]) / len(v[x]) for x in sorted(v)]) for k, v in groups.items()}
 

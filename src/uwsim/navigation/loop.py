@@ -15,7 +15,7 @@ import numpy as np
 from ..dynamics import frames
 from ..catalog import vehicle_dir
 from .ekf import ErrorStateEkf, FilterNoise, exp_so3
-from .metrics import cross_track_errors, dead_reckoning_segments, drift_per_distance, rms
+from .metrics import cross_track_errors, dead_reckoning_segments, drift_per_distance, nees_run_summary, rms
 from .sensors import Measurement, SensorSuite, TruthSample
 from .specs import load_sensor_specs
 from .truth import check_imu_sensors, seabed_depth_n, truth_sample
@@ -120,6 +120,12 @@ class Navigation:
             return eta, nu
         return self.last.eta_hat.copy(), self.last.nu_hat.copy()
 
+    def nees_series(self) -> dict:
+        """The NEES at each control step (None where the filter had not reached the step), for
+        the run-averaged test over seeded runs (``uwsim.app.sweep``, ``metrics.nees_consistency``)."""
+        return {"t": [s.t for s in self.history], "nees": [s.nees if np.isfinite(s.nees) else None
+                                                           for s in self.history]}
+
     def metrics(self, mission_ne: np.ndarray | None) -> dict:
         """Summary metrics: estimate errors, dead-reckoning drift per distance, cross-track errors
         of the true and the estimated path against the mission's legs, NEES."""
@@ -133,8 +139,6 @@ class Navigation:
         psi_err = np.array([frames.wrap_angle(s.eta_hat[5] - s.eta_true[5]) for s in h])
         segments = dead_reckoning_segments(np.array([s.aided_velocity for s in h]), np.array([s.fixed for s in h]))
         drift = drift_per_distance(err_h, p_true, segments)
-        nees = np.array([s.nees for s in h])
-        nees = nees[np.isfinite(nees)]
         out = {
             "controller_input": "estimate" if self.use_estimate else "truth",
             "position_error_rms_m": rms(err),
@@ -145,7 +149,7 @@ class Navigation:
             "dead_reckoning": drift,
             "dead_reckoning_growth_per_distance_mean": (float(np.mean([d["growth_per_distance"] for d in drift]))
                                                         if drift else None),
-            "nees_mean_9dof": float(nees.mean()) if nees.size else None,
+            "nees": nees_run_summary([s.nees for s in h]),
             "fusions": dict(self.ekf.updates),
         }
         if mission_ne is not None and len(mission_ne) >= 2:

@@ -63,3 +63,31 @@ def _shade(ax, t: np.ndarray, mask: np.ndarray) -> None:
     edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(int), 0]))
     for a, b in zip(edges[::2], edges[1::2]):
         ax.axvspan(t[a], t[min(b, len(t)) - 1], color="0.85", zorder=0)
+
+
+def write_nees_plot(out_dir: Path, results: list[dict]) -> Path:
+    """nees.png: each point's run-averaged NEES (``metrics.nees_consistency`` results) at each
+    step against its two-sided chi-square interval."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 4))
+    for r in results:
+        label = ", ".join(f"{k.split('.')[-1]}={v}" for k, v in r["values"].items())
+        line, = ax.plot(r["t"], r["average"], lw=1, label=f"point {r['point']} ({label}): "
+                        f"{100 * r['fraction_inside_99']:.1f} % inside")
+        for bound in r["interval_99"]:
+            ax.axhline(bound, color=line.get_color(), ls="--", lw=0.8)
+    ax.axhline(results[0]["dof"], color="k", lw=0.5)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(f"NEES averaged over {results[0]['runs']} runs")
+    ax.set_title(f"{results[0]['dof']}-dof NEES against its 99 % chi-square interval (dashed)")
+    ax.legend(fontsize=7)
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    path = out_dir / "nees.png"
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path
