@@ -30,6 +30,8 @@ Solvers (``solver``):
   gradient), solved by OSQP set up once and updated in place (``Ax``, q, l, u),
   full steps. One QP suffices for tracking; dodging moving ships (a nonconvex
   constraint whose side can flip) needs two or three;
+* ``"rti_compiled"``: the same QPs from generated C and condensed onto DAQP
+  (:mod:`uwsim.controllers.nmpc_rti_compiled`);
 * ``"fatrop"``: ``nlpsol`` FATROP (Vanroye et al., 2023), an interior point like IPOPT with
   the exact Hessian, whose linear algebra is a Riccati recursion over the stages. It needs the
   NLP posed stage-wise (:class:`StageLayout`): the same problem with the variables and rows
@@ -264,6 +266,9 @@ class NMPCProblem:
         nlp = {"x": w, "p": par, "f": J, "g": g}
         if self.solver_name == "rti":
             self._build_rti(w, par, J, g, options)
+        elif self.solver_name == "rti_compiled":  # compiled sensitivities, condensed QP on DAQP
+            from .nmpc_rti_compiled import CompiledRTI
+            self.rti_compiled = CompiledRTI(self, F, w, par, J, g, options)
         elif self.solver_name == "fatrop":
             self._build_fatrop(F, par, P_, weights, rows, options)
         else:
@@ -644,6 +649,8 @@ class NMPCProblem:
             return w, status, ok, iters
         if self.solver_name == "fatrop":
             return self._solve_fatrop(par, w0)
+        if self.solver_name == "rti_compiled":
+            return self.rti_compiled.solve(par, w0)
         res = self.solver(x0=w0, p=par, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg)
         stats = self.solver.stats()
         status = str(stats.get("return_status", "unknown"))
@@ -773,7 +780,7 @@ class NMPCSettings(MPCSettings):
     """
 
     prediction_dt: Annotated[float, Positive()] | None = None
-    solver: Literal["ipopt", "sqp", "rti", "fatrop"] = "ipopt"
+    solver: Literal["ipopt", "sqp", "rti", "rti_compiled", "fatrop"] = "ipopt"
     qpsol: Literal["osqp", "qrqp"] = "osqp"
     sqp_iterations: Annotated[int, Positive()] = 1  # Gauss-Newton QPs per step ("sqp" and "rti")
     ipopt_max_iter: Annotated[int, Positive()] = 100  # iteration limit of the interior-point solvers ("ipopt" and "fatrop")
