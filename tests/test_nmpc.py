@@ -30,6 +30,7 @@ SOLVERS = {
     "sqp": {"max_iter": 1, "qpsol_options": {"osqp": {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-10,
                                                       "polishing": True, "max_iter": 200000}}},
     "fatrop": {"fatrop": {"tolerance": 1e-12, "max_iter": 500}},
+    "rti_compiled": {},  # DAQP: an active set, exact to rounding
 }
 
 
@@ -46,7 +47,7 @@ def linear_odin():
 
 
 @pytest.mark.parametrize("constrained", [False, True], ids=["free", "constrained"])
-@pytest.mark.parametrize("solver", ["ipopt", "rti", "sqp", "fatrop"])
+@pytest.mark.parametrize("solver", ["ipopt", "rti", "rti_compiled", "sqp", "fatrop"])
 def test_nmpc_on_linear_model_reproduces_linear_mpc(linear_odin, solver, constrained):
     """The NMPC's OCP with F(x, u) = Ad x + Bd u + cd is the linear MPC's QP: same inputs.
 
@@ -372,3 +373,53 @@ def test_solver_exception_and_diverged_iterate_fall_back():
     problem.solver = real
     cmd, info = ctrl(0.3, x[:6], x[6:])
     assert info.status == "ok"
+
+
+# ------------------------------------------------------------ compiled RTI
+def test_compiled_rti_reproduces_rti_on_a_nonlinear_model():
+    """The compiled, condensed RTI (DAQP) takes the same Gauss-Newton step as the RTI on OSQP
+    (eps 1e-10, polished) on a nonlinear model with input, rate, soft-state bounds and an obstacle,
+    three steps from the same iterates: the QP is the same, so the steps
+    agree to OSQP's tolerance (bound 1e-6 of the iterate's scale; measured 1e-9 to 4e-8)."""
+    x, u, p = ca.SX.sym("x", 3), ca.SX.sym("u", 2), ca.SX.sym("p", 2)
+    f = ca.vertcat(x[1], -ca.sin(x[0]) - 0.3 * x[1] * ca.fabs(x[1]) + u[0] + p[0], -x[2] + u[1] * x[0] + p[1])
+    F = ca.Function("F", [x, u, p], [x + 0.1 * f])
+    kw = dict(Rd=[0.1, 0.1], u_min=[-2, -1], u_max=[2, 1], du_max=[0.5, 0.5], soft=[(1, -0.4, 0.4)], n_obs=1,
+              position_index=(0, 2), velocity_index=(1,), h=None)
+    problems = {solver: NMPCProblem(F, 3, 2, 2, 10, [1, 1, 1], [0.1, 0.1], [5, 5, 5], solver=solver,
+                                    options=SOLVERS[solver], **kw) for solver in ("rti", "rti_compiled")}
+    a, b = problems["rti"], problems["rti_compiled"]
+    obstacles = np.tile([0.9, 0.25], (10, 1, 1))
+    par = a.parameters(np.array([1.0, 0.5, 0.2]), np.zeros(3), np.zeros(2), np.zeros(2), np.array([0.1, -0.1]),
+                       obstacles=obstacles, radii=[0.3])
+    w = a.initial_guess(np.array([0.8, 0.0, 0.0]), np.zeros(2))
+    for _ in range(3):
+        (wa, _, ok_a, _), (wb, _, ok_b, _) = a._solve(par, w), b._solve(par, w)
+        assert ok_a and ok_b
+        np.testing.assert_allclose(wb, wa, rtol=0, atol=1e-6 * max(1.0, np.abs(wa).max()))
+        w = wa
+    assert b.rti_compiled.path in ("compiled", "casadi")
+
+
+def test_compiled_rti_closed_loop_matches_rti_on_lauv():
+    """lauv_nmpc (RTI) flying the heading and depth step for 3 s, on OSQP and on the compiled,
+    condensed QP: the same trajectory to OSQP's default tolerance (1e-5: measured ~1e-6 m; bound
+    1e-3 m and 1e-3 rad) and the same closed-loop cost to 0.1 %."""
+    runs = {}
+    for solver in ("rti", "rti_compiled"):
+        sim = Simulator("lauv", dt=0.01, integrator="RK4")
+        sim.reset([0, 0, 5, 0, 0, 0], [1.5, 0, 0, 0, 0, 0])
+        ctrl = make_controller("lauv_nmpc", {"solver": solver, "follow_targets": False, "setpoint": {
+            "position": [0, 0, 8.0], "euler_deg": [0, 0, 30.0], "nu": [1.5, 0, 0, 0, 0, 0]}})
+        ctrl.reset(ControlContext(params=sim.params, dt=0.1))
+        etas, cost = [], 0.0
+        for _ in range(30):
+            cmd, info = ctrl(sim.time, sim.eta, sim.nu)
+            assert info.status == "ok", info.extra["solver_status"]
+            cost += info.cost
+            sim.apply_body_wrench(cmd.wrench_b)
+            sim.step(10)
+            etas.append(sim.eta.copy())
+        runs[solver] = np.array(etas), cost
+    np.testing.assert_allclose(runs["rti_compiled"][0], runs["rti"][0], rtol=0, atol=1e-3)
+    assert runs["rti_compiled"][1] == pytest.approx(runs["rti"][1], rel=1e-3)
