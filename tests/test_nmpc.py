@@ -380,7 +380,8 @@ def test_compiled_rti_reproduces_rti_on_a_nonlinear_model():
     """The compiled, condensed RTI (DAQP) takes the same Gauss-Newton step as the RTI on OSQP
     (eps 1e-10, polished) on a nonlinear model with input, rate, soft-state bounds and an obstacle,
     three steps from the same iterates: the QP is the same, so the steps
-    agree to OSQP's tolerance (bound 1e-6 of the iterate's scale; measured 1e-9 to 4e-8)."""
+    agree to OSQP's tolerance (bound 1e-6 of the iterate's scale; measured without the
+    obstacle: 1e-10 to 4e-8)."""
     x, u, p = ca.SX.sym("x", 3), ca.SX.sym("u", 2), ca.SX.sym("p", 2)
     f = ca.vertcat(x[1], -ca.sin(x[0]) - 0.3 * x[1] * ca.fabs(x[1]) + u[0] + p[0], -x[2] + u[1] * x[0] + p[1])
     F = ca.Function("F", [x, u, p], [x + 0.1 * f])
@@ -403,7 +404,7 @@ def test_compiled_rti_reproduces_rti_on_a_nonlinear_model():
 
 def test_compiled_rti_closed_loop_matches_rti_on_lauv():
     """lauv_nmpc (RTI) flying the heading and depth step for 3 s, on OSQP and on the compiled,
-    condensed QP: the same trajectory to OSQP's default tolerance (1e-5: measured ~1e-6 m; bound
+    condensed QP: the same trajectory to OSQP's default tolerance (eps 1e-5; bound
     1e-3 m and 1e-3 rad) and the same closed-loop cost to 0.1 %."""
     runs = {}
     for solver in ("rti", "rti_compiled"):
