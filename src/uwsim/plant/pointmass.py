@@ -166,6 +166,13 @@ class PointMassSimulator:
         return float(self.model.opt.timestep)
 
     @property
+    def compute_paths(self) -> dict[str, str | None]:
+        """As :attr:`uwsim.Simulator.compute_paths`: the kinematics and the flow run in Python
+        (RK4 of x' = u + v_c here), with the reason."""
+        reason = "the point-mass kinematics are integrated in Python (no water callback, no actuators)"
+        return {"water": "python", "water_reason": reason, "actuators": "python", "actuators_reason": reason}
+
+    @property
     def time(self) -> float:
         return float(self.data.time)
 
