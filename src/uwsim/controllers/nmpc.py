@@ -9,8 +9,9 @@
          lo - s <= x_k[i] <= hi + s                               (soft state bounds),
          d_j(p_k - c_jk) + o_jk >= r_j + m_jk                     (obstacles, soft),
          |p_N - goal|^2 <= tol^2 + o_goal,  T_min <= T <= T_max   (minimum time),
+         |T - T_prev| <= dT_max,  + w_dT (T - T_prev)^2 in the cost  (minimum time: T's rate),
 
-with the decision vector ``w = [x_0..x_N, u_0..u_{N-1}, s, o, (T)]`` and every
+with the decision vector ``w = [x_0..x_N, u_0..u_{N-1}, s, o, (T / T_ref)]`` and every
 per-step quantity (measured state, reference, input target, last input, model
 parameters such as the current estimate, obstacle predictions c_jk at the
 shooting nodes and their radii, goal) in one parameter vector, so a step is
@@ -37,7 +38,14 @@ Solvers (``solver``):
   copies v_k = u_{k-1} as extra states; CasADi's structure detection then finds the N + 1
   stages. Not for the minimum-time mode (its T is shared by all stages). No wall-time limit.
 
-Warm start: the previous solution shifted one interval. :class:`NMPCController`
+Minimum time is posed on a fixed number of nodes in normalized time tau = t / T (h = T / N),
+with the decision T / T_ref (order one; T_ref = T_max). The cost is linear in T, so a
+Gauss-Newton Hessian (which holds only the cost's curvature) has none in T, and each QP would
+throw T to a bound; the proximal term w_dT (T - T_prev)^2 about the warm start's T_prev gives T
+curvature (it vanishes as the iterates settle) and dT_max bounds its change per step.
+
+Warm start: the previous solution shifted one interval (minimum time: in normalized time,
+:mod:`uwsim.controllers.time_grid`). :class:`NMPCController`
 wraps the problem with the prediction model (:mod:`uwsim.dynamics.prediction`), the
 reference source, the disturbance estimator, the obstacle predictions of
 ``ControlContext.ship_positions`` and the fallback (shifted plan, then PID).
@@ -70,6 +78,7 @@ from .base import ControlContext, ControllerInfo
 from .estimator import DisturbanceEstimator
 from .fallback import Fallback
 from .static_obstacles import fill_slots, footprints_at_depth
+from .time_grid import min_time_positions, resample_rows
 from .mpc_common import (
     LaggedOutputs,
     MPCSettings,
@@ -171,7 +180,8 @@ class NMPCProblem:
         soft: (state index, lo, hi) soft bounds; slack weights ``slack_l2``, ``slack_l1``.
         n_obs: obstacle slots (positions given per step); ``obstacle_l2``/``_l1`` their weights.
         position_index: indices of the horizontal position in x for obstacles and the goal.
-        min_time: None, or dict(T_min, T_max, weight): free final time, goal constraint.
+        min_time: None, or dict(T_min, T_max, weight, and optionally rate_weight w_dT (per s^2),
+            dT_max (s per step)): free final time, goal constraint.
         solver: "ipopt", "sqp", "rti" or "fatrop"; ``options`` merged into the solver's options.
         h: the node spacing (s) of a fixed-time ``F`` for the obstacles' inter-node margin
             (None: distances imposed at the nodes only); with ``min_time`` it is T / N.
@@ -224,8 +234,17 @@ class NMPCProblem:
         U = w[i:i + N * nu]; i += N * nu
         S = w[i:i + N * ns]; i += N * ns
         O = w[i:i + N * no + self.n_goal_slack]; i += N * no + self.n_goal_slack
-        T = w[i:i + (1 if self.min_time else 0)]
+        T = w[i:i + (1 if self.min_time else 0)]  # T / T_ref
         return X, U, S, O, T
+
+    @property
+    def T_ref(self) -> float:
+        """The final time's scale (s): the decision is T / T_ref."""
+        return float(self.min_time["T_max"])
+
+    def final_time(self, w) -> float:
+        """T (s) of a decision vector in minimum-time mode."""
+        return float(w[-1]) * self.T_ref
 
     def _build(self, F, w2, w1, w2o, w1o, options):
         nx, nu, N, ns, no = self.nx, self.nu, self.N, self.ns, self.n_obs
@@ -236,7 +255,7 @@ class NMPCProblem:
         n_uref = nu * (N if self.node_parameters else 1)
         names = [("x0", nx), ("x_ref", nx), ("u_ref", n_uref), ("u_prev", nu), ("p", n_p),
                  ("obs", N * no * 2), ("obs_r", no), ("obs_on", no), ("obs_step", N * no), ("obs_half", no * 2),
-                 ("goal", 2), ("goal_tol", 1)]
+                 ("goal", 2), ("goal_tol", 1), ("T_prev", 1)]
         self.p_slices, i = {}, 0
         for name, size in names:
             self.p_slices[name] = slice(i, i + size)
@@ -257,7 +276,7 @@ class NMPCProblem:
         ubw[iu:iu + N * nu] = np.tile(self.u_max / self.u_scale, N)
         lbw[iu + N * nu:iu + N * nu + N * ns + N * no + self.n_goal_slack] = 0.0
         if self.min_time:
-            lbw[-1], ubw[-1] = self.min_time["T_min"], self.min_time["T_max"]
+            lbw[-1], ubw[-1] = self.min_time["T_min"] / self.T_ref, 1.0
         self.lbw, self.ubw = lbw, ubw
         self.n_w = n_w
         self._cost_fn = ca.Function("cost", [w, par], [J])
@@ -287,7 +306,7 @@ class NMPCProblem:
         U = ca.diag(ca.DM(self.u_scale)) @ Us
         S = ca.reshape(Sf, ns, N) if ns else None
         O = ca.reshape(Of[:N * no], no, N) if no else None
-        T = Tf[0] if self.min_time else None
+        T = Tf[0] * self.T_ref if self.min_time else None
         h = T / N if self.min_time else None
         if u_before is None:
             u_before = [P_["u_prev"]] + [U[:, k - 1] for k in range(1, N)]
@@ -308,7 +327,7 @@ class NMPCProblem:
         if no or self.min_time:
             J += w2o * ca.sumsqr(Of) + w1o * ca.sum1(Of)
         if self.min_time:
-            J += self.min_time["weight"] * T
+            J += self.min_time["weight"] * T + self.min_time.get("rate_weight", 0.0) * (T - P_["T_prev"]) ** 2
         rows = []
 
         def add(stage, expr, lb, ub, dynamics=False):
@@ -344,6 +363,9 @@ class NMPCProblem:
         if self.min_time:
             d = X[pi, N] - P_["goal"]
             add(N, ca.sqrt(ca.dot(d, d) + 1e-4) - Of[-1] - P_["goal_tol"], -math.inf, 0.0)
+            dT = self.min_time.get("dT_max")
+            if dT is not None:
+                add(N, T - P_["T_prev"], -dT, dT)
         return J, rows
 
     def inter_node_margin(self, x_k, ship_step, h=None):
@@ -542,12 +564,13 @@ class NMPCProblem:
 
     # ------------------------------------------------------------- helpers
     def parameters(self, x0, x_ref, u_ref, u_prev, p, obstacles=None, radii=None, active=None,
-                   goal=(0.0, 0.0), goal_tol=1.0, ship_steps=None, half_sizes=None) -> np.ndarray:
+                   goal=(0.0, 0.0), goal_tol=1.0, ship_steps=None, half_sizes=None, T_prev=0.0) -> np.ndarray:
         """Pack one step's parameters. obstacles: (N, n_obs, 2) NED [north, east] at the nodes
         k = 1..N; radii (n_obs) the distances to keep; active (n_obs) 1/0 (default: all given);
         ship_steps (N, n_obs): each ship's travel over half a node spacing around node k, for
         :meth:`inter_node_margin` (default 0: ships standing still); half_sizes (n_obs, 2) the
-        rectangles' half sizes b_j (default 0: round obstacles)."""
+        rectangles' half sizes b_j (default 0: round obstacles); T_prev (s) the warm start's final
+        time (minimum time: the centre of T's proximal term and rate bound)."""
         par = np.zeros(self.n_par)
         ps = self.p_slices
         par[ps["x0"]], par[ps["x_ref"]] = x0, x_ref
@@ -563,6 +586,7 @@ class NMPCProblem:
             par[ps["obs_half"]] = 0.0 if half_sizes is None else np.asarray(half_sizes, float).reshape(-1)
         par[ps["goal"]] = goal
         par[ps["goal_tol"]] = goal_tol
+        par[ps["T_prev"]] = T_prev
         return par
 
     def initial_guess(self, x0, u0, T=None) -> np.ndarray:
@@ -571,38 +595,46 @@ class NMPCProblem:
         X[:] = np.tile(x0, self.N + 1)
         U[:] = np.tile(np.asarray(u0, float) / self.u_scale, self.N)
         if self.min_time:
-            Tv[:] = T if T is not None else self.min_time["T_max"]
+            Tv[:] = (T if T is not None else self.min_time["T_max"]) / self.T_ref
         return w
 
     def shift(self, w: np.ndarray, fraction: float = 1.0) -> np.ndarray:
         """The solution moved forward by ``fraction`` of an interval (the control period over
-        the node spacing): nodes and inputs linearly interpolated, the last ones held."""
+        the node spacing): nodes and inputs linearly interpolated, the last ones held. In
+        minimum-time mode (with ``dt``) the shift is in normalized time instead: T becomes
+        T - dt (within its bounds) and node k the old plan at dt + k (T - dt) / N
+        (:func:`uwsim.controllers.time_grid.min_time_positions`)."""
         nx, nu, N = self.nx, self.nu, self.N
         w = w.copy()
         X, U, S, O, T = self._split(w)
-
-        def move(M):  # rows are nodes
-            n = M.shape[0]
-            s = np.arange(n) + fraction
-            i0 = np.minimum(np.floor(s).astype(int), n - 1)
-            i1 = np.minimum(i0 + 1, n - 1)
-            a = np.clip(s - np.floor(s), 0.0, 1.0)[:, None]
-            a[i0 == n - 1] = 0.0
-            M[:] = (1 - a) * M[i0] + a * M[i1]
-
-        move(X.reshape(N + 1, nx))
-        move(U.reshape(N, nu))
+        if self.min_time and self.dt is not None:
+            T_old = float(np.clip(T[0], self.lbw[-1], self.ubw[-1])) * self.T_ref
+            node_pos = min_time_positions(T_old, self.dt, np.arange(N + 1), N)
+            T[:] = np.clip(T_old - self.dt, self.min_time["T_min"], self.min_time["T_max"]) / self.T_ref
+        else:
+            node_pos = np.arange(N + 1) + fraction
+        X.reshape(N + 1, nx)[:] = resample_rows(X.reshape(N + 1, nx), node_pos)
+        U.reshape(N, nu)[:] = resample_rows(U.reshape(N, nu), node_pos[:N])
         for block, size in ((S, self.ns), (O[:N * self.n_obs], self.n_obs)):
             if size:
-                move(block.reshape(N, size))
-        if self.min_time and self.dt is not None:
-            T[:] = np.clip(T - self.dt, self.min_time["T_min"], self.min_time["T_max"])
+                block.reshape(N, size)[:] = resample_rows(block.reshape(N, size), node_pos[:N])
+        return w
+
+    def retimed(self, X: np.ndarray, U: np.ndarray, positions: np.ndarray, T: float | None = None) -> np.ndarray:
+        """A warm start for this problem from another grid's states X (n + 1, nx) and inputs U
+        (n, nu, unscaled) sampled at fractional node ``positions`` (N + 1) of that grid; slacks zero
+        but the goal's (minimum time: the distance of the last node beyond the goal tolerance is
+        left to the solver), T (s) the final time in minimum-time mode."""
+        w = self.initial_guess(X[0], U[0], T)
+        Xw, Uw, _, _, _ = self._split(w)
+        Xw[:] = resample_rows(X, positions).reshape(-1)
+        Uw[:] = (resample_rows(U, positions[:self.N]) / self.u_scale).reshape(-1)
         return w
 
     def unpack(self, w):
         X, U, S, O, T = self._split(w)
         return (X.reshape(self.N + 1, self.nx), U.reshape(self.N, self.nu) * self.u_scale,
-                float(T[0]) if self.min_time else math.nan,
+                float(T[0]) * self.T_ref if self.min_time else math.nan,
                 float(S.max()) if S.size else 0.0, float(O.max()) if O.size else 0.0)
 
     # --------------------------------------------------------------- solve
@@ -732,7 +764,15 @@ class MinTimeSettings:
     The terminal goal constraint is soft: while the goal is farther than the horizon can
     reach, T sits at T_max and the slack's penalty pulls the vehicle towards the goal; once
     it is within reach, T shrinks. Keep T_max / (N rk4_substeps) well inside RK4's
-    stability limit for the vehicle's fastest mode (ODIN's roll: 3.5 rad/s, so < 0.8 s)."""
+    stability limit for the vehicle's fastest mode (ODIN's roll: 3.5 rad/s, so < 0.8 s).
+
+    Robustness of the Gauss-Newton solvers ("sqp", "rti"): ``rate_weight`` w_dT (per s^2) gives T
+    curvature in the QP (the module docstring) and ``dT_max`` (s) bounds T's change per control
+    step. ``reach`` (m): while the goal is farther than this, the controller tracks the reference
+    (the course to the goal) on the fixed-spacing problem, and the minimum-time problem starts from
+    that tracking plan retimed (a feasible guess whose final node is near the goal once
+    ``reach`` is about the tracking horizon's length, cruise speed x N x prediction_dt); None:
+    minimum time throughout."""
 
     T_min: Annotated[float, Positive()] = 0.5
     T_max: Annotated[float, Positive()] = 6.0
@@ -741,6 +781,9 @@ class MinTimeSettings:
     goal: Annotated[tuple, Vec(2)] | None = None
     goal_tolerance: Annotated[float, Positive()] = 0.5
     hold_radius: Annotated[float, Positive()] = 1.0
+    rate_weight: Annotated[float, NonNegative()] = 0.0
+    dT_max: Annotated[float, Positive()] | None = None
+    reach: Annotated[float, Positive()] | None = None
 
     def __post_init__(self):
         if self.T_min > self.T_max:
@@ -835,7 +878,8 @@ class NMPCController:
         mt = None
         if min_time:
             m = s.min_time
-            mt = {"T_min": m.T_min, "T_max": m.T_max, "weight": m.weight}
+            mt = {"T_min": m.T_min, "T_max": m.T_max, "weight": m.weight, "rate_weight": m.rate_weight,
+                  "dT_max": m.dT_max}
         Q = self.Q.copy()
         P = self.P.copy()
         if min_time:  # position is the goal constraint's business, not the tracking cost's
@@ -882,6 +926,7 @@ class NMPCController:
         self.u_prev = np.zeros(self.input_map.n_u)
         self.outputs = LaggedOutputs(self.model, self.dt, context.actuator_outputs)
         self._w = {"tracking": None, "min_time": None}
+        self._mode = None
         self._holding = False
         self._F_rollout = {}
 
@@ -938,6 +983,25 @@ class NMPCController:
                 return problem.initial_guess(x, self.u_prev)
             X[k + 1] = xk
         return w
+
+    def _switched_warm_start(self, mode: str):
+        """On a switch between the tracking phase and the minimum-time phase: the other phase's last
+        plan retimed onto this phase's grid (in the previous step's time; the next shift moves it
+        on), or None (a cold start) where there is none. Into minimum time, T is the tracking
+        horizon N h within [T_min, T_max]; into tracking, the nodes sit h apart."""
+        other = "tracking" if mode == "min_time" else "min_time"
+        w = self._w[other]
+        if w is None:
+            return None
+        src = self.tracking if other == "tracking" else self.min_time
+        dst = self.min_time if mode == "min_time" else self.tracking
+        X, U, T_src, _, _ = src.unpack(w)
+        h_src = self.h if other == "tracking" else T_src / src.N
+        if mode == "min_time":
+            m = self.settings.min_time
+            T = float(np.clip(src.N * h_src, m.T_min, m.T_max))
+            return dst.retimed(X, U, np.arange(dst.N + 1) * (T / dst.N) / h_src, T)
+        return dst.retimed(X, U, np.arange(dst.N + 1) * self.h / h_src)
 
     def _obstacles(self, t: float, h: float, problem: NMPCProblem, x):
         """Ship centres predicted at the shooting nodes (N, n_obs, 2), radii, on/off flags,
@@ -1009,7 +1073,7 @@ class NMPCController:
             if self._holding:
                 x_ref_v[:2] = goal
                 x_ref_v[6:] = 0.0
-            else:
+            elif s.min_time.reach is None or np.linalg.norm(x_v[:2] - goal) <= s.min_time.reach:
                 mode = "min_time"
         problem = self.min_time if mode == "min_time" else self.tracking
         u_ss = (np.clip(self.model.steady_input(x_ref_v, p), self.u_min, self.u_max)
@@ -1017,15 +1081,18 @@ class NMPCController:
         a = self.outputs.now()
         x = self.model.augment(x_v, a)
         x_ref = self.model.augment(x_ref_v, u_ss[self.model.lagged])
+        if self._mode is not None and self._mode != mode:
+            self._w[mode] = self._switched_warm_start(mode)
+        self._mode = mode
         w_prev = self._w[mode]
         if w_prev is None:
             w0 = self._cold_start(problem, x, x_ref, p, mode)
         else:
-            spacing = w_prev[-1] / problem.N if mode == "min_time" else self.h
+            spacing = problem.final_time(w_prev) / problem.N if mode == "min_time" else self.h
             w0 = problem.shift(w_prev, self.dt / spacing)
             X0 = w0[:problem.nx]
             X0[:] = x  # the measured state is the first node (exactly so for the RTI)
-        T_guess = w0[-1] if mode == "min_time" else problem.N * self.h
+        T_guess = problem.final_time(w0) if mode == "min_time" else problem.N * self.h
         obs, radii, active, ship_steps, half = self._obstacles(t, T_guess / problem.N, problem, x)
         p_model, u_target = p, u_ss
         if s.forecast:  # the current along the horizon, and the inputs that hold the reference in it
@@ -1033,7 +1100,7 @@ class NMPCController:
             u_target = np.array([np.clip(self.model.steady_input(x_ref_v, pk), self.u_min, self.u_max)
                                  if s.steady_input_target else u_ss for pk in p_model])
         par = problem.parameters(x, x_ref, u_target, self.u_prev, p_model, obs, radii, active, goal,
-                                 s.min_time.goal_tolerance, ship_steps, half)
+                                 s.min_time.goal_tolerance, ship_steps, half, T_prev=T_guess)
         sol = problem.solve(par, w0)
         over_time = s.fallback.max_solve_time > 0 and sol.solve_time > s.fallback.max_solve_time
         if self.fail_next > 0:

@@ -1,0 +1,54 @@
+"""Warm starts on the NMPC's time grids: node trajectories resampled at new node times.
+
+A multiple-shooting solution holds the states at node times t_k (k = 0..N) and inputs held over
+the intervals [t_k, t_{k+1}). With a fixed spacing h, t_k = k h; in minimum-time mode the grid is
+the normalized time tau_k = k / N scaled by the free final time T, t_k = T tau_k. Moving to the
+next control step (dt later) or switching between the fixed-spacing tracking phase and the
+minimum-time phase asks for the trajectory at new node times t'_k; this module interpolates it
+linearly between the old nodes (inputs: at the interval that holds t'_k), holding the last node
+beyond the old horizon.
+
+The minimum-time shift (:func:`min_time_positions`) is consistent in normalized time: after dt the
+remaining horizon is T' = T - dt, and node k of the new grid sits at t'_k = dt + k T' / N of the old
+time, so the new last node is the old last node (the goal it reached is still reached) and the new
+first node is the old plan at dt.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def fractional_positions(t_new: np.ndarray, spacing: float) -> np.ndarray:
+    """Fractional node indices of times ``t_new`` on a grid of constant ``spacing`` (s)."""
+    if not spacing > 0.0:
+        raise ValueError(f"node spacing must be positive, got {spacing!r}")
+    return np.asarray(t_new, float) / spacing
+
+
+def min_time_positions(T: float, dt: float, k: np.ndarray, N: int) -> np.ndarray:
+    """Fractional old-node indices s_k = (dt + k (T - dt) / N) N / T of the new nodes ``k`` after a
+    shift by ``dt`` of a minimum-time grid with final time ``T`` over N intervals (module docstring)."""
+    if not T > 0.0:
+        raise ValueError(f"final time must be positive, got {T!r}")
+    T_new = max(T - dt, 0.0)
+    return (dt + np.asarray(k, float) * T_new / N) * N / T
+
+
+def resample_rows(M: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    """Rows of ``M`` (one per node) linearly interpolated at fractional row ``positions``, the first
+    and last rows held outside [0, n - 1]."""
+    n = M.shape[0]
+    s = np.clip(np.asarray(positions, float), 0.0, n - 1)
+    i0 = np.minimum(np.floor(s).astype(int), n - 1)
+    i1 = np.minimum(i0 + 1, n - 1)
+    a = (s - i0)[:, None]
+    return (1.0 - a) * M[i0] + a * M[i1]
+
+
+def resample_inputs(U: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    """Piecewise-constant inputs (one row per interval) at fractional interval ``positions``: the
+    interval that holds each position (the last one beyond the horizon)."""
+    n = U.shape[0]
+    i = np.clip(np.floor(np.asarray(positions, float) + 1e-9).astype(int), 0, n - 1)
+    return U[i]
