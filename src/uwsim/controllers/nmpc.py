@@ -819,6 +819,7 @@ class NMPCSettings(MPCSettings):
     solver: Literal["ipopt", "sqp", "rti", "fatrop"] = "ipopt"
     qpsol: Literal["osqp", "qrqp"] = "osqp"
     sqp_iterations: Annotated[int, Positive()] = 1  # Gauss-Newton QPs per step ("sqp" and "rti")
+    osqp_max_iter: Annotated[int, Positive()] = 1000  # the RTI's OSQP iteration limit per QP
     ipopt_max_iter: Annotated[int, Positive()] = 100  # iteration limit of the interior-point solvers ("ipopt" and "fatrop")
     ipopt_tol: Annotated[float, Positive()] = 1e-6  # their convergence tolerance
     rk4_substeps: Annotated[int, Positive()] = 1
@@ -869,7 +870,7 @@ class NMPCController:
             # FATROP has no wall-time limit: a late solve is caught by the controller's
             # fallback.max_solve_time check after it returns
             return {"fatrop": {"max_iter": s.ipopt_max_iter, "tolerance": s.ipopt_tol}}
-        return {"iterations": s.sqp_iterations}
+        return {"iterations": s.sqp_iterations, "osqp": {"max_iter": s.osqp_max_iter}}
 
     def _problem(self, min_time: bool):
         s, nu = self.settings, self.input_map.n_u
@@ -987,11 +988,11 @@ class NMPCController:
     def _switched_warm_start(self, mode: str):
         """On a switch between the tracking phase and the minimum-time phase: the other phase's last
         plan retimed onto this phase's grid (in the previous step's time; the next shift moves it
-        on), or None (a cold start) where there is none. Into minimum time, T is the tracking
+        on), or None (a cold start) where there is none or the vehicle now holds the goal. Into minimum time, T is the tracking
         horizon N h within [T_min, T_max]; into tracking, the nodes sit h apart."""
         other = "tracking" if mode == "min_time" else "min_time"
         w = self._w[other]
-        if w is None:
+        if w is None or self._holding:  # a plan to rest at the goal looks nothing like one to reach it
             return None
         src = self.tracking if other == "tracking" else self.min_time
         dst = self.min_time if mode == "min_time" else self.tracking
@@ -1068,10 +1069,11 @@ class NMPCController:
         goal = np.zeros(2)
         if s.mode == "min_time":
             goal, last = self._goal()
-            if last and np.linalg.norm(x_v[:2] - goal) <= s.min_time.hold_radius:
+            if last and not self._holding and np.linalg.norm(x_v[:2] - goal) <= s.min_time.hold_radius:
                 self._holding = True
-            if self._holding:
-                x_ref_v[:2] = goal
+            if self._holding:  # at rest at the goal on the heading it has (a line-of-sight heading
+                x_ref_v[:2] = goal  # to the goal turns about wildly next to it)
+                x_ref_v[5] = x_v[5]
                 x_ref_v[6:] = 0.0
             elif s.min_time.reach is None or np.linalg.norm(x_v[:2] - goal) <= s.min_time.reach:
                 mode = "min_time"
@@ -1090,8 +1092,10 @@ class NMPCController:
         else:
             spacing = problem.final_time(w_prev) / problem.N if mode == "min_time" else self.h
             w0 = problem.shift(w_prev, self.dt / spacing)
-            X0 = w0[:problem.nx]
-            X0[:] = x  # the measured state is the first node (exactly so for the RTI)
+            X = w0[:(problem.N + 1) * problem.nx].reshape(problem.N + 1, problem.nx)
+            # the measured Euler angles wrap at +-pi: move the plan's by the same turns
+            X[:, 3:6] += 2 * np.pi * np.round((x[3:6] - X[0, 3:6]) / (2 * np.pi))
+            X[0] = x  # the measured state is the first node (exactly so for the RTI)
         T_guess = problem.final_time(w0) if mode == "min_time" else problem.N * self.h
         obs, radii, active, ship_steps, half = self._obstacles(t, T_guess / problem.N, problem, x)
         p_model, u_target = p, u_ss
