@@ -690,6 +690,11 @@ class NMPCProblem:
             ok = ok and finite and self._gap(gv) < self.max_gap
             if not ok and status == "Maximum_Iterations_Exceeded" and finite:
                 status = f"diverging iterate (gap {self._gap(gv):.2g})"
+            # qrqp's steps can leave the variable bounds (T above T_max, or below zero); the
+            # variables are scaled to order one, so 1e-3 is a violation, not round-off
+            outside = float(np.max(np.r_[self.lbw - w, w - self.ubw], initial=0.0)) if finite else 0.0
+            if ok and outside > 1e-3:
+                ok, status = False, f"iterate outside its bounds by {outside:.2g}"
         else:
             ok = bool(stats.get("success", False)) or status == "Solved_To_Acceptable_Level"
             if status == "Maximum_Iterations_Exceeded":
