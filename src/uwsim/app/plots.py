@@ -1,12 +1,15 @@
 """PNG plots of a run (matplotlib, headless), one unit per axis, angles wrapped, in degrees.
 
 - ``path.png``: top-down path (east right, north up, equal scales) with the waypoints and
-  their acceptance circles, obstacles, ship lanes and ships at a few times;
-- ``states.png``: each controlled state against its reference (position against the
-  current waypoint or the set-point, depth, speed, roll, pitch and heading);
-- ``actuators.png``: each actuator's command against its output, with its limits;
+  their acceptance circles, obstacles, ship lanes and the ships' hulls at a few times;
+- ``states.png``: each controlled state against the reference the controller recorded
+  (position, depth, surge, roll, pitch, heading; a torpedo's position against the current
+  waypoint, since it steers a course to it); without records, the set-point or waypoints;
+- ``actuators.png``: each actuator's command against its output, with its limits and the
+  scenario's faults;
 - ``commands.png``: body velocity and applied wrench, one component per axis;
-- ``errors.png``: distance to the current waypoint, heading error, solver time and, with
+- ``errors.png``: distance to the current waypoint, heading error (against the controller's
+  heading reference: a holonomic vehicle's waypoint heading, a torpedo's line of sight), solver time and, with
   ships, the clearance to each against the controller's required clearance.
 
 The actuator and controller series come from the run's ``run.mcap`` (closed before the
@@ -50,6 +53,11 @@ class _Series:
         self.target_index = _current_targets(self.eta[:, :3], targets)
         self.settings = _controller_settings(scenario)
         self.actuators = _read_mcap(mcap_path) if mcap_path.is_file() else None
+        a = self.actuators
+        held = _held(self.t, a["t_ctrl"], a["reference"]) if a is not None else None
+        self.reference_eta = None if held is None else held[:, :6]  # (K, 6) the controller's, NED m, rad
+        self.reference_surge = None if held is None or np.isnan(held[:, 6]).all() else held[:, 6]
+        self.faults = {f.actuator: f.time for f in scenario.faults} if scenario is not None else {}
         self.ships = []
         if scenario is not None:
             from .world import ship_from_obstacle
@@ -90,7 +98,8 @@ def _read_mcap(path: Path) -> dict | None:
     """Actuator commands and outputs, solver times and statuses over time, from run.mcap."""
     from mcap.reader import make_reader
 
-    out = {"t": [], "command": [], "actual": [], "names": (), "t_ctrl": [], "solve_ms": [], "status": []}
+    out = {"t": [], "command": [], "actual": [], "names": (), "t_ctrl": [], "solve_ms": [], "status": [],
+           "reference": []}
     try:
         with open(path, "rb") as f:
             for _, channel, msg in make_reader(f).iter_messages(topics=["/uwsim/actuators", "/uwsim/controller"]):
@@ -104,9 +113,33 @@ def _read_mcap(path: Path) -> dict | None:
                     out["t_ctrl"].append(data.get("t", msg.log_time * 1e-9))
                     out["solve_ms"].append(1e3 * (data["solve_time"] or 0.0))
                     out["status"].append(data["status"])
+                    out["reference"].append(_recorded_reference(data.get("extra") or {}))
     except Exception:  # an unreadable record: the other plots still get drawn
         return None
     return out
+
+
+def _recorded_reference(extra: dict) -> list | None:
+    """The controller's reference of one step as [eta (6), surge (m/s) or nan], or None.
+
+    PID and MPC controllers record their 12-state reference (``extra.reference``), plan
+    playback its pose (``extra.reference_eta``); open loop and the point mass record none.
+    """
+    ref = extra.get("reference")
+    if isinstance(ref, list) and len(ref) == 12:
+        return [float(v) for v in ref[:7]]
+    ref = extra.get("reference_eta")
+    if isinstance(ref, list) and len(ref) == 6:
+        return [float(v) for v in ref] + [math.nan]
+    return None
+
+
+def _held(t_rows: np.ndarray, t_steps: list, values: list) -> np.ndarray | None:
+    """Per-step values (None where a step has none) held from each step to the next, at t_rows."""
+    if not values or any(v is None for v in values):
+        return None
+    k = np.clip(np.searchsorted(np.asarray(t_steps), t_rows + 1e-9, side="right") - 1, 0, len(values) - 1)
+    return np.asarray(values, dtype=float)[k]
 
 
 # ----------------------------------------------------------------- plots
@@ -139,10 +172,12 @@ def _path_plot(run: _Series, path: Path) -> Path:
                                             2 * o.size[1], 2 * o.size[0], color="0.5", alpha=0.5))
     for j, ship in enumerate(run.ships):
         ax.plot(ship.path_ne[:, 1], ship.path_ne[:, 0], ":", color="C3", label="ship lane" if j == 0 else None)
-        for t in np.linspace(run.t[0], run.t[-1], 4):
-            p_n, _ = ship.pose_at(t)
-            ax.plot(p_n[1], p_n[0], "s", color="C3", alpha=0.4)
-            ax.annotate(f"{t:.0f} s", (p_n[1], p_n[0]), fontsize=7, color="C3")
+        for k, t in enumerate(np.linspace(run.t[0], run.t[-1], 4)):
+            p_n, psi = ship.pose_at(t)
+            ax.add_patch(mpatches.Polygon(ship_outline_en(ship, p_n, psi), closed=True, color="C3", alpha=0.35,
+                                          label="ship hull at the times marked" if j == k == 0 else None))
+            ax.annotate(f"{t:.0f} s", (p_n[1], p_n[0]), textcoords="offset points", xytext=(0, 3 + 2 * ship.beam),
+                        fontsize=7, color="C3", ha="center")
     ax.set_xlabel("east y (m)")
     ax.set_ylabel("north x (m)")
     ax.set_aspect("equal", adjustable="datalim")
@@ -151,46 +186,67 @@ def _path_plot(run: _Series, path: Path) -> Path:
     return _save(fig, path)
 
 
-def _reference_position(run: _Series) -> np.ndarray | None:
-    """(K, 3) NED reference position over time: the set-point, else the current waypoint."""
+def ship_outline_en(ship, p_n, psi: float) -> np.ndarray:
+    """(5, 2) east-north corners of a ship's hull seen from above: a box of its length and beam
+    with a pointed bow, at position p_n (NED, m) and heading psi (rad)."""
+    half_l, half_b = ship.length / 2, ship.beam / 2
+    bow = half_l - min(half_b, half_l / 3)
+    body = np.array([[-half_l, -half_b], [bow, -half_b], [half_l, 0.0], [bow, half_b], [-half_l, half_b]])  # fwd, stbd
+    c, s = math.cos(psi), math.sin(psi)
+    north = p_n[0] + c * body[:, 0] - s * body[:, 1]
+    east = p_n[1] + s * body[:, 0] + c * body[:, 1]
+    return np.column_stack([east, north])
+
+
+def _reference_position(run: _Series) -> tuple[np.ndarray | None, str]:
+    """(K, 3) NED reference position over time and its legend label.
+
+    The controller's recorded reference where it steers the position; where it steers a course
+    (LAUV: its north and east are the vehicle's own), the current waypoint; without records,
+    the set-point or the current waypoint.
+    """
+    waypoints = np.array([run.targets[k].position_n for k in run.target_index]) if run.targets else None
+    ref = run.reference_eta
+    if ref is not None and not _mirrors_state(run, ref[:, :2], run.eta[:, :2]):
+        return ref[:, :3], "reference"
+    if ref is not None and waypoints is not None:
+        return np.column_stack([waypoints[:, :2], ref[:, 2]]), "current waypoint (course steered to it)"
     if _setting(run.settings, "follow_targets") is False and _setting(run.settings, "position") is not None:
-        return np.tile(np.array(_setting(run.settings, "position"), dtype=float), (len(run.t), 1))
-    if run.targets:
-        return np.array([run.targets[k].position_n for k in run.target_index])
-    return None
+        return np.tile(np.array(_setting(run.settings, "position"), dtype=float), (len(run.t), 1)), "set-point"
+    return waypoints, "current waypoint"
+
+
+def _mirrors_state(run: _Series, ref: np.ndarray, state: np.ndarray) -> bool:
+    """Whether a recorded reference is the measured state itself (not steered) at nearly every
+    control step (the last record's state may come after its step)."""
+    rows = np.clip(np.searchsorted(run.t, np.asarray(run.actuators["t_ctrl"]) - 1e-9), 0, len(run.t) - 1)
+    same = np.all(np.abs(ref[rows] - state[rows]) <= 1e-6, axis=1)
+    return bool(np.mean(same) >= 0.9)
 
 
 def _states_plot(run: _Series, path: Path) -> Path:
-    fig, axes = _figure(4, 2, "controlled states (solid) and references (dashed)", sharex=True)
-    ref = _reference_position(run)
-    depth = _setting(run.settings, "depth")
+    fig, axes = _figure(4, 2, "controlled states (solid) and the controller's references (dashed)", sharex=True)
+    ref, ref_label = _reference_position(run)
     for i, (label, ax) in enumerate(zip(["north x (m)", "east y (m)", "depth z (m)"], axes[:3, 0])):
         ax.plot(run.t, run.eta[:, i])
-        if i == 2 and depth is not None:
-            ax.axhline(depth, color="k", ls="--", lw=1, label="depth set-point")
-        elif ref is not None:
-            ax.plot(run.t, ref[:, i], "k--", lw=1, label="reference")
+        values = run.eta[:, i]
+        if ref is not None:
+            ax.plot(run.t, ref[:, i], "k--", lw=1, label=ref_label if i < 2 else "depth reference")
+            values = np.concatenate([values, ref[:, i]])
         ax.set_ylabel(label)
-        _pad_flat_axis(ax, run.eta[:, i], 0.5)
+        _pad_flat_axis(ax, values, 0.5)
     axes[2, 0].invert_yaxis()
-    speed = np.linalg.norm(run.nu[:, :3], axis=1)
-    axes[3, 0].plot(run.t, run.nu[:, 0], label="surge u")
-    axes[3, 0].plot(run.t, speed, alpha=0.6, label="|v|")
-    if _setting(run.settings, "speed") is not None:
-        axes[3, 0].axhline(_setting(run.settings, "speed"), color="k", ls="--", lw=1, label="speed set-point")
-    axes[3, 0].set_ylabel("speed (m/s)")
-    heading_ref = _heading_reference(run)
-    euler_ref = _setting(run.settings, "euler_deg")
+    _speed_panel(run, axes[3, 0])
+    euler_ref = _euler_reference(run)
     for i, (label, ax) in enumerate(zip(["roll (deg)", "pitch (deg)", "heading (deg)"], axes[:3, 1])):
-        ax.plot(run.t, np.degrees(wrap_angle(run.eta[:, 3 + i])), ".", ms=1.5)
-        if i == 2 and heading_ref is not None:
-            ax.plot(run.t, np.degrees(wrap_angle(heading_ref)), "k.", ms=1, label="heading reference")
-        elif i < 2 and euler_ref is not None:
-            ax.axhline(euler_ref[i], color="k", ls="--", lw=1, label="set-point")
+        state = np.degrees(wrap_angle(run.eta[:, 3 + i]))
+        ax.plot(run.t, state, ".", ms=1.5)
+        series = [state]
+        if euler_ref[i] is not None:
+            ax.plot(run.t, np.degrees(wrap_angle(euler_ref[i])), "k.", ms=1, label="reference")
+            series.append(np.degrees(wrap_angle(euler_ref[i])))
         ax.set_ylabel(label)
-        _pad_flat_axis(ax, np.degrees(run.eta[:, 3 + i]), 2.0)
-    axes[2, 1].set_ylim(-185, 185)
-    axes[2, 1].set_yticks([-180, -90, 0, 90, 180])
+        _angle_axis(ax, np.concatenate(series), 2.0)
     axes[3, 1].plot(run.t, np.degrees(run.nu[:, 5]))
     axes[3, 1].set_ylabel("yaw rate r (deg/s)")
     for ax in axes.ravel():
@@ -202,29 +258,53 @@ def _states_plot(run: _Series, path: Path) -> Path:
     return _save(fig, path)
 
 
-def _heading_reference(run: _Series) -> np.ndarray | None:
-    """Heading reference (rad) over time: the set-point, the waypoint's heading, or the bearing to it."""
+def _speed_panel(run: _Series, ax) -> None:
+    ax.plot(run.t, run.nu[:, 0], label="surge u")
+    ax.plot(run.t, np.linalg.norm(run.nu[:, :3], axis=1), alpha=0.6, label="|v|")
+    if run.reference_surge is not None:
+        ax.plot(run.t, run.reference_surge, "k--", lw=1, label="surge reference")
+    elif _setting(run.settings, "speed") is not None:
+        ax.axhline(_setting(run.settings, "speed"), color="k", ls="--", lw=1, label="speed set-point")
+    ax.set_ylabel("speed (m/s)")
+    ax.ticklabel_format(axis="y", useOffset=False, style="plain")
+
+
+def _euler_reference(run: _Series) -> list:
+    """Roll, pitch and heading references (rad) over time, each None where there is none.
+
+    The controller's recorded reference; without records, the set-point (``euler_deg``) or,
+    for the heading, the waypoints' headings where each has one (never the bearing to a
+    waypoint: a holonomic vehicle holds its waypoint's heading whatever the bearing).
+    """
+    if run.reference_eta is not None:
+        return [run.reference_eta[:, 3 + i] for i in range(3)]
     euler = _setting(run.settings, "euler_deg")
-    if _setting(run.settings, "follow_targets") is False and euler is not None:
-        return np.full(len(run.t), math.radians(euler[2]))
-    if not run.targets:
-        return None
-    ref = np.empty(len(run.t))
-    for i, k in enumerate(run.target_index):
-        target = run.targets[k]
-        d = target.position_n - run.eta[i, :3]
-        ref[i] = target.heading if target.heading is not None else math.atan2(d[1], d[0])
-    return ref
+    out = [None if euler is None else np.full(len(run.t), math.radians(euler[i])) for i in range(3)]
+    if run.targets and _setting(run.settings, "follow_targets") is not False:
+        headings = [run.targets[k].heading for k in run.target_index]
+        out[2] = None if any(h is None for h in headings) else np.array(headings, dtype=float)
+    return out
 
 
 def _pad_flat_axis(ax, values: np.ndarray, half_span: float) -> None:
-    """An axis of a nearly constant series spans at least +-half_span about it, in plain numbers
+    """An axis spans at least +-half_span about the values, in plain numbers
     (no offset such as +1.099e1 over ticks of -0.01..0.01)."""
     ax.ticklabel_format(axis="y", useOffset=False, style="plain")
-    lo, hi = float(np.min(values)), float(np.max(values))
+    lo, hi = float(np.nanmin(values)), float(np.nanmax(values))
     if hi - lo < 2 * half_span:
         mid = (lo + hi) / 2
         ax.set_ylim(mid - half_span, mid + half_span)
+
+
+def _angle_axis(ax, values_deg: np.ndarray, half_span: float) -> None:
+    """A wrapped angle's axis: -180..180 in steps of 90 when the values wrap or span most of a
+    turn, else fitted to the values (at least +-half_span)."""
+    lo, hi = float(np.nanmin(values_deg)), float(np.nanmax(values_deg))
+    if hi - lo > 200.0:
+        ax.set_ylim(-185, 185)
+        ax.set_yticks([-180, -90, 0, 90, 180])
+    else:
+        _pad_flat_axis(ax, values_deg, half_span)
 
 
 def _actuator_units(run: _Series):
@@ -238,6 +318,10 @@ def _actuator_units(run: _Series):
         except Exception:  # a vehicle folder gone since the run: no limits drawn
             acts = None
     out = {}
+    if run.scenario is not None and run.scenario.vehicle == "pointmass":
+        from ..plant.pointmass import INPUT_NAMES
+
+        return {name: ("m/s through the water", 1.0, None) for name in INPUT_NAMES}
     if acts is not None:
         for th in acts.thrusters:
             unit = "rad/s" if th.type == "rotor" else "N"
@@ -268,13 +352,18 @@ def _actuators_plot(run: _Series, path: Path) -> Path:
         if limits is not None:
             for lim in limits:
                 ax.axhline(scale * lim, color="0.6", lw=1)
+        if name in run.faults:
+            ax.axvspan(run.faults[name], t[-1], color="r", alpha=0.08, label="failed (scenario fault)")
+            ax.legend(fontsize=7, loc="upper right")
         ax.set_ylabel(f"{name} ({unit})")
         ax.grid(alpha=0.3)
     axes.ravel()[0].legend(fontsize=7, loc="best")
     for ax in axes.ravel()[len(names):]:
         ax.set_visible(False)
-    for ax in axes[-1]:
-        ax.set_xlabel("sim time (s)")
+    for column in range(n_cols):  # the lowest drawn plot of each column carries the time axis
+        lowest = axes[(len(names) - 1 - column) // n_cols, column] if len(names) > column else axes[-1, column]
+        lowest.xaxis.set_tick_params(labelbottom=True)
+        lowest.set_xlabel("sim time (s)")
     return _save(fig, path)
 
 
@@ -297,6 +386,14 @@ def _commands_plot(run: _Series, path: Path) -> Path:
     return _save(fig, path)
 
 
+def _plain_log_ticks(ax) -> None:
+    """A log axis labelled 0.01, 0.1, 1, 10 (not 10^-2 ... or 6x10^1)."""
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.yaxis.set_minor_formatter(NullFormatter())
+
+
 def _ship_clearance(run: _Series, ship) -> np.ndarray:
     """Horizontal distance (m) from the vehicle to the ship's hull outline over time."""
     out = np.empty(len(run.t))
@@ -310,6 +407,21 @@ def _ship_clearance(run: _Series, ship) -> np.ndarray:
     return out
 
 
+def _heading_error_panel(run: _Series, ax) -> None:
+    """Heading minus its reference (the controller's: the waypoint's heading for a holonomic
+    vehicle, the line of sight for a torpedo), wrapped, in degrees."""
+    heading_ref = _euler_reference(run)[2]
+    ax.set_ylabel("heading error (deg)")
+    if heading_ref is None:
+        ax.text(0.5, 0.5, "no heading reference (open loop, or a controller that records none)",
+                ha="center", va="center", transform=ax.transAxes, fontsize=8)
+        return
+    error = np.degrees(wrap_angle(run.eta[:, 5] - heading_ref))
+    ax.plot(run.t, error, label="heading - reference")
+    ax.axhline(0.0, color="k", ls="--", lw=1)
+    _angle_axis(ax, error, 5.0)
+
+
 def _errors_plot(run: _Series, path: Path) -> Path:
     n_rows = 3 + (1 if run.ships else 0)
     fig, axes = _figure(n_rows, 1, "errors and controller", sharex=True)
@@ -320,13 +432,9 @@ def _errors_plot(run: _Series, path: Path) -> Path:
         ax.plot(run.t, [run.targets[k].tolerance for k in run.target_index], "k--", lw=1, label="its tolerance")
         for k in np.flatnonzero(np.diff(run.target_index)):
             ax.axvline(run.t[k + 1], color="C2", lw=0.8)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, loc="upper right")
     ax.set_ylabel("distance (m)")
-    heading_ref = _heading_reference(run)
-    if heading_ref is not None:
-        axes[1, 0].plot(run.t, np.degrees(wrap_angle(run.eta[:, 5] - heading_ref)))
-    axes[1, 0].set_ylabel("heading error (deg)")
-    axes[1, 0].set_ylim(-185, 185)
+    _heading_error_panel(run, axes[1, 0])
     a = run.actuators
     if a is not None and a["t_ctrl"]:
         axes[2, 0].plot(a["t_ctrl"], a["solve_ms"], ".", ms=2)
@@ -335,6 +443,7 @@ def _errors_plot(run: _Series, path: Path) -> Path:
             axes[2, 0].plot(np.array(a["t_ctrl"])[bad], np.array(a["solve_ms"])[bad], "rx", label="fallback")
             axes[2, 0].legend(fontsize=7)
         axes[2, 0].set_yscale("log")
+        _plain_log_ticks(axes[2, 0])
     axes[2, 0].set_ylabel("solve time (ms)")
     if run.ships:
         ax = axes[3, 0]
