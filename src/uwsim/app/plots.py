@@ -331,12 +331,25 @@ def _actuator_units(run: _Series):
     return out
 
 
-def _actuators_plot(run: _Series, path: Path) -> Path:
+def _idle_actuators_note(run: _Series) -> str | None:
+    """Why actuators.png has no actuator curves to draw, or None when it has."""
     a = run.actuators
     if a is None or not a["names"]:
+        return "no actuator records (run.mcap off, or a vehicle without actuators)"
+    if np.any(np.array(a["command"], dtype=float)) or np.any(np.array(a["actual"], dtype=float)):
+        return None
+    if run.scenario is not None and run.scenario.control.allocator == "none":
+        return ('[control] allocator = "none": the controller\'s body wrench is applied to the body\n'
+                "directly and the actuators stay idle (the wrench: commands.png)")
+    return "every actuator command and output is zero over the run"
+
+
+def _actuators_plot(run: _Series, path: Path) -> Path:
+    a, note = run.actuators, _idle_actuators_note(run)
+    if note is not None:
         fig, axes = _figure(1, 1, "actuators")
-        axes[0, 0].text(0.5, 0.5, "no actuator records (run.mcap off, or a vehicle without actuators)",
-                        ha="center", va="center", transform=axes[0, 0].transAxes)
+        axes[0, 0].text(0.5, 0.5, note, ha="center", va="center", transform=axes[0, 0].transAxes)
+        axes[0, 0].set_axis_off()
         return _save(fig, path)
     names, units = a["names"], _actuator_units(run)
     n_cols = 2 if len(names) > 4 else 1
