@@ -7,7 +7,7 @@ import numpy as np
 from uwsim.app.cli import main
 
 
-def test_a_ship_run_draws_every_plot_with_clearance_and_actuators(tmp_path):
+def test_a_ship_run_draws_every_plot(tmp_path):
     out = tmp_path / "run"
     assert main(["run", "odin_goal_ship_traffic", "--out", str(out), "--duration", "2", "--no-progress"]) == 0
     summary = json.loads((out / "summary.json").read_text())
@@ -17,7 +17,8 @@ def test_a_ship_run_draws_every_plot_with_clearance_and_actuators(tmp_path):
 
     for name in summary["plots"]["written"]:
         image = mpimg.imread(out / name)
-        assert image.shape[0] > 300 and np.std(image[..., :3]) > 0.02  # drawn, not blank
+        assert image.shape[0] > 200 and np.std(image[..., :3]) > 0.02  # drawn, not blank (actuators.png:
+        # a note, the wrench going to the body directly)
 
 
 def test_current_waypoint_and_flat_axes():
@@ -39,3 +40,99 @@ def test_current_waypoint_and_flat_axes():
     lo, hi = ax.get_ylim()
     assert hi - lo == 1.0 and ax.yaxis.get_major_formatter().get_useOffset() is False
     plt.close(fig)
+
+
+def _run_series(tmp_path, scenario: str, duration: str, monkeypatch=None):
+    """A short run of a shipped scenario and its plots' series (and, with monkeypatch, its figures)."""
+    import math
+
+    from uwsim.app import plots
+    from uwsim.app.scenario import load_scenario
+    from uwsim.controllers import Target
+
+    out = tmp_path / scenario
+    assert main(["run", scenario, "--out", str(out), "--duration", duration, "--no-progress"]) == 0
+    from mcap.reader import make_reader
+
+    states, wrenches = [], []
+    with open(out / "run.mcap", "rb") as f:
+        for _, channel, msg in make_reader(f).iter_messages(topics=["/uwsim/state", "/uwsim/wrench"]):
+            (states if channel.topic == "/uwsim/state" else wrenches).append(json.loads(msg.data))
+    rows = [(s["t"], s["eta"], s["nu"], w["wrench"]) for s, w in zip(states, wrenches)]
+    scen = load_scenario(scenario)
+    targets = [Target(np.array(w.position), w.tolerance, None if w.heading_deg is None else math.radians(w.heading_deg))
+               for w in scen.waypoints]
+    return plots._Series(rows, targets, scen, out / "run.mcap"), rows, targets, scen, out
+
+
+def test_odin_heading_error_is_against_the_waypoint_heading_not_the_bearing(tmp_path):
+    from uwsim.app.plots import _euler_reference
+
+    run, *_ = _run_series(tmp_path, "odin_horizontal_set_only", "1")
+    heading_ref = _euler_reference(run)[2]  # the waypoint at (4, 3) lies at a bearing of 37 deg
+    assert np.allclose(np.degrees(heading_ref), -90.0)  # its heading_deg
+
+
+def test_odin_heading_reference_without_records_is_the_waypoint_heading(tmp_path):
+    from uwsim.app.plots import _euler_reference, _Series
+    from uwsim.app.scenario import load_scenario
+    from uwsim.controllers import Target
+
+    rows = [(0.1 * k, [0.1 * k, 0, 2, 0, 0, 0], [0.0] * 6, [0.0] * 6) for k in range(5)]
+    targets = [Target(np.array([4.0, 3.0, 2.0]), 0.3, np.radians(-90.0))]
+    run = _Series(rows, targets, load_scenario("odin_horizontal_set_only"), tmp_path / "no.mcap")
+    assert np.allclose(np.degrees(_euler_reference(run)[2]), -90.0)
+    run = _Series(rows, [Target(np.array([4.0, 3.0, 2.0]), 0.3)], None, tmp_path / "no.mcap")
+    assert _euler_reference(run)[2] is None  # no heading to hold: none, not the bearing
+
+
+def test_lauv_position_is_drawn_against_its_waypoint_and_heading_against_the_line_of_sight(tmp_path):
+    from uwsim.app.plots import _euler_reference, _reference_position
+
+    run, *_ = _run_series(tmp_path, "lauv_seed003", "1")
+    position, label = _reference_position(run)
+    assert label.startswith("current waypoint") and np.allclose(position[:, :2], [40.0, 0.0])
+    assert np.allclose(position[:, 2], 11.0)  # the controller's depth reference
+    assert np.allclose(_euler_reference(run)[2], 0.0, atol=0.02)  # line of sight to (40, 0) from near (0..1.5, 0)
+
+
+def test_every_axis_has_a_unit_and_plain_tick_labels(tmp_path, monkeypatch):
+    import re
+
+    from uwsim.app import plots
+
+    _, rows, targets, scen, out = _run_series(tmp_path, "odin_goal_ship_traffic", "2")
+    figures = []
+
+    def keep(fig, path):
+        figures.append((path.name, fig))
+        return path
+
+    monkeypatch.setattr(plots, "_save", keep)
+    plots.write_plots(out, rows, targets, scenario=scen)
+    assert [name for name, _ in figures] == ["path.png", "states.png", "actuators.png", "commands.png",
+                                             "errors.png"]
+    checked = 0
+    for name, fig in figures:
+        assert fig._suptitle is not None and fig._suptitle.get_text(), name
+        fig.canvas.draw()
+        for ax in fig.axes:
+            if not ax.get_visible() or not ax.axison:
+                continue
+            assert re.search(r"\((m|m/s|deg|deg/s|N|N m|N m|ms|rad/s)\)$", ax.get_ylabel()), (name, ax.get_ylabel())
+            assert ax.yaxis.get_offset_text().get_text() == "", (name, ax.get_ylabel())
+            checked += 1
+    assert checked >= 20
+
+
+def test_a_ship_is_drawn_as_its_hull_with_the_bow_ahead():
+    from uwsim.app.plots import ship_outline_en
+    from uwsim.app.world import Ship
+
+    ship = Ship(name="s", path_ne=np.array([[0.0, 0.0], [0.0, 10.0]]), speed=1.0, loop=False, length=12.0,
+                beam=4.0, draft=3.0)
+    outline = ship_outline_en(ship, np.array([5.0, 1.0, 0.0]), np.pi / 2)  # heading east
+    east, north = outline[:, 0], outline[:, 1]
+    assert np.isclose(east.max() - east.min(), 12.0) and np.isclose(north.max() - north.min(), 4.0)
+    bow = outline[np.argmax(east)]
+    assert np.allclose(bow, [1.0 + 6.0, 5.0])  # the pointed bow, on the centre line, ahead

@@ -321,7 +321,7 @@ def _actuator_units(run: _Series):
     if run.scenario is not None and run.scenario.vehicle == "pointmass":
         from ..plant.pointmass import INPUT_NAMES
 
-        return {name: ("m/s through the water", 1.0, None) for name in INPUT_NAMES}
+        return {name: ("m/s", 1.0, None) for name in INPUT_NAMES}
     if acts is not None:
         for th in acts.thrusters:
             unit = "rad/s" if th.type == "rotor" else "N"
