@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from uwsim.app.cli import main
 
@@ -96,12 +97,13 @@ def test_lauv_position_is_drawn_against_its_waypoint_and_heading_against_the_lin
     assert np.allclose(_euler_reference(run)[2], 0.0, atol=0.02)  # line of sight to (40, 0) from near (0..1.5, 0)
 
 
-def test_every_axis_has_a_unit_and_plain_tick_labels(tmp_path, monkeypatch):
+@pytest.mark.parametrize("scenario", ["odin_goal_ship_traffic", "bluerov2_station_keeping"])
+def test_every_axis_has_a_unit_and_plain_tick_labels(tmp_path, monkeypatch, scenario):
     import re
 
     from uwsim.app import plots
 
-    _, rows, targets, scen, out = _run_series(tmp_path, "odin_goal_ship_traffic", "2")
+    _, rows, targets, scen, out = _run_series(tmp_path, scenario, "2")  # BlueROV2: round-off sway of 1e-17 m/s
     figures = []
 
     def keep(fig, path):
@@ -119,7 +121,7 @@ def test_every_axis_has_a_unit_and_plain_tick_labels(tmp_path, monkeypatch):
         for ax in fig.axes:
             if not ax.get_visible() or not ax.axison:
                 continue
-            assert re.search(r"\((m|m/s|deg|deg/s|N|N m|N m|ms|rad/s)\)$", ax.get_ylabel()), (name, ax.get_ylabel())
+            assert re.search(r"\((m|m/s|deg|deg/s|N|N m|ms|rad/s)\)$", ax.get_ylabel()), (name, ax.get_ylabel())
             assert ax.yaxis.get_offset_text().get_text() == "", (name, ax.get_ylabel())
             checked += 1
     assert checked >= 20

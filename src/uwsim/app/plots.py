@@ -249,6 +249,7 @@ def _states_plot(run: _Series, path: Path) -> Path:
         _angle_axis(ax, np.concatenate(series), 2.0)
     axes[3, 1].plot(run.t, np.degrees(run.nu[:, 5]))
     axes[3, 1].set_ylabel("yaw rate r (deg/s)")
+    _pad_flat_axis(axes[3, 1], np.degrees(run.nu[:, 5]), 0.5)
     for ax in axes.ravel():
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
@@ -389,10 +390,11 @@ def _commands_plot(run: _Series, path: Path) -> Path:
         v = run.nu[:, i] if i < 3 else np.degrees(run.nu[:, i])
         axes[i, 0].plot(run.t, v)
         axes[i, 0].set_ylabel(v_labels[i])
+        _pad_flat_axis(axes[i, 0], v, 0.01 if i < 3 else 0.1)  # round-off (1e-17 m/s) drawn flat, not as noise
         axes[i, 1].plot(run.t, run.wrench[:, i], color="C1")
         axes[i, 1].set_ylabel(w_labels[i])
+        _pad_flat_axis(axes[i, 1], run.wrench[:, i], 0.1 if i < 3 else 0.01)
         for ax in axes[i]:
-            ax.ticklabel_format(axis="y", useOffset=False)
             ax.grid(alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel("sim time (s)")
@@ -446,6 +448,9 @@ def _errors_plot(run: _Series, path: Path) -> Path:
         for k in np.flatnonzero(np.diff(run.target_index)):
             ax.axvline(run.t[k + 1], color="C2", lw=0.8)
         ax.legend(fontsize=7, loc="upper right")
+    else:
+        ax.text(0.5, 0.5, "no waypoints in this scenario", ha="center", va="center", transform=ax.transAxes,
+                fontsize=8)
     ax.set_ylabel("distance (m)")
     _heading_error_panel(run, axes[1, 0])
     a = run.actuators
