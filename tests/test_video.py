@@ -77,3 +77,36 @@ def test_no_gl_says_so(monkeypatch):
     monkeypatch.delenv("MUJOCO_GL", raising=False)
     with pytest.raises(RenderUnavailable, match="egl: OSError: libegl not found; osmesa: OSError"):
         render.open_gl_context(16, 16)
+
+
+def test_overview_marks_the_vehicle_with_an_arrow(lauv_run, tmp_path):
+    from uwsim.app.render import MARKER_RGBA
+
+    out = tmp_path / "overview.mp4"
+    assert main(["render", str(lauv_run), "--output", str(out), "--resolution", "320x180", "--fps", "1",
+                 "--camera", "overview", "--no-progress"]) == 0
+    _, frames = _decode(out)
+    marker = np.array(MARKER_RGBA[:3]) * 255
+    near = np.linalg.norm(frames[-1].astype(float) - marker, axis=-1) < 90  # fog and H.264 shift the colour
+    assert near.sum() >= 6  # a 1 m LAUV in a 40 m mission: an arrow of several pixels, not a speck
+
+
+def test_seabed_is_redrawn_as_tiling_sand():
+    import mujoco
+
+    from uwsim.app.render import SEABED_TILE_M, _texture_seabed
+    from uwsim.app.scenario import load_scenario
+    from uwsim.app.world import compose_scene
+
+    model = mujoco.MjModel.from_xml_string(compose_scene(load_scenario("lauv_seed003"))[0])
+    tex = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TEXTURE, "seabed")
+    before = model.tex_data.copy()
+    _texture_seabed(model)
+    h, w, c = model.tex_height[tex], model.tex_width[tex], model.tex_nchannel[tex]
+    image = model.tex_data[model.tex_adr[tex]:model.tex_adr[tex] + h * w * c].reshape(h, w, c).astype(float)
+    assert not np.array_equal(before, model.tex_data)
+    assert 5 < image[..., 0].std() < 40  # ripples and grains, not a flat colour nor a checker
+    seam = np.abs(image[:, 0] - image[:, -1]).mean()
+    assert seam < np.abs(image[:, 0] - image[:, w // 2]).mean()  # the tile's edges meet
+    material = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_MATERIAL, "seabed")
+    assert np.allclose(model.mat_texrepeat[material], 1 / SEABED_TILE_M)

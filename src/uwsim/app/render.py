@@ -29,12 +29,18 @@ WATER_RGB = (0.05, 0.28, 0.36)
 """Fog and background colour of the water."""
 FOG_START_M, FOG_END_M = 6.0, 45.0
 """Distance from the camera (m) where the fog starts, and where it hides everything."""
-TRAIL_RGBA = (1.0, 0.78, 0.0, 1.0)
+TRAIL_RGBA = (0.3, 0.95, 1.0, 1.0)
 PREDICTION_RGBA = (1.0, 0.3, 0.8, 1.0)
-WAYPOINT_RGBA = (0.1, 0.9, 0.3, 0.35)
+WAYPOINT_RGBA = (0.1, 0.9, 0.3, 0.2)
 LANE_RGBA = (0.9, 0.9, 0.9, 0.6)
 MOUNT_RGBA = (0.25, 0.25, 0.28, 1.0)
 BLADE_RGBA = (0.75, 0.7, 0.3, 1.0)
+MARKER_RGBA = (1.0, 0.25, 0.1, 1.0)
+"""The overview camera's arrow on the vehicle (a 1 m vehicle is a speck in a 60 m mission)."""
+HULL_RGBA = (0.45, 0.12, 0.1, 1.0)
+SUPERSTRUCTURE_RGBA = (0.92, 0.92, 0.9, 1.0)
+SEABED_TILE_M = 8.0
+"""Size of one tile of the drawn seabed texture (m)."""
 
 
 class RenderUnavailable(UwsimError):
@@ -180,6 +186,8 @@ class FrameRenderer:
         self._underwater = bool(underwater)
         if self._underwater:
             _tint_light(m)
+        _texture_seabed(m)
+        self._ships = _ship_hulls(m, scenario)
         self._gl = open_gl_context(self.width, self.height)
         self._scene = mujoco.MjvScene(m, maxgeom=m.ngeom + 2000)
         self._context = mujoco.MjrContext(m, mujoco.mjtFontScale.mjFONTSCALE_100)
@@ -217,16 +225,35 @@ class FrameRenderer:
     # ---------------------------------------------------------- drawing
     def _decorate(self, overlay: Overlay, camera: str) -> None:
         s = self._scene
-        width = 0.03 if camera == "chase" else max(0.05, 0.004 * self._overview[1])
+        width = 0.02 if camera == "chase" else max(0.05, 0.004 * self._overview[1])
         _add_polyline(s, overlay.trail_n, width, TRAIL_RGBA)
+        if camera == "overview":
+            self._draw_marker()
+        for body, half, hull_pos in self._ships:
+            _draw_ship_superstructure(s, self.sim.data, body, half, hull_pos)
         _add_polyline(s, overlay.prediction_n, width, PREDICTION_RGBA)
         for lane in overlay.lanes_n:
             _add_polyline(s, lane, 2 * width, LANE_RGBA)
         if overlay.waypoints_n is not None:
             for i, p in enumerate(overlay.waypoints_n):
-                rgba = WAYPOINT_RGBA if i else (0.1, 1.0, 0.3, 0.6)
+                rgba = WAYPOINT_RGBA if i else (0.1, 1.0, 0.3, 0.4)
                 _add_geom(s, mujoco.mjtGeom.mjGEOM_SPHERE, [overlay.waypoint_radius_m] * 3, _mj(p), np.eye(3), rgba)
         self._draw_vehicle_parts(overlay.rotor_angle_rad)
+
+    def _draw_marker(self) -> None:
+        """A ball on the vehicle (seen from any side) and an arrow through it along its heading,
+        a twelfth of the mission's span long."""
+        d = self.sim.data
+        x_mj, R_mj = d.xpos[self._body], d.xmat[self._body].reshape(3, 3)
+        length = max(2.0 * self.vehicle_size_m, self._overview[1] / 12)
+        _add_geom(self._scene, mujoco.mjtGeom.mjGEOM_SPHERE, [length / 5] * 3, x_mj, np.eye(3), MARKER_RGBA)
+        forward = R_mj[:, 0] * np.array([1.0, 1.0, 0.0])
+        if np.linalg.norm(forward) < 1e-6:
+            return
+        forward /= np.linalg.norm(forward)
+        start = x_mj - 0.5 * length * forward
+        _add_segment(self._scene, mujoco.mjtGeom.mjGEOM_ARROW, length / 8, start, start + length * forward,
+                     MARKER_RGBA)
 
     def _draw_vehicle_parts(self, rotor_angle: float) -> None:
         d, body = self.sim.data, self._body
@@ -274,14 +301,23 @@ class FrameRenderer:
         mujoco.mjr_render(self._viewport, self._scene, self._context)
         mujoco.mjr_readPixels(self._rgb, self._depth, self._viewport, self._context)
         picture = self._through_water(self._rgb, self._depth, camera) if self._underwater else self._rgb.copy()
-        if label:  # the text's pixels are those the overlay changed
-            mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_NORMAL, mujoco.mjtGridPos.mjGRID_TOPLEFT, self._viewport,
-                               label, "", self._context)
-            plain = self._rgb.copy()
-            mujoco.mjr_readPixels(self._rgb, None, self._viewport, self._context)
-            text = np.any(self._rgb != plain, axis=-1)
-            picture[text] = self._rgb[text]
+        if label:
+            self._put_label(picture, label)
         return np.flipud(picture).copy()  # OpenGL's rows are bottom-up
+
+    def _put_label(self, picture: np.ndarray, label: str) -> None:
+        """White text on a darkened box in the top left corner of picture (rows bottom-up).
+
+        The text is drawn alone on black, so that its box darkens the water behind it whatever
+        the unfogged scene there was (copying the overlay's pixels brought the unfogged scene
+        back inside the box)."""
+        mujoco.mjr_rectangle(self._viewport, 0.0, 0.0, 0.0, 1.0)
+        mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_NORMAL, mujoco.mjtGridPos.mjGRID_TOPLEFT, self._viewport,
+                           label, "", self._context)
+        mujoco.mjr_readPixels(self._rgb, None, self._viewport, self._context)
+        box, text = np.any(self._rgb > 0, axis=-1), np.min(self._rgb, axis=-1) > 128
+        picture[box] //= 2
+        picture[text] = 255
 
     def _through_water(self, rgb: np.ndarray, depth: np.ndarray, camera: str) -> np.ndarray:
         """Blend each pixel towards the water's colour by its distance from the camera (linear fog
@@ -308,6 +344,68 @@ def _tint_light(m: mujoco.MjModel) -> None:
     """A blue-green head light in the model's visual options."""
     m.vis.headlight.diffuse[:] = (0.45, 0.6, 0.65)
     m.vis.headlight.ambient[:] = (0.2, 0.3, 0.33)
+
+
+def _texture_seabed(m: mujoco.MjModel) -> None:
+    """Sand with ripples for the texture named "seabed" (the scene's checker of 0.2 m squares
+    averages to one flat tan at the distances the cameras see), one tile every SEABED_TILE_M."""
+    tex = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_TEXTURE, "seabed")
+    if tex < 0 or m.tex_nchannel[tex] < 3:
+        return
+    h, w, c = int(m.tex_height[tex]), int(m.tex_width[tex]), int(m.tex_nchannel[tex])
+    start = int(m.tex_adr[tex])
+    m.tex_data[start:start + h * w * c] = _sand(h, w, c).ravel()
+    for mat in range(m.nmat):
+        if m.mat_texid[mat, mujoco.mjtTextureRole.mjTEXROLE_RGB] == tex:
+            m.mat_texrepeat[mat] = (1.0 / SEABED_TILE_M, 1.0 / SEABED_TILE_M)
+            m.mat_texuniform[mat] = 1
+
+
+def _sand(h: int, w: int, c: int, seed: int = 3) -> np.ndarray:
+    """(h, w, c) uint8 sand that tiles: ripples of whole periods across the tile, patches, grains."""
+    rng = np.random.default_rng(seed)
+    y, x = np.mgrid[0:h, 0:w] / np.array([h, w])[:, None, None]
+    warp = 0.04 * np.sin(2 * np.pi * (2 * x + y)) + 0.03 * np.sin(2 * np.pi * (3 * y - x))
+    ripples = 0.5 + 0.5 * np.sin(2 * np.pi * (7 * x + 3 * y + 7 * warp))
+    patches = sum(rng.uniform(0.3, 1.0) * np.sin(2 * np.pi * (kx * x + ky * y) + rng.uniform(0, 2 * np.pi))
+                  for kx, ky in ((1, 2), (2, -1), (3, 1), (1, -3)))
+    shade = 0.78 + 0.12 * ripples + 0.04 * patches + 0.06 * rng.standard_normal((h, w))
+    sand = np.array([0.62, 0.56, 0.42])
+    rgb = np.clip(255 * shade[..., None] * sand, 0, 255)
+    out = np.full((h, w, c), 255, dtype=np.uint8)
+    out[..., :3] = rgb.astype(np.uint8)
+    return out
+
+
+def _ship_hulls(m: mujoco.MjModel, scenario) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """(body id, hull box half sizes and centre, FLU m) of each ship of the scenario, its hull box recoloured."""
+    out = []
+    for o in (scenario.obstacles if scenario is not None else ()):
+        geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{o.name}_hull")
+        body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, o.name)
+        if o.type != "ship" or geom < 0 or body < 0:
+            continue
+        m.geom_rgba[geom] = HULL_RGBA
+        out.append((body, m.geom_size[geom].copy(), m.geom_pos[geom].copy()))
+    return out
+
+
+def _draw_ship_superstructure(scene, d, body: int, half: np.ndarray, hull_pos: np.ndarray) -> None:
+    """A pointed bow, a white deckhouse aft and a funnel on a ship's hull box (its body frame, FLU)."""
+    x, R = d.xpos[body], d.xmat[body].reshape(3, 3)
+    L, B, H = half
+    deck = hull_pos[2] + H
+
+    def put(kind, size, centre_b, R_b, rgba):
+        _add_geom(scene, kind, size, x + R @ (hull_pos * [1, 1, 0] + centre_b), R @ R_b, rgba)
+
+    c = math.sqrt(0.5)
+    diamond = np.array([[c, -c, 0.0], [c, c, 0.0], [0.0, 0.0, 1.0]])  # a box turned 45 deg about z
+    put(mujoco.mjtGeom.mjGEOM_BOX, [B * c, B * c, H], [L, 0.0, hull_pos[2]], diamond, HULL_RGBA)
+    put(mujoco.mjtGeom.mjGEOM_BOX, [0.18 * L, 0.8 * B, 0.35 * H], [-0.55 * L, 0.0, deck + 0.35 * H], np.eye(3),
+        SUPERSTRUCTURE_RGBA)
+    put(mujoco.mjtGeom.mjGEOM_CYLINDER, [0.2 * B, 0.3 * H, 0.0], [-0.45 * L, 0.0, deck + H], np.eye(3),
+        (0.15, 0.15, 0.15, 1.0))
 
 
 def _water_gradient(height: int, width: int) -> np.ndarray:
