@@ -110,3 +110,13 @@ def test_seabed_is_redrawn_as_tiling_sand():
     assert seam < np.abs(image[:, 0] - image[:, w // 2]).mean()  # the tile's edges meet
     material = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_MATERIAL, "seabed")
     assert np.allclose(model.mat_texrepeat[material], 1 / SEABED_TILE_M)
+
+
+def test_marine_snow_stays_in_the_water_as_the_vehicle_moves():
+    from uwsim.app.render import SNOW_REACH_M, snow_points_mj
+
+    here, there = np.array([0.3, -2.0, -11.0]), np.array([1.0, -2.0, -11.0])
+    a, b = snow_points_mj(here), snow_points_mj(there)
+    assert len(a) > 50 and np.all(np.linalg.norm(a - here, axis=1) <= SNOW_REACH_M)
+    shared = {tuple(np.round(p, 9)) for p in a} & {tuple(np.round(p, 9)) for p in b}
+    assert len(shared) > 0.7 * len(a)  # the same particles, fixed in the water, not moved with the vehicle

@@ -39,6 +39,10 @@ MARKER_RGBA = (1.0, 0.25, 0.1, 1.0)
 """The overview camera's arrow on the vehicle (a 1 m vehicle is a speck in a 60 m mission)."""
 HULL_RGBA = (0.45, 0.12, 0.1, 1.0)
 SUPERSTRUCTURE_RGBA = (0.92, 0.92, 0.9, 1.0)
+SNOW_RGBA = (0.62, 0.72, 0.7, 1.0)  # opaque: the fog reads the depth, which see-through geoms leave unset
+SNOW_CELL_M, SNOW_REACH_M = 1.5, 6.0
+"""Marine snow in the chase camera: one particle fixed in the water per cell of SNOW_CELL_M,
+drawn within SNOW_REACH_M of the vehicle (they stream past as it moves: a sense of speed)."""
 SEABED_TILE_M = 8.0
 """Size of one tile of the drawn seabed texture (m)."""
 
@@ -229,6 +233,11 @@ class FrameRenderer:
         _add_polyline(s, overlay.trail_n, width, TRAIL_RGBA)
         if camera == "overview":
             self._draw_marker()
+        else:
+            for p in snow_points_mj(self.sim.data.xpos[self._body]):
+                g = _add_geom(s, mujoco.mjtGeom.mjGEOM_SPHERE, [0.02] * 3, p, np.eye(3), SNOW_RGBA)
+                if g is not None:
+                    g.emission = 0.3  # lit from within: pale specks whichever way the light falls
         for body, half, hull_pos in self._ships:
             _draw_ship_superstructure(s, self.sim.data, body, half, hull_pos)
         _add_polyline(s, overlay.prediction_n, width, PREDICTION_RGBA)
@@ -344,6 +353,18 @@ def _tint_light(m: mujoco.MjModel) -> None:
     """A blue-green head light in the model's visual options."""
     m.vis.headlight.diffuse[:] = (0.45, 0.6, 0.65)
     m.vis.headlight.ambient[:] = (0.2, 0.3, 0.33)
+
+
+def snow_points_mj(center_mj: np.ndarray, cell: float = SNOW_CELL_M, reach: float = SNOW_REACH_M) -> np.ndarray:
+    """(K, 3) positions (MuJoCo world, m) of the particles within reach of center_mj: one per
+    cell of the water, at a pseudo-random place in it that depends on the cell only."""
+    lo = np.floor((np.asarray(center_mj) - reach) / cell).astype(int)
+    n = int(math.ceil(2 * reach / cell)) + 1
+    cells = (lo + np.stack(np.meshgrid(*[np.arange(n)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)).astype(float)
+    phase = cells @ np.array([[12.9898, 78.233, 37.719], [39.346, 11.135, 83.155], [73.156, 52.235, 9.151]])
+    offset = np.modf(np.abs(np.sin(phase) * 43758.5453))[0]
+    points = (cells + offset) * cell
+    return points[np.linalg.norm(points - center_mj, axis=1) <= reach]
 
 
 def _texture_seabed(m: mujoco.MjModel) -> None:
