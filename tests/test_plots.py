@@ -138,3 +138,26 @@ def test_a_ship_is_drawn_as_its_hull_with_the_bow_ahead():
     assert np.isclose(east.max() - east.min(), 12.0) and np.isclose(north.max() - north.min(), 4.0)
     bow = outline[np.argmax(east)]
     assert np.allclose(bow, [1.0 + 6.0, 5.0])  # the pointed bow, on the centre line, ahead
+
+
+def test_a_heading_left_free_is_said_not_drawn_as_zero_error(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from uwsim.app.plots import _heading_error_panel, _Series
+    from uwsim.controllers import Target
+
+    rows = [(0.1 * k, [0.1 * k, 0, 2, 0, 0, 0.05 * k], [0.0] * 6, [0.0] * 6) for k in range(20)]
+    run = _Series(rows, [Target(np.array([4.0, 3.0, 2.0]), 0.3)], None, tmp_path / "no.mcap")
+    run.actuators = {"t_ctrl": list(run.t)}  # a pose controller's record: its heading reference is the heading
+    run.reference_eta = run.eta.copy()
+    fig, ax = plt.subplots()
+    _heading_error_panel(run, ax)
+    assert not ax.lines and "heading not steered" in ax.texts[0].get_text()
+    run.eta[:, 5] = 0.0  # a heading held at its reference all along: a true zero error, drawn
+    run.reference_eta[:, 5] = 0.0
+    _heading_error_panel(run, ax)
+    assert ax.lines
+    plt.close(fig)

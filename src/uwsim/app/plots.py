@@ -427,14 +427,27 @@ def _heading_error_panel(run: _Series, ax) -> None:
     vehicle, the line of sight for a torpedo), wrapped, in degrees."""
     heading_ref = _euler_reference(run)[2]
     ax.set_ylabel("heading error (deg)")
+    note = None
     if heading_ref is None:
-        ax.text(0.5, 0.5, "no heading reference (open loop, or a controller that records none)",
-                ha="center", va="center", transform=ax.transAxes, fontsize=8)
+        note = "no heading reference (open loop, or a controller that records none)"
+    elif _heading_left_free(run):
+        note = ("heading not steered: the controller's reference is the vehicle's own heading\n"
+                "(a waypoint without heading_deg)")
+    if note is not None:
+        ax.text(0.5, 0.5, note, ha="center", va="center", transform=ax.transAxes, fontsize=8)
         return
     error = np.degrees(wrap_angle(run.eta[:, 5] - heading_ref))
     ax.plot(run.t, error, label="heading - reference")
     ax.axhline(0.0, color="k", ls="--", lw=1)
     _angle_axis(ax, error, 5.0)
+
+
+def _heading_left_free(run: _Series) -> bool:
+    """Whether the recorded heading reference is the vehicle's heading as it turns (a pose
+    controller given a waypoint without a heading): an error of zero that means nothing."""
+    if run.reference_eta is None or np.ptp(run.eta[:, 5]) < 1e-3:
+        return False
+    return _mirrors_state(run, run.reference_eta[:, 5:6], run.eta[:, 5:6])
 
 
 def _errors_plot(run: _Series, path: Path) -> Path:
