@@ -1,5 +1,7 @@
 """run.mp4: rendered headless from a run's records, decoded back by ffmpeg (imageio-ffmpeg)."""
 
+import json
+import math
 
 import numpy as np
 import pytest
@@ -120,3 +122,19 @@ def test_marine_snow_stays_in_the_water_as_the_vehicle_moves():
     assert len(a) > 50 and np.all(np.linalg.norm(a - here, axis=1) <= SNOW_REACH_M)
     shared = {tuple(np.round(p, 9)) for p in a} & {tuple(np.round(p, 9)) for p in b}
     assert len(shared) > 0.7 * len(a)  # the same particles, fixed in the water, not moved with the vehicle
+
+
+def test_scenario_reads_back_from_its_summary_with_unbounded_defaults():
+    """lauv_gauss_markov's current has lo = -inf and hi = inf by default, which summary.json
+    writes as null: the scenario rebuilt for a video equals the one that ran."""
+    import dataclasses
+
+    from uwsim.app.recording import finite_or_null
+    from uwsim.app.scenario import Scenario, load_scenario
+    from uwsim.app.video import without_nulls
+    from uwsim.config import load_typed
+
+    scenario = load_scenario("lauv_gauss_markov")
+    assert scenario.current.direction_deg.lo == -math.inf  # the case that came back as null
+    table = json.loads(json.dumps(finite_or_null(dataclasses.asdict(scenario))))
+    assert load_typed(Scenario, without_nulls(table), file="summary.json") == scenario

@@ -76,7 +76,20 @@ def _scenario_of(run_dir: Path):
     if not summary_path.is_file():
         raise ConfigError(f"no summary.json in {run_dir}: not a uwsim run folder", field="run")
     summary = json.loads(summary_path.read_text())
-    return load_typed(Scenario, summary["scenario"], file=str(summary_path), path="scenario")
+    return load_typed(Scenario, without_nulls(summary["scenario"]), file=str(summary_path), path="scenario")
+
+
+def without_nulls(table):
+    """A scenario table read back from summary.json with its nulls dropped, so their defaults apply.
+
+    JSON has no infinity: the summary writes the unbounded defaults (a Gauss-Markov channel's
+    lo = -inf, hi = inf) and unset optional fields as null; a scenario file can give neither
+    (its numbers are finite), so every null stands for the field's default."""
+    if isinstance(table, dict):
+        return {k: without_nulls(v) for k, v in table.items() if v is not None}
+    if isinstance(table, list):
+        return [without_nulls(v) for v in table]
+    return table
 
 
 def check_video_options(width: int, height: int, fps: float, speed: float, layout: str) -> None:
