@@ -39,7 +39,7 @@ Solvers (``solver``):
   stages. Not for the minimum-time mode (its T is shared by all stages). No wall-time limit.
 
 Minimum time is posed on a fixed number of nodes in normalized time tau = t / T (h = T / N),
-with the decision T / T_ref (order one; T_ref = T_max). The cost is linear in T, so a
+with the decision T / T_ref (``T_scale``; T_ref = T_max makes it order one). The cost is linear in T, so a
 Gauss-Newton Hessian (which holds only the cost's curvature) has none in T, and each QP would
 throw T to a bound; the proximal term w_dT (T - T_prev)^2 about the warm start's T_prev gives T
 curvature (it vanishes as the iterates settle) and dT_max bounds its change per step.
@@ -180,8 +180,9 @@ class NMPCProblem:
         soft: (state index, lo, hi) soft bounds; slack weights ``slack_l2``, ``slack_l1``.
         n_obs: obstacle slots (positions given per step); ``obstacle_l2``/``_l1`` their weights.
         position_index: indices of the horizontal position in x for obstacles and the goal.
-        min_time: None, or dict(T_min, T_max, weight, and optionally rate_weight w_dT (per s^2),
-            dT_max (s per step)): free final time, goal constraint.
+        min_time: None, or dict(T_min, T_max, weight, and optionally T_ref (s, the decision is
+            T / T_ref), rate_weight w_dT (per s^2), dT_max (s per step)): free final time, goal
+            constraint.
         solver: "ipopt", "sqp", "rti" or "fatrop"; ``options`` merged into the solver's options.
         h: the node spacing (s) of a fixed-time ``F`` for the obstacles' inter-node margin
             (None: distances imposed at the nodes only); with ``min_time`` it is T / N.
@@ -239,8 +240,8 @@ class NMPCProblem:
 
     @property
     def T_ref(self) -> float:
-        """The final time's scale (s): the decision is T / T_ref."""
-        return float(self.min_time["T_max"])
+        """The final time's scale (s): the decision is T / T_ref (``min_time["T_ref"]``, default 1 s)."""
+        return float(self.min_time.get("T_ref", 1.0))
 
     def final_time(self, w) -> float:
         """T (s) of a decision vector in minimum-time mode."""
@@ -276,7 +277,7 @@ class NMPCProblem:
         ubw[iu:iu + N * nu] = np.tile(self.u_max / self.u_scale, N)
         lbw[iu + N * nu:iu + N * nu + N * ns + N * no + self.n_goal_slack] = 0.0
         if self.min_time:
-            lbw[-1], ubw[-1] = self.min_time["T_min"] / self.T_ref, 1.0
+            lbw[-1], ubw[-1] = self.min_time["T_min"] / self.T_ref, self.min_time["T_max"] / self.T_ref
         self.lbw, self.ubw = lbw, ubw
         self.n_w = n_w
         self._cost_fn = ca.Function("cost", [w, par], [J])
@@ -772,8 +773,9 @@ class MinTimeSettings:
     stability limit for the vehicle's fastest mode (ODIN's roll: 3.5 rad/s, so < 0.8 s).
 
     Robustness of the Gauss-Newton solvers ("sqp", "rti"): ``rate_weight`` w_dT (per s^2) gives T
-    curvature in the QP (the module docstring) and ``dT_max`` (s) bounds T's change per control
-    step. ``reach`` (m): while the goal is farther than this, the controller tracks the reference
+    curvature in the QP (the module docstring), ``dT_max`` (s) bounds T's change per control
+    step, and ``T_scale`` (s) scales the decision T / T_scale (T_max: order one; the default 1 s
+    leaves T in seconds, as the ODIN settings were tuned). ``reach`` (m): while the goal is farther than this, the controller tracks the reference
     (the course to the goal) on the fixed-spacing problem, and the minimum-time problem starts from
     that tracking plan retimed (a feasible guess whose final node is near the goal once
     ``reach`` is about the tracking horizon's length, cruise speed x N x prediction_dt); None:
@@ -787,6 +789,7 @@ class MinTimeSettings:
     goal_tolerance: Annotated[float, Positive()] = 0.5
     hold_radius: Annotated[float, Positive()] = 1.0
     rate_weight: Annotated[float, NonNegative()] = 0.0
+    T_scale: Annotated[float, Positive()] = 1.0
     dT_max: Annotated[float, Positive()] | None = None
     reach: Annotated[float, Positive()] | None = None
 
@@ -885,7 +888,7 @@ class NMPCController:
         if min_time:
             m = s.min_time
             mt = {"T_min": m.T_min, "T_max": m.T_max, "weight": m.weight, "rate_weight": m.rate_weight,
-                  "dT_max": m.dT_max}
+                  "dT_max": m.dT_max, "T_ref": m.T_scale}
         Q = self.Q.copy()
         P = self.P.copy()
         if min_time:  # position is the goal constraint's business, not the tracking cost's
