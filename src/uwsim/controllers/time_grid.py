@@ -19,13 +19,6 @@ from __future__ import annotations
 import numpy as np
 
 
-def fractional_positions(t_new: np.ndarray, spacing: float) -> np.ndarray:
-    """Fractional node indices of times ``t_new`` on a grid of constant ``spacing`` (s)."""
-    if not spacing > 0.0:
-        raise ValueError(f"node spacing must be positive, got {spacing!r}")
-    return np.asarray(t_new, float) / spacing
-
-
 def min_time_positions(T: float, dt: float, k: np.ndarray, N: int) -> np.ndarray:
     """Fractional old-node indices s_k = (dt + k (T - dt) / N) N / T of the new nodes ``k`` after a
     shift by ``dt`` of a minimum-time grid with final time ``T`` over N intervals (module docstring)."""
