@@ -52,7 +52,11 @@ def captured():
         if _FILE is None:
             _FILE = tempfile.TemporaryFile()
         _flush()
-        saved = os.dup(1), os.dup(2)
+        try:
+            saved = os.dup(1), os.dup(2)
+        except OSError:  # no descriptors 1 and 2 (a daemon): nothing can reach a terminal
+            yield capture
+            return
         _FILE.seek(0)
         _FILE.truncate()
         os.dup2(_FILE.fileno(), 1)
