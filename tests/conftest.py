@@ -40,3 +40,17 @@ def rotation_angle(R_a, R_b):
     R = R_a.T @ R_b
     vee = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
     return float(np.arctan2(np.linalg.norm(vee), (np.trace(R) - 1.0) / 2.0))
+
+
+@pytest.fixture
+def native_required():
+    """The compiled code must build here: a failure, not a skip, unless UWSIM_NO_NATIVE says
+    this machine has no compiler on purpose."""
+    from uwsim.plant import native
+
+    reason = native.unavailable_reason()
+    if reason is None:
+        return
+    if os.environ.get("UWSIM_NO_NATIVE"):
+        pytest.skip(f"UWSIM_NO_NATIVE is set and the compiled code is unavailable: {reason}")
+    pytest.fail(f"compiled hydrodynamics unavailable: {reason} (set UWSIM_NO_NATIVE=1 to skip)")

@@ -6,14 +6,12 @@ set UWSIM_NO_NATIVE=1 to skip them instead (for machines without a C compiler).
 
 from __future__ import annotations
 
-import os
 
 import mujoco
 import numpy as np
 import pytest
 
 import uwsim
-from uwsim.plant import native as uwsim_native
 from uwsim.catalog import vehicle_names
 from uwsim.plant.pointmass import is_point_mass
 
@@ -21,14 +19,7 @@ VEHICLES = [v for v in vehicle_names() if not is_point_mass(v)]  # the Fossen ve
 DT = 1e-3
 
 
-@pytest.fixture(autouse=True)
-def _require_native():
-    reason = uwsim_native.unavailable_reason()
-    if reason is None:
-        return
-    if os.environ.get("UWSIM_NO_NATIVE"):
-        pytest.skip(f"UWSIM_NO_NATIVE is set and the compiled callback is unavailable: {reason}")
-    pytest.fail(f"compiled hydrodynamics unavailable: {reason} (set UWSIM_NO_NATIVE=1 to skip)")
+pytestmark = pytest.mark.usefixtures("native_required")  # conftest: fail where C cannot be built
 
 
 def _random_case(seed: int):

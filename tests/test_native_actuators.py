@@ -11,7 +11,6 @@ UWSIM_NO_NATIVE=1 to skip them instead (as tests/test_native.py).
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 import pytest
@@ -24,14 +23,7 @@ VEHICLES = ("lauv", "odin", "bluerov2")
 DT = 1e-3
 
 
-@pytest.fixture(autouse=True)
-def _require_native():
-    reason = uwsim_native.unavailable_reason()
-    if reason is None:
-        return
-    if os.environ.get("UWSIM_NO_NATIVE"):
-        pytest.skip(f"UWSIM_NO_NATIVE is set and the compiled code is unavailable: {reason}")
-    pytest.fail(f"compiled hydrodynamics unavailable: {reason} (set UWSIM_NO_NATIVE=1 to skip)")
+pytestmark = pytest.mark.usefixtures("native_required")  # conftest: fail where C cannot be built
 
 
 def _ranges(act) -> tuple[np.ndarray, np.ndarray]:

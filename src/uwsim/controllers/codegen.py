@@ -23,13 +23,14 @@ import ctypes
 import hashlib
 import os
 import platform
-import shutil
 import subprocess
 import tempfile
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
+
+from ..ccompile import cache_dir, find_compiler
 
 FLAGS = ("-O2", "-shared", "-fPIC")
 
@@ -38,16 +39,11 @@ class CodegenUnavailable(RuntimeError):
     """The function cannot be compiled here; the message says why."""
 
 
-def _cache_dir() -> Path:
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "uwsim"
-
-
 def _compiler() -> str:
-    for name in (os.environ.get("CC"), "cc", "gcc", "clang"):
-        if name and shutil.which(name):
-            return name
-    raise CodegenUnavailable("no C compiler found (tried $CC, cc, gcc, clang)")
+    cc = find_compiler()
+    if cc is None:
+        raise CodegenUnavailable("no C compiler found (tried $CC, cc, gcc, clang)")
+    return cc
 
 
 def generated_c(fn: ca.Function) -> str:
@@ -62,7 +58,7 @@ def build(text: str, stem: str) -> Path:
     cc = _compiler()
     key = hashlib.sha256(b"\0".join([text.encode(), platform.platform().encode(), platform.machine().encode(),
                                      cc.encode(), " ".join(FLAGS).encode()])).hexdigest()[:16]
-    target = _cache_dir() / f"{stem}-{key}.so"
+    target = cache_dir() / f"{stem}-{key}.so"
     if target.exists():
         return target
     tmp_c = tmp_so = None

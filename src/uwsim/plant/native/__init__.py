@@ -58,7 +58,6 @@ import glob
 import hashlib
 import os
 import platform
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -69,6 +68,7 @@ import math
 import mujoco
 import numpy as np
 
+from ...ccompile import cache_dir, find_compiler
 from ...dynamics import terms
 from ...dynamics.currents import GaussMarkovCurrent
 from ..mjutil import CALLBACK_LOCK, water_callback
@@ -130,16 +130,11 @@ class _Actuators(ctypes.Structure):
             "wrench")]
 
 
-def _cache_dir() -> Path:
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "uwsim"
-
-
 def _compiler() -> str:
-    for name in (os.environ.get("CC"), "cc", "gcc", "clang"):
-        if name and shutil.which(name):
-            return name
-    raise NativeUnavailable("no C compiler found (tried $CC, cc, gcc, clang)")
+    cc = find_compiler()
+    if cc is None:
+        raise NativeUnavailable("no C compiler found (tried $CC, cc, gcc, clang)")
+    return cc
 
 
 def source() -> str:
@@ -158,7 +153,7 @@ def _build() -> Path:
         b"\0".join([source_bytes, platform.platform().encode(), platform.machine().encode(),
                     cc.encode(), " ".join(flags).encode()])
     ).hexdigest()[:16]
-    target = _cache_dir() / f"hydro-{key}.so"
+    target = cache_dir() / f"hydro-{key}.so"
     if target.exists():
         return target
     c_file = target.with_suffix(".c")
