@@ -1,4 +1,5 @@
-"""Geometric primitives for drawing: what the plant describes and the recorders draw.
+"""Geometric primitives for drawing: what the plant describes and the recorders draw, and the
+placing of the scene's kinematic (mocap) bodies, which every plant shares.
 
 Neither the plant nor the recorders own this: the Simulator reads its model's geoms
 into :class:`Geom` (:func:`body_geoms`), the application adds obstacles, ships and
@@ -9,9 +10,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
+from ..config import real_array, real_number
 from ..dynamics import frames
+from ..errors import ConfigError
 
 
 @dataclass(frozen=True)
@@ -51,3 +55,14 @@ def body_geoms(model, body_id: int) -> list[Geom]:
                         pos=frames.vector_frd_from_flu(model.geom_pos[g]),
                         R=frames.R_nb_from_R_mj(R_flu), rgba=tuple(float(c) for c in rgba)))
     return out
+
+
+def place_mocap(model: mujoco.MjModel, data: mujoco.MjData, body: str, p_n, psi: float = 0.0) -> None:
+    """Put the mocap body ``body`` (e.g. a ship) at NED position p_n (m) with heading psi (rad)."""
+    bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
+    mocap = model.body_mocapid[bid] if bid >= 0 else -1
+    if mocap < 0:
+        raise ConfigError(f"'{body}' is not a mocap body of this scene", field="body")
+    p_n, psi = real_array(p_n, (3,), "p_n"), real_number(psi, "psi")
+    data.mocap_pos[mocap] = frames.vector_flu_from_frd(p_n)
+    data.mocap_quat[mocap] = frames.quat_from_rotation(frames.R_mj_from_R_nb(frames.rotation_from_euler(0.0, 0.0, psi)))

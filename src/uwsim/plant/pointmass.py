@@ -31,6 +31,7 @@ from ..catalog import vehicle_dir
 from ..config import real_array, real_number
 from ..dynamics.currents import CurrentModel, as_current
 from ..errors import ConfigError, SimulationDiverged
+from .geoms import body_geoms, place_mocap
 from .mjutil import compile_model
 from .vehicle_files import load_params
 
@@ -225,15 +226,12 @@ class PointMassSimulator:
     # ------------------------------------------------------------ scene
     def set_mocap_pose(self, body: str, p_n, psi: float = 0.0) -> None:
         """Place a mocap body (a ship) at NED p_n (m), heading psi (rad); as :meth:`uwsim.Simulator.set_mocap_pose`."""
-        from .simulator import Simulator
-
-        Simulator.set_mocap_pose(self, body, p_n, psi)
+        place_mocap(self.model, self.data, body, p_n, psi)
 
     def body_geoms(self, body: str | None = None) -> list:
         """The body's visible geoms (FRD), as :meth:`uwsim.Simulator.body_geoms`."""
-        from .simulator import Simulator
-
-        return Simulator.body_geoms(self, body)
+        bid = self._body_id if body is None else mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, body)
+        return body_geoms(self.model, bid)
 
 
 def make_plant(vehicle: str, **kwargs):

@@ -25,7 +25,7 @@ from ..catalog import vehicle_dir
 from ..config import real_array, real_number
 from ..dynamics.currents import CurrentModel, as_current
 from ..errors import ConfigError
-from .geoms import Geom, body_geoms
+from .geoms import Geom, body_geoms, place_mocap
 from .mjutil import compile_model
 from ..dynamics.params import VehicleParams
 from .vehicle_files import load_params
@@ -420,14 +420,7 @@ class Simulator:
     # ---------------------------------------------------------------- scene
     def set_mocap_pose(self, body: str, p_n, psi: float = 0.0) -> None:
         """Place a kinematic (mocap) body, e.g. a ship, at NED position p_n (m) with heading psi (rad)."""
-        bid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, _name(body, "body"))
-        mocap = self.model.body_mocapid[bid] if bid >= 0 else -1
-        if mocap < 0:
-            raise ConfigError(f"'{body}' is not a mocap body of this scene", field="body")
-        p_n, psi = real_array(p_n, (3,), "p_n"), real_number(psi, "psi")
-        self.data.mocap_pos[mocap] = frames.vector_flu_from_frd(p_n)
-        self.data.mocap_quat[mocap] = frames.quat_from_rotation(
-            frames.R_mj_from_R_nb(frames.rotation_from_euler(0.0, 0.0, psi)))
+        place_mocap(self.model, self.data, _name(body, "body"), p_n, psi)
 
     def body_geoms(self, body: str | None = None) -> list[Geom]:
         """The visible geoms (:class:`uwsim.plant.geoms.Geom`) of a body (default: the vehicle) in its
