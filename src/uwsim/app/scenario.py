@@ -258,7 +258,11 @@ class NavigationSpec:
     fix_period: seconds between USBL fixes (default: the sensor's rate); dvl_outages: sim-time
     windows [start, end] (s) without DVL bottom lock; initial_position_sigma (m) and
     initial_velocity_sigma (m/s): the filter's initial uncertainty, its initial error drawn
-    from them with the seed.
+    from them with the seed; initial_current_sigma (m/s): the prior std of each horizontal
+    component of the current the filter estimates (starting from 0); fuse_water_track: fuse the
+    DVL's water-track readings (velocity through the water) when bottom lock is lost;
+    latency_compensation: fuse each reading at the time it is valid for (False: as if valid on
+    arrival).
     """
 
     controller_input: Literal["truth", "estimate"] = "truth"
@@ -266,6 +270,9 @@ class NavigationSpec:
     dvl_outages: tuple[Vec2, ...] = ()
     initial_position_sigma: NonNegativeFloat = 1.0
     initial_velocity_sigma: NonNegativeFloat = 0.05
+    initial_current_sigma: PositiveFloat = 0.5
+    fuse_water_track: bool = True
+    latency_compensation: bool = True
 
     def __post_init__(self):
         for i, (a, b) in enumerate(self.dvl_outages):

@@ -398,7 +398,7 @@ def run_sweep(sweep: str | Path | Sweep, out_dir: str | Path, *, workers: int | 
 def nees_consistency_by_point(rows: list[dict], sweep: Sweep, out: Path) -> list[dict]:
     """For each point whose completed runs recorded a NEES series (``navigation_nees`` in their
     summary.json), the run-averaged NEES test over its replicates
-    (:func:`uwsim.navigation.metrics.nees_consistency`: R runs, chi2 with R * 9 dof), with the
+    (:func:`uwsim.navigation.metrics.nees_consistency`: R runs, chi2 with R * NEES_DOF dof), with the
     point's values and the run-averaged series; written to ``nees_consistency.json``. [] when no
     run has navigation."""
     from ..navigation.metrics import nees_consistency

@@ -1,41 +1,59 @@
 """Error-state extended Kalman filter for an AUV: IMU mechanization aided by heading, depth,
-DVL bottom-track velocity and acoustic or GPS position fixes.
+DVL bottom- and water-track velocity and acoustic or GPS position fixes.
 
 Following Sola, *Quaternion kinematics for the error-state Kalman filter* (2017), sec. 5 and 7
 (local, body-frame attitude error), and Farrell, *Aided Navigation* (2008), ch. 11-12:
 
-* nominal state: p_n, v_n (NED), q_nb (body FRD -> NED), accelerometer and gyro biases b_a, b_g;
-* error state dx = [dp, dv, dtheta, db_a, db_g] (15), true = nominal (+) dx with
+* nominal state, of the IMU's point (the ``imu`` site): p_n, v_n (NED), R_nb (body FRD -> NED),
+  accelerometer and gyro biases b_a, b_g, the horizontal water current v_c = [north, east]
+  (NED, m/s) and the compass's heading bias b_psi (rad);
+* error state dx = [dp, dv, dtheta, db_a, db_g, dv_c, db_psi] (18), true = nominal (+) dx with
   R = R_hat Exp(dtheta);
 * propagation with each IMU reading (Sola eqs. 260 and 269-270), trapezoidal between two
   readings; process noise from the IMU's own densities: Q = blockdiag(N_a^2 dt, N_g^2 dt,
   sigma_aw^2 dt, sigma_gw^2 dt) I3 (Sola eq. 262, with sigma^2 dt^2 = N^2 dt for a reading
-  averaged over dt);
+  averaged over dt); the current and the heading bias are random walks, Q = q_c dt I2 and
+  sigma_psi_rw^2 dt (q_c from the scenario's current, :func:`current_random_walk`);
 * updates in Joseph form, then injection and the reset Jacobian G = I - [dtheta / 2]x
   (Sola eqs. 282-287); measurement noise from the sensors' specifications (white noise plus
-  an uncompensated turn-on bias, taken as white: conservative).
+  an uncompensated turn-on bias, taken as white: conservative); the compass's bias is a state.
 
-A reading valid at t_valid reaches the filter at filter time t_f > t_valid: position and depth
-are compared with the estimate carried back by the velocity, p(t_valid) = p - v (t_f - t_valid),
-and heading with psi - psi_dot (t_f - t_valid); velocity readings are taken as valid at t_f.
-Water-track DVL readings are not fused (they are over the water, whose current the filter
-does not estimate): while the DVL has no bottom lock the filter dead-reckons on the IMU.
+Measurement models, each sensor at its mounting position r (body FRD) and r_i = r - r_imu its
+lever arm from the IMU (Farrell 2008, sec. 11.6): heading psi(R) + b_psi; depth p_z + (R r_i)_z;
+fix p + R r_i; DVL bottom track R^T v + omega x r_i (over ground), water track
+R^T (v - v_c) + omega x r_i (through the water), omega = omega_gyro - b_g.
+
+Latency: a reading valid at t_valid reaches the filter at t_f > t_valid. The filter keeps its
+nominal states of the last ``history_s`` seconds (one per IMU reading) with the transition
+Phi(t_f, t_j) of the error state since each; the reading is predicted from the stored state at
+t_j (the latest at or before t_valid) and its Jacobian carried to the present,
+H_f = H Phi(t_f, t_j)^-1 (dx(t_j) = Phi^-1 dx(t_f) when the process noise over the lag is
+neglected: over the DVL's 0.1 s it adds 1.4e-7 (m/s)^2 to the velocity variance against the
+DVL's 1e-4). Each correction is also injected into the stored states (as Phi^-1 dx), so a later
+delayed reading sees them. With ``compensate_latency=False`` every reading is taken as valid at t_f.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..dynamics import frames
+from ..errors import ConfigError
 from .sensors import Measurement, gravity_n
 from .specs import SensorSuiteSpec
 
 I3 = np.eye(3)
-P_, V_, TH, BA, BG = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 15))
-"""Blocks of the error state: position, velocity, attitude, accelerometer bias, gyro bias."""
+N_ERR = 18
+P_, V_, TH, BA, BG, VC, BPSI = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 15),
+                                slice(15, 17), slice(17, 18))
+"""Blocks of the error state: position, velocity, attitude, accelerometer bias, gyro bias,
+horizontal current, compass heading bias."""
+E_NE = np.eye(3)[:, :2]
+"""[north, east] -> NED (the current has no vertical component in the filter)."""
 
 
 def exp_so3(phi: np.ndarray) -> np.ndarray:
@@ -72,9 +90,59 @@ def heading_jacobian(R_nb: np.ndarray) -> np.ndarray:
     return (r00 * d10 - r10 * d00) / (r00 ** 2 + r10 ** 2)
 
 
+def current_random_walk(current) -> float:
+    """Random-walk density q_c (m^2/s^3 per horizontal axis) of the filter's current state, from
+    what the scenario's current (its ``[current]`` table: a ``CurrentSpec``) can do.
+
+    * "none", "constant": the current does not change, q_c = 0.
+    * "gauss_markov": speed V and direction beta are first-order Gauss-Markov processes, each
+      driven by white noise of density 2 sigma^2 / tau (Farrell 2008, sec. 4.9); since
+      dv = [cos b, sin b] dV + V [-sin b, cos b] d beta, each axis's velocity walks at most at
+      q_c = 2 sigma_V^2 / tau_V + (mean_V^2 + sigma_V^2) 2 sigma_beta^2 / tau_beta.
+    * "tidal": its horizontal rate is at most a = 2 pi |A_ne| / T and keeps its sign for half a
+      period; a random walk whose std over T/2 matches the drift a T/2 has q_c = a^2 T / 2.
+
+    ConfigError for a "jet": its velocity varies in space, which a uniform current state cannot
+    follow."""
+    kind = current.type
+    if kind in ("none", "constant"):
+        return 0.0
+    if kind == "gauss_markov":
+        s, d = current.speed, current.direction_deg
+        sigma_beta = math.radians(d.sigma)
+        return 2.0 * s.sigma ** 2 / s.tau + (s.mean ** 2 + s.sigma ** 2) * 2.0 * sigma_beta ** 2 / d.tau
+    if kind == "tidal":
+        a = 2.0 * math.pi * float(np.linalg.norm(current.amplitude[:2])) / current.period
+        return a ** 2 * current.period / 2.0
+    raise ConfigError(f"found {kind!r}: the navigation filter models a uniform current ('none', 'constant', "
+                      f"'gauss_markov' or 'tidal'), not one varying in space", field="current.type")
+
+
+@dataclass(frozen=True)
+class LeverArms:
+    """Mounting positions (m, body FRD, from the body origin) of the IMU and the aiding sensors."""
+
+    imu: tuple = (0.0, 0.0, 0.0)
+    pressure: tuple = (0.0, 0.0, 0.0)
+    dvl: tuple = (0.0, 0.0, 0.0)
+    usbl: tuple = (0.0, 0.0, 0.0)
+    gps: tuple = (0.0, 0.0, 0.0)
+
+    @classmethod
+    def from_specs(cls, spec: SensorSuiteSpec, imu_b) -> "LeverArms":
+        """The aiding sensors' positions from ``sensors.toml``, the IMU's from its MJCF site."""
+        return cls(tuple(map(float, imu_b)), *(tuple(getattr(spec, k).position)
+                                               for k in ("pressure", "dvl", "usbl", "gps")))
+
+    def from_imu(self, sensor: str) -> np.ndarray:
+        """r_i = r_sensor - r_imu (m, body FRD): the sensor's lever arm from the IMU."""
+        return np.subtract(getattr(self, sensor), self.imu)
+
+
 @dataclass(frozen=True)
 class FilterNoise:
-    """The filter's noise model, all from the sensors' specifications (SI)."""
+    """The filter's noise model, all from the sensors' specifications and the scenario's
+    current (SI)."""
 
     accel_density: float
     gyro_density: float
@@ -83,51 +151,91 @@ class FilterNoise:
     accel_bias_sigma: float
     gyro_bias_sigma: float
     heading_var: float
+    heading_bias_sigma: float
+    heading_bias_rw: float
     depth_var: float
     dvl_var: float
+    current_q: float = 0.0
+    current_sigma: float = 0.5
 
     @classmethod
-    def from_specs(cls, spec: SensorSuiteSpec, rho: float, g: float) -> "FilterNoise":
+    def from_specs(cls, spec: SensorSuiteSpec, rho: float, g: float, current_q: float = 0.0,
+                   current_sigma: float = 0.5) -> "FilterNoise":
+        """current_q: :func:`current_random_walk` (m^2/s^3); current_sigma: the prior std of each
+        horizontal current component (m/s)."""
         imu, c, pr, dvl = spec.imu, spec.compass, spec.pressure, spec.dvl
         to_depth = 1.0 / (rho * g)
         return cls(accel_density=imu.accel_noise_density, gyro_density=imu.gyro_noise_density,
                    accel_bias_rw=imu.accel_bias_random_walk, gyro_bias_rw=imu.gyro_bias_random_walk,
                    accel_bias_sigma=imu.accel_bias_sigma, gyro_bias_sigma=imu.gyro_bias_sigma,
-                   heading_var=c.noise_sigma ** 2 + c.bias_sigma ** 2,
+                   heading_var=c.noise_sigma ** 2, heading_bias_sigma=c.bias_sigma,
+                   heading_bias_rw=c.bias_random_walk,
                    depth_var=(pr.noise_sigma ** 2 + pr.bias_sigma ** 2) * to_depth ** 2,
-                   dvl_var=dvl.noise_sigma ** 2 + dvl.bias_sigma ** 2)
+                   dvl_var=dvl.noise_sigma ** 2 + dvl.bias_sigma ** 2,
+                   current_q=current_q, current_sigma=current_sigma)
+
+
+@dataclass(frozen=True)
+class Nominal:
+    """The nominal state at one time (see the module doc); omega_b: the gyro rate less b_g then."""
+
+    p_n: np.ndarray
+    v_n: np.ndarray
+    R_nb: np.ndarray
+    b_a: np.ndarray
+    b_g: np.ndarray
+    v_c_ne: np.ndarray
+    b_psi: float
+    omega_b: np.ndarray
+
+    def injected(self, dx: np.ndarray) -> "Nominal":
+        """true = nominal (+) dx (Sola eq. 283; R Exp(dtheta), re-orthonormalized at propagation)."""
+        return Nominal(self.p_n + dx[P_], self.v_n + dx[V_], self.R_nb @ exp_so3(dx[TH]), self.b_a + dx[BA],
+                       self.b_g + dx[BG], self.v_c_ne + dx[VC], self.b_psi + float(dx[17]), self.omega_b - dx[BG])
+
+    @property
+    def v_c_n(self) -> np.ndarray:
+        return E_NE @ self.v_c_ne
 
 
 class ErrorStateEkf:
-    """The filter. Start it with :meth:`initialize`, feed it readings with :meth:`process`."""
+    """The filter. Start it with :meth:`initialize`, feed it readings with :meth:`process`.
 
-    def __init__(self, noise: FilterNoise, g: float):
-        self.noise = noise
+    levers: the sensors' mounting positions; history_s: how far back (s) delayed readings can
+    be fused at their own time; compensate_latency: False fuses every reading as valid now;
+    fuse_water_track: False leaves water-track DVL readings out (the filter then dead-reckons
+    on the IMU without bottom lock)."""
+
+    def __init__(self, noise: FilterNoise, g: float, levers: LeverArms = LeverArms(), *, history_s: float = 2.0,
+                 compensate_latency: bool = True, fuse_water_track: bool = True):
+        self.noise, self.levers = noise, levers
+        self.history_s = history_s
+        self.compensate_latency, self.fuse_water_track = compensate_latency, fuse_water_track
         self.g_n = gravity_n(g)
         self.t: float | None = None
-        self.p_n = np.zeros(3)
-        self.v_n = np.zeros(3)
-        self.R_nb = I3.copy()
-        self.b_a = np.zeros(3)
-        self.b_g = np.zeros(3)
-        self.P = np.eye(15)
+        self.x: Nominal | None = None
+        self.P = np.eye(N_ERR)
         self._imu_last: np.ndarray | None = None  # [f_b, omega_b] of the last IMU reading
-        self.updates = {"compass": 0, "pressure": 0, "dvl": 0, "usbl": 0, "gps": 0}
-        self._q_rate = np.diag(np.repeat([0.0, noise.accel_density ** 2, noise.gyro_density ** 2,
-                                          noise.accel_bias_rw ** 2, noise.gyro_bias_rw ** 2], 3))
+        self._history: deque = deque()  # [t_j, Nominal at t_j, Phi(t, t_j)], oldest first
+        self.updates = {"compass": 0, "pressure": 0, "dvl": 0, "dvl_water": 0, "usbl": 0, "gps": 0}
+        self._q_rate = np.diag(np.concatenate([
+            np.repeat([0.0, noise.accel_density ** 2, noise.gyro_density ** 2, noise.accel_bias_rw ** 2,
+                       noise.gyro_bias_rw ** 2], 3), np.full(2, noise.current_q), [noise.heading_bias_rw ** 2]]))
         """Process noise per second: Q = q_rate dt."""
 
     def initialize(self, t: float, p_n, v_n, R_nb, sigma_p: float, sigma_v: float, sigma_att) -> None:
-        """Start at time t with the given estimate and standard deviations (m, m/s, rad per axis);
-        biases start at zero with their turn-on standard deviations."""
+        """Start at time t with the given estimate of the IMU point and standard deviations (m, m/s,
+        rad per axis); biases and current start at zero with their prior standard deviations."""
         self.t = t
-        self.p_n, self.v_n, self.R_nb = np.array(p_n, float), np.array(v_n, float), np.array(R_nb, float)
-        self.b_a, self.b_g = np.zeros(3), np.zeros(3)
+        self.x = Nominal(np.array(p_n, float), np.array(v_n, float), np.array(R_nb, float), np.zeros(3),
+                         np.zeros(3), np.zeros(2), 0.0, np.zeros(3))
         n = self.noise
         self.P = np.diag(np.concatenate([np.full(3, sigma_p ** 2), np.full(3, sigma_v ** 2),
                                          np.square(np.broadcast_to(sigma_att, 3)),
-                                         np.full(3, n.accel_bias_sigma ** 2), np.full(3, n.gyro_bias_sigma ** 2)]))
+                                         np.full(3, n.accel_bias_sigma ** 2), np.full(3, n.gyro_bias_sigma ** 2),
+                                         np.full(2, n.current_sigma ** 2), [n.heading_bias_sigma ** 2]]))
         self._imu_last = None
+        self._history = deque([[t, self.x, np.eye(N_ERR)]])
 
     # ---------------------------------------------------------------- propagation
     def propagate(self, t: float, imu: np.ndarray) -> None:
@@ -136,121 +244,154 @@ class ErrorStateEkf:
         self._imu_last = np.asarray(imu, float)
         dt = t - self.t
         self.t = t
+        x = self.x
         if dt <= 0.0:
+            self._set_now(replace(x, omega_b=self._imu_last[3:] - x.b_g))
             return
-        f_mean = 0.5 * (prev[:3] + imu[:3]) - self.b_a
-        w_mean = 0.5 * (prev[3:] + imu[3:]) - self.b_g
-        R0 = self.R_nb
+        f_mean = 0.5 * (prev[:3] + imu[:3]) - x.b_a
+        w_mean = 0.5 * (prev[3:] + imu[3:]) - x.b_g
+        R0 = x.R_nb
         R1 = orthonormalize(R0 @ exp_so3(w_mean * dt))
-        a0 = R0 @ (prev[:3] - self.b_a) + self.g_n
-        a1 = R1 @ (imu[:3] - self.b_a) + self.g_n
-        a_mean = 0.5 * (a0 + a1)
-        self.p_n = self.p_n + self.v_n * dt + 0.5 * a_mean * dt ** 2
-        self.v_n = self.v_n + a_mean * dt
-        self.R_nb = R1
-        F = np.eye(15)
+        a_mean = 0.5 * ((R0 @ (prev[:3] - x.b_a) + self.g_n) + (R1 @ (imu[:3] - x.b_a) + self.g_n))
+        F = np.eye(N_ERR)
         F[P_, V_] = I3 * dt
         F[V_, TH] = -R0 @ frames.skew(f_mean) * dt
         F[V_, BA] = -R0 * dt
         F[TH, TH] = exp_so3(w_mean * dt).T
         F[TH, BG] = -I3 * dt
         self.P = F @ self.P @ F.T + self._q_rate * dt
+        for entry in self._history:
+            entry[2] = F @ entry[2]
+        self.x = replace(x, p_n=x.p_n + x.v_n * dt + 0.5 * a_mean * dt ** 2, v_n=x.v_n + a_mean * dt, R_nb=R1,
+                         omega_b=self._imu_last[3:] - x.b_g)
+        self._history.append([t, self.x, np.eye(N_ERR)])
+        while len(self._history) > 1 and self._history[1][0] <= t - self.history_s:
+            self._history.popleft()
+
+    def _set_now(self, x: Nominal) -> None:
+        self.x = x
+        self._history[-1][1] = x
 
     # -------------------------------------------------------------------- updates
     def update(self, innovation: np.ndarray, H: np.ndarray, R: np.ndarray) -> float:
-        """One Kalman update on the error state, injected into the nominal state; returns the
-        innovation's normalized squared value (its chi-square statistic)."""
+        """One Kalman update on the error state now, injected into the nominal state (and the
+        stored ones); returns the innovation's normalized squared value (chi-square statistic)."""
         S = H @ self.P @ H.T + R
         K = np.linalg.solve(S, H @ self.P).T
         dx = K @ innovation
-        IKH = np.eye(15) - K @ H
+        IKH = np.eye(N_ERR) - K @ H
         self.P = IKH @ self.P @ IKH.T + K @ R @ K.T
-        self._inject(dx)
-        return float(innovation @ np.linalg.solve(S, innovation))
-
-    def _inject(self, dx: np.ndarray) -> None:
-        self.p_n = self.p_n + dx[P_]
-        self.v_n = self.v_n + dx[V_]
-        self.R_nb = self.R_nb @ exp_so3(dx[TH])  # re-orthonormalized at each propagation
-        self.b_a = self.b_a + dx[BA]
-        self.b_g = self.b_g + dx[BG]
-        G = np.eye(15)
+        for entry in self._history:
+            entry[1] = entry[1].injected(np.linalg.solve(entry[2], dx))
+        self.x = self._history[-1][1]
+        G = np.eye(N_ERR)
         G[TH, TH] = I3 - frames.skew(0.5 * dx[TH])
         self.P = G @ self.P @ G.T
+        return float(innovation @ np.linalg.solve(S, innovation))
+
+    def state_at(self, t_valid: float) -> tuple[Nominal, np.ndarray]:
+        """The stored nominal state at the latest time at or before t_valid and Phi(t, t_j) (the
+        present one and I without latency compensation); ValueError if t_valid is older than the
+        history kept."""
+        if not self.compensate_latency or t_valid >= self.t - 1e-9:
+            return self.x, np.eye(N_ERR)
+        for t_j, x_j, phi in reversed(self._history):
+            if t_j <= t_valid + 1e-9:
+                return x_j, phi
+        raise ValueError(f"a reading valid at t = {t_valid:.3f} s came {self.t - t_valid:.3f} s late, beyond the "
+                         f"filter's history of {self.history_s:.3f} s (raise history_s)")
 
     def process(self, m: Measurement) -> None:
-        """Take one reading (IMU: propagate; others: update)."""
+        """Take one reading (IMU: propagate; others: update at the reading's own time)."""
         if m.sensor == "imu":
             self.propagate(m.t_valid, m.value)
             return
-        lag = self.t - m.t_valid
-        H = np.zeros((3, 15))
+        if m.sensor == "dvl" and m.mode != "bottom" and not self.fuse_water_track:
+            return
+        x, phi = self.state_at(m.t_valid)
+        innovation, H, R = self.measurement_model(m, x)
+        self.update(innovation, np.linalg.solve(phi.T, H.T).T, R)
+        self.updates["dvl_water" if m.sensor == "dvl" and m.mode != "bottom" else m.sensor] += 1
+
+    def measurement_model(self, m: Measurement, x: Nominal) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(innovation z - h(x), H = dh/ddx, R) of one aiding reading at the nominal state x (module
+        doc's measurement models)."""
         if m.sensor == "compass":
-            psi_dot = (frames.euler_rate_matrix(*frames.euler_from_rotation(self.R_nb)[:2]) @ self.omega_b)[2]
-            psi_hat = frames.euler_from_rotation(self.R_nb)[2] - psi_dot * lag
-            H = np.zeros((1, 15))
-            H[0, TH] = heading_jacobian(self.R_nb)
-            innovation = np.array([frames.wrap_angle(m.value[0] - psi_hat)])
-            self.update(innovation, H, np.array([[self.noise.heading_var]]))
-        elif m.sensor == "pressure":
-            H = np.zeros((1, 15))
-            H[0, 2], H[0, 5] = 1.0, -lag
-            innovation = np.array([m.value[1] - (self.p_n[2] - self.v_n[2] * lag)])
-            self.update(innovation, H, np.array([[self.noise.depth_var]]))
-        elif m.sensor == "dvl":
-            if m.mode != "bottom":
-                return
-            v_b = self.R_nb.T @ self.v_n
-            H[:, V_] = self.R_nb.T
-            H[:, TH] = frames.skew(v_b)
-            self.update(m.value - v_b, H, np.eye(3) * self.noise.dvl_var)
-        elif m.sensor in ("usbl", "gps"):
+            H = np.zeros((1, N_ERR))
+            H[0, TH], H[0, 17] = heading_jacobian(x.R_nb), 1.0
+            psi = frames.euler_from_rotation(x.R_nb)[2] + x.b_psi
+            return np.array([frames.wrap_angle(m.value[0] - psi)]), H, np.array([[self.noise.heading_var]])
+        if m.sensor == "pressure":
+            r = self.levers.from_imu("pressure")
+            H = np.zeros((1, N_ERR))
+            H[0, 2] = 1.0
+            H[0, TH] = -(x.R_nb @ frames.skew(r))[2]
+            return np.array([m.value[1] - (x.p_n[2] + x.R_nb[2] @ r)]), H, np.array([[self.noise.depth_var]])
+        if m.sensor == "dvl":
+            r = self.levers.from_imu("dvl")
+            water = m.mode != "bottom"
+            v_rel_n = x.v_n - x.v_c_n if water else x.v_n
+            H = np.zeros((3, N_ERR))
+            H[:, V_] = x.R_nb.T
+            H[:, TH] = frames.skew(x.R_nb.T @ v_rel_n)
+            H[:, BG] = frames.skew(r)  # d(omega x r)/d b_g with omega = omega_gyro - b_g
+            if water:
+                H[:, VC] = -x.R_nb.T @ E_NE
+            predicted = x.R_nb.T @ v_rel_n + frames.cross3(x.omega_b, r)
+            return m.value - predicted, H, np.eye(3) * self.noise.dvl_var
+        if m.sensor in ("usbl", "gps"):
             k = 3 if m.sensor == "usbl" else 2
-            H = np.zeros((k, 15))
-            H[:, 0:k] = np.eye(k)
-            H[:, 3:3 + k] = -lag * np.eye(k)
-            innovation = m.value - (self.p_n[:k] - self.v_n[:k] * lag)
-            self.update(innovation, H, np.diag(np.square(m.sigma)))
-        else:
-            raise ValueError(f"unknown sensor {m.sensor!r}")
-        self.updates[m.sensor] += 1
+            r = self.levers.from_imu(m.sensor)
+            H = np.zeros((k, N_ERR))
+            H[:, P_] = I3[:k]
+            H[:, TH] = -(x.R_nb @ frames.skew(r))[:k]
+            return m.value - (x.p_n + x.R_nb @ r)[:k], H, np.diag(np.square(m.sigma))
+        raise ValueError(f"unknown sensor {m.sensor!r}")
 
     # -------------------------------------------------------------------- outputs
     @property
     def omega_b(self) -> np.ndarray:
         """Angular rate (FRD, rad/s): the last gyro reading less the estimated bias."""
-        return np.zeros(3) if self._imu_last is None else self._imu_last[3:] - self.b_g
+        return np.zeros(3) if self._imu_last is None else self._imu_last[3:] - self.x.b_g
 
     def eta_nu(self, t: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """eta = [p_n, ZYX Euler] and nu = [R^T v_n, omega_b], carried forward from the filter
-        time to t (s) at constant velocity and rate when t is later (readings still in flight)."""
+        """eta = [p_o, ZYX Euler] and nu = [v_o_b, omega_b] of the body origin,
+        p_o = p - R r_imu, v_o_b = R^T v - omega x r_imu, carried forward from the filter time to
+        t (s) at constant velocity and rate when t is later (readings still in flight)."""
         dt = 0.0 if t is None else max(0.0, t - self.t)
-        R = self.R_nb @ exp_so3(self.omega_b * dt)
-        p = self.p_n + self.v_n * dt
+        w, r = self.omega_b, np.asarray(self.levers.imu, float)
+        R = self.x.R_nb @ exp_so3(w * dt)
+        p = self.x.p_n + self.x.v_n * dt - R @ r
         eta = np.concatenate([p, frames.euler_from_rotation(R)])
-        nu = np.concatenate([R.T @ self.v_n, self.omega_b])
+        nu = np.concatenate([R.T @ self.x.v_n - frames.cross3(w, r), w])
         return eta, nu
 
     def eta_nu_covariance(self) -> np.ndarray:
-        """12x12 covariance of [eta, nu] by first order: eta's angles T_Theta dtheta
-        (Fossen eq. 2.41), v_b = R^T v: R^T dv + [v_b]x dtheta, omega: -db_g plus the gyro's noise."""
-        euler = frames.euler_from_rotation(self.R_nb)
-        v_b = self.R_nb.T @ self.v_n
-        J = np.zeros((12, 15))
+        """12x12 covariance of the body origin's [eta, nu] by first order: p_o: dp + R [r_imu]x dtheta;
+        eta's angles T_Theta dtheta (Fossen eq. 2.41); v_o_b: R^T dv + [R^T v]x dtheta - [r_imu]x db_g;
+        omega: -db_g."""
+        R, r = self.x.R_nb, np.asarray(self.levers.imu, float)
+        euler = frames.euler_from_rotation(R)
+        J = np.zeros((12, N_ERR))
         J[0:3, P_] = I3
+        J[0:3, TH] = R @ frames.skew(r)
         J[3:6, TH] = frames.euler_rate_matrix(euler[0], euler[1])
-        J[6:9, V_] = self.R_nb.T
-        J[6:9, TH] = frames.skew(v_b)
+        J[6:9, V_] = R.T
+        J[6:9, TH] = frames.skew(R.T @ self.x.v_n)
+        J[6:9, BG] = -frames.skew(r)
         J[9:12, BG] = -I3
-        C = J @ self.P @ J.T
-        return C
+        return J @ self.P @ J.T
 
-    def error_state(self, p_n, v_n, R_nb) -> np.ndarray:
-        """[dp, dv, dtheta] (9) of the truth from the estimate: truth = estimate (+) dx."""
-        return np.concatenate([np.asarray(p_n) - self.p_n, np.asarray(v_n) - self.v_n,
-                               log_so3(self.R_nb.T @ np.asarray(R_nb))])
+    def error_state(self, p_n, v_n, R_nb, v_c_ne, b_psi: float) -> np.ndarray:
+        """[dp, dv, dtheta, dv_c, db_psi] (12) of the truth (IMU point) from the estimate:
+        truth = estimate (+) dx."""
+        x = self.x
+        return np.concatenate([np.asarray(p_n) - x.p_n, np.asarray(v_n) - x.v_n, log_so3(x.R_nb.T @ np.asarray(R_nb)),
+                               np.asarray(v_c_ne) - x.v_c_ne, [b_psi - x.b_psi]])
 
-    def nees(self, p_n, v_n, R_nb) -> float:
-        """Normalized estimation error squared of position, velocity and attitude (9 dof)."""
-        e = self.error_state(p_n, v_n, R_nb)
-        return float(e @ np.linalg.solve(self.P[:9, :9], e))
+    def nees(self, p_n, v_n, R_nb, v_c_ne, b_psi: float) -> float:
+        """Normalized estimation error squared of position, velocity, attitude, current and heading
+        bias (12 dof; the IMU biases are left out)."""
+        e = self.error_state(p_n, v_n, R_nb, v_c_ne, b_psi)
+        keep = np.r_[0:9, 15:18]
+        return float(e @ np.linalg.solve(self.P[np.ix_(keep, keep)], e))

@@ -14,11 +14,11 @@ import numpy as np
 
 from ..dynamics import frames
 from ..catalog import vehicle_dir
-from .ekf import ErrorStateEkf, FilterNoise, exp_so3
+from .ekf import ErrorStateEkf, FilterNoise, LeverArms, current_random_walk, exp_so3
 from .metrics import cross_track_errors, dead_reckoning_segments, drift_per_distance, nees_run_summary, rms
-from .sensors import Measurement, SensorSuite, TruthSample
-from .specs import load_sensor_specs
-from .truth import check_imu_sensors, seabed_depth_n, truth_sample
+from .sensors import Measurement, SensorSuite, TruthSample, point_position_n, point_velocity_b
+from .specs import SensorSuiteSpec, load_sensor_specs
+from .truth import check_imu_sensors, imu_position_b, seabed_depth_n, truth_sample
 
 INITIAL_ERROR_STREAM = 7
 """Index of the generator drawing the filter's initial error: default_rng([seed, 7])."""
@@ -60,20 +60,33 @@ def initial_attitude_sigma(spec, g: float) -> np.ndarray:
     return np.array([level, level, yaw])
 
 
+def max_lag_s(spec: SensorSuiteSpec, control_dt: float) -> float:
+    """The longest a reading can take from its t_valid to the filter (s): the largest latency
+    (the USBL's plus its two-way travel time at max_range) plus one control step of waiting."""
+    usbl = spec.usbl.latency + 2.0 * spec.usbl.max_range / spec.usbl.sound_speed
+    return max(usbl, spec.imu.latency, spec.compass.latency, spec.pressure.latency, spec.dvl.latency,
+               spec.gps.latency) + control_dt
+
+
 class Navigation:
     """Sensors and filter of one run (``scenario.navigation`` set)."""
 
     def __init__(self, scenario, sim):
         nav = scenario.navigation
         self.spec = load_sensor_specs(scenario.vehicle)
-        check_imu_sensors(sim.model, str(vehicle_dir(scenario.vehicle) / f"{sim.params.body}.xml"))
+        mjcf = str(vehicle_dir(scenario.vehicle) / f"{sim.params.body}.xml")
+        check_imu_sensors(sim.model, mjcf)
+        self.levers = LeverArms.from_specs(self.spec, imu_position_b(sim.model, self.spec.imu.site, mjcf))
         self.use_estimate = nav.controller_input == "estimate"
         self.seabed_depth = seabed_depth_n(sim.model)
         rho, g = sim.params.rho, sim.params.g
         self.g = g
         self.sensors = SensorSuite(self.spec, seed=scenario.seed, rho=rho, g=g, fix_period=nav.fix_period,
                                    dvl_outages=nav.dvl_outages)
-        self.ekf = ErrorStateEkf(FilterNoise.from_specs(self.spec, rho, g), g)
+        noise = FilterNoise.from_specs(self.spec, rho, g, current_random_walk(scenario.current),
+                                       nav.initial_current_sigma)
+        self.ekf = ErrorStateEkf(noise, g, self.levers, history_s=max_lag_s(self.spec, scenario.control.dt),
+                                 compensate_latency=nav.latency_compensation, fuse_water_track=nav.fuse_water_track)
         self.sim = sim
         self._scratch = mujoco.MjData(sim.model)  # the state saved around each IMU forward pass
         self.seed = scenario.seed
@@ -88,10 +101,14 @@ class Navigation:
         rng = np.random.default_rng([self.seed, INITIAL_ERROR_STREAM])
         sp, sv = self.nav_spec.initial_position_sigma, self.nav_spec.initial_velocity_sigma
         s_att = initial_attitude_sigma(self.spec, self.g)
-        R_true = truth.R_nb
-        v_true = R_true @ truth.nu_b[:3]
-        self.ekf.initialize(truth.t, truth.eta_n[:3] + sp * rng.normal(size=3), v_true + sv * rng.normal(size=3),
+        p_imu, v_imu, R_true = self.imu_point_truth(truth)
+        self.ekf.initialize(truth.t, p_imu + sp * rng.normal(size=3), v_imu + sv * rng.normal(size=3),
                             R_true @ exp_so3(s_att * rng.normal(size=3)), sp, sv, s_att)
+
+    def imu_point_truth(self, truth: TruthSample) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(p_n, v_n, R_nb) of the IMU's point, the point the filter navigates."""
+        R = truth.R_nb
+        return (point_position_n(truth.eta_n, self.levers.imu), R @ point_velocity_b(truth.nu_b, self.levers.imu), R)
 
     def step(self) -> NavigationStep:
         """Sample the sensors now, update the filter and note the step."""
@@ -105,8 +122,8 @@ class Navigation:
         aided = truth.t - self._last_bottom_t <= 1.0 / self.spec.dvl.rate + 1e-9
         fixed = self.ekf.updates["usbl"] + self.ekf.updates["gps"] > before["usbl"] + before["gps"]
         eta_hat, nu_hat = self.ekf.eta_nu(truth.t)
-        R = truth.R_nb
-        nees = self.ekf.nees(truth.eta_n[:3], R @ truth.nu_b[:3], R) if self.ekf.t == truth.t else float("nan")
+        nees = (self.ekf.nees(*self.imu_point_truth(truth), truth.v_c_n[:2], self.sensors.compass_bias)
+                if self.ekf.t == truth.t else float("nan"))
         step = NavigationStep(truth.t, truth, readings, eta_hat, nu_hat, self.ekf.eta_nu_covariance(), nees,
                               aided, fixed)
         self.history.append(TrackRow(truth.t, truth.eta_n, eta_hat, np.sqrt(np.diag(step.cov_eta_nu)[:6]), aided,

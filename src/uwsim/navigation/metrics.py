@@ -54,8 +54,9 @@ def drift_per_distance(err_h: np.ndarray, path_n: np.ndarray, segments, min_dist
     return out
 
 
-NEES_DOF = 9
-"""Degrees of freedom of the navigation NEES: position, velocity and attitude errors (3 each)."""
+NEES_DOF = 12
+"""Degrees of freedom of the navigation NEES: position, velocity and attitude errors (3 each),
+the horizontal current (2) and the compass's heading bias (1)."""
 NEES_P = 0.01
 """Two-sided chi-square test level of the NEES intervals (99 % intervals)."""
 

@@ -1,7 +1,10 @@
 """Sensor models: what each instrument reads, given the true motion, with its noise.
 
-Frames and units (Fossen): NED world, FRD body, SI. Every sensor sits at the body origin
-(the ``imu`` site of the shipped vehicles); lever arms are not modelled.
+Frames and units (Fossen): NED world, FRD body, SI. Each aiding sensor sits at its mounting
+position r_b (body FRD, m, ``position`` in ``sensors.toml``): it reads the motion of that point,
+p_n + R_nb r_b and v_b + omega_b x r_b (rigid-body kinematics, Fossen eq. 2.24 / Farrell 2008,
+sec. 11.6). The IMU reads MuJoCo's accelerometer and gyro at its MJCF site, which include the
+lever-arm terms of that site (omega' x r + omega x (omega x r)) themselves.
 
 Each output is ``truth + bias + white noise``, clipped to the instrument's range, where the
 bias is drawn at switch-on from N(0, bias_sigma^2) and then walks,
@@ -84,19 +87,29 @@ def depth_from_pressure(p_pa: float, rho_kg_m3: float, g: float) -> float:
     return p_pa / (rho_kg_m3 * g)
 
 
-def dvl_velocity_b(truth: TruthSample, bottom_lock: bool) -> np.ndarray:
-    """Velocity the DVL measures (FRD): over ground, R_nb^T v_n = v_b, with bottom lock; relative
-    to the water, v_b - R_nb^T v_c_n, in water-track mode."""
-    v_b = truth.nu_b[:3]
+def point_position_n(eta_n: np.ndarray, r_b) -> np.ndarray:
+    """NED position (m) of the body point r_b (FRD, m): p_n + R_nb r_b."""
+    return eta_n[:3] + frames.rotation_from_euler(*eta_n[3:]) @ np.asarray(r_b, float)
+
+
+def point_velocity_b(nu_b: np.ndarray, r_b) -> np.ndarray:
+    """Body-frame velocity (m/s, FRD) of the body point r_b: v_b + omega_b x r_b (Fossen eq. 2.24)."""
+    return nu_b[:3] + frames.cross3(nu_b[3:], np.asarray(r_b, float))
+
+
+def dvl_velocity_b(truth: TruthSample, bottom_lock: bool, r_b=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Velocity the DVL at r_b measures (FRD): over ground, v_b + omega_b x r_b, with bottom lock;
+    relative to the water, v_b + omega_b x r_b - R_nb^T v_c_n, in water-track mode."""
+    v_b = point_velocity_b(truth.nu_b, r_b)
     return v_b if bottom_lock else v_b - truth.R_nb.T @ truth.v_c_n
 
 
 def bottom_lock(truth: TruthSample, spec: DvlSpec, outage: bool) -> bool:
-    """Bottom lock: the seabed within [altitude_min, altitude_max] below the body origin
-    (vertical distance) and no scripted outage."""
+    """Bottom lock: the seabed within [altitude_min, altitude_max] below the DVL (vertical
+    distance) and no scripted outage."""
     if outage or truth.seabed_depth is None:
         return False
-    altitude = truth.seabed_depth - truth.eta_n[2]
+    altitude = truth.seabed_depth - point_position_n(truth.eta_n, spec.position)[2]
     return spec.altitude_min <= altitude <= spec.altitude_max
 
 
@@ -173,6 +186,11 @@ class SensorSuite:
     def _scalar_noise(rng, spec: ScalarSpec, n: int, k: float) -> _Noise:
         return _Noise(rng, n, k * spec.bias_sigma, k * spec.bias_random_walk)
 
+    @property
+    def compass_bias(self) -> float:
+        """The compass's present heading bias (rad): the truth the filter's b_psi estimates."""
+        return float(self._compass.bias[0])
+
     def in_outage(self, t: float) -> bool:
         """True within one of the scripted DVL outage windows."""
         return any(a <= t < b for a, b in self.dvl_outages)
@@ -211,7 +229,8 @@ class SensorSuite:
     def _read_pressure(self, truth: TruthSample, dt: float) -> Measurement:
         s = self.spec.pressure
         sigma = np.array([self._k * s.noise_sigma])
-        p = self._pressure.apply(np.array([pressure_from_depth(truth.eta_n[2], self.rho, self.g)]), sigma, dt)
+        z = point_position_n(truth.eta_n, s.position)[2]
+        p = self._pressure.apply(np.array([pressure_from_depth(z, self.rho, self.g)]), sigma, dt)
         p = np.clip(p, s.range_min, s.range_max)
         depth = depth_from_pressure(float(p[0]), self.rho, self.g)
         sigma_depth = depth_from_pressure(float(sigma[0]), self.rho, self.g)
@@ -224,21 +243,23 @@ class SensorSuite:
         if not lock and s.no_bottom == "drop":
             return None
         sigma = np.full(3, self._k * s.noise_sigma)
-        v = np.clip(self._dvl.apply(dvl_velocity_b(truth, lock), sigma, dt), -s.max_speed, s.max_speed)
+        v = np.clip(self._dvl.apply(dvl_velocity_b(truth, lock, s.position), sigma, dt), -s.max_speed, s.max_speed)
         return Measurement("dvl", truth.t, truth.t + s.latency, v, sigma, "bottom" if lock else "water")
 
     def _read_usbl(self, truth: TruthSample, dt: float) -> Measurement | None:
         s = self.spec.usbl
-        slant = float(np.linalg.norm(truth.eta_n[:3] - np.asarray(s.transceiver_position)))
+        p_n = point_position_n(truth.eta_n, s.position)
+        slant = float(np.linalg.norm(p_n - np.asarray(s.transceiver_position)))
         if slant > s.max_range:
             return None
         sigma = np.full(3, self._k * usbl_sigma(slant, s))
-        p = self._usbl.apply(truth.eta_n[:3], sigma, dt)
+        p = self._usbl.apply(p_n, sigma, dt)
         return Measurement("usbl", truth.t, truth.t + s.latency + 2.0 * slant / s.sound_speed, p, sigma)
 
     def _read_gps(self, truth: TruthSample, dt: float) -> Measurement | None:
         s: GpsSpec = self.spec.gps
-        if truth.eta_n[2] > s.max_depth:
+        p_n = point_position_n(truth.eta_n, s.position)
+        if p_n[2] > s.max_depth:
             return None
         sigma = np.full(2, self._k * s.noise_sigma)
-        return Measurement("gps", truth.t, truth.t + s.latency, self._gps.apply(truth.eta_n[:2], sigma, dt), sigma)
+        return Measurement("gps", truth.t, truth.t + s.latency, self._gps.apply(p_n[:2], sigma, dt), sigma)

@@ -4,7 +4,9 @@ Units are SI at this edge too, with the datasheet's customary units converted in
 the file's comments. White noise is given as a density (per sqrt(Hz)) for the
 IMU, whose output a filter integrates, and as a standard deviation per sample for
 the aiding sensors. A bias is drawn once per run from N(0, bias_sigma^2) (the
-turn-on bias) and then walks with ``bias_random_walk`` (per sqrt(s)).
+turn-on bias) and then walks with ``bias_random_walk`` (per sqrt(s)). ``position`` is a
+sensor's mounting position in the body frame (m, FRD, from the body origin; default the origin);
+the IMU's is its MJCF site's.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from ..errors import ConfigError
 
 PositiveFloat = Annotated[float, Positive()]
 NonNegativeFloat = Annotated[float, NonNegative()]
+Vec3 = Annotated[tuple, Vec(3)]
 
 
 @dataclass(frozen=True)
@@ -64,6 +67,13 @@ class ScalarSpec:
 
 
 @dataclass(frozen=True)
+class PressureSpec(ScalarSpec):
+    """A pressure (depth) sensor: a :class:`ScalarSpec` mounted at ``position`` (m, body FRD)."""
+
+    position: Vec3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
 class DvlSpec:
     """Doppler velocity log: bottom lock between altitude_min and altitude_max (m) over the
     scene's seabed; otherwise ``no_bottom``: "water_track" (velocity relative to the water)
@@ -78,6 +88,7 @@ class DvlSpec:
     altitude_max: PositiveFloat
     max_speed: PositiveFloat
     no_bottom: Literal["water_track", "drop"] = "water_track"
+    position: Vec3 = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
         if not self.altitude_min < self.altitude_max:
@@ -87,7 +98,8 @@ class DvlSpec:
 
 @dataclass(frozen=True)
 class UsblSpec:
-    """Acoustic position fixes from a transceiver at ``transceiver_position`` (m, NED):
+    """Acoustic position fixes of the vehicle's transponder (at ``position``, body FRD) from a
+    transceiver at ``transceiver_position`` (m, NED):
     noise std per axis max(noise_floor, noise_fraction x slant range) (m), latency =
     processing latency (s) + two-way travel time at sound_speed (m/s), fixes out to max_range (m)."""
 
@@ -97,18 +109,20 @@ class UsblSpec:
     noise_fraction: NonNegativeFloat
     max_range: PositiveFloat
     sound_speed: PositiveFloat = 1500.0
-    transceiver_position: Annotated[tuple, Vec(3)] = (0.0, 0.0, 0.0)
+    transceiver_position: Vec3 = (0.0, 0.0, 0.0)
+    position: Vec3 = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
 class GpsSpec:
     """Horizontal fixes (noise std per axis, m) only while the antenna is out of the water:
-    body origin shallower than max_depth (m)."""
+    the antenna (at ``position``) shallower than max_depth (m)."""
 
     rate: PositiveFloat
     latency: NonNegativeFloat
     noise_sigma: NonNegativeFloat
     max_depth: float
+    position: Vec3 = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -117,7 +131,7 @@ class SensorSuiteSpec:
 
     imu: ImuSpec
     compass: ScalarSpec
-    pressure: ScalarSpec
+    pressure: PressureSpec
     dvl: DvlSpec
     usbl: UsblSpec
     gps: GpsSpec

@@ -43,6 +43,18 @@ def check_imu_sensors(model: mujoco.MjModel, file: str) -> None:
                               f"for the IMU)", file=file, field="sensor")
 
 
+def imu_position_b(model: mujoco.MjModel, site: str, file: str) -> np.ndarray:
+    """Position (m, body FRD) of the IMU's MJCF site in its body; ConfigError naming the MJCF when
+    the site is missing or rotated (the readings are taken in the body's axes)."""
+    sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site)
+    if sid < 0:
+        raise ConfigError(f"no site '{site}' for the IMU", file=file, field="site")
+    if not np.allclose(model.site_quat[sid], [1.0, 0.0, 0.0, 0.0], atol=1e-12):
+        raise ConfigError(f"site '{site}' is rotated by quat {model.site_quat[sid].tolist()}, expected the "
+                          f"body's axes (quat 1 0 0 0)", file=file, field="site")
+    return frames.S3 * model.site_pos[sid]
+
+
 @contextmanager
 def forwarded(sim, scratch: mujoco.MjData):
     """A context in which ``sim.data`` holds a forward pass at the current state (positions,
