@@ -24,13 +24,15 @@ fix p + R r_i; DVL bottom track R^T v + omega x r_i (over ground), water track
 R^T (v - v_c) + omega x r_i (through the water), omega = omega_gyro - b_g.
 
 Latency: a reading valid at t_valid reaches the filter at t_f > t_valid. The filter keeps its
-nominal states of the last ``history_s`` seconds (one per IMU reading) with the transition
-Phi(t_f, t_j) of the error state since each; the reading is predicted from the stored state at
-t_j (the latest at or before t_valid) and its Jacobian carried to the present,
+nominal states of the last ``history_s`` seconds (one per IMU reading) with the inverse
+transition Phi(t_f, t_j)^-1 of the error state since each; the reading is predicted from the
+stored state at t_j (the latest at or before t_valid) and its Jacobian carried to the present,
 H_f = H Phi(t_f, t_j)^-1 (dx(t_j) = Phi^-1 dx(t_f) when the process noise over the lag is
 neglected: over the DVL's 0.1 s it adds 1.4e-7 (m/s)^2 to the velocity variance against the
-DVL's 1e-4). Each correction is also injected into the stored states (as Phi^-1 dx), so a later
-delayed reading sees them. With ``compensate_latency=False`` every reading is taken as valid at t_f.
+DVL's 1e-4). Each later correction dx is also carried back to the stored states, summed as
+c_j += Phi^-1 dx and injected when the state is used (first order, as the filter itself), so a
+delayed reading sees the corrections made since its time. With ``compensate_latency=False``
+every reading is taken as valid at t_f.
 """
 
 from __future__ import annotations
@@ -216,7 +218,7 @@ class ErrorStateEkf:
         self.x: Nominal | None = None
         self.P = np.eye(N_ERR)
         self._imu_last: np.ndarray | None = None  # [f_b, omega_b] of the last IMU reading
-        self._history: deque = deque()  # [t_j, Nominal at t_j, Phi(t, t_j)], oldest first
+        self._history: deque = deque()  # [t_j, Nominal at t_j, Phi(t, t_j)^-1, correction c_j], oldest first
         self.updates = {"compass": 0, "pressure": 0, "dvl": 0, "dvl_water": 0, "usbl": 0, "gps": 0}
         self._q_rate = np.diag(np.concatenate([
             np.repeat([0.0, noise.accel_density ** 2, noise.gyro_density ** 2, noise.accel_bias_rw ** 2,
@@ -235,7 +237,7 @@ class ErrorStateEkf:
                                          np.full(3, n.accel_bias_sigma ** 2), np.full(3, n.gyro_bias_sigma ** 2),
                                          np.full(2, n.current_sigma ** 2), [n.heading_bias_sigma ** 2]]))
         self._imu_last = None
-        self._history = deque([[t, self.x, np.eye(N_ERR)]])
+        self._history = deque([self._entry()])
 
     # ---------------------------------------------------------------- propagation
     def propagate(self, t: float, imu: np.ndarray) -> None:
@@ -260,17 +262,22 @@ class ErrorStateEkf:
         F[TH, TH] = exp_so3(w_mean * dt).T
         F[TH, BG] = -I3 * dt
         self.P = F @ self.P @ F.T + self._q_rate * dt
+        F_inv = np.linalg.inv(F)
         for entry in self._history:
-            entry[2] = F @ entry[2]
+            entry[2] = entry[2] @ F_inv
         self.x = replace(x, p_n=x.p_n + x.v_n * dt + 0.5 * a_mean * dt ** 2, v_n=x.v_n + a_mean * dt, R_nb=R1,
                          omega_b=self._imu_last[3:] - x.b_g)
-        self._history.append([t, self.x, np.eye(N_ERR)])
+        self._history.append(self._entry())
         while len(self._history) > 1 and self._history[1][0] <= t - self.history_s:
             self._history.popleft()
 
+    def _entry(self) -> list:
+        """A history entry of the present: [t, nominal, Phi^-1 = I, no correction yet]."""
+        return [self.t, self.x, np.eye(N_ERR), np.zeros(N_ERR)]
+
     def _set_now(self, x: Nominal) -> None:
         self.x = x
-        self._history[-1][1] = x
+        self._history[-1] = self._entry()
 
     # -------------------------------------------------------------------- updates
     def update(self, innovation: np.ndarray, H: np.ndarray, R: np.ndarray) -> float:
@@ -282,22 +289,22 @@ class ErrorStateEkf:
         IKH = np.eye(N_ERR) - K @ H
         self.P = IKH @ self.P @ IKH.T + K @ R @ K.T
         for entry in self._history:
-            entry[1] = entry[1].injected(np.linalg.solve(entry[2], dx))
-        self.x = self._history[-1][1]
+            entry[3] += entry[2] @ dx
+        self.x = self.x.injected(dx)
         G = np.eye(N_ERR)
         G[TH, TH] = I3 - frames.skew(0.5 * dx[TH])
         self.P = G @ self.P @ G.T
         return float(innovation @ np.linalg.solve(S, innovation))
 
     def state_at(self, t_valid: float) -> tuple[Nominal, np.ndarray]:
-        """The stored nominal state at the latest time at or before t_valid and Phi(t, t_j) (the
-        present one and I without latency compensation); ValueError if t_valid is older than the
-        history kept."""
+        """The nominal state at the latest stored time t_j at or before t_valid, with the
+        corrections made since, and Phi(t, t_j)^-1 (the present state and I without latency
+        compensation); ValueError if t_valid is older than the history kept."""
         if not self.compensate_latency or t_valid >= self.t - 1e-9:
             return self.x, np.eye(N_ERR)
-        for t_j, x_j, phi in reversed(self._history):
+        for t_j, x_j, phi_inv, c_j in reversed(self._history):
             if t_j <= t_valid + 1e-9:
-                return x_j, phi
+                return x_j.injected(c_j), phi_inv
         raise ValueError(f"a reading valid at t = {t_valid:.3f} s came {self.t - t_valid:.3f} s late, beyond the "
                          f"filter's history of {self.history_s:.3f} s (raise history_s)")
 
@@ -308,9 +315,9 @@ class ErrorStateEkf:
             return
         if m.sensor == "dvl" and m.mode != "bottom" and not self.fuse_water_track:
             return
-        x, phi = self.state_at(m.t_valid)
+        x, phi_inv = self.state_at(m.t_valid)
         innovation, H, R = self.measurement_model(m, x)
-        self.update(innovation, np.linalg.solve(phi.T, H.T).T, R)
+        self.update(innovation, H @ phi_inv, R)
         self.updates["dvl_water" if m.sensor == "dvl" and m.mode != "bottom" else m.sensor] += 1
 
     def measurement_model(self, m: Measurement, x: Nominal) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -143,6 +143,16 @@ class Navigation:
         return {"t": [s.t for s in self.history], "nees": [s.nees if np.isfinite(s.nees) else None
                                                            for s in self.history]}
 
+    def final_estimates(self) -> dict:
+        """The filter's current and compass-bias estimates at the end, their standard deviations
+        and the truths (the current at the last step, the compass's bias)."""
+        x, P = self.ekf.x, self.ekf.P
+        return {"current_estimate_ne_m_s": x.v_c_ne.tolist(), "current_sigma_ne_m_s": np.sqrt(np.diag(P)[15:17]).tolist(),
+                "current_true_ne_m_s": self.last.truth.v_c_n[:2].tolist(),
+                "compass_bias_estimate_deg": float(np.degrees(x.b_psi)),
+                "compass_bias_sigma_deg": float(np.degrees(np.sqrt(P[17, 17]))),
+                "compass_bias_true_deg": float(np.degrees(self.sensors.compass_bias))}
+
     def metrics(self, mission_ne: np.ndarray | None) -> dict:
         """Summary metrics: estimate errors, dead-reckoning drift per distance, cross-track errors
         of the true and the estimated path against the mission's legs, NEES."""
@@ -168,6 +178,7 @@ class Navigation:
                                                         if drift else None),
             "nees": nees_run_summary([s.nees for s in h]),
             "fusions": dict(self.ekf.updates),
+            **self.final_estimates(),
         }
         if mission_ne is not None and len(mission_ne) >= 2:
             xte_true = cross_track_errors(p_true[:, :2], mission_ne)

@@ -31,8 +31,10 @@ from .specs import DvlSpec, GpsSpec, ImuSpec, ScalarSpec, SensorSuiteSpec, UsblS
 def gravity_n(g: float) -> np.ndarray:
     """Gravity in NED (m/s^2) of magnitude g (the vehicle's, from its MJCF option)."""
     return np.array([0.0, 0.0, g])
-SENSOR_INDEX = {"imu": 1, "compass": 2, "pressure": 3, "dvl": 4, "usbl": 5, "gps": 6}
-"""Stable stream index of each sensor's random generator: default_rng([seed, index])."""
+SENSOR_INDEX = {"imu": 1, "compass": 2, "pressure": 3, "dvl": 4, "usbl": 5, "gps": 6, "dvl_water": 8}
+"""Stable stream index of each sensor's random generator: default_rng([seed, index]) (7 draws the
+filter's initial error). "dvl_water" is the water-track output of a dual-mode DVL's ping while it
+has bottom lock (its readings are sensor "dvl", mode "water")."""
 
 
 @dataclass(frozen=True)
@@ -173,12 +175,14 @@ class SensorSuite:
         self._compass = self._scalar_noise(rng["compass"], spec.compass, 1, k)
         self._pressure = self._scalar_noise(rng["pressure"], spec.pressure, 1, k)
         self._dvl = _Noise(rng["dvl"], 3, k * spec.dvl.bias_sigma, k * spec.dvl.bias_random_walk)
+        self._dvl_water = _Noise(rng["dvl_water"], 3, k * spec.dvl.bias_sigma, k * spec.dvl.bias_random_walk)
         self._usbl = _Noise(rng["usbl"], 3, 0.0, 0.0)
         self._gps = _Noise(rng["gps"], 2, 0.0, 0.0)
         usbl_rate = spec.usbl.rate if fix_period is None else 1.0 / fix_period
         self._schedules = {"imu": _Schedule(imu.rate), "compass": _Schedule(spec.compass.rate),
                            "pressure": _Schedule(spec.pressure.rate), "dvl": _Schedule(spec.dvl.rate),
-                           "usbl": _Schedule(usbl_rate), "gps": _Schedule(spec.gps.rate)}
+                           "usbl": _Schedule(usbl_rate), "gps": _Schedule(spec.gps.rate),
+                           "dvl_water": _Schedule(spec.dvl.rate)}
         self._k = k
         self._pending: list[Measurement] = []
 
@@ -211,7 +215,8 @@ class SensorSuite:
         """One reading of sensor ``name`` now, ``dt`` (s) after its last, whatever its schedule
         (None where it gives none: a dropped DVL ping, a GPS under water, a USBL out of range)."""
         return {"imu": self._read_imu, "compass": self._read_compass, "pressure": self._read_pressure,
-                "dvl": self._read_dvl, "usbl": self._read_usbl, "gps": self._read_gps}[name](truth, dt)
+                "dvl": self._read_dvl, "usbl": self._read_usbl, "gps": self._read_gps,
+                "dvl_water": self._read_dvl_water}[name](truth, dt)
 
     def _read_imu(self, truth: TruthSample, dt: float) -> Measurement:
         s: ImuSpec = self.spec.imu
@@ -245,6 +250,17 @@ class SensorSuite:
         sigma = np.full(3, self._k * s.noise_sigma)
         v = np.clip(self._dvl.apply(dvl_velocity_b(truth, lock, s.position), sigma, dt), -s.max_speed, s.max_speed)
         return Measurement("dvl", truth.t, truth.t + s.latency, v, sigma, "bottom" if lock else "water")
+
+    def _read_dvl_water(self, truth: TruthSample, dt: float) -> Measurement | None:
+        """A dual-mode DVL's water-track reading of a ping with bottom lock (None without lock,
+        where the "dvl" reading itself is the water track, or without dual_mode)."""
+        s = self.spec.dvl
+        if not s.dual_mode or not bottom_lock(truth, s, self.in_outage(truth.t)):
+            return None
+        sigma = np.full(3, self._k * s.noise_sigma)
+        v = np.clip(self._dvl_water.apply(dvl_velocity_b(truth, False, s.position), sigma, dt), -s.max_speed,
+                    s.max_speed)
+        return Measurement("dvl", truth.t, truth.t + s.latency, v, sigma, "water")
 
     def _read_usbl(self, truth: TruthSample, dt: float) -> Measurement | None:
         s = self.spec.usbl

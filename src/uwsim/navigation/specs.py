@@ -77,7 +77,9 @@ class PressureSpec(ScalarSpec):
 class DvlSpec:
     """Doppler velocity log: bottom lock between altitude_min and altitude_max (m) over the
     scene's seabed; otherwise ``no_bottom``: "water_track" (velocity relative to the water)
-    or "drop" (no reading). noise_sigma (m/s per axis and ping), max_speed (m/s per axis)."""
+    or "drop" (no reading). dual_mode: with bottom lock each ping also gives a water-track
+    velocity (as dual-mode DVLs do). noise_sigma (m/s per axis and ping, both modes),
+    max_speed (m/s per axis)."""
 
     rate: PositiveFloat
     latency: NonNegativeFloat
@@ -88,6 +90,7 @@ class DvlSpec:
     altitude_max: PositiveFloat
     max_speed: PositiveFloat
     no_bottom: Literal["water_track", "drop"] = "water_track"
+    dual_mode: bool = True
     position: Vec3 = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
