@@ -78,6 +78,9 @@ def test_noiseless_dvl_pressure_compass_gps_usbl_against_analytic():
     sim.reset([3.0, 4.0, 12.0, 0, 0, 0.4], [1.0, 0, 0, 0, 0, 0])
     sim.step(20)
     spec = load_sensor_specs("lauv")
+    origin = (0.0, 0.0, 0.0)  # every sensor at the body origin here (lever arms: test_navigation_aiding.py)
+    spec = dataclasses.replace(spec, **{k: dataclasses.replace(getattr(spec, k), position=origin)
+                                        for k in ("pressure", "dvl", "usbl", "gps")})
     suite = SensorSuite(spec, seed=1, rho=sim.params.rho, g=sim.params.g, dvl_outages=((1.0, 2.0),), noiseless=True)
     truth = truth_sample(sim, seabed_depth_n(sim.model))
     with forwarded(sim, mujoco.MjData(sim.model)):  # the velocities at this state's attitude
@@ -249,11 +252,11 @@ def test_filter_nees_within_chi_square_bounds_over_a_seeded_sweep(tmp_path):
     machinery: the shipped sweeps/navigation_nees.toml (lauv_dead_reckoning cut to 40 s, flown on
     the estimate; DVL outage 12-30 s, USBL fix every 15 s; replicates = 8: seeds 3..10, sensor
     noise, biases and the initial error all from the seed), run one after another in this process
-    (workers = 1, no Ray). For a consistent filter 8 times the run-averaged 9-dof NEES at a step
-    is chi2(72): its two-sided 99 % interval for the average is chi2.ppf([0.005, 0.995], 72) / 8 =
-    [5.6, 13.3]. 1 % of the 400 steps would fall outside by chance and successive steps are
+    (workers = 1, no Ray). For a consistent filter 8 times the run-averaged 12-dof NEES at a
+    step (position, velocity, attitude, horizontal current, compass bias) is chi2(96): its
+    two-sided 99 % interval for the average is chi2.ppf([0.005, 0.995], 96) / 8 = [8.0, 16.9]. 1 % of the 400 steps would fall outside by chance and successive steps are
     correlated (outliers come in runs), so at least 95 % must be inside. The NEES over all runs and
-    steps must lie within [0.5, 1.5] x 9 (a filter over- or under-confident by a factor 1.5 in
+    steps must lie within [0.5, 1.5] x 12 (a filter over- or under-confident by a factor 1.5 in
     variance fails). Each run's summary keeps its NEES series and its single-run summary."""
     import json
     import sys
@@ -264,16 +267,16 @@ def test_filter_nees_within_chi_square_bounds_over_a_seeded_sweep(tmp_path):
     assert "ray" not in sys.modules or not sys.modules["ray"].is_initialized()  # the sequential executor
     assert [r["status"] for r in result.rows] == ["completed"] * 8 and [r["seed"] for r in result.rows] == list(range(3, 11))
     (nees,) = result.nees
-    assert nees["runs"] == 8 and nees["steps"] == 400 and nees["dof"] == 9
-    np.testing.assert_allclose(nees["interval_99"], chi2.ppf([0.005, 0.995], 72) / 8, rtol=1e-12)
+    assert nees["runs"] == 8 and nees["steps"] == 400 and nees["dof"] == 12
+    np.testing.assert_allclose(nees["interval_99"], chi2.ppf([0.005, 0.995], 96) / 8, rtol=1e-12)
     assert nees["fraction_inside_99"] >= 0.95, nees
-    assert 0.5 * 9 <= nees["mean"] <= 1.5 * 9, nees["mean"]
+    assert 0.5 * 12 <= nees["mean"] <= 1.5 * 12, nees["mean"]
     assert json.loads((tmp_path / "nees_consistency.json").read_text())[0]["fraction_inside_99"] == nees["fraction_inside_99"]
     assert tmp_path / "nees.png" in result.plots
     run = json.loads((tmp_path / "runs" / result.rows[0]["id"] / "summary.json").read_text())
     assert len(run["navigation_nees"]["nees"]) == 400
     single = run["metrics"]["navigation"]["nees"]
-    np.testing.assert_allclose(single["interval_99"], chi2.ppf([0.005, 0.995], 9), rtol=1e-12)
+    np.testing.assert_allclose(single["interval_99"], chi2.ppf([0.005, 0.995], 12), rtol=1e-12)
     assert result.rows[0]["navigation.nees.fraction_inside_99"] == single["fraction_inside_99"]
 
 
