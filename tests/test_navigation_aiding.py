@@ -235,3 +235,49 @@ def test_current_random_walk_from_the_scenario_current():
     with pytest.raises(ConfigError) as exc:
         current_random_walk(CurrentSpec(type="jet"))
     assert exc.value.field == "current.type"
+
+
+def test_imu_off_the_origin_reads_the_lever_arm_terms_and_the_filter_reports_the_origin(tmp_path):
+    """The LAUV with its imu site moved to r = (0.2, -0.05, 0.03) m (FRD; FLU in the MJCF), moving,
+    turning and accelerating: MuJoCo's accelerometer at the site reads the origin's specific force
+    plus omega' x r + omega x (omega x r) (rigid-body kinematics; Farrell 2008, eq. 11.28), same
+    kinematics in two codes: 1e-9 m/s^2. A filter started at that point's true position and
+    velocity (p + R r, R (v + omega x r)) reports the body origin's eta and nu back: exact
+    arithmetic of the same products, 1e-12."""
+    import shutil
+
+    import mujoco
+
+    from uwsim.catalog import vehicle_dir
+    from uwsim.navigation.truth import forwarded, imu_position_b, truth_sample
+    from uwsim.plant.simulator import Simulator
+
+    folder = tmp_path / "lauv_imu_aft"
+    shutil.copytree(vehicle_dir("lauv"), folder)
+    xml = (folder / "lauv.xml").read_text()
+    assert '<site name="imu" pos="0 0 0"' in xml
+    (folder / "lauv.xml").write_text(xml.replace('<site name="imu" pos="0 0 0"', '<site name="imu" pos="0.2 0.05 -0.03"'))
+    sim = Simulator(str(folder), dt=0.01)
+    r = imu_position_b(sim.model, "imu", "lauv.xml")
+    np.testing.assert_allclose(r, [0.2, -0.05, 0.03], atol=1e-15)
+    sim.reset([0, 0, 11, 0.1, 0.05, 0.3], [1.5, 0.1, 0.05, 0.2, -0.3, 0.4])
+    sim.apply_body_wrench([5, 1, 2, 0.5, 0.8, -0.6])
+    sim.step(7)
+    truth = truth_sample(sim, None)
+    with forwarded(sim, mujoco.MjData(sim.model)):
+        nu, nu_dot, R = sim.nu, sim.acceleration_b, sim.R_nb
+    w, w_dot = nu[3:], nu_dot[3:]
+    expected = (specific_force_b(R, nu, nu_dot, sim.params.g) + _cross_by_components(w_dot, r)
+                + _cross_by_components(w, _cross_by_components(w, r)))
+    np.testing.assert_allclose(truth.f_b, expected, atol=1e-9)
+    assert np.linalg.norm(expected - specific_force_b(R, nu, nu_dot, sim.params.g)) > 0.01  # the terms matter
+
+    spec = load_sensor_specs("lauv")
+    ekf = _filter(spec, LeverArms.from_specs(spec, r))
+    R_t = truth.R_nb
+    ekf.initialize(0.0, truth.eta_n[:3] + R_t @ r, R_t @ (truth.nu_b[:3] + _cross_by_components(truth.nu_b[3:], r)),
+                   R_t, 1.0, 0.1, np.full(3, 0.01))
+    ekf.propagate(0.0, np.concatenate([truth.f_b, truth.nu_b[3:]]))  # sets the rate, no time passes
+    eta_hat, nu_hat = ekf.eta_nu()
+    np.testing.assert_allclose(eta_hat, truth.eta_n, atol=1e-12)
+    np.testing.assert_allclose(nu_hat, truth.nu_b, atol=1e-12)
