@@ -211,7 +211,7 @@ class ErrorStateEkf:
     def __init__(self, noise: FilterNoise, g: float, levers: LeverArms = LeverArms(), *, history_s: float = 2.0,
                  compensate_latency: bool = True, fuse_water_track: bool = True):
         self.noise, self.levers = noise, levers
-        self.history_s = history_s
+        self.history_s = history_s if compensate_latency else 0.0  # only the present kept without compensation
         self.compensate_latency, self.fuse_water_track = compensate_latency, fuse_water_track
         self.g_n = gravity_n(g)
         self.t: float | None = None
