@@ -321,6 +321,10 @@ class Scenario:
         except UnknownVehicleError as exc:
             raise UnknownVehicleError(exc.message, field="vehicle") from exc
         check_steps(self.duration, self.control.dt, self.physics.dt)
+        if self.navigation is not None:  # the filter's current model must cover the scenario's
+            from ..navigation.ekf import current_random_walk
+
+            current_random_walk(self.current)
         names = [n for o in self.obstacles for n in o.scene_names]
         if len(set(names)) != len(names):
             raise ConfigError(f"obstacle names must be unique (a ship also adds '<name>_hull'), found {names}",
