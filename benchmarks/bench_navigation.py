@@ -23,7 +23,7 @@ import time
 import numpy as np
 
 from uwsim.dynamics import frames
-from uwsim.navigation.ekf import ErrorStateEkf, FilterNoise
+from uwsim.navigation.ekf import ErrorStateEkf, FilterNoise, LeverArms
 from uwsim.navigation.loop import max_lag_s
 from uwsim.navigation.sensors import SensorSuite, TruthSample, specific_force_b
 from uwsim.navigation.specs import load_sensor_specs
@@ -42,8 +42,8 @@ def circle_truth(t: float, speed=1.5, radius=40.0, depth=11.0) -> TruthSample:
 
 def time_filter(spec, readings, compensate: bool) -> float:
     """Median microseconds per control step of one pass over the readings."""
-    ekf = ErrorStateEkf(FilterNoise.from_specs(spec, RHO, G), G, history_s=max_lag_s(spec, DT),
-                        compensate_latency=compensate)
+    ekf = ErrorStateEkf(FilterNoise.from_specs(spec, RHO, G), G, LeverArms.from_specs(spec, (0.0, 0.0, 0.0)),
+                        history_s=max_lag_s(spec, DT), compensate_latency=compensate)
     t0 = circle_truth(0.0)
     ekf.initialize(0.0, t0.eta_n[:3], t0.R_nb @ t0.nu_b[:3], t0.R_nb, 1.0, 0.05, np.full(3, 0.01))
     times = []

@@ -85,7 +85,9 @@ def test_sensors_at_lever_arms_read_the_motion_of_their_point():
     np.testing.assert_allclose(gps.value, surfaced.eta_n[:2] + (R @ R_GPS)[:2], atol=1e-12)
 
 
-def _filter(spec, levers=LeverArms(), current_q=0.0, **kw) -> ErrorStateEkf:
+def _filter(spec, levers: LeverArms | None = None, current_q=0.0, **kw) -> ErrorStateEkf:
+    """The filter as a run builds it: the sensors' positions from the spec, the IMU at the origin."""
+    levers = LeverArms.from_specs(spec, (0.0, 0.0, 0.0)) if levers is None else levers
     return ErrorStateEkf(FilterNoise.from_specs(spec, RHO, G, current_q=current_q), G, levers, **kw)
 
 
@@ -152,7 +154,8 @@ def test_filter_estimates_a_constant_current_and_dead_reckons_with_it():
     uncertainty adds |v_c| sigma_psi, below 0.36 x 0.0175 = 6e-3 m/s) and its error lies inside
     the 99.9 % region of chi2(2) (13.8). Then 60 s without bottom lock: on water track plus the
     estimated current the horizontal position error grows less than on the IMU alone
-    (fuse_water_track=False, same readings), whose velocity error is no longer bounded."""
+    (fuse_water_track=False, same readings), whose velocity error is no longer bounded; in both
+    the final horizontal error lies inside the filter's own 99.9 % region (chi2(2) = 13.8)."""
     spec = load_sensor_specs("lauv")
     v_c = (0.3, -0.2, 0.0)
     truths = [_circle_truth(0.1 * k, v_c_n=v_c) for k in range(1201)]
@@ -167,8 +170,10 @@ def test_filter_estimates_a_constant_current_and_dead_reckons_with_it():
             assert np.sqrt(np.diag(P)[15:17]).max() < 0.02, np.sqrt(np.diag(P)[15:17])
             assert e_c @ np.linalg.solve(P[15:17, 15:17], e_c) <= chi2.ppf(0.999, 2), (e_c, P[15:17, 15:17])
         e_start = np.linalg.norm(run[600][0].eta_n[:2] - run[600][1].p_n[:2])
-        truth, x, _ = run[-1]
-        growth[fuse] = np.linalg.norm(truth.eta_n[:2] - x.p_n[:2]) - e_start
+        truth, x, P = run[-1]
+        e_p = truth.eta_n[:2] - x.p_n[:2]
+        growth[fuse] = np.linalg.norm(e_p) - e_start
+        assert e_p @ np.linalg.solve(P[0:2, 0:2], e_p) <= chi2.ppf(0.999, 2), (fuse, e_p, P[0:2, 0:2])
     assert growth[True] < growth[False], growth
 
 
