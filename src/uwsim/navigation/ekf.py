@@ -193,7 +193,7 @@ class Nominal:
     def injected(self, dx: np.ndarray) -> "Nominal":
         """true = nominal (+) dx (Sola eq. 283; R Exp(dtheta), re-orthonormalized at propagation)."""
         return Nominal(self.p_n + dx[P_], self.v_n + dx[V_], self.R_nb @ exp_so3(dx[TH]), self.b_a + dx[BA],
-                       self.b_g + dx[BG], self.v_c_ne + dx[VC], self.b_psi + float(dx[17]), self.omega_b - dx[BG])
+                       self.b_g + dx[BG], self.v_c_ne + dx[VC], self.b_psi + float(dx[BPSI][0]), self.omega_b - dx[BG])
 
     @property
     def v_c_n(self) -> np.ndarray:
@@ -325,7 +325,7 @@ class ErrorStateEkf:
         doc's measurement models)."""
         if m.sensor == "compass":
             H = np.zeros((1, N_ERR))
-            H[0, TH], H[0, 17] = heading_jacobian(x.R_nb), 1.0
+            H[0, TH], H[0, BPSI] = heading_jacobian(x.R_nb), 1.0
             psi = frames.euler_from_rotation(x.R_nb)[2] + x.b_psi
             return np.array([frames.wrap_angle(m.value[0] - psi)]), H, np.array([[self.noise.heading_var]])
         if m.sensor == "pressure":

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..dynamics import frames
 from ..catalog import vehicle_dir
-from .ekf import ErrorStateEkf, FilterNoise, LeverArms, current_random_walk, exp_so3
+from .ekf import BPSI, VC, ErrorStateEkf, FilterNoise, LeverArms, current_random_walk, exp_so3
 from .metrics import cross_track_errors, dead_reckoning_segments, drift_per_distance, nees_run_summary, rms
 from .sensors import Measurement, SensorSuite, TruthSample, point_position_n, point_velocity_b
 from .specs import SensorSuiteSpec, load_sensor_specs
@@ -146,11 +146,11 @@ class Navigation:
     def final_estimates(self) -> dict:
         """The filter's current and compass-bias estimates at the end, their standard deviations
         and the truths (the current at the last step, the compass's bias)."""
-        x, P = self.ekf.x, self.ekf.P
-        return {"current_estimate_ne_m_s": x.v_c_ne.tolist(), "current_sigma_ne_m_s": np.sqrt(np.diag(P)[15:17]).tolist(),
+        x, sd = self.ekf.x, np.sqrt(np.diag(self.ekf.P))
+        return {"current_estimate_ne_m_s": x.v_c_ne.tolist(), "current_sigma_ne_m_s": sd[VC].tolist(),
                 "current_true_ne_m_s": self.last.truth.v_c_n[:2].tolist(),
                 "compass_bias_estimate_deg": float(np.degrees(x.b_psi)),
-                "compass_bias_sigma_deg": float(np.degrees(np.sqrt(P[17, 17]))),
+                "compass_bias_sigma_deg": float(np.degrees(sd[BPSI][0])),
                 "compass_bias_true_deg": float(np.degrees(self.sensors.compass_bias))}
 
     def metrics(self, mission_ne: np.ndarray | None) -> dict:

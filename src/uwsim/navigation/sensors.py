@@ -61,8 +61,9 @@ class TruthSample:
 @dataclass(frozen=True)
 class Measurement:
     """One reading. sensor: "imu" (value [f_b (3), omega_b (3)]), "compass" ([psi]), "pressure"
-    ([gauge pressure Pa, depth m]), "dvl" ([vx, vy, vz] FRD; mode "bottom" or "water"), "usbl"
-    ([x, y, z] NED), "gps" ([x, y] NED). sigma: the noise std per component it was made with."""
+    ([gauge pressure Pa, depth m] at the sensor), "dvl" ([vx, vy, vz] FRD at the DVL; mode "bottom":
+    over ground, or "water": through the water), "usbl" ([x, y, z] NED of the transponder), "gps"
+    ([x, y] NED of the antenna). sigma: the noise std per component it was made with."""
 
     sensor: str
     t_valid: float
