@@ -50,6 +50,8 @@ class TrackRow:
     aided_velocity: bool
     fixed: bool
     nees: float
+    current: np.ndarray  # [estimate, std, truth] x [north, east] (m/s), 3x2
+    compass_bias: np.ndarray  # [estimate, std, truth] (rad)
 
 
 def initial_attitude_sigma(spec, g: float) -> np.ndarray:
@@ -126,8 +128,10 @@ class Navigation:
                 if self.ekf.t == truth.t else float("nan"))
         step = NavigationStep(truth.t, truth, readings, eta_hat, nu_hat, self.ekf.eta_nu_covariance(), nees,
                               aided, fixed)
+        x, sd = self.ekf.x, np.sqrt(np.diag(self.ekf.P))
         self.history.append(TrackRow(truth.t, truth.eta_n, eta_hat, np.sqrt(np.diag(step.cov_eta_nu)[:6]), aided,
-                                     fixed, nees))
+                                     fixed, nees, np.array([x.v_c_ne, sd[VC], truth.v_c_n[:2]]),
+                                     np.array([x.b_psi, sd[BPSI][0], self.sensors.compass_bias])))
         self.last = step
         return step
 
@@ -144,14 +148,12 @@ class Navigation:
                                                            for s in self.history]}
 
     def final_estimates(self) -> dict:
-        """The filter's current and compass-bias estimates at the end, their standard deviations
-        and the truths (the current at the last step, the compass's bias)."""
-        x, sd = self.ekf.x, np.sqrt(np.diag(self.ekf.P))
-        return {"current_estimate_ne_m_s": x.v_c_ne.tolist(), "current_sigma_ne_m_s": sd[VC].tolist(),
-                "current_true_ne_m_s": self.last.truth.v_c_n[:2].tolist(),
-                "compass_bias_estimate_deg": float(np.degrees(x.b_psi)),
-                "compass_bias_sigma_deg": float(np.degrees(sd[BPSI][0])),
-                "compass_bias_true_deg": float(np.degrees(self.sensors.compass_bias))}
+        """The filter's current and compass-bias estimates at the last step, their standard
+        deviations and the truths."""
+        c, b = self.history[-1].current, np.degrees(self.history[-1].compass_bias)
+        return {"current_estimate_ne_m_s": c[0].tolist(), "current_sigma_ne_m_s": c[1].tolist(),
+                "current_true_ne_m_s": c[2].tolist(), "compass_bias_estimate_deg": float(b[0]),
+                "compass_bias_sigma_deg": float(b[1]), "compass_bias_true_deg": float(b[2])}
 
     def metrics(self, mission_ne: np.ndarray | None) -> dict:
         """Summary metrics: estimate errors, dead-reckoning drift per distance, cross-track errors

@@ -1,4 +1,5 @@
-"""navigation.png: truth against estimate, and the estimate's errors inside their 3-sigma bounds."""
+"""navigation.png: truth against estimate, the estimate's errors inside their 3-sigma bounds, the
+current's error and the compass bias's estimate."""
 
 from __future__ import annotations
 
@@ -24,10 +25,10 @@ def write_navigation_plot(out_dir: Path, rows: list) -> Path:
     err[:, 3:] = frames.wrap_angle(err[:, 3:])
     unaided = np.array([not r.aided_velocity for r in rows])
     fixes = t[np.array([r.fixed for r in rows])]
-    fig, axes = plt.subplots(2, 3, figsize=(15, 8))
+    fig, axes = plt.subplots(2, 4, figsize=(20, 8))
     panels = ((0, "north error (m)", 1.0), (1, "east error (m)", 1.0), (2, "depth error (m)", 1.0),
               (5, "heading error (deg)", np.degrees(1.0)))
-    for ax, (i, label, scale) in zip(axes.ravel()[:4], panels):
+    for ax, (i, label, scale) in zip((axes[0, 0], axes[0, 1], axes[0, 2], axes[1, 0]), panels):
         ax.fill_between(t, -3 * scale * sigma[:, i], 3 * scale * sigma[:, i], color="tab:blue", alpha=0.2,
                         label="3 sigma")
         ax.plot(t, scale * err[:, i], color="tab:blue", lw=1, label="estimate - truth")
@@ -35,6 +36,28 @@ def write_navigation_plot(out_dir: Path, rows: list) -> Path:
         ax.set_xlabel("t (s)")
         ax.set_ylabel(label)
     axes[0, 0].legend(loc="upper left", fontsize=8)
+    current = np.array([r.current for r in rows])  # steps x [estimate, std, truth] x [north, east]
+    ax = axes[0, 3]
+    for j, (name, color) in enumerate((("north", "tab:blue"), ("east", "tab:green"))):
+        e = current[:, 0, j] - current[:, 2, j]
+        ax.fill_between(t, -3 * current[:, 1, j], 3 * current[:, 1, j], color=color, alpha=0.15)
+        ax.plot(t, e, color=color, lw=1, label=f"{name}: estimate - truth (3 sigma shaded)")
+    _shade(ax, t, unaided)
+    ax.set_ylim(-0.3, 0.3)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("current error (m/s)")
+    ax.legend(loc="upper right", fontsize=8)
+    bias = np.degrees(np.array([r.compass_bias for r in rows]))
+    ax = axes[1, 3]
+    ax.fill_between(t, bias[:, 0] - 3 * bias[:, 1], bias[:, 0] + 3 * bias[:, 1], color="tab:blue", alpha=0.2,
+                    label="estimate +- 3 sigma")
+    ax.plot(t, bias[:, 0], color="tab:blue", lw=1)
+    ax.plot(t, bias[:, 2], color="k", lw=1, label="truth")
+    for tf in fixes:
+        ax.axvline(tf, color="tab:orange", lw=0.8)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("compass heading bias (deg)")
+    ax.legend(loc="upper right", fontsize=8)
     ax = axes[1, 1]
     ax.plot(t, np.linalg.norm(err[:, :3], axis=1), color="k", lw=1, label="|position error|")
     ax.plot(t, 3 * np.linalg.norm(sigma[:, :3], axis=1), color="tab:blue", lw=1, ls="--", label="3 sigma (rss)")
