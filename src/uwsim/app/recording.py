@@ -500,11 +500,6 @@ def _quats_axis_angle(axis, angles: np.ndarray) -> np.ndarray:
     return np.column_stack([np.outer(np.sin(half), np.asarray(axis, dtype=float)), np.cos(half)])
 
 
-def _wrap_deg(angles: np.ndarray) -> np.ndarray:
-    """Angles (rad) wrapped to [-180, 180) degrees."""
-    return (np.degrees(angles) + 180.0) % 360.0 - 180.0
-
-
 @dataclass(frozen=True)
 class _Layout:
     """Where each quantity sits in a step's row of numbers (fixed for a run at its first step)."""
@@ -743,7 +738,7 @@ class RerunRecorder:
         """Time series, one unit per group: m, deg, m/s, deg/s, N, N m, actuators (fins in deg), ms."""
         eta, nu, wrench = x[:, col["eta"]], x[:, col["nu"]], x[:, col["wrench"]]
         series = {"plots/eta": (("x", "y", "z"), eta[:, :3]),
-                  "plots/attitude_deg": (("phi", "theta", "psi"), _wrap_deg(eta[:, 3:])),
+                  "plots/attitude_deg": (("phi", "theta", "psi"), np.degrees(frames.wrap_angle(eta[:, 3:]))),
                   "plots/nu": (("u", "v", "w"), nu[:, :3]),
                   "plots/rates_deg": (("p", "q", "r"), np.degrees(nu[:, 3:])),
                   "plots/wrench/force": (("X", "Y", "Z"), wrench[:, :3]),
