@@ -108,7 +108,7 @@ def numbers(summary, log):
     m = summary["metrics"]
     eta = log["eta"]
     return {"fallbacks": m["controller"]["fallbacks"], "steps": len(log["t"]),
-            "waypoint_times_s": m["mission"]["waypoint_times_s"],
+            "waypoint_times_s": m["waypoint_times_s"],
             "min_ship_clearance_m": m["mission"]["min_ship_clearance_m"],
             "max_abs_roll_pitch_deg": np.degrees(np.abs(eta[:, 3:5]).max(axis=0)).round(1).tolist(),
             "depth_range_m": [float(eta[:, 2].min()), float(eta[:, 2].max())],

@@ -82,19 +82,22 @@ def test_mission_metrics_against_hand_values():
     int_0^1 (1 - t)^2 + int_1^2 (2 - t)^2 + int_2^3 (t - 2)^2 = 1, which the trapezoidal rule
     over-estimates by exactly h^2/12 * f'' * 3 s = 0.005; the hull box's nearest end is 10 - 6 = 4 m
     away (the vehicle inside the ship's draft, abeam of its beam)."""
+    from uwsim.app.metrics import WaypointProgress
     from uwsim.app.mission_metrics import TrafficMetrics
     from uwsim.app.world import Ship
 
-    targets = [Target(np.array([1.0, 0.0, 1.0]), 1e-6), Target(np.array([2.0, 0.0, 1.0]), 1e-6)]
+    progress = WaypointProgress([[1.0, 0.0, 1.0], [2.0, 0.0, 1.0]], [1e-6, 1e-6])
     ship = Ship("moored", np.array([[1.5, 10.0], [1.5, 11.0]]), speed=0.0, loop=False, length=12.0, beam=4.0,
                 draft=3.0)
-    m = TrafficMetrics(targets, [ship], [])
+    m = TrafficMetrics(progress, [ship], [])
     for k in range(31):
         t = 0.1 * k
-        m.update(t, np.array([t, 0.0, 1.0, 0, 0, 0]), np.array([1.0, 0, 0, 0, 0, 0]))
+        eta = np.array([t, 0.0, 1.0, 0, 0, 0])
+        progress.update(t, eta[:3])
+        m.update(t, eta, np.array([1.0, 0, 0, 0, 0, 0]))
     out = m.summary()
-    assert out["waypoint_times_s"] == pytest.approx([1.0, 2.0], abs=1e-12)
-    assert out["all_waypoints_reached"]
+    assert progress.times_s == pytest.approx([1.0, 2.0], abs=1e-12)
+    assert progress.completed
     assert out["water_speed_sq_integral_m2_s"] == pytest.approx(3.0, abs=1e-12)
     assert out["goal_distance_sq_integral_m2_s"] == pytest.approx(1.005, abs=1e-12)
     assert out["min_ship_clearance_m"]["moored"] == pytest.approx(4.0, abs=1e-12)

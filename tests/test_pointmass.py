@@ -214,7 +214,7 @@ def test_crossflow_scenario_reaches_the_goal_clear_of_the_pillar(tmp_path):
     m = summary["metrics"]
     assert summary["status"] == "completed"
     assert m["controller"]["fallbacks"] == 0
-    assert m["mission"]["all_waypoints_reached"]
+    assert m["mission_completed"]
     assert m["mission"]["min_obstacle_clearance_m"]["pillar"] >= 0.1 - 1e-3
     assert m["final_position_error_m"] < 0.05
 
@@ -231,7 +231,7 @@ def closed_loop_cost(name):
     sc = dataclasses.replace(sc, outputs=dataclasses.replace(sc.outputs, mcap=False, rrd=False, plots=False))
     summary = run_scenario(sc, Path(tempfile.mkdtemp()) / "run", progress=False)
     assert summary["status"] == "completed" and summary["metrics"]["controller"]["fallbacks"] == 0
-    assert summary["metrics"]["mission"]["all_waypoints_reached"]
+    assert summary["metrics"]["mission_completed"]
     mi = summary["metrics"]["mission"]
     return mi["water_speed_sq_integral_m2_s"] + mi["goal_distance_sq_integral_m2_s"]
 

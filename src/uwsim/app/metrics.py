@@ -13,7 +13,8 @@ The seed's "total amount of rudder and fin angles (angular deviations from zero)
 same sum for the fins: sum over the legs, the control steps and the fins of
 |delta_{k+1} - delta_k| (rad), the total fin travel. The legs run from the first waypoint
 reached to the last one (the scenario's waypoints in order; each counts as reached when
-the vehicle first comes within its tolerance after reaching the one before).
+the vehicle first comes within its tolerance after reaching the one before:
+:class:`WaypointProgress`, the run's one record of which waypoints were reached and when).
 
 Also: the time each waypoint is reached, the cross-track error (distance to the segment
 w_{i-1} w_i being flown, RMS and max over the legs), the fin-angle integral
@@ -40,19 +41,55 @@ def distance_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(p - (a + s * ab)))
 
 
+class WaypointProgress:
+    """The waypoints, taken in order, reached so far and when: the one reach rule of a run.
+
+    Waypoint i counts as reached at the first sample, from the one that reached waypoint i-1
+    on, at which |p_n - w_i| <= tol_i (several can be reached at one sample). Sampled at the
+    control steps, so a time is known to within one control period.
+
+    positions_n: (N, 3) NED positions (m); tolerances: (N,) radii (m).
+    """
+
+    def __init__(self, positions_n, tolerances):
+        self.w = np.asarray(positions_n, float).reshape(-1, 3)
+        self.tol = np.asarray(tolerances, float).reshape(-1)
+        if self.tol.shape != (len(self.w),):
+            raise ValueError(f"WaypointProgress: {len(self.w)} waypoints but {self.tol.size} tolerances")
+        self.times_s: list[float | None] = [None] * len(self.w)
+        self.next = 0
+        """Index of the waypoint being made for (N once all are reached)."""
+        self.before = 0
+        """``next`` before the last update: the waypoint made for over the step that ended there."""
+        self.t: float | None = None
+        """Time (s) of the last update."""
+
+    def update(self, t: float, p_n: np.ndarray) -> None:
+        """One sample: time t (s), position p_n (NED, m)."""
+        p_n = np.asarray(p_n, float)
+        self.before, self.t = self.next, float(t)
+        while self.next < len(self.w) and np.linalg.norm(p_n - self.w[self.next]) <= self.tol[self.next]:
+            self.times_s[self.next] = float(t)
+            self.next += 1
+
+    @property
+    def completed(self) -> bool:
+        """True when there are waypoints and all are reached."""
+        return bool(len(self.w)) and self.next == len(self.w)
+
+
 class MissionMetrics:
     """Streaming seed 003 metrics over a run sampled at the control period.
 
     waypoints_n: (N, 3) NED positions (m); tolerances: (N,) radii (m); window_s: the
-    final window (s) for the fins' peak-to-peak angle.
+    final window (s) for the fins' peak-to-peak angle. It owns the run's
+    :class:`WaypointProgress` (:attr:`progress`, updated by :meth:`add`).
     """
 
     def __init__(self, waypoints_n, tolerances, *, window_s: float = 10.0):
-        self.w = np.asarray(waypoints_n, float).reshape(-1, 3)
-        self.tol = np.asarray(tolerances, float).reshape(-1)
+        self.progress = WaypointProgress(waypoints_n, tolerances)
+        self.w = self.progress.w
         self.window_s = float(window_s)
-        self.reached: list[float | None] = [None] * len(self.w)
-        self.next = 0  # index of the waypoint being approached
         self.yaw_travel = 0.0
         self.fin_travel = 0.0
         self.fin_integral = 0.0
@@ -64,7 +101,7 @@ class MissionMetrics:
 
     def _on_legs(self) -> bool:
         """Between reaching the first waypoint and reaching the last one."""
-        return 0 < self.next < len(self.w)
+        return 0 < self.progress.next < len(self.w)
 
     def add(self, t: float, eta: np.ndarray, fin_angles: np.ndarray) -> None:
         """One sample: time (s), pose eta (NED m, ZYX rad), fin angles (rad)."""
@@ -76,13 +113,12 @@ class MissionMetrics:
             self.yaw_travel += abs(float(wrap_angle(psi - psi0)))
             self.fin_travel += float(np.abs(fins - fins0).sum())
             self.fin_integral += float(np.abs(fins0).sum()) * dt
-            e = distance_to_segment(p, self.w[self.next - 1], self.w[self.next])
+            k = self.progress.next
+            e = distance_to_segment(p, self.w[k - 1], self.w[k])
             self.xte_sq += e * e * dt
             self.xte_time += dt
             self.xte_max = max(self.xte_max, e)
-        while self.next < len(self.w) and np.linalg.norm(p - self.w[self.next]) <= self.tol[self.next]:
-            self.reached[self.next] = t
-            self.next += 1
+        self.progress.update(t, p)
         self.prev = (t, psi, fins)
         self.recent.append((t, fins))
         while self.recent and self.recent[0][0] < t - self.window_s:
@@ -90,12 +126,12 @@ class MissionMetrics:
 
     def result(self) -> dict:
         """The metrics (names carry their units); leg metrics are None with fewer than 2 waypoints."""
-        legs = len(self.w) >= 2
-        done = max(0, self.next - 1)
+        legs, progress = len(self.w) >= 2, self.progress
+        done = max(0, progress.next - 1)
         out = {
-            "waypoint_times_s": list(self.reached),
-            "waypoints_reached": self.next,
-            "mission_completed": bool(len(self.w) and self.next == len(self.w)),
+            "waypoint_times_s": list(progress.times_s),
+            "waypoints_reached": progress.next,
+            "mission_completed": progress.completed,
             "legs_flown": done,
             "yaw_total_deviation_rad": self.yaw_travel if legs else None,
             "fin_total_deviation_rad": self.fin_travel if legs else None,

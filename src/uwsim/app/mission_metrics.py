@@ -1,11 +1,10 @@
-"""Mission metrics of a run: when each waypoint was reached (in order), the smallest clearance
-to each ship and each static obstacle, the integral of the squared speed through the water and
-that of the squared horizontal distance to the waypoint being made for (the first not reached;
-the last after all are). For seed 001's point mass their sum is the closed-loop value of the
+"""Mission metrics of a run: the smallest clearance to each ship and each static obstacle, the
+integral of the squared speed through the water and that of the squared horizontal distance to
+the waypoint being made for (the first not reached; the last after all are), read from the
+run's :class:`uwsim.app.metrics.WaypointProgress` (which also says when each was reached). For seed 001's point mass their sum is the closed-loop value of the
 MPC's cost J = integral of |u|^2 + |p - p_d|^2.
 
-Sampled at the control steps, so a time is known to within one control period and a clearance
-is the smallest over those samples (the NMPC's own constraint holds between them too). The
+Sampled at the control steps, so a clearance is the smallest over those samples (the NMPC's own constraint holds between them too). The
 integrals are taken up to the last control step: the speed term exactly (the command is held over each step,
 as the plant holds it), the distance term by the trapezoidal rule, each step's to the goal it
 made for.
@@ -17,6 +16,7 @@ import math
 
 import numpy as np
 
+from .metrics import WaypointProgress
 from .scenario import box_gap, obstacle_gap
 
 
@@ -31,11 +31,14 @@ def ship_hull_gap(ship, t: float, p_n: np.ndarray) -> float:
 
 
 class TrafficMetrics:
-    """Accumulates the metrics of the module docstring over a run's control steps."""
+    """Accumulates the metrics of the module docstring over a run's control steps.
 
-    def __init__(self, targets, ships, static_obstacles):
-        self.targets, self.ships, self.static = list(targets), list(ships), list(static_obstacles)
-        self.reached: list[float] = []
+    progress: the run's waypoint progress, updated at each control step before :meth:`update`
+    (by its owner, :class:`uwsim.app.metrics.MissionMetrics`, in a run).
+    """
+
+    def __init__(self, progress: WaypointProgress, ships, static_obstacles):
+        self.progress, self.ships, self.static = progress, list(ships), list(static_obstacles)
         self.ship_clearance = {s.name: math.inf for s in self.ships}
         self.obstacle_clearance = {o.name: math.inf for o in self.static}
         self.speed_sq_integral = 0.0
@@ -44,11 +47,12 @@ class TrafficMetrics:
 
     def update(self, t: float, eta_n: np.ndarray, nu_r_b: np.ndarray) -> None:
         """One control step at time t (s): pose eta_n (NED), body velocity through the water nu_r_b."""
+        progress = self.progress
+        if progress.t != float(t):
+            raise ValueError(f"TrafficMetrics.update at t = {t!r} s: the waypoint progress was last updated at "
+                             f"t = {progress.t!r} s; update it at each control step first")
         p = np.asarray(eta_n[:3], float)
-        distance_before = self._goal_distance_sq(p)  # to the goal the last step made for
-        k = len(self.reached)
-        if k < len(self.targets) and np.linalg.norm(p - self.targets[k].position_n) <= self.targets[k].tolerance:
-            self.reached.append(float(t))
+        distance_before = self._goal_distance_sq(p, progress.before)  # to the goal the last step made for
         for ship in self.ships:
             self.ship_clearance[ship.name] = min(self.ship_clearance[ship.name], ship_hull_gap(ship, t, p))
         for o in self.static:
@@ -58,22 +62,22 @@ class TrafficMetrics:
             self.speed_sq_integral += self._speed_sq * dt  # the speed commanded, held: exact
             self.distance_sq_integral += 0.5 * (self._distance_sq + distance_before) * dt  # trapezoid, O(dt^2)
         self._t_last, self._speed_sq = float(t), float(np.dot(nu_r_b[:3], nu_r_b[:3]))
-        self._distance_sq = self._goal_distance_sq(p)  # to the goal the next step makes for
+        self._distance_sq = self._goal_distance_sq(p, progress.next)  # to the goal the next step makes for
 
-    def _goal_distance_sq(self, p_n: np.ndarray) -> float:
-        """Squared horizontal distance (m^2) to the first waypoint not reached (the last after all)."""
-        if not self.targets:
+    def _goal_distance_sq(self, p_n: np.ndarray, next_index: int) -> float:
+        """Squared horizontal distance (m^2) to waypoint ``next_index``, the first not reached (the
+        last after all)."""
+        w = self.progress.w
+        if not len(w):
             return 0.0
-        goal = self.targets[min(len(self.reached), len(self.targets) - 1)].position_n
+        goal = w[min(next_index, len(w) - 1)]
         return float(np.sum((p_n[:2] - goal[:2]) ** 2))
 
     def summary(self) -> dict:
-        """JSON-ready: waypoint_times_s (None for one not reached), all_waypoints_reached, the
-        smallest clearances (m, to the hull box / obstacle surface), and the speed integral."""
-        times = self.reached + [None] * (len(self.targets) - len(self.reached))
+        """JSON-ready: the smallest clearances (m, to the hull box / obstacle surface), the speed and
+        the goal-distance integrals (the waypoint times are the progress's: metrics.waypoint_times_s)."""
         finite = lambda d: {k: (None if math.isinf(v) else v) for k, v in d.items()}  # noqa: E731
-        return {"waypoint_times_s": times, "all_waypoints_reached": len(self.reached) == len(self.targets),
-                "min_ship_clearance_m": finite(self.ship_clearance),
+        return {"min_ship_clearance_m": finite(self.ship_clearance),
                 "min_obstacle_clearance_m": finite(self.obstacle_clearance),
                 "water_speed_sq_integral_m2_s": self.speed_sq_integral,
                 "goal_distance_sq_integral_m2_s": self.distance_sq_integral}

@@ -125,7 +125,7 @@ class Run:
 
             self.navigation = Navigation(s, self.sim)
         self.mission = MissionMetrics([w.position for w in s.waypoints], [w.tolerance for w in s.waypoints])
-        self.traffic = TrafficMetrics(self.targets, self.ships, self.context.static_obstacles)
+        self.traffic = TrafficMetrics(self.mission.progress, self.ships, self.context.static_obstacles)
 
     def _actuator_outputs(self) -> np.ndarray:
         """The actuators' outputs now: thrusts (N), then fin angles (rad)."""
@@ -344,7 +344,7 @@ class Run:
         dt = self.scenario.control.dt
         stats["path_length"] += float(np.linalg.norm(self.sim.R_nb @ nu[:3])) * dt
         stats["energy"] += abs(float(self.sim.applied_wrench @ self.sim.nu_r)) * dt
-        self.mission.add(t, eta, self.sim.fin_angles)
+        self.mission.add(t, eta, self.sim.fin_angles)  # updates the waypoint progress the traffic reads
         self.traffic.update(t, eta, self.sim.nu_r)
         if self.targets and stats["time_to_target"] is None:
             goal = self.targets[-1]
