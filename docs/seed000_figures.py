@@ -20,7 +20,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from uwsim.app.mission_metrics import ship_hull_gap  # noqa: E402
-from uwsim.app.runner import Run, current_from_spec  # noqa: E402
+from uwsim.app.runner import Run  # noqa: E402
+from uwsim.app.scenario_plant import current_from_spec  # noqa: E402
 from uwsim.app.scenario import load_scenario  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,6 +1,7 @@
 """Shared helpers for the uwsim test suite."""
 
 import os
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -33,6 +34,36 @@ def reference_solution(params, eta0, nu0, tau, current, t_end, t_eval=None):
                     rtol=1e-12, atol=1e-12, t_eval=t_eval)
     assert sol.success, sol.message
     return sol
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """Per control step k of :func:`closed_loop`: what the controller saw (t[k], eta_in[k]), what it
+    said (statuses[k], extras[k]) and the state after the step (eta[k], nu[k])."""
+
+    t: np.ndarray  # (n,) s
+    eta_in: np.ndarray  # (n, 6) NED m, ZYX rad
+    statuses: list
+    extras: list
+    eta: np.ndarray  # (n, 6)
+    nu: np.ndarray  # (n, 6) FRD m/s, rad/s
+
+
+def closed_loop(sim, ctrl, steps: int, substeps: int = 10) -> ClosedLoop:
+    """``steps`` control steps of a reset Simulator: ctrl(t, eta, nu)'s body wrench held over
+    ``substeps`` physics steps each."""
+    t, eta_in, statuses, extras, eta, nu = [], [], [], [], [], []
+    for _ in range(steps):
+        t.append(sim.time)
+        eta_in.append(sim.eta)
+        cmd, info = ctrl(t[-1], eta_in[-1].copy(), sim.nu)
+        statuses.append(info.status)
+        extras.append(info.extra)
+        sim.apply_body_wrench(cmd.wrench_b)
+        sim.step(substeps)
+        eta.append(sim.eta)
+        nu.append(sim.nu)
+    return ClosedLoop(np.array(t), np.array(eta_in), statuses, extras, np.array(eta), np.array(nu))
 
 
 def rotation_angle(R_a, R_b):

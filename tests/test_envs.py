@@ -69,3 +69,61 @@ def test_bad_arguments_name_the_field():
         uwsim.envs.make_env("lauv_seed003", action="thrust")
     with pytest.raises(ConfigError, match="task"):
         uwsim.envs.make_env("odin_jet_drift", task="waypoints")
+
+
+class _Recording:
+    """A controller that passes another's commands through and keeps each (the runner's commands)."""
+
+    def __init__(self, controller):
+        self.controller, self.commands = controller, []
+
+    def reset(self, context):
+        self.controller.reset(context)
+
+    def __call__(self, t, eta, nu):
+        command, info = self.controller(t, eta, nu)
+        self.commands.append(command)
+        return command, info
+
+
+WRENCH_SCALE = 2.0 ** 14  # a power of two: wrench -> action -> wrench is exact
+
+
+@pytest.mark.parametrize("name, duration", [("lauv_open_loop", 6.0), ("odin_station_keeping", 3.0)])
+def test_env_and_runner_give_the_same_trajectory(tmp_path, name, duration):
+    """The scenario through ``uwsim run``'s loop and through the env fed the runner's own commands:
+    the same states. lauv_open_loop: actuator commands (propeller, the 5 s rudder step) and a
+    ship moving on its lane; odin_station_keeping: PID wrenches through the QP allocator. The env's
+    actuator action is a fraction of the command limit, u -> a = u / u_max -> a u_max, at most one
+    ulp off per command; carried over 120 control steps of RK4 (states and wrenches of order 1-10)
+    that stays near 1e-14, so they agree to 1e-12 (the wrench actions round-trip exactly;
+    measured: identical)."""
+    import dataclasses
+
+    from uwsim.app.runner import Run
+    from uwsim.app.scenario import load_scenario
+
+    sc = load_scenario(name)
+    sc = dataclasses.replace(sc, duration=duration, outputs=dataclasses.replace(sc.outputs, mcap=False, rrd=False,
+                                                                                plots=False))
+    run = Run(sc, tmp_path / "run", progress=False)
+    run.controller = _Recording(run.controller)
+    assert run.execute()["status"] == "completed"
+    commands = run.controller.commands
+    action = "actuators" if commands[0].actuators is not None else "wrench"
+
+    env = uwsim.envs.make_env(sc, action=action, initial_noise=(0.0, 0.0), wrench_scale=np.full(6, WRENCH_SCALE))
+    env.reset(seed=0)
+    hi, lo = env.unwrapped._cmd_hi, env.unwrapped._cmd_lo
+    for command in commands:
+        if action == "actuators":
+            u = command.actuators
+            env.step(np.where(u >= 0, u / hi, -u / lo))
+        else:
+            env.step(command.wrench_b / WRENCH_SCALE)
+    sim, ref = env.unwrapped.sim, run.sim
+    assert sim.time == pytest.approx(ref.time, abs=1e-12) and len(commands) == round(duration / sc.control.dt)
+    np.testing.assert_allclose(sim.data.qpos, ref.data.qpos, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sim.data.qvel, ref.data.qvel, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sim.actuators.wrench_b, ref.actuators.wrench_b, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(sim.data.mocap_pos, ref.data.mocap_pos)  # the ships at the same places

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import closed_loop
 
 from uwsim import Simulator
 from uwsim.controllers import make_controller
@@ -24,17 +25,8 @@ def lauv_loop(overrides, eta0, duration, targets=TARGETS):
     sim.reset(eta0, [1.0, 0, 0, 0, 0, 0])
     ctrl = make_controller("lauv_nmpc_min_time", overrides)
     ctrl.reset(ControlContext(params=sim.params, dt=DT, targets=targets))
-    P, A, V, statuses, extras = [], [], [], [], []
-    for _ in range(round(duration / DT)):
-        cmd, info = ctrl(sim.time, sim.eta, sim.nu)
-        statuses.append(info.status)
-        extras.append(info.extra)
-        sim.apply_body_wrench(cmd.wrench_b)
-        sim.step(10)
-        P.append(sim.eta[:3].copy())
-        A.append(sim.eta[3:].copy())
-        V.append(sim.nu.copy())
-    return np.array(P), np.array(A), np.array(V), statuses, extras
+    run = closed_loop(sim, ctrl, round(duration / DT))
+    return run.eta[:, :3], run.eta[:, 3:], run.nu, run.statuses, run.extras
 
 
 def test_normalized_shift_keeps_the_final_node():

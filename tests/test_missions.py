@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import closed_loop
 
 from uwsim import Simulator
 from uwsim.controllers import make_controller
@@ -16,22 +17,15 @@ from uwsim.app.scenario import Obstacle, obstacle_gap, vehicle_radius
 DT = 0.1
 
 
-def closed_loop(controller, overrides, eta0, duration, targets=(), obstacles=()):
+def odin_loop(controller, overrides, eta0, duration, targets=(), obstacles=()):
     """Positions (n, 3) after each control step, the statuses and info.extra of each step."""
     sim = Simulator("odin", dt=0.01, integrator="RK4")
     sim.reset(eta0, np.zeros(6))
     ctrl = make_controller(controller, overrides)
     ctrl.reset(ControlContext(params=sim.params, dt=DT, targets=targets, static_obstacles=obstacles,
                               vehicle_radius=vehicle_radius("odin")))
-    P, statuses, extras = [], [], []
-    for _ in range(round(duration / DT)):
-        cmd, info = ctrl(sim.time, sim.eta, sim.nu)
-        statuses.append(info.status)
-        extras.append(info.extra)
-        sim.apply_body_wrench(cmd.wrench_b)
-        sim.step(10)
-        P.append(sim.eta[:3].copy())
-    return np.array(P), statuses, extras
+    run = closed_loop(sim, ctrl, round(duration / DT))
+    return run.eta[:, :3], run.statuses, run.extras
 
 
 def test_minimum_time_aims_at_each_waypoint_in_order():
@@ -62,7 +56,7 @@ def test_static_obstacle_is_kept_clear_at_and_between_nodes(obstacle):
     second-order term a_max h^2/8 = 2 cm (ODIN braking at 1.35 m/s^2, tests/test_closed_loop.py)
     and by sampling the closed loop at 0.1 s: v^2 dt^2 / (8 d) < 1 mm here."""
     goal = [8.0, 0.0, 5.0]
-    P, statuses, extras = closed_loop(
+    P, statuses, extras = odin_loop(
         "odin_nmpc", {"setpoint": {"position": goal}, "follow_targets": False,
                       "obstacles": {"max_obstacles": 1, "clearance": 0.5}},
         [0.0, 0.0, 5.0, 0, 0, 0], 20.0, obstacles=(obstacle,))
@@ -123,14 +117,11 @@ def test_current_forecast_along_the_horizon_improves_station_keeping():
         ctrl = make_controller("odin_nmpc_rti", {"forecast": use, "follow_targets": False,
                                                  "setpoint": {"position": [0.0, 0.0, 5.0]}})
         ctrl.reset(ControlContext(params=sim.params, dt=DT, current_forecast=forecast))
-        err, res = [], []
-        for _ in range(120):
-            cmd, info = ctrl(sim.time, sim.eta, sim.nu)
-            assert info.status == "ok"
-            res.append(np.linalg.norm(info.extra["current_estimate_n"] - current.velocity(sim.time, sim.eta[:3])))
-            sim.apply_body_wrench(cmd.wrench_b)
-            sim.step(10)
-            err.append(np.linalg.norm(sim.eta[:3] - [0.0, 0.0, 5.0]))
+        run = closed_loop(sim, ctrl, 120)
+        assert run.statuses == ["ok"] * 120
+        res = [np.linalg.norm(e["current_estimate_n"] - current.velocity(t, eta[:3]))
+               for t, eta, e in zip(run.t, run.eta_in, run.extras)]
+        err = np.linalg.norm(run.eta[:, :3] - [0.0, 0.0, 5.0], axis=1)
         errors[use], residuals[use] = np.sqrt(np.mean(np.square(err))), np.sqrt(np.mean(np.square(res[20:])))
     assert residuals[True] < 0.01 < residuals[False]
     assert errors[True] < 0.1 * errors[False]
@@ -142,15 +133,15 @@ def test_current_forecast_along_the_horizon_improves_station_keeping():
     {"type": "jet", "amplitude": [1.1, 0.0, 0.0], "period": 1.0, "center_east": 0.2, "width": 0.3},
 ])
 def test_forecast_is_the_plant_current(spec):
-    """The forecast a controller gets (uwsim.dynamics.flow_forecast) is the field the plant feels (the
-    runner's current_from_spec), for the deterministic current types, at arbitrary times and
-    places (to round-off); numbers and CasADi symbols give the same values. Its acceleration is
+    """The forecast a controller gets (uwsim.dynamics.flow_forecast) is the field the plant feels
+    (uwsim.app.scenario_plant.current_from_spec), for the deterministic current types, at arbitrary
+    times and places (to round-off); numbers and CasADi symbols give the same values. Its acceleration is
     the plant's material one: exact for the tidal field, against the plant's central differences
     (h_t = 1e-4 s: truncation h^2/6 (2 pi)^3 1.1 ~ 5e-7 m/s^2) for the jet."""
     import casadi as ca
 
     from uwsim.dynamics.flow_forecast import FlowForecast
-    from uwsim.app.runner import current_from_spec
+    from uwsim.app.scenario_plant import current_from_spec
     from uwsim.app.scenario import CurrentSpec
 
     cs = CurrentSpec(**{k: tuple(v) if isinstance(v, list) else v for k, v in spec.items()})

@@ -33,17 +33,32 @@ def start(out: Path, *args, hold: str = "") -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+def poll(find):
+    """find() every 20 ms until it returns something other than None, which is returned; None
+    after TIMEOUT s."""
+    deadline = time.monotonic() + TIMEOUT
+    while time.monotonic() <= deadline:
+        found = find()
+        if found is not None:
+            return found
+        time.sleep(0.02)
+    return None
+
+
 def wait_for_hold(proc: subprocess.Popen, out: Path, moment: str) -> Path:
     """The hold marker, once the run waits at ``moment``."""
     marker = out / f".hold-{moment}"
-    deadline = time.monotonic() + TIMEOUT
-    while not marker.exists():
+
+    def hold():
+        if marker.exists():
+            return marker
         if proc.poll() is not None:
             pytest.fail(f"run ended (exit {proc.returncode}) before the hold at {moment}: {proc.stderr.read()}")
-        if time.monotonic() > deadline:
-            proc.kill()
-            pytest.fail(f"no hold at {moment} within {TIMEOUT} s")
-        time.sleep(0.02)
+        return None
+
+    if poll(hold) is None:
+        proc.kill()
+        pytest.fail(f"no hold at {moment} within {TIMEOUT} s")
     return marker
 
 
@@ -192,13 +207,10 @@ def test_two_runs_into_one_folder_one_wins(tmp_path):
 
 
 def first_to_exit(procs: list) -> subprocess.Popen:
-    deadline = time.monotonic() + TIMEOUT
-    while time.monotonic() < deadline:
-        for p in procs:
-            if p.poll() is not None:
-                return p
-        time.sleep(0.02)
-    pytest.fail("no run exited")
+    exited = poll(lambda: next((p for p in procs if p.poll() is not None), None))
+    if exited is None:
+        pytest.fail(f"no run exited within {TIMEOUT} s")
+    return exited
 
 
 def test_killed_run_is_repaired(tmp_path):

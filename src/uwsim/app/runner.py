@@ -29,50 +29,21 @@ import numpy as np
 from .. import __version__
 from ..dynamics import frames
 from ..controllers import Command, ControlContext, ControllerInfo, Target, make_controller
-from ..dynamics.currents import (ConstantCurrent, CurrentModel, FieldCurrent, GaussMarkovChannel,
-                       GaussMarkovCurrent)
 from ..errors import ConfigError, SimulationDiverged, UwsimError
 from ..plant.geoms import Geom
 from .recording import (McapRecorder, RerunRecorder, SceneDescription, StepRecord, finite_or_null,
                         log_reference_path)
 from .metrics import MissionMetrics
 from .runfolder import RunFolder, claim_run_folder, write_json_atomic
-from .scenario import CurrentSpec, Scenario, vehicle_radius
+from .scenario import Scenario, vehicle_radius
 from ..dynamics.flow_forecast import FlowForecast
 from .mission_metrics import TrafficMetrics
-from ..plant.pointmass import make_plant
-from .world import compose_scene, ships_positions_ne
+from .scenario_plant import ScenarioPlant
+from .world import ships_positions_ne
 
 
 class ControllerFailed(UwsimError):
     """A controller raised or returned an unusable command."""
-
-
-def current_from_spec(spec: CurrentSpec) -> CurrentModel:
-    """The current model a scenario's [current] table describes."""
-    if spec.type == "none":
-        return ConstantCurrent()
-    if spec.type == "constant":
-        return ConstantCurrent(spec.velocity)
-    if spec.type == "gauss_markov":
-        d = spec.direction_deg
-        return GaussMarkovCurrent(  # a speed is never negative: its lower bound is at least 0
-            speed=GaussMarkovChannel(spec.speed.mean, spec.speed.sigma, spec.speed.tau, max(spec.speed.lo, 0.0),
-                                     spec.speed.hi),
-            direction=GaussMarkovChannel(math.radians(d.mean), math.radians(d.sigma), d.tau,
-                                         math.radians(d.lo), math.radians(d.hi)),
-            sample_period=spec.sample_period)
-    base, amp, w = np.array(spec.velocity), np.array(spec.amplitude), 2 * math.pi / spec.period
-    if spec.type == "tidal":
-        return FieldCurrent(lambda t, p: base + amp * math.sin(w * t),
-                            lambda t, p: amp * w * math.cos(w * t))
-    # jet (seed 001): u_c = A exp(-((y - y0)/width)^2) cos(2 pi t / period), northward
-    y0, width = spec.center_east, spec.width
-
-    def jet(t, p):
-        return base + amp * math.exp(-(((p[1] - y0) / width) ** 2)) * math.cos(w * t)
-
-    return FieldCurrent(jet)
 
 
 class _Decimator:
@@ -98,11 +69,9 @@ class Run:
         self.out_dir = Path(out_dir)
         self.source = source
         self.progress = progress
-        xml, self.ships = compose_scene(scenario)
         s = scenario
-        self.sim = make_plant(s.vehicle, dt=s.physics.dt, integrator=s.physics.integrator,
-                              current=current_from_spec(s.current), seed=s.seed, xml=xml,
-                              overrides=dict(s.vehicle_overrides) or None)
+        self.plant = ScenarioPlant(s)
+        self.sim, self.ships = self.plant.sim, self.plant.ships
         self.controller = make_controller(s.control.controller, s.control.settings, file=source or None)
         self.targets = [Target(np.array(w.position), w.tolerance,
                                None if w.heading_deg is None else math.radians(w.heading_deg))
@@ -178,9 +147,7 @@ class Run:
                 recorders.append(McapRecorder(self.out_dir / "run.mcap", scene, time_mode=s.outputs.time))
             if s.outputs.rrd:
                 recorders.append(RerunRecorder(self.out_dir / "run.rrd", scene, recording_id=str(uuid.uuid4())))
-            sim.reset(s.initial.eta, s.initial.nu)
-            for fault in s.faults:
-                sim.set_fault(fault.actuator, fault.value, fault.time)
+            self.plant.reset(s.initial.eta, s.initial.nu)
             self.controller.reset(self.context)
             reference_path = getattr(self.controller, "reference_path", None)  # e.g. the plan controller's
             if reference_path is not None:
@@ -193,7 +160,7 @@ class Run:
             for k in range(n_control):
                 stop.check()
                 t = sim.time
-                ship_poses = self._move_ships(t)
+                ship_poses = self.plant.place_ships(t)
                 eta, nu = sim.eta, sim.nu
                 eta_c, nu_c = eta, nu
                 if self.navigation is not None:  # --- navigation hook ---
@@ -282,14 +249,6 @@ class Run:
         write_json_atomic(self.out_dir / "summary.json", finite_or_null(summary), indent=2, allow_nan=False,
                           default=_json_default)
 
-    def _move_ships(self, t: float) -> dict:
-        poses = {}
-        for ship in self.ships:
-            p_n, psi = ship.pose_at(t)
-            self.sim.set_mocap_pose(ship.name, p_n, psi)
-            poses[ship.name] = (p_n, psi)
-        return poses
-
     def _control(self, t, eta, nu) -> tuple[Command, ControllerInfo]:
         t0 = time.perf_counter()
         try:
@@ -313,17 +272,9 @@ class Run:
         return command, info
 
     def _actuate(self, command: Command, info: ControllerInfo) -> None:
-        """Actuator commands go to the actuators; a body wrench goes to the body, or through the
-        scenario's allocator to the actuators."""
-        sim, allocator = self.sim, self.scenario.control.allocator
-        if command.actuators is not None:
-            sim.apply_body_wrench(command.wrench_b)
-            sim.set_actuator_commands(command.actuators)
-        elif allocator == "none":
-            sim.apply_body_wrench(command.wrench_b)
-        else:
-            sim.apply_body_wrench(np.zeros(6))
-            result = sim.set_desired_wrench(command.wrench_b, allocator)
+        """The command to the plant through the scenario's allocator (:meth:`ScenarioPlant.actuate`)."""
+        result = self.plant.actuate(command, self.scenario.control.allocator)
+        if result is not None:
             info.extra["allocation_unmet"] = list(result.unmet)
 
     def _record(self, t, eta, nu, command, info, ship_poses) -> StepRecord:
@@ -357,7 +308,7 @@ class Run:
         eta, nu = sim.eta, sim.nu
         if status == "diverged" or not (np.all(np.isfinite(eta)) and np.all(np.isfinite(nu))):
             return None
-        record = self._record(sim.time, eta, nu, command, info, self._move_ships(sim.time))
+        record = self._record(sim.time, eta, nu, command, info, self.plant.place_ships(sim.time))
         for rec in recorders:
             rec.log(record)
         history.add((sim.time, eta, nu, sim.applied_wrench))

@@ -112,7 +112,7 @@ class _Replay:
 
     def __init__(self, scenario, records: RunRecords, width: int, height: int, layout: str):
         from .render import FrameRenderer
-        from .runner import current_from_spec
+        from .scenario_plant import current_from_spec
         from ..plant.simulator import Simulator
         from .world import compose_scene
 

@@ -1,9 +1,10 @@
 """A Gymnasium environment of one scenario: the vehicle, its water, ships and faults.
 
-The plant is the same :class:`uwsim.Simulator` a ``uwsim run`` drives, built from the
-same scenario file (vehicle, physics step, integrator, current, obstacles, ships, faults);
-the agent takes the place of the scenario's controller, one action per control period
-(``[control] dt``).
+The plant is the same :class:`uwsim.Simulator` a ``uwsim run`` drives, built, restarted,
+its ships moved and its commands applied by the same code
+(:class:`uwsim.app.scenario_plant.ScenarioPlant`: vehicle, vehicle overrides, physics step,
+integrator, current, obstacles, ships, faults); the agent takes the place of the scenario's
+controller, one action per control period (``[control] dt``).
 """
 
 from __future__ import annotations
@@ -18,10 +19,10 @@ from gymnasium import spaces
 
 from ..dynamics import frames
 from ..errors import ConfigError, SimulationDiverged
-from ..app.runner import current_from_spec
 from ..app.scenario import Scenario, load_scenario
+from ..app.scenario_plant import ScenarioPlant
+from ..controllers.base import Command
 from ..plant.simulator import Simulator
-from ..app.world import compose_scene
 
 TASKS = ("waypoints", "station_keeping")
 ACTIONS = ("actuators", "wrench")
@@ -99,9 +100,11 @@ class UnderwaterEnv(gym.Env):
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"unknown render_mode {render_mode!r}; expected None or 'rgb_array'",
                               field="render_mode")
-        xml, self.ships = compose_scene(s)
-        self.sim = Simulator(s.vehicle, dt=s.physics.dt, integrator=s.physics.integrator,
-                             current=current_from_spec(s.current), seed=s.seed, xml=xml)
+        self.plant = ScenarioPlant(s)
+        if not isinstance(self.plant.sim, Simulator):
+            raise ConfigError(f"the environments drive a MuJoCo vehicle; {s.vehicle!r} is the point-mass model",
+                              field="vehicle")
+        self.sim, self.ships = self.plant.sim, self.plant.ships
         self.task = _choose_task(s, task)
         self.action_kind = action
         self.allocator = s.control.allocator if s.control.allocator != "none" else "qp"
@@ -148,10 +151,8 @@ class UnderwaterEnv(gym.Env):
         eta[:3] += self.np_random.uniform(-dp, dp, 3)
         eta[5] += self.np_random.uniform(-da, da)
         self.sim.seed = int(self.np_random.integers(2**31 - 1))  # the current's random processes
-        self.sim.reset(eta, s.initial.nu)
-        for fault in s.faults:
-            self.sim.set_fault(fault.actuator, fault.value, fault.time)
-        self._move_ships()
+        self.plant.reset(eta, s.initial.nu)
+        self.plant.place_ships(self.sim.time)
         self._target_index = 0
         self._distance = self._target_distance()
         return self._observation(), self._info()
@@ -167,7 +168,7 @@ class UnderwaterEnv(gym.Env):
         except SimulationDiverged as exc:
             info = self._info() | {"diverged": str(exc)}
             return self._observation(), -w.diverged - effort, True, False, info
-        self._move_ships()
+        self.plant.place_ships(self.sim.time)
         reward, terminated = self._task_reward()
         truncated = (not terminated) and self.sim.time >= self.scenario.duration - 1e-9
         return self._observation(), reward - effort, terminated, truncated, self._info()
@@ -191,15 +192,12 @@ class UnderwaterEnv(gym.Env):
 
     # ------------------------------------------------------------------ parts
     def _actuate(self, a: np.ndarray) -> None:
+        """The action as a command (actuator fractions of their limits, or a scaled wrench) to the plant."""
         if self.action_kind == "actuators":
-            self.sim.set_actuator_commands(np.where(a >= 0, a * self._cmd_hi, -a * self._cmd_lo))
+            command = Command(wrench_b=np.zeros(6), actuators=np.where(a >= 0, a * self._cmd_hi, -a * self._cmd_lo))
         else:
-            self.sim.set_desired_wrench(a * self.wrench_scale, self.allocator)
-
-    def _move_ships(self) -> None:
-        for ship in self.ships:
-            p_n, psi = ship.pose_at(self.sim.time)
-            self.sim.set_mocap_pose(ship.name, p_n, psi)
+            command = Command(wrench_b=a * self.wrench_scale)
+        self.plant.actuate(command, self.allocator)
 
     def _target_distance(self) -> float:
         return float(np.linalg.norm(self._targets[self._target_index][0] - self.sim.eta[:3]))
