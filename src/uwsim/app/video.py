@@ -22,6 +22,7 @@ import numpy as np
 
 from ..dynamics import frames
 from ..errors import ConfigError
+from .metrics import WaypointProgress
 
 LAYOUTS = ("both", "chase", "overview")
 """``both``: the chase camera left, the overview right, each half the width."""
@@ -130,20 +131,20 @@ class _Replay:
         self._rotor_index = records.actuator_names.index(rotors[0]) if rotors and records.actuator_names else -1
         self._rotor_angle = 0.0
         self._lanes = tuple(np.column_stack([s.path_ne, np.zeros(len(s.path_ne))]) for s in self.ships)
-        self._waypoints = [(np.array(w.position, dtype=float), w.tolerance) for w in scenario.waypoints]
-        self._reached = 0
+        self._progress = WaypointProgress([w.position for w in scenario.waypoints],
+                                          [w.tolerance for w in scenario.waypoints])
 
     def frame(self, t: float, frame_dt: float) -> np.ndarray:
+        from .scenario_plant import place_ships
+
         r = self.records
         k = max(0, min(len(r.t) - 1, bisect_right(r.t.tolist(), t + 1e-9) - 1))
         eta = r.eta[k]
         self.sim.reset(eta)
         self._turn_fins(k)
-        for ship in self.ships:
-            p_n, psi = ship.pose_at(r.t[k])
-            self.sim.set_mocap_pose(ship.name, p_n, psi)
+        place_ships(self.sim, self.ships, r.t[k])
         mujoco.mj_kinematics(self.sim.model, self.sim.data)
-        self._advance_waypoints(eta[:3])
+        self._progress.update(r.t[k], eta[:3])
         overlay = self._overlay(k, frame_dt)
         label = f"t = {r.t[k]:6.1f} s   depth {eta[2]:5.1f} m"
         if self.layout != "both":
@@ -160,13 +161,6 @@ class _Replay:
             mujoco.mju_axisAngle2Quat(turn, frames.vector_flu_from_frd(fin.hinge_b), float(r.actuator_actual[k, i]))
             mujoco.mju_mulQuat(m.geom_quat[fin.geom_id], turn, base)
 
-    def _advance_waypoints(self, p_n: np.ndarray) -> None:
-        while self._reached < len(self._waypoints):
-            goal, tolerance = self._waypoints[self._reached]
-            if np.linalg.norm(p_n - goal) > tolerance:
-                break
-            self._reached += 1
-
     def _overlay(self, k: int, frame_dt: float):
         from .render import Overlay
 
@@ -175,10 +169,11 @@ class _Replay:
             omega = float(r.actuator_actual[k, self._rotor_index])
             self._rotor_angle += float(np.clip(omega * frame_dt, -MAX_ROTOR_STEP_RAD, MAX_ROTOR_STEP_RAD))
         j = bisect_right(r.prediction_t, r.t[k] + 1e-9) - 1
-        remaining = self._waypoints[self._reached:]
+        progress = self._progress
+        remaining = progress.tol[progress.next:]
         return Overlay(trail_n=r.eta[: k + 1, :3], prediction_n=r.prediction_n[j] if j >= 0 else None,
-                       waypoints_n=np.array([w[0] for w in remaining]).reshape(-1, 3),
-                       waypoint_radius_m=remaining[0][1] if remaining else 0.5,
+                       waypoints_n=progress.w[progress.next:],
+                       waypoint_radius_m=float(remaining[0]) if remaining.size else 0.5,
                        lanes_n=self._lanes, rotor_angle_rad=self._rotor_angle)
 
     def close(self) -> None:
