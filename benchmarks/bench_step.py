@@ -11,6 +11,10 @@ the Simulator's own MjModel/MjData:
   from Python (the body-wrench step before the loop moved into C);
 * ``Simulator native``: ``Simulator.step(N)`` with the compiled callback (the loop in C);
 * ``native step(1) loop``: ``Simulator.step(1)`` called N times (per-call overhead included);
+* ``actuators step(1) loop``: the same through the actuators stepped in C;
+* with ``--before DIR``: ``... , before``, the two step(1) loops on the ``uwsim`` package in
+  ``DIR`` (e.g. ``git archive`` of an earlier commit's ``src``), loaded alongside as
+  ``uwsim_before`` and interleaved with the rest: a before/after ratio from one run;
 * ``actuators python``: ``Simulator.step(N)`` through the vehicle's actuators (all of them
   commanded, LAUV: propeller and four fins; ODIN: eight thrusters) stepped in Python every
   physics step over the compiled callback (``native_actuators=False``: the path before);
@@ -27,15 +31,18 @@ table shows the median microseconds per step, steps per second, and the median o
 repeats of each repeat's ratio to the mj_step loop (robust to a machine whose load
 changes between repeats).
 
-    python benchmarks/bench_step.py [--steps 5000] [--repeats 5] [--dt 0.001]
+    python benchmarks/bench_step.py [--steps 5000] [--repeats 5] [--dt 0.001] [--before DIR]
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import platform
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -77,8 +84,31 @@ def gauss_markov() -> uwsim.GaussMarkovCurrent:
     )
 
 
-def bench(vehicle: str, integrator: str, steps: int, repeats: int, dt: float) -> dict[str, tuple[float, float]]:
-    """Each case's (median seconds per step, median ratio to the mj_step loop)."""
+def load_before(folder: str):
+    """The ``uwsim`` package in ``folder`` (its ``uwsim/__init__.py``), imported as ``uwsim_before``."""
+    init = Path(folder) / "uwsim" / "__init__.py"
+    if not init.is_file():
+        raise SystemExit(f"--before {folder}: no uwsim/__init__.py there")
+    spec = importlib.util.spec_from_file_location("uwsim_before", init, submodule_search_locations=[str(init.parent)])
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["uwsim_before"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def step_one_loop(sim):
+    """``sim.step(1)`` called n times."""
+    def loop(n):
+        for _ in range(n):
+            sim.step(1)
+
+    return loop
+
+
+def bench(vehicle: str, integrator: str, steps: int, repeats: int, dt: float,
+          before=None) -> dict[str, tuple[float, float]]:
+    """Each case's (median seconds per step, median ratio to the mj_step loop); ``before``: an
+    earlier uwsim package (:func:`load_before`) whose step(1) loops run too."""
     current = [0.2, -0.1, 0.0]
     py = uwsim.Simulator(vehicle, dt=dt, integrator=integrator, current=current, native=False)
     nat = uwsim.Simulator(vehicle, dt=dt, integrator=integrator, current=current, native=True)
@@ -103,10 +133,6 @@ def bench(vehicle: str, integrator: str, steps: int, repeats: int, dt: float) ->
     def mj_nstep(n):
         mujoco.mj_step(m, d, nstep=n)
 
-    def native_loop(n):
-        for _ in range(n):
-            nat.step(1)
-
     def native_python_loop(n):
         with nat.water.installed():
             for _ in range(n):
@@ -119,12 +145,18 @@ def bench(vehicle: str, integrator: str, steps: int, repeats: int, dt: float) ->
         "Simulator python": (py.step, few, py, _start),
         "native, Python loop": (native_python_loop, steps, nat, _start),
         "Simulator native": (nat.step, steps, nat, _start),
-        "native step(1) loop": (native_loop, steps, nat, _start),
+        "native step(1) loop": (step_one_loop(nat), steps, nat, _start),
+        "actuators step(1) loop": (step_one_loop(act_nat), steps, act_nat, _start_actuated),
         "actuators python": (act_py.step, few, act_py, _start_actuated),
         "actuators native": (act_nat.step, steps, act_nat, _start_actuated),
         "GM python": (gm_py.step, few, gm_py, _start),
         "GM native": (gm_nat.step, steps, gm_nat, _start),
     }
+    if before is not None:
+        for name, start in (("native step(1) loop, before", _start), ("actuators step(1) loop, before", _start_actuated)):
+            sim = before.Simulator(vehicle, dt=dt, integrator=integrator, current=current, native=True,
+                                   native_actuators=True)
+            cases[name] = (step_one_loop(sim), steps, sim, start)
     times = {name: [] for name in cases}
     for _ in range(repeats):
         for name, (fn, n, sim, start) in cases.items():
@@ -142,19 +174,24 @@ def main() -> None:
     parser.add_argument("--dt", type=float, default=DT)
     parser.add_argument("--vehicles", nargs="+", default=list(VEHICLES))
     parser.add_argument("--integrators", nargs="+", default=list(INTEGRATORS))
+    parser.add_argument("--before", metavar="DIR", help="a folder holding an earlier uwsim package to compare")
     args = parser.parse_args()
+    before = None if args.before is None else load_before(args.before)
 
     print(f"mujoco {mujoco.__version__}, numpy {np.__version__}, Python {platform.python_version()}, "
           f"{platform.machine()} {platform.processor() or ''}".rstrip())
     print(f"dt = {args.dt} s, {args.repeats} interleaved repeats of {args.steps} steps, medians\n")
-    row = "| {:7} | {:10} | {:20} | {:>8} | {:>9} | {:>14} |"
+    row = "| {:7} | {:10} | {:30} | {:>8} | {:>9} | {:>14} |"
     print(row.format("vehicle", "integrator", "case", "us/step", "steps/s", "x mj_step loop"))
-    print(row.format("-" * 7, "-" * 10, "-" * 20, "-" * 8, "-" * 9, "-" * 14))
+    print(row.format("-" * 7, "-" * 10, "-" * 30, "-" * 8, "-" * 9, "-" * 14))
     for vehicle in args.vehicles:
         for integrator in args.integrators:
-            result = bench(vehicle, integrator, args.steps, args.repeats, args.dt)
+            result = bench(vehicle, integrator, args.steps, args.repeats, args.dt, before)
             for name, (t, ratio) in result.items():
                 print(row.format(vehicle, integrator, name, f"{t * 1e6:.2f}", f"{1 / t:.0f}", f"{ratio:.2f}"))
+            for name in [n for n in result if n.endswith(", before")]:
+                after, was = result[name.removesuffix(", before")][1], result[name][1]
+                print(f"{vehicle} {integrator} {name.removesuffix(', before')}: after / before = {after / was:.3f}")
 
 
 if __name__ == "__main__":

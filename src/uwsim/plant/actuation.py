@@ -70,6 +70,7 @@ class Actuation:
         """Clear commands and states (scheduled faults are kept: then actuation stays on)."""
         self.actuators.reset()
         self.on = bool(self.actuators.faults)
+        self._fin_visuals.shown = None  # whatever the model holds now, show the fins anew
         self.show_fins()
 
     def set_commands(self, values) -> None:
@@ -129,7 +130,8 @@ class _FinVisuals:
     A turn by delta about the unit hinge a (FLU) is the quaternion q_t = [cos(delta/2),
     sin(delta/2) a], and the quaternion product is bilinear, so the geom's quaternion
     q_t q_0 = cos(delta/2) q_0 + sin(delta/2) ([0, a] q_0) for its quaternion q_0 at zero
-    angle: [0, a] q_0 is computed once, and each showing is two scaled sums.
+    angle: [0, a] q_0 is computed once, and each showing is two scaled sums (skipped when the
+    angles are those shown last: a step(1) loop with the fins at rest pays nothing).
     """
 
     def __init__(self, model: mujoco.MjModel, actuators: ActuatorSet):
@@ -141,8 +143,12 @@ class _FinVisuals:
         for k, j in enumerate(shown):
             hinge = np.concatenate([[0.0], frames.vector_flu_from_frd(actuators.fins[j].hinge_b)])
             mujoco.mju_mulQuat(self.q_hinge[k], hinge, self.q0[k])
+        self.shown: bytes | None = None
+        """The fin angles (their bytes) last shown; None: show whatever they are."""
 
     def show(self, model: mujoco.MjModel, fin_angles: np.ndarray) -> None:
-        if len(self.geoms):
+        shown = fin_angles.tobytes()
+        if len(self.geoms) and shown != self.shown:
+            self.shown = shown
             half = 0.5 * fin_angles[self.fins, None]
             model.geom_quat[self.geoms] = np.cos(half) * self.q0 + np.sin(half) * self.q_hinge

@@ -298,7 +298,8 @@ class Simulator:
     # -------------------------------------------------------------- stepping
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps of ``dt``; raises SimulationDiverged if the state runs away."""
-        n = _count(n, "n")
+        if type(n) is not int or n < 0:  # a plain int >= 0, the usual call, needs no conversion
+            n = _count(n, "n")
         if self.actuation.on:
             self._step_with_actuators(n)
         else:

@@ -96,6 +96,7 @@ class WaterEngine:
         self._nu_r_fn = BufferedFunction(relative_velocity_function(), bind={0: self._qvel, 1: self._xmat})
         self.native_hydro, self.native_reason = self._make_native(native)
         self.failure: BaseException | None = None
+        self._bad_state_stats = [data.warning[i] for i in _BAD_STATE_WARNINGS]  # views into data
 
     def _make_native(self, choice: bool | None) -> tuple[NativeHydro | None, str | None]:
         """The compiled water callback, or None and the reason (see ``native`` in the class doc)."""
@@ -195,12 +196,11 @@ class WaterEngine:
         or several.
         """
         native, d = self.native_hydro, self.data
-        h = float(self.model.opt.timestep)
         done = native.run(n, actuators)
         while done < n and not native.failed:
             t = d.time
             try:
-                native.hand_over(t, t + h)
+                native.hand_over(t, t + float(self.model.opt.timestep))
             except Exception as exc:  # as the Python callback's: raised by check_health
                 self.failure = exc
                 return
@@ -260,29 +260,31 @@ class WaterEngine:
 
     def _bad_state_warnings(self) -> int:
         """MuJoCo's count of bad qpos/qvel/qacc events (each resets the state)."""
-        w = self.data.warning
-        return sum(w[i].number for i in _BAD_STATE_WARNINGS)
+        return sum([w.number for w in self._bad_state_stats])
 
     def check_health(self) -> None:
         """Raise SimulationDiverged for a failure found in the steps so far (and keep it)."""
-        native, time = self.native_hydro, float(self.data.time)
-        if self.failure is None and native is not None and native.failed:
-            if native.segment_missing:  # a hand-over bug, never a divergence
-                self.failure = RuntimeError(
-                    f"the compiled callback found no Gauss-Markov segment for t = {native.failure[0]!r} s "
-                    f"(samples handed over for t / P in {native.window})")
+        native = self.native_hydro
+        if self.failure is None:
+            if native is not None and native.failed:
+                if native.segment_missing:  # a hand-over bug, never a divergence
+                    self.failure = RuntimeError(
+                        f"the compiled callback found no Gauss-Markov segment for t = {native.failure[0]!r} s "
+                        f"(samples handed over for t / P in {native.window})")
+                else:
+                    self.failure = self._diverged(*native.failure)
+            elif self._bad_state_warnings() > self._bad_state0:
+                time = float(self.data.time)
+                self.failure = SimulationDiverged(
+                    f"MuJoCo found a non-finite or huge position, velocity or acceleration near "
+                    f"t = {time:.4f} s and reset the state; the run diverged", time=time)
             else:
-                self.failure = self._diverged(*native.failure)
+                return  # healthy: the usual case
         failure = self.failure
-        if failure is not None:
-            if isinstance(failure, SimulationDiverged):
-                raise failure
-            raise SimulationDiverged(
-                f"hydrodynamics failed at t = {time:.4f} s: {type(failure).__name__}: {failure}",
-                time=time,
-            ) from failure
-        if self._bad_state_warnings() > self._bad_state0:
-            self.failure = SimulationDiverged(
-                f"MuJoCo found a non-finite or huge position, velocity or acceleration near "
-                f"t = {time:.4f} s and reset the state; the run diverged", time=time)
-            raise self.failure
+        if isinstance(failure, SimulationDiverged):
+            raise failure
+        time = float(self.data.time)
+        raise SimulationDiverged(
+            f"hydrodynamics failed at t = {time:.4f} s: {type(failure).__name__}: {failure}",
+            time=time,
+        ) from failure
