@@ -91,3 +91,40 @@ def test_settling_time_and_overshoot_of_analytic_responses():
     assert overshoot(y2, 0.0, 1.0) == pytest.approx(math.exp(-math.pi * zeta / math.sqrt(1 - zeta ** 2)), abs=1e-6)
     assert overshoot(-y2, 0.0, -1.0) == pytest.approx(overshoot(y2, 0.0, 1.0))
     assert settling_time(t[:100], y[:100], 1.0, 0.02) is None
+
+
+def test_waypoint_progress_takes_the_waypoints_in_order():
+    """Waypoint 1 passed before waypoint 0 does not count; once 0 is reached, 1 and 2 (both
+    within tolerance at that sample) count at the same time; ``before`` is the one made for."""
+    from uwsim.app.metrics import WaypointProgress
+
+    wp = WaypointProgress([[10.0, 0, 0], [0.0, 0, 0], [10.5, 0, 0]], [0.1, 0.1, 1.0])
+    wp.update(0.0, [0.0, 0.0, 0.0])  # on waypoint 1, but 0 is first
+    assert wp.times_s == [None, None, None] and wp.next == 0
+    wp.update(1.0, [10.0, 0.0, 0.0])  # reaches 0; 2 is within its 1 m too, but 1 comes first
+    assert wp.times_s == [1.0, None, None] and (wp.before, wp.next) == (0, 1)
+    wp.update(2.0, [0.0, 0.05, 0.0])
+    assert wp.times_s == [1.0, 2.0, None] and not wp.completed
+    wp.update(3.0, [10.4, 0.0, 0.0])
+    assert wp.times_s == [1.0, 2.0, 3.0] and wp.completed and (wp.before, wp.next) == (2, 3)
+    with pytest.raises(ValueError, match="3 waypoints but 2 tolerances"):
+        WaypointProgress(np.zeros((3, 3)), [1.0, 1.0])
+
+
+def test_waypoint_progress_several_at_one_sample_and_the_traffic_reads_it():
+    """Two waypoints within tolerance at one sample are both reached then; TrafficMetrics reads
+    the progress and refuses one not updated at its step."""
+    from uwsim.app.metrics import WaypointProgress
+    from uwsim.app.mission_metrics import TrafficMetrics
+
+    wp = WaypointProgress([[1.0, 0, 0], [1.2, 0, 0]], [0.5, 0.5])
+    traffic = TrafficMetrics(wp, [], [])
+    with pytest.raises(ValueError, match="last updated at t = None"):
+        traffic.update(0.0, np.zeros(6), np.zeros(6))
+    wp.update(0.5, [1.1, 0.0, 0.0])
+    assert wp.times_s == [0.5, 0.5] and wp.completed and wp.before == 0
+    traffic.update(0.5, np.array([1.1, 0, 0, 0, 0, 0]), np.zeros(6))
+    wp.update(1.5, [1.1, 0.0, 0.0])
+    traffic.update(1.5, np.array([1.1, 0, 0, 0, 0, 0]), np.zeros(6))
+    # all reached: the goal is the last waypoint, 0.1 m away over the 1 s between the samples
+    assert traffic.summary()["goal_distance_sq_integral_m2_s"] == pytest.approx(0.1 ** 2, abs=1e-15)
