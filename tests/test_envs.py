@@ -69,6 +69,9 @@ def test_bad_arguments_name_the_field():
         uwsim.envs.make_env("lauv_seed003", action="thrust")
     with pytest.raises(ConfigError, match="task"):
         uwsim.envs.make_env("odin_jet_drift", task="waypoints")
+    with pytest.raises(ConfigError, match="'pointmass' is the point-mass model") as error:
+        uwsim.envs.make_env("pointmass_aguiar_goal")
+    assert error.value.field == "vehicle"
 
 
 class _Recording:
