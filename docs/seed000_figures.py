@@ -20,7 +20,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from uwsim.app.mission_metrics import ship_hull_gap  # noqa: E402
-from uwsim.app.runner import Run, current_from_spec  # noqa: E402
+from uwsim.app.runner import Run  # noqa: E402
+from uwsim.app.scenario_plant import current_from_spec  # noqa: E402
 from uwsim.app.scenario import load_scenario  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -108,7 +109,7 @@ def numbers(summary, log):
     m = summary["metrics"]
     eta = log["eta"]
     return {"fallbacks": m["controller"]["fallbacks"], "steps": len(log["t"]),
-            "waypoint_times_s": m["mission"]["waypoint_times_s"],
+            "waypoint_times_s": m["waypoint_times_s"],
             "min_ship_clearance_m": m["mission"]["min_ship_clearance_m"],
             "max_abs_roll_pitch_deg": np.degrees(np.abs(eta[:, 3:5]).max(axis=0)).round(1).tolist(),
             "depth_range_m": [float(eta[:, 2].min()), float(eta[:, 2].max())],
