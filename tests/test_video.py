@@ -138,3 +138,64 @@ def test_scenario_reads_back_from_its_summary_with_unbounded_defaults():
     assert scenario.current.direction_deg.lo == -math.inf  # the case that came back as null
     table = json.loads(json.dumps(finite_or_null(dataclasses.asdict(scenario))))
     assert load_typed(Scenario, without_nulls(table), file="summary.json") == scenario
+
+
+@pytest.fixture(scope="module")
+def chase(request):
+    """Render the LAUV's chase camera at a pose: (eta, overlay) -> float RGB image."""
+    reason = _gl_available()
+    if reason:
+        pytest.skip(f"no headless OpenGL here: {reason}")
+    import mujoco
+
+    from uwsim.app.render import FrameRenderer
+    from uwsim.plant.simulator import Simulator
+
+    sim = Simulator("lauv")
+    renderer = FrameRenderer(sim, None, width=320, height=180)
+    request.addfinalizer(renderer.close)
+
+    def render(eta, overlay=None):
+        sim.reset(np.asarray(eta, dtype=float))
+        mujoco.mj_kinematics(sim.model, sim.data)
+        return renderer.render("chase", overlay).astype(float)
+
+    return render
+
+
+def test_open_water_darkens_with_depth_as_beer_lambert(chase):
+    """Where nothing is drawn the picture is the water's light, exp(-K_d z) of the surface's: 20 m
+    deeper (the camera keeps its height over the vehicle) is exp(-20 K_d). Medians over the top
+    right corner (marine snow aside); each is a uint8 value of 40 or more, so truncation moves
+    the ratio by under 1/40 of itself: rtol 0.03."""
+    from uwsim.app.render import WATER_KD_PER_M
+
+    corner = np.s_[:30, -60:]
+    shallow, deep = (np.median(chase([0, 0, z, 0, 0, 0])[corner].reshape(-1, 3), axis=0) for z in (5.0, 25.0))
+    assert np.all(deep[1:] >= 40)
+    np.testing.assert_allclose(deep[1:] / shallow[1:], math.exp(-20.0 * WATER_KD_PER_M), rtol=0.03)
+
+
+def test_chase_camera_sees_the_seabed_when_near_it(chase):
+    """The scene's seabed is at 50 m: sand (red above blue) in the bottom rows at 40 m depth, blue
+    water at 11 m (39 m above it, beyond the 45 m the fog lets through along those rays)."""
+    bottom = np.s_[-18:, :]
+    near, far = (chase([0, 0, z, 0, 0, 0])[bottom].reshape(-1, 3).mean(axis=0) for z in (40.0, 11.0))
+    assert near[0] > near[2] + 10
+    assert far[0] < far[2] - 10
+
+
+def test_see_through_geoms_fade_by_their_own_distance(chase):
+    """A waypoint's acceptance sphere (alpha 0.2) over open water: seen 8 m ahead, gone 80 m ahead
+    (past the fog's end), where it used to vanish at any distance (it writes no depth)."""
+    from uwsim.app.render import Overlay
+
+    eta = [0, 0, 11.0, 0, 0, 0]
+    plain = chase(eta)
+
+    def changed(ahead_m, radius_m):
+        with_sphere = chase(eta, Overlay(waypoints_n=np.array([[ahead_m, 0, 11.0]]), waypoint_radius_m=radius_m))
+        return np.mean(np.abs(with_sphere - plain).max(axis=-1) > 8)
+
+    assert changed(8.0, 2.0) > 0.02
+    assert changed(80.0, 20.0) == 0.0

@@ -4,7 +4,8 @@ Headless OpenGL: EGL first, then OSMesa (``MUJOCO_GL=egl`` or ``osmesa`` picks o
 :class:`RenderUnavailable` says what failed when neither works.
 
 What is drawn besides the MuJoCo scene (as extra scene geoms, the physics model untouched):
-the underwater look (blue-green fog that swallows what is far, a tinted light), the
+the underwater look (blue-green water that swallows what is far and darkens with depth, a
+tinted light), the
 trail of the vehicle, the predicted path of an MPC, the waypoints (the current one
 brighter), the ships' lanes, propeller blades turning at the rotor's speed, and the mounts
 that join thrusters standing off the hull to it. Cameras: ``chase`` (behind the vehicle,
@@ -29,6 +30,9 @@ WATER_RGB = (0.05, 0.28, 0.36)
 """Fog and background colour of the water."""
 FOG_START_M, FOG_END_M = 6.0, 45.0
 """Distance from the camera (m) where the fog starts, and where it hides everything."""
+WATER_KD_PER_M = 0.03
+"""Diffuse attenuation of daylight with depth (1/m): the water's own light at depth z is
+exp(-K_d z) of the surface's (clear oceanic water, Jerlov types I-II, at 490 nm: 0.02-0.05)."""
 TRAIL_RGBA = (0.3, 0.95, 1.0, 1.0)
 PREDICTION_RGBA = (1.0, 0.3, 0.8, 1.0)
 WAYPOINT_RGBA = (0.1, 0.9, 0.3, 0.2)
@@ -172,8 +176,8 @@ class FrameRenderer:
     """Renders a :class:`uwsim.Simulator`'s present state, underwater, from a chosen camera.
 
     Args:
-        sim: the simulator (its model and data are read, never changed, except the
-            offscreen buffer size in its visual options).
+        sim: the simulator (its data are read, never changed; of its model only the looks:
+            visual options, light, fog, the seabed's texture, the ships' colour).
         scenario: its scenario (waypoints, ships) or None; sets the overview camera.
         width, height: image size (pixels).
         underwater: fog and tint (False: MuJoCo's own look).
@@ -190,6 +194,7 @@ class FrameRenderer:
         self._underwater = bool(underwater)
         if self._underwater:
             _tint_light(m)
+            m.vis.rgba.fog[:] = (0.0, 0.0, 0.0, 1.0)  # OpenGL's fog fades what is far to black: J t
         _texture_seabed(m)
         self._ships = _ship_hulls(m, scenario)
         self._gl = open_gl_context(self.width, self.height)
@@ -290,8 +295,22 @@ class FrameRenderer:
             _add_geom(self._scene, mujoco.mjtGeom.mjGEOM_BOX, [0.045, 0.012, 0.003], center + 0.045 * radial,
                       R, BLADE_RGBA)
 
-    def _apply_look(self) -> None:
+    def _fog_range(self, camera: str) -> tuple[float, float]:
+        """(start, end) distances (m) of the linear fog: FOG_START_M..FOG_END_M for the chase camera,
+        scaled by its distance for the overview."""
+        if camera == "overview":
+            return 0.8 * self._camera.distance, 2.5 * self._camera.distance
+        return FOG_START_M, FOG_END_M
+
+    def _apply_look(self, camera: str) -> None:
         self._scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
+        self._scene.flags[mujoco.mjtRndFlag.mjRND_FOG] = int(self._underwater)
+        if self._underwater:  # MuJoCo sets the fog's range once, when its context is made
+            from OpenGL import GL
+
+            start, end = self._fog_range(camera)
+            GL.glFogf(GL.GL_FOG_START, start)
+            GL.glFogf(GL.GL_FOG_END, end)
 
     def render(self, camera: str = "chase", overlay: Overlay | None = None, label: str = "",
                **overlay_fields) -> np.ndarray:
@@ -305,7 +324,7 @@ class FrameRenderer:
         self._place_camera(camera)
         m, d = self.sim.model, self.sim.data
         mujoco.mjv_updateScene(m, d, self._option, None, self._camera, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
-        self._apply_look()
+        self._apply_look(camera)
         self._decorate(overlay, camera)
         mujoco.mjr_render(self._viewport, self._scene, self._context)
         mujoco.mjr_readPixels(self._rgb, self._depth, self._viewport, self._context)
@@ -329,24 +348,35 @@ class FrameRenderer:
         picture[text] = 255
 
     def _through_water(self, rgb: np.ndarray, depth: np.ndarray, camera: str) -> np.ndarray:
-        """Blend each pixel towards the water's colour by its distance from the camera (linear fog
-        from FOG_START_M to FOG_END_M; for the overview camera, scaled by its distance), water
-        where nothing was drawn."""
+        """The underwater image I = J t + B (1 - t) (Jaffe 1990; Akkaynak and Treibitz 2018, eq. 1).
+
+        J t, each fragment's own light faded to black by its own distance, OpenGL's fog has drawn
+        (see-through geoms too); here the water's light B (the background, dimmed by the camera's
+        depth, :func:`water_light`) is added by the transmission t to the nearest opaque surface
+        (t = 0 where there is none)."""
         m = self.sim.model
         near, far = m.vis.map.znear * m.stat.extent, m.vis.map.zfar * m.stat.extent
         distance = near * far / (far - depth.astype(float) * (far - near))  # OpenGL depth -> metres
-        start, end = FOG_START_M, FOG_END_M
-        if camera == "overview":
-            start, end = 0.8 * self._camera.distance, 2.5 * self._camera.distance
-        fog = np.clip((distance - start) / (end - start), 0.0, 1.0)[..., None]
-        fog = np.where(depth[..., None] >= 1.0, 1.0, fog)
-        return (rgb * (1.0 - fog) + self._background * fog).astype(np.uint8)
+        t = np.where(depth >= 1.0, 0.0, transmission(distance, *self._fog_range(camera)))
+        light = self._background * water_light(-float(self._scene.camera[0].pos[2]))  # MuJoCo z up
+        return np.clip(rgb + light * (1.0 - t)[..., None], 0.0, 255.0).astype(np.uint8)
 
     def close(self) -> None:
         if self._gl is not None:
             self._context.free()
             self._gl.free()
             self._gl = None
+
+
+def transmission(distance_m, start_m: float, end_m: float) -> np.ndarray:
+    """OpenGL's linear fog factor (end - d) / (end - start), clamped to [0, 1]: the share of an
+    object's light that reaches a camera distance_m (m) away."""
+    return np.clip((end_m - np.asarray(distance_m, dtype=float)) / (end_m - start_m), 0.0, 1.0)
+
+
+def water_light(depth_m: float) -> float:
+    """exp(-K_d max(z, 0)): the water's light at depth z (m, down) over the surface's (Beer-Lambert)."""
+    return math.exp(-WATER_KD_PER_M * max(float(depth_m), 0.0))
 
 
 def _tint_light(m: mujoco.MjModel) -> None:

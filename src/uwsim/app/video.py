@@ -4,7 +4,8 @@ The run's scenario (from ``summary.json``) rebuilds its scene; each frame puts t
 at the pose recorded on ``/uwsim/state`` at or before the frame's sim time, the fins at
 their recorded angles (``/uwsim/actuators``), the ships where their paths have them, and
 draws the trail so far, the controller's last predicted path (``/uwsim/controller``) and
-the waypoints not yet reached. Encoded to H.264 by imageio-ffmpeg, whose wheel ships ffmpeg.
+the waypoints not yet reached; the label gives the sim time, the depth and the altitude above
+the seabed. Encoded to H.264 by imageio-ffmpeg, whose wheel ships ffmpeg.
 """
 
 from __future__ import annotations
@@ -115,6 +116,7 @@ class _Replay:
         from .runner import current_from_spec
         from ..plant.simulator import Simulator
         from .world import compose_scene
+        from ..navigation.truth import seabed_depth_n
 
         xml, self.ships = compose_scene(scenario)
         self.sim = Simulator(scenario.vehicle, dt=scenario.physics.dt, current=current_from_spec(scenario.current),
@@ -132,6 +134,7 @@ class _Replay:
         self._lanes = tuple(np.column_stack([s.path_ne, np.zeros(len(s.path_ne))]) for s in self.ships)
         self._waypoints = [(np.array(w.position, dtype=float), w.tolerance) for w in scenario.waypoints]
         self._reached = 0
+        self._seabed_depth = seabed_depth_n(self.sim.model)
 
     def frame(self, t: float, frame_dt: float) -> np.ndarray:
         r = self.records
@@ -146,6 +149,8 @@ class _Replay:
         self._advance_waypoints(eta[:3])
         overlay = self._overlay(k, frame_dt)
         label = f"t = {r.t[k]:6.1f} s   depth {eta[2]:5.1f} m"
+        if self._seabed_depth is not None:
+            label += f"   altitude {self._seabed_depth - eta[2]:5.1f} m"
         if self.layout != "both":
             return self.renderer.render(self.layout, overlay, label=label)
         return np.hstack([self.renderer.render("chase", overlay, label=label),
