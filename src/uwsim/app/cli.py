@@ -64,6 +64,7 @@ def _parser() -> argparse.ArgumentParser:
                      help="no window: render the recording headless and save a PNG (needs a Vulkan driver; "
                           "a software one such as Mesa's lavapipe will do)")
     view.add_argument("--time", type=float, help="with --screenshot: the sim time (s) shown (default: the end)")
+    view.add_argument("--view", metavar="TITLE", help="with --screenshot: only the view with this title")
     view.add_argument("--port", type=int, default=9090, help="with --web: the web viewer's HTTP port (default 9090)")
     render = sub.add_parser("render", help="write a run's video, run.mp4, replayed from its records")
     render.add_argument("run", type=Path, help="run folder")
@@ -274,12 +275,13 @@ def _view(args) -> int:
     rrd = args.run / "run.rrd" if args.run.is_dir() else args.run
     if not rrd.is_file():
         raise ConfigError(f"no Rerun recording at {rrd}", field="run")
-    if args.time is not None and args.screenshot is None:
-        raise ConfigError("--time goes with --screenshot", field="--time")
+    for option, value in (("--time", args.time), ("--view", args.view)):
+        if value is not None and args.screenshot is None:
+            raise ConfigError(f"{option} goes with --screenshot", field=option)
     if args.screenshot is not None:
         from .rerun_view import screenshot
 
-        report = screenshot(rrd, args.screenshot, time_s=args.time)
+        report = screenshot(rrd, args.screenshot, time_s=args.time, view=args.view)
         print(f"uwsim: wrote {report['path']} ({report['width']}x{report['height']}, sim time "
               f"{report['time_s']:.2f} s)", file=sys.stderr)
         return 0

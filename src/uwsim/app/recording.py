@@ -66,6 +66,7 @@ class SceneDescription:
     ships: list  # (name, Geom in the ship's own NED-aligned frame)
     fins: list = field(default_factory=list)  # (name, Geom about its hinge, hinge point FRD, hinge axis FRD)
     thrusters: list = field(default_factory=list)  # (name, position FRD, axis FRD)
+    chase_distance_m: float = 2.5  # the video's chase camera: this far behind and above the vehicle
 
 
 def _stamp(t: float) -> dict:
@@ -535,10 +536,10 @@ class _Layout:
 
 
 def default_blueprint(scene: SceneDescription):
-    """The Rerun blueprint of a run: the 3D scene (whole, and a camera tracking the vehicle)
-    and one time-series view per unit: position (m), attitude (deg, wrapped), velocity (m/s), rates
+    """The Rerun blueprint of a run: the 3D scene (whole, and through the chase camera
+    ``CHASE_LENS``, which follows the vehicle) and one time-series view per unit: position (m), attitude (deg, wrapped), velocity (m/s), rates
     (deg/s), force (N), moment (N m), the actuators (commands and outputs; fins in deg) and the solve
-    time (ms)."""
+    time (ms). The side panels start collapsed, the time panel as its one-line bar."""
     import rerun.blueprint as rrb
 
     history = rrb.VisibleTimeRange("sim_time", start=rrb.TimeRangeBoundary.infinite(),
@@ -557,11 +558,35 @@ def default_blueprint(scene: SceneDescription):
             views.append(rrb.TimeSeriesView(origin="plots/actuators", name=title, contents=[
                 f"$origin/{kind}/{n}" for n in names for kind in ("command", "actual")]))
     views.append(rrb.TimeSeriesView(origin="plots/controller", name="controller solve time (ms)"))
+    everything_but_the_lens = ["+ $origin/**", f"- /{CHASE_LENS}"]
     return rrb.Blueprint(rrb.Horizontal(
-        rrb.Vertical(rrb.Spatial3DView(origin="world", name="3D (NED)", overrides=trail),
-                     rrb.Spatial3DView(origin="world", name="following the vehicle", overrides=trail,
-                                       eye_controls=rrb.archetypes.EyeControls3D(tracking_entity="world/vehicle"))),
-        rrb.Grid(*views), column_shares=[2, 3]))
+        rrb.Vertical(rrb.Spatial3DView(origin="world", name="3D (NED)", overrides=trail,
+                                       contents=everything_but_the_lens),
+                     rrb.Spatial3DView(origin="world", name="chase camera (follows the vehicle)", overrides=trail,
+                                       eye_controls=rrb.archetypes.EyeControls3D(tracking_entity=CHASE_LENS))),
+        rrb.Grid(*views), column_shares=[2, 3]),
+        rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed", timeline="sim_time"))
+
+
+CHASE_CAMERA = "world/chase_camera"
+"""Rerun entity on the vehicle's position, turned by its heading only (as the video's chase camera)."""
+CHASE_LENS = f"{CHASE_CAMERA}/lens"
+"""Its pinhole, behind and above the vehicle looking down at it; the follow view looks through it."""
+
+
+def log_chase_lens(rec, distance_m: float) -> None:
+    """The static pinhole ``CHASE_LENS``: ``distance_m`` from the vehicle, CHASE_ELEVATION_DEG above
+    its heading line, looking at it (camera axes FRD, like the vehicle's)."""
+    import rerun as rr
+
+    from .render import CAMERA_FOVY_DEG, CHASE_ELEVATION_DEG
+
+    el = math.radians(CHASE_ELEVATION_DEG)
+    rec.log(CHASE_LENS, rr.Transform3D(translation=[-distance_m * math.cos(el), 0.0, -distance_m * math.sin(el)],
+                                       rotation=rr.RotationAxisAngle(axis=[0.0, 1.0, 0.0], angle=-el)),
+            rr.Pinhole(fov_y=math.radians(CAMERA_FOVY_DEG), aspect_ratio=16 / 9, camera_xyz=rr.ViewCoordinates.FRD,
+                       image_plane_distance=0.5 * distance_m), static=True)
 
 
 class RerunRecorder:
@@ -588,6 +613,7 @@ class RerunRecorder:
         rec = self.rec
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_DOWN, static=True)
         self._log_geoms("world/vehicle/geoms", scene.vehicle_geoms)
+        log_chase_lens(rec, scene.chase_distance_m)
         if len(scene.waypoints_n):
             rec.log("world/waypoints", rr.Points3D(scene.waypoints_n, radii=0.3, colors=[30, 200, 60]), static=True)
         if scene.obstacles:
@@ -714,8 +740,12 @@ class RerunRecorder:
         p = np.ascontiguousarray(eta[:, :3])
         send("world/vehicle", indexes=idx, columns=rr.Transform3D.columns(
             translation=p, quaternion=quats_from_euler(eta[:, 3:])))
+        heading = np.zeros((k, 3))
+        heading[:, 2] = eta[:, 5]
+        send(CHASE_CAMERA, indexes=idx, columns=rr.Transform3D.columns(
+            translation=p, quaternion=quats_from_euler(heading)))
         send("world/trail", indexes=idx, columns=rr.Points3D.columns(
-            positions=p, radii=np.full(k, 0.05), colors=rgb((255, 200, 0))))
+            positions=p, radii=np.full(k, -2.0), colors=rgb((255, 200, 0))))  # < 0: UI points, any distance
         send("world/current", indexes=idx, columns=rr.Arrows3D.columns(
             origins=p, vectors=5.0 * x[:, col["current"]], colors=rgb((60, 140, 255))))
         fins = x[:, col["fins"]]

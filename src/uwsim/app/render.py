@@ -47,6 +47,10 @@ SNOW_RGBA = (0.62, 0.72, 0.7, 1.0)  # opaque: the fog reads the depth, which see
 SNOW_CELL_M, SNOW_REACH_M = 1.5, 6.0
 """Marine snow in the chase camera: one particle fixed in the water per cell of SNOW_CELL_M,
 drawn within SNOW_REACH_M of the vehicle (they stream past as it moves: a sense of speed)."""
+CHASE_ELEVATION_DEG = 18.0
+"""The chase camera looks down at the vehicle from this angle above its heading line (deg)."""
+CAMERA_FOVY_DEG = 45.0
+"""Vertical field of view of the cameras (deg; MuJoCo's default, the model's visual/global fovy)."""
 SEABED_TILE_M = 8.0
 """Size of one tile of the drawn seabed texture (m)."""
 
@@ -155,6 +159,12 @@ def vehicle_body_id(sim) -> int:
     return mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_BODY, sim.params.body)
 
 
+def vehicle_size_m(sim) -> float:
+    """Twice the largest bounding radius (m) of the vehicle body's geoms: the cameras' yardstick."""
+    m, body = sim.model, vehicle_body_id(sim)
+    return 2.0 * max(float(m.geom_rbound[g]) for g in range(m.ngeom) if m.geom_bodyid[g] == body)
+
+
 def _thruster_mounts(sim) -> list[_Mount]:
     """Mounts of thrusters that stand off the vehicle's hull (its largest geom)."""
     m, body = sim.model, vehicle_body_id(sim)
@@ -211,8 +221,8 @@ class FrameRenderer:
         self._mounts = _thruster_mounts(sim)
         self._propellers = [th for th in sim.actuators.thrusters if th.type == "rotor"]
         self._body = vehicle_body_id(sim)
-        self.vehicle_size_m = 2.0 * max(float(m.geom_rbound[g]) for g in range(m.ngeom)
-                                        if m.geom_bodyid[g] == self._body)
+        self.vehicle_size_m = vehicle_size_m(sim)
+        m.vis.global_.fovy = CAMERA_FOVY_DEG
         self._overview = _overview_view(scenario, self.vehicle_size_m)
 
     # ---------------------------------------------------------- cameras
@@ -220,9 +230,9 @@ class FrameRenderer:
         c, eta = self._camera, self.sim.eta
         if camera == "chase":
             c.lookat[:] = _mj(eta[:3])
-            c.distance = max(2.5, 3.0 * self.vehicle_size_m)
+            c.distance = chase_distance_m(self.vehicle_size_m)
             c.azimuth = -math.degrees(eta[5]) + 25.0  # behind, a little to one side the vehicle: MuJoCo's azimuth turns z-up
-            c.elevation = -18.0
+            c.elevation = -CHASE_ELEVATION_DEG
         elif camera == "overview":
             center_n, span = self._overview
             c.lookat[:] = _mj(center_n)
@@ -366,6 +376,11 @@ class FrameRenderer:
             self._context.free()
             self._gl.free()
             self._gl = None
+
+
+def chase_distance_m(vehicle_size_m: float) -> float:
+    """The chase camera's distance from the vehicle (m): three vehicle sizes, 2.5 m at least."""
+    return max(2.5, 3.0 * vehicle_size_m)
 
 
 def transmission(distance_m, start_m: float, end_m: float) -> np.ndarray:

@@ -47,10 +47,13 @@ def _end_time(rrd: Path) -> float:
     return float(json.loads(summary.read_text())["metrics"]["sim_time_s"])
 
 
-def screenshot(rrd: Path, out: Path, *, time_s: float | None = None, size: tuple[int, int] = (1600, 900)) -> dict:
-    """Render ``rrd`` at sim time ``time_s`` (default: its end) in a headless viewer and save ``out`` (PNG).
+def screenshot(rrd: Path, out: Path, *, time_s: float | None = None, size: tuple[int, int] = (1600, 900),
+               view: str | None = None) -> dict:
+    """Render ``rrd`` at sim time ``time_s`` (default: its end) in a headless viewer and save ``out`` (PNG):
+    the whole window, or only the view named ``view`` (a title of the blueprint's views).
 
-    Returns ``{"path", "time_s", "width", "height"}``; raises :class:`ViewerUnavailable` saying why
+    Returns ``{"path", "time_s", "width", "height", "shots"}`` (shots: paints until it settled,
+    :func:`_settled_screenshot`); raises :class:`ViewerUnavailable` saying why
     when the viewer cannot start or save.
     """
     import rerun as rr
@@ -68,9 +71,10 @@ def screenshot(rrd: Path, out: Path, *, time_s: float | None = None, size: tuple
         raise ViewerUnavailable(_why(exc)) from exc
     try:
         viewer.open(str(rrd))
-        viewer.set_time("sim_time", duration=t)
-        viewer.save_screenshot(str(out))  # the first paint loads the data and lays out the views;
-        viewer.save_screenshot(str(out))  # the second has the plots' axes fitted to it
+        viewer.set_time("sim_time", duration=t, play_state="paused")
+        shots = _settled_screenshot(viewer, out, None if view is None else _view_id(viewer, view))
+    except ConfigError:
+        raise
     except Exception as exc:
         raise ViewerUnavailable(_why(exc)) from exc
     finally:
@@ -81,7 +85,37 @@ def screenshot(rrd: Path, out: Path, *, time_s: float | None = None, size: tuple
 
     with Image.open(out) as image:
         width, height = image.size
-    return {"path": out, "time_s": t, "width": width, "height": height}
+    return {"path": out, "time_s": t, "width": width, "height": height, "shots": shots}
+
+
+def _view_id(viewer, name: str):
+    """The id of the view titled ``name`` in the viewer's recording (ConfigError listing the titles)."""
+    views = {v.name: v.view_id for v in viewer.get_state().views}
+    if name not in views:
+        raise ConfigError(f"no view named {name!r}; the views: {sorted(views)}", field="--view")
+    return views[name]
+
+
+def _settled_screenshot(viewer, out: Path, view_id=None, *, max_shots: int = 12,
+                        changed_fraction: float = 1e-3) -> int:
+    """Save screenshots to ``out`` until one differs from the last in under ``changed_fraction`` of
+    its pixels (at most ``max_shots``); returns how many were taken.
+
+    The first paints have the plots' axes unfitted (the data are still being queried) and the
+    follow view gliding to its camera; they settle within a few paints."""
+    import numpy as np
+    from PIL import Image
+
+    last = None
+    for shot in range(1, max_shots + 1):
+        viewer.save_screenshot(str(out), view_id=view_id)
+        with Image.open(out) as image:
+            pixels = np.asarray(image.convert("RGB"), dtype=np.int16)
+        if last is not None and last.shape == pixels.shape:
+            if np.mean(np.abs(pixels - last).max(axis=-1) > 8) < changed_fraction:
+                return shot
+        last = pixels
+    return max_shots
 
 
 def _why(exc: Exception) -> str:

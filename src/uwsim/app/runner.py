@@ -42,6 +42,7 @@ from ..dynamics.flow_forecast import FlowForecast
 from .mission_metrics import TrafficMetrics
 from ..plant.pointmass import make_plant
 from .world import compose_scene, ships_positions_ne
+from .render import chase_distance_m, vehicle_size_m
 
 
 class ControllerFailed(UwsimError):
@@ -149,7 +150,8 @@ class Run:
                 geoms.remove(plate)
                 fins.append((fin.name, replace(plate, pos=np.zeros(3)), plate.pos, fin.hinge_b))
         thrusters = [(th.name, th.r_b, th.e_b) for th in self.sim.actuators.thrusters]
-        return SceneDescription(self.scenario.vehicle, geoms, waypoints, obstacles, ships, fins, thrusters)
+        return SceneDescription(self.scenario.vehicle, geoms, waypoints, obstacles, ships, fins, thrusters,
+                                chase_distance_m(vehicle_size_m(self.sim)))
 
     def execute(self, folder: RunFolder | None = None) -> dict:
         """Run to the end (or until stopped), close the records, draw the plots and write the
