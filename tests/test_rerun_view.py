@@ -63,3 +63,57 @@ def test_unknown_view_is_named(tmp_path):
     rrd = _rerun_only_run(tmp_path / "run", "lauv_open_loop", 0.5)
     with pytest.raises(ConfigError, match="no view named 'nope'.*chase camera"):
         screenshot(rrd, tmp_path / "shot.png", view="nope")
+
+
+def _answers(port: int) -> bool:
+    import socket
+
+    with socket.socket() as s:
+        s.settimeout(1.0)
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+@pytest.mark.parametrize("stop, code", [("SIGINT", 0), ("SIGTERM", 143)])
+def test_web_viewer_serves_the_run_and_stops_cleanly(tmp_path, stop, code):
+    """``uwsim view RUN --web --port P`` serves Rerun's web viewer (its page and its wasm) and the
+    run's data (the gRPC port named in the printed URL); Ctrl-C (exit 0) or SIGTERM (143) stops
+    it, and both ports are free again."""
+    import os
+    import re
+    import signal
+    import subprocess
+    import sys
+    import time
+    import urllib.request
+
+    from uwsim.app.rerun_view import free_port
+
+    rrd = _rerun_only_run(tmp_path / "run", "lauv_open_loop", 0.5)
+    http_port = free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "uwsim.app.cli", "view", str(rrd.parent), "--web", "--port",
+                             str(http_port)], stderr=subprocess.PIPE, text=True, env={**os.environ})
+    try:
+        first = proc.stderr.readline()
+        found = re.search(r"serving the web viewer at (http://localhost:(\d+)/\?url=rerun%2Bhttp%3A%2F%2F"
+                          r"localhost%3A(\d+)%2Fproxy)", first)
+        assert found and int(found.group(2)) == http_port, first
+        grpc_port = int(found.group(3))
+        deadline = time.monotonic() + 60.0
+        while not (_answers(http_port) and _answers(grpc_port)):
+            assert proc.poll() is None and time.monotonic() < deadline, "the web viewer did not start"
+            time.sleep(0.3)
+        page = urllib.request.urlopen(found.group(1), timeout=10).read().decode()
+        assert "Rerun" in page and "re_viewer_bg.wasm" in page
+        wasm = urllib.request.urlopen(f"http://localhost:{http_port}/re_viewer_bg.wasm", timeout=30).read()
+        assert wasm[:4] == b"\0asm" and len(wasm) > 1_000_000
+        proc.send_signal(getattr(signal, stop))
+        assert proc.wait(timeout=30) == code
+        deadline = time.monotonic() + 10.0
+        while _answers(http_port) or _answers(grpc_port):
+            assert time.monotonic() < deadline, "a port still answers after the stop"
+            time.sleep(0.2)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        proc.stderr.close()

@@ -285,14 +285,14 @@ def _view(args) -> int:
         print(f"uwsim: wrote {report['path']} ({report['width']}x{report['height']}, sim time "
               f"{report['time_s']:.2f} s)", file=sys.stderr)
         return 0
-    import subprocess
+    from .rerun_view import free_port, run_viewer, viewer_command, web_viewer_url
 
-    command = [sys.executable, "-m", "rerun", str(rrd)]
-    if args.web:
-        command += ["--web-viewer", "--web-viewer-port", str(args.port)]
-        print(f"uwsim: serving the web viewer at http://localhost:{args.port} (Ctrl-C stops it)", file=sys.stderr)
+    web_ports = (args.port, free_port()) if args.web else None
+    if web_ports:
+        print(f"uwsim: serving the web viewer at {web_viewer_url(*web_ports)} (Ctrl-C stops it)", file=sys.stderr,
+              flush=True)
     try:
-        return subprocess.call(command, env=os.environ.copy())
+        return run_viewer(viewer_command(rrd, web_ports))
     except KeyboardInterrupt:
         return 0
 

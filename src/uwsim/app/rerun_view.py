@@ -23,7 +23,8 @@ def vulkan_driver_present() -> bool:
     return any(folder.is_dir() and any(folder.glob("*.json")) for folder in folders)
 
 
-def _free_port() -> int:
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on now."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
@@ -37,6 +38,41 @@ def _rerun_executable() -> str:
     if not binary.is_file():
         raise ViewerUnavailable(f"no Rerun viewer binary at {binary} (reinstall rerun-sdk)")
     return str(binary)
+
+
+def viewer_command(rrd: Path, web_ports: tuple[int, int] | None = None) -> list[str]:
+    """The Rerun viewer binary's command that opens ``rrd``: in a window, or with ``web_ports``
+    (http, grpc) served to browsers (the web viewer's page on http, the data from a gRPC server)."""
+    command = [_rerun_executable(), str(rrd)]
+    if web_ports is not None:
+        command += ["--web-viewer", "--web-viewer-port", str(web_ports[0]), "--port", str(web_ports[1])]
+    return command
+
+
+def web_viewer_url(http_port: int, grpc_port: int) -> str:
+    """The web viewer's page, told where its data are (``?url=`` the gRPC server's proxy)."""
+    from urllib.parse import quote
+
+    return f"http://localhost:{http_port}/?url={quote(f'rerun+http://localhost:{grpc_port}/proxy', safe='')}"
+
+
+def run_viewer(command: list[str], stop_s: float = 10.0) -> int:
+    """Run a viewer ``command`` to its end and return its exit code. If this process is stopped
+    meanwhile (Ctrl-C; SIGTERM raised as an exception), the viewer is stopped first (SIGTERM, then
+    SIGKILL after ``stop_s``) and the exception goes on."""
+    import subprocess
+
+    child = subprocess.Popen(command)
+    try:
+        return child.wait()
+    except BaseException:
+        child.terminate()
+        try:
+            child.wait(timeout=stop_s)
+        except subprocess.TimeoutExpired:
+            child.kill()
+            child.wait()
+        raise
 
 
 def _end_time(rrd: Path) -> float:
@@ -64,7 +100,7 @@ def screenshot(rrd: Path, out: Path, *, time_s: float | None = None, size: tuple
     t = _end_time(rrd) if time_s is None else float(time_s)
     out.parent.mkdir(parents=True, exist_ok=True)
     try:
-        viewer = rr.Viewer.spawn(headless=True, port=_free_port(), hide_welcome_screen=True,
+        viewer = rr.Viewer.spawn(headless=True, port=free_port(), hide_welcome_screen=True,
                                  executable_path=_rerun_executable(),
                                  extra_args=["--window-size", f"{size[0]}x{size[1]}"])
     except Exception as exc:
