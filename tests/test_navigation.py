@@ -322,3 +322,28 @@ def test_truth_input_leaves_the_run_bit_identical(tmp_path):
         finals.append(np.concatenate([run.sim.eta, run.sim.nu, run.sim.data.qpos, run.sim.data.qvel]))
     assert np.array_equal(finals[1], finals[0]), np.abs(finals[1] - finals[0]).max()
     assert run.navigation is not None and len(run.navigation.history) == 30  # sensed at 0, 0.1, ..., 2.9 s
+
+
+def test_navigation_figure_has_a_title_and_no_label_longer_than_its_axes():
+    """Every axis label fits along its own axes (the position panel's once ran past it) and
+    all that is drawn lies inside the figure."""
+    import matplotlib.pyplot as plt
+
+    from uwsim.navigation.loop import TrackRow
+    from uwsim.navigation.plots import navigation_figure
+
+    t = np.linspace(0.0, 20.0, 201)
+    rows = [TrackRow(float(tk), np.array([tk, 0, 5, 0, 0, 0]), np.array([tk + 0.1, 0.05, 5, 0, 0, 0.01]),
+                     np.full(6, 0.2), aided_velocity=not 5 < tk < 10, fixed=k % 50 == 0, nees=6.0)
+            for k, tk in enumerate(t)]
+    fig = navigation_figure(rows, title="straight line")
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    assert fig.get_suptitle().startswith("straight line")
+    for ax in fig.axes:
+        box = ax.get_window_extent(renderer)
+        assert ax.yaxis.label.get_window_extent(renderer).height <= box.height, ax.get_ylabel()
+        assert ax.xaxis.label.get_window_extent(renderer).width <= box.width, ax.get_xlabel()
+    drawn, page = fig.get_tightbbox(renderer), fig.bbox_inches  # inches; what is drawn, and the page
+    assert page.x0 <= drawn.x0 and drawn.x1 <= page.x1 and page.y0 <= drawn.y0 and drawn.y1 <= page.y1
+    plt.close(fig)

@@ -13,7 +13,8 @@ actuators, wrench, current and controller info.
 
 Rerun: NED view coordinates, a ``sim_time`` timeline, the vehicle's geoms
 under ``world/vehicle``, its trail, waypoints, obstacles and ships, the current
-arrow, the predicted trajectory and time series under ``plots/``.
+arrow, the predicted trajectory, a chase camera (``world/chase_camera``) and time series
+under ``plots/``; the blueprint is :func:`default_blueprint`.
 """
 
 from __future__ import annotations

@@ -275,7 +275,7 @@ class Run:
             from ..navigation.plots import write_navigation_plot
 
             try:
-                written.append(write_navigation_plot(self.out_dir, self.navigation.history))
+                written.append(write_navigation_plot(self.out_dir, self.navigation.history, title=self.scenario.name))
             except Exception as exc:
                 return {"written": [p.name for p in written], "error": f"navigation plot: {type(exc).__name__}: {exc}"}
         return {"written": [p.name for p in written], "error": None}

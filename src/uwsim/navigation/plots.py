@@ -9,12 +9,26 @@ import numpy as np
 from ..dynamics import frames
 
 
-def write_navigation_plot(out_dir: Path, rows: list) -> Path:
-    """Draw the run's navigation plot from its :class:`uwsim.navigation.loop.TrackRow` list."""
+def write_navigation_plot(out_dir: Path, rows: list, title: str = "navigation") -> Path:
+    """Save :func:`navigation_figure` as ``out_dir/navigation.png``."""
+    import matplotlib.pyplot as plt
+
+    fig = navigation_figure(rows, title)
+    path = Path(out_dir) / "navigation.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def navigation_figure(rows: list, title: str = "navigation"):
+    """The run's navigation plot from its :class:`uwsim.navigation.loop.TrackRow` list,
+    ``title`` (e.g. the scenario's name) above it."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
     t = np.array([r.t for r in rows])
     eta = np.array([r.eta_true for r in rows])
@@ -24,7 +38,8 @@ def write_navigation_plot(out_dir: Path, rows: list) -> Path:
     err[:, 3:] = frames.wrap_angle(err[:, 3:])
     unaided = np.array([not r.aided_velocity for r in rows])
     fixes = t[np.array([r.fixed for r in rows])]
-    fig, axes = plt.subplots(2, 3, figsize=(15, 8))
+    fig, axes = plt.subplots(2, 3, figsize=(15, 8.5), layout="constrained")
+    fig.suptitle(f"{title}: the filter's estimate against the truth (grey: no DVL bottom lock)", fontsize=13)
     panels = ((0, "north error (m)", 1.0), (1, "east error (m)", 1.0), (2, "depth error (m)", 1.0),
               (5, "heading error (deg)", np.degrees(1.0)))
     for ax, (i, label, scale) in zip(axes.ravel()[:4], panels):
@@ -42,8 +57,11 @@ def write_navigation_plot(out_dir: Path, rows: list) -> Path:
         ax.axvline(tf, color="tab:orange", lw=0.8)
     _shade(ax, t, unaided)
     ax.set_xlabel("t (s)")
-    ax.set_ylabel("position error (m); fixes in orange, no DVL lock grey")
-    ax.legend(loc="upper left", fontsize=8)
+    ax.set_ylabel("position error (m)")
+    handles = ax.get_legend_handles_labels()[0] + [Line2D([], [], color="tab:orange", lw=0.8),
+                                                   Patch(color="0.85")]
+    ax.legend(handles, ["|position error|", "3 sigma (rss)", "position fix", "no DVL lock"], loc="upper left",
+              fontsize=8)
     ax = axes[1, 2]
     ax.plot(eta[:, 1], eta[:, 0], color="k", lw=1.2, label="truth")
     ax.plot(eta_hat[:, 1], eta_hat[:, 0], color="tab:blue", lw=1, ls="--", label="estimate")
@@ -51,11 +69,7 @@ def write_navigation_plot(out_dir: Path, rows: list) -> Path:
     ax.set_ylabel("north (m)")
     ax.set_aspect("equal", adjustable="datalim")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = Path(out_dir) / "navigation.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return fig
 
 
 def _shade(ax, t: np.ndarray, mask: np.ndarray) -> None:
