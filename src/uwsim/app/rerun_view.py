@@ -108,7 +108,11 @@ def screenshot(rrd: Path, out: Path, *, time_s: float | None = None, size: tuple
     try:
         viewer.open(str(rrd))
         viewer.set_time("sim_time", duration=t, play_state="paused")
-        shots = _settled_screenshot(viewer, out, None if view is None else _view_id(viewer, view))
+        view_id = None
+        if view is not None:
+            viewer.save_screenshot(str(out))  # one paint lays out the recording's blueprint: its views' ids are final
+            view_id = _view_id(viewer, view)
+        shots = _settled_screenshot(viewer, out, view_id)
     except ConfigError:
         raise
     except Exception as exc:
