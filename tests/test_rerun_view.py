@@ -1,6 +1,13 @@
 """``uwsim view RUN --screenshot``: a headless Rerun viewer renders a run's recording to a PNG."""
 
+import contextlib
 import dataclasses
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
@@ -73,22 +80,12 @@ def _answers(port: int) -> bool:
         return s.connect_ex(("127.0.0.1", port)) == 0
 
 
-@pytest.mark.parametrize("stop, code", [("SIGINT", 0), ("SIGTERM", 143)])
-def test_web_viewer_serves_the_run_and_stops_cleanly(tmp_path, stop, code):
-    """``uwsim view RUN --web --port P`` serves Rerun's web viewer (its page and its wasm) and the
-    run's data (the gRPC port named in the printed URL); Ctrl-C (exit 0) or SIGTERM (143) stops
-    it, and both ports are free again."""
-    import os
-    import re
-    import signal
-    import subprocess
-    import sys
-    import time
-    import urllib.request
-
+@contextlib.contextmanager
+def _web_viewer(rrd):
+    """``uwsim view RUN --web --port P`` started, both its ports answering: yields (process, the
+    printed URL, http port, grpc port); stopped at the end if still running."""
     from uwsim.app.rerun_view import free_port
 
-    rrd = _rerun_only_run(tmp_path / "run", "lauv_open_loop", 0.5)
     http_port = free_port()
     proc = subprocess.Popen([sys.executable, "-m", "uwsim.app.cli", "view", str(rrd.parent), "--web", "--port",
                              str(http_port)], stderr=subprocess.PIPE, text=True, env={**os.environ})
@@ -102,7 +99,28 @@ def test_web_viewer_serves_the_run_and_stops_cleanly(tmp_path, stop, code):
         while not (_answers(http_port) and _answers(grpc_port)):
             assert proc.poll() is None and time.monotonic() < deadline, "the web viewer did not start"
             time.sleep(0.3)
-        page = urllib.request.urlopen(found.group(1), timeout=10).read().decode()
+        yield proc, found.group(1), http_port, grpc_port
+    finally:
+        if proc.poll() is None:  # SIGTERM, so that uwsim stops its viewer (SIGKILL would orphan it)
+            proc.terminate()
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        proc.stderr.close()
+
+
+@pytest.mark.parametrize("stop, code", [("SIGINT", 0), ("SIGTERM", 143)])
+def test_web_viewer_serves_the_page_and_stops_cleanly(tmp_path, stop, code):
+    """``uwsim view RUN --web --port P`` serves Rerun's web viewer (its page and its wasm) and a
+    gRPC port (named in the printed URL); Ctrl-C (exit 0) or SIGTERM (143) stops it, and both
+    ports are free again."""
+    import urllib.request
+
+    rrd = _rerun_only_run(tmp_path / "run", "lauv_open_loop", 0.5)
+    with _web_viewer(rrd) as (proc, url, http_port, grpc_port):
+        page = urllib.request.urlopen(url, timeout=10).read().decode()
         assert "Rerun" in page and "re_viewer_bg.wasm" in page
         wasm = urllib.request.urlopen(f"http://localhost:{http_port}/re_viewer_bg.wasm", timeout=30).read()
         assert wasm[:4] == b"\0asm" and len(wasm) > 1_000_000
@@ -112,8 +130,29 @@ def test_web_viewer_serves_the_run_and_stops_cleanly(tmp_path, stop, code):
         while _answers(http_port) or _answers(grpc_port):
             assert time.monotonic() < deadline, "a port still answers after the stop"
             time.sleep(0.2)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        proc.stderr.close()
+
+
+@needs_vulkan
+def test_web_viewer_serves_the_recording_with_its_blueprint(tmp_path):
+    """A (headless) viewer pointed at the gRPC server of the printed URL gets the run: its
+    recording, with the sim_time timeline and the blueprint's views, the chase view among them."""
+    import rerun as rr
+
+    from uwsim.app.rerun_view import _rerun_executable, free_port
+
+    rrd = _rerun_only_run(tmp_path / "run", "lauv_open_loop", 0.5)
+    with _web_viewer(rrd) as (proc, url, http_port, grpc_port):
+        viewer = rr.Viewer.spawn(headless=True, port=free_port(), hide_welcome_screen=True,
+                                 executable_path=_rerun_executable())
+        try:
+            viewer.open(f"rerun+http://localhost:{grpc_port}/proxy")
+            deadline = time.monotonic() + 30.0
+            while not (state := viewer.get_state()).recordings or not state.views:
+                assert time.monotonic() < deadline, "no recording came from the web viewer's server"
+                time.sleep(0.5)
+            viewer.save_screenshot(str(tmp_path / "shot.png"))  # a paint lays the blueprint out
+            state = viewer.get_state()
+        finally:
+            viewer.quit()
+    assert "sim_time" in [t.name for t in state.recordings[0].timelines]
+    assert CHASE_VIEW in [v.name for v in state.views] and len(state.views) >= 8
