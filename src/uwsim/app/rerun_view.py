@@ -23,7 +23,8 @@ def vulkan_driver_present() -> bool:
     return any(folder.is_dir() and any(folder.glob("*.json")) for folder in folders)
 
 
-def _free_port() -> int:
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on now."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
@@ -39,6 +40,41 @@ def _rerun_executable() -> str:
     return str(binary)
 
 
+def viewer_command(rrd: Path, web_ports: tuple[int, int] | None = None) -> list[str]:
+    """The Rerun viewer binary's command that opens ``rrd``: in a window, or with ``web_ports``
+    (http, grpc) served to browsers (the web viewer's page on http, the data from a gRPC server)."""
+    command = [_rerun_executable(), str(rrd)]
+    if web_ports is not None:
+        command += ["--web-viewer", "--web-viewer-port", str(web_ports[0]), "--port", str(web_ports[1])]
+    return command
+
+
+def web_viewer_url(http_port: int, grpc_port: int) -> str:
+    """The web viewer's page, told where its data are (``?url=`` the gRPC server's proxy)."""
+    from urllib.parse import quote
+
+    return f"http://localhost:{http_port}/?url={quote(f'rerun+http://localhost:{grpc_port}/proxy', safe='')}"
+
+
+def run_viewer(command: list[str], stop_s: float = 10.0) -> int:
+    """Run a viewer ``command`` to its end and return its exit code. If this process is stopped
+    meanwhile (Ctrl-C; SIGTERM raised as an exception), the viewer is stopped first (SIGTERM, then
+    SIGKILL after ``stop_s``) and the exception goes on."""
+    import subprocess
+
+    child = subprocess.Popen(command)
+    try:
+        return child.wait()
+    except BaseException:
+        child.terminate()
+        try:
+            child.wait(timeout=stop_s)
+        except subprocess.TimeoutExpired:
+            child.kill()
+            child.wait()
+        raise
+
+
 def _end_time(rrd: Path) -> float:
     """The recording's last sim time (s), from the run's summary.json next to it."""
     summary = rrd.with_name("summary.json")
@@ -47,10 +83,13 @@ def _end_time(rrd: Path) -> float:
     return float(json.loads(summary.read_text())["metrics"]["sim_time_s"])
 
 
-def screenshot(rrd: Path, out: Path, *, time_s: float | None = None, size: tuple[int, int] = (1600, 900)) -> dict:
-    """Render ``rrd`` at sim time ``time_s`` (default: its end) in a headless viewer and save ``out`` (PNG).
+def screenshot(rrd: Path, out: Path, *, time_s: float | None = None, size: tuple[int, int] = (1600, 900),
+               view: str | None = None) -> dict:
+    """Render ``rrd`` at sim time ``time_s`` (default: its end) in a headless viewer and save ``out`` (PNG):
+    the whole window, or only the view named ``view`` (a title of the blueprint's views).
 
-    Returns ``{"path", "time_s", "width", "height"}``; raises :class:`ViewerUnavailable` saying why
+    Returns ``{"path", "time_s", "width", "height", "shots"}`` (shots: paints until it settled,
+    :func:`_settled_screenshot`); raises :class:`ViewerUnavailable` saying why
     when the viewer cannot start or save.
     """
     import rerun as rr
@@ -61,16 +100,21 @@ def screenshot(rrd: Path, out: Path, *, time_s: float | None = None, size: tuple
     t = _end_time(rrd) if time_s is None else float(time_s)
     out.parent.mkdir(parents=True, exist_ok=True)
     try:
-        viewer = rr.Viewer.spawn(headless=True, port=_free_port(), hide_welcome_screen=True,
+        viewer = rr.Viewer.spawn(headless=True, port=free_port(), hide_welcome_screen=True,
                                  executable_path=_rerun_executable(),
                                  extra_args=["--window-size", f"{size[0]}x{size[1]}"])
     except Exception as exc:
         raise ViewerUnavailable(_why(exc)) from exc
     try:
         viewer.open(str(rrd))
-        viewer.set_time("sim_time", duration=t)
-        viewer.save_screenshot(str(out))  # the first paint loads the data and lays out the views;
-        viewer.save_screenshot(str(out))  # the second has the plots' axes fitted to it
+        viewer.set_time("sim_time", duration=t, play_state="paused")
+        view_id = None
+        if view is not None:
+            viewer.save_screenshot(str(out))  # one paint lays out the recording's blueprint: its views' ids are final
+            view_id = _view_id(viewer, view)
+        shots = _settled_screenshot(viewer, out, view_id)
+    except ConfigError:
+        raise
     except Exception as exc:
         raise ViewerUnavailable(_why(exc)) from exc
     finally:
@@ -81,7 +125,37 @@ def screenshot(rrd: Path, out: Path, *, time_s: float | None = None, size: tuple
 
     with Image.open(out) as image:
         width, height = image.size
-    return {"path": out, "time_s": t, "width": width, "height": height}
+    return {"path": out, "time_s": t, "width": width, "height": height, "shots": shots}
+
+
+def _view_id(viewer, name: str):
+    """The id of the view titled ``name`` in the viewer's recording (ConfigError listing the titles)."""
+    views = {v.name: v.view_id for v in viewer.get_state().views}
+    if name not in views:
+        raise ConfigError(f"no view named {name!r}; the views: {sorted(views)}", field="--view")
+    return views[name]
+
+
+def _settled_screenshot(viewer, out: Path, view_id=None, *, max_shots: int = 12,
+                        changed_fraction: float = 1e-3) -> int:
+    """Save screenshots to ``out`` until one differs from the last in under ``changed_fraction`` of
+    its pixels (at most ``max_shots``); returns how many were taken.
+
+    The first paints have the plots' axes unfitted (the data are still being queried) and the
+    follow view gliding to its camera; they settle within a few paints."""
+    import numpy as np
+    from PIL import Image
+
+    last = None
+    for shot in range(1, max_shots + 1):
+        viewer.save_screenshot(str(out), view_id=view_id)
+        with Image.open(out) as image:
+            pixels = np.asarray(image.convert("RGB"), dtype=np.int16)
+        if last is not None and last.shape == pixels.shape:
+            if np.mean(np.abs(pixels - last).max(axis=-1) > 8) < changed_fraction:
+                return shot
+        last = pixels
+    return max_shots
 
 
 def _why(exc: Exception) -> str:

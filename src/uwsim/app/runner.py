@@ -40,6 +40,7 @@ from ..dynamics.flow_forecast import FlowForecast
 from .mission_metrics import TrafficMetrics
 from .scenario_plant import ScenarioPlant
 from .world import ships_positions_ne
+from .render import chase_distance_m, vehicle_size_m
 
 
 class ControllerFailed(UwsimError):
@@ -118,7 +119,8 @@ class Run:
                 geoms.remove(plate)
                 fins.append((fin.name, replace(plate, pos=np.zeros(3)), plate.pos, fin.hinge_b))
         thrusters = [(th.name, th.r_b, th.e_b) for th in self.sim.actuators.thrusters]
-        return SceneDescription(self.scenario.vehicle, geoms, waypoints, obstacles, ships, fins, thrusters)
+        return SceneDescription(self.scenario.vehicle, geoms, waypoints, obstacles, ships, fins, thrusters,
+                                chase_distance_m(vehicle_size_m(self.sim)))
 
     def execute(self, folder: RunFolder | None = None) -> dict:
         """Run to the end (or until stopped), close the records, draw the plots and write the
@@ -240,7 +242,7 @@ class Run:
             from ..navigation.plots import write_navigation_plot
 
             try:
-                written.append(write_navigation_plot(self.out_dir, self.navigation.history))
+                written.append(write_navigation_plot(self.out_dir, self.navigation.history, title=self.scenario.name))
             except Exception as exc:
                 return {"written": [p.name for p in written], "error": f"navigation plot: {type(exc).__name__}: {exc}"}
         return {"written": [p.name for p in written], "error": None}
