@@ -118,12 +118,24 @@ def test_every_axis_has_a_unit_and_plain_tick_labels(tmp_path, monkeypatch, scen
     for name, fig in figures:
         assert fig._suptitle is not None and fig._suptitle.get_text(), name
         fig.canvas.draw()
+        renderer = fig.canvas.get_renderer()
+        boxes = []
         for ax in fig.axes:
             if not ax.get_visible() or not ax.axison:
                 continue
             assert re.search(r"\((m|m/s|deg|deg/s|N|N m|ms|rad/s)\)$", ax.get_ylabel()), (name, ax.get_ylabel())
             assert ax.yaxis.get_offset_text().get_text() == "", (name, ax.get_ylabel())
+            boxes.append((ax.get_ylabel(), ax.get_tightbbox(renderer)))
             checked += 1
+        # the fixed margins (plots._MARGIN_IN, no tight_layout) hold every label: each axes with its
+        # tick labels and axis labels lies on the page (to a pixel) and overlaps no other axes' box
+        page = fig.bbox
+        for label, box in boxes:
+            assert box.x0 >= page.x0 - 1 and box.x1 <= page.x1 + 1, (name, label, box, page)
+            assert box.y0 >= page.y0 - 1 and box.y1 <= page.y1 + 1, (name, label, box, page)
+        for i, (a, box_a) in enumerate(boxes):
+            for b, box_b in boxes[i + 1:]:
+                assert not box_a.overlaps(box_b), (name, a, b)
     assert checked >= 20
 
 

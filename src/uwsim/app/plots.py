@@ -143,13 +143,31 @@ def _held(t_rows: np.ndarray, t_steps: list, values: list) -> np.ndarray | None:
 
 
 # ----------------------------------------------------------------- plots
+# The page's margins and gaps (inches), what matplotlib's tight_layout gave these figures: room
+# for y tick labels of up to 6 characters and the axis label on the left, the title on top, the
+# time axis below, the right column's labels between columns, and the hidden shared time ticks
+# between rows. Fixed, so that drawing a figure does not lay out every tick label twice.
+_MARGIN_IN = {"left": 0.85, "right": 0.2, "top": 0.5, "bottom": 0.6, "column_gap": 0.95, "row_gap": 0.25}
+
+
 def _figure(n_rows: int, n_cols: int, title: str, height_per_row: float = 2.1, **kw):
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(n_rows, n_cols, figsize=(6 * n_cols, height_per_row * n_rows + 0.8),
-                             squeeze=False, **kw)
+    width_in, height_in = 6 * n_cols, height_per_row * n_rows + 0.8
+    fig, axes = plt.subplots(n_rows, n_cols, figsize=(width_in, height_in), squeeze=False,
+                             gridspec_kw=_grid_fractions(n_rows, n_cols, width_in, height_in), **kw)
     fig.suptitle(title)
     return fig, axes
+
+
+def _grid_fractions(n_rows: int, n_cols: int, width_in: float, height_in: float) -> dict:
+    """subplots_adjust's figure fractions for the margins of _MARGIN_IN on a figure of this size
+    (wspace and hspace are fractions of the mean axes width and height)."""
+    m = _MARGIN_IN
+    axes_w = (width_in - m["left"] - m["right"] - (n_cols - 1) * m["column_gap"]) / n_cols
+    axes_h = (height_in - m["top"] - m["bottom"] - (n_rows - 1) * m["row_gap"]) / n_rows
+    return {"left": m["left"] / width_in, "right": 1 - m["right"] / width_in, "top": 1 - m["top"] / height_in,
+            "bottom": m["bottom"] / height_in, "wspace": m["column_gap"] / axes_w, "hspace": m["row_gap"] / axes_h}
 
 
 def _path_plot(run: _Series, path: Path) -> Path:
@@ -349,8 +367,8 @@ def _actuators_plot(run: _Series, path: Path) -> Path:
     a, note = run.actuators, _idle_actuators_note(run)
     if note is not None:
         fig, axes = _figure(1, 1, "actuators")
-        axes[0, 0].text(0.5, 0.5, note, ha="center", va="center", transform=axes[0, 0].transAxes)
         axes[0, 0].set_axis_off()
+        fig.text(0.5, 0.5, note, ha="center", va="center")  # centred on the page: no axes, no margins
         return _save(fig, path)
     names, units = a["names"], _actuator_units(run)
     n_cols = 2 if len(names) > 4 else 1
@@ -497,7 +515,6 @@ def _errors_plot(run: _Series, path: Path) -> Path:
 def _save(fig, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
-    fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
