@@ -4,7 +4,8 @@ Each scenario runs once with its default records (``run_scenario``, as ``uwsim r
 rows ``write_plots`` got; then ``write_plots`` draws the same five plots again and again, in one
 process, interleaved: ``fixed`` (the plots as shipped: margins from ``plots._MARGIN_IN``, laid out
 once) and ``tight`` (the same figures with ``fig.tight_layout()`` before saving, the layout before
-the fixed margins). Printed per scenario: the median wall time of each and their ratio.
+the fixed margins). Printed per scenario: the median wall time of each and the median of the
+per-repeat ratios (each pair drawn back to back, so the ratio is steadier than the times under load).
 
     python benchmarks/bench_plots.py [--repeats 5] [--duration S] [scenario ...]
 """
@@ -16,6 +17,7 @@ import dataclasses
 import statistics
 import tempfile
 import time
+import warnings
 from pathlib import Path
 
 from uwsim.app import plots
@@ -43,7 +45,9 @@ def _captured_run(scenario, out: Path) -> tuple:
 
 def _tight_save(save):
     def tight(fig, path):
-        fig.tight_layout()
+        with warnings.catch_warnings():  # tight_layout finds the fixed margins' gridspec odd, and says so
+            warnings.simplefilter("ignore", UserWarning)
+            fig.tight_layout()
         return save(fig, path)
     return tight
 
@@ -80,8 +84,8 @@ def main():
                 for k, save in variants.items():
                     times[k].append(_timed(out, captured, save))
         m = {k: statistics.median(v) for k, v in times.items()}
-        print(f"| {name} | {len(captured[0])} | {m['fixed']:.2f} | {m['tight']:.2f} | {m['fixed'] / m['tight']:.2f} |",
-              flush=True)
+        ratio = statistics.median(f / t for f, t in zip(times["fixed"], times["tight"]))
+        print(f"| {name} | {len(captured[0])} | {m['fixed']:.2f} | {m['tight']:.2f} | {ratio:.2f} |", flush=True)
 
 
 if __name__ == "__main__":

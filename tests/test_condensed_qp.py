@@ -281,6 +281,25 @@ def test_compiled_condensing_equals_numpy(seed, nx, nu, N, options, monkeypatch)
     assert a.cost == pytest.approx(b.cost, rel=1e-10, abs=1e-10)
 
 
+LTI_CASES = [c for c in CASES if not c[4].get("per_stage")]
+
+
+@pytest.mark.parametrize("seed, nx, nu, N, options", LTI_CASES)
+def test_toeplitz_hessian_equals_the_product(seed, nx, nu, N, options):
+    """One model for the horizon: H from Su's block Toeplitz structure (_hessian_lti) equals
+    the general Y' Y (Y = blkdiag(F_k) Su) to rounding: both sum the same N products of
+    float64 blocks, so they agree to a few hundred eps of H's largest entry (1e-12 here)."""
+    kwargs, args = make_case(seed, nx, nu, N, **options)
+    structured, product = CondensedMPCProblem(**kwargs), CondensedMPCProblem(**kwargs)
+    product.structured_hessian = False
+    for qp in (structured, product):
+        qp.update(*args)
+    scale = max(1.0, np.abs(product._H).max())
+    assert np.abs(product._H).max() > 0
+    np.testing.assert_allclose(structured._H, product._H, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_array_equal(structured._Px[structured._nPu:], product._Px[product._nPu:])
+
+
 def test_unknown_qp_solver_is_refused():
     kwargs, _ = make_case(0, 6, 3, 5)
     with pytest.raises(ValueError, match="qp_solver"):

@@ -158,6 +158,10 @@ class CondensedMPCProblem:
     an update): CasADi's MX code for the N^2 block products is 570 kB of C with a 146k-double
     work vector (and takes 20-45 s to compile at -O2); it stays as an option until that is
     written compactly (map / mapaccum over the blocks).
+
+    With one model for the horizon the numpy path assembles H from Su's block Toeplitz
+    structure (:meth:`_hessian_lti`, N^2 instead of N^3 block products; ``structured_hessian
+    = False`` takes the general Y' Y of a model sequence instead, for comparison).
     """
 
     def __init__(self, nx, nu, N, Q, R, P, *, Rd=None, u_min=None, u_max=None, du_max=None, soft=(),
@@ -171,6 +175,7 @@ class CondensedMPCProblem:
         self.nU = N * nu
         self.n = self.nU + 2 * N * self.ns
         self._condense = None
+        self.structured_hessian = True  # one model: H from Su's Toeplitz blocks; False: Y' Y always
         self._build(osqp_settings or {})
         self.qp_solver = qp_solver
         self._dense = None if qp_solver == "osqp" else SOLVERS[qp_solver]()
@@ -328,6 +333,32 @@ class CondensedMPCProblem:
         np.matmul(Y.T, Y, out=self._H)
         self._write_hessian()
 
+    def _hessian_lti(self):
+        """:meth:`_hessian` for one model over the horizon, from Su's block Toeplitz structure:
+        Su's block (k, j) is Phi_{k-j} = Ad^{k-j} B, so H's block (i, j) is
+
+            sum_{t = 0}^{min(a, b)} G[a - t, b - t]  +  G_N[N-1-i, N-1-j],   a = N-2-i, b = N-2-j,
+
+        G[a, b] = Phi_a' 2Q Phi_b (a, b < N - 1), G_N[a, b] = Phi_a' 2P_N Phi_b (the first sum
+        absent in row or column N - 1): :func:`condensing_function`'s prefix sums along the block
+        diagonals, here by log2(N) doubling steps (each adds the sums shifted one block further
+        down the diagonal). About N^2 nu^2 (nx + log2 N) operations, against N^3 nu^2 nx for Y' Y."""
+        N, nu, nU = self.N, self.nu, self.nU
+        Phi_T = self._pred[:, 1:1 + nu, :-1].reshape(nU, self.nx)  # row block m: Phi_m'
+        Z, Z_N = Phi_T @ self._stage_factor.T, Phi_T @ self._terminal_factor.T
+        H = self._H
+        np.matmul(Z_N, Z_N.T, out=H)  # block (a, b): G_N[a, b]
+        n = nU - nu  # the stage weight's blocks a, b < N - 1
+        S = Z[:n] @ Z[:n].T
+        shift = nu
+        while shift < n:  # S[a, b] = sum of G[a - t, b - t] over t < 2 shift / nu
+            S[shift:, shift:] += S[:-shift, :-shift].copy()
+            shift *= 2
+        H[nu:, nu:] += S  # at blocks (a + 1, b + 1)
+        H4 = H.reshape(N, nu, N, nu)
+        H4[...] = H4[::-1, :, ::-1, :].copy()  # blocks (a, b) -> (N-1-a, N-1-b)
+        self._write_hessian()
+
     def _write_hessian(self):
         """P's input block (OSQP's data) from H = Su' 2 Qb Su and the constant part."""
         P_u = self._Px[:self._nPu]
@@ -345,7 +376,7 @@ class CondensedMPCProblem:
         self._M[:, nx, :nx] = cd
         self._predict(new_model)
         if new_model or self._hessian_stale:
-            self._hessian()
+            self._hessian_lti() if self.structured_hessian and np.ndim(Ad) == np.ndim(Bd) == 2 else self._hessian()
         e = self._pred[:, 0, :nx] - X_ref[1:]
         F, F_N, Fe = self._stage_factor, self._terminal_factor, self._Fe
         r = (N - 1) * F.shape[0]
@@ -353,7 +384,11 @@ class CondensedMPCProblem:
         np.dot(F_N, e[N - 1], out=Fe[r:])
         self._soft_w = self._pred.ravel()[self._soft_w_from_pred]
         self._soft_su = self._pred.ravel()[self._A_from_pred]
-        return self._Y.T @ Fe, 0.5 * float(Fe @ Fe)
+        We = np.empty((N, nx))  # the stages' F_k' F_k e_k = 2 W_k e_k
+        np.matmul(Fe[:r].reshape(N - 1, F.shape[0]), F, out=We[:N - 1])
+        np.dot(F_N.T, Fe[r:], out=We[N - 1])
+        q_x = np.tensordot(self._pred[:, 1:, :nx], We, axes=([0, 2], [0, 1]))  # sum_k Su_k' 2 W_k e_k
+        return q_x, 0.5 * float(Fe @ Fe)
 
     def _condense_compiled(self, Ad, Bd, x0, cd, X_ref, new_model: bool):
         """:meth:`_condense_numpy` for one model, by the compiled :func:`condensing_function`."""
