@@ -16,6 +16,8 @@ wrench: 12 states, 6 body-wrench inputs [X, Y, Z, K, M, N] bounded by +-(20, 5, 
     linear MPC daqp / osqp / proxsuite / piqp    the same on that QP solver
     linear MPC osqp python    OSQP, model step in Python (CasADi call, scipy expm): the default
                        before code generation and DAQP
+    linear MPC Y'Y     the default with the condensed Hessian as Y' Y (Y = blkdiag(F_k) Su), the
+                       general path, instead of the block Toeplitz sums of one model
     linear MPC sparse  the same, sparse QP (states and inputs as variables, Ax updated in place)
     linear MPC /5      condensed, Jacobians renewed every 5th step (q, l, u and cd every step)
     linear MPC /0      condensed, linearized once (first step): only q, l, u change, OSQP never
@@ -76,6 +78,10 @@ Columns per method:
   statuses    step counts per status; anything but "ok" is a fallback
 
     python benchmarks/bench_mpc.py [--steps 100] [--inputs {wrench,actuators,both}] [--skip-slow]
+                                   [--methods NAME ...]
+
+Also printed: the median over steps of each method's time over the first method's at the same
+step (the figure to compare on a loaded machine).
 """
 
 from __future__ import annotations
@@ -221,6 +227,15 @@ def nmpc(settings: dict, **kw) -> NMPCController:
     return NMPCController(NMPCSettings(**{**settings, **kw}))
 
 
+class ProductHessianMPC(LinearMPCController):
+    """The linear MPC with the condensed Hessian as Y' Y (the general path before the block
+    Toeplitz one for a single model): the baseline of the default beside it."""
+
+    def reset(self, context: ControlContext) -> None:
+        super().reset(context)
+        self.problem.structured_hessian = False
+
+
 def linear_variants(settings: dict, **kw) -> dict:
     """The condensed linear MPC's QP solvers and pipelines beside the default (DAQP, compiled):
     OSQP on the compiled pipeline, the other dense solvers, and the Python pipeline on OSQP
@@ -228,6 +243,7 @@ def linear_variants(settings: dict, **kw) -> dict:
     out = {f"linear MPC {name}": linear(settings, qp_solver=name, **kw)
            for name in ("daqp", "osqp", "proxsuite", "piqp")}
     out["linear MPC osqp python"] = linear(settings, qp_solver="osqp", codegen=False, **kw)
+    out["linear MPC Y'Y"] = ProductHessianMPC(LinearMPCSettings(**{**settings, **kw}))
     return out
 
 
@@ -376,8 +392,13 @@ class Loop:
         self.wall += time.perf_counter() - w0
 
 
-def run_case(case: Case, steps: int, skip_slow: bool) -> dict[str, Loop]:
+def run_case(case: Case, steps: int, skip_slow: bool, only: list[str] | None = None) -> dict[str, Loop]:
     controllers = case.methods(skip_slow)
+    if only:
+        unknown = sorted(set(only) - set(controllers))
+        if unknown:
+            raise SystemExit(f"--methods: unknown {unknown}; the {case.inputs} case has {list(controllers)}")
+        controllers = {name: controllers[name] for name in only}
     u_ss = case.steady_input(Simulator("lauv", dt=0.01, integrator="RK4"))
     loops = {name: Loop(c, case, u_ss) for name, c in controllers.items()}
     for _ in range(steps):
@@ -407,6 +428,10 @@ def report(case: Case, loops: dict[str, Loop], steps: int):
         print(f"{name:<{w}} {loop.nx:>3} {np.median(ts):>9.2f} {np.percentile(ts, 99):>8.2f} {solver:>9.2f} "
               f"{rel:>+10.2f}% {rms[0]:>11.3f} {rms[1]:>8.4f} {rms[2]:>9.4f} {steps * DT / loop.wall:>6.1f} "
               f"{loop.build:>7.2f}  {dict(loop.statuses)}")
+    first = next(iter(loops))
+    print(f"\nmedian of the per-step ratios of the controller's time to {first}'s (same step, same load): " +
+          ", ".join(f"{name} {np.median(np.array(loop.times) / np.array(loops[first].times)):.2f}"
+                    for name, loop in loops.items() if name != first))
     medians = {name: float(np.median(loop.times)) for name, loop in loops.items()}
     if "do-mpc ipopt" in medians:
         fastest = min(m for n, m in medians.items() if n.startswith("NMPC"))
@@ -422,11 +447,12 @@ def main():
     ap.add_argument("--inputs", choices=["wrench", "actuators", "both"], default="both",
                     help="which case to run (both: wrench, then actuators)")
     ap.add_argument("--skip-slow", action="store_true", help="leave out IPOPT, FATROP, qrqp and do-mpc")
+    ap.add_argument("--methods", nargs="+", metavar="NAME", help="only these methods (names as printed)")
     args = ap.parse_args()
     names = list(CASES) if args.inputs == "both" else [args.inputs]
     for name in names:
         case = CASES[name]
-        report(case, run_case(case, args.steps, args.skip_slow), args.steps)
+        report(case, run_case(case, args.steps, args.skip_slow, args.methods), args.steps)
 
 
 if __name__ == "__main__":

@@ -77,6 +77,21 @@ def test_importing_a_controller_does_not_load_mujoco():
         assert out.stdout.strip() == "False", module
 
 
+def test_a_run_imports_only_its_own_controller():
+    """Start-up: building a PID scenario's run (fresh interpreter) imports neither the MPCs'
+    modules nor the plan's, and a shipped controller class is still importable by name."""
+    code = ("import sys, tempfile, pathlib\n"
+            "from uwsim.app.runner import Run\n"
+            "from uwsim.app.scenario import load_scenario\n"
+            "Run(load_scenario('odin_station_keeping'), pathlib.Path(tempfile.mkdtemp()), progress=False)\n"
+            "heavy = ['uwsim.controllers.' + m for m in ('linear_mpc', 'nmpc', 'plan_playback', 'pointmass_mpc')]\n"
+            "print([m for m in heavy if m in sys.modules])\n"
+            "from uwsim.controllers import LinearMPCController, CONTROLLER_TYPES\n"
+            "print(CONTROLLER_TYPES['linear_mpc'][1] is LinearMPCController)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split("\n")[:2] == ["[]", "True"], out.stdout
+
+
 def test_actuator_model_from_the_plants_actuators_compiles_nothing(monkeypatch):
     """With the plant's ActuatorSet the MPC's actuator model copies its specifications."""
     from uwsim import Simulator, load_params

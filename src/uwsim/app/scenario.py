@@ -427,15 +427,16 @@ def _check_vehicle_overrides(scenario: Scenario, settings) -> None:
 def _check_controller(scenario: Scenario, settings) -> None:
     """The settings' vector lengths and bounds against the vehicle's inputs, as the controller's
     reset sizes them (open loop: actuator commands; MPCs: one weight and bound per input)."""
-    from ..controllers import LinearMPCSettings, NMPCSettings, OpenLoopSettings
+    from ..controllers import shipped_type_of
 
-    if isinstance(settings, OpenLoopSettings):
+    kind = shipped_type_of(settings)
+    if kind == "open_loop":
         names = actuator_names(scenario.vehicle)
         for i, entry in enumerate(settings.schedule):
             if entry.actuators is not None and len(entry.actuators) != len(names):
                 raise ConfigError(f"expected {len(names)} actuator commands ({', '.join(names)}), "
                                   f"found {len(entry.actuators)}", field=f"control.settings.schedule[{i}].actuators")
-    if not isinstance(settings, (LinearMPCSettings, NMPCSettings)):
+    if kind not in ("linear_mpc", "nmpc"):
         return
     n_u = mpc_input_count(settings, scenario.vehicle)
     inputs = "actuators" if settings.inputs == "actuators" else "body-wrench inputs"

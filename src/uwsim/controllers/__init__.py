@@ -16,6 +16,7 @@ import importlib
 import importlib.metadata
 import importlib.util
 import sys
+from collections.abc import Mapping
 from dataclasses import is_dataclass
 from pathlib import Path
 
@@ -23,29 +24,56 @@ from ..config import load_typed
 from ..errors import ConfigError
 from .base import Command, ControlContext, Controller, ControllerInfo, Target
 from .files import ControllerFile, controller_file, controller_names, read_controller_file
-from .linear_mpc import (
-    LauvSeed003Controller,
-    LinearMPCController,
-    LinearMPCSettings,
-    Seed003Settings,
-)
-from .nmpc import NMPCController, NMPCSettings
-from .open_loop import OpenLoopController, OpenLoopSettings
-from .plan_playback import PlanController, PlanSettings
-from .pointmass_mpc import PointMassMPC, PointMassMPCSettings
-from .pid import LauvPidController, LauvPidSettings, OdinPidController, OdinPidSettings
 
-CONTROLLER_TYPES: dict[str, tuple[type, type]] = {
-    "open_loop": (OpenLoopSettings, OpenLoopController),
-    "lauv_pid": (LauvPidSettings, LauvPidController),
-    "odin_pid": (OdinPidSettings, OdinPidController),
-    "linear_mpc": (LinearMPCSettings, LinearMPCController),
-    "nmpc": (NMPCSettings, NMPCController),
-    "lauv_seed003": (Seed003Settings, LauvSeed003Controller),
-    "plan": (PlanSettings, PlanController),
-    "pointmass_mpc": (PointMassMPCSettings, PointMassMPC),
+_SHIPPED = {  # type name -> (module, settings class, controller class); a module is imported when used
+    "open_loop": ("open_loop", "OpenLoopSettings", "OpenLoopController"),
+    "lauv_pid": ("pid", "LauvPidSettings", "LauvPidController"),
+    "odin_pid": ("pid", "OdinPidSettings", "OdinPidController"),
+    "linear_mpc": ("linear_mpc", "LinearMPCSettings", "LinearMPCController"),
+    "nmpc": ("nmpc", "NMPCSettings", "NMPCController"),
+    "lauv_seed003": ("linear_mpc", "Seed003Settings", "LauvSeed003Controller"),
+    "plan": ("plan_playback", "PlanSettings", "PlanController"),
+    "pointmass_mpc": ("pointmass_mpc", "PointMassMPCSettings", "PointMassMPC"),
 }
+_ON_FIRST_USE = {cls: module for module, *classes in _SHIPPED.values() for cls in classes}
+
+
+def __getattr__(name: str):
+    """The shipped controller and settings classes, their module imported on first use (a run
+    loads only its own controller's solvers: CasADi, OSQP, DAQP ...)."""
+    if name in _ON_FIRST_USE:
+        value = getattr(importlib.import_module(f".{_ON_FIRST_USE[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+class _ShippedTypes(Mapping):
+    """type name -> (settings dataclass, controller class), each module imported when looked up."""
+
+    def __getitem__(self, type_name: str) -> tuple[type, type]:
+        module, settings_cls, controller_cls = _SHIPPED[type_name]
+        return __getattr__(settings_cls), __getattr__(controller_cls)
+
+    def __iter__(self):
+        return iter(_SHIPPED)
+
+    def __len__(self) -> int:
+        return len(_SHIPPED)
+
+
+CONTROLLER_TYPES: Mapping[str, tuple[type, type]] = _ShippedTypes()
 """type name -> (settings dataclass, controller class)."""
+
+
+def shipped_type_of(settings) -> str | None:
+    """The shipped type whose settings class ``settings`` is an instance of, or None (a user's),
+    importing no controller module (one whose settings exist is loaded already)."""
+    for type_name, (module, settings_cls, _) in _SHIPPED.items():
+        loaded = sys.modules.get(f"{__name__}.{module}")
+        if loaded is not None and isinstance(settings, getattr(loaded, settings_cls)):
+            return type_name
+    return None
 
 
 ENTRY_POINT_GROUP = "uwsim.controllers"
@@ -153,4 +181,5 @@ __all__ = [
     "controller_type",
     "load_controller_config",
     "make_controller",
+    "shipped_type_of",
 ]
