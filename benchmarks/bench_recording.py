@@ -10,13 +10,15 @@ PNG plots with the default outputs).
 
 Also the start-up time: from a fresh interpreter to the first physics step, split into the import
 of ``uwsim.app.runner``, building the run (model compile, C build check, controller) and the
-recorders' set-up (``--startup``, run in subprocesses so that every import is cold).
+recorders' set-up (``--startup``, run in subprocesses so that every import is cold); with
+``--against SRC`` another source tree's (e.g. the main checkout's ``src``) alternating with this one.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import statistics
 import subprocess
 import sys
@@ -79,17 +81,34 @@ def bench_share(names, duration, repeats, plots):
               f"{100 * (1 - m_off / m_on):.0f} % |", flush=True)
 
 
-def bench_startup(names, repeats):
-    print("| scenario | import (s) | build run (s) | recorders (s) | first step (s) | total (s) |")
-    print("|---|---|---|---|---|---|")
+def _startup_times(name: str, src: str | None) -> list[float]:
+    """(import, build run, recorders, first step) in s, in a fresh interpreter (``src`` first on
+    its path when given)."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [src, os.environ.get("PYTHONPATH")])))
+    out = subprocess.run([sys.executable, "-c", _STARTUP.format(name=name)], capture_output=True, text=True,
+                         check=True, env=env if src else None).stdout.split()
+    return [float(v) for v in out]
+
+
+def bench_startup(names, repeats, against: str | None):
+    """The start-up split; with ``against`` (another source tree's src folder), that tree's too,
+    the two alternating, and the ratio of the totals (this / against)."""
+    trees = {"this": None} | ({"against": against} if against else {})
+    print("| scenario | tree | import (s) | build run (s) | recorders (s) | first step (s) | total (s) |")
+    print("|---|---|---|---|---|---|---|")
     for name in names:
-        rows = []
+        rows = {tree: [] for tree in trees}
         for _ in range(repeats):
-            out = subprocess.run([sys.executable, "-c", _STARTUP.format(name=name)], capture_output=True,
-                                 text=True, check=True).stdout.split()
-            rows.append([float(v) for v in out])
-        med = [statistics.median(c) for c in zip(*rows)]
-        print(f"| {name} | " + " | ".join(f"{v:.2f}" for v in med) + f" | {sum(med):.2f} |", flush=True)
+            for tree, src in trees.items():
+                rows[tree].append(_startup_times(name, src))
+        totals = {}
+        for tree in trees:
+            med = [statistics.median(c) for c in zip(*rows[tree])]
+            totals[tree] = statistics.median(sum(r) for r in rows[tree])
+            print(f"| {name} | {tree} | " + " | ".join(f"{v:.2f}" for v in med) + f" | {totals[tree]:.2f} |",
+                  flush=True)
+        if against:
+            print(f"| {name} | this / against | | | | | {totals['this'] / totals['against']:.2f} |", flush=True)
 
 
 def main():
@@ -99,9 +118,10 @@ def main():
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-plots", action="store_true", help="MCAP and Rerun only, no PNG plots")
     ap.add_argument("--startup", action="store_true", help="measure the start-up instead")
+    ap.add_argument("--against", metavar="SRC", help="with --startup: also another tree's src folder, alternating")
     args = ap.parse_args()
     if args.startup:
-        bench_startup(args.scenarios, args.repeats)
+        bench_startup(args.scenarios, args.repeats, args.against)
     else:
         bench_share(args.scenarios, args.duration, args.repeats, not args.no_plots)
 
