@@ -7,7 +7,10 @@ Default (``--table``): every shipped scenario (``uwsim list``), its duration cap
 ``--duration`` seconds of sim time, run twice back to back: with the default records
 (MCAP, Rerun, plots) and with all outputs off. Printed: the real-time factor of each,
 their ratio (records on / off, the figure comparable across machines and loads) and the
-controller's median and p99 step time from the run without records.
+controller's median and p99 step time from the run without records. The real-time factor is
+the summary's: sim time over the wall time of the loop, the records' set-up and closing
+included, the plots (drawn after the records close) not. One short run with records first
+warms the imports, so that the first row does not carry them.
 
 ``--controllers``: one scenario per vehicle with the controller swapped and its settings
 left at the file's defaults:
@@ -59,6 +62,7 @@ def closed_loop_table(names: list[str], duration: float) -> None:
     print("| scenario | controller | sim s | status | RTF, records | RTF, no records | on/off | "
           "step median ms | step p99 ms |")
     print("|---|---|---|---|---|---|---|---|---|")
+    _run(_capped(names[0], 1.0))  # warm: the records' imports (Rerun, Foxglove) would land in the first row
     for name in names:
         scenario = _capped(name, duration)
         on = _run(scenario)
