@@ -173,3 +173,25 @@ def test_a_heading_left_free_is_said_not_drawn_as_zero_error(tmp_path):
     _heading_error_panel(run, ax)
     assert ax.lines
     plt.close(fig)
+
+
+def test_long_series_are_cut_to_their_envelope_with_every_peak():
+    """_envelope: at most 2 points per run of samples, each run's minimum and maximum kept (so a
+    one-sample spike survives), in time order; NaN-only runs stay gaps; short series unchanged."""
+    from uwsim.app.plots import _envelope
+
+    rng = np.random.default_rng(0)
+    t = np.arange(36001) * 0.05
+    y = np.sin(t / 7) + 0.01 * rng.standard_normal(t.size)
+    y[12345] = 5.0  # one-sample spike
+    y[20000:20100] = np.nan  # a gap of 100 samples: at least one whole run of 31
+    te, ye = _envelope(t, y, columns=1200)
+    assert len(te) <= 2 * 1200 and np.all(np.diff(te) > 0)
+    assert 5.0 in ye and np.isnan(ye).any()
+    run = -(-t.size // 1200)
+    for a in range(0, t.size, run):  # each run's extremes are among the points kept
+        chunk, inside = y[a:a + run], (te >= t[a]) & (te <= t[min(a + run, t.size) - 1])
+        if np.isfinite(chunk).any():
+            assert np.nanmax(chunk) == np.nanmax(ye[inside]) and np.nanmin(chunk) == np.nanmin(ye[inside])
+    short_t, short_y = _envelope(t[:2400], y[:2400], columns=1200)
+    assert np.array_equal(short_t, t[:2400]) and np.array_equal(short_y, y[:2400])

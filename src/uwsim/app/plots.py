@@ -142,6 +142,29 @@ def _held(t_rows: np.ndarray, t_steps: list, values: list) -> np.ndarray | None:
     return np.asarray(values, dtype=float)[k]
 
 
+def _envelope(t, y, columns: int = 1200) -> tuple[np.ndarray, np.ndarray]:
+    """(t, y) cut to at most 2 ``columns`` points: the samples in runs of equal length (about
+    len / ``columns``), each run keeping its minimum and its maximum in time order. Drawn on an
+    axes of fewer pixel columns the line covers the same pixels, peaks included (a 30 min run's
+    actuator series has 36000 samples a line); a run of NaN only keeps one (a gap stays a gap).
+    For lines only: a scatter thinned so would lose its density.
+    Series of up to 2 ``columns`` samples come back as they are."""
+    t, y = np.asarray(t, float), np.asarray(y, float)
+    n = len(t)
+    if n <= 2 * columns:
+        return t, y
+    run = -(-n // columns)
+    runs = np.full(-(-n // run) * run, np.nan)
+    runs[:n] = y
+    runs = runs.reshape(-1, run)
+    start = np.arange(len(runs)) * run
+    nan = np.isnan(runs)
+    lo = start + np.argmin(np.where(nan, np.inf, runs), axis=1)
+    hi = start + np.argmax(np.where(nan, -np.inf, runs), axis=1)
+    keep = np.unique(np.concatenate([lo, hi]))  # sorted: each run's two extremes in time order
+    return t[keep], y[keep]
+
+
 # ----------------------------------------------------------------- plots
 # The page's margins and gaps (inches), what matplotlib's tight_layout gave these figures: room
 # for y tick labels of up to 6 characters and the axis label on the left, the title on top, the
@@ -379,8 +402,8 @@ def _actuators_plot(run: _Series, path: Path) -> Path:
     for j, name in enumerate(names):
         ax = axes.ravel()[j]
         unit, scale, limits = units.get(name, ("command units", 1.0, None))
-        ax.plot(t, scale * act[:, j], label="output")
-        ax.plot(t, scale * cmd[:, j], "--", lw=1, label="command")
+        ax.plot(*_envelope(t, scale * act[:, j]), label="output")
+        ax.plot(*_envelope(t, scale * cmd[:, j]), "--", lw=1, label="command")
         if limits is not None:
             for lim in limits:
                 ax.axhline(scale * lim, color="0.6", lw=1)
@@ -486,7 +509,7 @@ def _errors_plot(run: _Series, path: Path) -> Path:
     _heading_error_panel(run, axes[1, 0])
     a = run.actuators
     if a is not None and a["t_ctrl"]:
-        axes[2, 0].plot(a["t_ctrl"], a["solve_ms"], ".", ms=2)
+        axes[2, 0].plot(a["t_ctrl"], a["solve_ms"], ".", ms=2)  # every point: a cloud's density is its message
         bad = [i for i, s in enumerate(a["status"]) if s not in ("ok", "optimal")]
         if bad:
             axes[2, 0].plot(np.array(a["t_ctrl"])[bad], np.array(a["solve_ms"])[bad], "rx", label="fallback")
