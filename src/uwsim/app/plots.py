@@ -142,14 +142,55 @@ def _held(t_rows: np.ndarray, t_steps: list, values: list) -> np.ndarray | None:
     return np.asarray(values, dtype=float)[k]
 
 
+def _envelope(t, y, columns: int = 1200) -> tuple[np.ndarray, np.ndarray]:
+    """(t, y) cut to at most 2 ``columns`` points: the samples in runs of equal length (about
+    len / ``columns``), each run keeping its minimum and its maximum in time order. Drawn on an
+    axes of fewer pixel columns the line covers the same pixels, peaks included (a 30 min run's
+    actuator series has 36000 samples a line); a run of NaN only keeps one (a gap stays a gap).
+    For lines only: a scatter thinned so would lose its density.
+    Series of up to 2 ``columns`` samples come back as they are."""
+    t, y = np.asarray(t, float), np.asarray(y, float)
+    n = len(t)
+    if n <= 2 * columns:
+        return t, y
+    run = -(-n // columns)
+    runs = np.full(-(-n // run) * run, np.nan)
+    runs[:n] = y
+    runs = runs.reshape(-1, run)
+    start = np.arange(len(runs)) * run
+    nan = np.isnan(runs)
+    lo = start + np.argmin(np.where(nan, np.inf, runs), axis=1)
+    hi = start + np.argmax(np.where(nan, -np.inf, runs), axis=1)
+    keep = np.unique(np.concatenate([lo, hi]))  # sorted: each run's two extremes in time order
+    return t[keep], y[keep]
+
+
 # ----------------------------------------------------------------- plots
+# The page's margins and gaps (inches), what matplotlib's tight_layout gave these figures: room
+# for y tick labels of up to 6 characters and the axis label on the left, the title on top, the
+# time axis below, the right column's labels between columns, and the hidden shared time ticks
+# between rows. Fixed, so that drawing a figure does not lay out every tick label twice.
+_MARGIN_IN = {"left": 0.85, "right": 0.2, "top": 0.5, "bottom": 0.6, "column_gap": 0.95, "row_gap": 0.25}
+
+
 def _figure(n_rows: int, n_cols: int, title: str, height_per_row: float = 2.1, **kw):
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(n_rows, n_cols, figsize=(6 * n_cols, height_per_row * n_rows + 0.8),
-                             squeeze=False, **kw)
+    width_in, height_in = 6 * n_cols, height_per_row * n_rows + 0.8
+    fig, axes = plt.subplots(n_rows, n_cols, figsize=(width_in, height_in), squeeze=False,
+                             gridspec_kw=_grid_fractions(n_rows, n_cols, width_in, height_in), **kw)
     fig.suptitle(title)
     return fig, axes
+
+
+def _grid_fractions(n_rows: int, n_cols: int, width_in: float, height_in: float) -> dict:
+    """subplots_adjust's figure fractions for the margins of _MARGIN_IN on a figure of this size
+    (wspace and hspace are fractions of the mean axes width and height)."""
+    m = _MARGIN_IN
+    axes_w = (width_in - m["left"] - m["right"] - (n_cols - 1) * m["column_gap"]) / n_cols
+    axes_h = (height_in - m["top"] - m["bottom"] - (n_rows - 1) * m["row_gap"]) / n_rows
+    return {"left": m["left"] / width_in, "right": 1 - m["right"] / width_in, "top": 1 - m["top"] / height_in,
+            "bottom": m["bottom"] / height_in, "wspace": m["column_gap"] / axes_w, "hspace": m["row_gap"] / axes_h}
 
 
 def _path_plot(run: _Series, path: Path) -> Path:
@@ -349,8 +390,8 @@ def _actuators_plot(run: _Series, path: Path) -> Path:
     a, note = run.actuators, _idle_actuators_note(run)
     if note is not None:
         fig, axes = _figure(1, 1, "actuators")
-        axes[0, 0].text(0.5, 0.5, note, ha="center", va="center", transform=axes[0, 0].transAxes)
         axes[0, 0].set_axis_off()
+        fig.text(0.5, 0.5, note, ha="center", va="center")  # centred on the page: no axes, no margins
         return _save(fig, path)
     names, units = a["names"], _actuator_units(run)
     n_cols = 2 if len(names) > 4 else 1
@@ -361,8 +402,8 @@ def _actuators_plot(run: _Series, path: Path) -> Path:
     for j, name in enumerate(names):
         ax = axes.ravel()[j]
         unit, scale, limits = units.get(name, ("command units", 1.0, None))
-        ax.plot(t, scale * act[:, j], label="output")
-        ax.plot(t, scale * cmd[:, j], "--", lw=1, label="command")
+        ax.plot(*_envelope(t, scale * act[:, j]), label="output")
+        ax.plot(*_envelope(t, scale * cmd[:, j]), "--", lw=1, label="command")
         if limits is not None:
             for lim in limits:
                 ax.axhline(scale * lim, color="0.6", lw=1)
@@ -468,7 +509,7 @@ def _errors_plot(run: _Series, path: Path) -> Path:
     _heading_error_panel(run, axes[1, 0])
     a = run.actuators
     if a is not None and a["t_ctrl"]:
-        axes[2, 0].plot(a["t_ctrl"], a["solve_ms"], ".", ms=2)
+        axes[2, 0].plot(a["t_ctrl"], a["solve_ms"], ".", ms=2)  # every point: a cloud's density is its message
         bad = [i for i, s in enumerate(a["status"]) if s not in ("ok", "optimal")]
         if bad:
             axes[2, 0].plot(np.array(a["t_ctrl"])[bad], np.array(a["solve_ms"])[bad], "rx", label="fallback")
@@ -497,7 +538,6 @@ def _errors_plot(run: _Series, path: Path) -> Path:
 def _save(fig, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
-    fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
