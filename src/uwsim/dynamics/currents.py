@@ -174,9 +174,9 @@ class GaussMarkovCurrent(CurrentModel):
             self._k += 1
 
     def _segment(self, t: float):
-        k = int(math.floor(t / self.sample_period))
+        k, s = segment_of(t, self.sample_period)
         self._move_to(k, t)
-        return (t - k * self.sample_period) / self.sample_period
+        return s
 
     def samples(self, k_first: int, k_last: int) -> np.ndarray:
         """The samples x_k = [V, beta, alpha] at t_k = k sample_period, k_first <= k <= k_last.
@@ -241,6 +241,29 @@ def gauss_markov_function() -> ca.Function:
     a_c_n = ca.jacobian(v_c_n, s) / P
     return ca.Function("uwsim_gauss_markov", [x0, x1, s, P], [v_c_n, a_c_n],
                        ["x0", "x1", "s", "P"], ["v_c_n", "a_c_n"])
+
+
+@functools.cache
+def gauss_markov_segment_function() -> ca.Function:
+    """(t, P) -> (k, s): the segment of time t, k = floor(t / P), joining the samples at k P and
+    (k + 1) P, and the position in it s = (t - k P) / P in [0, 1). The one segment lookup: the
+    Python current (:func:`segment_of`) and the compiled callback (generated C) evaluate it."""
+    t, P = ca.SX.sym("t"), ca.SX.sym("P")
+    k = ca.floor(t / P)
+    return ca.Function("uwsim_gauss_markov_segment", [t, P], [k, (t - k * P) / P], ["t", "P"], ["k", "s"])
+
+
+@functools.cache
+def _segment_buffers() -> BufferedFunction:
+    return BufferedFunction(gauss_markov_segment_function())
+
+
+def segment_of(t: float, sample_period: float) -> tuple[int, float]:
+    """(k, s) of :func:`gauss_markov_segment_function` at time t (s) for samples every sample_period (s)."""
+    fn = _segment_buffers()
+    fn.inputs[0][0], fn.inputs[1][0] = t, sample_period
+    fn.evaluate()
+    return int(fn.outputs[0][0]), float(fn.outputs[1][0])
 
 
 def as_current(current) -> CurrentModel:

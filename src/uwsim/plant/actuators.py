@@ -49,7 +49,10 @@ import numpy as np
 from ..dynamics import frames
 from ..config import NonNegative, Positive, load_typed, read_toml
 from ..errors import ConfigError
-from ..dynamics.actuator_models import rotor_thrust, rotor_speed_for_thrust, wrench_columns, cross_rows, fin_plane_forces
+from ..dynamics.actuator_models import (FAULT_TIME_TOLERANCE, cross_rows, lag_gain, rotor_speed_for_thrust,
+                                        rotor_thrust, saturate, wrench_columns)
+from ..dynamics.numeric import BufferedFunction
+from .actuator_kernel import FIN_PARAMETERS, THRUSTER_PARAMETERS, set_output_function, set_step_function
 
 COMPONENTS = ("X", "Y", "Z", "K", "M", "N")
 """Names of the body wrench components, FRD, about the origin (N, N m)."""
@@ -203,7 +206,7 @@ class Thruster:
     def thrust_of(self, state: float) -> float:
         """Thrust (N) produced at a state (thrust, or rotor speed)."""
         if self.type == "rotor":
-            return float(np.clip(rotor_thrust(state, self.rotor_constant), self.thrust_min, self.thrust_max))
+            return float(saturate(rotor_thrust(state, self.rotor_constant), self.thrust_min, self.thrust_max))
         return float(state)
 
     def command_for_thrust(self, thrust: float) -> float:
@@ -290,47 +293,56 @@ class ActuatorSet:
         nt = len(self.thrusters)
         self.n_thrusters = nt
         self.n_fins = len(self.fins)
-        th = self.thrusters
-        # thruster parameter arrays
+        th, fi = self.thrusters, self.fins
         self._t_tau = np.array([t.time_constant for t in th])
         self._t_rate = np.array([t.rate_limit for t in th])
-        self._t_cmd_lo = np.array([t.command_min for t in th])
-        self._t_cmd_hi = np.array([t.command_max for t in th])
-        self._t_db = np.array([t.dead_band for t in th])
-        self._t_rotor = np.array([t.type == "rotor" for t in th], dtype=bool)
-        self._any_rotor = bool(self._t_rotor.any())
-        self._t_k = np.array([t.rotor_constant or 0.0 for t in th])
-        self._t_min = np.array([t.thrust_min for t in th])
-        self._t_max = np.array([t.thrust_max for t in th])
-        self.B_thrusters = (wrench_columns(np.array([t.r_b for t in th]), np.array([t.e_b for t in th]))
-                            if nt else np.zeros((6, 0)))
-        """6 x n_thrusters: wrench of 1 N of thrust of each thruster (FRD, about the origin)."""
-        fi = self.fins
         self._f_tau = np.array([f.time_constant for f in fi])
         self._f_rate = np.array([f.rate_limit for f in fi])
-        self._f_lim = np.array([f.angle_limit for f in fi])
-        self._f_r = np.array([f.r_b for f in fi]).reshape(-1, 3)
-        self._f_h = np.array([f.hinge_b for f in fi]).reshape(-1, 3)
-        self._f_c = np.array([f.chord_b for f in fi]).reshape(-1, 3)
+        self.B_thrusters = wrench_columns(np.array([t.r_b for t in th]), np.array([t.e_b for t in th]))
+        """6 x n_thrusters: wrench of 1 N of thrust of each thruster (FRD, about the origin)."""
+        r_f, h_f, c_f = (np.array([getattr(f, k) for f in fi]).reshape(-1, 3) for k in ("r_b", "hinge_b", "chord_b"))
         # wrench of a unit force along the chord x and along n = hinge x chord at each fin;
         # the same matrices give the fin's in-plane velocity: v_x = Bx^T nu_r, v_n = Bn^T nu_r
-        self._f_Bx = (wrench_columns(self._f_r, self._f_c) if fi else np.zeros((6, 0)))
-        self._f_Bn = (wrench_columns(self._f_r, cross_rows(self._f_h, self._f_c)) if fi else np.zeros((6, 0)))
-        self._f_kl = np.array([f.lift_constant for f in fi])
-        self._f_kd = np.array([f.drag_constant for f in fi])
-        self._f_stall = np.array([f.stall_angle for f in fi])
+        self._f_Bx = wrench_columns(r_f, c_f)
+        self._f_Bn = wrench_columns(r_f, cross_rows(h_f, c_f))
+        # the coefficients of each actuator, one row each (uwsim.plant.actuator_kernel): the
+        # compiled step (uwsim.plant.native) and the Python step read these same arrays
+        self._t_theta = np.zeros((nt, len(THRUSTER_PARAMETERS)))
+        self._f_theta = np.zeros((self.n_fins, len(FIN_PARAMETERS)))
+        t_col = {name: self._t_theta[:, i] for i, name in enumerate(THRUSTER_PARAMETERS)}
+        f_col = {name: self._f_theta[:, i] for i, name in enumerate(FIN_PARAMETERS)}
+        for name, values in (("command_min", [t.command_min for t in th]), ("command_max", [t.command_max for t in th]),
+                             ("dead_band", [t.dead_band for t in th]), ("rotor", [t.type == "rotor" for t in th]),
+                             ("rotor_constant", [t.rotor_constant or 0.0 for t in th]),
+                             ("thrust_min", [t.thrust_min for t in th]), ("thrust_max", [t.thrust_max for t in th])):
+            t_col[name][:] = values
+        self._t_theta[:, THRUSTER_PARAMETERS.index("B0"):] = self.B_thrusters.T
+        for name, values in (("angle_limit", [f.angle_limit for f in fi]),
+                             ("lift_constant", [f.lift_constant for f in fi]),
+                             ("drag_constant", [f.drag_constant for f in fi]),
+                             ("stall_angle", [f.stall_angle for f in fi])):
+            f_col[name][:] = values
+        self._f_theta[:, FIN_PARAMETERS.index("Bx0"):FIN_PARAMETERS.index("Bn0")] = self._f_Bx.T
+        self._f_theta[:, FIN_PARAMETERS.index("Bn0"):] = self._f_Bn.T
+        # per-step constants and faults: views into those rows (written in place)
+        self._t_gain, self._t_step = t_col["gain"], t_col["max_step"]
+        self._f_gain, self._f_step = f_col["gain"], f_col["max_step"]
+        self._fault_times = (t_col["fault_time"], f_col["fault_time"])
+        self._fault_values = (t_col["fault_value"], f_col["fault_value"])
+        for column in self._fault_times:
+            column[:] = math.inf  # never
         self._faults: dict[int, Fault] = {}
-        # the states, commands and per-step constants live in these arrays for the set's life
-        # (written in place): the compiled step (uwsim.plant.native) reads and writes them too
+        # the states and commands live in these arrays for the set's life (written in place):
+        # the compiled step reads and writes them too
         self._cmd = np.zeros(self.n)
         self._x = np.zeros(nt)
         self._delta = np.zeros(self.n_fins)
         self._alpha = np.zeros(self.n_fins)
         self._wrench = np.zeros(6)
-        self._fault_time = np.full(self.n, math.inf)  # stuck from this time on (s); inf: never
-        self._fault_value = np.zeros(self.n)
-        self._t_gain, self._t_step = np.zeros(nt), np.zeros(nt)
-        self._f_gain, self._f_step = np.zeros(self.n_fins), np.zeros(self.n_fins)
+        self._step_fn = BufferedFunction(set_step_function(nt, self.n_fins), bind={
+            0: self._cmd, 1: self._x, 2: self._delta, 5: self._t_theta.reshape(-1), 6: self._f_theta.reshape(-1)})
+        self._output_fn = BufferedFunction(set_output_function(nt, self.n_fins), bind={
+            3: self._t_theta.reshape(-1), 4: self._f_theta.reshape(-1)})
         self._lag_dt: float | None = None
         self.reset()
 
@@ -455,7 +467,7 @@ class ActuatorSet:
     @property
     def thrust(self) -> np.ndarray:
         """Actual thrust of each thruster (N)."""
-        return self._thrust_of(self._x)
+        return self.outputs_at(self._x, self._delta, np.zeros(6))[0]
 
     @property
     def fin_angles(self) -> np.ndarray:
@@ -466,12 +478,6 @@ class ActuatorSet:
     def wrench_b(self) -> np.ndarray:
         """Actuator wrench (FRD, about the origin) held over the last physics step."""
         return self._wrench.copy()
-
-    def _thrust_of(self, x: np.ndarray) -> np.ndarray:
-        if not self._any_rotor:
-            return x.copy()
-        rotor = np.minimum(np.maximum(self._t_k * x * np.abs(x), self._t_min), self._t_max)
-        return np.where(self._t_rotor, rotor, x)
 
     # ------------------------------------------------------------ faults
     def set_fault(self, name: str, value: float = 0.0, time: float = 0.0) -> None:
@@ -490,17 +496,24 @@ class ActuatorSet:
             raise ConfigError(f"a stuck value of {value!r} is outside the actuator's range [{lo:.4g}, {hi:.4g}]",
                               field=f"fault.{name}")
         self._faults[i] = Fault(value, time)
-        self._fault_time[i], self._fault_value[i] = time, value
+        kind, row = self._slot(i)
+        self._fault_times[kind][row], self._fault_values[kind][row] = time, value
 
     def clear_faults(self, name: str | None = None) -> None:
         """Repair one actuator (by name) or all."""
         if name is None:
             self._faults.clear()
-            self._fault_time.fill(math.inf)
+            for column in self._fault_times:
+                column[:] = math.inf
         else:
             i = self.index(name)
             self._faults.pop(i, None)
-            self._fault_time[i] = math.inf
+            kind, row = self._slot(i)
+            self._fault_times[kind][row] = math.inf
+
+    def _slot(self, i: int) -> tuple[int, int]:
+        """(0, thruster row) or (1, fin row) of actuator i in the packed coefficients."""
+        return (0, i) if i < self.n_thrusters else (1, i - self.n_thrusters)
 
     @property
     def faults(self) -> dict[str, Fault]:
@@ -509,7 +522,7 @@ class ActuatorSet:
 
     def stuck_at(self, t: float) -> dict[int, float]:
         """Actuators failed at time t: {index: stuck value (command units)}."""
-        return {i: f.value for i, f in self._faults.items() if t + 1e-12 >= f.time}
+        return {i: f.value for i, f in self._faults.items() if t + FAULT_TIME_TOLERANCE >= f.time}
 
     def failed_names(self, t: float) -> tuple[str, ...]:
         """Names of the actuators failed at time t, in :attr:`names` order."""
@@ -523,8 +536,8 @@ class ActuatorSet:
         rate_limit dt, of thrusters and fins."""
         if self._lag_dt == dt:
             return
-        self._t_gain[:] = 1.0 - np.exp(-dt / self._t_tau)
-        self._f_gain[:] = 1.0 - np.exp(-dt / self._f_tau)
+        self._t_gain[:] = lag_gain(dt, self._t_tau)
+        self._f_gain[:] = lag_gain(dt, self._f_tau)
         self._t_step[:] = self._t_rate * dt
         self._f_step[:] = self._f_rate * dt
         self._lag_dt = dt
@@ -536,40 +549,27 @@ class ActuatorSet:
         lag, rate limit; failed actuators stuck); the wrench is computed from the new
         states and the body velocity relative to the water ``nu_r_b`` at t.
         """
-        # the steps of dead_band, first_order_lag, rate_limited written out (speed)
         self.prepare_step(dt)
-        a_t, a_f, s_t, s_f = self._t_gain, self._f_gain, self._t_step, self._f_step
-        nt = self.n_thrusters
-        stuck = self.stuck_at(t) if self._faults else {}
-        lo, hi = self._t_cmd_lo, self._t_cmd_hi
-        if nt:
-            target = np.minimum(np.maximum(self._cmd[:nt], lo), hi)
-            target[np.abs(target) < self._t_db] = 0.0
-            dx = np.minimum(np.maximum(a_t * (target - self._x), -s_t), s_t)
-            self._x[:] = np.minimum(np.maximum(self._x + dx, lo), hi)
-        if self.n_fins:
-            lim = self._f_lim
-            target = np.minimum(np.maximum(self._cmd[nt:], -lim), lim)
-            dd = np.minimum(np.maximum(a_f * (target - self._delta), -s_f), s_f)
-            self._delta[:] = np.minimum(np.maximum(self._delta + dd, -lim), lim)
-        for i, value in stuck.items():
-            if i < nt:
-                self._x[i] = value
-            else:
-                self._delta[i - nt] = value
+        fn = self._step_fn
+        fn.inputs[3][0] = t
+        fn.inputs[4][:] = nu_r_b
+        fn.evaluate()
+        self._x[:], self._delta[:], self._alpha[:], self._wrench[:] = fn.outputs
         self._time = t + dt
-        self._wrench[:] = self.wrench(nu_r_b)
         return self._wrench
+
+    def outputs_at(self, x: np.ndarray, delta: np.ndarray, nu_r_b: np.ndarray):
+        """(thrust (N), angles of attack (rad), wrench (FRD, about the origin)) of the actuators at
+        thruster states x (thrust or rotor speed) and fin angles delta, at relative velocity nu_r_b."""
+        fn = self._output_fn
+        for buffer, value in zip(fn.inputs, (x, delta, nu_r_b)):
+            buffer[:] = value
+        fn.evaluate()
+        return tuple(o.copy() for o in fn.outputs)
 
     def wrench(self, nu_r_b: np.ndarray) -> np.ndarray:
         """Body wrench (FRD, about the origin) of the present states at relative velocity nu_r_b."""
-        tau = self.B_thrusters @ self._thrust_of(self._x) if self.n_thrusters else np.zeros(6)
-        if self.n_fins:
-            nu_r_b = np.asarray(nu_r_b, dtype=float)
-            F_x, F_n, self._alpha[:] = fin_plane_forces(nu_r_b @ self._f_Bx, nu_r_b @ self._f_Bn, self._delta,
-                                                     self._f_kl, self._f_kd, self._f_stall)
-            tau = tau + self._f_Bx @ F_x + self._f_Bn @ F_n
-        return tau
+        return self.outputs_at(self._x, self._delta, nu_r_b)[2]
 
     def state(self, t: float | None = None) -> ActuatorState:
         """A snapshot of commands, actual outputs, thrusts, fin angles and the applied wrench."""

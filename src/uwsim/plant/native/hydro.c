@@ -9,8 +9,10 @@
  *       a steady uniform current (ConstantCurrent): a_c_n is not read;
  *   uwsim_water_accelerating(...) -> (qfrc, K)
  *       a current with acceleration (GaussMarkovCurrent);
+ *   uwsim_gauss_markov_segment(t, P) -> (k, s)
+ *       the segment k = floor(t / P) of time t and the position s in it, and
  *   uwsim_gauss_markov(x0, x1, s, P) -> (v_c_n, a_c_n)
- *       the Gauss-Markov current within one segment (../../dynamics/currents.py).
+ *       the Gauss-Markov current within one segment (both ../../dynamics/currents.py).
  *
  * qfrc is added to the free joint's qfrc_passive and K (the lower triangle of
  * T^T M_A T, row by row) to its 6x6 block of d->M, which is then re-factored.
@@ -20,15 +22,15 @@
  *       the body velocity through the water (FRD), as ../water.py's relative_velocity.
  *
  * What stays here is plumbing: dispatch by model and data, the divergence
- * check, the Gauss-Markov segment lookup, and uwsim_hydro_run, the loop of physics
+ * check, finding a segment's samples among those handed over, and uwsim_hydro_run, the loop of physics
  * steps run without Python between them (each step optionally first advancing the
- * actuators of actuators.c, which the build puts before this file). With a Gauss-Markov current the
+ * actuators through actuators.c, which the build puts before this file). With a Gauss-Markov current the
  * callback reads t = d->time through mj_getState. MuJoCo sets d->time to each
  * stage's time before calling it (RK4: t, t + h/2, t + h/2, t + h;
  * mj_RungeKutta writes d->time = T[i-1] before each mj_forwardSkip; Euler and
  * the implicit integrators: t), so each stage sees what the Python callback
- * sees. With k = floor(t / P) and s = (t - k P) / P the segment joins x_k and
- * x_{k+1}, exactly as GaussMarkovCurrent._segment. Python (which owns the
+ * sees. The segment (k, s) of t, from the same generated function that
+ * GaussMarkovCurrent._segment evaluates, joins x_k and x_{k+1}. Python (which owns the
  * random generator) hands over the samples x_{gm_k0} ... x_{gm_k0 + gm_n - 1}
  * before every mj_step, enough for every stage of that step (a step may
  * straddle one or several sample times); a stage whose segment is missing sets
@@ -102,11 +104,13 @@ static void call_kernel(kernel_fn f, const double** arg, double** res) {
  * Returns 0 when t's segment was not handed over. */
 static int gauss_markov(const uwsim_hydro_ctx* c, double t, double v_c_n[3], double a_c_n[3]) {
   const double P = c->gm_period;
-  const double k = floor(t / P);
+  double k, s;
+  const double* where[UWSIM_SZ_ARG] = {&t, &P};
+  double* segment[UWSIM_SZ_RES] = {&k, &s};
+  call_kernel(uwsim_gauss_markov_segment, where, segment);
   const double i = k - c->gm_k0;
   if (!(i >= 0.0 && i + 1.0 < (double)c->gm_n)) return 0; /* also catches NaN */
   const double* x0 = c->gm_x + 3 * (long)i;
-  const double s = (t - k * P) / P;
   const double* arg[UWSIM_SZ_ARG] = {x0, x0 + 3, &s, &P};
   double* res[UWSIM_SZ_RES] = {v_c_n, a_c_n};
   call_kernel(uwsim_gauss_markov, arg, res);
