@@ -14,9 +14,9 @@ import pytest
 
 from uwsim import ConfigError, Simulator, load_params
 from uwsim.dynamics import frames
-from uwsim.dynamics.actuator_models import (dead_band, fin_flow_velocity, fin_forces, fin_plane_forces,
-                                           first_order_lag, forces_wrench, rate_limited, rotor_speed_for_thrust,
-                                           rotor_thrust)
+from uwsim.dynamics.actuator_models import (fin_plane_forces, fin_wrench, lag_gain, rotor_speed_for_thrust,
+                                           rotor_thrust, servo_step, wrench_columns)
+from actuator_reference import dead_band, fin_flow_velocity, fin_forces, first_order_lag, forces_wrench, rate_limited
 from uwsim.plant.actuators import ActuatorSet
 from uwsim.dynamics.currents import as_current
 from uwsim.dynamics.fossen import body_state_derivative
@@ -98,8 +98,8 @@ def test_bad_commands_raise_clear_errors():
 
 # ------------------------------------------------------------------ thrusters
 def test_actuator_step_is_the_pure_functions_composed():
-    """ActuatorSet.step writes the pure functions out for speed; composing them gives the same
-    states and wrench (round-off, 1e-12). ODIN: saturation, dead band, lag, rate limit."""
+    """ActuatorSet.step against the hand-written numpy saturation, dead band, lag and rate limit
+    of tests/actuator_reference.py (round-off, 1e-12). ODIN."""
     act = Simulator("odin").actuators
     dt, cmd = 0.01, np.array([100.0, -80.0, 0.5, 20.0, -3.0, 5.0, 60.0, -49.0])
     lo, hi = np.array([t.thrust_min for t in act.thrusters]), np.array([t.thrust_max for t in act.thrusters])
@@ -117,14 +117,17 @@ def test_actuator_step_is_the_pure_functions_composed():
 
 
 def test_lag_is_exact_for_a_held_command():
-    """first_order_lag over dt equals the ODE's solution x(t) = target + (x0 - target) e^(-t/tau)
-    at any dt (zero-order hold), so n steps of dt equal one step of n dt."""
-    x1 = first_order_lag(2.0, 7.0, 0.3, 0.2)
+    """The servo step with no limits (servo_step with the gain lag_gain(dt, tau)) equals the ODE's
+    solution x(t) = target + (x0 - target) e^(-t/tau) at any dt (zero-order hold), so n steps
+    of dt equal one step of n dt (round-off, 1e-15 and 1e-14 relative)."""
+    inf = math.inf
+    x1 = float(servo_step(2.0, 7.0, lag_gain(0.3, 0.2), inf, -inf, inf))
     assert x1 == pytest.approx(7.0 + (2.0 - 7.0) * math.exp(-1.5), rel=1e-15)
     x = 2.0
     for _ in range(10):
-        x = first_order_lag(x, 7.0, 0.03, 0.2)
+        x = float(servo_step(x, 7.0, lag_gain(0.03, 0.2), inf, -inf, inf))
     assert x == pytest.approx(x1, rel=1e-14)
+    assert x1 == pytest.approx(first_order_lag(2.0, 7.0, 0.3, 0.2), rel=1e-15)
 
 
 def thrust_history(sim, commands, steps):
@@ -286,32 +289,47 @@ def test_fin_lift_at_known_speed_and_angle_matches_the_formula():
     np.testing.assert_allclose(act.wrench(nu_r), np.concatenate([F, np.cross(r, F)]), atol=1e-9)
 
 
+def _definition_fin(v, h, c, delta, kl, kd, stall):
+    """(F, alpha) of one fin at the body origin moving at v through the water, from the one
+    definition (fin_wrench through its wrench columns): F is the force part of the wrench."""
+    B_x, B_n = wrench_columns(np.zeros((1, 3)), c), wrench_columns(np.zeros((1, 3)), np.cross(h, c))
+    tau, alpha = fin_wrench(np.concatenate([v[0], np.zeros(3)]), delta[0], B_x, B_n, kl, kd, stall)
+    return np.asarray(tau).ravel()[None, :3], np.asarray(alpha).ravel()
+
+
 def test_fin_forces_in_3d_equal_the_plane_model():
-    """fin_forces (any 3-D flow) against fin_plane_forces and hand values: flow along the span
-    makes no lift; the lift is normal to the flow; reversed flow reverses the lift."""
+    """The definition's fin force (any 3-D flow) against the vector oracle of
+    tests/actuator_reference.py and hand values: flow along the span makes no lift; the lift is
+    normal to the flow; reversed flow reverses the lift."""
     h, c = np.array([[0.0, 0, -1]]), np.array([[1.0, 0, 0]])
     kl, kd, stall = 9.87, 6.5, math.radians(25)
-    F, alpha = fin_forces(np.array([[1.2, 0.0, 0.7]]), h, c, np.array([0.05]), kl, kd, stall)
-    F0, _ = fin_forces(np.array([[1.2, 0.0, 0.0]]), h, c, np.array([0.05]), kl, kd, stall)
+    for v in ([[1.2, 0.0, 0.7]], [[1.0, 0.2, 0.0]], [[-1.0, 0.3, 0.2]], [[0.1, -1.0, 0.0]]):
+        F_def, alpha_def = _definition_fin(np.array(v), h, c, np.array([0.05]), kl, kd, stall)
+        F_ref, alpha_ref = fin_forces(np.array(v), h, c, np.array([0.05]), kl, kd, stall)
+        np.testing.assert_allclose(F_def, F_ref, atol=1e-13)
+        np.testing.assert_allclose(alpha_def, alpha_ref, atol=1e-15)
+    # hand values, on the definition
+    F, alpha = _definition_fin(np.array([[1.2, 0.0, 0.7]]), h, c, np.array([0.05]), kl, kd, stall)
+    F0, _ = _definition_fin(np.array([[1.2, 0.0, 0.0]]), h, c, np.array([0.05]), kl, kd, stall)
     np.testing.assert_allclose(F, F0, atol=1e-14)  # the span component (z here) changes nothing
     # side flow v_n: alpha = delta - atan2(v_n, v_x), n = h x c = (0, -1, 0)
     v = np.array([[1.0, 0.2, 0.0]])
-    F, alpha = fin_forces(v, h, c, np.array([0.05]), kl, kd, stall)
+    F, alpha = _definition_fin(v, h, c, np.array([0.05]), kl, kd, stall)
     a = 0.05 - math.atan2(-0.2, 1.0)
     assert alpha[0] == pytest.approx(a, abs=1e-15)
     V2 = 1.04
     lift_dir = np.cross(h[0], v[0]) / math.sqrt(V2)
     expected = kl * a * V2 * lift_dir - kd * a * a * V2 * v[0] / math.sqrt(V2)
     np.testing.assert_allclose(F[0], expected, atol=1e-13)
-    Fx, Fn, _ = fin_plane_forces(np.array([1.0]), np.array([-0.2]), np.array([0.05]), kl, kd, stall)
-    np.testing.assert_allclose(F[0], Fx[0] * c[0] + Fn[0] * np.array([0, -1, 0]), atol=1e-14)
+    Fx, Fn, _ = (float(f) for f in fin_plane_forces(1.0, -0.2, 0.05, kl, kd, stall))
+    np.testing.assert_allclose(F[0], Fx * c[0] + Fn * np.array([0, -1, 0]), atol=1e-14)
     # moving backward at the same speed: the lift of a positive angle reverses
-    Fb, alpha_b = fin_forces(np.array([[-1.0, 0.0, 0.0]]), h, c, np.array([0.05]), kl, kd, stall)
-    Ff, _ = fin_forces(np.array([[1.0, 0.0, 0.0]]), h, c, np.array([0.05]), kl, kd, stall)
+    Fb, alpha_b = _definition_fin(np.array([[-1.0, 0.0, 0.0]]), h, c, np.array([0.05]), kl, kd, stall)
+    Ff, _ = _definition_fin(np.array([[1.0, 0.0, 0.0]]), h, c, np.array([0.05]), kl, kd, stall)
     assert alpha_b[0] == pytest.approx(0.05, abs=1e-15)
     assert Fb[0, 1] == pytest.approx(-Ff[0, 1], abs=1e-14)
     # no flow, no force
-    F, _ = fin_forces(np.zeros((1, 3)), h, c, np.array([0.3]), kl, kd, stall)
+    F, _ = _definition_fin(np.zeros((1, 3)), h, c, np.array([0.3]), kl, kd, stall)
     assert np.all(F == 0.0)
 
 
@@ -319,7 +337,7 @@ def test_fin_lift_is_held_at_its_stall_value():
     """Beyond the 25 deg stall angle the lift stays at 0.5 rho A C_L alpha_stall V^2; drag goes on as alpha^2."""
     kl, kd, stall = 9.87, 6.5, math.radians(25)
     deltas = np.radians([10.0, 25.0, 30.0, 40.0])
-    Fx, Fn, alpha = fin_plane_forces(np.ones(4), np.zeros(4), deltas, kl, kd, stall)
+    Fx, Fn, alpha = (np.asarray(f).ravel() for f in fin_plane_forces(np.ones(4), np.zeros(4), deltas, kl, kd, stall))
     np.testing.assert_allclose(Fn, kl * np.minimum(deltas, stall), rtol=1e-14)
     np.testing.assert_allclose(Fx, -kd * deltas ** 2, rtol=1e-14)
 

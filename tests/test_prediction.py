@@ -212,7 +212,7 @@ def test_actuator_input_wrench_matches_the_plant_actuators():
     equals the wrench model driven by the numpy wrench (current included). At rest the map is
     finite with finite derivatives (the smoothing) and the fins make no force.
     """
-    from uwsim.dynamics.actuator_models import fin_flow_velocity, fin_forces, forces_wrench
+    from actuator_reference import fin_flow_velocity, fin_forces, forces_wrench
     from uwsim.plant.actuators import actuator_set_for
     from uwsim.dynamics.prediction import ActuatorInput
 

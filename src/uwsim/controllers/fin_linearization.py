@@ -1,7 +1,7 @@
 """The wrench of a vehicle's actuators linearized about a trim, through the plant's own
 actuator model: the allocator that turns a desired body wrench into commands
 (:class:`uwsim.plant.allocation.ActuatorAllocator`) and the fins' lift and drag from the flow
-over them (:func:`uwsim.dynamics.actuator_models.fin_forces`).
+over them (:func:`uwsim.dynamics.actuator_models.fin_wrench`).
 
 About a trim (nu_r0, tau0) the actuators' wrench is
 
@@ -18,25 +18,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..dynamics.actuator_models import fin_flow_velocity, fin_forces, forces_wrench, rotor_thrust
-
 
 def actuator_wrench(actuators, commands: np.ndarray, nu_r_b: np.ndarray) -> np.ndarray:
     """Body wrench (FRD, about the origin) of actuators held at ``commands`` (their outputs at
-    the commands: thrust from rotor speed, fin angles) at relative velocity nu_r_b."""
+    the commands: thrust from rotor speed, fin angles) at relative velocity nu_r_b: the plant's
+    own model (:meth:`uwsim.plant.actuators.ActuatorSet.outputs_at`)."""
     nt = actuators.n_thrusters
-    thrust = np.array([rotor_thrust(c, th.rotor_constant) if th.type == "rotor" else c
-                       for th, c in zip(actuators.thrusters, commands[:nt])])
-    tau = actuators.B_thrusters @ thrust if nt else np.zeros(6)
-    fins = actuators.fins
-    if fins:
-        r = np.array([f.r_b for f in fins])
-        F, _ = fin_forces(fin_flow_velocity(np.asarray(nu_r_b, float), r), np.array([f.hinge_b for f in fins]),
-                          np.array([f.chord_b for f in fins]), commands[nt:],
-                          np.array([f.lift_constant for f in fins]), np.array([f.drag_constant for f in fins]),
-                          np.array([f.stall_angle for f in fins]))
-        tau = tau + forces_wrench(F, r)
-    return tau
+    commands = np.asarray(commands, float)
+    return actuators.outputs_at(commands[:nt], commands[nt:], np.asarray(nu_r_b, float))[2]
 
 
 def actuator_jacobians(actuators, allocator, nu_r0: np.ndarray, tau0: np.ndarray,

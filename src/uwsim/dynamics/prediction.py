@@ -48,6 +48,7 @@ import numpy as np
 import scipy.linalg
 
 from . import frames, terms
+from .actuator_models import fin_wrench, thruster_wrench
 from .params import VehicleParams
 
 NX = 12
@@ -141,40 +142,31 @@ class LinearThrustInput(InputMap):
         return self._pinv @ np.asarray(tau_b, float)
 
 
-def _wrench_columns(r_b, e_b):
-    """6 x n: the wrench [e; r x e] of a unit force along each e_b at r_b (rows of (n, 3) arrays)."""
-    return np.vstack([np.asarray(e_b, float).T, np.cross(r_b, e_b).T])
-
-
 class ActuatorInput(InputMap):
     """A vehicle's own actuators: u = [thrust of each thruster (N), angle of each fin (rad)].
 
     Built from an :class:`uwsim.plant.actuators.ActuatorSet` (order: its :attr:`names`, thrusters
-    then fins). The wrench is, term for term, that of :mod:`uwsim.plant.actuators`:
+    then fins). The wrench is the plant's own definition,
+    :func:`uwsim.dynamics.actuator_models.thruster_wrench` of the thrusts plus
+    :func:`uwsim.dynamics.actuator_models.fin_wrench` of the fin angles (lift and drag from the
+    flow over each fin), with two of its parameters set so that the map is smooth for the NLP
+    solvers:
 
-        tau = sum_thrusters [e_b T; r_b x e_b T] + sum_fins [F; r_fin x F],
-        F = F_x c + F_n n  (n = hinge x chord),  (v_x, v_n) = (c, n) . (v_r + omega x r_fin),
-        F_x = -(L v_n + D v_x) V,  F_n = (L v_x - D v_n) V,
-        L = k_L alpha,  D = k_D alpha^2,  alpha = delta - atan2(v_n, v_x),
-
-    (:func:`uwsim.dynamics.actuator_models.fin_plane_forces`), with two differences, both so that the
-    map is smooth for the NLP solvers:
-
-    * no stall clip of the lift: the MPC bounds each fin angle by min(angle_limit,
-      stall_angle), so for forward flow within a few degrees of the chord the angle of
-      attack stays in the linear lift region where the plant has no clip either;
-    * V = sqrt(V^2 + eps) and atan2(v_n, v_x) = 2 atan(v_n / (V + v_x)) (the half-angle
-      form, exact for v_x > -V) with eps = 1e-12 m^2/s^2: both smooth through V = 0
-      (at rest: no fin force and finite derivatives). The difference from the plant is
-      below 1e-11 N for V of order 1 m/s. Reverse flow over a fin (v_x < 0, where the
-      plant folds alpha) is not represented: the map assumes the vehicle moves forward.
+    * no stall clip of the lift (stall angle inf): the MPC bounds each fin angle by
+      min(angle_limit, stall_angle), so for forward flow within a few degrees of the chord
+      the angle of attack stays in the linear lift region where the plant's clip is inactive;
+    * smoothing :attr:`EPS` = 1e-12 m^2/s^2 (:func:`uwsim.dynamics.actuator_models.fin_plane_forces`):
+      V = sqrt(V^2 + eps) and the half-angle form of atan2, both smooth through V = 0 (at
+      rest: no fin force and finite derivatives). The difference from the plant is below
+      1e-11 N for V of order 1 m/s. (For reverse flow over a fin the angle of attack folds as
+      in the plant: a jump at |alpha| = pi/2 that forward motion never reaches.)
 
     Thrusts are the inputs whatever a thruster's command type; a "rotor" thruster
     (T = k w|w|) is commanded through :meth:`commands` (Thruster.command_for_thrust).
     """
 
     EPS = 1e-12
-    """V^2 regularization (m^2/s^2)."""
+    """V^2 smoothing of the fin model (m^2/s^2)."""
 
     def __init__(self, actuators):
         self.actuators = actuators
@@ -185,15 +177,9 @@ class ActuatorInput(InputMap):
             raise ValueError(f"no actuators in {actuators.source}")
         self.names = tuple(actuators.names)
         th, fi = actuators.thrusters, actuators.fins
-        self.B_thrusters = (_wrench_columns(np.array([t.r_b for t in th]), np.array([t.e_b for t in th]))
-                            if th else np.zeros((6, 0)))
-        r = np.array([f.r_b for f in fi]).reshape(-1, 3)
-        c = np.array([f.chord_b for f in fi]).reshape(-1, 3)
-        h = np.array([f.hinge_b for f in fi]).reshape(-1, 3)
-        n = np.cross(h, c)
-        # wrench of a unit force along c (n) at each fin; transposed, they give v_x (v_n) from nu_r
-        self.Bx = _wrench_columns(r, c) if fi else np.zeros((6, 0))
-        self.Bn = _wrench_columns(r, n) if fi else np.zeros((6, 0))
+        self.B_thrusters = actuators.B_thrusters
+        # wrench of a unit force along the chord (along hinge x chord) at each fin
+        self.Bx, self.Bn = actuators.B_fin_chord, actuators.B_fin_normal
         self.k_lift = np.array([f.lift_constant for f in fi])
         self.k_drag = np.array([f.drag_constant for f in fi])
         self.u_min = np.array([t.thrust_min for t in th] + [-min(f.angle_limit, f.stall_angle) for f in fi])
@@ -211,18 +197,11 @@ class ActuatorInput(InputMap):
 
     def wrench(self, u, nu_r):
         nt = self.n_thrusters
-        tau = ca.DM(self.B_thrusters) @ u[:nt] if nt else ca.DM.zeros(6)
+        tau = thruster_wrench(u[:nt], ca.DM(self.B_thrusters)) if nt else ca.DM.zeros(6)
         if self.n_fins:
-            delta = u[nt:]
-            v_x = ca.DM(self.Bx.T) @ nu_r
-            v_n = ca.DM(self.Bn.T) @ nu_r
-            V = ca.sqrt(v_x * v_x + v_n * v_n + self.EPS)
-            alpha = delta - 2.0 * ca.atan(v_n / (V + v_x))
-            lift = ca.DM(self.k_lift) * alpha
-            drag = ca.DM(self.k_drag) * alpha * alpha
-            F_x = -(lift * v_n + drag * v_x) * V
-            F_n = (lift * v_x - drag * v_n) * V
-            tau = tau + ca.DM(self.Bx) @ F_x + ca.DM(self.Bn) @ F_n
+            tau_fins, _ = fin_wrench(nu_r, u[nt:], ca.DM(self.Bx), ca.DM(self.Bn), ca.DM(self.k_lift),
+                                     ca.DM(self.k_drag), math.inf, smoothing=self.EPS)
+            tau = tau + tau_fins
         return tau
 
     def wrench_numpy(self, u, nu_r):

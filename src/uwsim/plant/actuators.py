@@ -301,10 +301,11 @@ class ActuatorSet:
         self.B_thrusters = wrench_columns(np.array([t.r_b for t in th]), np.array([t.e_b for t in th]))
         """6 x n_thrusters: wrench of 1 N of thrust of each thruster (FRD, about the origin)."""
         r_f, h_f, c_f = (np.array([getattr(f, k) for f in fi]).reshape(-1, 3) for k in ("r_b", "hinge_b", "chord_b"))
-        # wrench of a unit force along the chord x and along n = hinge x chord at each fin;
-        # the same matrices give the fin's in-plane velocity: v_x = Bx^T nu_r, v_n = Bn^T nu_r
-        self._f_Bx = wrench_columns(r_f, c_f)
-        self._f_Bn = wrench_columns(r_f, cross_rows(h_f, c_f))
+        self.B_fin_chord = wrench_columns(r_f, c_f)
+        """6 x n_fins: wrench of a unit force along each fin's chord at its centre (FRD, about the origin)."""
+        self.B_fin_normal = wrench_columns(r_f, cross_rows(h_f, c_f))
+        """6 x n_fins: the same along n = hinge x chord. Transposed, the two give each fin's velocity
+        in its flow plane: v_x = B_fin_chord^T nu_r, v_n = B_fin_normal^T nu_r."""
         # the coefficients of each actuator, one row each (uwsim.plant.actuator_kernel): the
         # compiled step (uwsim.plant.native) and the Python step read these same arrays
         self._t_theta = np.zeros((nt, len(THRUSTER_PARAMETERS)))
@@ -322,8 +323,8 @@ class ActuatorSet:
                              ("drag_constant", [f.drag_constant for f in fi]),
                              ("stall_angle", [f.stall_angle for f in fi])):
             f_col[name][:] = values
-        self._f_theta[:, FIN_PARAMETERS.index("Bx0"):FIN_PARAMETERS.index("Bn0")] = self._f_Bx.T
-        self._f_theta[:, FIN_PARAMETERS.index("Bn0"):] = self._f_Bn.T
+        self._f_theta[:, FIN_PARAMETERS.index("Bx0"):FIN_PARAMETERS.index("Bn0")] = self.B_fin_chord.T
+        self._f_theta[:, FIN_PARAMETERS.index("Bn0"):] = self.B_fin_normal.T
         # per-step constants and faults: views into those rows (written in place)
         self._t_gain, self._t_step = t_col["gain"], t_col["max_step"]
         self._f_gain, self._f_step = f_col["gain"], f_col["max_step"]

@@ -9,7 +9,7 @@ are forces in newtons:
 * a thruster's thrust, along its site's z axis; bounds [thrust_min, thrust_max];
 * a fin's lift for flow along the body x axis at the surge speed U through the
   water, along hinge x chord at the fin's centre. The linear fin model gives
-  lift = lift_constant U^2 delta (:func:`uwsim.dynamics.actuator_models.fin_forces` for small
+  lift = lift_constant U^2 delta (:func:`uwsim.dynamics.actuator_models.fin_plane_forces` for small
   angles), so the fin's bounds are +-lift_constant U^2 min(angle limit, stall
   angle): the matrix stays constant and only the bounds depend on speed. Below
   ``min_fin_speed`` (and going backward) a fin gets no share.
