@@ -37,8 +37,12 @@ accumulate round-off in t."""
 
 # ------------------------------------------------------------------ servo dynamics
 def saturate(x, lo, hi):
-    """x clipped into [lo, hi] (a command's range, a stall angle)."""
-    return ca.fmin(ca.fmax(x, lo), hi)
+    """x clipped into [lo, hi] (a command's range, a stall angle; NaN kept).
+
+    Written with comparisons rather than fmin/fmax: their generated C calls libm's fmin and
+    fmax, which the compiler cannot inline (about 5 ns each, most of a thruster's step).
+    """
+    return ca.if_else(x < lo, lo, ca.if_else(x > hi, hi, x))
 
 
 def dead_band(u, width):
@@ -86,10 +90,14 @@ def rotor_speed_for_thrust(thrust, k):
     return ca.sign(thrust) * ca.sqrt(ca.fabs(thrust) / k)
 
 
-def thrust_of_state(x, rotor, k, thrust_min, thrust_max):
-    """Thrust (N) of a thruster at its state: the state itself (rotor = 0, commanded in thrust),
-    or the rotor law clip(k x |x|, T_min, T_max) of its rotor speed x (rotor = 1)."""
-    return ca.if_else(rotor, saturate(rotor_thrust(x, k), thrust_min, thrust_max), x)
+def thrust_of_state(x, linear, k, thrust_min, thrust_max):
+    """Thrust (N) of a thruster at its state x: T = clip(linear x + k x |x|, T_min, T_max).
+
+    A thruster commanded in thrust has linear = 1, k = 0 (its state is its thrust, already
+    within the range); a rotor has linear = 0 and the rotor law :func:`rotor_thrust` of its
+    speed x. One expression for both (no branch: the generated C stays short).
+    """
+    return saturate(linear * x + rotor_thrust(x, k), thrust_min, thrust_max)
 
 
 def thruster_wrench(thrust, B):

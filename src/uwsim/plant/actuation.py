@@ -10,8 +10,8 @@ wrench alone, exactly as without actuators.
 
 The actuators step in C (:class:`uwsim.plant.native.NativeActuators`, inside the compiled
 loop of physics steps) whenever the water callback runs compiled, unless asked otherwise;
-else in Python (:class:`uwsim.plant.actuators.ActuatorSet`, the reference and the fallback).
-Both give the same run to round-off.
+else in Python (:class:`uwsim.plant.actuators.ActuatorSet`, the fallback). Both evaluate the
+same Functions (:mod:`uwsim.plant.actuator_kernel`) and give the same run to round-off.
 """
 
 from __future__ import annotations

@@ -25,12 +25,13 @@ import casadi as ca
 
 from ..dynamics import actuator_models as am
 
-THRUSTER_PARAMETERS = ("gain", "max_step", "command_min", "command_max", "dead_band", "rotor",
+THRUSTER_PARAMETERS = ("gain", "max_step", "command_min", "command_max", "dead_band", "linear",
                        "rotor_constant", "thrust_min", "thrust_max", "fault_time", "fault_value",
                        "B0", "B1", "B2", "B3", "B4", "B5")
 """One thruster's coefficients, in order: the lag gain 1 - exp(-dt / tau), the largest change
 per step rate_limit dt (inf: none), the command range (N or rad/s), the dead band (command
-units), rotor (1: the state is a rotor speed, 0: a thrust), k (N s^2/rad^2), the thrust range
+units), the thrust law's linear term (1: the state is a thrust, 0: a rotor speed) and rotor
+constant k (N s^2/rad^2; 0 for a thrust), the thrust range
 (N), the fault time (s; inf: none) and stuck value, and its wrench column [e; r x e]."""
 FIN_PARAMETERS = ("gain", "max_step", "angle_limit", "lift_constant", "drag_constant", "stall_angle",
                   "fault_time", "fault_value", "Bx0", "Bx1", "Bx2", "Bx3", "Bx4", "Bx5",
@@ -48,7 +49,7 @@ def _named(theta, names):
 def thruster_output(x, theta):
     """(thrust, tau) of one thruster at state x with coefficients theta (THRUSTER_PARAMETERS)."""
     c = _named(theta, THRUSTER_PARAMETERS)
-    thrust = am.thrust_of_state(x, c["rotor"], c["rotor_constant"], c["thrust_min"], c["thrust_max"])
+    thrust = am.thrust_of_state(x, c["linear"], c["rotor_constant"], c["thrust_min"], c["thrust_max"])
     return thrust, am.thruster_wrench(thrust, theta[11:17])
 
 
@@ -78,24 +79,27 @@ def fin_next(command, delta, t, theta):
 
 @functools.cache
 def thruster_step_function() -> ca.Function:
-    """(command, x, t, theta) -> (x_next, tau): one thruster over a step, and its wrench after it."""
-    command, x, t = ca.SX.sym("command"), ca.SX.sym("x"), ca.SX.sym("t")
+    """(command, x, t, theta, tau) -> (x_next, tau_next): one thruster over a step; tau_next is tau
+    (the wrench of the actuators before it in the set) plus its wrench after the step."""
+    command, x, t, tau = ca.SX.sym("command"), ca.SX.sym("x"), ca.SX.sym("t"), ca.SX.sym("tau", 6)
     theta = ca.SX.sym("theta", len(THRUSTER_PARAMETERS))
     x_next = thruster_next(command, x, t, theta)
-    _, tau = thruster_output(x_next, theta)
-    return ca.Function("uwsim_thruster_step", [command, x, t, theta], [x_next, ca.densify(tau)],
-                       ["command", "x", "t", "theta"], ["x_next", "tau"])
+    _, tau_j = thruster_output(x_next, theta)
+    return ca.Function("uwsim_thruster_step", [command, x, t, theta, tau], [x_next, ca.densify(tau + tau_j)],
+                       ["command", "x", "t", "theta", "tau"], ["x_next", "tau_next"])
 
 
 @functools.cache
 def fin_step_function() -> ca.Function:
-    """(command, delta, t, nu_r, theta) -> (delta_next, alpha, tau): one fin over a step."""
+    """(command, delta, t, nu_r, theta, tau) -> (delta_next, alpha, tau_next): one fin over a step
+    (tau_next as in :func:`thruster_step_function`)."""
     command, delta, t, nu_r = ca.SX.sym("command"), ca.SX.sym("delta"), ca.SX.sym("t"), ca.SX.sym("nu_r", 6)
-    theta = ca.SX.sym("theta", len(FIN_PARAMETERS))
+    theta, tau = ca.SX.sym("theta", len(FIN_PARAMETERS)), ca.SX.sym("tau", 6)
     delta_next = fin_next(command, delta, t, theta)
-    alpha, tau = fin_output(delta_next, nu_r, theta)
-    return ca.Function("uwsim_fin_step", [command, delta, t, nu_r, theta], [delta_next, alpha, ca.densify(tau)],
-                       ["command", "delta", "t", "nu_r", "theta"], ["delta_next", "alpha", "tau"])
+    alpha, tau_j = fin_output(delta_next, nu_r, theta)
+    return ca.Function("uwsim_fin_step", [command, delta, t, nu_r, theta, tau],
+                       [delta_next, alpha, ca.densify(tau + tau_j)],
+                       ["command", "delta", "t", "nu_r", "theta", "tau"], ["delta_next", "alpha", "tau_next"])
 
 
 def _set_symbols(n_thrusters: int, n_fins: int):
@@ -113,14 +117,12 @@ def set_step_function(n_thrusters: int, n_fins: int) -> ca.Function:
     command, t = ca.SX.sym("command", n_thrusters + n_fins), ca.SX.sym("t")
     x_next, delta_next, alpha, tau = [], [], [], ca.SX.zeros(6)
     for j in range(n_thrusters):
-        x_j, tau_j = thruster_step_function()(command[j], x[j], t, theta_t[:, j])
+        x_j, tau = thruster_step_function()(command[j], x[j], t, theta_t[:, j], tau)
         x_next.append(x_j)
-        tau = tau + tau_j
     for j in range(n_fins):
-        d_j, a_j, tau_j = fin_step_function()(command[n_thrusters + j], delta[j], t, nu_r, theta_f[:, j])
+        d_j, a_j, tau = fin_step_function()(command[n_thrusters + j], delta[j], t, nu_r, theta_f[:, j], tau)
         delta_next.append(d_j)
         alpha.append(a_j)
-        tau = tau + tau_j
     return ca.Function("actuator_set_step", [command, x, delta, t, nu_r, theta_t, theta_f],
                        [ca.densify(ca.vertcat(*x_next)), ca.densify(ca.vertcat(*delta_next)),
                         ca.densify(ca.vertcat(*alpha)), ca.densify(tau)],

@@ -14,9 +14,11 @@ actuator (one source of truth per number):
   relative to the water (current included).
 
 Actuator dynamics are simulated once per physics step, and the resulting body wrench
-is held over that step (zero-order hold): here, in Python (:meth:`ActuatorSet.step`, the
-reference, and the path without a C compiler), or by the same equations in C inside the
-compiled loop of physics steps (``native/actuators.c``, driven by
+is held over that step (zero-order hold). The arithmetic is one definition
+(:mod:`uwsim.dynamics.actuator_models`, through the per-actuator CasADi Functions of
+:mod:`uwsim.plant.actuator_kernel`), run here in Python (:meth:`ActuatorSet.step`: those
+Functions evaluated in place, the path without a C compiler) or as their generated C
+inside the compiled loop of physics steps (``native/actuators.c``, driven by
 :class:`uwsim.plant.native.NativeActuators` on this set's own arrays). For each step of
 ``dt`` each actuator
 
@@ -32,8 +34,6 @@ compiled loop of physics steps (``native/actuators.c``, driven by
 The wrench is then computed from the new states. Everything is FRD (Fossen),
 about the body origin, SI units, radians; the TOML file gives angles in degrees
 (``*_deg``) and they are converted once, here.
-
-The pure force functions below take arrays and return arrays; none touches MuJoCo.
 """
 
 from __future__ import annotations
@@ -313,7 +313,7 @@ class ActuatorSet:
         t_col = {name: self._t_theta[:, i] for i, name in enumerate(THRUSTER_PARAMETERS)}
         f_col = {name: self._f_theta[:, i] for i, name in enumerate(FIN_PARAMETERS)}
         for name, values in (("command_min", [t.command_min for t in th]), ("command_max", [t.command_max for t in th]),
-                             ("dead_band", [t.dead_band for t in th]), ("rotor", [t.type == "rotor" for t in th]),
+                             ("dead_band", [t.dead_band for t in th]), ("linear", [t.type == "thrust" for t in th]),
                              ("rotor_constant", [t.rotor_constant or 0.0 for t in th]),
                              ("thrust_min", [t.thrust_min for t in th]), ("thrust_max", [t.thrust_max for t in th])):
             t_col[name][:] = values

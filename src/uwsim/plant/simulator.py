@@ -86,7 +86,7 @@ class Simulator:
         native_actuators: step the thrusters and fins in C, in the compiled loop of
             physics steps. None: whenever the water callback runs compiled; True:
             required (ConfigError otherwise); False: Python
-            (:meth:`uwsim.plant.actuators.ActuatorSet.step`, the reference). Both paths
+            (:meth:`uwsim.plant.actuators.ActuatorSet.step`). Both paths
             give the same run to round-off; :attr:`compute_paths` says which ran.
 
     Conventions (Fossen): ``eta = [x, y, z, phi, theta, psi]`` is the NED position (m)

@@ -2,9 +2,11 @@
 
 The physics of the compiled callback is generated, not written: the CasADi
 Functions of :mod:`uwsim.plant.water_kernel` (built from the force terms of
-:mod:`uwsim.dynamics.terms`) go through CasADi's code generator, and ``hydro.c`` (the glue:
-dispatch, divergence check, Gauss-Markov segment lookup) is appended to that
-code; the Python callback evaluates the same Functions. It serves two currents:
+:mod:`uwsim.dynamics.terms`) and :mod:`uwsim.plant.actuator_kernel` (from
+:mod:`uwsim.dynamics.actuator_models`) go through CasADi's code generator
+(:func:`generated_c`), and ``actuators.c`` and ``hydro.c`` (the glue: loops, dispatch,
+divergence check, finding a Gauss-Markov segment's samples) are appended to that
+code; the Python paths evaluate the same Functions. It serves two currents:
 
 * :class:`uwsim.dynamics.currents.ConstantCurrent` (a fixed v_c_n, a_c = 0);
 * :class:`uwsim.dynamics.currents.GaussMarkovCurrent` itself (not a subclass): v_c_n(t)
@@ -18,16 +20,15 @@ arbitrary Python functions of time and position and runs the Python callback.
 
 The same library runs the physics steps themselves in a C loop (:meth:`NativeHydro.run`,
 ``uwsim_hydro_run`` calling ``mj_step``), optionally advancing a vehicle's thrusters and
-fins before each step (``actuators.c``, the equations of
-:class:`uwsim.plant.actuators.ActuatorSet` written again in C, driven by
-:class:`NativeActuators`); Python is back between calls only to hand Gauss-Markov
+fins before each step (``actuators.c``, a loop calling the generated step of each
+actuator, :mod:`uwsim.plant.actuator_kernel`, driven by :class:`NativeActuators`); Python is back between calls only to hand Gauss-Markov
 samples over. A MuJoCo error (``mju_error``) inside those ``mj_step`` calls is outside the
 Python bindings' error interception (they catch errors around their own calls only), so it
 would not become ``mujoco.FatalError`` as in a Python loop but take MuJoCo's default
 handling; none could be provoked in a vehicle scene (a 1 KiB arena still steps), so that
 path is untested.
 
-It is compiled with the system C compiler (``cc -O2 -shared -fPIC``) into a
+It is compiled with the system C compiler (``cc`` with :data:`FLAGS`) into a
 per-user cache keyed by a hash of the source (generated and glue) and the
 platform, so the compiler runs once per machine and once per change of the
 equations; the exact C compiled is kept beside the library (``hydro-<key>.c``).
@@ -80,6 +81,11 @@ GLUE = Path(__file__).with_name("hydro.c")
 """The hand-written part of the C source (no physics), shipped inside the package."""
 ACTUATORS = Path(__file__).with_name("actuators.c")
 """The loop over a set's thrusters and fins (no physics: it calls the generated step of each)."""
+
+
+FLAGS = ("-O2", "-shared", "-fPIC", "-fno-semantic-interposition")
+"""Compiler flags. Without -fno-semantic-interposition, -fPIC makes every call from the glue to
+a generated (exported) function go through the PLT, never inlined or specialised."""
 
 
 class NativeUnavailable(RuntimeError):
@@ -164,7 +170,7 @@ def _build() -> Path:
     text = source()
     source_bytes = text.encode()
     cc = _compiler()
-    flags = ["-O2", "-shared", "-fPIC"]
+    flags = list(FLAGS)
     key = hashlib.sha256(
         b"\0".join([source_bytes, platform.platform().encode(), platform.machine().encode(),
                     cc.encode(), " ".join(flags).encode()])
