@@ -50,7 +50,7 @@ from ..dynamics import frames
 from ..config import NonNegative, Positive, load_typed, read_toml
 from ..errors import ConfigError
 from ..dynamics.actuator_models import (FAULT_TIME_TOLERANCE, cross_rows, lag_gain, rotor_speed_for_thrust,
-                                        rotor_thrust, saturate, wrench_columns)
+                                        thrust_of_state, wrench_columns)
 from ..dynamics.numeric import BufferedFunction
 from .actuator_kernel import FIN_PARAMETERS, THRUSTER_PARAMETERS, set_output_function, set_step_function
 
@@ -205,9 +205,8 @@ class Thruster:
 
     def thrust_of(self, state: float) -> float:
         """Thrust (N) produced at a state (thrust, or rotor speed)."""
-        if self.type == "rotor":
-            return float(saturate(rotor_thrust(state, self.rotor_constant), self.thrust_min, self.thrust_max))
-        return float(state)
+        return float(thrust_of_state(state, float(self.type == "thrust"), self.rotor_constant or 0.0,
+                                     self.thrust_min, self.thrust_max))
 
     def command_for_thrust(self, thrust: float) -> float:
         """The command (N or rad/s) whose steady state gives ``thrust`` (N)."""
