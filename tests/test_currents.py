@@ -84,3 +84,13 @@ def test_constant_current():
     c = ConstantCurrent([0.1, 0.2, 0.0])
     np.testing.assert_array_equal(c.velocity(3.0, np.ones(3)), [0.1, 0.2, 0.0])
     np.testing.assert_array_equal(c.acceleration(3.0, np.ones(3)), np.zeros(3))
+
+
+def test_gauss_markov_segment_lookup_by_hand():
+    """The one segment lookup (generated into the compiled callback too): k = floor(t / P) and
+    s = (t - k P) / P, at hand values with P = 0.5 s; a sample time starts its own segment
+    (s = 0), and times before 0 belong to negative segments. Exact binary fractions: == holds."""
+    from uwsim.dynamics.currents import segment_of
+
+    for t, k, s in ((0.0, 0, 0.0), (0.25, 0, 0.5), (0.5, 1, 0.0), (1.375, 2, 0.75), (-0.125, -1, 0.75)):
+        assert segment_of(t, 0.5) == (k, s)

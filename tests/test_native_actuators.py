@@ -3,8 +3,12 @@
 Every actuator type of the shipped vehicles is covered: thrusters commanded in thrust (ODIN,
 BlueROV2: lag, rate limit, asymmetric saturation, dead band), a rotor thruster (the LAUV's
 propeller: T = k omega |omega|) and fins (the LAUV's four: servo lag, rate and angle limits,
-lift and drag from the flow relative to the water, stall). Python's ActuatorSet is the
-reference. If the compiled code cannot be built here, every test fails with the reason; set
+lift and drag from the flow relative to the water, stall). Both paths evaluate the one
+definition (uwsim.dynamics.actuator_models through uwsim.plant.actuator_kernel): C generated
+from it against CasADi evaluating it, so these tests hold the generated code, the C loop and
+the packing of coefficients to the Python step; the physics itself is checked against hand
+values and the independent oracle tests/actuator_reference.py in tests/test_actuators.py. If
+the compiled code cannot be built here, every test fails with the reason; set
 UWSIM_NO_NATIVE=1 to skip them instead (as tests/test_native.py).
 """
 
@@ -52,7 +56,7 @@ def _flows(rng, count: int) -> np.ndarray:
 
 @pytest.mark.parametrize("vehicle", VEHICLES)
 def test_compiled_actuator_step_equals_the_python_step(vehicle):
-    """One step at a time from the same states: C and numpy evaluate the same expressions.
+    """One step at a time from the same states: C and CasADi evaluate the same expressions.
 
     Commands change every 50 steps (saturation, dead band and rate limits all reached), the
     flow every step, and an actuator sticks at a value midway. Differences are round-off of

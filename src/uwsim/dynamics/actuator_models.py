@@ -14,10 +14,11 @@ symbols alike, so that
 * the fin-force linearization of the controllers evaluates the plant's Function.
 
 **A new actuator force term is added here, and only here**: write it below and call it
-from :func:`thruster_output` or :func:`fin_output` (and from ``ActuatorInput.wrench`` for
-the MPC); a new per-actuator coefficient is named in
+from :func:`fin_wrench` (or :func:`thrust_of_state`, :func:`thruster_wrench`, or the servo's
+:func:`servo_step`); a new per-actuator coefficient is named in
 :data:`uwsim.plant.actuator_kernel.THRUSTER_PARAMETERS` or ``FIN_PARAMETERS``. The C, the
-Python path and the prediction model follow. (The test oracles do not: the hand-computed
+Python path and the prediction model (which calls :func:`fin_wrench` and
+:func:`thruster_wrench`; its inputs are thrusts) follow. (The test oracles do not: the hand-computed
 forces of ``tests/actuator_reference.py`` are written apart.)
 
 Body frame FRD, SI units, radians; wrenches ``[X, Y, Z, K, M, N]`` about the body origin.
