@@ -154,6 +154,7 @@ class GaussMarkovCurrent(CurrentModel):
         self._ahead = deque()  # x_{k+2}, x_{k+3}, ... drawn ahead of time by samples()
         self._x0 = np.array([c.mean for c in self.channels])
         self._x1 = self._advance(self._x0)
+        self._last = (math.nan, -1, 0.0)  # (t, k, s) of the last lookup
 
     def _advance(self, x):
         xi = self._rng.standard_normal(3)
@@ -174,8 +175,14 @@ class GaussMarkovCurrent(CurrentModel):
             self._k += 1
 
     def _segment(self, t: float):
+        """s at time t, the present segment moved to t's; looked up once per time (velocity and
+        acceleration ask at the same t) while the segment stays."""
+        t_last, k_last, s = self._last
+        if t == t_last and k_last == self._k:
+            return s
         k, s = segment_of(t, self.sample_period)
         self._move_to(k, t)
+        self._last = (t, k, s)
         return s
 
     def samples(self, k_first: int, k_last: int) -> np.ndarray:
