@@ -154,6 +154,7 @@ class GaussMarkovCurrent(CurrentModel):
         self._ahead = deque()  # x_{k+2}, x_{k+3}, ... drawn ahead of time by samples()
         self._x0 = np.array([c.mean for c in self.channels])
         self._x1 = self._advance(self._x0)
+        self._last = (math.nan, -1, 0.0)  # (t, k, s) of the last lookup
 
     def _advance(self, x):
         xi = self._rng.standard_normal(3)
@@ -174,9 +175,15 @@ class GaussMarkovCurrent(CurrentModel):
             self._k += 1
 
     def _segment(self, t: float):
-        k = int(math.floor(t / self.sample_period))
+        """s at time t, the present segment moved to t's; looked up once per time (velocity and
+        acceleration ask at the same t) while the segment stays."""
+        t_last, k_last, s = self._last
+        if t == t_last and k_last == self._k:
+            return s
+        k, s = segment_of(t, self.sample_period)
         self._move_to(k, t)
-        return (t - k * self.sample_period) / self.sample_period
+        self._last = (t, k, s)
+        return s
 
     def samples(self, k_first: int, k_last: int) -> np.ndarray:
         """The samples x_k = [V, beta, alpha] at t_k = k sample_period, k_first <= k <= k_last.
@@ -241,6 +248,29 @@ def gauss_markov_function() -> ca.Function:
     a_c_n = ca.jacobian(v_c_n, s) / P
     return ca.Function("uwsim_gauss_markov", [x0, x1, s, P], [v_c_n, a_c_n],
                        ["x0", "x1", "s", "P"], ["v_c_n", "a_c_n"])
+
+
+@functools.cache
+def gauss_markov_segment_function() -> ca.Function:
+    """(t, P) -> (k, s): the segment of time t, k = floor(t / P), joining the samples at k P and
+    (k + 1) P, and the position in it s = (t - k P) / P in [0, 1). The one segment lookup: the
+    Python current (:func:`segment_of`) and the compiled callback (generated C) evaluate it."""
+    t, P = ca.SX.sym("t"), ca.SX.sym("P")
+    k = ca.floor(t / P)
+    return ca.Function("uwsim_gauss_markov_segment", [t, P], [k, (t - k * P) / P], ["t", "P"], ["k", "s"])
+
+
+@functools.cache
+def _segment_buffers() -> BufferedFunction:
+    return BufferedFunction(gauss_markov_segment_function())
+
+
+def segment_of(t: float, sample_period: float) -> tuple[int, float]:
+    """(k, s) of :func:`gauss_markov_segment_function` at time t (s) for samples every sample_period (s)."""
+    fn = _segment_buffers()
+    fn.inputs[0][0], fn.inputs[1][0] = t, sample_period
+    fn.evaluate()
+    return int(fn.outputs[0][0]), float(fn.outputs[1][0])
 
 
 def as_current(current) -> CurrentModel:

@@ -2,9 +2,11 @@
 
 The physics of the compiled callback is generated, not written: the CasADi
 Functions of :mod:`uwsim.plant.water_kernel` (built from the force terms of
-:mod:`uwsim.dynamics.terms`) go through CasADi's code generator, and ``hydro.c`` (the glue:
-dispatch, divergence check, Gauss-Markov segment lookup) is appended to that
-code; the Python callback evaluates the same Functions. It serves two currents:
+:mod:`uwsim.dynamics.terms`) and :mod:`uwsim.plant.actuator_kernel` (from
+:mod:`uwsim.dynamics.actuator_models`) go through CasADi's code generator
+(:func:`generated_c`), and ``actuators.c`` and ``hydro.c`` (the glue: loops, dispatch,
+divergence check, finding a Gauss-Markov segment's samples) are appended to that
+code; the Python paths evaluate the same Functions. It serves two currents:
 
 * :class:`uwsim.dynamics.currents.ConstantCurrent` (a fixed v_c_n, a_c = 0);
 * :class:`uwsim.dynamics.currents.GaussMarkovCurrent` itself (not a subclass): v_c_n(t)
@@ -18,16 +20,15 @@ arbitrary Python functions of time and position and runs the Python callback.
 
 The same library runs the physics steps themselves in a C loop (:meth:`NativeHydro.run`,
 ``uwsim_hydro_run`` calling ``mj_step``), optionally advancing a vehicle's thrusters and
-fins before each step (``actuators.c``, the equations of
-:class:`uwsim.plant.actuators.ActuatorSet` written again in C, driven by
-:class:`NativeActuators`); Python is back between calls only to hand Gauss-Markov
+fins before each step (``actuators.c``, a loop calling the generated step of each
+actuator, :mod:`uwsim.plant.actuator_kernel`, driven by :class:`NativeActuators`); Python is back between calls only to hand Gauss-Markov
 samples over. A MuJoCo error (``mju_error``) inside those ``mj_step`` calls is outside the
 Python bindings' error interception (they catch errors around their own calls only), so it
 would not become ``mujoco.FatalError`` as in a Python loop but take MuJoCo's default
 handling; none could be provoked in a vehicle scene (a 1 KiB arena still steps), so that
 path is untested.
 
-It is compiled with the system C compiler (``cc -O2 -shared -fPIC``) into a
+It is compiled with the system C compiler (``cc`` with :data:`FLAGS`) into a
 per-user cache keyed by a hash of the source (generated and glue) and the
 platform, so the compiler runs once per machine and once per change of the
 equations; the exact C compiled is kept beside the library (``hydro-<key>.c``).
@@ -70,14 +71,21 @@ import numpy as np
 
 from ...ccompile import cache_dir, find_compiler
 from ...dynamics import terms
-from ...dynamics.currents import GaussMarkovCurrent
+import casadi as ca
+
+from ...dynamics.currents import GaussMarkovCurrent, segment_of
+from .. import actuator_kernel, water_kernel
 from ..mjutil import CALLBACK_LOCK, water_callback
-from ..water_kernel import generated_c
 
 GLUE = Path(__file__).with_name("hydro.c")
 """The hand-written part of the C source (no physics), shipped inside the package."""
 ACTUATORS = Path(__file__).with_name("actuators.c")
-"""The thrusters and fins in C (the equations of :class:`uwsim.plant.actuators.ActuatorSet`)."""
+"""The loop over a set's thrusters and fins (no physics: it calls the generated step of each)."""
+
+
+FLAGS = ("-O2", "-shared", "-fPIC", "-fno-semantic-interposition")
+"""Compiler flags. Without -fno-semantic-interposition, -fPIC makes every call from the glue to
+a generated (exported) function go through the PLT, never inlined or specialised."""
 
 
 class NativeUnavailable(RuntimeError):
@@ -123,11 +131,7 @@ class _Actuators(ctypes.Structure):
     """Mirror of ``uwsim_actuators`` in actuators.c (same fields, same order): pointers to arrays."""
 
     _fields_ = [("n_thrusters", ctypes.c_int), ("n_fins", ctypes.c_int)] + [
-        (name, ctypes.c_void_p) for name in (
-            "command", "fault_time", "fault_value",
-            "x", "t_gain", "t_step", "t_lo", "t_hi", "t_dead_band", "t_rotor", "t_k", "t_min", "t_max", "B_t",
-            "delta", "alpha", "f_gain", "f_step", "f_limit", "f_lift", "f_drag", "f_stall", "f_Bx", "f_Bn",
-            "wrench")]
+        (name, ctypes.c_void_p) for name in ("command", "t_theta", "f_theta", "x", "delta", "alpha", "wrench")]
 
 
 def _compiler() -> str:
@@ -137,8 +141,26 @@ def _compiler() -> str:
     return cc
 
 
+def generated_c() -> str:
+    """C source of the Functions of :func:`uwsim.plant.water_kernel.functions` and
+    :func:`uwsim.plant.actuator_kernel.functions`, and the work sizes ``UWSIM_SZ_ARG``,
+    ``_RES``, ``_IW``, ``_W`` that a caller's arrays need, and the lengths of an actuator's
+    coefficients ``UWSIM_THRUSTER_NP``, ``UWSIM_FIN_NP``."""
+    functions = water_kernel.functions() + actuator_kernel.functions()
+    cg = ca.CodeGenerator("uwsim_kernel.c", {"with_header": False, "casadi_real": "double"})
+    for f in functions:
+        cg.add(f)
+    sizes = {k: max(getattr(f, f"sz_{k.lower()}")() for f in functions) for k in ("ARG", "RES", "IW", "W")}
+    defines = "".join(f"#define UWSIM_SZ_{k} {max(v, 1)}\n" for k, v in sizes.items())
+    defines += (f"#define UWSIM_THRUSTER_NP {len(actuator_kernel.THRUSTER_PARAMETERS)}\n"
+                f"#define UWSIM_FIN_NP {len(actuator_kernel.FIN_PARAMETERS)}\n")
+    return ("/* generated by uwsim.plant.native.generated_c() from uwsim.dynamics.terms and "
+            f"uwsim.dynamics.actuator_models: do not edit */\n{defines}{cg.dump()}")
+
+
 def source() -> str:
-    """The C compiled: the generated water kernel, the actuators ``actuators.c``, then the glue ``hydro.c``."""
+    """The C compiled: the generated kernels (:func:`generated_c`), the actuator loop ``actuators.c``,
+    then the glue ``hydro.c``."""
     return "\n".join([generated_c(), f"/* ---- {ACTUATORS.name} ---- */", ACTUATORS.read_text(),
                       f"/* ---- {GLUE.name} ---- */", GLUE.read_text()])
 
@@ -148,7 +170,7 @@ def _build() -> Path:
     text = source()
     source_bytes = text.encode()
     cc = _compiler()
-    flags = ["-O2", "-shared", "-fPIC"]
+    flags = list(FLAGS)
     key = hashlib.sha256(
         b"\0".join([source_bytes, platform.platform().encode(), platform.machine().encode(),
                     cc.encode(), " ".join(flags).encode()])
@@ -343,8 +365,8 @@ class NativeHydro:
         ConfigError, as the current does, for a time before its present segment.
         """
         P = self.gauss_markov.sample_period
-        k0 = math.floor(t_first / P)
-        k1 = max(math.floor(t_last / P) + 2, k0 + self.GM_LOOKAHEAD - 1)
+        k0 = segment_of(t_first, P)[0]
+        k1 = max(segment_of(t_last, P)[0] + 2, k0 + self.GM_LOOKAHEAD - 1)
         x = self.gauss_markov.samples(k0, k1)
         n = len(x)
         c = self._ctx
@@ -434,13 +456,15 @@ class NativeHydro:
 
 
 class NativeActuators:
-    """The compiled step of an :class:`uwsim.plant.actuators.ActuatorSet` (``actuators.c``).
+    """The compiled step of an :class:`uwsim.plant.actuators.ActuatorSet` (``actuators.c`` calling
+    the generated ``uwsim_thruster_step`` and ``uwsim_fin_step`` of
+    :mod:`uwsim.plant.actuator_kernel` for each actuator).
 
-    The C code reads and writes the set's own arrays (commands, faults, states, the angles of
-    attack and the wrench), so the set shows the compiled steps' results as its own, and
-    commands and faults given to it are seen by the next compiled step. Its constants (limits,
-    gains, the wrench columns) are copied here once. ``tau_user_b`` is the body wrench (FRD,
-    6 floats, held in place by its owner) applied besides theirs in :meth:`NativeHydro.run`.
+    The C code reads and writes the set's own arrays (commands, packed coefficients with the
+    per-step constants and faults, states, the angles of attack and the wrench), so the set
+    shows the compiled steps' results as its own, and commands and faults given to it are
+    seen by the next compiled step. ``tau_user_b`` is the body wrench (FRD, 6 floats, held in
+    place by its owner) applied besides theirs in :meth:`NativeHydro.run`.
     Raises NativeUnavailable when the library cannot be built or loaded.
     """
 
@@ -448,25 +472,11 @@ class NativeActuators:
         lib = load()
         self._step = lib.actuators_step
         self.actuators = a = actuators
-        constants = {
-            "t_lo": a._t_cmd_lo, "t_hi": a._t_cmd_hi, "t_dead_band": a._t_db, "t_k": a._t_k,
-            "t_min": a._t_min, "t_max": a._t_max, "B_t": a.B_thrusters,
-            "f_limit": a._f_lim, "f_lift": a._f_kl, "f_drag": a._f_kd, "f_stall": a._f_stall,
-            "f_Bx": a._f_Bx, "f_Bn": a._f_Bn,
-        }
-        self._constants = {k: np.ascontiguousarray(v, dtype=np.float64) for k, v in constants.items()}
-        self._constants["t_rotor"] = np.ascontiguousarray(a._t_rotor, dtype=np.intc)
-        buffers = {
-            "command": a._cmd, "fault_time": a._fault_time, "fault_value": a._fault_value,
-            "x": a._x, "t_gain": a._t_gain, "t_step": a._t_step,
-            "delta": a._delta, "alpha": a._alpha, "f_gain": a._f_gain, "f_step": a._f_step,
-            "wrench": a._wrench,
-        }
+        buffers = {"command": a._cmd, "t_theta": a._t_theta, "f_theta": a._f_theta, "x": a._x,
+                   "delta": a._delta, "alpha": a._alpha, "wrench": a._wrench}
         c = _Actuators(n_thrusters=a.n_thrusters, n_fins=a.n_fins)
         for name, array in buffers.items():
             setattr(c, name, _pointer(array))
-        for name, array in self._constants.items():
-            setattr(c, name, array.ctypes.data)
         self._ctx = c
         self.address = ctypes.addressof(c)
         self._tau_user_b = tau_user_b
