@@ -330,8 +330,11 @@ class NMPCProblem:
             J += ca.bilin(R, U[:, k] - u_ref_k, U[:, k] - u_ref_k) + ca.bilin(Rd, du, du)
         if ns:
             J += w2 * ca.sumsqr(Sf) + w1 * ca.sum1(Sf)
-        if no or self.min_time:
-            J += w2o * ca.sumsqr(Of) + w1o * ca.sum1(Of)
+        if no:
+            J += w2o * ca.sumsqr(Of[:N * no]) + w1o * ca.sum1(Of[:N * no])
+        if self.min_time:  # the goal's slack: its own weights (default: the obstacles')
+            o_goal = Of[N * no]
+            J += self.min_time.get("goal_l2", w2o) * o_goal ** 2 + self.min_time.get("goal_l1", w1o) * o_goal
         if self.min_time:
             J += self.min_time["weight"] * T + self.min_time.get("rate_weight", 0.0) * (T - P_["T_prev"]) ** 2
         rows = []
@@ -799,6 +802,8 @@ class MinTimeSettings:
     T_scale: Annotated[float, Positive()] = 1.0
     dT_max: Annotated[float, Positive()] | None = None
     reach: Annotated[float, Positive()] | None = None
+    goal_weight: Annotated[float, Positive()] | None = None
+    goal_weight_l1: Annotated[float, Positive()] | None = None
 
     def __post_init__(self):
         if self.T_min > self.T_max:
@@ -896,6 +901,10 @@ class NMPCController:
             m = s.min_time
             mt = {"T_min": m.T_min, "T_max": m.T_max, "weight": m.weight, "rate_weight": m.rate_weight,
                   "dT_max": m.dT_max, "T_ref": m.T_scale}
+            if m.goal_weight is not None:
+                mt["goal_l2"] = m.goal_weight
+            if m.goal_weight_l1 is not None:
+                mt["goal_l1"] = m.goal_weight_l1
         Q = self.Q.copy()
         P = self.P.copy()
         if min_time:  # position is the goal constraint's business, not the tracking cost's
