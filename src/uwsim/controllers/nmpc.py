@@ -6,7 +6,8 @@
          + w2 |s|^2 + w1 1's + w2o |o|^2 + w1o 1'o              (+ w_T T in minimum-time mode)
     s.t. x_0 = x_meas,  x_{k+1} = F(x_k, u_k, p, h)  (RK4, h = dt, or T / N),
          u_min <= u_k <= u_max,  |u_k - u_{k-1}| <= du_max,
-         lo - s <= x_k[i] <= hi + s                               (soft state bounds),
+         lo - s <= x_k[i] <= hi + s                               (soft state bounds; optionally
+                                                                   also at each interval's midpoint),
          d_j(p_k - c_jk) + o_jk >= r_j + m_jk                     (obstacles, soft),
          |p_N - goal|^2 <= tol^2 + o_goal,  T_min <= T <= T_max   (minimum time),
          |T - T_prev| <= dT_max,  + w_dT (T - T_prev)^2 in the cost  (minimum time: T's rate),
@@ -195,12 +196,15 @@ class NMPCProblem:
             reference in it) instead of one vector for all.
         speed_bound: a bound (m/s) on the horizontal speed over ground for the margin, for a model
             whose state holds no velocity (None: |x[velocity_index]| at the node).
+        F_mid: the discrete model over half an interval (the signature of ``F``; in minimum-time mode
+            called with h / 2): the soft state bounds then hold at each interval's midpoint too, with
+            the slack of the node that ends it (None: at the nodes only).
     """
 
     def __init__(self, F, nx, nu, n_p, N, Q, R, P, *, Rd=None, u_min=None, u_max=None, du_max=None,
                  soft=(), slack_l2=1e4, slack_l1=1e2, n_obs=0, obstacle_l2=1e4, obstacle_l1=1e3,
                  position_index=(0, 1), min_time=None, solver="ipopt", options=None, dt=None, h=None,
-                 velocity_index=(6, 7, 8), speed_bound=None, node_parameters=False):
+                 velocity_index=(6, 7, 8), speed_bound=None, node_parameters=False, F_mid=None):
         self.nx, self.nu, self.n_p, self.N = nx, nu, n_p, N
         self.Q, self.R, self.P = _mat(Q, nx), _mat(R, nu), _mat(P, nx)
         self.Rd = np.zeros((nu, nu)) if Rd is None else _mat(Rd, nu)
@@ -215,6 +219,11 @@ class NMPCProblem:
         self.velocity_index = tuple(velocity_index)
         self.speed_bound = speed_bound
         self.node_parameters = bool(node_parameters)
+        if F_mid is not None and solver == "fatrop":
+            # interval k's midpoint rows use node k + 1's slack, which lies in FATROP's next stage
+            raise ConfigError("soft bounds at the interval midpoints couple neighbouring stages, which FATROP "
+                              "cannot hold: use ipopt, sqp or rti with soft_bounds_midpoints", field="solver")
+        self.F_mid = F_mid
         self.dt, self.h = dt, h
         bound = np.maximum(np.abs(self.u_min), np.abs(self.u_max))
         self.u_scale = np.where(np.isfinite(bound) & (bound > 0), bound, 1.0)
@@ -353,10 +362,18 @@ class NMPCProblem:
             for k in range(N):
                 du = U[:, k] - u_before[k]
                 add(k, du / ca.DM(self.u_scale), -self.du_max / self.u_scale, self.du_max / self.u_scale)
-        for k in range(1, N + 1):
+        def soft_rows(stage, x, s):
             for j, (i, lo, hi) in enumerate(self.soft):
-                add(k, X[i, k] + S[j, k - 1], lo, math.inf)
-                add(k, X[i, k] - S[j, k - 1], -math.inf, hi)
+                add(stage, x[i] + s[j], lo, math.inf)
+                add(stage, x[i] - s[j], -math.inf, hi)
+
+        for k in range(1, N + 1):
+            soft_rows(k, X[:, k], S[:, k - 1])
+        if self.F_mid is not None and ns:  # and at each interval's midpoint, with node k + 1's slack
+            for k in range(N):
+                pk = P_["p"][k * self.n_p:(k + 1) * self.n_p] if self.node_parameters else P_["p"]
+                xm = self.F_mid(X[:, k], U[:, k], pk, h / 2) if self.min_time else self.F_mid(X[:, k], U[:, k], pk)
+                soft_rows(k, xm, S[:, k])
         pi = list(self.position_index)
         obs = ca.reshape(P_["obs"], 2, N * no) if no else None
         half = ca.reshape(P_["obs_half"], 2, no) if no else None
@@ -819,6 +836,11 @@ class NMPCSettings(MPCSettings):
     longer spacing sees further with the same N (moving ships need a horizon of several
     seconds to be dodged in time); the warm start then moves by a fraction of a node.
 
+    ``soft_bounds_midpoints``: impose the soft state bounds at each shooting interval's midpoint as
+    well as at the nodes (one more half-interval RK4 per interval). Between nodes h apart a fast mode
+    can overshoot a bound that every node meets (ODIN's roll, 3.5 rad/s, at h = 0.6 s); sampled
+    every h/2, the excess left between samples is at most max|x''| (h/4)^2 / 2 (at a peak x' = 0).
+
     ``forecast``: put the scenario's known current (``ControlContext.current_forecast``) into the
     model along the horizon, each interval's at its time and its warm-start position, and let
     the estimator estimate only the residual the forecast leaves (held over the horizon).
@@ -845,6 +867,7 @@ class NMPCSettings(MPCSettings):
     rk4_substeps: Annotated[int, Positive()] = 1
     mode: Literal["tracking", "min_time"] = "tracking"
     forecast: bool = False
+    soft_bounds_midpoints: bool = False
     min_time: MinTimeSettings = MinTimeSettings()
     obstacles: ObstacleSettings = ObstacleSettings()
 
@@ -919,7 +942,17 @@ class NMPCController:
             soft=self.soft, slack_l2=s.slack_weight, slack_l1=s.slack_weight_l1,
             n_obs=s.obstacles.max_obstacles, obstacle_l2=s.obstacles.weight, obstacle_l1=s.obstacles.weight_l1,
             min_time=mt, solver=s.solver, options=self._solver_options(), dt=self.dt,
-            h=None if min_time else self.h, node_parameters=s.forecast)
+            h=None if min_time else self.h, node_parameters=s.forecast, F_mid=self._midpoint_model(min_time))
+
+    def _midpoint_model(self, min_time: bool):
+        """The model over half an interval for the soft bounds at the midpoints (``soft_bounds_midpoints``),
+        with half the substeps (at least one), else None."""
+        s = self.settings
+        if not (s.soft_bounds_midpoints and s.soft_bounds):
+            return None
+        if min_time:
+            return self.model.rk4(None, max(1, s.min_time.rk4_substeps // 2), name="F_mid")
+        return self.model.rk4(self.h / 2, max(1, s.rk4_substeps // 2), name="F_mid")
 
     def reset(self, context: ControlContext) -> None:
         s = self.settings
