@@ -160,3 +160,42 @@ def test_forecast_is_the_plant_current(spec):
         assert np.allclose(forecast.velocity_n(t, e), plant.velocity(t, p), atol=1e-14)
         assert np.allclose(np.asarray(symbolic(t, e)).ravel(), plant.velocity(t, p), atol=1e-14)
         assert np.allclose(forecast.acceleration_n(t, e), plant.acceleration(t, p), atol=1e-6)
+
+
+def _out_and_back_east(t, speed=1.5, start=-30.0, length=60.0):
+    """East (m) of a ship sailing a straight lane of ``length`` from ``start`` and back, for ever:
+    a triangle wave of period 2 length / speed (closed form, independent of Ship.pose_at)."""
+    phase = (speed * t / length) % 2.0
+    return start + length * (phase if phase <= 1.0 else 2.0 - phase)
+
+
+def test_looping_ship_on_an_open_lane_turns_back_and_the_nmpc_predicts_it():
+    """A ship with loop = true on the open lane (15, -30) -> (15, 30) at 1.5 m/s sails it there and
+    back (the lane closed by a leg back to its start), never jumping: sampled every 0.01 s over two
+    round trips, no step exceeds speed x 0.01 s (1e-9 m round-off), and the positions match the
+    closed-form triangle wave to 1e-9 m. (Before, it jumped 60 m back to the start at t = 40 s.)
+    The NMPC's prediction of it at its shooting nodes, made at t = 39 s with the turn at t = 40 s
+    inside the 2 s horizon, is where it will be (the same closed form, 1e-9 m), and the travel it
+    allows for between nodes (the inter-node margin's ship term) is at most speed x h/2."""
+    from uwsim.app.world import Ship, ships_positions_ne
+
+    ship = Ship("ferry", np.array([[15.0, -30.0], [15.0, 30.0]]), speed=1.5, loop=True, length=12.0,
+                beam=4.0, draft=3.0)
+    t = np.arange(0.0, 160.0, 0.01)
+    track = np.array([ships_positions_ne([ship], tk)[0] for tk in t])
+    assert np.max(np.linalg.norm(np.diff(track, axis=0), axis=1)) <= 1.5 * 0.01 + 1e-9
+    np.testing.assert_allclose(track[:, 0], 15.0, atol=1e-9)
+    np.testing.assert_allclose(track[:, 1], [_out_and_back_east(tk) for tk in t], atol=1e-9)
+
+    sim = Simulator("odin")
+    ctrl = make_controller("odin_nmpc_rti", {"obstacles": {"max_obstacles": 1}})
+    ctrl.reset(ControlContext(params=sim.params, dt=DT, ship_positions=lambda tq: ships_positions_ne([ship], tq)))
+    problem, h, t0 = ctrl.tracking, ctrl.h, 39.0
+    assert t0 < 40.0 < t0 + problem.N * h  # the turn lies inside the horizon
+    x = ctrl.model.augment(np.array([5.0, 25.0, 5.0, 0, 0, 0, 0, 0, 0, 0, 0, 0]))
+    pos, _, active, steps, _ = ctrl._obstacles(t0, h, problem, x)
+    assert active[0] == 1.0
+    nodes = t0 + h * np.arange(1, problem.N + 1)
+    np.testing.assert_allclose(pos[:, 0, 0], 15.0, atol=1e-9)
+    np.testing.assert_allclose(pos[:, 0, 1], [_out_and_back_east(tk) for tk in nodes], atol=1e-9)
+    assert np.max(steps[:, 0]) <= 1.5 * h / 2 + 1e-9

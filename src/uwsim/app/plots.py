@@ -171,7 +171,7 @@ def _path_plot(run: _Series, path: Path) -> Path:
             ax.add_patch(mpatches.Rectangle((o.position[1] - o.size[1], o.position[0] - o.size[0]),
                                             2 * o.size[1], 2 * o.size[0], color="0.5", alpha=0.5))
     for j, ship in enumerate(run.ships):
-        ax.plot(ship.path_ne[:, 1], ship.path_ne[:, 0], ":", color="C3", label="ship lane" if j == 0 else None)
+        ax.plot(ship.lane_ne[:, 1], ship.lane_ne[:, 0], ":", color="C3", label="ship lane" if j == 0 else None)
         for k, t in enumerate(np.linspace(run.t[0], run.t[-1], 4)):
             p_n, psi = ship.pose_at(t)
             ax.add_patch(mpatches.Polygon(ship_outline_en(ship, p_n, psi), closed=True, color="C3", alpha=0.35,

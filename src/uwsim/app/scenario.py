@@ -190,7 +190,8 @@ class Obstacle:
 
     Static: position (m, NED) and size (m: sphere [radius]; box [half x, y, z];
     cylinder [radius, half height]). Ship: hull [length, beam] (m), draft (m),
-    path of NED [north, east] points (m), speed (m/s), loop (restart at the start).
+    path of NED [north, east] points (m), speed (m/s), loop (round the lane for ever, an open lane
+    closed by a straight leg back to its start; else it stops at the lane's end).
     ``name`` matches :data:`uwsim.config.SAFE_NAME` and is no name of the vehicle's scene.
     """
 

@@ -129,7 +129,7 @@ class _Replay:
         rotors = [th.name for th in self.sim.actuators.thrusters if th.type == "rotor"]
         self._rotor_index = records.actuator_names.index(rotors[0]) if rotors and records.actuator_names else -1
         self._rotor_angle = 0.0
-        self._lanes = tuple(np.column_stack([s.path_ne, np.zeros(len(s.path_ne))]) for s in self.ships)
+        self._lanes = tuple(np.column_stack([s.lane_ne, np.zeros(len(s.lane_ne))]) for s in self.ships)
         self._waypoints = [(np.array(w.position, dtype=float), w.tolerance) for w in scenario.waypoints]
         self._reached = 0
 

@@ -28,7 +28,12 @@ FREEBOARD_M = 1.0
 
 @dataclass(frozen=True)
 class Ship:
-    """A surface ship moving at constant speed along a polyline of NED [north, east] points."""
+    """A surface ship moving at constant speed along a polyline of NED [north, east] points.
+
+    ``loop``: the ship goes round its lane for ever; a lane whose last point is not its first is
+    closed by a straight leg back to the start (a two-point lane is sailed there and back), so the
+    ship never jumps. Without ``loop`` it stops at the lane's end and stays there.
+    """
 
     name: str
     path_ne: np.ndarray  # (K, 2)
@@ -38,8 +43,16 @@ class Ship:
     beam: float
     draft: float
 
+    @property
+    def lane_ne(self) -> np.ndarray:
+        """The polyline sailed (K, 2): the path, closed back to its start when it loops."""
+        path = np.asarray(self.path_ne, float)
+        if self.loop and not np.array_equal(path[0], path[-1]):
+            return np.vstack([path, path[:1]])
+        return path
+
     def _arc(self):
-        seg = np.diff(self.path_ne, axis=0)
+        seg = np.diff(self.lane_ne, axis=0)
         lengths = np.linalg.norm(seg, axis=1)
         return seg, lengths, float(lengths.sum())
 
@@ -54,7 +67,7 @@ class Ship:
         k = min(k, len(lengths) - 1)
         s_k = s - (np.cumsum(lengths)[k] - lengths[k])
         direction = seg[k] / lengths[k] if lengths[k] > 0 else np.array([1.0, 0.0])
-        ne = self.path_ne[k] + direction * s_k
+        ne = self.lane_ne[k] + direction * s_k
         return np.array([ne[0], ne[1], 0.0]), math.atan2(direction[1], direction[0])
 
     @property
