@@ -1,7 +1,7 @@
 """Missions of seed 000 in kind on the 6DOF NMPC: the minimum-time goal taken through the
-waypoints in order, and static obstacles kept clear between the shooting nodes. (Boxes are
-checked on the point mass, tests/test_pointmass.py: met head-on, a box's flat face leaves the
-Gauss-Newton SQP no sideways gradient and ODIN stops in front of it, clear but stuck.)"""
+waypoints in order, static obstacles kept clear between the shooting nodes, a box met head-on
+passed by the detour rule (without it, the box's flat face leaves the Gauss-Newton SQP no
+sideways gradient and ODIN stops in front of it, clear but stuck), and ships that loop."""
 
 from __future__ import annotations
 
@@ -199,3 +199,40 @@ def test_looping_ship_on_an_open_lane_turns_back_and_the_nmpc_predicts_it():
     np.testing.assert_allclose(pos[:, 0, 0], 15.0, atol=1e-9)
     np.testing.assert_allclose(pos[:, 0, 1], [_out_and_back_east(tk) for tk in nodes], atol=1e-9)
     assert np.max(steps[:, 0]) <= 1.5 * h / 2 + 1e-9
+
+
+def test_detour_waypoint_goes_round_the_nearer_corners():
+    """A box footprint at (5, 0) with half sizes (0.5, 1.5), keep 1 m, margin 0.5 m: its keep
+    rectangle spans north 3.5..6.5, east -2.5..2.5, and the widened corners sit at north 3 or 7,
+    east +-3. From just west of the route the way round starts at the south-west corner, from just
+    east at the south-east one; from beside the box it is the north corner on that side; with the
+    line clear (past the box, or the box off the route) it is the goal."""
+    from uwsim.controllers.static_obstacles import Footprint, detour_waypoint
+
+    box = Footprint("block", np.array([5.0, 0.0]), np.array([0.5, 1.5]), 1.0)
+    goal = np.array([10.0, 0.0])
+    cases = {(0.0, -0.1): (3.0, -3.0), (0.0, 0.1): (3.0, 3.0), (5.0, 3.2): (7.0, 3.0), (8.0, 0.0): (10.0, 0.0)}
+    for p, want in cases.items():
+        np.testing.assert_allclose(detour_waypoint(np.array(p), goal, [box], 0.5), want, atol=1e-12)
+    off_route = Footprint("aside", np.array([5.0, 10.0]), np.array([0.5, 1.5]), 1.0)
+    np.testing.assert_allclose(detour_waypoint(np.zeros(2), goal, [off_route], 0.5), goal, atol=0)
+
+
+def test_box_met_head_on_is_passed_with_its_clearance():
+    """A box (half sizes 0.5 x 1.5 x 3 m) stands across ODIN's straight route from (0, 0) to
+    (10, 0) at 5 m depth, its flat face square to it. With ``obstacles.detour`` the reference goes
+    round the box's corners, and ODIN (odin_nmpc) reaches the goal (within 5 cm at 30 s), with no
+    fallback, keeping clearance 0.5 m + its radius from the box between nodes to the same
+    second-order terms as the round obstacles above (2 cm + 1 mm), less any slack taken. (Without
+    the detour it stops 6.6 m short, in front of the face.)"""
+    box = Obstacle("block", "box", position=(5.0, 0.0, 5.0), size=(0.5, 1.5, 3.0))
+    goal = [10.0, 0.0, 5.0]
+    P, statuses, extras = closed_loop(
+        "odin_nmpc", {"setpoint": {"position": goal}, "follow_targets": False,
+                      "obstacles": {"max_obstacles": 1, "clearance": 0.5, "detour": True}},
+        [0.0, 0.0, 5.0, 0, 0, 0], 30.0, obstacles=(box,))
+    assert set(statuses) == {"ok"}
+    slack = max(e["obstacle_slack_max"] for e in extras)
+    gaps = np.array([obstacle_gap(box, p) for p in P])
+    assert gaps.min() >= 0.5 + vehicle_radius("odin") - 0.02 - 1e-3 - slack, (gaps.min(), slack)
+    assert np.linalg.norm(P[-1] - goal) < 0.05

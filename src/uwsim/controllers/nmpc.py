@@ -80,7 +80,7 @@ from ..dynamics.prediction import (
 from .base import ControlContext, ControllerInfo
 from .estimator import DisturbanceEstimator
 from .fallback import Fallback
-from .static_obstacles import fill_slots, footprints_at_depth
+from .static_obstacles import detour_waypoint, fill_slots, footprints_at_depth
 from .time_grid import min_time_positions, resample_rows
 from .mpc_common import (
     LaggedOutputs,
@@ -773,7 +773,10 @@ class ObstacleSettings:
     """Moving ships and the scenario's static obstacles as soft obstacles: the horizontal
     distance to each predicted ship centre must stay above ``radius`` + ``clearance`` (m), that to
     a static obstacle's footprint above ``clearance`` + the vehicle's radius; at most
-    ``max_obstacles`` slots (0: none), ships first."""
+    ``max_obstacles`` slots (0: none), ships first. ``detour`` (pose references): while a static
+    obstacle blocks the straight line to the reference position, the reference is moved to a
+    corner of its keep rectangle widened by ``detour_margin`` (m), the first on the shortest way
+    round (:func:`uwsim.controllers.static_obstacles.detour_waypoint`)."""
 
     max_obstacles: Annotated[int, NonNegative()] = 0
     radius: Annotated[float, NonNegative()] = 5.0
@@ -781,6 +784,8 @@ class ObstacleSettings:
     weight: Annotated[float, Positive()] = 1e5
     weight_l1: Annotated[float, Positive()] = 1e4
     activation_range: Annotated[float, Positive()] = 100.0
+    detour: bool = False
+    detour_margin: Annotated[float, NonNegative()] = 0.5
 
 
 @dataclass(frozen=True)
@@ -873,6 +878,9 @@ class NMPCSettings(MPCSettings):
 
     def __post_init__(self):
         super().__post_init__()
+        if self.obstacles.detour and self.reference_kind != "pose":
+            raise ConfigError(f"obstacles.detour moves a pose reference's position; reference_kind is "
+                              f"{self.reference_kind!r}", field="obstacles.detour")
         if self.solver == "fatrop" and self.mode == "min_time":
             raise ConfigError("the minimum-time problem's free final time T couples all stages, which FATROP's "
                               "stage-wise structure cannot hold: use solver ipopt, sqp or rti with it",
@@ -1110,6 +1118,17 @@ class NMPCController:
         X = w0[:(problem.N + 1) * problem.nx].reshape(problem.N + 1, problem.nx)
         return np.array([p_residual + self._forecast(t + k * h, X[k, :3]) for k in range(problem.N)])
 
+    def _routed(self, x_v, x_ref_v):
+        """The reference with its position moved round a static obstacle in the way (``obstacles.detour``)."""
+        ob = self.settings.obstacles
+        if not ob.detour or not self.context.static_obstacles:
+            return x_ref_v
+        statics = footprints_at_depth(self.context.static_obstacles, float(x_v[2]), ob.clearance,
+                                      self.context.vehicle_radius)
+        x_ref_v = x_ref_v.copy()
+        x_ref_v[:2] = detour_waypoint(x_v[:2], x_ref_v[:2], statics, ob.detour_margin)
+        return x_ref_v
+
     def __call__(self, t, eta, nu):
         with blas_single_thread():
             return self._step(t, eta, nu)
@@ -1121,7 +1140,7 @@ class NMPCController:
         known = self._forecast(t, x_v[:3])
         p_residual = self.estimator.update(x_v, known=known)
         p = p_residual + known
-        x_ref_v = self.reference(t, x_v)
+        x_ref_v = self._routed(x_v, self.reference(t, x_v))
         mode = "tracking"
         goal = np.zeros(2)
         if s.mode == "min_time":

@@ -74,4 +74,60 @@ def fill_slots(slots, first: int, footprints: list[Footprint], p_ne: np.ndarray)
         radii[j], active[j], half[j] = f.keep_m, 1.0, f.half_ne
 
 
-__all__ = ["Footprint", "fill_slots", "footprint", "footprints_at_depth", "vertical_half_extent"]
+def _keep_half(f: Footprint) -> np.ndarray:
+    """Half sizes (m) of the rectangle the vehicle's centre must stay out of: the footprint's
+    half sizes plus the distance to keep (a round footprint's bounding square)."""
+    return f.half_ne + f.keep_m
+
+
+def _segment_enters(a: np.ndarray, b: np.ndarray, center: np.ndarray, half: np.ndarray) -> bool:
+    """Whether the segment a -> b (NED north, east) passes through the open axis-aligned
+    rectangle (centre, half sizes): the slab method (Liang-Barsky clipping) on the open box."""
+    t0, t1 = 0.0, 1.0
+    d = b - a
+    for i in range(2):
+        lo, hi = center[i] - half[i] - a[i], center[i] + half[i] - a[i]
+        if abs(d[i]) < 1e-12:
+            if not lo < 0.0 < hi:
+                return False
+            continue
+        ta, tb = sorted((lo / d[i], hi / d[i]))
+        t0, t1 = max(t0, ta), min(t1, tb)
+        if t1 - t0 <= 1e-9:
+            return False
+    return True
+
+
+def detour_waypoint(p_ne, goal_ne, footprints: list[Footprint], margin_m: float) -> np.ndarray:
+    """Where to head for so as to go round the first footprint that blocks the straight line from
+    ``p_ne`` to ``goal_ne`` (NED north, east): the first vertex of the shortest path to the goal
+    through the corners of its keep rectangle (:func:`_keep_half`) widened by ``margin_m``, by
+    visibility (a corner or the goal is reachable when the segment to it stays out of the keep
+    rectangle); the goal itself when nothing blocks the line. Going round the corners removes the
+    local minimum of a soft clearance met head-on, where a flat face gives no sideways gradient."""
+    p, goal = np.asarray(p_ne, float), np.asarray(goal_ne, float)
+    blocking = [f for f in footprints if _segment_enters(p, goal, f.center_ne, _keep_half(f))]
+    if not blocking:
+        return goal
+    f = min(blocking, key=lambda f: float(np.linalg.norm(f.center_ne - p)))
+    keep = _keep_half(f)
+    corners = [f.center_ne + (keep + margin_m) * np.array(s) for s in ((1, 1), (1, -1), (-1, -1), (-1, 1))]
+    nodes = [p] + corners + [goal]  # Dijkstra on the visibility graph, goal last
+    dist, first = {0: 0.0}, {0: None}
+    todo = set(range(len(nodes)))
+    while todo:
+        i = min((j for j in todo if j in dist), key=dist.get, default=None)
+        if i is None or i == len(nodes) - 1:
+            break
+        todo.discard(i)
+        for j in todo:
+            if _segment_enters(nodes[i], nodes[j], f.center_ne, keep):
+                continue
+            dj = dist[i] + float(np.linalg.norm(nodes[j] - nodes[i]))
+            if dj < dist.get(j, np.inf):
+                dist[j], first[j] = dj, j if i == 0 else first[i]
+    end = len(nodes) - 1
+    return nodes[first[end]] if first.get(end) is not None else goal
+
+
+__all__ = ["Footprint", "detour_waypoint", "fill_slots", "footprint", "footprints_at_depth", "vertical_half_extent"]
