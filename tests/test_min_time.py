@@ -28,7 +28,7 @@ def lauv_loop(overrides, eta0, duration, targets=TARGETS):
     for _ in range(round(duration / DT)):
         cmd, info = ctrl(sim.time, sim.eta, sim.nu)
         statuses.append(info.status)
-        extras.append(info.extra)
+        extras.append({**info.extra, "predicted_roll": info.predicted_eta[:, 3]})
         sim.apply_body_wrench(cmd.wrench_b)
         sim.step(10)
         P.append(sim.eta[:3].copy())
@@ -75,10 +75,25 @@ def test_lauv_minimum_time_through_waypoints_from_several_starts(eta0):
     assert extras[-1]["mode"] == "tracking"  # holding the last waypoint
     assert np.linalg.norm(P[-1, :2] - TARGETS[-1].position_n[:2]) <= 3.0
     assert np.linalg.norm(V[-1, :3]) < 0.2  # at rest (m/s), not circling
-    # roll: the soft bound is 15 deg, but the LAUV's 1 N m roll torque cannot hold it in a full-speed
-    # turn (measured 21.4 and 25.1 deg from the first and third starts; 21.1 deg with slack weights
-    # 10x higher); 30 deg keeps the turns short of the 35 deg circling of the withdrawn version
-    assert np.degrees(np.abs(A[:, 0]).max()) < 30.0
+    assert_roll_bound_held(A, extras)
+
+
+def assert_roll_bound_held(A, extras, bound=math.radians(15.0), flight_tolerance=math.radians(2.0)):
+    """The roll soft bound (15 deg) of lauv_nmpc_min_time holds.
+
+    In every plan it holds at the nodes to the slack the solver reports plus OSQP's primal
+    tolerance, eps_abs + eps_rel max(|Ax|, |z|) = 1e-5 + 1e-5 x 30 (the largest entries: positions
+    under 30 m here): the goal's slack weighs 1e2 per m^2 against the bound's 1e4 per rad^2, so the
+    plan no longer buys a closer last node with roll (it planned 54 deg when both weighed 1e4).
+    The flight may exceed it by what the plans leave out: the path between nodes h = T / N apart
+    (unconstrained there) and the RTI's linearization (one or two QPs a step, not converged). No
+    closed bound on these is tight (at a peak p = 0 and the excess is at most phi''_max (h/2)^2 / 2,
+    17 deg at phi''_max = 9.7 rad/s^2, h = 0.5 s); measured 0.2-1.3 deg over the three starts and
+    the seed-000 scenario, so the flight is held to 2 deg over the bound (it reached 29.7 before)."""
+    slack = max(e["slack_max"] for e in extras)
+    for e in extras:
+        assert np.abs(e["predicted_roll"]).max() <= bound + slack + 1e-5 * (1 + 30.0)
+    assert np.abs(A[:, 0]).max() <= bound + slack + flight_tolerance, np.degrees(np.abs(A[:, 0]).max())
 
 
 def test_sqp_with_qrqp_in_minimum_time_runs_without_crash():
