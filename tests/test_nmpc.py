@@ -424,3 +424,44 @@ def test_compiled_rti_closed_loop_matches_rti_on_lauv():
         runs[solver] = np.array(etas), cost
     np.testing.assert_allclose(runs["rti_compiled"][0], runs["rti"][0], rtol=0, atol=1e-3)
     assert runs["rti_compiled"][1] == pytest.approx(runs["rti"][1], rel=1e-3)
+
+
+def _double_integrator(h):
+    """x = [position, velocity], u = acceleration held over h: exact (x + v h + u h^2/2, v + u h)."""
+    x, u, p = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("p", 1)
+    return ca.Function("F", [x, u, p], [ca.vertcat(x[0] + x[1] * h + u * h ** 2 / 2, x[1] + u * h)])
+
+
+@pytest.mark.parametrize("midpoints", [False, True], ids=["nodes", "midpoints"])
+def test_soft_bound_at_interval_midpoints(midpoints):
+    """A double integrator at 0.9 m moving at 1 m/s towards a soft bound of 1 m on its position,
+    nodes 1 s apart, slack weighed 1e6 (IPOPT, converged). At the nodes alone the plan brakes just
+    enough to meet the bound at node 1, x_1 = 0.9 + 1 + u/2 <= 1 (u <= -1.8 m/s^2), and between
+    nodes the position overshoots: x(t) = 0.9 + t + u t^2/2 is 1.175 m at t = 0.5 s for u = -1.8.
+    With ``F_mid`` the bound holds at the midpoints too (exact model: x(0.5) = 1.4 + u/8 <= 1
+    needs u <= -3.2): every midpoint of the plan within 1 m plus the reported slack plus IPOPT's
+    1e-8 tolerance."""
+    h, N = 1.0, 5
+    F = _double_integrator(h)
+    prob = NMPCProblem(F, 2, 1, 1, N, [1.0, 0.1], [1e-3], [1.0, 0.1], u_min=[-10.0], u_max=[10.0],
+                       soft=[(0, -np.inf, 1.0)], slack_l2=1e6, slack_l1=1e6, solver="ipopt",
+                       options={"ipopt": {"tol": 1e-10, "constr_viol_tol": 1e-10}},
+                       F_mid=_double_integrator(h / 2) if midpoints else None)
+    par = prob.parameters(np.array([0.9, 1.0]), np.array([1.0, 0.0]), np.zeros(1), np.zeros(1), np.zeros(1))
+    sol = prob.solve(par, prob.initial_guess(np.array([0.9, 1.0]), np.zeros(1)))
+    assert sol.ok, sol.status
+    x_mid = sol.x[:-1, 0] + sol.x[:-1, 1] * h / 2 + sol.u[:, 0] * (h / 2) ** 2 / 2
+    assert np.all(sol.x[1:, 0] <= 1.0 + sol.slack_max + 1e-8)
+    if midpoints:
+        assert np.all(x_mid <= 1.0 + sol.slack_max + 1e-8), x_mid
+        assert sol.u[0, 0] <= -3.2 + 1e-6
+    else:
+        assert x_mid[0] > 1.1  # the overshoot between nodes the midpoint rows remove
+
+
+def test_fatrop_refuses_midpoint_soft_bounds():
+    """Midpoint rows use the next node's slack (another FATROP stage): refused, naming the field."""
+    with pytest.raises(ConfigError) as exc:
+        NMPCProblem(_double_integrator(1.0), 2, 1, 1, 5, np.ones(2), np.ones(1), np.ones(2),
+                    soft=[(0, -np.inf, 1.0)], solver="fatrop", F_mid=_double_integrator(0.5))
+    assert exc.value.field == "solver"
