@@ -362,12 +362,13 @@ class NMPCProblem:
             for k in range(N):
                 du = U[:, k] - u_before[k]
                 add(k, du / ca.DM(self.u_scale), -self.du_max / self.u_scale, self.du_max / self.u_scale)
+
         def soft_rows(stage, x, s):
             for j, (i, lo, hi) in enumerate(self.soft):
                 add(stage, x[i] + s[j], lo, math.inf)
                 add(stage, x[i] - s[j], -math.inf, hi)
 
-        for k in range(1, N + 1):
+        for k in range(1, N + 1 if ns else 1):
             soft_rows(k, X[:, k], S[:, k - 1])
         if self.F_mid is not None and ns:  # and at each interval's midpoint, with node k + 1's slack
             for k in range(N):
