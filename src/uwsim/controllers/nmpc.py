@@ -812,7 +812,10 @@ class MinTimeSettings:
     (the course to the goal) on the fixed-spacing problem, and the minimum-time problem starts from
     that tracking plan retimed (a feasible guess whose final node is near the goal once
     ``reach`` is about the tracking horizon's length, cruise speed x N x prediction_dt); None:
-    minimum time throughout."""
+    minimum time throughout. ``goal_weight`` (per m^2) and ``goal_weight_l1`` (per m): the goal
+    slack's weights (None: the obstacles'); keep them below the soft state bounds' (else the plan
+    buys a closer last node with the bounded states: the LAUV rolled to 54 deg to turn faster)
+    and the l1 one above what time is worth, ``weight`` / top speed."""
 
     T_min: Annotated[float, Positive()] = 0.5
     T_max: Annotated[float, Positive()] = 6.0
