@@ -236,3 +236,54 @@ def test_box_met_head_on_is_passed_with_its_clearance():
     gaps = np.array([obstacle_gap(box, p) for p in P])
     assert gaps.min() >= 0.5 + vehicle_radius("odin") - 0.02 - 1e-3 - slack, (gaps.min(), slack)
     assert np.linalg.norm(P[-1] - goal) < 0.05
+
+
+@pytest.mark.slow
+def test_odin_traffic_holds_roll_and_pitch_through_the_dodge(tmp_path):
+    """odin_goal_ship_traffic for 30 s, through the ship's crossing (15-25 s): no fallback; roll and
+    pitch within their 10 deg soft bounds plus the largest plan slack plus what is left between
+    samples h/2 = 0.3 s apart (nodes and midpoints, ``soft_bounds_midpoints``): at a peak the rate
+    is zero, so the excess is at most phi''_max (h/4)^2 / 2, phi''_max = (40 N m - (z_g W - z_b B)
+    sin 10 deg) / (I + added inertia) = 4.8 (roll), 5.0 (pitch) rad/s^2 from ODIN's parameters: 3.1,
+    3.2 deg. The ship is kept clear: 7 m (radius 5 + clearance 2) from its centre, less the
+    obstacle slack, is at least 7 - |(6, 2)| = 0.68 m from its 12 x 4 m hull box."""
+    import dataclasses
+    import math
+
+    from uwsim.app.mission_metrics import ship_hull_gap
+    from uwsim.app.runner import Run
+    from uwsim.app.scenario import load_scenario
+
+    sc = load_scenario("odin_goal_ship_traffic")
+    sc = dataclasses.replace(sc, duration=30.0, outputs=dataclasses.replace(sc.outputs, mcap=False, rrd=False,
+                                                                            plots=False))
+    run = Run(sc, tmp_path / "run", progress=False)
+    inner, angles, statuses, slacks, oslacks, gaps = run.controller, [], [], [], [], []
+
+    class Logged:
+        def reset(self, context):
+            inner.reset(context)
+
+        def __call__(self, t, eta, nu):
+            cmd, info = inner(t, eta, nu)
+            angles.append(np.array(eta[3:5], float))
+            statuses.append(info.status)
+            slacks.append(info.extra["slack_max"])
+            oslacks.append(info.extra["obstacle_slack_max"])
+            gaps.append(ship_hull_gap(run.ships[0], t, np.asarray(eta[:3], float)))
+            return cmd, info
+
+    run.controller = Logged()
+    run.execute()
+    assert set(statuses) == {"ok"}
+    # the attitude slack, 1e6 per rad^2 + 1e5 per rad against the ship's 1e5 per m^2 + 1e4 per m, is
+    # left for the closest approach only: under 1 deg (0.006 rad measured; 0.16 rad with 1e5 + 1e3)
+    assert max(slacks) < math.radians(1.0), max(slacks)
+    p = Simulator("odin").params
+    h, bound = 0.6, math.radians(10.0)
+    for axis in (0, 1):  # roll, pitch
+        restoring = (p.r_g[2] * p.W - p.r_b[2] * p.B) * math.sin(bound)
+        accel = (40.0 - restoring) / (p.I_o[axis, axis] + p.M_A[3 + axis, 3 + axis])
+        peak = np.abs(np.array(angles)[:, axis]).max()
+        assert peak <= bound + max(slacks) + accel * (h / 4) ** 2 / 2, (axis, math.degrees(peak))
+    assert min(gaps) >= 7.0 - math.hypot(6.0, 2.0) - max(oslacks), (min(gaps), max(oslacks))
