@@ -17,6 +17,10 @@ An obstacle is kept when the vehicle's depth is within its vertical half extent 
 ``r_j`` of its centre (it is above or below it otherwise). The margin m_jk
 (:meth:`~uwsim.controllers.nmpc.NMPCProblem.inter_node_margin`, with no obstacle motion)
 makes the clearance hold between the shooting nodes.
+
+A soft clearance met head-on has a local minimum in front of a flat face (no sideways
+gradient): :func:`detour_waypoint` routes a pose reference round the corners of the first
+obstacle that blocks the straight line to it (the NMPC's ``obstacles.detour``).
 """
 
 from __future__ import annotations
