@@ -1,7 +1,7 @@
 """Missions of seed 000 in kind on the 6DOF NMPC: the minimum-time goal taken through the
-waypoints in order, and static obstacles kept clear between the shooting nodes. (Boxes are
-checked on the point mass, tests/test_pointmass.py: met head-on, a box's flat face leaves the
-Gauss-Newton SQP no sideways gradient and ODIN stops in front of it, clear but stuck.)"""
+waypoints in order, static obstacles kept clear between the shooting nodes, a box met head-on
+passed by the detour rule (without it, the box's flat face leaves the Gauss-Newton SQP no
+sideways gradient and ODIN stops in front of it, clear but stuck), and ships that loop."""
 
 from __future__ import annotations
 
@@ -154,3 +154,130 @@ def test_forecast_is_the_plant_current(spec):
         assert np.allclose(forecast.velocity_n(t, e), plant.velocity(t, p), atol=1e-14)
         assert np.allclose(np.asarray(symbolic(t, e)).ravel(), plant.velocity(t, p), atol=1e-14)
         assert np.allclose(forecast.acceleration_n(t, e), plant.acceleration(t, p), atol=1e-6)
+
+
+def _out_and_back_east(t, speed=1.5, start=-30.0, length=60.0):
+    """East (m) of a ship sailing a straight lane of ``length`` from ``start`` and back, for ever:
+    a triangle wave of period 2 length / speed (closed form, independent of Ship.pose_at)."""
+    phase = (speed * t / length) % 2.0
+    return start + length * (phase if phase <= 1.0 else 2.0 - phase)
+
+
+def test_looping_ship_on_an_open_lane_turns_back_and_the_nmpc_predicts_it():
+    """A ship with loop = true on the open lane (15, -30) -> (15, 30) at 1.5 m/s sails it there and
+    back (the lane closed by a leg back to its start), never jumping: sampled every 0.01 s over two
+    round trips, no step exceeds speed x 0.01 s (1e-9 m round-off), and the positions match the
+    closed-form triangle wave to 1e-9 m. (Before, it jumped 60 m back to the start at t = 40 s.)
+    The NMPC's prediction of it at its shooting nodes, made at t = 39 s with the turn at t = 40 s
+    inside the 2 s horizon, is where it will be (the same closed form, 1e-9 m), and the travel it
+    allows for between nodes (the inter-node margin's ship term) is at most speed x h/2."""
+    from uwsim.app.world import Ship, ships_positions_ne
+
+    ship = Ship("ferry", np.array([[15.0, -30.0], [15.0, 30.0]]), speed=1.5, loop=True, length=12.0,
+                beam=4.0, draft=3.0)
+    t = np.arange(0.0, 160.0, 0.01)
+    track = np.array([ships_positions_ne([ship], tk)[0] for tk in t])
+    assert np.max(np.linalg.norm(np.diff(track, axis=0), axis=1)) <= 1.5 * 0.01 + 1e-9
+    np.testing.assert_allclose(track[:, 0], 15.0, atol=1e-9)
+    np.testing.assert_allclose(track[:, 1], [_out_and_back_east(tk) for tk in t], atol=1e-9)
+
+    sim = Simulator("odin")
+    ctrl = make_controller("odin_nmpc_rti", {"obstacles": {"max_obstacles": 1}})
+    ctrl.reset(ControlContext(params=sim.params, dt=DT, ship_positions=lambda tq: ships_positions_ne([ship], tq)))
+    problem, h, t0 = ctrl.tracking, ctrl.h, 39.0
+    assert t0 < 40.0 < t0 + problem.N * h  # the turn lies inside the horizon
+    x = ctrl.model.augment(np.array([5.0, 25.0, 5.0, 0, 0, 0, 0, 0, 0, 0, 0, 0]))
+    pos, _, active, steps, _ = ctrl._obstacles(t0, h, problem, x)
+    assert active[0] == 1.0
+    nodes = t0 + h * np.arange(1, problem.N + 1)
+    np.testing.assert_allclose(pos[:, 0, 0], 15.0, atol=1e-9)
+    np.testing.assert_allclose(pos[:, 0, 1], [_out_and_back_east(tk) for tk in nodes], atol=1e-9)
+    assert np.max(steps[:, 0]) <= 1.5 * h / 2 + 1e-9
+
+
+def test_detour_waypoint_goes_round_the_nearer_corners():
+    """A box footprint at (5, 0) with half sizes (0.5, 1.5), keep 1 m, margin 0.5 m: its keep
+    rectangle spans north 3.5..6.5, east -2.5..2.5, and the widened corners sit at north 3 or 7,
+    east +-3. From just west of the route the way round starts at the south-west corner, from just
+    east at the south-east one; from beside the box it is the north corner on that side; with the
+    line clear (past the box, or the box off the route) it is the goal."""
+    from uwsim.controllers.static_obstacles import Footprint, detour_waypoint
+
+    box = Footprint("block", np.array([5.0, 0.0]), np.array([0.5, 1.5]), 1.0)
+    goal = np.array([10.0, 0.0])
+    cases = {(0.0, -0.1): (3.0, -3.0), (0.0, 0.1): (3.0, 3.0), (5.0, 3.2): (7.0, 3.0), (8.0, 0.0): (10.0, 0.0)}
+    for p, want in cases.items():
+        np.testing.assert_allclose(detour_waypoint(np.array(p), goal, [box], 0.5), want, atol=1e-12)
+    off_route = Footprint("aside", np.array([5.0, 10.0]), np.array([0.5, 1.5]), 1.0)
+    np.testing.assert_allclose(detour_waypoint(np.zeros(2), goal, [off_route], 0.5), goal, atol=0)
+
+
+def test_box_met_head_on_is_passed_with_its_clearance():
+    """A box (half sizes 0.5 x 1.5 x 3 m) stands across ODIN's straight route from (0, 0) to
+    (10, 0) at 5 m depth, its flat face square to it. With ``obstacles.detour`` the reference goes
+    round the box's corners, and ODIN (odin_nmpc) reaches the goal (within 5 cm at 30 s), with no
+    fallback, keeping clearance 0.5 m + its radius from the box between nodes to the same
+    second-order terms as the round obstacles above (2 cm + 1 mm), less any slack taken. (Without
+    the detour it stops 6.6 m short, in front of the face.)"""
+    box = Obstacle("block", "box", position=(5.0, 0.0, 5.0), size=(0.5, 1.5, 3.0))
+    goal = [10.0, 0.0, 5.0]
+    P, statuses, extras = closed_loop(
+        "odin_nmpc", {"setpoint": {"position": goal}, "follow_targets": False,
+                      "obstacles": {"max_obstacles": 1, "clearance": 0.5, "detour": True}},
+        [0.0, 0.0, 5.0, 0, 0, 0], 30.0, obstacles=(box,))
+    assert set(statuses) == {"ok"}
+    slack = max(e["obstacle_slack_max"] for e in extras)
+    gaps = np.array([obstacle_gap(box, p) for p in P])
+    assert gaps.min() >= 0.5 + vehicle_radius("odin") - 0.02 - 1e-3 - slack, (gaps.min(), slack)
+    assert np.linalg.norm(P[-1] - goal) < 0.05
+
+
+@pytest.mark.slow
+def test_odin_traffic_holds_roll_and_pitch_through_the_dodge(tmp_path):
+    """odin_goal_ship_traffic for 30 s, through the ship's crossing (15-25 s): no fallback; roll and
+    pitch within their 10 deg soft bounds plus the largest plan slack plus what is left between
+    samples h/2 = 0.3 s apart (nodes and midpoints, ``soft_bounds_midpoints``): at a peak the rate
+    is zero, so the excess is at most phi''_max (h/4)^2 / 2, phi''_max = (40 N m - (z_g W - z_b B)
+    sin 10 deg) / (I + added inertia) = 4.8 (roll), 5.0 (pitch) rad/s^2 from ODIN's parameters: 3.1,
+    3.2 deg. The ship is kept clear: 7 m (radius 5 + clearance 2) from its centre, less the
+    obstacle slack, is at least 7 - |(6, 2)| = 0.68 m from its 12 x 4 m hull box."""
+    import dataclasses
+    import math
+
+    from uwsim.app.mission_metrics import ship_hull_gap
+    from uwsim.app.runner import Run
+    from uwsim.app.scenario import load_scenario
+
+    sc = load_scenario("odin_goal_ship_traffic")
+    sc = dataclasses.replace(sc, duration=30.0, outputs=dataclasses.replace(sc.outputs, mcap=False, rrd=False,
+                                                                            plots=False))
+    run = Run(sc, tmp_path / "run", progress=False)
+    inner, angles, statuses, slacks, oslacks, gaps = run.controller, [], [], [], [], []
+
+    class Logged:
+        def reset(self, context):
+            inner.reset(context)
+
+        def __call__(self, t, eta, nu):
+            cmd, info = inner(t, eta, nu)
+            angles.append(np.array(eta[3:5], float))
+            statuses.append(info.status)
+            slacks.append(info.extra["slack_max"])
+            oslacks.append(info.extra["obstacle_slack_max"])
+            gaps.append(ship_hull_gap(run.ships[0], t, np.asarray(eta[:3], float)))
+            return cmd, info
+
+    run.controller = Logged()
+    run.execute()
+    assert set(statuses) == {"ok"}
+    # the attitude slack, 1e6 per rad^2 + 1e5 per rad against the ship's 1e5 per m^2 + 1e4 per m, is
+    # left for the closest approach only: under 1 deg (0.006 rad measured; 0.16 rad with 1e5 + 1e3)
+    assert max(slacks) < math.radians(1.0), max(slacks)
+    p = Simulator("odin").params
+    h, bound = 0.6, math.radians(10.0)
+    for axis in (0, 1):  # roll, pitch
+        restoring = (p.r_g[2] * p.W - p.r_b[2] * p.B) * math.sin(bound)
+        accel = (40.0 - restoring) / (p.I_o[axis, axis] + p.M_A[3 + axis, 3 + axis])
+        peak = np.abs(np.array(angles)[:, axis]).max()
+        assert peak <= bound + max(slacks) + accel * (h / 4) ** 2 / 2, (axis, math.degrees(peak))
+    assert min(gaps) >= 7.0 - math.hypot(6.0, 2.0) - max(oslacks), (min(gaps), max(oslacks))

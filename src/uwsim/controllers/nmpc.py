@@ -6,7 +6,8 @@
          + w2 |s|^2 + w1 1's + w2o |o|^2 + w1o 1'o              (+ w_T T in minimum-time mode)
     s.t. x_0 = x_meas,  x_{k+1} = F(x_k, u_k, p, h)  (RK4, h = dt, or T / N),
          u_min <= u_k <= u_max,  |u_k - u_{k-1}| <= du_max,
-         lo - s <= x_k[i] <= hi + s                               (soft state bounds),
+         lo - s <= x_k[i] <= hi + s                               (soft state bounds; optionally
+                                                                   also at each interval's midpoint),
          d_j(p_k - c_jk) + o_jk >= r_j + m_jk                     (obstacles, soft),
          |p_N - goal|^2 <= tol^2 + o_goal,  T_min <= T <= T_max   (minimum time),
          |T - T_prev| <= dT_max,  + w_dT (T - T_prev)^2 in the cost  (minimum time: T's rate),
@@ -79,7 +80,7 @@ from ..dynamics.prediction import (
 from .base import ControlContext, ControllerInfo
 from .estimator import DisturbanceEstimator
 from .fallback import Fallback
-from .static_obstacles import fill_slots, footprints_at_depth
+from .static_obstacles import detour_waypoint, fill_slots, footprints_at_depth
 from .time_grid import min_time_positions, resample_rows
 from .mpc_common import (
     LaggedOutputs,
@@ -195,12 +196,15 @@ class NMPCProblem:
             reference in it) instead of one vector for all.
         speed_bound: a bound (m/s) on the horizontal speed over ground for the margin, for a model
             whose state holds no velocity (None: |x[velocity_index]| at the node).
+        F_mid: the discrete model over half an interval (the signature of ``F``; in minimum-time mode
+            called with h / 2): the soft state bounds then hold at each interval's midpoint too, with
+            the slack of the node that ends it (None: at the nodes only).
     """
 
     def __init__(self, F, nx, nu, n_p, N, Q, R, P, *, Rd=None, u_min=None, u_max=None, du_max=None,
                  soft=(), slack_l2=1e4, slack_l1=1e2, n_obs=0, obstacle_l2=1e4, obstacle_l1=1e3,
                  position_index=(0, 1), min_time=None, solver="ipopt", options=None, dt=None, h=None,
-                 velocity_index=(6, 7, 8), speed_bound=None, node_parameters=False):
+                 velocity_index=(6, 7, 8), speed_bound=None, node_parameters=False, F_mid=None):
         self.nx, self.nu, self.n_p, self.N = nx, nu, n_p, N
         self.Q, self.R, self.P = _mat(Q, nx), _mat(R, nu), _mat(P, nx)
         self.Rd = np.zeros((nu, nu)) if Rd is None else _mat(Rd, nu)
@@ -215,6 +219,11 @@ class NMPCProblem:
         self.velocity_index = tuple(velocity_index)
         self.speed_bound = speed_bound
         self.node_parameters = bool(node_parameters)
+        if F_mid is not None and solver == "fatrop":
+            # interval k's midpoint rows use node k + 1's slack, which lies in FATROP's next stage
+            raise ConfigError("soft bounds at the interval midpoints couple neighbouring stages, which FATROP "
+                              "cannot hold: use ipopt, sqp or rti with soft_bounds_midpoints", field="solver")
+        self.F_mid = F_mid
         self.dt, self.h = dt, h
         bound = np.maximum(np.abs(self.u_min), np.abs(self.u_max))
         self.u_scale = np.where(np.isfinite(bound) & (bound > 0), bound, 1.0)
@@ -330,8 +339,11 @@ class NMPCProblem:
             J += ca.bilin(R, U[:, k] - u_ref_k, U[:, k] - u_ref_k) + ca.bilin(Rd, du, du)
         if ns:
             J += w2 * ca.sumsqr(Sf) + w1 * ca.sum1(Sf)
-        if no or self.min_time:
-            J += w2o * ca.sumsqr(Of) + w1o * ca.sum1(Of)
+        if no:
+            J += w2o * ca.sumsqr(Of[:N * no]) + w1o * ca.sum1(Of[:N * no])
+        if self.min_time:  # the goal's slack: its own weights (default: the obstacles')
+            o_goal = Of[N * no]
+            J += self.min_time.get("goal_l2", w2o) * o_goal ** 2 + self.min_time.get("goal_l1", w1o) * o_goal
         if self.min_time:
             J += self.min_time["weight"] * T + self.min_time.get("rate_weight", 0.0) * (T - P_["T_prev"]) ** 2
         rows = []
@@ -350,10 +362,19 @@ class NMPCProblem:
             for k in range(N):
                 du = U[:, k] - u_before[k]
                 add(k, du / ca.DM(self.u_scale), -self.du_max / self.u_scale, self.du_max / self.u_scale)
-        for k in range(1, N + 1):
+
+        def soft_rows(stage, x, s):
             for j, (i, lo, hi) in enumerate(self.soft):
-                add(k, X[i, k] + S[j, k - 1], lo, math.inf)
-                add(k, X[i, k] - S[j, k - 1], -math.inf, hi)
+                add(stage, x[i] + s[j], lo, math.inf)
+                add(stage, x[i] - s[j], -math.inf, hi)
+
+        for k in range(1, N + 1 if ns else 1):
+            soft_rows(k, X[:, k], S[:, k - 1])
+        if self.F_mid is not None and ns:  # and at each interval's midpoint, with node k + 1's slack
+            for k in range(N):
+                pk = P_["p"][k * self.n_p:(k + 1) * self.n_p] if self.node_parameters else P_["p"]
+                xm = self.F_mid(X[:, k], U[:, k], pk, h / 2) if self.min_time else self.F_mid(X[:, k], U[:, k], pk)
+                soft_rows(k, xm, S[:, k])
         pi = list(self.position_index)
         obs = ca.reshape(P_["obs"], 2, N * no) if no else None
         half = ca.reshape(P_["obs_half"], 2, no) if no else None
@@ -753,7 +774,10 @@ class ObstacleSettings:
     """Moving ships and the scenario's static obstacles as soft obstacles: the horizontal
     distance to each predicted ship centre must stay above ``radius`` + ``clearance`` (m), that to
     a static obstacle's footprint above ``clearance`` + the vehicle's radius; at most
-    ``max_obstacles`` slots (0: none), ships first."""
+    ``max_obstacles`` slots (0: none), ships first. ``detour`` (pose references): while a static
+    obstacle blocks the straight line to the reference position, the reference is moved to a
+    corner of its keep rectangle widened by ``detour_margin`` (m), the first on the shortest way
+    round (:func:`uwsim.controllers.static_obstacles.detour_waypoint`)."""
 
     max_obstacles: Annotated[int, NonNegative()] = 0
     radius: Annotated[float, NonNegative()] = 5.0
@@ -761,6 +785,8 @@ class ObstacleSettings:
     weight: Annotated[float, Positive()] = 1e5
     weight_l1: Annotated[float, Positive()] = 1e4
     activation_range: Annotated[float, Positive()] = 100.0
+    detour: bool = False
+    detour_margin: Annotated[float, NonNegative()] = 0.5
 
 
 @dataclass(frozen=True)
@@ -786,7 +812,10 @@ class MinTimeSettings:
     (the course to the goal) on the fixed-spacing problem, and the minimum-time problem starts from
     that tracking plan retimed (a feasible guess whose final node is near the goal once
     ``reach`` is about the tracking horizon's length, cruise speed x N x prediction_dt); None:
-    minimum time throughout."""
+    minimum time throughout. ``goal_weight`` (per m^2) and ``goal_weight_l1`` (per m): the goal
+    slack's weights (None: the obstacles'); keep them below the soft state bounds' (else the plan
+    buys a closer last node with the bounded states: the LAUV rolled to 54 deg to turn faster)
+    and the l1 one above what time is worth, ``weight`` / top speed."""
 
     T_min: Annotated[float, Positive()] = 0.5
     T_max: Annotated[float, Positive()] = 6.0
@@ -799,6 +828,8 @@ class MinTimeSettings:
     T_scale: Annotated[float, Positive()] = 1.0
     dT_max: Annotated[float, Positive()] | None = None
     reach: Annotated[float, Positive()] | None = None
+    goal_weight: Annotated[float, Positive()] | None = None
+    goal_weight_l1: Annotated[float, Positive()] | None = None
 
     def __post_init__(self):
         if self.T_min > self.T_max:
@@ -813,6 +844,11 @@ class NMPCSettings(MPCSettings):
     ``prediction_dt`` (s): spacing of the shooting nodes, default the control period; a
     longer spacing sees further with the same N (moving ships need a horizon of several
     seconds to be dodged in time); the warm start then moves by a fraction of a node.
+
+    ``soft_bounds_midpoints``: impose the soft state bounds at each shooting interval's midpoint as
+    well as at the nodes (one more half-interval RK4 per interval). Between nodes h apart a fast mode
+    can overshoot a bound that every node meets (ODIN's roll, 3.5 rad/s, at h = 0.6 s); sampled
+    every h/2, the excess left between samples is at most max|x''| (h/4)^2 / 2 (at a peak x' = 0).
 
     ``forecast``: put the scenario's known current (``ControlContext.current_forecast``) into the
     model along the horizon, each interval's at its time and its warm-start position, and let
@@ -840,11 +876,15 @@ class NMPCSettings(MPCSettings):
     rk4_substeps: Annotated[int, Positive()] = 1
     mode: Literal["tracking", "min_time"] = "tracking"
     forecast: bool = False
+    soft_bounds_midpoints: bool = False
     min_time: MinTimeSettings = MinTimeSettings()
     obstacles: ObstacleSettings = ObstacleSettings()
 
     def __post_init__(self):
         super().__post_init__()
+        if self.obstacles.detour and self.reference_kind != "pose":
+            raise ConfigError(f"obstacles.detour moves a pose reference's position; reference_kind is "
+                              f"{self.reference_kind!r}", field="obstacles.detour")
         if self.solver == "fatrop" and self.mode == "min_time":
             raise ConfigError("the minimum-time problem's free final time T couples all stages, which FATROP's "
                               "stage-wise structure cannot hold: use solver ipopt, sqp or rti with it",
@@ -896,6 +936,10 @@ class NMPCController:
             m = s.min_time
             mt = {"T_min": m.T_min, "T_max": m.T_max, "weight": m.weight, "rate_weight": m.rate_weight,
                   "dT_max": m.dT_max, "T_ref": m.T_scale}
+            if m.goal_weight is not None:
+                mt["goal_l2"] = m.goal_weight
+            if m.goal_weight_l1 is not None:
+                mt["goal_l1"] = m.goal_weight_l1
         Q = self.Q.copy()
         P = self.P.copy()
         if min_time:  # position is the goal constraint's business, not the tracking cost's
@@ -910,7 +954,17 @@ class NMPCController:
             soft=self.soft, slack_l2=s.slack_weight, slack_l1=s.slack_weight_l1,
             n_obs=s.obstacles.max_obstacles, obstacle_l2=s.obstacles.weight, obstacle_l1=s.obstacles.weight_l1,
             min_time=mt, solver=s.solver, options=self._solver_options(), dt=self.dt,
-            h=None if min_time else self.h, node_parameters=s.forecast)
+            h=None if min_time else self.h, node_parameters=s.forecast, F_mid=self._midpoint_model(min_time))
+
+    def _midpoint_model(self, min_time: bool):
+        """The model over half an interval for the soft bounds at the midpoints (``soft_bounds_midpoints``),
+        with half the substeps (at least one), else None."""
+        s = self.settings
+        if not (s.soft_bounds_midpoints and s.soft_bounds):
+            return None
+        if min_time:
+            return self.model.rk4(None, max(1, s.min_time.rk4_substeps // 2), name="F_mid")
+        return self.model.rk4(self.h / 2, max(1, s.rk4_substeps // 2), name="F_mid")
 
     def reset(self, context: ControlContext) -> None:
         s = self.settings
@@ -1068,6 +1122,17 @@ class NMPCController:
         X = w0[:(problem.N + 1) * problem.nx].reshape(problem.N + 1, problem.nx)
         return np.array([p_residual + self._forecast(t + k * h, X[k, :3]) for k in range(problem.N)])
 
+    def _routed(self, x_v, x_ref_v):
+        """The reference with its position moved round a static obstacle in the way (``obstacles.detour``)."""
+        ob = self.settings.obstacles
+        if not ob.detour or not self.context.static_obstacles:
+            return x_ref_v
+        statics = footprints_at_depth(self.context.static_obstacles, float(x_v[2]), ob.clearance,
+                                      self.context.vehicle_radius)
+        x_ref_v = x_ref_v.copy()
+        x_ref_v[:2] = detour_waypoint(x_v[:2], x_ref_v[:2], statics, ob.detour_margin)
+        return x_ref_v
+
     def __call__(self, t, eta, nu):
         with blas_single_thread():
             return self._step(t, eta, nu)
@@ -1079,7 +1144,7 @@ class NMPCController:
         known = self._forecast(t, x_v[:3])
         p_residual = self.estimator.update(x_v, known=known)
         p = p_residual + known
-        x_ref_v = self.reference(t, x_v)
+        x_ref_v = self._routed(x_v, self.reference(t, x_v))
         mode = "tracking"
         goal = np.zeros(2)
         if s.mode == "min_time":
