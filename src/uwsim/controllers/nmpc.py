@@ -655,7 +655,8 @@ class NMPCProblem:
         if ok:
             self._w = w
             X, U, T, smax, omax = self.unpack(w)
-            cost = float(self._cost_fn(w, par))
+            # the compiled RTI evaluates the cost in its own C call
+            cost = self.rti_compiled.cost if self.solver_name == "rti_compiled" else float(self._cost_fn(w, par))
         else:
             X, U = np.full((self.N + 1, self.nx), np.nan), np.full((self.N, self.nu), np.nan)
             T, smax, omax, cost = math.nan, math.nan, math.nan, math.nan
@@ -835,6 +836,7 @@ class NMPCSettings(MPCSettings):
     qpsol: Literal["osqp", "qrqp"] = "osqp"
     sqp_iterations: Annotated[int, Positive()] = 1  # Gauss-Newton QPs per step ("sqp" and "rti")
     osqp_max_iter: Annotated[int, Positive()] = 1000  # the RTI's OSQP iteration limit per QP
+    dense_qp: Literal["daqp", "proxsuite", "piqp", "qpoases"] = "daqp"  # rti_compiled's QP solver
     ipopt_max_iter: Annotated[int, Positive()] = 100  # iteration limit of the interior-point solvers ("ipopt" and "fatrop")
     ipopt_tol: Annotated[float, Positive()] = 1e-6  # their convergence tolerance
     rk4_substeps: Annotated[int, Positive()] = 1
@@ -885,7 +887,7 @@ class NMPCController:
             # FATROP has no wall-time limit: a late solve is caught by the controller's
             # fallback.max_solve_time check after it returns
             return {"fatrop": {"max_iter": s.ipopt_max_iter, "tolerance": s.ipopt_tol}}
-        return {"iterations": s.sqp_iterations, "osqp": {"max_iter": s.osqp_max_iter}}
+        return {"iterations": s.sqp_iterations, "osqp": {"max_iter": s.osqp_max_iter}, "dense_qp": s.dense_qp}
 
     def _problem(self, min_time: bool):
         s, nu = self.settings, self.input_map.n_u

@@ -1,21 +1,37 @@
-"""The NMPC's real-time iteration on compiled sensitivities and a condensed dense QP.
+"""The NMPC's real-time iteration on one generated C function per QP and a dense QP solver.
 
 ``NMPCSettings.solver = "rti_compiled"``: the same Gauss-Newton QP as ``"rti"``
 (:class:`uwsim.controllers.nmpc.NMPCProblem`, linearized at the shifted previous solution,
-full steps, ``sqp_iterations`` QPs a step), assembled and solved differently:
+full steps, ``sqp_iterations`` QPs a step), assembled and solved differently. Two generated C
+functions (:mod:`uwsim.controllers.codegen`, built on first use and cached) and the QP solver
+are the only calls a QP makes out of Python:
 
-* one generated C function (:mod:`uwsim.controllers.codegen`, built on first use and cached)
-  gives the shooting nodes' successors F(x_k, u_k, p_k) and their Jacobians A_k, B_k (one
-  stage function looped over the N intervals: compact C), the other constraint rows (rate
-  bounds, soft bounds, obstacles) with their sparse Jacobian, and the cost gradient;
-* the state deviations are eliminated through the linearized dynamics,
-  dx_0 = x_meas - x_0, dx_{k+1} = A_k dx_k + B_k du_k + F_k - x_{k+1} (condensing in numpy),
-  leaving a dense QP in the inputs, slacks and obstacle slacks, solved exactly by DAQP
-  (:class:`uwsim.controllers.dense_qp.DaqpSolver`, warm-started from its last active set).
+* ``rti_qp(w, par)``: the shooting nodes' successors F_k and Jacobians A_k, B_k (one stage
+  function mapped over the N intervals), the other constraint rows (rate bounds, soft bounds,
+  obstacles) with their Jacobian, the cost gradient, and the state deviations eliminated
+  through the linearized dynamics (condensing),
 
-The cost's Hessian is the problem's own, constant (as for the RTI); it must not couple the
-states with the other variables (no cross terms), which the NMPC's cost never does. Not for
-the minimum-time mode (its free final time enters every interval).
+      dx_0 = m_0 = x_meas - x_0,   dx_{k+1} = A_k dx_k + B_k du_k + c_k,   c_k = F_k - x_{k+1},
+
+  which leaves the dense QP in dz = (dU, dS, dO) (inputs, slacks, obstacle slacks) that it
+  returns: Hessian, gradient, rows and bounds. The state cost must be block diagonal over the
+  nodes, W_k (the NMPC's is: Q, P); then, with Phi(k, l) = A_{k-1} .. A_l, the condensing is
+  O(N^2) small products (Frison's backward condensing, no (N nx x N nu) matrix formed):
+
+      S_N = W_N,  S_k = W_k + A_k' S_{k+1} A_k                       (Riccati-like sweep)
+      H_ij = B_i' Phi(j+1, i+1)' S_{j+1} B_j   (i <= j)              (input-input Hessian)
+      lam_N = h_N,  lam_k = h_k + A_k' lam_{k+1},  q_j = B_j' lam_{j+1},  h_k = W_k m_k + g_k
+      Z_{N-1} = C_N,  Z_{j-1} = C_j + Z_j A_j,  row block j = Z_j B_j (the rows' x_k-Jacobians C_k)
+
+  with m_k the free response (m_{k+1} = A_k m_k + c_k) and g_k the cost gradient in x_k;
+* the dense QP solved by :mod:`uwsim.controllers.dense_qp` (``dense_qp``: DAQP by default,
+  warm-started from its last active set; proxsuite, PIQP, qpOASES to compare);
+* ``rti_expand(w, par, dz, A, B, c)``: the states back from the linearized dynamics and the
+  cost at the new iterate (no CasADi call from Python for it).
+
+The soft bounds and obstacles keep their slacks as QP variables (one per node and bound, as in
+the sparse QP): the condensed QP has N nu + N ns + N n_obs variables. Not for the minimum-time
+mode (its free final time enters every interval).
 """
 
 from __future__ import annotations
@@ -26,36 +42,49 @@ import scipy.sparse as sp
 
 from ..errors import ConfigError
 from .codegen import compile_function
-from .dense_qp import DaqpSolver
+from .dense_qp import SOLVERS
 
 
 class CompiledRTI:
-    """The RTI steps of one :class:`NMPCProblem` (see the module docstring)."""
+    """The RTI steps of one :class:`NMPCProblem` (see the module docstring). ``path``: "compiled"
+    (generated C) or "casadi" (no compiler: the same functions evaluated by CasADi);
+    ``cost``: the OCP's cost at the last iterate."""
 
     def __init__(self, problem, F, w, par, J, g, options):
         if problem.min_time:
             raise ConfigError("solver rti_compiled does not take the minimum-time mode; use rti", field="solver")
+        solver = options.get("dense_qp", "daqp")
+        if solver not in SOLVERS:
+            raise ConfigError(f"dense_qp {solver!r} is not one of {sorted(SOLVERS)}", field="dense_qp")
         self.pb = problem
-        nx, N = problem.nx, problem.N
-        self.nX = (N + 1) * nx
+        self.nX = (problem.N + 1) * problem.nx
         self.iterations = int(options.get("iterations", 1))
-        self._hessian_blocks(J, w, par)
-        self.data = compile_function(self._data_function(F, w, par, J, g))
-        self.path = self.data.path
-        self.qp = DaqpSolver()
+        W, Hzz = self._hessian_blocks(J, w, par)
+        self.qp_data = compile_function(self._qp_function(F, w, par, J, g, W, Hzz))
+        self.expand = compile_function(self._expand_function(w, par, J))
+        paths = {self.qp_data.path, self.expand.path}
+        self.path = paths.pop() if len(paths) == 1 else "mixed"
+        self.reason = self.qp_data.reason or self.expand.reason
+        self.qp = SOLVERS[solver]()
+        self.qp_name = solver
+        self.cost = float("nan")
 
     # ------------------------------------------------------------ build
     def _hessian_blocks(self, J, w, par):
-        """The constant Hessian split into its state and other blocks (no cross terms allowed)."""
+        """The constant Hessian as the nodes' state blocks W_k and the dense (dU, dS, dO) block;
+        refuses state-state terms across nodes and state-input cross terms."""
+        pb, nX, nx = self.pb, self.nX, self.pb.nx
         H = ca.hessian(J, w)[0]
         if ca.depends_on(H, ca.vertcat(w, par)):
             raise ConfigError("the RTI needs a cost with a constant Hessian (quadratic)", field="solver")
         H = sp.csc_matrix(ca.DM(H).sparse())
-        nX = self.nX
         if H[:nX, nX:].count_nonzero():
             raise ConfigError("rti_compiled needs a cost without state-input cross terms", field="solver")
-        self.Hxx = H[:nX, :nX].tocsr()
-        self.Hzz = H[nX:, nX:].toarray()
+        Hxx = H[:nX, :nX].toarray()
+        W = [Hxx[k * nx:(k + 1) * nx, k * nx:(k + 1) * nx] for k in range(pb.N + 1)]
+        if np.any(Hxx != sp.block_diag(W).toarray()):
+            raise ConfigError("rti_compiled needs a state cost without terms across nodes", field="solver")
+        return W, H[nX:, nX:].toarray()
 
     def _stage_function(self, F):
         """(x, us, p) -> (F, dF/dx, dF/dus) for one interval, us the scaled input."""
@@ -64,25 +93,83 @@ class CompiledRTI:
         xn = F(x, ca.DM(pb.u_scale) * us, p)
         return ca.Function("rti_stage", [x, us, p], [xn, ca.jacobian(xn, x), ca.jacobian(xn, us)])
 
-    def _data_function(self, F, w, par, J, g):
-        """One function of (w, par): successors, A_k, B_k side by side, the other rows, their
-        Jacobian's nonzeros and the cost gradient."""
+    def _symbols(self):
+        """MX decision vector and parameters, the nodes X (nx x N + 1), scaled inputs and the
+        intervals' model parameters (n_p x N)."""
         pb, nX, N, nx, nu = self.pb, self.nX, self.pb.N, self.pb.nx, self.pb.nu
-        g_in = g[nX:]
-        J_in = ca.jacobian(g_in, w)
-        sparsity = J_in.sparsity()
-        self.J_in_pattern = (np.array(sparsity.row()), np.array(sparsity.colind()), g_in.shape[0])
-        self.lb_in, self.ub_in = pb.lbg[nX:], pb.ubg[nX:]
-        rest = ca.Function("rti_rows", [w, par], [g_in, J_in.nz[:], ca.gradient(J, w)])
         wm, pm = ca.MX.sym("w", pb.n_w), ca.MX.sym("par", pb.n_par)
         X = ca.reshape(wm[:nX], nx, N + 1)
         Us = ca.reshape(wm[nX:nX + N * nu], nu, N)
         p = pm[pb.p_slices["p"]]
         P = ca.reshape(p, pb.n_p, N) if pb.node_parameters else ca.repmat(p, 1, N)
-        xn, A, B = self._stage_function(F).map(N)(X[:, :N], Us, P)
-        gi, jnz, grad = rest(wm, pm)
-        return ca.Function("rti_compiled_data", [wm, pm], [xn, A, B, gi, jnz, grad],
-                           ["w", "p"], ["x_next", "A", "B", "g_in", "J_in", "grad"])
+        return wm, pm, X, Us, P
+
+    def _qp_function(self, F, w, par, J, g, W, Hzz):
+        """``rti_qp``: (w, par) -> the condensed QP (module docstring) and A, B, c for the expansion."""
+        pb, nX, N, nx, nu = self.pb, self.nX, self.pb.N, self.pb.nx, self.pb.nu
+        g_in = g[nX:]
+        self.lb_in, self.ub_in = pb.lbg[nX:], pb.ubg[nX:]
+        rest = ca.Function("rti_rows", [w, par], [g_in, ca.jacobian(g_in, w), ca.gradient(J, w)])
+        wm, pm, X, Us, P = self._symbols()
+        xn, A_all, B_all = self._stage_function(F).map(N)(X[:, :N], Us, P)
+        gi, Jin, grad = rest(wm, pm)
+        c = xn - X[:, 1:]
+        A = [A_all[:, k * nx:(k + 1) * nx] for k in range(N)]
+        B = [B_all[:, k * nu:(k + 1) * nu] for k in range(N)]
+        Wd = [ca.DM(Wk) for Wk in W]
+        m = [pm[pb.p_slices["x0"]] - X[:, 0]]  # the free response m_k
+        for k in range(N):
+            m.append(A[k] @ m[k] + c[:, k])
+        gx = ca.reshape(grad[:nX], nx, N + 1)
+        lam, q_u = Wd[N] @ m[N] + gx[:, N], [None] * N
+        for k in range(N - 1, -1, -1):
+            q_u[k] = B[k].T @ lam
+            lam = Wd[k] @ m[k] + gx[:, k] + A[k].T @ lam
+        H_u = [[None] * N for _ in range(N)]
+        S = Wd[N]
+        for j in range(N - 1, -1, -1):
+            V = S @ B[j]  # S_{j+1} B_j
+            H_u[j][j] = B[j].T @ V
+            for i in range(j - 1, -1, -1):
+                V = A[i + 1].T @ V  # Phi(j+1, i+1)' S_{j+1} B_j
+                H_u[i][j] = B[i].T @ V
+                H_u[j][i] = H_u[i][j].T
+            if j > 0:
+                S = Wd[j] + A[j].T @ S @ A[j]
+        n_u, n_z = N * nu, pb.n_w - nX
+        n_in = g_in.shape[0]
+        C = [Jin[:, k * nx:(k + 1) * nx] for k in range(N + 1)]
+        offset = gi + sum((C[k] @ m[k] for k in range(1, N + 1)), ca.MX(n_in, 1))
+        rows_u, Z = [None] * N, C[N]
+        for j in range(N - 1, -1, -1):
+            rows_u[j] = Z @ B[j]
+            if j > 0:
+                Z = C[j] + Z @ A[j]
+        pad = n_z - n_u
+        H = ca.DM(Hzz) + ca.diagcat(ca.blockcat(H_u), ca.MX(pad, pad))
+        q = grad[nX:] + ca.vertcat(*q_u, ca.MX(pad, 1))
+        rows = Jin[:, nX:] + ca.horzcat(*rows_u, ca.MX(n_in, pad))
+        wz = wm[nX:]
+        outputs = [H, q, rows, ca.DM(self.lb_in) - offset, ca.DM(self.ub_in) - offset,
+                   ca.DM(pb.lbw[nX:]) - wz, ca.DM(pb.ubw[nX:]) - wz, A_all, B_all, c]
+        names = ["H", "q", "A_rows", "row_lo", "row_hi", "z_lo", "z_hi", "A", "B", "c"]
+        return ca.Function("rti_qp", [wm, pm], outputs, ["w", "p"], names)
+
+    def _expand_function(self, w, par, J):
+        """``rti_expand``: (w, par, dz, A, B, c) -> (w + dw, J(w + dw)), the states from
+        dx_{k+1} = A_k dx_k + B_k du_k + c_k, dx_0 = m_0."""
+        pb, nX, N, nx, nu = self.pb, self.nX, self.pb.N, self.pb.nx, self.pb.nu
+        wm, pm, X, _, _ = self._symbols()
+        dz = ca.MX.sym("dz", pb.n_w - nX)
+        A, B, c = ca.MX.sym("A", nx, N * nx), ca.MX.sym("B", nx, N * nu), ca.MX.sym("c", nx, N)
+        dx = [pm[pb.p_slices["x0"]] - X[:, 0]]
+        for k in range(N):
+            dx.append(A[:, k * nx:(k + 1) * nx] @ dx[k] + B[:, k * nu:(k + 1) * nu] @ dz[k * nu:(k + 1) * nu]
+                      + c[:, k])
+        w_new = wm + ca.vertcat(*dx, dz)
+        cost = ca.Function("cost", [w, par], [J])(w_new, pm)
+        return ca.Function("rti_expand", [wm, pm, dz, A, B, c], [w_new, cost],
+                           ["w", "p", "dz", "A", "B", "c"], ["w_new", "cost"])
 
     # ------------------------------------------------------------- step
     def solve(self, par, w0):
@@ -96,58 +183,22 @@ class CompiledRTI:
         return w, status, ok, iters
 
     def step(self, par, w_bar):
-        """One Gauss-Newton QP at ``w_bar``: condensed, solved, expanded."""
-        pb, nX, nx, N = self.pb, self.nX, self.pb.nx, self.pb.N
-        self.data.inputs[0][:] = w_bar
-        self.data.inputs[1][:] = par
-        xn, A, B, g_in, jnz, grad = self.data()
-        X = w_bar[:nX].reshape(N + 1, nx)
-        gaps = xn.T - X[1:]  # F_k - x_{k+1}
-        m0 = par[pb.p_slices["x0"]] - X[0]
-        if not (np.all(np.isfinite(gaps)) and np.all(np.isfinite(g_in))) or np.max(np.abs(gaps), initial=0) > pb.max_gap:
+        """One Gauss-Newton QP at ``w_bar``: built in C, solved, expanded in C."""
+        f = self.qp_data
+        f.inputs[0][:] = w_bar
+        f.inputs[1][:] = par
+        H, q, rows, lo, hi, z_lo, z_hi, A, B, c = f()
+        if not (np.all(np.isfinite(c)) and np.all(np.isfinite(q))) or np.max(np.abs(c), initial=0) > self.pb.max_gap:
             return w_bar, "diverged warm start", False, 0
-        M, m = self._condense(A, B, gaps, m0)
-        H, q, Ac, lo, hi, zlo, zhi = self._qp(M, m, g_in, jnz, grad, w_bar)
-        res = self.qp.solve(H, q, Ac, zlo, zhi, lo, hi)
+        res = self.qp.solve(H, q, rows, z_lo, z_hi, lo, hi)
         if not res.ok:
             return w_bar, res.status, False, res.iterations
-        dz = res.z
-        n_u = M.shape[1]
-        dX = M @ dz[:n_u] + m
-        return w_bar + np.concatenate([dX, dz]), res.status, True, res.iterations
-
-    def _condense(self, A, B, gaps, m0):
-        """dX = M dU + m from the linearized dynamics (M lower block-triangular)."""
-        pb = self.pb
-        nx, nu, N = pb.nx, pb.nu, pb.N
-        M = np.zeros((N + 1, nx, N * nu))
-        m = np.zeros((N + 1, nx))
-        m[0] = m0
-        A = A.reshape(nx, nx, N, order="F")  # A[:, :, k] = A_k (blocks side by side)
-        B = B.reshape(nx, nu, N, order="F")
-        for k in range(N):
-            Ak = A[:, :, k]
-            M[k + 1, :, :k * nu] = Ak @ M[k, :, :k * nu]
-            M[k + 1, :, k * nu:(k + 1) * nu] = B[:, :, k]
-            m[k + 1] = Ak @ m[k] + gaps[k]
-        return M.reshape(-1, N * nu), m.reshape(-1)
-
-    def _qp(self, M, m, g_in, jnz, grad, w_bar):
-        """The dense QP in dz = (dU, dS, dO): Hessian, gradient, rows and bounds."""
-        pb, nX = self.pb, self.nX
-        n_u = M.shape[1]
-        H = self.Hzz.copy()
-        HM = self.Hxx @ M
-        H[:n_u, :n_u] += M.T @ HM
-        q = grad[nX:].copy()
-        q[:n_u] += M.T @ (self.Hxx @ m + grad[:nX])
-        row, colind, n_in = self.J_in_pattern
-        Jin = sp.csc_matrix((jnz, row, colind), shape=(n_in, pb.n_w))
-        Jx, Jz = Jin[:, :nX], Jin[:, nX:].toarray()
-        Jz[:, :n_u] += Jx @ M
-        off = g_in + Jx @ m
-        return (H, q, Jz, self.lb_in - off, self.ub_in - off,
-                pb.lbw[nX:] - w_bar[nX:], pb.ubw[nX:] - w_bar[nX:])
+        e = self.expand
+        for buf, value in zip(e.inputs, (w_bar, par, res.z, A, B, c)):
+            buf[...] = value
+        w_new, cost = e()
+        self.cost = float(cost[0])
+        return w_new.copy(), res.status, True, res.iterations
 
 
 __all__ = ["CompiledRTI"]
