@@ -116,6 +116,7 @@ class CompiledRTI:
         c = xn - X[:, 1:]
         A = [A_all[:, k * nx:(k + 1) * nx] for k in range(N)]
         B = [B_all[:, k * nu:(k + 1) * nu] for k in range(N)]
+        AT, BT = [a.T for a in A], [b.T for b in B]
         Wd = [ca.DM(Wk) for Wk in W]
         m = [pm[pb.p_slices["x0"]] - X[:, 0]]  # the free response m_k
         for k in range(N):
@@ -123,19 +124,18 @@ class CompiledRTI:
         gx = ca.reshape(grad[:nX], nx, N + 1)
         lam, q_u = Wd[N] @ m[N] + gx[:, N], [None] * N
         for k in range(N - 1, -1, -1):
-            q_u[k] = B[k].T @ lam
-            lam = Wd[k] @ m[k] + gx[:, k] + A[k].T @ lam
-        H_u = [[None] * N for _ in range(N)]
-        S = Wd[N]
-        for j in range(N - 1, -1, -1):
-            V = S @ B[j]  # S_{j+1} B_j
-            H_u[j][j] = B[j].T @ V
-            for i in range(j - 1, -1, -1):
-                V = A[i + 1].T @ V  # Phi(j+1, i+1)' S_{j+1} B_j
-                H_u[i][j] = B[i].T @ V
-                H_u[j][i] = H_u[i][j].T
-            if j > 0:
-                S = Wd[j] + A[j].T @ S @ A[j]
+            q_u[k] = BT[k] @ lam
+            lam = Wd[k] @ m[k] + gx[:, k] + AT[k] @ lam
+        H_rows, S, V = [None] * N, Wd[N], None
+        for i in range(N - 1, -1, -1):
+            SB = S @ B[i]  # S_{i+1} B_i
+            V = SB if V is None else ca.horzcat(SB, AT[i + 1] @ V)  # [Phi(j+1, i+1)' S_{j+1} B_j]_{j >= i}
+            H_rows[i] = ca.horzcat(ca.MX(nu, i * nu), BT[i] @ V)  # H_ij, j >= i
+            if i > 0:
+                S = Wd[i] + AT[i] @ (S @ A[i])
+        upper = ca.vertcat(*H_rows)
+        diagonal = ca.diagcat(*[H_rows[i][:, i * nu:(i + 1) * nu] for i in range(N)])
+        H_uu = upper + (upper - diagonal).T
         n_u, n_z = N * nu, pb.n_w - nX
         n_in = g_in.shape[0]
         C = [Jin[:, k * nx:(k + 1) * nx] for k in range(N + 1)]
@@ -146,7 +146,7 @@ class CompiledRTI:
             if j > 0:
                 Z = C[j] + Z @ A[j]
         pad = n_z - n_u
-        H = ca.DM(Hzz) + ca.diagcat(ca.blockcat(H_u), ca.MX(pad, pad))
+        H = ca.DM(Hzz) + ca.diagcat(H_uu, ca.MX(pad, pad))
         q = grad[nX:] + ca.vertcat(*q_u, ca.MX(pad, 1))
         rows = Jin[:, nX:] + ca.horzcat(*rows_u, ca.MX(n_in, pad))
         wz = wm[nX:]
