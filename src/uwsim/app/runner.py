@@ -410,7 +410,8 @@ class Run:
             "signals": list(stop.received),
             "pid": os.getpid(),
             "seed": s.seed,
-            "compute_paths": sim.compute_paths,  # water and actuators: "compiled" or "python", and why
+            # water and actuators (and a compiled controller's QPs): "compiled" or "python", and why
+            "compute_paths": {**sim.compute_paths, **getattr(self.controller, "compute_paths", {})},
             "versions": {"uwsim": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
                          "python": sys.version.split()[0], "platform": platform.platform()},
             "metrics": metrics,

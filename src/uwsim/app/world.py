@@ -7,6 +7,7 @@ colliding with the vehicle. Their motion is a pure function of time
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from dataclasses import dataclass
@@ -38,21 +39,24 @@ class Ship:
     beam: float
     draft: float
 
+    @functools.cached_property
     def _arc(self):
+        """(segments, their lengths, cumulative lengths): computed once (pose_at runs N + 2 times a
+        control step for the NMPC's ship predictions)."""
         seg = np.diff(self.path_ne, axis=0)
         lengths = np.linalg.norm(seg, axis=1)
-        return seg, lengths, float(lengths.sum())
+        return seg, lengths, np.cumsum(lengths)
 
     def pose_at(self, t: float) -> tuple[np.ndarray, float]:
         """(NED position of the hull centre at the water line, heading psi in rad) at time t (s)."""
-        seg, lengths, total = self._arc()
+        seg, lengths, cumulative = self._arc
+        total = float(cumulative[-1])
         s = self.speed * t
         if self.loop and total > 0:
             s = math.fmod(s, total)
         s = min(s, total)
-        k = int(np.searchsorted(np.cumsum(lengths), s, side="right"))
-        k = min(k, len(lengths) - 1)
-        s_k = s - (np.cumsum(lengths)[k] - lengths[k])
+        k = min(int(np.searchsorted(cumulative, s, side="right")), len(lengths) - 1)
+        s_k = s - (cumulative[k] - lengths[k])
         direction = seg[k] / lengths[k] if lengths[k] > 0 else np.array([1.0, 0.0])
         ne = self.path_ne[k] + direction * s_k
         return np.array([ne[0], ne[1], 0.0]), math.atan2(direction[1], direction[0])

@@ -948,6 +948,16 @@ class NMPCController:
         self._holding = False
         self._F_rollout = {}
 
+    @property
+    def compute_paths(self) -> dict[str, str]:
+        """Which code built this controller's QPs (``solver`` rti_compiled: "compiled", generated C,
+        or "casadi", CasADi's evaluation where no C compiler is found, with the reason), as
+        :attr:`uwsim.Simulator.compute_paths`; empty for the other solvers."""
+        rti = getattr(getattr(self, "tracking", None), "rti_compiled", None)
+        if rti is None:
+            return {}
+        return {"controller": f"{rti.path} ({rti.qp_name})", "controller_reason": rti.reason or None}
+
     def _terminal_weight(self, x_ref):
         if self.settings.terminal == "stage":
             return self.Q.copy()

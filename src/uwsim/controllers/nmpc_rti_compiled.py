@@ -26,8 +26,9 @@ are the only calls a QP makes out of Python:
   with m_k the free response (m_{k+1} = A_k m_k + c_k) and g_k the cost gradient in x_k;
 * the dense QP solved by :mod:`uwsim.controllers.dense_qp` (``dense_qp``: DAQP by default,
   warm-started from its last active set; proxsuite, PIQP, qpOASES to compare);
-* ``rti_expand(w, par, dz, A, B, c)``: the states back from the linearized dynamics and the
-  cost at the new iterate (no CasADi call from Python for it).
+* ``rti_expand(w, par, dz, A, B, c)``: the states back from the linearized dynamics;
+* ``rti_point(w, par)``: the cost and the shooting gaps at the new point (a step whose gaps
+  show the RK4 blowing up is halved, :meth:`CompiledRTI.solve`).
 
 The soft bounds and obstacles keep their slacks as QP variables (one per node and bound, as in
 the sparse QP): the condensed QP has N nu + N ns + N n_obs variables. Not for the minimum-time
@@ -45,6 +46,13 @@ from .codegen import compile_function
 from .dense_qp import SOLVERS
 
 
+STEP_GAP = 1.0
+"""The largest shooting gap (m, rad, m/s, rad/s mixed, as ``max_gap``) a full step may leave
+(option ``step_gap``). On odin_goal_ship_traffic (two QPs a step) full steps alone left 1-2
+fallbacks in 750 steps ("diverged warm start", "diverged iterate" at the crossing); halving
+steps above 1.0 (or 0.3) left none."""
+
+
 class CompiledRTI:
     """The RTI steps of one :class:`NMPCProblem` (see the module docstring). ``path``: "compiled"
     (generated C) or "casadi" (no compiler: the same functions evaluated by CasADi);
@@ -59,12 +67,15 @@ class CompiledRTI:
         self.pb = problem
         self.nX = (problem.N + 1) * problem.nx
         self.iterations = int(options.get("iterations", 1))
+        self.step_gap = float(options.get("step_gap", STEP_GAP))
         W, Hzz = self._hessian_blocks(J, w, par)
         self.qp_data = compile_function(self._qp_function(F, w, par, J, g, W, Hzz))
-        self.expand = compile_function(self._expand_function(w, par, J))
-        paths = {self.qp_data.path, self.expand.path}
+        self.expand = compile_function(self._expand_function())
+        self.point = compile_function(self._point_function(F, w, par, J))
+        functions = (self.qp_data, self.expand, self.point)
+        paths = {f.path for f in functions}
         self.path = paths.pop() if len(paths) == 1 else "mixed"
-        self.reason = self.qp_data.reason or self.expand.reason
+        self.reason = next((f.reason for f in functions if f.reason), "")
         self.qp = SOLVERS[solver]()
         self.qp_name = solver
         self.cost = float("nan")
@@ -86,11 +97,17 @@ class CompiledRTI:
             raise ConfigError("rti_compiled needs a state cost without terms across nodes", field="solver")
         return W, H[nX:, nX:].toarray()
 
-    def _stage_function(self, F):
-        """(x, us, p) -> (F, dF/dx, dF/dus) for one interval, us the scaled input."""
+    def _successor(self, F):
+        """(x, us, p) -> F(x, u, p) for one interval, us = u / u_scale the scaled input."""
         pb = self.pb
         x, us, p = ca.SX.sym("x", pb.nx), ca.SX.sym("us", pb.nu), ca.SX.sym("p", pb.n_p)
-        xn = F(x, ca.DM(pb.u_scale) * us, p)
+        return ca.Function("rti_successor", [x, us, p], [F(x, ca.DM(pb.u_scale) * us, p)])
+
+    def _stage_function(self, F):
+        """(x, us, p) -> (F, dF/dx, dF/dus) for one interval."""
+        successor = self._successor(F)
+        x, us, p = successor.sx_in()
+        xn = successor(x, us, p)
         return ca.Function("rti_stage", [x, us, p], [xn, ca.jacobian(xn, x), ca.jacobian(xn, us)])
 
     def _symbols(self):
@@ -155,8 +172,8 @@ class CompiledRTI:
         names = ["H", "q", "A_rows", "row_lo", "row_hi", "z_lo", "z_hi", "A", "B", "c"]
         return ca.Function("rti_qp", [wm, pm], outputs, ["w", "p"], names)
 
-    def _expand_function(self, w, par, J):
-        """``rti_expand``: (w, par, dz, A, B, c) -> (w + dw, J(w + dw)), the states from
+    def _expand_function(self):
+        """``rti_expand``: (w, par, dz, A, B, c) -> w + dw, the states from
         dx_{k+1} = A_k dx_k + B_k du_k + c_k, dx_0 = m_0."""
         pb, nX, N, nx, nu = self.pb, self.nX, self.pb.N, self.pb.nx, self.pb.nu
         wm, pm, X, _, _ = self._symbols()
@@ -166,39 +183,85 @@ class CompiledRTI:
         for k in range(N):
             dx.append(A[:, k * nx:(k + 1) * nx] @ dx[k] + B[:, k * nu:(k + 1) * nu] @ dz[k * nu:(k + 1) * nu]
                       + c[:, k])
-        w_new = wm + ca.vertcat(*dx, dz)
-        cost = ca.Function("cost", [w, par], [J])(w_new, pm)
-        return ca.Function("rti_expand", [wm, pm, dz, A, B, c], [w_new, cost],
-                           ["w", "p", "dz", "A", "B", "c"], ["w_new", "cost"])
+        return ca.Function("rti_expand", [wm, pm, dz, A, B, c], [wm + ca.vertcat(*dx, dz)],
+                           ["w", "p", "dz", "A", "B", "c"], ["w_new"])
+
+    def _point_function(self, F, w, par, J):
+        """``rti_point``: (w, par) -> (J(w), the shooting gaps F(x_k, u_k, p_k) - x_{k+1})."""
+        wm, pm, X, Us, P = self._symbols()
+        gaps = self._successor(F).map(self.pb.N)(X[:, :self.pb.N], Us, P) - X[:, 1:]
+        return ca.Function("rti_point", [wm, pm], [ca.Function("cost", [w, par], [J])(wm, pm), gaps],
+                           ["w", "p"], ["cost", "gaps"])
 
     # ------------------------------------------------------------- step
     def solve(self, par, w0):
-        """(w, status, ok, iterations) of ``iterations`` QPs from ``w0``."""
-        w, iters, status, ok = w0, 0, "no iteration", True
-        for _ in range(self.iterations):
-            w, status, ok, it = self.step(par, w)
+        """(w, status, ok, iterations) of ``iterations`` QPs from ``w0``.
+
+        Each QP's step is taken in full unless the new point's shooting gaps exceed ``step_gap``
+        (a Gauss-Newton step's gaps are second order in the step: large ones mean the
+        linearization no longer holds, and left alone they grow past ``max_gap`` at the next
+        QP or the next control step); then it is halved, at most BACKTRACKS times (``rti_point``
+        gives the gaps and the cost). The next QP linearizes at the point taken. A diverged warm
+        start fails the step as in the RTI."""
+        if not self._linearize(par, w0):
+            return w0, "diverged warm start", False, 0
+        w, iters, status = w0, 0, "no iteration"
+        for i in range(self.iterations):
+            if i > 0 and not self._linearize(par, w):
+                return w, "diverged iterate", False, iters
+            w_new, status, ok, it = self._qp_step(par, w)
             iters += it
             if not ok:
-                break
-        return w, status, ok, iters
+                return w, status, False, iters
+            w = self._taken(par, w, w_new)
+            if w is None:
+                return w_new, "diverged iterate", False, iters
+        return w, status, True, iters
 
-    def step(self, par, w_bar):
-        """One Gauss-Newton QP at ``w_bar``: built in C, solved, expanded in C."""
+    BACKTRACKS = 3
+
+    def _taken(self, par, w, w_new):
+        """The point taken on the step w -> w_new, its cost into :attr:`cost`: the full step or
+        the first of its halves (1/2, 1/4, ...) whose shooting gaps are within ``step_gap``, else
+        the first within ``max_gap``; None where every one diverges (non-finite or above
+        ``max_gap``)."""
+        f, alpha, usable = self.point, 1.0, None
+        for _ in range(self.BACKTRACKS + 1):
+            w_try = w_new if alpha == 1.0 else w + alpha * (w_new - w)
+            f.inputs[0][:] = w_try
+            f.inputs[1][:] = par
+            cost, c = f()
+            gap = float(np.max(np.abs(c), initial=0))
+            if np.isfinite(gap) and np.isfinite(cost[0]) and gap <= self.pb.max_gap:
+                if gap <= self.step_gap:
+                    self.cost = float(cost[0])
+                    return w_try
+                usable = usable or (float(cost[0]), w_try.copy())
+            alpha *= 0.5
+        if usable is None:
+            return None
+        self.cost, w_taken = usable
+        return w_taken
+
+    def _linearize(self, par, w_bar) -> bool:
+        """``rti_qp`` at ``w_bar``; False where its gaps are non-finite or above ``max_gap``."""
         f = self.qp_data
         f.inputs[0][:] = w_bar
         f.inputs[1][:] = par
-        H, q, rows, lo, hi, z_lo, z_hi, A, B, c = f()
-        if not (np.all(np.isfinite(c)) and np.all(np.isfinite(q))) or np.max(np.abs(c), initial=0) > self.pb.max_gap:
-            return w_bar, "diverged warm start", False, 0
+        _, q, _, _, _, _, _, _, _, c = f()
+        return bool(np.all(np.isfinite(c)) and np.all(np.isfinite(q)) and np.max(np.abs(c), initial=0) <= self.pb.max_gap)
+
+    def _qp_step(self, par, w_bar):
+        """The QP linearized at ``w_bar`` (by the last :meth:`_linearize`) solved and expanded in C:
+        (w_new, status, ok, QP iterations)."""
+        H, q, rows, lo, hi, z_lo, z_hi, A, B, c = self.qp_data.outputs
         res = self.qp.solve(H, q, rows, z_lo, z_hi, lo, hi)
         if not res.ok:
             return w_bar, res.status, False, res.iterations
         e = self.expand
         for buf, value in zip(e.inputs, (w_bar, par, res.z, A, B, c)):
             buf[...] = value
-        w_new, cost = e()
-        self.cost = float(cost[0])
-        return w_new.copy(), res.status, True, res.iterations
+        return e()[0].copy(), res.status, True, res.iterations
 
 
 __all__ = ["CompiledRTI"]
