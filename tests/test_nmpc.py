@@ -14,6 +14,7 @@ from uwsim.controllers.linear_mpc import (
     LinearMPCSettings,
 )
 from uwsim.controllers.weights import dare_terminal_weight
+from uwsim.controllers.nmpc_rti_compiled import STEP_GAP
 from uwsim.controllers.mpc_common import FallbackSettings, Setpoint
 from uwsim.controllers.nmpc import (
     NMPCController,
@@ -424,3 +425,58 @@ def test_compiled_rti_closed_loop_matches_rti_on_lauv():
         runs[solver] = np.array(etas), cost
     np.testing.assert_allclose(runs["rti_compiled"][0], runs["rti"][0], rtol=0, atol=1e-3)
     assert runs["rti_compiled"][1] == pytest.approx(runs["rti"][1], rel=1e-3)
+
+
+def _pendulum_problem(**options):
+    """The nonlinear toy model of the test above on rti_compiled, with its gaps computed apart."""
+    x, u, p = ca.SX.sym("x", 3), ca.SX.sym("u", 2), ca.SX.sym("p", 2)
+    f = ca.vertcat(x[1], -ca.sin(x[0]) - 0.3 * x[1] * ca.fabs(x[1]) + u[0] + p[0], -x[2] + u[1] * x[0] + p[1])
+    F = ca.Function("F", [x, u, p], [x + 0.1 * f])
+    pb = NMPCProblem(F, 3, 2, 2, 10, [1, 1, 1], [0.1, 0.1], [5, 5, 5], u_min=[-2, -1], u_max=[2, 1],
+                     solver="rti_compiled", options=options, h=None)
+
+    def step(x, u):  # F by CasADi's own evaluation, not the generated C
+        return np.asarray(F(x, u, np.zeros(2))).ravel()
+
+    def gap(w):  # max |F(x_k, u_k) - x_{k+1}|
+        X, U, _, _, _ = pb.unpack(w)
+        return max(float(np.max(np.abs(step(X[k], U[k]) - X[k + 1]))) for k in range(pb.N))
+
+    return pb, gap, step
+
+
+def test_compiled_rti_halves_a_step_whose_gaps_exceed_step_gap():
+    """From a gap-free guess (the model rolled out at zero input) the first QP's full step leaves
+    shooting gaps second order in the step; with step_gap set between the gaps of the full and the half step, the step taken is
+    exactly the half step (w + (w_new - w) / 2), and its cost is the OCP's cost there; with the
+    default step_gap the full step is taken."""
+    pb, gap, step = _pendulum_problem()
+    x0 = np.array([1.0, 0.5, 0.2])
+    par = pb.parameters(x0, np.zeros(3), np.zeros(2), np.zeros(2), np.zeros(2))
+    w0 = pb.initial_guess(x0, np.zeros(2))
+    X0 = w0[:(pb.N + 1) * 3].reshape(pb.N + 1, 3)
+    for k in range(pb.N):
+        X0[k + 1] = step(X0[k], np.zeros(2))
+    assert gap(w0) < 1e-15
+    w_full, _, ok, _ = pb._solve(par, w0)
+    assert ok
+    half = w0 + 0.5 * (w_full - w0)
+    g_full, g_half = gap(w_full), gap(half)
+    assert g_full <= STEP_GAP  # so the default took the full step
+    assert g_half < 0.5 * g_full  # second order: about a quarter
+    pb2, _, _ = _pendulum_problem(step_gap=0.5 * (g_full + g_half))
+    w_taken, _, ok, _ = pb2._solve(par, w0)
+    assert ok
+    np.testing.assert_allclose(w_taken, half, rtol=0, atol=1e-12)
+    assert pb2.rti_compiled.cost == pytest.approx(float(pb2._cost_fn(half, par)), rel=1e-12)
+
+
+def test_compiled_rti_reports_its_path():
+    """The controller names the path its QPs took (generated C or CasADi) and the QP solver, for
+    summary.json's compute_paths."""
+    sim = Simulator("lauv", dt=0.01, integrator="RK4")
+    ctrl = make_controller("lauv_nmpc", {"solver": "rti_compiled", "horizon": 5})
+    ctrl.reset(ControlContext(params=sim.params, dt=0.1))
+    paths = ctrl.compute_paths
+    assert paths["controller"] in ("compiled (daqp)", "casadi (daqp)")
+    assert (paths["controller_reason"] is None) == paths["controller"].startswith("compiled")
