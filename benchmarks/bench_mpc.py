@@ -21,7 +21,8 @@ wrench: 12 states, 6 body-wrench inputs [X, Y, Z, K, M, N] bounded by +-(20, 5, 
     linear MPC /0      condensed, linearized once (first step): only q, l, u change, OSQP never
                        refactors
     NMPC rti           real-time iteration: one Gauss-Newton QP per step, OSQP updated in place
-    NMPC rti_compiled  the same QP from generated C (stage Jacobians), condensed, on DAQP
+    NMPC rti_compiled  the same QP built whole in generated C (stage Jacobians, backward
+                       condensing), solved by DAQP; "proxsuite" / "piqp": on those dense solvers
     NMPC sqp-osqp      CasADi sqpmethod, Gauss-Newton Hessian, OSQP, 1 iteration per step
     NMPC sqp-qrqp      the same with qrqp (active set)                              (slow)
     NMPC ipopt         CasADi nlpsol IPOPT, exact Hessian, shifted warm start       (slow)
@@ -235,6 +236,8 @@ def nmpc_methods(settings: dict, skip_slow: bool, **kw) -> dict:
     """The NMPC's solver options on one problem: RTI, SQP on OSQP (and on qrqp, IPOPT and FATROP)."""
     out = {"NMPC rti": nmpc(settings, solver="rti", **kw),
            "NMPC rti_compiled": nmpc(settings, solver="rti_compiled", **kw),
+           **{f"NMPC rti_compiled {qp}": nmpc(settings, solver="rti_compiled", dense_qp=qp, **kw)
+              for qp in ("proxsuite", "piqp")},
            "NMPC sqp-osqp": nmpc(settings, solver="sqp", qpsol="osqp", sqp_iterations=1, **kw)}
     if not skip_slow:
         out["NMPC sqp-qrqp"] = nmpc(settings, solver="sqp", qpsol="qrqp", sqp_iterations=1, **kw)
