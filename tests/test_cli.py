@@ -54,6 +54,9 @@ def test_every_shipped_scenario_validates_and_runs(name, tmp_path):
     for part in ("water", "actuators"):
         assert paths[part] in ("compiled", "python")
         assert (paths[f"{part}_reason"] is None) == (paths[part] == "compiled"), paths
+    if name == "odin_goal_ship_traffic":  # its NMPC's QPs: generated C, or CasADi without a compiler
+        assert paths["controller"].split()[0] in ("compiled", "casadi"), paths
+        assert (paths["controller_reason"] is None) == paths["controller"].startswith("compiled"), paths
     if name == "lauv_open_loop" and not os.environ.get("UWSIM_NO_NATIVE"):
         assert paths["water"] == paths["actuators"] == "compiled", paths
 
