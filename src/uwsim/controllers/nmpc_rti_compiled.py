@@ -79,6 +79,7 @@ class CompiledRTI:
         self.qp = SOLVERS[solver]()
         self.qp_name = solver
         self.cost = float("nan")
+        self.cost = float("nan")
 
     # ------------------------------------------------------------ build
     def _hessian_blocks(self, J, w, par):
@@ -249,7 +250,8 @@ class CompiledRTI:
         f.inputs[0][:] = w_bar
         f.inputs[1][:] = par
         _, q, _, _, _, _, _, _, _, c = f()
-        return bool(np.all(np.isfinite(c)) and np.all(np.isfinite(q)) and np.max(np.abs(c), initial=0) <= self.pb.max_gap)
+        finite = np.all(np.isfinite(c)) and np.all(np.isfinite(q))
+        return bool(finite and np.max(np.abs(c), initial=0) <= self.pb.max_gap)
 
     def _qp_step(self, par, w_bar):
         """The QP linearized at ``w_bar`` (by the last :meth:`_linearize`) solved and expanded in C:
