@@ -447,7 +447,8 @@ def _pendulum_problem(**options):
 
 def test_compiled_rti_halves_a_step_whose_gaps_exceed_step_gap():
     """From a gap-free guess (the model rolled out at zero input) the first QP's full step leaves
-    shooting gaps second order in the step; with step_gap set between the gaps of the full and the half step, the step taken is
+    shooting gaps second order in the step; with step_gap set between the gaps of the full and
+    the half step, the step taken is
     exactly the half step (w + (w_new - w) / 2), and its cost is the OCP's cost there; with the
     default step_gap the full step is taken."""
     pb, gap, step = _pendulum_problem()
