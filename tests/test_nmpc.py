@@ -14,7 +14,6 @@ from uwsim.controllers.linear_mpc import (
     LinearMPCSettings,
 )
 from uwsim.controllers.weights import dare_terminal_weight
-from uwsim.controllers.nmpc_rti_compiled import STEP_GAP
 from uwsim.controllers.mpc_common import FallbackSettings, Setpoint
 from uwsim.controllers.nmpc import (
     NMPCController,
@@ -438,19 +437,21 @@ def _pendulum_problem(**options):
     def step(x, u):  # F by CasADi's own evaluation, not the generated C
         return np.asarray(F(x, u, np.zeros(2))).ravel()
 
-    def gap(w):  # max |F(x_k, u_k) - x_{k+1}|
+    def gap(w, total=False):  # max |F(x_k, u_k) - x_{k+1}|, or the sum of them all (|c|_1)
         X, U, _, _, _ = pb.unpack(w)
-        return max(float(np.max(np.abs(step(X[k], U[k]) - X[k + 1]))) for k in range(pb.N))
+        c = np.array([step(X[k], U[k]) - X[k + 1] for k in range(pb.N)])
+        return float(np.sum(np.abs(c)) if total else np.max(np.abs(c)))
 
     return pb, gap, step
 
 
-def test_compiled_rti_halves_a_step_whose_gaps_exceed_step_gap():
-    """From a gap-free guess (the model rolled out at zero input) the first QP's full step leaves
-    shooting gaps second order in the step; with step_gap set between the gaps of the full and
-    the half step, the step taken is
-    exactly the half step (w + (w_new - w) / 2), and its cost is the OCP's cost there; with the
-    default step_gap the full step is taken."""
+def test_compiled_rti_halves_a_step_that_raises_the_merit():
+    """From a gap-free guess (the model rolled out at zero input) the first QP's full step lowers
+    the cost J and leaves shooting gaps c second order in the step (no other rows here, so the
+    merit is phi = J + sigma |c|_1, evaluated apart by CasADi). With sigma between
+    (J_0 - J_1) / |c_1|_1, where the full step raises phi, and (J_0 - J_1/2) / |c_1/2|_1, where
+    the half step does not, the step taken is exactly the half step w + (w_new - w) / 2, and its
+    cost is the OCP's cost there. Without merit_weight (the default) the full step is taken."""
     pb, gap, step = _pendulum_problem()
     x0 = np.array([1.0, 0.5, 0.2])
     par = pb.parameters(x0, np.zeros(3), np.zeros(2), np.zeros(2), np.zeros(2))
@@ -462,14 +463,15 @@ def test_compiled_rti_halves_a_step_whose_gaps_exceed_step_gap():
     w_full, _, ok, _ = pb._solve(par, w0)
     assert ok
     half = w0 + 0.5 * (w_full - w0)
-    g_full, g_half = gap(w_full), gap(half)
-    assert g_full <= STEP_GAP  # so the default took the full step
-    assert g_half < 0.5 * g_full  # second order: about a quarter
-    pb2, _, _ = _pendulum_problem(step_gap=0.5 * (g_full + g_half))
+    J = {name: float(pb._cost_fn(w, par)) for name, w in (("0", w0), ("1", w_full), ("h", half))}
+    c_full, c_half = gap(w_full, total=True), gap(half, total=True)
+    low, high = (J["0"] - J["1"]) / c_full, (J["0"] - J["h"]) / c_half
+    assert 0 < low < high  # the gaps fall about 4x with the step, the cost gain only 4/3x
+    pb2, _, _ = _pendulum_problem(merit_weight=0.5 * (low + high))
     w_taken, _, ok, _ = pb2._solve(par, w0)
     assert ok
     np.testing.assert_allclose(w_taken, half, rtol=0, atol=1e-12)
-    assert pb2.rti_compiled.cost == pytest.approx(float(pb2._cost_fn(half, par)), rel=1e-12)
+    assert pb2.rti_compiled.cost == pytest.approx(J["h"], rel=1e-12)
 
 
 def test_compiled_rti_reports_its_path():

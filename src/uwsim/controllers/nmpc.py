@@ -837,6 +837,9 @@ class NMPCSettings(MPCSettings):
     sqp_iterations: Annotated[int, Positive()] = 1  # Gauss-Newton QPs per step ("sqp" and "rti")
     osqp_max_iter: Annotated[int, Positive()] = 1000  # the RTI's OSQP iteration limit per QP
     dense_qp: Literal["daqp", "proxsuite", "piqp", "qpoases"] = "daqp"  # rti_compiled's QP solver
+    # rti_compiled: sigma of the L1 merit J + sigma (|gaps|_1 + row violations) whose backtracking
+    # line search shortens a step that raises it (None: full steps, as the RTI)
+    merit_weight: Annotated[float, Positive()] | None = None
     ipopt_max_iter: Annotated[int, Positive()] = 100  # iteration limit of the interior-point solvers ("ipopt" and "fatrop")
     ipopt_tol: Annotated[float, Positive()] = 1e-6  # their convergence tolerance
     rk4_substeps: Annotated[int, Positive()] = 1
@@ -887,7 +890,8 @@ class NMPCController:
             # FATROP has no wall-time limit: a late solve is caught by the controller's
             # fallback.max_solve_time check after it returns
             return {"fatrop": {"max_iter": s.ipopt_max_iter, "tolerance": s.ipopt_tol}}
-        return {"iterations": s.sqp_iterations, "osqp": {"max_iter": s.osqp_max_iter}, "dense_qp": s.dense_qp}
+        return {"iterations": s.sqp_iterations, "osqp": {"max_iter": s.osqp_max_iter}, "dense_qp": s.dense_qp,
+                "merit_weight": s.merit_weight}
 
     def _problem(self, min_time: bool):
         s, nu = self.settings, self.input_map.n_u

@@ -27,8 +27,8 @@ are the only calls a QP makes out of Python:
 * the dense QP solved by :mod:`uwsim.controllers.dense_qp` (``dense_qp``: DAQP by default,
   warm-started from its last active set; proxsuite, PIQP, qpOASES to compare);
 * ``rti_expand(w, par, dz, A, B, c)``: the states back from the linearized dynamics;
-* ``rti_point(w, par)``: the cost and the shooting gaps at the new point (a step whose gaps
-  show the RK4 blowing up is halved, :meth:`CompiledRTI.solve`).
+* ``rti_point(w, par)``: the cost, the shooting gaps and the other rows at a point, for the
+  backtracking line search on an L1 merit (:meth:`CompiledRTI.solve`).
 
 The soft bounds and obstacles keep their slacks as QP variables (one per node and bound, as in
 the sparse QP): the condensed QP has N nu + N ns + N n_obs variables. Not for the minimum-time
@@ -37,6 +37,8 @@ mode (its free final time enters every interval).
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 import scipy.sparse as sp
@@ -44,13 +46,6 @@ import scipy.sparse as sp
 from ..errors import ConfigError
 from .codegen import compile_function
 from .dense_qp import SOLVERS
-
-
-STEP_GAP = 1.0
-"""The largest shooting gap (m, rad, m/s, rad/s mixed, as ``max_gap``) a full step may leave
-(option ``step_gap``). On odin_goal_ship_traffic (two QPs a step) full steps alone left 1-2
-fallbacks in 750 steps ("diverged warm start", "diverged iterate" at the crossing); halving
-steps above 1.0 (or 0.3) left none."""
 
 
 class CompiledRTI:
@@ -67,11 +62,12 @@ class CompiledRTI:
         self.pb = problem
         self.nX = (problem.N + 1) * problem.nx
         self.iterations = int(options.get("iterations", 1))
-        self.step_gap = float(options.get("step_gap", STEP_GAP))
+        weight = options.get("merit_weight")
+        self.merit_weight = None if weight is None else float(weight)
         W, Hzz = self._hessian_blocks(J, w, par)
         self.qp_data = compile_function(self._qp_function(F, w, par, J, g, W, Hzz))
         self.expand = compile_function(self._expand_function())
-        self.point = compile_function(self._point_function(F, w, par, J))
+        self.point = compile_function(self._point_function(F, w, par, J, g))
         functions = (self.qp_data, self.expand, self.point)
         paths = {f.path for f in functions}
         self.path = paths.pop() if len(paths) == 1 else "mixed"
@@ -187,23 +183,24 @@ class CompiledRTI:
         return ca.Function("rti_expand", [wm, pm, dz, A, B, c], [wm + ca.vertcat(*dx, dz)],
                            ["w", "p", "dz", "A", "B", "c"], ["w_new"])
 
-    def _point_function(self, F, w, par, J):
-        """``rti_point``: (w, par) -> (J(w), the shooting gaps F(x_k, u_k, p_k) - x_{k+1})."""
+    def _point_function(self, F, w, par, J, g):
+        """``rti_point``: (w, par) -> (J(w), the shooting gaps F(x_k, u_k, p_k) - x_{k+1}, the other
+        constraint rows)."""
         wm, pm, X, Us, P = self._symbols()
         gaps = self._successor(F).map(self.pb.N)(X[:, :self.pb.N], Us, P) - X[:, 1:]
-        return ca.Function("rti_point", [wm, pm], [ca.Function("cost", [w, par], [J])(wm, pm), gaps],
-                           ["w", "p"], ["cost", "gaps"])
+        rows = ca.Function("rows", [w, par], [g[self.nX:]])(wm, pm)
+        return ca.Function("rti_point", [wm, pm], [ca.Function("cost", [w, par], [J])(wm, pm), gaps, rows],
+                           ["w", "p"], ["cost", "gaps", "rows"])
 
     # ------------------------------------------------------------- step
     def solve(self, par, w0):
         """(w, status, ok, iterations) of ``iterations`` QPs from ``w0``.
 
-        Each QP's step is taken in full unless the new point's shooting gaps exceed ``step_gap``
-        (a Gauss-Newton step's gaps are second order in the step: large ones mean the
-        linearization no longer holds, and left alone they grow past ``max_gap`` at the next
-        QP or the next control step); then it is halved, at most BACKTRACKS times (``rti_point``
-        gives the gaps and the cost). The next QP linearizes at the point taken. A diverged warm
-        start fails the step as in the RTI."""
+        Each QP's step is taken in full; with ``merit_weight`` sigma, unless it raises the L1 merit
+        phi = J + sigma (|c|_1 + the other rows' violations) (the exact-penalty merit of SQP line
+        searches): then it is halved, at most BACKTRACKS times (``rti_point`` gives J, the
+        gaps c and the rows). The next QP linearizes at the point taken. A diverged warm start
+        fails the step as in the RTI."""
         if not self._linearize(par, w0):
             return w0, "diverged warm start", False, 0
         w, iters, status = w0, 0, "no iteration"
@@ -221,28 +218,34 @@ class CompiledRTI:
 
     BACKTRACKS = 3
 
+    def _merit(self, par, w):
+        """(phi(w), J(w), the largest shooting gap) by ``rti_point`` (phi: the L1 merit, 0 weight
+        without a line search)."""
+        f = self.point
+        f.inputs[0][:] = w
+        f.inputs[1][:] = par
+        cost, c, rows = f()
+        violation = np.sum(np.maximum(self.lb_in - rows, 0.0)) + np.sum(np.maximum(rows - self.ub_in, 0.0))
+        phi = float(cost[0]) + (self.merit_weight or 0.0) * (float(np.sum(np.abs(c))) + float(violation))
+        return phi, float(cost[0]), float(np.max(np.abs(c), initial=0))
+
     def _taken(self, par, w, w_new):
-        """The point taken on the step w -> w_new, its cost into :attr:`cost`: the full step or
-        the first of its halves (1/2, 1/4, ...) whose shooting gaps are within ``step_gap``, else
-        the first within ``max_gap``; None where every one diverges (non-finite or above
-        ``max_gap``)."""
-        f, alpha, usable = self.point, 1.0, None
-        for _ in range(self.BACKTRACKS + 1):
-            w_try = w_new if alpha == 1.0 else w + alpha * (w_new - w)
-            f.inputs[0][:] = w_try
-            f.inputs[1][:] = par
-            cost, c = f()
-            gap = float(np.max(np.abs(c), initial=0))
-            if np.isfinite(gap) and np.isfinite(cost[0]) and gap <= self.pb.max_gap:
-                if gap <= self.step_gap:
-                    self.cost = float(cost[0])
-                    return w_try
-                usable = usable or (float(cost[0]), w_try.copy())
+        """The point taken on the step w -> w_new, its cost into :attr:`cost`: the full step, or
+        with ``merit_weight`` the first of the full step and its halves (1/2, 1/4, ...) that does
+        not raise the merit phi, else the shortest tried; None where that one diverges
+        (non-finite, or gaps above ``max_gap``)."""
+        tries = 1 if self.merit_weight is None else self.BACKTRACKS + 1
+        phi_0 = self._merit(par, w)[0] if tries > 1 else math.inf
+        alpha = 1.0
+        for k in range(tries):
+            w_try = w_new if k == 0 else w + alpha * (w_new - w)
+            phi, cost, gap = self._merit(par, w_try)
+            usable = np.isfinite(phi) and gap <= self.pb.max_gap
+            if usable and (phi <= phi_0 or k == tries - 1):
+                self.cost = cost
+                return w_try
             alpha *= 0.5
-        if usable is None:
-            return None
-        self.cost, w_taken = usable
-        return w_taken
+        return None
 
     def _linearize(self, par, w_bar) -> bool:
         """``rti_qp`` at ``w_bar``; False where its gaps are non-finite or above ``max_gap``."""
