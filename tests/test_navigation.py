@@ -337,7 +337,9 @@ def test_navigation_figure_has_a_title_and_no_label_longer_than_its_axes():
 
     t = np.linspace(0.0, 20.0, 201)
     rows = [TrackRow(float(tk), np.array([tk, 0, 5, 0, 0, 0]), np.array([tk + 0.1, 0.05, 5, 0, 0, 0.01]),
-                     np.full(6, 0.2), aided_velocity=not 5 < tk < 10, fixed=k % 50 == 0, nees=6.0)
+                     np.full(6, 0.2), aided_velocity=not 5 < tk < 10, fixed=k % 50 == 0, nees=6.0,
+                     current=np.array([[0.1, 0.2], [0.01, 0.01], [0.11, 0.19]]),
+                     compass_bias=np.array([0.01, 0.005, 0.012]))
             for k, tk in enumerate(t)]
     fig = navigation_figure(rows, title="straight line")
     fig.canvas.draw()

@@ -465,3 +465,62 @@ def test_fatrop_refuses_midpoint_soft_bounds():
         NMPCProblem(_double_integrator(1.0), 2, 1, 1, 5, np.ones(2), np.ones(1), np.ones(2),
                     soft=[(0, -np.inf, 1.0)], solver="fatrop", F_mid=_double_integrator(0.5))
     assert exc.value.field == "solver"
+
+
+def _pendulum_problem(**options):
+    """The nonlinear toy model of the test above on rti_compiled, with its gaps computed apart."""
+    x, u, p = ca.SX.sym("x", 3), ca.SX.sym("u", 2), ca.SX.sym("p", 2)
+    f = ca.vertcat(x[1], -ca.sin(x[0]) - 0.3 * x[1] * ca.fabs(x[1]) + u[0] + p[0], -x[2] + u[1] * x[0] + p[1])
+    F = ca.Function("F", [x, u, p], [x + 0.1 * f])
+    pb = NMPCProblem(F, 3, 2, 2, 10, [1, 1, 1], [0.1, 0.1], [5, 5, 5], u_min=[-2, -1], u_max=[2, 1],
+                     solver="rti_compiled", options=options, h=None)
+
+    def step(x, u):  # F by CasADi's own evaluation, not the generated C
+        return np.asarray(F(x, u, np.zeros(2))).ravel()
+
+    def gap(w, total=False):  # max |F(x_k, u_k) - x_{k+1}|, or the sum of them all (|c|_1)
+        X, U, _, _, _ = pb.unpack(w)
+        c = np.array([step(X[k], U[k]) - X[k + 1] for k in range(pb.N)])
+        return float(np.sum(np.abs(c)) if total else np.max(np.abs(c)))
+
+    return pb, gap, step
+
+
+def test_compiled_rti_halves_a_step_that_raises_the_merit():
+    """From a gap-free guess (the model rolled out at zero input) the first QP's full step lowers
+    the cost J and leaves shooting gaps c second order in the step (no other rows here, so the
+    merit is phi = J + sigma |c|_1, evaluated apart by CasADi). With sigma between
+    (J_0 - J_1) / |c_1|_1, where the full step raises phi, and (J_0 - J_1/2) / |c_1/2|_1, where
+    the half step does not, the step taken is exactly the half step w + (w_new - w) / 2, and its
+    cost is the OCP's cost there. Without merit_weight (the default) the full step is taken."""
+    pb, gap, step = _pendulum_problem()
+    x0 = np.array([1.0, 0.5, 0.2])
+    par = pb.parameters(x0, np.zeros(3), np.zeros(2), np.zeros(2), np.zeros(2))
+    w0 = pb.initial_guess(x0, np.zeros(2))
+    X0 = w0[:(pb.N + 1) * 3].reshape(pb.N + 1, 3)
+    for k in range(pb.N):
+        X0[k + 1] = step(X0[k], np.zeros(2))
+    assert gap(w0) < 1e-15
+    w_full, _, ok, _ = pb._solve(par, w0)
+    assert ok
+    half = w0 + 0.5 * (w_full - w0)
+    J = {name: float(pb._cost_fn(w, par)) for name, w in (("0", w0), ("1", w_full), ("h", half))}
+    c_full, c_half = gap(w_full, total=True), gap(half, total=True)
+    low, high = (J["0"] - J["1"]) / c_full, (J["0"] - J["h"]) / c_half
+    assert 0 < low < high  # the gaps fall about 4x with the step, the cost gain only 4/3x
+    pb2, _, _ = _pendulum_problem(merit_weight=0.5 * (low + high))
+    w_taken, _, ok, _ = pb2._solve(par, w0)
+    assert ok
+    np.testing.assert_allclose(w_taken, half, rtol=0, atol=1e-12)
+    assert pb2.rti_compiled.cost == pytest.approx(J["h"], rel=1e-12)
+
+
+def test_compiled_rti_reports_its_path():
+    """The controller names the path its QPs took (generated C or CasADi) and the QP solver, for
+    summary.json's compute_paths."""
+    sim = Simulator("lauv", dt=0.01, integrator="RK4")
+    ctrl = make_controller("lauv_nmpc", {"solver": "rti_compiled", "horizon": 5})
+    ctrl.reset(ControlContext(params=sim.params, dt=0.1))
+    paths = ctrl.compute_paths
+    assert paths["controller"] in ("compiled (daqp)", "casadi (daqp)")
+    assert (paths["controller_reason"] is None) == paths["controller"].startswith("compiled")
