@@ -1,8 +1,8 @@
 """Steps per second of this checkout's Simulator against another revision's, in one process.
 
 The other revision's package (``--baseline``: the ``src`` folder of another checkout, e.g. a
-``git worktree`` of main) is imported under the name ``uwsim_baseline`` beside ``uwsim``; each
-builds its own compiled library (the cache key is the source), so both run side by side,
+``git worktree`` of main) is imported under the name ``uwsim_before`` (``bench_step.load_before``)
+beside ``uwsim``; each builds its own compiled library (the cache key is the source), so both run side by side,
 interleaved, on the same machine and load. For each vehicle and integrator at dt = 1e-3 s,
 from the same moving, turning start in a current as ``bench_step.py``:
 
@@ -21,7 +21,6 @@ over the repeats of each repeat's ratio this / baseline (below 1: this revision 
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import statistics
 import sys
 import time
@@ -30,22 +29,10 @@ from pathlib import Path
 import uwsim
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench_step import DT, _start, _start_actuated  # noqa: E402
+from bench_step import DT, _start, _start_actuated, load_before  # noqa: E402
 
 VEHICLES = ("lauv", "odin", "bluerov2")
 INTEGRATORS = ("Euler", "RK4")
-
-
-def import_baseline(src: Path):
-    """The package ``src/uwsim`` imported as ``uwsim_baseline`` (its imports are relative)."""
-    init = Path(src) / "uwsim" / "__init__.py"
-    if not init.is_file():
-        raise SystemExit(f"--baseline: no uwsim package in {src} (expected {init})")
-    spec = importlib.util.spec_from_file_location("uwsim_baseline", init, submodule_search_locations=[str(init.parent)])
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["uwsim_baseline"] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 def _timed(fn, n: int) -> float:
@@ -90,7 +77,7 @@ def main() -> None:
     parser.add_argument("--vehicles", nargs="+", default=list(VEHICLES))
     parser.add_argument("--integrators", nargs="+", default=list(INTEGRATORS))
     args = parser.parse_args()
-    baseline = import_baseline(args.baseline)
+    baseline = load_before(args.baseline)
     print(f"this: {Path(uwsim.__file__).parent}\nbaseline: {Path(baseline.__file__).parent}")
     print(f"dt = {DT} s, {args.repeats} interleaved repeats of {args.steps} steps, medians\n")
     row = "| {:8} | {:10} | {:16} | {:>12} | {:>16} | {:>17} |"
