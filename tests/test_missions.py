@@ -221,7 +221,7 @@ def test_box_met_head_on_is_passed_with_its_clearance():
     the detour it stops 6.6 m short, in front of the face.)"""
     box = Obstacle("block", "box", position=(5.0, 0.0, 5.0), size=(0.5, 1.5, 3.0))
     goal = [10.0, 0.0, 5.0]
-    P, statuses, extras = closed_loop(
+    P, statuses, extras = odin_loop(
         "odin_nmpc", {"setpoint": {"position": goal}, "follow_targets": False,
                       "obstacles": {"max_obstacles": 1, "clearance": 0.5, "detour": True}},
         [0.0, 0.0, 5.0, 0, 0, 0], 30.0, obstacles=(box,))

@@ -122,6 +122,9 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     main_thread = threading.current_thread() is threading.main_thread()
     if main_thread:
+        # explicit, also for SIGINT: a process started with SIGINT ignored (a background job of a
+        # non-interactive shell) would otherwise never see Ctrl-C or kill -INT
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         signal.signal(signal.SIGTERM, _terminate)
     try:
         return {"run": _run, "sweep": _sweep, "validate": _validate, "list": _list, "view": _view,
