@@ -257,3 +257,63 @@ def test_unwritable_out_is_one_line_naming_out(tmp_path, where):
     assert rc == 2, err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "--out" in lines[0] and str(out.parent) in lines[0], err
+
+
+STUCK_CONTROLLER = '''
+import time
+from pathlib import Path
+
+import numpy as np
+
+from uwsim.controllers import Command, ControllerInfo
+
+
+class Stuck:
+    """Zero wrench until t = 0.5 s, then a call that never returns (it marks when it starts)."""
+
+    def __init__(self, settings):
+        self.marker = Path(settings["marker"])
+
+    def reset(self, context):
+        pass
+
+    def __call__(self, t, eta, nu):
+        if t >= 0.5:
+            self.marker.write_text(str(t))
+            while True:
+                try:
+                    time.sleep(0.05)
+                except Exception:  # a controller that swallows its errors still gets stopped
+                    pass
+        return Command(wrench_b=np.zeros(6)), ControllerInfo(status="ok")
+'''
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_second_signal_stops_a_controller_call_that_never_returns(tmp_path, sig):
+    """A user controller loops for ever at t = 0.5 s: the first signal is only noted (the loop never
+    gets to look), the second raises inside the call; the records hold every step before it."""
+    marker = tmp_path / "stuck-marker"
+    (tmp_path / "stuck.py").write_text(STUCK_CONTROLLER)
+    (tmp_path / "stuck.toml").write_text(f'name = "stuck"\ntype = "stuck:Stuck"\nvehicle = "odin"\n'
+                                         f'[settings]\nmarker = "{marker}"\n')
+    (tmp_path / "s.toml").write_text('name = "s"\nvehicle = "odin"\nduration = 600.0\n[control]\n'
+                                     'controller = "./stuck.toml"\ndt = 0.05\nallocator = "qp"\n')
+    out = tmp_path / "run"
+    proc = start(out, tmp_path / "s.toml")
+    if poll(lambda: marker.exists() or proc.poll() is not None or None) is None or proc.poll() is not None:
+        proc.kill()
+        pytest.fail(f"the controller never got stuck: {proc.communicate()}")
+    proc.send_signal(sig)
+    # resend until it exits: two signals sent at once may arrive as one
+    if poll(lambda: proc.poll() if proc.poll() is not None else proc.send_signal(sig)) is None:
+        proc.kill()
+        pytest.fail(f"still running {TIMEOUT} s after the signals")
+    rc, err = finish(proc)
+    assert rc == 128 + sig, err
+    summary, counts = assert_records(out, "interrupted")
+    assert summary["stopped_by"] == sig.name
+    assert summary["message"] == f"interrupted by {sig.name} inside the controller call at t = 0.500 s"
+    assert summary["signals"][:2] == [{"signal": sig.name, "during": "run"}] * 2
+    assert counts["/uwsim/state"] == 10 + 1  # steps 0.00..0.45 s, and the state it stopped in
+    assert summary["metrics"]["sim_time_s"] == pytest.approx(0.5)

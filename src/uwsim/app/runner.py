@@ -20,7 +20,7 @@ import sys
 import threading
 import time
 import uuid
-from contextlib import nullcontext
+from contextlib import contextmanager, nullcontext
 from dataclasses import asdict, replace
 from pathlib import Path
 
@@ -168,7 +168,7 @@ class Run:
                 if self.navigation is not None:  # --- navigation hook ---
                     self.navigation.step()
                     eta_c, nu_c = self.navigation.controller_input(eta, nu)
-                command, info = self._control(t, eta_c, nu_c)
+                command, info = self._control(t, eta_c, nu_c, stop)
                 self._actuate(command, info)
                 record = self._record(t, eta, nu, command, info, ship_poses)
                 if self.navigation is not None:
@@ -183,6 +183,9 @@ class Run:
         except (_Stopped, KeyboardInterrupt):
             status = "interrupted"
             message = f"interrupted by {stop.first or 'SIGINT'} at t = {sim.time:.3f} s"
+        except StoppedInController as exc:
+            status = "interrupted"
+            message = f"interrupted by {stop.first} inside the controller call at t = {exc.t:.3f} s"
         except SimulationDiverged as exc:
             status, message = "diverged", str(exc)
         except ControllerFailed as exc:
@@ -251,10 +254,11 @@ class Run:
         write_json_atomic(self.out_dir / "summary.json", finite_or_null(summary), indent=2, allow_nan=False,
                           default=_json_default)
 
-    def _control(self, t, eta, nu) -> tuple[Command, ControllerInfo]:
+    def _control(self, t, eta, nu, stop: "_StopSignals") -> tuple[Command, ControllerInfo]:
         t0 = time.perf_counter()
         try:
-            command, info = self.controller(t, eta.copy(), nu.copy())
+            with stop.interruptible(t):
+                command, info = self.controller(t, eta.copy(), nu.copy())
         except Exception as exc:
             raise ControllerFailed(f"controller '{self.scenario.control.controller}' raised at t = {t:.3f} s: "
                                    f"{type(exc).__name__}: {exc}") from exc
@@ -373,7 +377,17 @@ class Run:
 
 
 class _Stopped(Exception):
-    """Raised by the run loop itself when a stop signal was received (never by a handler)."""
+    """Raised by the run loop itself when a stop signal was received."""
+
+
+class StoppedInController(BaseException):
+    """Raised by the signal handler inside a controller call that a stop did not end: a second
+    stop signal during one call. A BaseException, so a controller's ``except Exception`` (or the
+    runner's own wrapping of controller errors) does not swallow it."""
+
+    def __init__(self, t: float):
+        super().__init__(f"stopped inside the controller call at t = {t:.3f} s")
+        self.t = t
 
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -386,8 +400,11 @@ class _StopSignals:
 
     The handler only notes the signal (and the phase of the run it came in); the run loop
     stops at its next look (``check``: each control step, every PHYSICS_CHUNK physics steps).
-    No signal ever raises inside a recorder, the close of the records, the plots or the
-    summary, so these always finish. Only the main thread can own signal handlers: in
+    The one exception is a controller call that does not return (a user controller looping
+    for ever, a stuck solver): a stop signal arriving inside it (``interruptible``) when one
+    has already arrived raises :class:`StoppedInController` there. No signal ever raises
+    inside a recorder, the close of the records, the plots or the summary, so these always
+    finish. Only the main thread can own signal handlers: in
     another thread nothing is installed (and Ctrl-C goes to the main thread).
     """
 
@@ -395,6 +412,7 @@ class _StopSignals:
         self.received: list[dict] = []  # {"signal": "SIGINT", "during": "run" | "close" | "plots" | "summary"}
         self.phase = "run"
         self._previous = {}
+        self._controller_t: float | None = None  # sim time of the controller call in progress
 
     def __enter__(self) -> "_StopSignals":
         if threading.current_thread() is threading.main_thread():
@@ -409,6 +427,18 @@ class _StopSignals:
 
     def _handle(self, signum, frame):
         self.received.append({"signal": signal.Signals(signum).name, "during": self.phase})
+        if self._controller_t is not None and len(self.received) > 1:
+            t, self._controller_t = self._controller_t, None
+            raise StoppedInController(t)
+
+    @contextmanager
+    def interruptible(self, t: float):
+        """A controller call at sim time ``t``: a second stop signal inside it raises there."""
+        self._controller_t = t
+        try:
+            yield
+        finally:
+            self._controller_t = None
 
     @property
     def first(self) -> str | None:
