@@ -317,3 +317,67 @@ def test_second_signal_stops_a_controller_call_that_never_returns(tmp_path, sig)
     assert summary["signals"][:2] == [{"signal": sig.name, "during": "run"}] * 2
     assert counts["/uwsim/state"] == 10 + 1  # steps 0.00..0.45 s, and the state it stopped in
     assert summary["metrics"]["sim_time_s"] == pytest.approx(0.5)
+
+
+def test_full_disk_while_run_mcap_is_written(tmp_path, monkeypatch, capsys):
+    """The MCAP writer fails with ENOSPC after 200 kB: the run ends at that step with one line naming
+    run.mcap and the disk, exit 1; run.rrd is complete, and run.mcap holds every message before."""
+    import errno
+
+    from uwsim.app.cli import main
+    from uwsim.app.recording import McapRecorder
+
+    put, written, accepted = McapRecorder._put, {"bytes": 0}, Counter()
+
+    def put_until_full(self, topic, ns, data):
+        written["bytes"] += len(data)
+        if written["bytes"] > 200_000:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        put(self, topic, ns, data)
+        accepted[topic] += 1
+
+    monkeypatch.setattr(McapRecorder, "_put", put_until_full)
+    out = tmp_path / "run"
+    assert main(["run", "lauv_open_loop", "--out", str(out), "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if "run.mcap" in line]
+    assert len(lines) == 1 and "No space left on device" in lines[0], err
+    monkeypatch.setattr(McapRecorder, "_put", put)  # (the readers below do not write)
+    summary = json.loads((out / "summary.json").read_text())
+    t = summary["metrics"]["sim_time_s"]
+    assert 0 < t < summary["scenario"]["duration"]
+    assert summary["status"] == "error"
+    assert summary["message"] == f"cannot write {out / 'run.mcap'}: No space left on device at t = {t:.3f} s"
+    assert mcap_topics(out / "run.mcap") == accepted  # (the writer under the test's never failed: it closes)
+    assert accepted["/uwsim/state"] >= round(t / 0.05)  # every step before the one that failed
+    from rerun.chunk import RrdReader
+
+    store = RrdReader(str(out / "run.rrd")).store()
+    assert "/world/vehicle" in store.schema().entity_paths()
+    assert summary["plots"]["error"] is None and not (out / ".uwsim.lock").exists()
+
+
+def test_full_disk_for_summary_json_is_one_line_and_exit_1(tmp_path, monkeypatch, capsys):
+    """The records close, then summary.json cannot be written: one line naming it, exit 1, the
+    "running" summary from the start still there and the records whole."""
+    import errno
+
+    from uwsim.app import runner
+    from uwsim.app.cli import main
+
+    write = runner.write_json_atomic
+
+    def full_at_the_end(path, obj, **kwargs):
+        if obj["status"] != "running":
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        write(path, obj, **kwargs)
+
+    monkeypatch.setattr(runner, "write_json_atomic", full_at_the_end)
+    out = tmp_path / "run"
+    assert main(["run", "lauv_open_loop", "--out", str(out), "--duration", "1", "--no-progress"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[1:] == [f"uwsim: error: RecordWriteFailed: cannot write {out / 'summary.json'}: "
+                       "No space left on device"], err
+    assert json.loads((out / "summary.json").read_text())["status"] == "running"
+    assert mcap_topics(out / "run.mcap")["/uwsim/state"] == 21
+    assert not (out / ".uwsim.lock").exists()

@@ -240,6 +240,7 @@ class McapRecorder:
 
         if time_mode not in TIME_MODES:
             raise ValueError(f"time_mode: expected one of {TIME_MODES}, found {time_mode!r}")
+        self.path = Path(path)
         self._foxglove = foxglove
         self._context = foxglove.Context()
         options = MCAPWriteOptions(chunk_size=self.chunk_size, compression=MCAPCompression.Zstd,
@@ -604,6 +605,7 @@ class RerunRecorder:
         import rerun as rr
 
         self.rr = rr
+        self.path = Path(path)
         self.rec = rr.RecordingStream("uwsim", recording_id=recording_id)
         self.rec.save(str(path), default_blueprint=default_blueprint(scene))
         rec = self.rec

@@ -12,6 +12,7 @@ killed outright leaves it so; ``uwsim repair`` then finishes its records).
 
 from __future__ import annotations
 
+import errno
 import math
 import os
 import platform
@@ -138,6 +139,7 @@ class Run:
         stats = {"solve_times": [], "fallbacks": 0, "path_length": 0.0, "energy": 0.0,
                  "time_to_target": None, "controller_statuses": {}}
         status, message = "completed", ""
+        failed = None  # the record file that could not be written
         n_control = max(1, math.ceil(s.duration / s.control.dt - 1e-9))
         wall0 = time.perf_counter()
         bar = None
@@ -146,16 +148,20 @@ class Run:
         self._write_summary(self._summary("running", "", stats, 0.0, None, stop))
         try:
             if s.outputs.mcap:
-                recorders.append(McapRecorder(self.out_dir / "run.mcap", scene, time_mode=s.outputs.time))
+                with _writing(self.out_dir / "run.mcap"):
+                    recorders.append(McapRecorder(self.out_dir / "run.mcap", scene, time_mode=s.outputs.time))
             if s.outputs.rrd:
-                recorders.append(RerunRecorder(self.out_dir / "run.rrd", scene, recording_id=str(uuid.uuid4())))
+                with _writing(self.out_dir / "run.rrd"):
+                    recorders.append(RerunRecorder(self.out_dir / "run.rrd", scene,
+                                                   recording_id=str(uuid.uuid4())))
             self.plant.reset(s.initial.eta, s.initial.nu)
             self.controller.reset(self.context)
             reference_path = getattr(self.controller, "reference_path", None)  # e.g. the plan controller's
             if reference_path is not None:
                 t_ref, eta_ref = reference_path()
                 for rec in recorders:
-                    log_reference_path(rec, t_ref, eta_ref)
+                    with _writing(rec.path):
+                        log_reference_path(rec, t_ref, eta_ref)
             if self.navigation is not None:
                 self.navigation.start()
             bar = _progress_bar(s.duration, self.progress)
@@ -173,8 +179,7 @@ class Run:
                 record = self._record(t, eta, nu, command, info, ship_poses)
                 if self.navigation is not None:
                     record.navigation = self.navigation.last
-                for rec in recorders:
-                    rec.log(record)
+                _log(recorders, record)
                 history.add((t, eta, nu, sim.applied_wrench))
                 self._account(stats, info, eta, nu, t)
                 self._advance(s.substeps, stop, lambda: holds.at("physics", k))
@@ -186,6 +191,8 @@ class Run:
         except StoppedInController as exc:
             status = "interrupted"
             message = f"interrupted by {stop.first} inside the controller call at t = {exc.t:.3f} s"
+        except RecordWriteFailed as exc:  # e.g. a full disk: close the other records, keep what was written
+            status, message, failed = "error", f"{exc} at t = {sim.time:.3f} s", exc.path
         except SimulationDiverged as exc:
             status, message = "diverged", str(exc)
         except ControllerFailed as exc:
@@ -200,13 +207,19 @@ class Run:
                 bar.close()
             holds.at("close")
             try:
-                final = self._final_record(recorders, history, status, info, command)
+                final = self._final_record([rec for rec in recorders if rec.path != failed], history, status,
+                                           info, command)
             except Exception as exc:  # the records up to here still get closed below
                 final = None
                 if status == "completed":
                     status, message = "error", f"logging the final state failed: {type(exc).__name__}: {exc}"
             for rec in recorders:
-                rec.close()
+                try:
+                    with _writing(rec.path):
+                        rec.close()
+                except RecordWriteFailed as exc:
+                    if status == "completed":
+                        status, message = "error", str(exc)
         wall = time.perf_counter() - wall0
         stop.phase = "plots"
         holds.at("plots")
@@ -251,8 +264,15 @@ class Run:
         return {"written": [p.name for p in written], "error": None}
 
     def _write_summary(self, summary: dict) -> None:
-        write_json_atomic(self.out_dir / "summary.json", finite_or_null(summary), indent=2, allow_nan=False,
-                          default=_json_default)
+        """summary.json, whole or not at all; a full disk is RecordWriteFailed naming it (a run that
+        failed, exit 1), any other OSError goes up as it is (an unwritable folder: bad input)."""
+        path = self.out_dir / "summary.json"
+        try:
+            write_json_atomic(path, finite_or_null(summary), indent=2, allow_nan=False, default=_json_default)
+        except OSError as exc:
+            if exc.errno == errno.ENOSPC:
+                raise RecordWriteFailed(path, os.strerror(exc.errno)) from exc
+            raise
 
     def _control(self, t, eta, nu, stop: "_StopSignals") -> tuple[Command, ControllerInfo]:
         t0 = time.perf_counter()
@@ -315,8 +335,7 @@ class Run:
         if status == "diverged" or not (np.all(np.isfinite(eta)) and np.all(np.isfinite(nu))):
             return None
         record = self._record(sim.time, eta, nu, command, info, self.plant.place_ships(sim.time))
-        for rec in recorders:
-            rec.log(record)
+        _log(recorders, record)
         history.add((sim.time, eta, nu, sim.applied_wrench))
         return record
 
@@ -374,6 +393,48 @@ class Run:
             "metrics": metrics,
             **({"navigation_nees": self.navigation.nees_series()} if self.navigation is not None else {}),
         }
+
+
+class RecordWriteFailed(UwsimError):
+    """A record file could not be written (a full disk, an I/O error); ``path`` names it."""
+
+    def __init__(self, path: Path, reason: str):
+        super().__init__(f"cannot write {path}: {reason}")
+        self.path = Path(path)
+
+
+def _write_reason(exc: Exception, free_bytes: int) -> str:
+    """Why a write failed: the system's words for an OSError (``No space left on device``), else the
+    writer's own message (the MCAP and Rerun writers raise RuntimeError, the MCAP one without the
+    OS error: "attempted another write after a write method failed"), then whether the disk is
+    full (``free_bytes``: what the file system has left for this user)."""
+    if isinstance(exc, OSError) and exc.errno is not None:
+        return os.strerror(exc.errno)
+    return str(exc) + ("; no space left on device" if free_bytes == 0 else "")
+
+
+@contextmanager
+def _writing(path: Path):
+    """Writing the record file ``path``: any failure of the writer becomes RecordWriteFailed naming it."""
+    try:
+        yield
+    except (OSError, RuntimeError) as exc:
+        raise RecordWriteFailed(path, _write_reason(exc, _free_bytes(Path(path).parent))) from exc
+
+
+def _free_bytes(folder: Path) -> int | None:
+    """Bytes an ordinary user may still write on ``folder``'s file system (None: cannot tell)."""
+    try:
+        st = os.statvfs(folder)
+    except OSError:
+        return None
+    return st.f_bavail * st.f_frsize
+
+
+def _log(recorders, record: StepRecord) -> None:
+    for rec in recorders:
+        with _writing(rec.path):
+            rec.log(record)
 
 
 class _Stopped(Exception):
