@@ -167,6 +167,9 @@ class Run:
             bar = _progress_bar(s.duration, self.progress)
             for k in range(n_control):
                 stop.check()
+                if s.end_on_mission_complete and self.mission.progress.completed:
+                    message = f"mission complete at t = {self.mission.progress.times_s[-1]:.3f} s"
+                    break
                 t = sim.time
                 ship_poses = self.plant.place_ships(t)
                 eta, nu = sim.eta, sim.nu

@@ -304,6 +304,7 @@ class Scenario:
     duration: PositiveFloat
     description: str = ""
     seed: Annotated[int, NonNegative()] = 0
+    end_on_mission_complete: bool = False  # end the run at the control step after the last waypoint is reached
     physics: PhysicsSpec = PhysicsSpec()
     control: ControlSpec = ControlSpec()
     initial: InitialState = InitialState()
