@@ -381,3 +381,16 @@ def test_full_disk_for_summary_json_is_one_line_and_exit_1(tmp_path, monkeypatch
     assert json.loads((out / "summary.json").read_text())["status"] == "running"
     assert mcap_topics(out / "run.mcap")["/uwsim/state"] == 21
     assert not (out / ".uwsim.lock").exists()
+
+
+def test_write_failure_reasons():
+    """The reason a run gives for a record it could not write: the system's words for an OSError;
+    the writer's own message otherwise, naming the full disk when no bytes are left."""
+    import errno
+
+    from uwsim.app.runner import _write_reason
+
+    assert _write_reason(OSError(errno.ENOSPC, "x"), 10) == "No space left on device"
+    assert _write_reason(RuntimeError("write failed"), 0) == "write failed; no space left on device"
+    assert _write_reason(RuntimeError("write failed"), 4096) == "write failed"
+    assert _write_reason(RuntimeError("write failed"), None) == "write failed"
