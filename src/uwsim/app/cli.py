@@ -5,7 +5,8 @@ Exit codes, one per outcome:
 - 0: success (``run``: status ``completed``, even if a signal came after the
   simulation ended: the records were still finished; ``repair``: records repaired
   or nothing to repair);
-- 1: a run that failed (status ``diverged``, ``controller_error`` or ``error``);
+- 1: a run that failed (status ``diverged``, ``controller_error`` or ``error``,
+  a record file or ``summary.json`` that could not be written, e.g. a full disk);
 - 2: bad input: a scenario, an argument, an ``--out`` that exists and is not
   empty, is claimed by another run (of two runs started into one folder, one
   gets it), holds a killed run, or cannot be written;
@@ -13,7 +14,8 @@ Exit codes, one per outcome:
 - 143: a run stopped by SIGTERM, status ``interrupted`` (``stopped_by``: ``SIGTERM``).
 
 Either signal stops the run at its next control step (or within 1000 physics
-steps); every further signal is noted in ``summary.json`` and never cuts the
+steps); a second one inside a controller call that has not returned stops it
+there; every further signal is noted in ``summary.json`` and never cuts the
 close of the records, the plots or the summary short.
 """
 

@@ -3,9 +3,10 @@
     state -> controller(t, eta, nu) -> command -> Simulator.step -> recorders
 
 Whatever stops the run (the end, Ctrl-C or SIGTERM, a divergence, a controller
-error), the records written so far are closed properly, the plots drawn and
-``summary.json`` says what happened. Signals are only noted while the records
-close, the plots are drawn and the summary is written, so these always finish.
+error, a record file that cannot be written), the records written so far are
+closed properly, the plots drawn and ``summary.json`` says what happened. Signals
+are only noted while the records close, the plots are drawn and the summary is
+written, so these always finish.
 ``summary.json`` says ``"running"`` from the start of a run to its end (a run
 killed outright leaves it so; ``uwsim repair`` then finishes its records).
 """
@@ -155,7 +156,8 @@ class Run:
                     recorders.append(RerunRecorder(self.out_dir / "run.rrd", scene,
                                                    recording_id=str(uuid.uuid4())))
             self.plant.reset(s.initial.eta, s.initial.nu)
-            self.controller.reset(self.context)
+            with stop.interruptible(0.0):  # a reset that never returns is stopped like a call
+                self.controller.reset(self.context)
             reference_path = getattr(self.controller, "reference_path", None)  # e.g. the plan controller's
             if reference_path is not None:
                 t_ref, eta_ref = reference_path()
