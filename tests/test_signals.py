@@ -269,34 +269,40 @@ from uwsim.controllers import Command, ControllerInfo
 
 
 class Stuck:
-    """Zero wrench until t = 0.5 s, then a call that never returns (it marks when it starts)."""
+    """Zero wrench until t = settings["t"], then a call that never returns (marking when it starts);
+    with t < 0, ``reset`` never returns."""
 
     def __init__(self, settings):
-        self.marker = Path(settings["marker"])
+        self.marker, self.t = Path(settings["marker"]), settings["t"]
 
     def reset(self, context):
-        pass
+        if self.t < 0:
+            self.hang()
 
     def __call__(self, t, eta, nu):
-        if t >= 0.5:
-            self.marker.write_text(str(t))
-            while True:
-                try:
-                    time.sleep(0.05)
-                except Exception:  # a controller that swallows its errors still gets stopped
-                    pass
+        if t >= self.t:
+            self.hang()
         return Command(wrench_b=np.zeros(6)), ControllerInfo(status="ok")
+
+    def hang(self):
+        self.marker.write_text("stuck")
+        while True:
+            try:
+                time.sleep(0.05)
+            except Exception:  # a controller that swallows its errors still gets stopped
+                pass
 '''
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_second_signal_stops_a_controller_call_that_never_returns(tmp_path, sig):
-    """A user controller loops for ever at t = 0.5 s: the first signal is only noted (the loop never
-    gets to look), the second raises inside the call; the records hold every step before it."""
+@pytest.mark.parametrize("sig, stuck_at", [(signal.SIGINT, 0.5), (signal.SIGTERM, 0.5), (signal.SIGINT, -1.0)])
+def test_second_signal_stops_a_controller_call_that_never_returns(tmp_path, sig, stuck_at):
+    """A user controller loops for ever at t = 0.5 s (or in its reset): the first signal is only noted
+    (the loop never gets to look), the second raises inside the call; the records hold every step
+    before it."""
     marker = tmp_path / "stuck-marker"
     (tmp_path / "stuck.py").write_text(STUCK_CONTROLLER)
     (tmp_path / "stuck.toml").write_text(f'name = "stuck"\ntype = "stuck:Stuck"\nvehicle = "odin"\n'
-                                         f'[settings]\nmarker = "{marker}"\n')
+                                         f'[settings]\nmarker = "{marker}"\nt = {stuck_at}\n')
     (tmp_path / "s.toml").write_text('name = "s"\nvehicle = "odin"\nduration = 600.0\n[control]\n'
                                      'controller = "./stuck.toml"\ndt = 0.05\nallocator = "qp"\n')
     out = tmp_path / "run"
@@ -313,10 +319,11 @@ def test_second_signal_stops_a_controller_call_that_never_returns(tmp_path, sig)
     assert rc == 128 + sig, err
     summary, counts = assert_records(out, "interrupted")
     assert summary["stopped_by"] == sig.name
-    assert summary["message"] == f"interrupted by {sig.name} inside the controller call at t = 0.500 s"
+    t = max(stuck_at, 0.0)
+    assert summary["message"] == f"interrupted by {sig.name} inside the controller call at t = {t:.3f} s"
     assert summary["signals"][:2] == [{"signal": sig.name, "during": "run"}] * 2
-    assert counts["/uwsim/state"] == 10 + 1  # steps 0.00..0.45 s, and the state it stopped in
-    assert summary["metrics"]["sim_time_s"] == pytest.approx(0.5)
+    assert counts["/uwsim/state"] == round(t / 0.05) + 1  # steps 0.00..0.45 s, and the state it stopped in
+    assert summary["metrics"]["sim_time_s"] == pytest.approx(t)
 
 
 def test_full_disk_while_run_mcap_is_written(tmp_path, monkeypatch, capsys):
