@@ -401,3 +401,25 @@ def test_write_failure_reasons():
     assert _write_reason(RuntimeError("write failed"), 0) == "write failed; no space left on device"
     assert _write_reason(RuntimeError("write failed"), 4096) == "write failed"
     assert _write_reason(RuntimeError("write failed"), None) == "write failed"
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs Linux's /dev/full")
+def test_real_mcap_writer_on_a_full_device_stops_the_run(tmp_path):
+    """foxglove's own MCAP writer onto /dev/full (every write fails with ENOSPC; no root, no small file
+    system): it only logs the failure, the recorder turns that into the run's end, naming run.mcap."""
+    from rerun.chunk import RrdReader
+
+    from uwsim.app.runfolder import RunFolder
+    from uwsim.app.runner import run_scenario
+    from uwsim.app.scenario import load_scenario
+
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "run.mcap").symlink_to("/dev/full")
+    s = load_scenario("lauv_open_loop").with_changes(duration=60.0)
+    summary = run_scenario(s, out, progress=False, folder=RunFolder(out, created=False))
+    t = summary["metrics"]["sim_time_s"]
+    assert summary["status"] == "error" and t < 60.0
+    assert summary["message"] == f"cannot write {out / 'run.mcap'}: No space left on device at t = {t:.3f} s"
+    assert "/world/vehicle" in RrdReader(str(out / "run.rrd")).store().schema().entity_paths()
+    assert json.loads((out / "summary.json").read_text())["status"] == "error"

@@ -20,7 +20,10 @@ under ``plots/``; the blueprint is :func:`default_blueprint`.
 from __future__ import annotations
 
 import json
+import logging
 import math
+import os
+import re
 import time
 from array import array
 from dataclasses import dataclass, field
@@ -241,6 +244,8 @@ class McapRecorder:
         if time_mode not in TIME_MODES:
             raise ValueError(f"time_mode: expected one of {TIME_MODES}, found {time_mode!r}")
         self.path = Path(path)
+        self._write_errors = WriterErrors()
+        logging.getLogger("foxglove").addHandler(self._write_errors)
         self._foxglove = foxglove
         self._context = foxglove.Context()
         options = MCAPWriteOptions(chunk_size=self.chunk_size, compression=MCAPCompression.Zstd,
@@ -270,7 +275,10 @@ class McapRecorder:
         return {"sec": sec, "nsec": nsec}
 
     def _put(self, topic: str, ns: int, data: str) -> None:
+        """One message; raises OSError once the writer has failed (it only logs its failures)."""
         self._channels[topic].log(data.encode(), log_time=ns)
+        if self._write_errors.first is not None:
+            raise writer_error(self._write_errors.first)
         self.counts[topic] += 1
 
     def _write(self, topic: str, t: float, msg: dict) -> None:
@@ -407,7 +415,32 @@ class McapRecorder:
             if self._trail_seen > self._trail_published:  # the end of the trail
                 self._publish_trail(self._last_t)
         finally:
+            logging.getLogger("foxglove").removeHandler(self._write_errors)
             self._writer.close()
+
+
+class WriterErrors(logging.Handler):
+    """The first write failure foxglove's MCAP writer reports. It does not raise when a write fails
+    (a full disk): it logs ``error logging message: McapError(Io(Os { code: 28, ... }))`` for that
+    message and every later one, and raises only at its close. Watches the ``foxglove`` logger,
+    which is the process's: a failure is seen by every MCAP recorder open at that moment."""
+
+    def __init__(self):
+        super().__init__(logging.WARNING)
+        self.first: str | None = None
+
+    def emit(self, record: logging.LogRecord) -> None:
+        message = record.getMessage()
+        if self.first is None and message.startswith("error logging message"):
+            self.first = message
+
+
+def writer_error(message: str) -> OSError:
+    """The OSError a logged writer failure stands for: with its OS error code when it names one."""
+    code = re.search(r"\bcode: (\d+)", message)
+    if code is None:
+        return OSError(message)
+    return OSError(int(code.group(1)), os.strerror(int(code.group(1))))
 
 
 def _floats(a) -> list:
