@@ -244,14 +244,14 @@ class McapRecorder:
         if time_mode not in TIME_MODES:
             raise ValueError(f"time_mode: expected one of {TIME_MODES}, found {time_mode!r}")
         self.path = Path(path)
-        self._write_errors = WriterErrors()
-        logging.getLogger("foxglove").addHandler(self._write_errors)
         self._foxglove = foxglove
         self._context = foxglove.Context()
         options = MCAPWriteOptions(chunk_size=self.chunk_size, compression=MCAPCompression.Zstd,
                                    compression_threads=0)
         self._writer = foxglove.open_mcap(Path(path), allow_overwrite=True, context=self._context,
                                           writer_options=options)
+        self._write_errors = WriterErrors()  # from here on; close() takes it off
+        logging.getLogger("foxglove").addHandler(self._write_errors)
         self._origin_ns = time.time_ns() if time_mode == "wall" else 0
         self._channels, self.counts = {}, {}
         for topic, name in TOPICS.items():
