@@ -257,3 +257,169 @@ def test_unwritable_out_is_one_line_naming_out(tmp_path, where):
     assert rc == 2, err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "--out" in lines[0] and str(out.parent) in lines[0], err
+
+
+STUCK_CONTROLLER = '''
+import time
+from pathlib import Path
+
+import numpy as np
+
+from uwsim.controllers import Command, ControllerInfo
+
+
+class Stuck:
+    """Zero wrench until t = settings["t"], then a call that never returns (marking when it starts);
+    with t < 0, ``reset`` never returns."""
+
+    def __init__(self, settings):
+        self.marker, self.t = Path(settings["marker"]), settings["t"]
+
+    def reset(self, context):
+        if self.t < 0:
+            self.hang()
+
+    def __call__(self, t, eta, nu):
+        if t >= self.t:
+            self.hang()
+        return Command(wrench_b=np.zeros(6)), ControllerInfo(status="ok")
+
+    def hang(self):
+        self.marker.write_text("stuck")
+        while True:
+            try:
+                time.sleep(0.05)
+            except Exception:  # a controller that swallows its errors still gets stopped
+                pass
+'''
+
+
+@pytest.mark.parametrize("sig, stuck_at", [(signal.SIGINT, 0.5), (signal.SIGTERM, 0.5), (signal.SIGINT, -1.0)])
+def test_second_signal_stops_a_controller_call_that_never_returns(tmp_path, sig, stuck_at):
+    """A user controller loops for ever at t = 0.5 s (or in its reset): the first signal is only noted
+    (the loop never gets to look), the second raises inside the call; the records hold every step
+    before it."""
+    marker = tmp_path / "stuck-marker"
+    (tmp_path / "stuck.py").write_text(STUCK_CONTROLLER)
+    (tmp_path / "stuck.toml").write_text(f'name = "stuck"\ntype = "stuck:Stuck"\nvehicle = "odin"\n'
+                                         f'[settings]\nmarker = "{marker}"\nt = {stuck_at}\n')
+    (tmp_path / "s.toml").write_text('name = "s"\nvehicle = "odin"\nduration = 600.0\n[control]\n'
+                                     'controller = "./stuck.toml"\ndt = 0.05\nallocator = "qp"\n')
+    out = tmp_path / "run"
+    proc = start(out, tmp_path / "s.toml")
+    if poll(lambda: marker.exists() or proc.poll() is not None or None) is None or proc.poll() is not None:
+        proc.kill()
+        pytest.fail(f"the controller never got stuck: {proc.communicate()}")
+    proc.send_signal(sig)
+    # resend until it exits: two signals sent at once may arrive as one
+    if poll(lambda: proc.poll() if proc.poll() is not None else proc.send_signal(sig)) is None:
+        proc.kill()
+        pytest.fail(f"still running {TIMEOUT} s after the signals")
+    rc, err = finish(proc)
+    assert rc == 128 + sig, err
+    summary, counts = assert_records(out, "interrupted")
+    assert summary["stopped_by"] == sig.name
+    t = max(stuck_at, 0.0)
+    assert summary["message"] == f"interrupted by {sig.name} inside the controller call at t = {t:.3f} s"
+    assert summary["signals"][:2] == [{"signal": sig.name, "during": "run"}] * 2
+    assert counts["/uwsim/state"] == round(t / 0.05) + 1  # steps 0.00..0.45 s, and the state it stopped in
+    assert summary["metrics"]["sim_time_s"] == pytest.approx(t)
+
+
+def test_full_disk_while_run_mcap_is_written(tmp_path, monkeypatch, capsys):
+    """The MCAP writer fails with ENOSPC after 200 kB: the run ends at that step with one line naming
+    run.mcap and the disk, exit 1; run.rrd is complete, and run.mcap holds every message before."""
+    import errno
+
+    from uwsim.app.cli import main
+    from uwsim.app.recording import McapRecorder
+
+    put, written, accepted = McapRecorder._put, {"bytes": 0}, Counter()
+
+    def put_until_full(self, topic, ns, data):
+        written["bytes"] += len(data)
+        if written["bytes"] > 200_000:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        put(self, topic, ns, data)
+        accepted[topic] += 1
+
+    monkeypatch.setattr(McapRecorder, "_put", put_until_full)
+    out = tmp_path / "run"
+    assert main(["run", "lauv_open_loop", "--out", str(out), "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if "run.mcap" in line]
+    assert len(lines) == 1 and "No space left on device" in lines[0], err
+    monkeypatch.setattr(McapRecorder, "_put", put)  # (the readers below do not write)
+    summary = json.loads((out / "summary.json").read_text())
+    t = summary["metrics"]["sim_time_s"]
+    assert 0 < t < summary["scenario"]["duration"]
+    assert summary["status"] == "error"
+    assert summary["message"] == f"cannot write {out / 'run.mcap'}: No space left on device at t = {t:.3f} s"
+    assert mcap_topics(out / "run.mcap") == accepted  # (the writer under the test's never failed: it closes)
+    assert accepted["/uwsim/state"] >= round(t / 0.05)  # every step before the one that failed
+    from rerun.chunk import RrdReader
+
+    store = RrdReader(str(out / "run.rrd")).store()
+    assert "/world/vehicle" in store.schema().entity_paths()
+    assert summary["plots"]["error"] is None and not (out / ".uwsim.lock").exists()
+
+
+def test_full_disk_for_summary_json_is_one_line_and_exit_1(tmp_path, monkeypatch, capsys):
+    """The records close, then summary.json cannot be written: one line naming it, exit 1, the
+    "running" summary from the start still there and the records whole."""
+    import errno
+
+    from uwsim.app import runner
+    from uwsim.app.cli import main
+
+    write = runner.write_json_atomic
+
+    def full_at_the_end(path, obj, **kwargs):
+        if obj["status"] != "running":
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        write(path, obj, **kwargs)
+
+    monkeypatch.setattr(runner, "write_json_atomic", full_at_the_end)
+    out = tmp_path / "run"
+    assert main(["run", "lauv_open_loop", "--out", str(out), "--duration", "1", "--no-progress"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[1:] == [f"uwsim: error: RecordWriteFailed: cannot write {out / 'summary.json'}: "
+                       "No space left on device"], err
+    assert json.loads((out / "summary.json").read_text())["status"] == "running"
+    assert mcap_topics(out / "run.mcap")["/uwsim/state"] == 21
+    assert not (out / ".uwsim.lock").exists()
+
+
+def test_write_failure_reasons():
+    """The reason a run gives for a record it could not write: the system's words for an OSError;
+    the writer's own message otherwise, naming the full disk when no bytes are left."""
+    import errno
+
+    from uwsim.app.runner import _write_reason
+
+    assert _write_reason(OSError(errno.ENOSPC, "x"), 10) == "No space left on device"
+    assert _write_reason(RuntimeError("write failed"), 0) == "write failed; no space left on device"
+    assert _write_reason(RuntimeError("write failed"), 4096) == "write failed"
+    assert _write_reason(RuntimeError("write failed"), None) == "write failed"
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs Linux's /dev/full")
+def test_real_mcap_writer_on_a_full_device_stops_the_run(tmp_path):
+    """foxglove's own MCAP writer onto /dev/full (every write fails with ENOSPC; no root, no small file
+    system): it only logs the failure, the recorder turns that into the run's end, naming run.mcap."""
+    from rerun.chunk import RrdReader
+
+    from uwsim.app.runfolder import RunFolder
+    from uwsim.app.runner import run_scenario
+    from uwsim.app.scenario import load_scenario
+
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "run.mcap").symlink_to("/dev/full")
+    s = load_scenario("lauv_open_loop").with_changes(duration=60.0)
+    summary = run_scenario(s, out, progress=False, folder=RunFolder(out, created=False))
+    t = summary["metrics"]["sim_time_s"]
+    assert summary["status"] == "error" and t < 60.0
+    assert summary["message"] == f"cannot write {out / 'run.mcap'}: No space left on device at t = {t:.3f} s"
+    assert "/world/vehicle" in RrdReader(str(out / "run.rrd")).store().schema().entity_paths()
+    assert json.loads((out / "summary.json").read_text())["status"] == "error"

@@ -3,15 +3,17 @@
     state -> controller(t, eta, nu) -> command -> Simulator.step -> recorders
 
 Whatever stops the run (the end, Ctrl-C or SIGTERM, a divergence, a controller
-error), the records written so far are closed properly, the plots drawn and
-``summary.json`` says what happened. Signals are only noted while the records
-close, the plots are drawn and the summary is written, so these always finish.
+error, a record file that cannot be written), the records written so far are
+closed properly, the plots drawn and ``summary.json`` says what happened. Signals
+are only noted while the records close, the plots are drawn and the summary is
+written, so these always finish.
 ``summary.json`` says ``"running"`` from the start of a run to its end (a run
 killed outright leaves it so; ``uwsim repair`` then finishes its records).
 """
 
 from __future__ import annotations
 
+import errno
 import math
 import os
 import platform
@@ -20,7 +22,7 @@ import sys
 import threading
 import time
 import uuid
-from contextlib import nullcontext
+from contextlib import contextmanager, nullcontext
 from dataclasses import asdict, replace
 from pathlib import Path
 
@@ -138,6 +140,7 @@ class Run:
         stats = {"solve_times": [], "fallbacks": 0, "path_length": 0.0, "energy": 0.0,
                  "time_to_target": None, "controller_statuses": {}}
         status, message = "completed", ""
+        failed = None  # the record file that could not be written
         n_control = max(1, math.ceil(s.duration / s.control.dt - 1e-9))
         wall0 = time.perf_counter()
         bar = None
@@ -146,21 +149,29 @@ class Run:
         self._write_summary(self._summary("running", "", stats, 0.0, None, stop))
         try:
             if s.outputs.mcap:
-                recorders.append(McapRecorder(self.out_dir / "run.mcap", scene, time_mode=s.outputs.time))
+                with _writing(self.out_dir / "run.mcap"):
+                    recorders.append(McapRecorder(self.out_dir / "run.mcap", scene, time_mode=s.outputs.time))
             if s.outputs.rrd:
-                recorders.append(RerunRecorder(self.out_dir / "run.rrd", scene, recording_id=str(uuid.uuid4())))
+                with _writing(self.out_dir / "run.rrd"):
+                    recorders.append(RerunRecorder(self.out_dir / "run.rrd", scene,
+                                                   recording_id=str(uuid.uuid4())))
             self.plant.reset(s.initial.eta, s.initial.nu)
-            self.controller.reset(self.context)
+            with stop.interruptible(0.0):  # a reset that never returns is stopped like a call
+                self.controller.reset(self.context)
             reference_path = getattr(self.controller, "reference_path", None)  # e.g. the plan controller's
             if reference_path is not None:
                 t_ref, eta_ref = reference_path()
                 for rec in recorders:
-                    log_reference_path(rec, t_ref, eta_ref)
+                    with _writing(rec.path):
+                        log_reference_path(rec, t_ref, eta_ref)
             if self.navigation is not None:
                 self.navigation.start()
             bar = _progress_bar(s.duration, self.progress)
             for k in range(n_control):
                 stop.check()
+                if s.end_on_mission_complete and self.mission.progress.completed:
+                    message = f"mission complete at t = {self.mission.progress.times_s[-1]:.3f} s"
+                    break
                 t = sim.time
                 ship_poses = self.plant.place_ships(t)
                 eta, nu = sim.eta, sim.nu
@@ -168,13 +179,12 @@ class Run:
                 if self.navigation is not None:  # --- navigation hook ---
                     self.navigation.step()
                     eta_c, nu_c = self.navigation.controller_input(eta, nu)
-                command, info = self._control(t, eta_c, nu_c)
+                command, info = self._control(t, eta_c, nu_c, stop)
                 self._actuate(command, info)
                 record = self._record(t, eta, nu, command, info, ship_poses)
                 if self.navigation is not None:
                     record.navigation = self.navigation.last
-                for rec in recorders:
-                    rec.log(record)
+                _log(recorders, record)
                 history.add((t, eta, nu, sim.applied_wrench))
                 self._account(stats, info, eta, nu, t)
                 self._advance(s.substeps, stop, lambda: holds.at("physics", k))
@@ -183,6 +193,11 @@ class Run:
         except (_Stopped, KeyboardInterrupt):
             status = "interrupted"
             message = f"interrupted by {stop.first or 'SIGINT'} at t = {sim.time:.3f} s"
+        except StoppedInController as exc:
+            status = "interrupted"
+            message = f"interrupted by {stop.first} inside the controller call at t = {exc.t:.3f} s"
+        except RecordWriteFailed as exc:  # e.g. a full disk: close the other records, keep what was written
+            status, message, failed = "error", f"{exc} at t = {sim.time:.3f} s", exc.path
         except SimulationDiverged as exc:
             status, message = "diverged", str(exc)
         except ControllerFailed as exc:
@@ -197,13 +212,19 @@ class Run:
                 bar.close()
             holds.at("close")
             try:
-                final = self._final_record(recorders, history, status, info, command)
+                final = self._final_record([rec for rec in recorders if rec.path != failed], history, status,
+                                           info, command)
             except Exception as exc:  # the records up to here still get closed below
                 final = None
                 if status == "completed":
                     status, message = "error", f"logging the final state failed: {type(exc).__name__}: {exc}"
             for rec in recorders:
-                rec.close()
+                try:
+                    with _writing(rec.path):
+                        rec.close()
+                except RecordWriteFailed as exc:
+                    if status == "completed":
+                        status, message = "error", str(exc)
         wall = time.perf_counter() - wall0
         stop.phase = "plots"
         holds.at("plots")
@@ -248,13 +269,21 @@ class Run:
         return {"written": [p.name for p in written], "error": None}
 
     def _write_summary(self, summary: dict) -> None:
-        write_json_atomic(self.out_dir / "summary.json", finite_or_null(summary), indent=2, allow_nan=False,
-                          default=_json_default)
+        """summary.json, whole or not at all; a full disk is RecordWriteFailed naming it (a run that
+        failed, exit 1), any other OSError goes up as it is (an unwritable folder: bad input)."""
+        path = self.out_dir / "summary.json"
+        try:
+            write_json_atomic(path, finite_or_null(summary), indent=2, allow_nan=False, default=_json_default)
+        except OSError as exc:
+            if exc.errno == errno.ENOSPC:
+                raise RecordWriteFailed(path, os.strerror(exc.errno)) from exc
+            raise
 
-    def _control(self, t, eta, nu) -> tuple[Command, ControllerInfo]:
+    def _control(self, t, eta, nu, stop: "_StopSignals") -> tuple[Command, ControllerInfo]:
         t0 = time.perf_counter()
         try:
-            command, info = self.controller(t, eta.copy(), nu.copy())
+            with stop.interruptible(t):
+                command, info = self.controller(t, eta.copy(), nu.copy())
         except Exception as exc:
             raise ControllerFailed(f"controller '{self.scenario.control.controller}' raised at t = {t:.3f} s: "
                                    f"{type(exc).__name__}: {exc}") from exc
@@ -311,8 +340,7 @@ class Run:
         if status == "diverged" or not (np.all(np.isfinite(eta)) and np.all(np.isfinite(nu))):
             return None
         record = self._record(sim.time, eta, nu, command, info, self.plant.place_ships(sim.time))
-        for rec in recorders:
-            rec.log(record)
+        _log(recorders, record)
         history.add((sim.time, eta, nu, sim.applied_wrench))
         return record
 
@@ -372,8 +400,60 @@ class Run:
         }
 
 
+class RecordWriteFailed(UwsimError):
+    """A record file could not be written (a full disk, an I/O error); ``path`` names it."""
+
+    def __init__(self, path: Path, reason: str):
+        super().__init__(f"cannot write {path}: {reason}")
+        self.path = Path(path)
+
+
+def _write_reason(exc: Exception, free_bytes: int) -> str:
+    """Why a write failed: the system's words for an OSError (``No space left on device``), else the
+    writer's own message (the MCAP and Rerun writers raise RuntimeError, the MCAP one without the
+    OS error: "attempted another write after a write method failed"), then whether the disk is
+    full (``free_bytes``: what the file system has left for this user)."""
+    if isinstance(exc, OSError) and exc.errno is not None:
+        return os.strerror(exc.errno)
+    return str(exc) + ("; no space left on device" if free_bytes == 0 else "")
+
+
+@contextmanager
+def _writing(path: Path):
+    """Writing the record file ``path``: any failure of the writer becomes RecordWriteFailed naming it."""
+    try:
+        yield
+    except (OSError, RuntimeError) as exc:
+        raise RecordWriteFailed(path, _write_reason(exc, _free_bytes(Path(path).parent))) from exc
+
+
+def _free_bytes(folder: Path) -> int | None:
+    """Bytes an ordinary user may still write on ``folder``'s file system (None: cannot tell)."""
+    try:
+        st = os.statvfs(folder)
+    except OSError:
+        return None
+    return st.f_bavail * st.f_frsize
+
+
+def _log(recorders, record: StepRecord) -> None:
+    for rec in recorders:
+        with _writing(rec.path):
+            rec.log(record)
+
+
 class _Stopped(Exception):
-    """Raised by the run loop itself when a stop signal was received (never by a handler)."""
+    """Raised by the run loop itself when a stop signal was received."""
+
+
+class StoppedInController(BaseException):
+    """Raised by the signal handler inside a controller call that a stop did not end: a second
+    stop signal during one call. A BaseException, so a controller's ``except Exception`` (or the
+    runner's own wrapping of controller errors) does not swallow it."""
+
+    def __init__(self, t: float):
+        super().__init__(f"stopped inside the controller call at t = {t:.3f} s")
+        self.t = t
 
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -386,8 +466,11 @@ class _StopSignals:
 
     The handler only notes the signal (and the phase of the run it came in); the run loop
     stops at its next look (``check``: each control step, every PHYSICS_CHUNK physics steps).
-    No signal ever raises inside a recorder, the close of the records, the plots or the
-    summary, so these always finish. Only the main thread can own signal handlers: in
+    The one exception is a controller call that does not return (a user controller looping
+    for ever, a stuck solver): a stop signal arriving inside it (``interruptible``) when one
+    has already arrived raises :class:`StoppedInController` there. No signal ever raises
+    inside a recorder, the close of the records, the plots or the summary, so these always
+    finish. Only the main thread can own signal handlers: in
     another thread nothing is installed (and Ctrl-C goes to the main thread).
     """
 
@@ -395,6 +478,7 @@ class _StopSignals:
         self.received: list[dict] = []  # {"signal": "SIGINT", "during": "run" | "close" | "plots" | "summary"}
         self.phase = "run"
         self._previous = {}
+        self._controller_t: float | None = None  # sim time of the controller call in progress
 
     def __enter__(self) -> "_StopSignals":
         if threading.current_thread() is threading.main_thread():
@@ -409,6 +493,18 @@ class _StopSignals:
 
     def _handle(self, signum, frame):
         self.received.append({"signal": signal.Signals(signum).name, "during": self.phase})
+        if self._controller_t is not None and len(self.received) > 1:
+            t, self._controller_t = self._controller_t, None
+            raise StoppedInController(t)
+
+    @contextmanager
+    def interruptible(self, t: float):
+        """A controller call at sim time ``t``: a second stop signal inside it raises there."""
+        self._controller_t = t
+        try:
+            yield
+        finally:
+            self._controller_t = None
 
     @property
     def first(self) -> str | None:
