@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import math
+import operator
 import time
 from array import array
 from dataclasses import dataclass, field
@@ -233,6 +234,8 @@ class McapRecorder:
     chunk_size = 64 * 1024  # about 4 s of sim of the LAUV scenario
     scene_period = 1.0  # s of sim time between republished scenes and trails
     trail_points = 2000  # the trail keeps every point until then, then every second one, and so on
+    batch_steps = 64  # control steps whose messages are formatted together (3.2 s of the LAUV's sim)
+    flush_seconds = 1.0  # and at least this often (wall time), however slow the run
 
     def __init__(self, path: Path, scene: SceneDescription, *, time_mode: str = "sim"):
         import foxglove
@@ -252,8 +255,11 @@ class McapRecorder:
             self.add_topic(topic, name, (FOXGLOVE_SCHEMAS | UWSIM_SCHEMAS)[name])
         self._scene = scene
         self._fins = [(name, _floats(pivot), _floats(axis)) for name, _, pivot, axis in scene.fins]
-        self._names = {"world": '"world"', "ned": '"ned"', "base_link": '"base_link"'}
-        self._actuator_names: tuple = (None, "[]")  # (names, their JSON), cached
+        self._layout: _Layout | None = None
+        self._steps: _StepMessages | None = None
+        self._values, self._texts = array("d"), []  # the waiting steps' rows, and their strings
+        self._pending: list = []  # in the order logged: a step's index, (topic, ns, data), or a call
+        self._last_flush = time.monotonic()
         self._trail: list = []
         self._trail_stride, self._trail_seen, self._trail_published = 1, 0, 0
         self._next_scene, self._last_t = -math.inf, 0.0
@@ -269,16 +275,16 @@ class McapRecorder:
         return {"sec": sec, "nsec": nsec}
 
     def _put(self, topic: str, ns: int, data: str) -> None:
-        self._channels[topic].log(data.encode(), log_time=ns)
+        """One message, written in its turn at the next :meth:`flush`."""
+        self._pending.append((topic, ns, data))
+
+    def _emit(self, topic: str, ns: int, data: str) -> None:
+        self._channels[topic].base.log(data.encode(), ns, None)  # bytes, past the wrapper's type checks
         self.counts[topic] += 1
 
     def _write(self, topic: str, t: float, msg: dict) -> None:
         """One message (a dict) at sim time ``t``; non-finite numbers become null."""
-        try:
-            data = json.dumps(msg, allow_nan=False, default=_json_default)
-        except ValueError:  # NaN or infinity somewhere: JSON has no such numbers, write null
-            data = json.dumps(finite_or_null(msg), allow_nan=False, default=_json_default)
-        self._put(topic, self._ns(t), data)
+        self._put(topic, self._ns(t), _json(msg))
 
     def add_topic(self, topic: str, schema_name: str, schema: dict) -> None:
         """Register one more topic and its JSON schema (uwsim.navigation's sensors)."""
@@ -290,91 +296,69 @@ class McapRecorder:
                                                             data=json.dumps(schema).encode()))
         self.counts[topic] = 0
 
-    def _frame(self, name: str) -> str:
-        quoted = self._names.get(name)
-        if quoted is None:
-            quoted = self._names[name] = json.dumps(name)
-        return quoted
-
     # --- one control step
     def log(self, r: StepRecord):
-        ns = self._ns(r.t)
-        sec, nsec = divmod(ns, 1_000_000_000)
-        ts = '{"sec":%d,"nsec":%d}' % (sec, nsec)
-        p = np.asarray(r.eta[:3], dtype=float).tolist()
-        q = quat_from_euler(*np.asarray(r.eta[3:], dtype=float).tolist())
-        self._put("/tf", ns, self._transforms(ts, r, p, q))
-        self._put("/vehicle/pose", ns, '{"timestamp":%s,"frame_id":"ned","pose":{"position":%s,"orientation":%s}}'
-                  % (ts, _xyz(p), _xyzw(q)))
-        self._put("/uwsim/state", ns, '{"timestamp":%s,"t":%s,"eta":%s,"nu":%s,"nu_r":%s}' % (
-            ts, _num(float(r.t)), _array(_floats(r.eta)), _array(_floats(r.nu)), _array(_floats(r.nu_r))))
-        self._put("/uwsim/actuators", ns, '{"timestamp":%s,"t":%s,"names":%s,"command":%s,"actual":%s}' % (
-            ts, _num(float(r.t)), self._names_json(r.actuator_names), _array(_floats(r.actuator_command)),
-            _array(_floats(r.actuator_actual))))
-        self._put("/uwsim/wrench", ns, '{"timestamp":%s,"wrench":%s}' % (ts, _array(_floats(r.wrench_b))))
-        self._put("/uwsim/current", ns, '{"timestamp":%s,"velocity_ned":%s}' % (ts, _array(_floats(r.current_n))))
-        self._put("/uwsim/controller", ns, self._controller(ts, r))
-        self._add_to_trail(p)
-        if r.predicted_eta is not None and len(r.predicted_eta):
+        """Keep a step's numbers and strings; its messages are formatted and written at the next
+        :meth:`flush` (every ``batch_steps`` steps or ``flush_seconds`` of wall time, and at close)."""
+        if self._layout is None:
+            self._layout = _Layout.of(r, self._scene)
+            self._steps = _StepMessages(self._layout, self._fins)
+        self._values.frombytes(self._layout.row(r).tobytes())
+        predicted = r.predicted_eta is not None and len(r.predicted_eta)
+        self._texts.append((json.dumps(str(r.controller_status)), _predicted_json(r.predicted_eta),
+                            _json(r.controller_extra) if r.controller_extra else "{}"))
+        self._pending.append(len(self._texts) - 1)
+        if predicted:
             points = np.asarray(r.predicted_eta, dtype=float)[:, :3].tolist()
             self._write("/scene/prediction", r.t, {"deletions": [], "entities": [_entity(
                 self.stamp(r.t), "ned", "prediction", False, lines=[_line_strip(points, (1.0, 0.3, 0.8, 1.0), 0.08)])]})
         if r.t >= self._next_scene:
-            self._publish_scene(r.t)
+            self._pending.append(lambda t=r.t: self._publish_scene(t))  # the trail up to this step
+            self._next_scene = r.t + self.scene_period
         self._last_t = r.t
         if r.navigation is not None:
             from .navigation_records import log_mcap
 
             log_mcap(self, r.t, r.navigation)
+        if len(self._texts) >= self.batch_steps or time.monotonic() - self._last_flush >= self.flush_seconds:
+            self.flush()
 
-    def _transforms(self, ts: str, r: StepRecord, p: list, q: tuple) -> str:
-        """The whole transform tree at one step, as a foxglove.FrameTransforms message."""
-        frame = self._frame
-        tf = '{"timestamp":%s,"parent_frame_id":%s,"child_frame_id":%s,"translation":%s,"rotation":%s}'
-        out = [tf % (ts, frame("world"), frame("ned"), _xyz((0.0, 0.0, 0.0)), _xyzw(_WORLD_NED)),
-               tf % (ts, frame("ned"), frame("base_link"), _xyz(p), _xyzw(q))]
-        for (name, pivot, axis), delta in zip(self._fins, _or_empty(r.fin_angles)):
-            out.append(tf % (ts, frame("base_link"), frame(name), _xyz(pivot), _xyzw(_quat_axis_angle(axis, delta))))
-        for name, (p_n, psi) in r.ships.items():
-            out.append(tf % (ts, frame("ned"), frame(name), _xyz(_floats(p_n)),
-                             _xyzw(quat_from_euler(0.0, 0.0, float(psi)))))
-        return '{"transforms":[' + ",".join(out) + "]}"
-
-    def _names_json(self, names) -> str:
-        cached, text = self._actuator_names
-        if names != cached:
-            text = json.dumps(list(names))
-            self._actuator_names = (names, text)
-        return text
-
-    def _controller(self, ts: str, r: StepRecord) -> str:
-        predicted = ("null" if r.predicted_eta is None else
-                     "[" + ",".join(_array(row) for row in np.asarray(r.predicted_eta, dtype=float).tolist()) + "]")
-        try:
-            extra = json.dumps(r.controller_extra, allow_nan=False, default=_json_default)
-        except ValueError:  # a non-finite number: null
-            extra = json.dumps(finite_or_null(r.controller_extra), allow_nan=False, default=_json_default)
-        return ('{"timestamp":%s,"t":%s,"status":%s,"solve_time":%s,"cost":%s,"predicted_eta":%s,"extra":%s}'
-                % (ts, _num(float(r.t)), json.dumps(str(r.controller_status)), _num(float(r.solve_time)),
-                   _num(float(r.cost)), predicted, extra))
+    def flush(self) -> None:
+        """Write every waiting message, in the order logged (each step's: /tf, /vehicle/pose, the
+        uwsim.* topics)."""
+        self._last_flush = time.monotonic()
+        pending, self._pending = self._pending, []
+        steps = self._steps.format(np.frombuffer(self._values, dtype=float), self._texts,
+                                   self._origin_ns) if self._texts else []
+        self._values, self._texts = array("d"), []
+        for item in pending:
+            if isinstance(item, int):
+                ns, messages, point = steps[item]
+                for topic, data in zip(_STEP_TOPICS, messages):
+                    self._emit(topic, ns, data)
+                self._add_to_trail(point)
+            elif callable(item):
+                item()
+            else:
+                self._emit(*item)
 
     # --- the trail and the scene
-    def _add_to_trail(self, p: list) -> None:
-        """Every ``stride``-th position (as JSON); when ``trail_points`` are held, every second one is dropped."""
-        if self._trail_seen % self._trail_stride == 0 and all(map(math.isfinite, p)):
-            self._trail.append(_xyz(p))
+    def _add_to_trail(self, point: str | None) -> None:
+        """Every ``stride``-th position (as JSON, None when not finite); when ``trail_points`` are
+        held, every second one is dropped."""
+        if self._trail_seen % self._trail_stride == 0 and point is not None:
+            self._trail.append(point)
             if len(self._trail) >= self.trail_points:
                 self._trail = self._trail[::2]
                 self._trail_stride *= 2
         self._trail_seen += 1
 
     def _publish_scene(self, t: float) -> None:
-        """The scene and the trail so far, stamped ``t``; the next ones due ``scene_period`` later."""
+        """The scene and the trail so far, stamped ``t``."""
         if self._scene_json is None:
             self._scene_json = json.dumps(self._scene_message(_STAMP_MARK), allow_nan=False, default=_json_default)
-        self._put("/scene", self._ns(t), self._scene_json.replace(_STAMP_MARK_JSON, json.dumps(self.stamp(t))))
+        self._emit("/scene", self._ns(t), self._scene_json.replace(_STAMP_MARK_JSON, json.dumps(self.stamp(t))))
         self._publish_trail(t)
-        self._next_scene = t + self.scene_period
 
     def _scene_message(self, ts) -> dict:
         """The /scene message (what does not move, or moves with its frame), its entities stamped ``ts``."""
@@ -397,16 +381,145 @@ class McapRecorder:
                     '"color":{"r":1.0,"g":0.78,"b":0.0,"a":1.0},"colors":[],"indices":[]}'
                     % (json.dumps(_IDENTITY_POSE), ",".join(self._trail)))
             entity = json.dumps(_entity(self.stamp(t), "ned", "trail", False, lines=[_LINE_MARK]))
-            self._put("/scene/trail", self._ns(t),
-                      '{"deletions":[],"entities":[%s]}' % entity.replace(json.dumps(_LINE_MARK), line))
+            self._emit("/scene/trail", self._ns(t),
+                       '{"deletions":[],"entities":[%s]}' % entity.replace(json.dumps(_LINE_MARK), line))
         self._trail_published = self._trail_seen
 
     def close(self):
         try:
+            self.flush()
             if self._trail_seen > self._trail_published:  # the end of the trail
                 self._publish_trail(self._last_t)
         finally:
             self._writer.close()
+
+
+_STEP_TOPICS = ("/tf", "/vehicle/pose", "/uwsim/state", "/uwsim/actuators", "/uwsim/wrench", "/uwsim/current",
+                "/uwsim/controller")
+"""The messages every control step writes, in this order."""
+
+
+class _Format:
+    """A format string being built, with one ``%s`` per value and the index of the value each takes."""
+
+    def __init__(self):
+        self.parts, self.index = [], []
+
+    def text(self, text: str) -> "_Format":
+        self.parts.append(text.replace("%", "%%"))
+        return self
+
+    def values(self, indexes, pattern: str = "%s") -> "_Format":
+        """``pattern`` (its ``%s`` in turn) filled with the values at ``indexes``."""
+        self.parts.append(pattern)
+        self.index.extend(indexes)
+        return self
+
+    def array(self, indexes) -> "_Format":
+        """A JSON array of the values at ``indexes``, spaced as Python's repr of a list."""
+        indexes = list(indexes)
+        return self.values(indexes, "[" + ", ".join(["%s"] * len(indexes)) + "]")
+
+    def xyz(self, i: int) -> "_Format":
+        return self.values(range(i, i + 3), '{"x":%s,"y":%s,"z":%s}')
+
+    def xyzw(self, i: int) -> "_Format":
+        return self.values(range(i, i + 4), '{"x":%s,"y":%s,"z":%s,"w":%s}')
+
+
+class _StepMessages:
+    """The per-step MCAP messages of many steps at once: the numbers they need (a step's row, then
+    the quaternions of the vehicle, each fin and each ship, computed per column) fill one format
+    string per step, which splits into the messages of ``_STEP_TOPICS`` and the step's trail point."""
+
+    _TS, _STATUS, _PREDICTED, _EXTRA, _N = 0, 1, 2, 3, 4  # a step's values: these, then its numbers
+
+    def __init__(self, layout: _Layout, fins: list):
+        self.layout, self.fins = layout, fins[:layout.n_fins]
+        col, n = {k: range(self._N + v.start, self._N + v.stop) for k, v in layout.slices().items()}, self._N
+        q = n + layout.width  # the vehicle's quaternion, then each fin's, then each ship's
+        f = _Format()
+
+        def tf(parent, child, translation, rotation):
+            f.text('{"timestamp":').values([self._TS]).text(
+                ',"parent_frame_id":%s,"child_frame_id":%s,"translation":' % (json.dumps(parent), json.dumps(child)))
+            f.text(translation) if isinstance(translation, str) else f.xyz(translation)
+            f.text(',"rotation":').xyzw(rotation).text("}")
+
+        f.text('{"transforms":[')
+        f.text('{"timestamp":').values([self._TS]).text(',"parent_frame_id":"world","child_frame_id":"ned",'
+                                                        '"translation":%s,"rotation":%s},'
+                                                        % (_xyz((0.0, 0.0, 0.0)), _xyzw(_WORLD_NED)))
+        tf("ned", "base_link", col["eta"][0], q)
+        for i, (name, pivot, _) in enumerate(self.fins):
+            f.text(",")
+            tf("base_link", name, _xyz(pivot), q + 4 * (1 + i))
+        for j, name in enumerate(layout.ships):
+            f.text(",")
+            tf("ned", name, col["ships"][4 * j], q + 4 * (1 + layout.n_fins + j))
+        f.text("]}\0")
+        f.text('{"timestamp":').values([self._TS]).text(',"frame_id":"ned","pose":{"position":').xyz(col["eta"][0])
+        f.text(',"orientation":').xyzw(q).text("}}\0")
+        f.text('{"timestamp":').values([self._TS]).text(',"t":').values(col["t"]).text(',"eta":').array(col["eta"])
+        f.text(',"nu":').array(col["nu"]).text(',"nu_r":').array(col["nu_r"]).text("}\0")
+        f.text('{"timestamp":').values([self._TS]).text(',"t":').values(col["t"])
+        f.text(',"names":%s,"command":' % json.dumps(list(layout.actuators))).array(col["command"])
+        f.text(',"actual":').array(col["actual"]).text("}\0")
+        f.text('{"timestamp":').values([self._TS]).text(',"wrench":').array(col["wrench"]).text("}\0")
+        f.text('{"timestamp":').values([self._TS]).text(',"velocity_ned":').array(col["current"]).text("}\0")
+        f.text('{"timestamp":').values([self._TS]).text(',"t":').values(col["t"]).text(',"status":')
+        f.values([self._STATUS]).text(',"solve_time":').values(col["solve"]).text(',"cost":').values(col["cost"])
+        f.text(',"predicted_eta":').values([self._PREDICTED]).text(',"extra":').values([self._EXTRA]).text("}\0")
+        f.xyz(col["eta"][0])  # the trail point
+        self._format = "".join(f.parts)
+        self._pick = operator.itemgetter(*f.index)
+        self._position = layout.slices()["eta"].start  # x, y, z: the first three of eta
+
+    def _numbers(self, x: np.ndarray) -> np.ndarray:
+        """Each step's row, then the quaternions (x, y, z, w) of the vehicle, each fin and each ship."""
+        lay, col = self.layout, self.layout.slices()
+        cols = [x, quats_from_euler(x[:, col["eta"]][:, 3:])]
+        fins = x[:, col["fins"]]
+        cols += [_quats_axis_angle(axis, fins[:, i]) for i, (_, _, axis) in enumerate(self.fins)]
+        ships = x[:, col["ships"]].reshape(len(x), -1, 4)
+        for j in range(len(lay.ships)):
+            yaw = np.zeros((len(x), 3))
+            yaw[:, 2] = ships[:, j, 3]
+            cols.append(quats_from_euler(yaw))
+        return np.column_stack(cols)
+
+    def format(self, values: np.ndarray, texts: list, origin_ns: int) -> list:
+        """(log time ns, the step's messages, its trail point or None when not finite) for each
+        step of ``values`` (the rows, flat) and ``texts`` (status, predicted path, extra as JSON)."""
+        x = values.reshape(len(texts), self.layout.width)
+        numbers = self._numbers(x)
+        rows = numbers.tolist()
+        for k, j in zip(*np.nonzero(~np.isfinite(numbers))):  # JSON has no NaN: null
+            rows[k][j] = "null"
+        on_trail = np.isfinite(x[:, self._position:self._position + 3]).all(axis=1).tolist()
+        ns = origin_ns + np.round(x[:, self.layout.slices()["t"].start] * 1e9).astype(np.int64)
+        sec, nsec = np.divmod(ns, 1_000_000_000)
+        out = []
+        for ns_k, s_k, n_k, row, text, trail in zip(ns.tolist(), sec.tolist(), nsec.tolist(), rows, texts, on_trail):
+            *messages, point = (self._format % self._pick(['{"sec":%d,"nsec":%d}' % (s_k, n_k), *text, *row])
+                                ).split("\0")
+            out.append((ns_k, messages, point if trail else None))
+        return out
+
+
+def _json(msg) -> str:
+    """A message as JSON, every non-finite number null (JSON has no NaN)."""
+    try:
+        return json.dumps(msg, allow_nan=False, default=_json_default)
+    except ValueError:
+        return json.dumps(finite_or_null(msg), allow_nan=False, default=_json_default)
+
+
+def _predicted_json(predicted) -> str:
+    """The predicted poses (rows of eta) as JSON, null when the controller has none."""
+    if predicted is None:
+        return "null"
+    return "[" + ",".join(_array(row) for row in np.asarray(predicted, dtype=float).tolist()) + "]"
 
 
 def _floats(a) -> list:
@@ -511,24 +624,49 @@ class _Layout:
     n_thrust: int
     ships: tuple  # ship names, in the scene's order
 
+    @classmethod
+    def of(cls, r: StepRecord, scene: SceneDescription) -> "_Layout":
+        """The layout of a run whose first step is ``r``."""
+        return cls(tuple(r.actuator_names), len(_or_empty(r.fin_angles)),
+                   len(_or_empty(r.thrust)) if scene.thrusters else 0, tuple(name for name, _ in scene.ships))
+
     @property
     def n_act(self) -> int:
         return len(self.actuators)
 
+    def _sizes(self) -> tuple:
+        return (("t", 1), ("solve", 1), ("cost", 1), ("eta", 6), ("nu", 6), ("nu_r", 6), ("wrench", 6),
+                ("current", 3), ("command", self.n_act), ("actual", self.n_act), ("fins", self.n_fins),
+                ("thrust", self.n_thrust), ("ships", 4 * len(self.ships)))
+
     @property
     def width(self) -> int:
-        return 22 + 2 * self.n_act + self.n_fins + self.n_thrust + 4 * len(self.ships)
+        return sum(n for _, n in self._sizes())
 
     def slices(self) -> dict:
-        """Name -> slice of a row: eta, nu, wrench, current, solve, command, actual, fins, thrust, ships."""
-        sizes = (("eta", 6), ("nu", 6), ("wrench", 6), ("current", 3), ("solve", 1), ("command", self.n_act),
-                 ("actual", self.n_act), ("fins", self.n_fins), ("thrust", self.n_thrust),
-                 ("ships", 4 * len(self.ships)))
+        """Name -> slice of a row: t, solve (time), cost, eta, nu, nu_r, wrench, current, command,
+        actual, fins, thrust, ships (x, y, z, psi each)."""
         out, i = {}, 0
-        for name, n in sizes:
+        for name, n in self._sizes():
             out[name] = slice(i, i + n)
             i += n
         return out
+
+    def row(self, r: StepRecord) -> np.ndarray:
+        """A step's row of numbers (NaN for an actuator quantity the record does not have)."""
+        parts = [(r.t, r.solve_time, r.cost), r.eta, r.nu, r.nu_r, r.wrench_b, r.current_n]
+        for name, values, n in (("actuator_command", r.actuator_command, self.n_act),
+                                ("actuator_actual", r.actuator_actual, self.n_act),
+                                ("fin_angles", r.fin_angles, self.n_fins), ("thrust", r.thrust, self.n_thrust)):
+            values = np.full(n, np.nan) if values is None else np.ravel(values)
+            if len(values) != n:
+                raise ValueError(f"StepRecord.{name} has {len(values)} values at t = {r.t:.3f} s; "
+                                 f"the run's first step had {n}")
+            parts.append(values)
+        for name in self.ships:
+            p_n, psi = r.ships[name]
+            parts += [p_n, (psi,)]
+        return np.concatenate(parts, dtype=float)
 
 
 def default_blueprint(scene: SceneDescription):
@@ -649,12 +787,10 @@ class RerunRecorder:
     def log(self, r: StepRecord):
         t, wall = round(1e9 * float(r.t)), time.time_ns()  # as set_time(duration=t) and log() stamp them
         if self._layout is None:
-            self._layout = _Layout(tuple(r.actuator_names), len(_or_empty(r.fin_angles)),
-                                   len(_or_empty(r.thrust)) if self._scene.thrusters else 0,
-                                   tuple(name for name, _ in self._scene.ships))
+            self._layout = _Layout.of(r, self._scene)
         self._t.append(t)
         self._wall.append(wall)
-        self._values.extend(self._numbers(r))
+        self._values.frombytes(self._layout.row(r).tobytes())
         if r.predicted_eta is not None and len(r.predicted_eta):
             self._predictions.append((t, wall, np.asarray(r.predicted_eta, dtype=float)[:, :3]))
         if r.navigation is not None:
@@ -663,28 +799,6 @@ class RerunRecorder:
             log_rerun(self.row, self.rr, t, wall, r.navigation)
         if len(self._t) >= self.flush_steps or time.monotonic() - self._last_send >= self.flush_seconds:
             self._send()
-
-    def _numbers(self, r: StepRecord) -> array:
-        """A step's row: eta, nu, wrench, current, solve time, commands, outputs, fins, thrusts, ships."""
-        lay = self._layout
-        row = array("d", np.asarray(r.eta, dtype=float))
-        row.extend(np.asarray(r.nu, dtype=float))
-        row.extend(np.asarray(r.wrench_b, dtype=float))
-        row.extend(np.asarray(r.current_n, dtype=float))
-        row.append(float(r.solve_time))
-        for name, values, n in (("actuator_command", r.actuator_command, lay.n_act),
-                                ("actuator_actual", r.actuator_actual, lay.n_act),
-                                ("fin_angles", r.fin_angles, lay.n_fins), ("thrust", r.thrust, lay.n_thrust)):
-            values = np.full(n, np.nan) if values is None else np.asarray(values, dtype=float).ravel()
-            if len(values) != n:
-                raise ValueError(f"StepRecord.{name} has {len(values)} values at t = {r.t:.3f} s; "
-                                 f"the run's first step had {n}")
-            row.extend(values)
-        for name in lay.ships:
-            p_n, psi = r.ships[name]
-            row.extend(np.asarray(p_n, dtype=float))
-            row.append(float(psi))
-        return row
 
     def row(self, path: str, archetype, t_ns: int, wall_ns: int, **fields):
         """One row of ``archetype`` at ``path``; each field is its batch's numbers, flat."""
