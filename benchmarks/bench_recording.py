@@ -6,7 +6,11 @@ Printed per scenario: the median wall time of each variant, their ratio, and the
 recorded run's wall time that recording takes, ``1 - off / on`` (records are MCAP, Rerun and the
 PNG plots with the default outputs).
 
-    python benchmarks/bench_recording.py [--duration 20] [--repeats 3] [--no-plots] [scenario ...]
+    python benchmarks/bench_recording.py [--duration 20] [--repeats 3] [--no-plots] [--baseline SRC] [scenario ...]
+
+With ``--baseline SRC`` another source tree's package (e.g. the main checkout's ``src``, imported as
+``uwsim_baseline`` as in ``bench_revisions.py``) runs too, its on and off interleaved with this
+tree's, and a last row per scenario gives this tree's recording cost (on - off) over the baseline's.
 
 Also the start-up time: from a fresh interpreter to the first physics step, split into the import
 of ``uwsim.app.runner``, building the run (model compile, C build check, controller) and the
@@ -18,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib
 import os
 import statistics
 import subprocess
@@ -50,9 +55,8 @@ print(t1 - t0, t2 - t1, t3 - t2, t4 - t3)
 """
 
 
-def _timed_run(scenario, records: bool, plots: bool) -> float:
-    from uwsim.app.runner import run_scenario
-
+def _timed_run(package: str, scenario, records: bool, plots: bool) -> float:
+    run_scenario = importlib.import_module(f"{package}.app.runner").run_scenario
     outputs = dataclasses.replace(scenario.outputs, mcap=records, rrd=records, plots=records and plots)
     with tempfile.TemporaryDirectory() as out:
         t0 = time.perf_counter()
@@ -63,22 +67,36 @@ def _timed_run(scenario, records: bool, plots: bool) -> float:
     return wall
 
 
-def bench_share(names, duration, repeats, plots):
-    from uwsim.app.scenario import load_scenario
+def bench_share(names, duration, repeats, plots, baseline: str | None = None):
+    """On and off per tree (this one, and the baseline's when given), all interleaved."""
+    trees = {"this": "uwsim"} | ({"baseline": "uwsim_baseline"} if baseline else {})
+    if baseline:
+        sys.path.insert(0, str(Path(__file__).parent))
+        from bench_revisions import import_baseline
 
-    print("| scenario | sim s | wall on (s) | wall off (s) | on / off | recording share of run |")
-    print("|---|---|---|---|---|---|")
+        import_baseline(Path(baseline))
+    print("| scenario | tree | sim s | wall on (s) | wall off (s) | on / off | recording share of run |")
+    print("|---|---|---|---|---|---|---|")
     for name in names:
-        s = load_scenario(name)
-        s = s.with_changes(duration=duration or s.duration)
-        _timed_run(s, False, plots)  # warm: compiled callback, controller code, imports
-        on, off = [], []
+        scenarios = {}
+        for tree, package in trees.items():
+            s = importlib.import_module(f"{package}.app.scenario").load_scenario(name)
+            scenarios[tree] = s.with_changes(duration=duration or s.duration)
+            _timed_run(package, scenarios[tree], True, plots)  # warm: compiled callback, controller code, imports
+        walls = {(tree, on): [] for tree in trees for on in (True, False)}
         for _ in range(repeats):
-            on.append(_timed_run(s, True, plots))
-            off.append(_timed_run(s, False, plots))
-        m_on, m_off = statistics.median(on), statistics.median(off)
-        print(f"| {name} | {s.duration:g} | {m_on:.2f} | {m_off:.2f} | {m_on / m_off:.2f} | "
-              f"{100 * (1 - m_off / m_on):.0f} % |", flush=True)
+            for tree, package in trees.items():
+                for on in (True, False):
+                    walls[tree, on].append(_timed_run(package, scenarios[tree], on, plots))
+        cost = {}
+        for tree in trees:
+            m_on, m_off = statistics.median(walls[tree, True]), statistics.median(walls[tree, False])
+            cost[tree] = m_on - m_off
+            print(f"| {name} | {tree} | {scenarios[tree].duration:g} | {m_on:.2f} | {m_off:.2f} | {m_on / m_off:.2f} | "
+                  f"{100 * (1 - m_off / m_on):.0f} % |", flush=True)
+        if baseline:
+            print(f"| {name} | recording cost this / baseline | | | | {cost['this'] / cost['baseline']:.2f} | |",
+                  flush=True)
 
 
 def _startup_times(name: str, src: str | None) -> list[float]:
@@ -117,13 +135,14 @@ def main():
     ap.add_argument("--duration", type=float, help="override each scenario's duration (s)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-plots", action="store_true", help="MCAP and Rerun only, no PNG plots")
+    ap.add_argument("--baseline", metavar="SRC", help="also another tree's src folder (e.g. main's), interleaved")
     ap.add_argument("--startup", action="store_true", help="measure the start-up instead")
     ap.add_argument("--against", metavar="SRC", help="with --startup: also another tree's src folder, alternating")
     args = ap.parse_args()
     if args.startup:
         bench_startup(args.scenarios, args.repeats, args.against)
     else:
-        bench_share(args.scenarios, args.duration, args.repeats, not args.no_plots)
+        bench_share(args.scenarios, args.duration, args.repeats, not args.no_plots, args.baseline)
 
 
 if __name__ == "__main__":

@@ -124,3 +124,52 @@ def test_wall_clock_stamps(tmp_path):
     stamp = last[0]["timestamp"]
     assert stamp["sec"] * 10**9 + stamp["nsec"] == last[1]
     assert (path.parent / "actuators.png").stat().st_size > 0  # the plots read sim time back
+
+
+def test_batched_steps_keep_their_content_and_order(tmp_path):
+    """Steps written in batches (here of 3, with other messages between): every step's messages
+    carry its own numbers, a NaN is null only where it was, and the file keeps the order logged."""
+    import numpy as np
+
+    from uwsim.app.recording import McapRecorder, SceneDescription, StepRecord, log_reference_path, quat_from_euler
+    from uwsim.plant.geoms import Geom
+
+    fin = Geom("fin", "box", (0.05, 0.01, 0.03), np.zeros(3), np.eye(3), (1, 1, 1, 1))
+    scene = SceneDescription("v", [], np.zeros((0, 3)), [], [("ship", fin)], fins=[("f", fin, (-0.5, 0, 0), (0, 0, 1))],
+                             thrusters=[("a", (0, 0, 0), (1, 0, 0))])
+    rng = np.random.default_rng(3)
+    records = [StepRecord(t=0.1 * k, eta=rng.normal(size=6), nu=rng.normal(size=6), nu_r=rng.normal(size=6),
+                          wrench_b=rng.normal(size=6), current_n=rng.normal(size=3), actuator_names=("a", "f"),
+                          actuator_command=rng.normal(size=2), actuator_actual=rng.normal(size=2),
+                          thrust=rng.normal(size=1), fin_angles=rng.normal(size=1), controller_status=f"s{k}",
+                          solve_time=1e-3 * k, cost=float(k), ships={"ship": (rng.normal(size=3), 0.1 * k)},
+                          controller_extra={"allocation_unmet": [k]} if k % 2 else {})
+               for k in range(8)]
+    records[4].eta[1] = np.nan
+    recorder = McapRecorder(tmp_path / "run.mcap", scene)
+    recorder.batch_steps = 3
+    log_reference_path(recorder, np.array([0.0, 1.0]), np.zeros((2, 6)))
+    for r in records:
+        recorder.log(r)
+    recorder.close()
+    with open(tmp_path / "run.mcap", "rb") as f:
+        messages = [(c.topic, json.loads(m.data), m.log_time)
+                    for _, c, m in make_reader(f).iter_messages(log_time_order=False)]
+    assert [topic for topic, _, _ in messages[:2]] == ["/plan", "/plan/scene"]  # logged before the first step
+    times = [ns for _, _, ns in messages]
+    assert times == sorted(times)
+    states = [m for topic, m, _ in messages if topic == "/uwsim/state"]
+    controllers = [m for topic, m, _ in messages if topic == "/uwsim/controller"]
+    trees = [m for topic, m, _ in messages if topic == "/tf"]
+    assert len(states) == len(controllers) == len(trees) == len(records)
+    for r, state, controller, tree in zip(records, states, controllers, trees):
+        eta = [None if np.isnan(v) else v for v in r.eta.tolist()]
+        assert state["eta"] == eta and state["nu_r"] == r.nu_r.tolist() and state["t"] == r.t
+        assert controller["status"] == r.controller_status and controller["extra"] == r.controller_extra
+        base = next(tf for tf in tree["transforms"] if tf["child_frame_id"] == "base_link")
+        if None not in eta:
+            assert [base["rotation"][k] for k in "xyzw"] == pytest.approx(quat_from_euler(*r.eta[3:]))
+        else:
+            assert base["translation"]["y"] is None
+    trail = [m for topic, m, _ in messages if topic == "/scene/trail"][-1]["entities"][0]["lines"][0]["points"]
+    assert len(trail) == len(records) - 1  # every finite position
