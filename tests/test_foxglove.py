@@ -131,7 +131,8 @@ def test_batched_steps_keep_their_content_and_order(tmp_path):
     carry its own numbers, a NaN is null only where it was, and the file keeps the order logged."""
     import numpy as np
 
-    from uwsim.app.recording import McapRecorder, SceneDescription, StepRecord, log_reference_path, quat_from_euler
+    from uwsim.app.recording import McapRecorder, SceneDescription, StepRecord, log_reference_path
+    from uwsim.dynamics import frames
     from uwsim.plant.geoms import Geom
 
     fin = Geom("fin", "box", (0.05, 0.01, 0.03), np.zeros(3), np.eye(3), (1, 1, 1, 1))
@@ -168,7 +169,8 @@ def test_batched_steps_keep_their_content_and_order(tmp_path):
         assert controller["status"] == r.controller_status and controller["extra"] == r.controller_extra
         base = next(tf for tf in tree["transforms"] if tf["child_frame_id"] == "base_link")
         if None not in eta:
-            assert [base["rotation"][k] for k in "xyzw"] == pytest.approx(quat_from_euler(*r.eta[3:]))
+            R = frames.rotation_from_quat(np.array([base["rotation"][k] for k in "wxyz"]))
+            assert R == pytest.approx(frames.rotation_from_euler(*r.eta[3:]))
         else:
             assert base["translation"]["y"] is None
     trail = [m for topic, m, _ in messages if topic == "/scene/trail"][-1]["entities"][0]["lines"][0]["points"]

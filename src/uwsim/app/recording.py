@@ -1,9 +1,10 @@
 """Run records: an MCAP log Foxglove opens as it is, and a Rerun recording.
 
 Both are written as the run goes (nothing is held back in memory beyond a chunk's worth:
-MCAP's 1 MiB chunk, Rerun's rows of the last ``RerunRecorder.flush_steps`` control steps or
-``flush_seconds`` of wall time) and both take the same :class:`StepRecord` at every control
-step, stamped in sim time.
+MCAP's 64 KiB chunk and the numbers of its last ``McapRecorder.batch_steps`` control steps or
+``flush_seconds`` of wall time, Rerun's rows of the last ``RerunRecorder.flush_steps`` control
+steps or ``flush_seconds``) and both take the same :class:`StepRecord` at every control step,
+stamped in sim time, keeping its numbers as one row of the same layout (:class:`_Layout`).
 
 MCAP: JSON messages with JSON schemas. Foxglove's well-known schemas
 (``foxglove.FrameTransform``, ``foxglove.PoseInFrame``, ``foxglove.SceneUpdate``)
@@ -176,21 +177,6 @@ def _xyzw(q) -> str:
     return text if "n" not in text else '{"x":%s,"y":%s,"z":%s,"w":%s}' % tuple(map(_num, q))
 
 
-def quat_from_euler(phi: float, theta: float, psi: float) -> tuple:
-    """(x, y, z, w) of R_nb = Rz(psi) Ry(theta) Rx(phi) (Fossen's ZYX Euler angles), closed form."""
-    cr, sr = math.cos(0.5 * phi), math.sin(0.5 * phi)
-    cp, sp = math.cos(0.5 * theta), math.sin(0.5 * theta)
-    cy, sy = math.cos(0.5 * psi), math.sin(0.5 * psi)
-    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy,
-            cr * cp * cy + sr * sp * sy)
-
-
-def _quat_axis_angle(axis, angle: float) -> tuple:
-    """(x, y, z, w) of a rotation by ``angle`` (rad) about the unit vector ``axis``."""
-    s = math.sin(0.5 * float(angle))
-    return (s * float(axis[0]), s * float(axis[1]), s * float(axis[2]), math.cos(0.5 * float(angle)))
-
-
 _WORLD_NED = (1.0, 0.0, 0.0, 0.0)  # world (z up) -> ned: half a turn about north
 _STAMP_MARK = "\u0000stamp"  # stands for a timestamp in a message serialised once, replaced at each publish
 _STAMP_MARK_JSON = json.dumps(_STAMP_MARK)
@@ -229,6 +215,11 @@ class McapRecorder:
     ``uwsim.*`` messages also carry sim time itself in ``t``. Chunks of ``chunk_size`` bytes
     (before compression) reach the file as each fills: a run killed outright keeps every complete
     chunk (``uwsim repair`` indexes them).
+
+    A step's numbers are kept as a row; every ``batch_steps`` steps or ``flush_seconds`` of wall
+    time, and at close, :meth:`flush` formats the waiting steps' messages (quaternions per column,
+    one format string per step, see :class:`_StepMessages`) and writes them with the other messages
+    in the order they were logged. A run killed outright also loses these waiting steps.
     """
 
     chunk_size = 64 * 1024  # about 4 s of sim of the LAUV scenario
