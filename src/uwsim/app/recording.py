@@ -250,6 +250,7 @@ class McapRecorder:
         self._steps: _StepMessages | None = None
         self._values, self._texts = array("d"), []  # the waiting steps' rows, and their strings
         self._pending: list = []  # in the order logged: a step's index, (topic, ns, data), or a call
+        self._statuses: dict = {}  # controller status -> its JSON
         self._last_flush = time.monotonic()
         self._trail: list = []
         self._trail_stride, self._trail_seen, self._trail_published = 1, 0, 0
@@ -296,7 +297,7 @@ class McapRecorder:
             self._steps = _StepMessages(self._layout, self._fins)
         self._values.frombytes(self._layout.row(r).tobytes())
         predicted = r.predicted_eta is not None and len(r.predicted_eta)
-        self._texts.append((json.dumps(str(r.controller_status)), _predicted_json(r.predicted_eta),
+        self._texts.append((self._status_json(r.controller_status), _predicted_json(r.predicted_eta),
                             _json(r.controller_extra) if r.controller_extra else "{}"))
         self._pending.append(len(self._texts) - 1)
         if predicted:
@@ -313,6 +314,12 @@ class McapRecorder:
             log_mcap(self, r.t, r.navigation)
         if len(self._texts) >= self.batch_steps or time.monotonic() - self._last_flush >= self.flush_seconds:
             self.flush()
+
+    def _status_json(self, status) -> str:
+        text = self._statuses.get(status)
+        if text is None:
+            text = self._statuses[status] = json.dumps(str(status))
+        return text
 
     def flush(self) -> None:
         """Write every waiting message, in the order logged (each step's: /tf, /vehicle/pose, the
@@ -649,7 +656,7 @@ class _Layout:
         for name, values, n in (("actuator_command", r.actuator_command, self.n_act),
                                 ("actuator_actual", r.actuator_actual, self.n_act),
                                 ("fin_angles", r.fin_angles, self.n_fins), ("thrust", r.thrust, self.n_thrust)):
-            values = np.full(n, np.nan) if values is None else np.ravel(values)
+            values = np.full(n, np.nan) if values is None else np.asarray(values).ravel()
             if len(values) != n:
                 raise ValueError(f"StepRecord.{name} has {len(values)} values at t = {r.t:.3f} s; "
                                  f"the run's first step had {n}")
