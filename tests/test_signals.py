@@ -327,36 +327,38 @@ def test_second_signal_stops_a_controller_call_that_never_returns(tmp_path, sig,
 
 
 def test_full_disk_while_run_mcap_is_written(tmp_path, monkeypatch, capsys):
-    """The MCAP writer fails with ENOSPC after 200 kB: the run ends at that step with one line naming
-    run.mcap and the disk, exit 1; run.rrd is complete, and run.mcap holds every message before."""
+    """The MCAP writer fails with ENOSPC after 200 kB: the run ends at the step whose batch met it
+    (the recorder formats and writes ``batch_steps`` steps at a time) with one line naming run.mcap
+    and the disk, exit 1; run.rrd is complete, and run.mcap holds every message written before."""
     import errno
 
     from uwsim.app.cli import main
     from uwsim.app.recording import McapRecorder
 
-    put, written, accepted = McapRecorder._put, {"bytes": 0}, Counter()
+    emit, written, accepted = McapRecorder._emit, {"bytes": 0}, Counter()
 
-    def put_until_full(self, topic, ns, data):
+    def emit_until_full(self, topic, ns, data):
         written["bytes"] += len(data)
         if written["bytes"] > 200_000:
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-        put(self, topic, ns, data)
+        emit(self, topic, ns, data)
         accepted[topic] += 1
 
-    monkeypatch.setattr(McapRecorder, "_put", put_until_full)
+    monkeypatch.setattr(McapRecorder, "_emit", emit_until_full)
     out = tmp_path / "run"
     assert main(["run", "lauv_open_loop", "--out", str(out), "--no-progress"]) == 1
     err = capsys.readouterr().err
     lines = [line for line in err.splitlines() if "run.mcap" in line]
     assert len(lines) == 1 and "No space left on device" in lines[0], err
-    monkeypatch.setattr(McapRecorder, "_put", put)  # (the readers below do not write)
+    monkeypatch.setattr(McapRecorder, "_emit", emit)  # (the readers below do not write)
     summary = json.loads((out / "summary.json").read_text())
     t = summary["metrics"]["sim_time_s"]
     assert 0 < t < summary["scenario"]["duration"]
     assert summary["status"] == "error"
     assert summary["message"] == f"cannot write {out / 'run.mcap'}: No space left on device at t = {t:.3f} s"
     assert mcap_topics(out / "run.mcap") == accepted  # (the writer under the test's never failed: it closes)
-    assert accepted["/uwsim/state"] >= round(t / 0.05)  # every step before the one that failed
+    # every step before the batch that met the full disk, and that batch up to the failing write
+    assert accepted["/uwsim/state"] >= round(t / 0.05) + 1 - McapRecorder.batch_steps
     from rerun.chunk import RrdReader
 
     store = RrdReader(str(out / "run.rrd")).store()
