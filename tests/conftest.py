@@ -62,6 +62,7 @@ def closed_loop(sim, ctrl, steps: int, substeps: int = 10) -> ClosedLoop:
         statuses.append(info.status)
         extras.append(info.extra)
         predicted.append(info.predicted_eta)
+        assert cmd.actuators is None, "closed_loop flies body wrenches only"
         sim.apply_body_wrench(cmd.wrench_b)
         sim.step(substeps)
         eta.append(sim.eta)

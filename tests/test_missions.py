@@ -199,13 +199,15 @@ def test_detour_waypoint_goes_round_the_nearer_corners():
     """A box footprint at (5, 0) with half sizes (0.5, 1.5), keep 1 m, margin 0.5 m: its keep
     rectangle spans north 3.5..6.5, east -2.5..2.5, and the widened corners sit at north 3 or 7,
     east +-3. From just west of the route the way round starts at the south-west corner, from just
-    east at the south-east one; from beside the box it is the north corner on that side; with the
+    east at the south-east one; from beside the box it is the north corner on that side; from
+    inside the keep rectangle (the clearance is soft) as from its nearest boundary point; with the
     line clear (past the box, or the box off the route) it is the goal."""
     from uwsim.controllers.static_obstacles import Footprint, detour_waypoint
 
     box = Footprint("block", np.array([5.0, 0.0]), np.array([0.5, 1.5]), 1.0)
     goal = np.array([10.0, 0.0])
-    cases = {(0.0, -0.1): (3.0, -3.0), (0.0, 0.1): (3.0, 3.0), (5.0, 3.2): (7.0, 3.0), (8.0, 0.0): (10.0, 0.0)}
+    cases = {(0.0, -0.1): (3.0, -3.0), (0.0, 0.1): (3.0, 3.0), (5.0, 3.2): (7.0, 3.0), (8.0, 0.0): (10.0, 0.0),
+             (3.7, -0.3): (3.0, -3.0), (5.0, 2.3): (7.0, 3.0)}
     for p, want in cases.items():
         np.testing.assert_allclose(detour_waypoint(np.array(p), goal, [box], 0.5), want, atol=1e-12)
     off_route = Footprint("aside", np.array([5.0, 10.0]), np.array([0.5, 1.5]), 1.0)

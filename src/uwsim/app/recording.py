@@ -244,8 +244,7 @@ class McapRecorder:
                                    compression_threads=0)
         self._writer = foxglove.open_mcap(Path(path), allow_overwrite=True, context=self._context,
                                           writer_options=options)
-        self._write_errors = WriterErrors()  # from here on; close() takes it off
-        logging.getLogger("foxglove").addHandler(self._write_errors)
+        self._write_errors = WriterErrors()  # attached last in __init__; close() takes it off
         self._origin_ns = time.time_ns() if time_mode == "wall" else 0
         self._channels, self.counts = {}, {}
         for topic, name in TOPICS.items():
@@ -262,6 +261,7 @@ class McapRecorder:
         self._trail_stride, self._trail_seen, self._trail_published = 1, 0, 0
         self._next_scene, self._last_t = -math.inf, 0.0
         self._scene_json: str | None = None  # /scene serialised once, with _STAMP_MARK for its stamps
+        logging.getLogger("foxglove").addHandler(self._write_errors)  # last: a failed __init__ leaves none
 
     # --- stamps and writing
     def _ns(self, t: float) -> int:

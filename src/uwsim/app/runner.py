@@ -467,7 +467,7 @@ class _StopSignals:
     The handler only notes the signal (and the phase of the run it came in); the run loop
     stops at its next look (``check``: each control step, every PHYSICS_CHUNK physics steps).
     The one exception is a controller call that does not return (a user controller looping
-    for ever, a stuck solver): a stop signal arriving inside it (``interruptible``) when one
+    for ever in Python; a loop inside compiled code holding the GIL runs no handler at all): a stop signal arriving inside it (``interruptible``) when one
     has already arrived raises :class:`StoppedInController` there. No signal ever raises
     inside a recorder, the close of the records, the plots or the summary, so these always
     finish. Only the main thread can own signal handlers: in

@@ -32,7 +32,8 @@ Solvers (``solver``):
   gradient), solved by OSQP set up once and updated in place (``Ax``, q, l, u),
   full steps. One QP suffices for tracking; dodging moving ships (a nonconvex
   constraint whose side can flip) needs two or three;
-* ``"rti_compiled"``: the same QPs from generated C and condensed onto DAQP
+* ``"rti_compiled"``: the same QPs from generated C, condensed onto the ``dense_qp`` solver
+  (DAQP by default)
   (:mod:`uwsim.controllers.nmpc_rti_compiled`);
 * ``"fatrop"``: ``nlpsol`` FATROP (Vanroye et al., 2023), an interior point like IPOPT with
   the exact Hessian, whose linear algebra is a Riccati recursion over the stages. It needs the
@@ -295,7 +296,7 @@ class NMPCProblem:
         nlp = {"x": w, "p": par, "f": J, "g": g}
         if self.solver_name == "rti":
             self._build_rti(w, par, J, g, options)
-        elif self.solver_name == "rti_compiled":  # compiled sensitivities, condensed QP on DAQP
+        elif self.solver_name == "rti_compiled":  # compiled sensitivities, condensed QP on dense_qp
             from .nmpc_rti_compiled import CompiledRTI
             self.rti_compiled = CompiledRTI(self, F, w, par, J, g, options)
         elif self.solver_name == "fatrop":

@@ -2,9 +2,9 @@
 
 ``NMPCSettings.solver = "rti_compiled"``: the same Gauss-Newton QP as ``"rti"``
 (:class:`uwsim.controllers.nmpc.NMPCProblem`, linearized at the shifted previous solution,
-full steps, ``sqp_iterations`` QPs a step), assembled and solved differently. Two generated C
-functions (:mod:`uwsim.controllers.codegen`, built on first use and cached) and the QP solver
-are the only calls a QP makes out of Python:
+full steps unless ``merit_weight`` asks for a line search, ``sqp_iterations`` QPs a step),
+assembled and solved differently. Three generated C functions (:mod:`uwsim.controllers.codegen`,
+built on first use and cached) and the QP solver are the only calls a QP makes out of Python:
 
 * ``rti_qp(w, par)``: the shooting nodes' successors F_k and Jacobians A_k, B_k (one stage
   function mapped over the N intervals), the other constraint rows (rate bounds, soft bounds,
@@ -74,7 +74,6 @@ class CompiledRTI:
         self.reason = next((f.reason for f in functions if f.reason), "")
         self.qp = SOLVERS[solver]()
         self.qp_name = solver
-        self.cost = float("nan")
         self.cost = float("nan")
 
     # ------------------------------------------------------------ build
@@ -233,12 +232,18 @@ class CompiledRTI:
         """The point taken on the step w -> w_new, its cost into :attr:`cost`: the full step, or
         with ``merit_weight`` the first of the full step and its halves (1/2, 1/4, ...) that does
         not raise the merit phi, else the shortest tried; None where that one diverges
-        (non-finite, or gaps above ``max_gap``)."""
+        (non-finite, or gaps above ``max_gap``). A shortened step still puts node 0 on the measured
+        state (the initial-value row, which the merit does not count, is met in full)."""
         tries = 1 if self.merit_weight is None else self.BACKTRACKS + 1
+        nx0 = self.pb.nx
         phi_0 = self._merit(par, w)[0] if tries > 1 else math.inf
         alpha = 1.0
         for k in range(tries):
-            w_try = w_new if k == 0 else w + alpha * (w_new - w)
+            if k == 0:
+                w_try = w_new
+            else:
+                w_try = w + alpha * (w_new - w)
+                w_try[:nx0] = w_new[:nx0]
             phi, cost, gap = self._merit(par, w_try)
             usable = np.isfinite(phi) and gap <= self.pb.max_gap
             if usable and (phi <= phi_0 or k == tries - 1):

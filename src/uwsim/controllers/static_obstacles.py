@@ -102,6 +102,18 @@ def _segment_enters(a: np.ndarray, b: np.ndarray, center: np.ndarray, half: np.n
     return True
 
 
+def _out_of_box(p: np.ndarray, center: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """``p`` itself outside the rectangle (centre, half sizes); inside it (the clearance is soft,
+    so the vehicle can get in), its nearest point on the boundary, from which the corners are seen."""
+    inside = half - np.abs(p - center)
+    if np.any(inside <= 0.0):
+        return p
+    i = int(np.argmin(inside))
+    q = p.copy()
+    q[i] = center[i] + np.copysign(half[i], p[i] - center[i] if p[i] != center[i] else 1.0)
+    return q
+
+
 def detour_waypoint(p_ne, goal_ne, footprints: list[Footprint], margin_m: float) -> np.ndarray:
     """Where to head for so as to go round the first footprint that blocks the straight line from
     ``p_ne`` to ``goal_ne`` (NED north, east): the first vertex of the shortest path to the goal
@@ -116,7 +128,7 @@ def detour_waypoint(p_ne, goal_ne, footprints: list[Footprint], margin_m: float)
     f = min(blocking, key=lambda f: float(np.linalg.norm(f.center_ne - p)))
     keep = _keep_half(f)
     corners = [f.center_ne + (keep + margin_m) * np.array(s) for s in ((1, 1), (1, -1), (-1, -1), (-1, 1))]
-    nodes = [p] + corners + [goal]  # Dijkstra on the visibility graph, goal last
+    nodes = [_out_of_box(p, f.center_ne, keep)] + corners + [goal]  # Dijkstra on the visibility graph, goal last
     dist, first = {0: 0.0}, {0: None}
     todo = set(range(len(nodes)))
     while todo:

@@ -262,9 +262,10 @@ class ErrorStateEkf:
         F[TH, TH] = exp_so3(w_mean * dt).T
         F[TH, BG] = -I3 * dt
         self.P = F @ self.P @ F.T + self._q_rate * dt
-        F_inv = np.linalg.inv(F)
-        for entry in self._history:
-            entry[2] = entry[2] @ F_inv
+        if self.compensate_latency:  # without it no past entry is ever used
+            F_inv = np.linalg.inv(F)
+            for entry in self._history:
+                entry[2] = entry[2] @ F_inv
         self.x = replace(x, p_n=x.p_n + x.v_n * dt + 0.5 * a_mean * dt ** 2, v_n=x.v_n + a_mean * dt, R_nb=R1,
                          omega_b=self._imu_last[3:] - x.b_g)
         self._history.append(self._entry())
