@@ -177,7 +177,8 @@ def test_a_heading_left_free_is_said_not_drawn_as_zero_error(tmp_path):
 
 def test_long_series_are_cut_to_their_envelope_with_every_peak():
     """_envelope: at most 2 points per run of samples, each run's minimum and maximum kept (so a
-    one-sample spike survives), in time order; NaN-only runs stay gaps; short series unchanged."""
+    one-sample spike survives), in time order; a NaN gap stays a gap, a whole run of NaN or a
+    single NaN sample inside a run; short series unchanged."""
     from uwsim.app.plots import _envelope
 
     rng = np.random.default_rng(0)
@@ -185,9 +186,11 @@ def test_long_series_are_cut_to_their_envelope_with_every_peak():
     y = np.sin(t / 7) + 0.01 * rng.standard_normal(t.size)
     y[12345] = 5.0  # one-sample spike
     y[20000:20100] = np.nan  # a gap of 100 samples: at least one whole run of 31
+    y[30005] = np.nan  # a gap of one sample inside a run
     te, ye = _envelope(t, y, columns=1200)
-    assert len(te) <= 2 * 1200 and np.all(np.diff(te) > 0)
-    assert 5.0 in ye and np.isnan(ye).any()
+    assert len(te) <= 2 * 1200 + 5 and np.all(np.diff(te) > 0)  # + the NaN of each of 5 runs with one
+    assert 5.0 in ye and np.isnan(ye[(te >= t[20000]) & (te < t[20100])]).any()
+    assert np.isnan(ye[te == t[30005]]).all() and (te == t[30005]).any()
     run = -(-t.size // 1200)
     for a in range(0, t.size, run):  # each run's extremes are among the points kept
         chunk, inside = y[a:a + run], (te >= t[a]) & (te <= t[min(a + run, t.size) - 1])

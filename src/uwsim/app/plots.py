@@ -143,10 +143,11 @@ def _held(t_rows: np.ndarray, t_steps: list, values: list) -> np.ndarray | None:
 
 
 def _envelope(t, y, columns: int = 1200) -> tuple[np.ndarray, np.ndarray]:
-    """(t, y) cut to at most 2 ``columns`` points: the samples in runs of equal length (about
+    """(t, y) cut to about 2 ``columns`` points: the samples in runs of equal length (about
     len / ``columns``), each run keeping its minimum and its maximum in time order. Drawn on an
     axes of fewer pixel columns the line covers the same pixels, peaks included (a 30 min run's
-    actuator series has 36000 samples a line); a run of NaN only keeps one (a gap stays a gap).
+    actuator series has 36000 samples a line); a run holding a NaN also keeps its first NaN, so
+    a gap of any length stays a gap (at most 3 points a run then).
     For lines only: a scatter thinned so would lose its density.
     Series of up to 2 ``columns`` samples come back as they are."""
     t, y = np.asarray(t, float), np.asarray(y, float)
@@ -161,7 +162,9 @@ def _envelope(t, y, columns: int = 1200) -> tuple[np.ndarray, np.ndarray]:
     nan = np.isnan(runs)
     lo = start + np.argmin(np.where(nan, np.inf, runs), axis=1)
     hi = start + np.argmax(np.where(nan, -np.inf, runs), axis=1)
-    keep = np.unique(np.concatenate([lo, hi]))  # sorted: each run's two extremes in time order
+    gap = (start + np.argmax(nan, axis=1))[nan.any(axis=1)]
+    keep = np.unique(np.concatenate([lo, hi, gap]))  # sorted: each run's extremes in time order
+    keep = keep[keep < n]  # not the padding of the last run
     return t[keep], y[keep]
 
 
