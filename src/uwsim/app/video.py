@@ -114,14 +114,15 @@ class _Replay:
 
     def __init__(self, scenario, records: RunRecords, width: int, height: int, layout: str):
         from .render import FrameRenderer
-        from .scenario_plant import current_from_spec
+        from .scenario_plant import ScenarioPlant
         from ..plant.simulator import Simulator
-        from .world import compose_scene
         from ..navigation.truth import seabed_depth_n
 
-        xml, self.ships = compose_scene(scenario)
-        self.sim = Simulator(scenario.vehicle, dt=scenario.physics.dt, current=current_from_spec(scenario.current),
-                             xml=xml)
+        plant = ScenarioPlant(scenario)  # the run's own plant: its scene, ships and vehicle overrides
+        if not isinstance(plant.sim, Simulator):
+            raise ConfigError(f"the video draws a MuJoCo vehicle; {scenario.vehicle!r} is the point-mass model",
+                              field="vehicle")
+        self.sim, self.ships = plant.sim, plant.ships
         self.records, self.scenario, self.layout = records, scenario, layout
         pane = width // 2 if layout == "both" else width
         self.renderer = FrameRenderer(self.sim, scenario, width=pane, height=height)

@@ -157,8 +157,8 @@ class FilterNoise:
     heading_bias_rw: float
     depth_var: float
     dvl_var: float
-    current_q: float = 0.0
-    current_sigma: float = 0.5
+    current_q: float
+    current_sigma: float
 
     @classmethod
     def from_specs(cls, spec: SensorSuiteSpec, rho: float, g: float, current_q: float = 0.0,
