@@ -262,26 +262,53 @@ def test_dense_solvers_give_the_sparse_solution(qp_solver, seed, nx, nu, N, opti
     assert_same(sparse.solve(), dense.solve(), sparse.u_scale)
 
 
-@pytest.mark.parametrize("seed, nx, nu, N, options", [CASES[0], CASES[2], CASES[9]])
-def test_compiled_condensing_equals_numpy(seed, nx, nu, N, options, monkeypatch):
-    """One model for the horizon: the compiled condensing (C, or CasADi where no compiler)
-    writes the same QP as the numpy path, to rounding; so the solutions agree."""
-    kwargs, args = make_case(seed, nx, nu, N, **options)
-    compiled = CondensedMPCProblem(**kwargs, qp_solver="daqp", codegen=True)
-    numpy_path = CondensedMPCProblem(**kwargs, qp_solver="daqp")
-    for qp in (compiled, numpy_path):
-        qp.update(*args)
-    assert compiled.condensing_path in ("compiled", "casadi") and numpy_path.condensing_path == "numpy"
-    scale = max(1.0, np.abs(numpy_path._H).max())
-    np.testing.assert_allclose(compiled._H, numpy_path._H, rtol=0, atol=1e-12 * scale)
-    np.testing.assert_allclose(compiled._q, numpy_path._q, rtol=0, atol=1e-12 * max(1.0, np.abs(numpy_path._q).max()))
-    a, b = compiled.solve(), numpy_path.solve()
-    np.testing.assert_allclose(a.u, b.u, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-9 * max(1.0, np.abs(b.x).max()))
-    assert a.cost == pytest.approx(b.cost, rel=1e-10, abs=1e-10)
-
-
 LTI_CASES = [c for c in CASES if not c[4].get("per_stage")]
+
+
+def assert_same_qp(a, b):
+    """The QP data of two CondensedMPCProblems to rounding: H, q and the cost constant within
+    1e-12 of their largest entries (both sum the same N float64 products per entry in another
+    order: a few hundred eps), the bounds and A's soft rows likewise."""
+    def close(x, y):
+        np.testing.assert_allclose(x, y, rtol=0, atol=1e-12 * max(1.0, np.abs(y).max()))
+    close(a._H, b._H)
+    close(a._q, b._q)
+    close(a._Px, b._Px)
+    close(a._Ax, b._Ax)
+    for x, y in ((a._l, b._l), (a._u, b._u)):
+        finite = np.isfinite(y)
+        np.testing.assert_array_equal(np.isfinite(x), finite)
+        close(x[finite], y[finite])
+    assert a._cost_constant == pytest.approx(b._cost_constant, rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("qp_solver", ["osqp", "daqp"])
+@pytest.mark.parametrize("seed, nx, nu, N, options", LTI_CASES)
+def test_compiled_condensing_equals_numpy(qp_solver, seed, nx, nu, N, options):
+    """One model for the horizon: the compiled condensing (C, or CasADi where no compiler)
+    writes the same QP as the numpy path, to rounding, on a new model, then on new x0, cd and
+    reference with the model kept (the condensing without H), then after a new terminal weight
+    (H again); so the solutions agree (the dense solver's to 1e-9 of u_scale, OSQP's at TIGHT
+    to its 1e-6, the module's bound)."""
+    kwargs, (Ad, Bd, cd, x0, x_ref, u_ref, u_prev) = make_case(seed, nx, nu, N, **options)
+    settings = dict(qp_solver=qp_solver, osqp_settings=TIGHT)
+    compiled = CondensedMPCProblem(**kwargs, **settings, codegen=True)
+    numpy_path = CondensedMPCProblem(**kwargs, **settings)
+    steps = [(Ad, Bd, cd, x0, x_ref, True), (Ad, Bd, cd + 0.1, x0 - 0.2, 0.5 * x_ref, False),
+             (Ad, Bd, cd, x0 + 0.3, x_ref, False)]
+    for k, (Ad_k, Bd_k, cd_k, x0_k, x_ref_k, new_model) in enumerate(steps):
+        if k == 2:
+            for qp in (compiled, numpy_path):
+                qp.set_terminal_weight(2.0 * kwargs["P"])
+        for qp in (compiled, numpy_path):
+            qp.update(Ad_k, Bd_k, cd_k, x0_k, x_ref_k, u_ref, u_prev, update_matrices=new_model)
+        assert compiled.condensing_path in ("compiled", "casadi") and numpy_path.condensing_path == "numpy"
+        assert_same_qp(compiled, numpy_path)
+        a, b = compiled.solve(), numpy_path.solve()
+        tol = 1e-9 if qp_solver == "daqp" else U_TOL
+        np.testing.assert_allclose(a.u / compiled.u_scale, b.u / compiled.u_scale, rtol=0, atol=tol)
+        np.testing.assert_allclose(a.x, b.x, rtol=0, atol=tol * max(1.0, np.abs(b.x).max()))
+        assert a.cost == pytest.approx(b.cost, rel=1e-9, abs=1e-9)
 
 
 @pytest.mark.parametrize("seed, nx, nu, N, options", LTI_CASES)
@@ -304,3 +331,41 @@ def test_unknown_qp_solver_is_refused():
     kwargs, _ = make_case(0, 6, 3, 5)
     with pytest.raises(ValueError, match="qp_solver"):
         CondensedMPCProblem(**kwargs, qp_solver="nope")
+
+
+def test_compiled_condensing_leaves_model_sequences_to_numpy():
+    """With codegen, a model per stage takes the numpy path (same solution as without codegen); an
+    update keeping that model stays there, and a kept compiled model refuses a cd per stage."""
+    kwargs, args = make_case(5, 9, 4, 8, per_stage=True)
+    compiled = CondensedMPCProblem(**kwargs, qp_solver="daqp", codegen=True)
+    numpy_path = CondensedMPCProblem(**kwargs, qp_solver="daqp")
+    for update_matrices in (True, False):
+        for qp in (compiled, numpy_path):
+            qp.update(*args, update_matrices=update_matrices)
+        assert compiled.condensing_path == "numpy"
+        assert_same_qp(compiled, numpy_path)
+    Ad, Bd, cd = args[0][0], args[1][0], args[2]
+    compiled.update(Ad, Bd, cd[0], *args[3:])
+    assert compiled.condensing_path in ("compiled", "casadi")
+    with pytest.raises(ValueError, match="one cd"):
+        compiled.update(Ad, Bd, cd, *args[3:], update_matrices=False)
+
+
+def test_condensing_without_a_compiler_is_casadis(monkeypatch):
+    """UWSIM_NO_CODEGEN (as without a C compiler): CasADi evaluates the same condensing functions,
+    the path says so, and the QP is the numpy path's to rounding."""
+    from uwsim.controllers import condensed_qp
+
+    monkeypatch.setenv("UWSIM_NO_CODEGEN", "1")
+    condensed_qp._condensing_builds.cache_clear()
+    try:
+        kwargs, args = make_case(9, 8, 3, 10, dense_terminal=True)
+        casadi_path = CondensedMPCProblem(**kwargs, qp_solver="daqp", codegen=True)
+        numpy_path = CondensedMPCProblem(**kwargs, qp_solver="daqp")
+        for qp in (casadi_path, numpy_path):
+            qp.update(*args)
+        assert casadi_path.condensing_path == "casadi"
+        assert_same_qp(casadi_path, numpy_path)
+        np.testing.assert_allclose(casadi_path.solve().x, numpy_path.solve().x, rtol=0, atol=1e-9)
+    finally:
+        condensed_qp._condensing_builds.cache_clear()

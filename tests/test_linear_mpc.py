@@ -179,8 +179,8 @@ def test_compiled_pipeline_and_daqp_fly_the_python_pipeline_on_osqp():
     x = state_from([0, 0, 5, 0, 0, 0], np.zeros(6))
     for _ in range(30):
         (cmd, info), (cmd_slow, info_slow) = fast(0.0, x[:6], x[6:]), slow(0.0, x[:6], x[6:])
-        assert info.extra["pipeline"] in ("model compiled, condensing numpy, qp daqp",
-                                          "model casadi, condensing numpy, qp daqp")
+        assert info.extra["pipeline"] in ("model compiled, condensing compiled, qp daqp",
+                                          "model casadi, condensing casadi, qp daqp")
         assert info_slow.extra["pipeline"] == "model numpy, condensing numpy, qp osqp"
         np.testing.assert_allclose(cmd.wrench_b, cmd_slow.wrench_b, rtol=0, atol=1e-3 * 30.0)
         x = np.asarray(F(x, cmd.wrench_b, np.zeros(12))).ravel()

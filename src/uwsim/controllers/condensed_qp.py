@@ -74,69 +74,103 @@ def _weight_factor(W: np.ndarray) -> np.ndarray:
     return np.sqrt(2 * lam[keep])[:, None] * V[:, keep].T
 
 
-def condensing_function(nx: int, nu: int, N: int) -> ca.Function:
+def _kernels(nx: int, nu: int):
+    """SX kernels of the condensing, each generated once as straight-line C and called per block:
+    Ad P (the next Phi), W + Ad' S Ad (symmetric, computed from its lower triangle) and P' T."""
+    Ad, P, T = ca.SX.sym("Ad", nx, nx), ca.SX.sym("P", nx, nu), ca.SX.sym("T", nx, nu)
+    S, W = ca.SX.sym("S", nx, nx), ca.SX.sym("W", nx, nx)
+    riccati = ca.tril(W + Ad.T @ (S @ Ad))
+    return (ca.Function(f"cond_phi_{nx}_{nu}", [Ad, P], [Ad @ P]),
+            ca.Function(f"cond_riccati_{nx}", [Ad, S, W], [ca.tril2symm(riccati)]),
+            ca.Function(f"cond_block_{nx}_{nu}", [P, T], [P.T @ T]))
+
+
+def condensing_function(nx: int, nu: int, N: int, hessian: bool = True) -> ca.Function:
     """The LTI condensing for code generation: (Ad, B, cd, x0, X_ref, Q, P_N) ->
-    (H_x, q_x, e_cost, W, Su) with B = Bd (masked, scaled), X_ref (nx x N) the references
+    (H_blocks, q_x, e_cost, W, Phi) with B = Bd (masked, scaled), X_ref (nx x N) the references
     of x_1..x_N, and
 
-        Su (N nx x N nu), block (k, j) = Phi_{k-j} = Ad^{k-j} B for j <= k,
+        Phi = [Phi_0 .. Phi_{N-1}], Phi_m = Ad^m B (Su's block (k, j) is Phi_{k-j}, j <= k),
         W = [w_1 .. w_N], the free response (w_{k+1} = Ad w_k + cd, w_0 = x0),
         H_x = Su' 2 Qb Su, q_x = Su' 2 Qb e, e_cost = e' Qb e,  e = w - X_ref,
 
-    Qb = blkdiag(Q, .., Q, P_N). H_x's block (i, j), i >= j, delta = i - j:
-    C_delta[N - 2 - i] + Phi_{N-1-i}' 2 P_N Phi_{N-1-j}, where the prefix sums
-    C_delta[L] = sum_{m <= L} Phi_m' 2 Q Phi_{m+delta} come from the block Toeplitz structure
-    of an LTI Su (about N^2 (nu^2 nx) operations instead of N^3); q_x by the adjoint
-    recursion lambda_k = 2 W_k e_k + Ad' lambda_{k+1}, q_j = B' lambda_j.
+    Qb = blkdiag(Q, .., Q, P_N). The backward condensing for one model: with the Riccati-like
+    sweep S_N = 2 P_N, S_k = 2 Q + Ad' S_{k+1} Ad and T_j = S_{j+1} B, H_x's block (i, j),
+    i <= j, is Phi_{j-i}' T_j (N^2 / 2 products of nu x nx by nx x nu, plus N of nx^3):
+    H_blocks (nu x N (N + 1) / 2 nu) holds these blocks side by side, column block by column
+    block ((0, 0), (0, 1), (1, 1), (0, 2), ..), the lower triangle left to the caller (it keeps
+    the generated code's work memory at a third). q_x by the adjoint recursion
+    lambda_N = 2 P_N e_N, lambda_k = 2 Q e_k + Ad' lambda_{k+1}, q_j = B' lambda_{j+1}.
+    ``hessian = False``: the same without H_blocks (and without the sweep).
     """
+    phi_step, riccati, block = _kernels(nx, nu)
     Ad, B, cd, x0 = ca.MX.sym("Ad", nx, nx), ca.MX.sym("B", nx, nu), ca.MX.sym("cd", nx), ca.MX.sym("x0", nx)
     X_ref, Q, P_N = ca.MX.sym("X_ref", nx, N), ca.MX.sym("Q", nx, nx), ca.MX.sym("P_N", nx, nx)
     Phi = [B]
     for _ in range(N - 1):
-        Phi.append(Ad @ Phi[-1])
+        Phi.append(phi_step(Ad, Phi[-1]))
     w, x = [], x0
     for _ in range(N):
         x = Ad @ x + cd
         w.append(x)
-    QPhi = [2 * Q @ P for P in Phi[:N - 1]]
-    PPhi = [2 * P_N @ P for P in Phi]
-    blocks = [[None] * N for _ in range(N)]
-    for delta in range(N):
-        prefix, acc = [], 0
-        for m in range(N - 1 - delta):
-            acc = acc + Phi[m].T @ QPhi[m + delta]
-            prefix.append(acc)
-        for i in range(delta, N):
-            j = i - delta
-            block = Phi[N - 1 - i].T @ PPhi[N - 1 - j]
-            if N - 2 - i >= 0:
-                block = block + prefix[N - 2 - i]
-            blocks[i][j] = block
-            blocks[j][i] = block.T
+    Q2, P2 = 2 * Q, 2 * P_N
     e = [w[k] - X_ref[:, k] for k in range(N)]
-    weight = [2 * Q @ e[k] for k in range(N - 1)] + [2 * P_N @ e[N - 1]]
-    lam, q = weight[N - 1], [None] * N
+    weighted = [Q2 @ e[k] for k in range(N - 1)] + [P2 @ e[N - 1]]
+    lam, q = weighted[N - 1], [None] * N
     q[N - 1] = B.T @ lam
     for k in range(N - 2, -1, -1):
-        lam = weight[k] + Ad.T @ lam
+        lam = weighted[k] + Ad.T @ lam
         q[k] = B.T @ lam
-    e_cost = 0.5 * sum(ca.dot(e[k], weight[k]) for k in range(N))
-    zero = ca.MX(nx, nu)
-    Su = ca.blockcat([[Phi[k - j] if j <= k else zero for j in range(N)] for k in range(N)])
-    return ca.Function(f"condensing_{nx}_{nu}_{N}", [Ad, B, cd, x0, X_ref, Q, P_N],
-                       [ca.blockcat(blocks), ca.vertcat(*q), e_cost, ca.horzcat(*w), Su],
-                       ["Ad", "B", "cd", "x0", "X_ref", "Q", "P_N"], ["H_x", "q_x", "e_cost", "W", "Su"])
+    e_cost = 0.5 * sum(ca.dot(e[k], weighted[k]) for k in range(N))
+    names_out = ["q_x", "e_cost", "W", "Phi"]
+    outputs = [ca.vertcat(*q), e_cost, ca.horzcat(*w), ca.horzcat(*Phi)]
+    if hessian:
+        S = P2  # S_{j+1}, j from N - 1 down
+        columns = [None] * N
+        for j in range(N - 1, -1, -1):
+            T = S @ B
+            columns[j] = [block(Phi[j - i], T) for i in range(j + 1)]
+            if j > 0:
+                S = riccati(Ad, S, Q2)
+        names_out.insert(0, "H_blocks")
+        outputs.insert(0, ca.horzcat(*[b for column in columns for b in column]))
+    name = f"condensing_{nx}_{nu}_{N}" + ("" if hessian else "_vectors")
+    return ca.Function(name, [Ad, B, cd, x0, X_ref, Q, P_N], outputs,
+                       ["Ad", "B", "cd", "x0", "X_ref", "Q", "P_N"], names_out)
+
+
+def _hessian_from_blocks(nu: int, N: int) -> np.ndarray:
+    """(N nu, N nu) indices into :func:`condensing_function`'s H_blocks (column-major) of each entry
+    of H_x: block (i, j), i <= j, is block j (j + 1) / 2 + i there; below the diagonal, the transpose."""
+    I, J = np.indices((N * nu, N * nu))
+    I, J = np.minimum(I, J), np.maximum(I, J)  # (the upper triangle's entry, by symmetry)
+    i, r, j, c = I // nu, I % nu, J // nu, J % nu
+    return ((j * (j + 1) // 2 + i) * nu + c) * nu + r
+
+
+def prediction_function(nx: int, nu: int, N: int) -> ca.Function:
+    """(Ad, B, cd, x0, U) -> X = [x_1 .. x_N] (nx x N), x_{k+1} = Ad x_k + B u_k + cd, U (nu x N)."""
+    Ad, B, cd, x0 = ca.MX.sym("Ad", nx, nx), ca.MX.sym("B", nx, nu), ca.MX.sym("cd", nx), ca.MX.sym("x0", nx)
+    U = ca.MX.sym("U", nu, N)
+    X, x = [], x0
+    for k in range(N):
+        x = Ad @ x + B @ U[:, k] + cd
+        X.append(x)
+    return ca.Function(f"condensed_prediction_{nx}_{nu}_{N}", [Ad, B, cd, x0, U], [ca.horzcat(*X)],
+                       ["Ad", "B", "cd", "x0", "U"], ["X"])
 
 
 @functools.lru_cache(maxsize=None)
-def _condensing_build(nx: int, nu: int, N: int):
-    return built(condensing_function(nx, nu, N))
+def _condensing_builds(nx: int, nu: int, N: int):
+    return tuple(built(fn) for fn in (condensing_function(nx, nu, N), condensing_function(nx, nu, N, hessian=False),
+                                      prediction_function(nx, nu, N)))
 
 
-def compiled_condensing(nx: int, nu: int, N: int) -> CompiledFunction:
-    """:func:`condensing_function` compiled (:mod:`uwsim.controllers.codegen`; generated and
-    built once per size and process), with its own buffers."""
-    return from_build(*_condensing_build(nx, nu, N))
+def compiled_condensing(nx: int, nu: int, N: int) -> tuple[CompiledFunction, CompiledFunction, CompiledFunction]:
+    """(the condensing with H, without H, the prediction): :func:`condensing_function` and
+    :func:`prediction_function` compiled (:mod:`uwsim.controllers.codegen`; generated and built
+    once per size and machine, loaded once per process), each with its own buffers."""
+    return tuple(from_build(*build) for build in _condensing_builds(nx, nu, N))
 
 
 class CondensedMPCProblem:
@@ -182,9 +216,14 @@ class CondensedMPCProblem:
         if self._dense is not None:
             self._build_dense()
         if codegen:
-            self._condense = compiled_condensing(nx, nu, N)
-            self._condense.inputs[5][...] = self.Q
-            self._condense.inputs[6][...] = self.P_N
+            self._condense, self._condense_vectors, self._expand = compiled_condensing(nx, nu, N)
+            for f in (self._condense, self._condense_vectors):
+                f.inputs[5][...] = self.Q
+                f.inputs[6][...] = self.P_N
+            self._vectors_model_stale = True  # Ad, B of the last model not yet in _condense_vectors
+            self._H_from_blocks = _hessian_from_blocks(nu, N).ravel()
+        self._Ad_outside, self._Bd_outside = ~self.Ad_mask, ~self.Bd_mask
+        self._model_compiled = False  # whether the compiled condensing took the last new model
         self.condensing_path = "numpy"
         self._z = None
 
@@ -274,7 +313,8 @@ class CondensedMPCProblem:
         self._A_from_pred = (stage[bi] * (1 + nU) + 1 + bj) * (nx + 1) + state[bi]  # Su_k[i] in _pred
         self._soft_w_from_pred = stage * (1 + nU) * (nx + 1) + state  # w_k[i] in _pred
         self._soft_w_from_W = stage * nx + state  # w_k[i] in W (nx x N, column-major)
-        self._soft_su_from_Su = bj * (N * nx) + stage[bi] * nx + state[bi]  # Su_k[i] in Su (column-major)
+        # Su_k[i] in Phi (nx x N nu, column-major): Su's block (k, j) is Phi_{k-j}
+        self._soft_su_from_Phi = ((stage[bi] - bj // nu) * nu + bj % nu) * nx + state[bi]
         self._soft_entries = ((bound_row[bi] - self.r_soft.start) // 3, bj)  # (soft bound, column) of Su's
 
         l = np.full(m, -np.inf)
@@ -307,7 +347,7 @@ class CondensedMPCProblem:
         """Change the terminal weight; it enters H and g at the next :meth:`update`."""
         self.P_N = weight_matrix(P_N, self.nx)
         if self._condense is not None:
-            self._condense.inputs[6][...] = self.P_N
+            self._condense.inputs[6][...] = self._condense_vectors.inputs[6][...] = self.P_N
         self._terminal_factor = _weight_factor(self.P_N)
         rows = (self.N - 1) * self._stage_factor.shape[0] + self._terminal_factor.shape[0]
         self._Y = np.zeros((rows, self.nU))  # blkdiag(F_k) Su
@@ -360,10 +400,12 @@ class CondensedMPCProblem:
         self._write_hessian()
 
     def _write_hessian(self):
-        """P's input block (OSQP's data) from H = Su' 2 Qb Su and the constant part."""
-        P_u = self._Px[:self._nPu]
-        np.take(self._H, self._P_from_H, out=P_u)
-        P_u += self._P_const
+        """P's input block (OSQP's data) from H = Su' 2 Qb Su and the constant part (a dense
+        solver takes H itself)."""
+        if self._dense is None:
+            P_u = self._Px[:self._nPu]
+            np.take(self._H, self._P_from_H, out=P_u)
+            P_u += self._P_const
         self._hessian_stale = False
 
     def _condense_numpy(self, Ad, Bd, cd, X_ref, new_model: bool):
@@ -391,21 +433,34 @@ class CondensedMPCProblem:
         return q_x, 0.5 * float(Fe @ Fe)
 
     def _condense_compiled(self, Ad, Bd, x0, cd, X_ref, new_model: bool):
-        """:meth:`_condense_numpy` for one model, by the compiled :func:`condensing_function`."""
-        f = self._condense
+        """:meth:`_condense_numpy` for one model, by the compiled :func:`condensing_function`
+        (with H where the model or the terminal weight changed, else the one without)."""
+        full = new_model or self._hessian_stale
+        f = self._condense if full else self._condense_vectors
         Ad_in, B_in, cd_in, x0_in, X_ref_in = f.inputs[:5]
         if new_model:
-            Ad_in[...] = np.where(self.Ad_mask, Ad, 0.0)
-            B_in[...] = np.where(self.Bd_mask, Bd, 0.0) * self.u_scale
+            np.copyto(Ad_in, Ad)
+            np.copyto(Ad_in, 0.0, where=self._Ad_outside)
+            np.multiply(Bd, self.u_scale, out=B_in)
+            np.copyto(B_in, 0.0, where=self._Bd_outside)
+            self._vectors_model_stale = True
+        elif self._vectors_model_stale and not full:
+            Ad_in[...] = self._condense.inputs[0]
+            B_in[...] = self._condense.inputs[1]
+            self._vectors_model_stale = False
         cd_in[:] = cd
         x0_in[:] = x0
-        X_ref_in.reshape(self.nx, self.N, order="F")[...] = X_ref[1:].T
-        H_x, q_x, e_cost, W, Su = f()
-        if new_model or self._hessian_stale:
-            self._H[...] = H_x.reshape(self.nU, self.nU, order="F")
+        X_ref_in.T[...] = X_ref[1:]
+        outputs = f()
+        self._condensed_by = f
+        if full:
+            # (every index in range by construction: "clip" skips numpy's check, half the time)
+            np.take(outputs[0].ravel(order="F"), self._H_from_blocks, out=self._H.reshape(-1), mode="clip")
             self._write_hessian()
+        q_x, e_cost, W, Phi = outputs[-4:]
         self._soft_w = W.ravel(order="F")[self._soft_w_from_W]
-        self._soft_su = Su.ravel(order="F")[self._soft_su_from_Su]
+        if new_model:
+            self._soft_su = Phi.ravel(order="F")[self._soft_su_from_Phi]
         return q_x, float(e_cost[0])
 
     def update(self, Ad, Bd, cd, x0, x_ref, u_ref, u_prev, update_matrices: bool = True):
@@ -422,7 +477,12 @@ class CondensedMPCProblem:
         X_ref = np.broadcast_to(np.asarray(x_ref, float), (N + 1, self.nx))
         new_hessian = update_matrices or self._hessian_stale
         one_model = np.ndim(Ad) == 2 and np.ndim(Bd) == 2 and np.ndim(cd) == 1
-        if self._condense is not None and one_model:
+        if update_matrices:  # the kept model stays with the path that condensed it
+            self._model_compiled = self._condense is not None and one_model
+        if self._model_compiled:
+            if np.ndim(cd) != 1:
+                raise ValueError("update_matrices=False on a model condensed in C takes one cd (nx,), "
+                                 "not one per stage")
             self.condensing_path = self._condense.path
             q_x, e_cost = self._condense_compiled(Ad, Bd, x0, cd, X_ref, update_matrices)
         else:
@@ -514,9 +574,11 @@ class CondensedMPCProblem:
             self._v[1:] = self._z[:nU]
             X[1:] = self._v @ self._pred[:, :, :nx]
         else:
-            _, _, _, W, Su = self._condense.outputs
-            Su = Su.reshape(N * nx, nU, order="F")
-            X[1:] = W.reshape(nx, N, order="F").T + (Su @ self._z[:nU]).reshape(N, nx)
+            e, condensed = self._expand, self._condensed_by
+            for buffer, value in zip(e.inputs, condensed.inputs[:4]):  # Ad, B, cd, x0 of this step
+                buffer[...] = value
+            e.inputs[4].T[...] = self._z[:nU].reshape(N, self.nu)
+            X[1:] = e()[0].T
         return X
 
     def solve(self, shift_warm_start: bool = True) -> QPSolution:

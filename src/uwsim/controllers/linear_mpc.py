@@ -574,7 +574,7 @@ class LinearMPCController:
         problem_class = CondensedMPCProblem if condensed else LinearMPCProblem
         box_only = du is None and not soft
         qp_solver = ("daqp" if box_only else "osqp") if s.qp_solver == "auto" else s.qp_solver
-        options = dict(qp_solver=qp_solver) if condensed else {}
+        options = dict(qp_solver=qp_solver, codegen=s.codegen) if condensed else {}
         self.problem = problem_class(
             nx, nu, s.horizon, self.Q, self.R, self.Q, Rd=self.Rd, u_min=self.u_min, u_max=self.u_max,
             du_max=du, soft=soft, slack_l2=s.slack_weight, slack_l1=s.slack_weight_l1,
