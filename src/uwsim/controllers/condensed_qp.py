@@ -220,7 +220,6 @@ class CondensedMPCProblem:
             for f in (self._condense, self._condense_vectors):
                 f.inputs[5][...] = self.Q
                 f.inputs[6][...] = self.P_N
-            self._vectors_model_stale = True  # Ad, B of the last model not yet in _condense_vectors
             self._H_from_blocks = _hessian_from_blocks(nu, N).ravel()
         self._Ad_outside, self._Bd_outside = ~self.Ad_mask, ~self.Bd_mask
         self._model_compiled = False  # whether the compiled condensing took the last new model
@@ -432,27 +431,29 @@ class CondensedMPCProblem:
         q_x = np.tensordot(self._pred[:, 1:, :nx], We, axes=([0, 2], [0, 1]))  # sum_k Su_k' 2 W_k e_k
         return q_x, 0.5 * float(Fe @ Fe)
 
-    def _condense_compiled(self, Ad, Bd, x0, cd, X_ref, new_model: bool):
+    def _set_compiled_model(self, Ad, Bd):
+        """Ad and B = Bd u_scale, masked, into the compiled functions' inputs."""
+        Ad_in, B_in = self._condense.inputs[:2]
+        np.copyto(Ad_in, Ad)
+        np.copyto(Ad_in, 0.0, where=self._Ad_outside)
+        np.multiply(Bd, self.u_scale, out=B_in)
+        np.copyto(B_in, 0.0, where=self._Bd_outside)
+        for f in (self._condense_vectors, self._expand):
+            f.inputs[0][...] = Ad_in
+            f.inputs[1][...] = B_in
+
+    def _condense_compiled(self, Ad, Bd, x0, cd, x_ref, new_model: bool):
         """:meth:`_condense_numpy` for one model, by the compiled :func:`condensing_function`
         (with H where the model or the terminal weight changed, else the one without)."""
         full = new_model or self._hessian_stale
         f = self._condense if full else self._condense_vectors
-        Ad_in, B_in, cd_in, x0_in, X_ref_in = f.inputs[:5]
         if new_model:
-            np.copyto(Ad_in, Ad)
-            np.copyto(Ad_in, 0.0, where=self._Ad_outside)
-            np.multiply(Bd, self.u_scale, out=B_in)
-            np.copyto(B_in, 0.0, where=self._Bd_outside)
-            self._vectors_model_stale = True
-        elif self._vectors_model_stale and not full:
-            Ad_in[...] = self._condense.inputs[0]
-            B_in[...] = self._condense.inputs[1]
-            self._vectors_model_stale = False
-        cd_in[:] = cd
-        x0_in[:] = x0
-        X_ref_in.T[...] = X_ref[1:]
+            self._set_compiled_model(Ad, Bd)
+        for g in (f, self._expand):
+            g.inputs[2][:] = cd
+            g.inputs[3][:] = x0
+        f.inputs[4].T[...] = x_ref if np.ndim(x_ref) == 1 else np.asarray(x_ref)[1:]  # x_1..x_N's
         outputs = f()
-        self._condensed_by = f
         if full:
             # (every index in range by construction: "clip" skips numpy's check, half the time)
             np.take(outputs[0].ravel(order="F"), self._H_from_blocks, out=self._H.reshape(-1), mode="clip")
@@ -474,7 +475,6 @@ class CondensedMPCProblem:
         nu, N, nU = self.nu, self.N, self.nU
         S = self.u_scale
         x0 = np.array(x0, float)
-        X_ref = np.broadcast_to(np.asarray(x_ref, float), (N + 1, self.nx))
         new_hessian = update_matrices or self._hessian_stale
         one_model = np.ndim(Ad) == 2 and np.ndim(Bd) == 2 and np.ndim(cd) == 1
         if update_matrices:  # the kept model stays with the path that condensed it
@@ -484,10 +484,11 @@ class CondensedMPCProblem:
                 raise ValueError("update_matrices=False on a model condensed in C takes one cd (nx,), "
                                  "not one per stage")
             self.condensing_path = self._condense.path
-            q_x, e_cost = self._condense_compiled(Ad, Bd, x0, cd, X_ref, update_matrices)
+            q_x, e_cost = self._condense_compiled(Ad, Bd, x0, cd, x_ref, update_matrices)
         else:
             self.condensing_path = "numpy"
             self._x0_h[:self.nx] = x0
+            X_ref = np.broadcast_to(np.asarray(x_ref, float), (N + 1, self.nx))
             q_x, e_cost = self._condense_numpy(Ad, Bd, cd, X_ref, update_matrices)
         U_ref = np.broadcast_to(np.asarray(u_ref, float) / S, (N, nu))
         u_prev = np.asarray(u_prev, float) / S
@@ -574,9 +575,7 @@ class CondensedMPCProblem:
             self._v[1:] = self._z[:nU]
             X[1:] = self._v @ self._pred[:, :, :nx]
         else:
-            e, condensed = self._expand, self._condensed_by
-            for buffer, value in zip(e.inputs, condensed.inputs[:4]):  # Ad, B, cd, x0 of this step
-                buffer[...] = value
+            e = self._expand  # (Ad, B, cd, x0 of this step written by the condensing)
             e.inputs[4].T[...] = self._z[:nU].reshape(N, self.nu)
             X[1:] = e()[0].T
         return X
