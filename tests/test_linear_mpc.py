@@ -281,3 +281,19 @@ def test_actuator_mpc_refuses_another_vehicles_actuators(kind):
     with pytest.raises(ConfigError, match="are not the vehicle's"):
         ctrl.reset(ControlContext(params=load_params("lauv"), dt=0.1,
                                   actuator_names=Simulator("odin").actuators.names))
+
+
+def test_controller_reports_its_paths():
+    """compute_paths (summary.json) names the model step's, the condensing's and the QP's code;
+    a reason only where something is not compiled (codegen off: numpy, with that reason)."""
+    params = load_params("lauv")
+    compiled = LinearMPCController(LinearMPCSettings())
+    python = LinearMPCController(LinearMPCSettings(codegen=False))
+    for ctrl in (compiled, python):
+        ctrl.reset(ControlContext(params=params, dt=0.1))
+    paths = compiled.compute_paths
+    assert paths["controller"] in ("model compiled, condensing compiled, qp osqp",
+                                   "model casadi, condensing casadi, qp osqp")  # rate bounds: OSQP
+    assert (paths["controller_reason"] is None) == paths["controller"].startswith("model compiled")
+    assert python.compute_paths == {"controller": "model numpy, condensing numpy, qp osqp",
+                                    "controller_reason": "codegen off"}

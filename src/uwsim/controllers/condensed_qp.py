@@ -222,6 +222,9 @@ class CondensedMPCProblem:
                 f.inputs[6][...] = self.P_N
             self._H_from_blocks = _hessian_from_blocks(nu, N).ravel()
         self._Ad_outside, self._Bd_outside = ~self.Ad_mask, ~self.Bd_mask
+        # the condensing of one model: "compiled", "casadi" (no C compiler) or "numpy" (codegen off)
+        self.codegen_path = self._condense.path if codegen else "numpy"
+        self.codegen_reason = self._condense.reason if codegen else "codegen off"
         self._model_compiled = False  # whether the compiled condensing took the last new model
         self.condensing_path = "numpy"
         self._z = None

@@ -639,6 +639,24 @@ class LinearMPCController:
         return Ad.copy(), Bd.copy(), cd.copy(), u_ss.copy()
 
     @property
+    def compute_paths(self) -> dict[str, str]:
+        """Which code runs this controller's model step and condensing (generated C "compiled",
+        "casadi" where no C compiler is found, or "numpy"; "sparse": no condensing) and its QP
+        solver, with the reasons where not compiled, as :attr:`uwsim.Simulator.compute_paths`
+        (for summary.json)."""
+        if self.problem is None:
+            return {}
+        f = self._model_fn
+        reasons = [f.reason if f is not None else "codegen off" if not self.settings.codegen
+                   else "relinearize_every != 1: the model step in numpy",
+                   getattr(self.problem, "codegen_reason", "sparse formulation")]
+        condensing = getattr(self.problem, "codegen_path", "sparse")
+        model = f.path if f is not None else "numpy"
+        qp = getattr(self.problem, "qp_solver", "osqp")
+        return {"controller": f"model {model}, condensing {condensing}, qp {qp}",
+                "controller_reason": "; ".join(dict.fromkeys(r for r in reasons if r)) or None}
+
+    @property
     def _prints(self) -> bool:
         return getattr(self.problem, "qp_solver", "osqp") == "osqp"
 
