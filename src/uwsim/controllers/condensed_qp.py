@@ -80,19 +80,18 @@ def _weight_factor(W: np.ndarray) -> np.ndarray:
 
 
 def _kernels(nx: int, nu: int):
-    """SX kernels of the condensing, each generated once as straight-line C and called per block:
-    Ad P (the next Phi), W + Ad' S Ad (symmetric, computed from its lower triangle) and P' T."""
-    Ad, P, T = ca.SX.sym("Ad", nx, nx), ca.SX.sym("P", nx, nu), ca.SX.sym("T", nx, nu)
+    """SX kernels of the condensing, each generated once as straight-line C and called per stage:
+    Ad P (the next Phi) and W + Ad' S Ad (symmetric, computed from its lower triangle)."""
+    Ad, P = ca.SX.sym("Ad", nx, nx), ca.SX.sym("P", nx, nu)
     S, W = ca.SX.sym("S", nx, nx), ca.SX.sym("W", nx, nx)
     riccati = ca.tril(W + Ad.T @ (S @ Ad))
     return (ca.Function(f"cond_phi_{nx}_{nu}", [Ad, P], [Ad @ P]),
-            ca.Function(f"cond_riccati_{nx}", [Ad, S, W], [ca.tril2symm(riccati)]),
-            ca.Function(f"cond_block_{nx}_{nu}", [P, T], [P.T @ T]))
+            ca.Function(f"cond_riccati_{nx}", [Ad, S, W], [ca.tril2symm(riccati)]))
 
 
 def condensing_function(nx: int, nu: int, N: int, hessian: bool = True) -> ca.Function:
     """The LTI condensing for code generation: (Ad, B, cd, x0, X_ref, Q, P_N) ->
-    (H_blocks, q_x, e_cost, W, Phi) with B = Bd (masked, scaled), X_ref (nx x N) the references
+    (T_t, q_x, e_cost, W, Phi) with B = Bd (masked, scaled), X_ref (nx x N) the references
     of x_1..x_N, and
 
         Phi = [Phi_0 .. Phi_{N-1}], Phi_m = Ad^m B (Su's block (k, j) is Phi_{k-j}, j <= k),
@@ -101,14 +100,14 @@ def condensing_function(nx: int, nu: int, N: int, hessian: bool = True) -> ca.Fu
 
     Qb = blkdiag(Q, .., Q, P_N). The backward condensing for one model: with the Riccati-like
     sweep S_N = 2 P_N, S_k = 2 Q + Ad' S_{k+1} Ad and T_j = S_{j+1} B, H_x's block (i, j),
-    i <= j, is Phi_{j-i}' T_j (N^2 / 2 products of nu x nx by nx x nu, plus N of nx^3):
-    H_blocks (nu x N (N + 1) / 2 nu) holds these blocks side by side, column block by column
-    block ((0, 0), (0, 1), (1, 1), (0, 2), ..), the lower triangle left to the caller (it keeps
-    the generated code's work memory at a third). q_x by the adjoint recursion
-    lambda_N = 2 P_N e_N, lambda_k = 2 Q e_k + Ad' lambda_{k+1}, q_j = B' lambda_{j+1}.
-    ``hessian = False``: the same without H_blocks (and without the sweep).
+    i <= j, is Phi_{j-i}' T_j: this function returns T_t = [T_0 .. T_{N-1}]' (N products of
+    nx^3 in the sweep), the caller the blocks, all at once as Phi' T (one BLAS product of
+    N nu x nx by nx x N nu: 2.5x the N^2 / 2 block products' flops, but ~4x their speed in
+    the generated scalar code; see :func:`_hessian_from_products`). q_x by the adjoint
+    recursion lambda_N = 2 P_N e_N, lambda_k = 2 Q e_k + Ad' lambda_{k+1}, q_j = B' lambda_{j+1}.
+    ``hessian = False``: the same without T_t (and without the sweep).
     """
-    phi_step, riccati, block = _kernels(nx, nu)
+    phi_step, riccati = _kernels(nx, nu)
     Ad, B, cd, x0 = ca.MX.sym("Ad", nx, nx), ca.MX.sym("B", nx, nu), ca.MX.sym("cd", nx), ca.MX.sym("x0", nx)
     X_ref, Q, P_N = ca.MX.sym("X_ref", nx, N), ca.MX.sym("Q", nx, nx), ca.MX.sym("P_N", nx, nx)
     Phi = [B]
@@ -130,27 +129,26 @@ def condensing_function(nx: int, nu: int, N: int, hessian: bool = True) -> ca.Fu
     names_out = ["q_x", "e_cost", "W", "Phi"]
     outputs = [ca.vertcat(*q), e_cost, ca.horzcat(*w), ca.horzcat(*Phi)]
     if hessian:
-        S = P2  # S_{j+1}, j from N - 1 down
-        columns = [None] * N
+        S, BT = P2, B.T  # S_{j+1}, j from N - 1 down
+        T_rows = [None] * N  # T_j' = B' S_{j+1} (S symmetric)
         for j in range(N - 1, -1, -1):
-            T = S @ B
-            columns[j] = [block(Phi[j - i], T) for i in range(j + 1)]
+            T_rows[j] = BT @ S
             if j > 0:
                 S = riccati(Ad, S, Q2)
-        names_out.insert(0, "H_blocks")
-        outputs.insert(0, ca.horzcat(*[b for column in columns for b in column]))
+        names_out.insert(0, "T_t")
+        outputs.insert(0, ca.vertcat(*T_rows))
     name = f"condensing_{nx}_{nu}_{N}" + ("" if hessian else "_vectors")
     return ca.Function(name, [Ad, B, cd, x0, X_ref, Q, P_N], outputs,
                        ["Ad", "B", "cd", "x0", "X_ref", "Q", "P_N"], names_out)
 
 
-def _hessian_from_blocks(nu: int, N: int) -> np.ndarray:
-    """(N nu, N nu) indices into :func:`condensing_function`'s H_blocks (column-major) of each entry
-    of H_x: block (i, j), i <= j, is block j (j + 1) / 2 + i there; below the diagonal, the transpose."""
+def _hessian_from_products(nu: int, N: int) -> np.ndarray:
+    """(N nu, N nu) indices into G = Phi' T (row-major; :func:`condensing_function`) of each entry
+    of H_x: H's block (i, j), i <= j, is G's block (j - i, j); below the diagonal, the transpose."""
     I, J = np.indices((N * nu, N * nu))
     I, J = np.minimum(I, J), np.maximum(I, J)  # (the upper triangle's entry, by symmetry)
     i, r, j, c = I // nu, I % nu, J // nu, J % nu
-    return ((j * (j + 1) // 2 + i) * nu + c) * nu + r
+    return ((j - i) * nu + r) * (N * nu) + j * nu + c
 
 
 def prediction_function(nx: int, nu: int, N: int) -> ca.Function:
@@ -228,7 +226,8 @@ class CondensedMPCProblem:
             for f in (self._condense, self._condense_vectors):
                 f.inputs[5][...] = self.Q
                 f.inputs[6][...] = self.P_N
-            self._H_from_blocks = _hessian_from_blocks(nu, N).ravel()
+            self._H_from_products = _hessian_from_products(nu, N).ravel()
+            self._G = np.empty((self.nU, self.nU))  # Phi' T
         self._Ad_outside, self._Bd_outside = ~self.Ad_mask, ~self.Bd_mask
         # the condensing of one model: "compiled", "casadi" (no C compiler) or "numpy" (codegen off)
         self.codegen_path = self._condense.path if codegen else "numpy"
@@ -465,11 +464,12 @@ class CondensedMPCProblem:
             g.inputs[3][:] = x0
         f.inputs[4].T[...] = x_ref if np.ndim(x_ref) == 1 else np.asarray(x_ref)[1:]  # x_1..x_N's
         outputs = f()
-        if full:
-            # (every index in range by construction: "clip" skips numpy's check, half the time)
-            np.take(outputs[0].ravel(order="F"), self._H_from_blocks, out=self._H.reshape(-1), mode="clip")
-            self._write_hessian()
         q_x, e_cost, W, Phi = outputs[-4:]
+        if full:
+            np.matmul(Phi.T, outputs[0].T, out=self._G)  # (both row-major: BLAS's fastest case)
+            # (every index in range by construction: "clip" skips numpy's check, half the time)
+            np.take(self._G.reshape(-1), self._H_from_products, out=self._H.reshape(-1), mode="clip")
+            self._write_hessian()
         self._soft_w = W.ravel(order="F")[self._soft_w_from_W]
         if new_model:
             self._soft_su = Phi.ravel(order="F")[self._soft_su_from_Phi]
