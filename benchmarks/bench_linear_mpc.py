@@ -125,7 +125,7 @@ def report(inputs: str, this: Loop, base: Loop, load_before: tuple, steps: int):
     ratio_upd = np.median(np.array(this.updates) / np.array(base.updates))
     print(f"  this / baseline: median of per-step ratios {np.median(ratio):.3f} (quartiles "
           f"{np.percentile(ratio, 25):.3f}-{np.percentile(ratio, 75):.3f}), p99 ratio {p99:.3f}, "
-          f"qp update {ratio_upd:.3f}; closed-loop cost {100 * (this.cost / base.cost - 1):+.4f} %")
+          f"qp update {ratio_upd:.3f}; closed-loop cost this / baseline - 1 = {this.cost / base.cost - 1:+.1e}")
 
 
 def main() -> None:
