@@ -287,15 +287,16 @@ def assert_same_qp(a, b):
 def test_compiled_condensing_equals_numpy(qp_solver, seed, nx, nu, N, options):
     """One model for the horizon: the compiled condensing (C, or CasADi where no compiler)
     writes the same QP as the numpy path, to rounding, on a new model, then on new x0, cd and
-    reference with the model kept (the condensing without H), then after a new terminal weight
-    (H again); so the solutions agree (the dense solver's to 1e-9 of u_scale, OSQP's at TIGHT
-    to its 1e-6, the module's bound)."""
+    reference (one per stage) with the model kept (the condensing without H), after a new
+    terminal weight (H again), and on another model; so the solutions agree (the dense
+    solver's to 1e-9 of u_scale, OSQP's at TIGHT to its 1e-6, the module's bound)."""
     kwargs, (Ad, Bd, cd, x0, x_ref, u_ref, u_prev) = make_case(seed, nx, nu, N, **options)
     settings = dict(qp_solver=qp_solver, osqp_settings=TIGHT)
     compiled = CondensedMPCProblem(**kwargs, **settings, codegen=True)
     numpy_path = CondensedMPCProblem(**kwargs, **settings)
-    steps = [(Ad, Bd, cd, x0, x_ref, True), (Ad, Bd, cd + 0.1, x0 - 0.2, 0.5 * x_ref, False),
-             (Ad, Bd, cd, x0 + 0.3, x_ref, False)]
+    trajectory = np.linspace(0.0, 1.0, N + 1)[:, None] * x_ref  # a reference per stage
+    steps = [(Ad, Bd, cd, x0, x_ref, True), (Ad, Bd, cd + 0.1, x0 - 0.2, trajectory, False),
+             (Ad, Bd, cd, x0 + 0.3, x_ref, False), (0.9 * Ad, Bd, cd, x0, trajectory, True)]
     for k, (Ad_k, Bd_k, cd_k, x0_k, x_ref_k, new_model) in enumerate(steps):
         if k == 2:
             for qp in (compiled, numpy_path):

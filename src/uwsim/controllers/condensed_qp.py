@@ -523,17 +523,13 @@ class CondensedMPCProblem:
             l[soft.start:soft.stop:3] = self._soft_lo - self._soft_w
             u[soft.start:soft.stop:3] = self._soft_hi - self._soft_w
         self._x0 = x0
-        if update_matrices:
+        if update_matrices and self.ns:  # the soft bounds' rows of Su
             self._Ax[self._A_su_pos] = self._soft_su
-        if self._dense is not None:
-            if update_matrices:
+            if self._dense is not None:
                 self._dense_A[self._dense_soft] = self._soft_su
-        elif update_matrices:
-            self.solver.update(q=q, l=l, u=u, Px=self._Px, Ax=self._Ax)
-        elif new_hessian:
-            self.solver.update(q=q, l=l, u=u, Px=self._Px)
-        else:
-            self.solver.update(q=q, l=l, u=u)
+        if self._dense is None:  # OSQP: the matrices that changed
+            matrices = {"Px": self._Px, "Ax": self._Ax} if update_matrices else {"Px": self._Px} if new_hessian else {}
+            self.solver.update(q=q, l=l, u=u, **matrices)
 
     # ------------------------------------------------------------ dense form
     def _build_dense(self):
