@@ -352,3 +352,20 @@ def test_partly_lagged_inputs_act_through_their_outputs():
     np.testing.assert_allclose(xdot[12:], (u[[1, 3, 4]] - a) / np.array([0.2, 0.1, 0.3]), rtol=0, atol=1e-12)
     with pytest.raises(ValueError, match="expected 3 actuator outputs"):
         model.augment(state_from(eta, nu), np.zeros(5))
+
+
+def test_mpc_relative_velocity_is_the_terms_definition():
+    """The MPCs' numpy nu_r (mpc_common.relative_velocity, kept off CasADi for its ~70 us a call)
+    against the one CasADi definition (terms.relative_velocity, Fossen 2011 eq. 10.5) with the
+    current rotated into FRD by R_nb': the same float64 products and differences, so equal to a
+    few ulp of the largest term (|v_c| and |nu| below 3 here: 1e-14 absolute)."""
+    from uwsim.controllers.mpc_common import relative_velocity
+    from uwsim.dynamics import terms
+
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        x = np.concatenate([rng.uniform(-5, 5, 3), rng.uniform(-1.5, 1.5, 3), rng.uniform(-2, 2, 6)])
+        p = np.concatenate([rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 2)])
+        R_nb = frames.rotation_from_euler(*x[3:6])
+        expected = np.asarray(terms.relative_velocity(x[6:12], R_nb.T @ p[0:3]), dtype=float).ravel()
+        np.testing.assert_allclose(relative_velocity(x, p), expected, rtol=0, atol=1e-14)
