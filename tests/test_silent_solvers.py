@@ -24,6 +24,7 @@ NMPC_CASES = {  # controller, overrides: each NMPC solver, minimum time where it
     "ipopt": ("lauv_nmpc", {"solver": "ipopt", "mode": "min_time"}),
     "sqp_osqp": ("lauv_nmpc", {"solver": "sqp", "qpsol": "osqp", "mode": "min_time"}),
     "rti": ("lauv_nmpc", {"solver": "rti", "mode": "min_time"}),
+    "rti_compiled": ("lauv_nmpc", {"solver": "rti_compiled"}),  # runs uncaptured on generated C
     "fatrop": ("lauv_nmpc_fatrop", {}),
     "linear_condensed": ("lauv_linear_mpc", {"formulation": "condensed"}),
     "linear_sparse": ("lauv_linear_mpc", {"formulation": "sparse"}),

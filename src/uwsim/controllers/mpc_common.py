@@ -12,7 +12,7 @@ from typing import Annotated, Literal
 
 import numpy as np
 
-from ..dynamics import frames, terms
+from ..dynamics import frames
 from ..config import NonNegative, Positive, Vec
 from ..errors import ConfigError
 from ..dynamics.prediction import STATE_NAMES, unwrap_reference
@@ -327,10 +327,11 @@ def check_actuator_names(input_map, context) -> None:
 
 
 def relative_velocity(x: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """nu_r (FRD) of a model state x = [eta, nu] in the current p[0:3] (m/s, NED):
-    :func:`uwsim.dynamics.terms.relative_velocity` (Fossen 2011, eq. 10.5) on numbers."""
-    R = frames.rotation_from_euler(*x[3:6])
-    return np.asarray(terms.relative_velocity(x[6:12], R.T @ p[0:3]), dtype=float).ravel()
+    """nu_r (FRD) of a model state x = [eta, nu] in the current p[0:3] (m/s, NED): nu - [R_nb' v_c, 0],
+    :func:`uwsim.dynamics.terms.relative_velocity` (Fossen 2011, eq. 10.5) in numpy."""
+    R_nb = frames.rotation_from_euler(*x[3:6])
+    nu = np.asarray(x[6:12], float)
+    return np.concatenate([nu[0:3] - R_nb.T @ np.asarray(p[0:3], float), nu[3:6]])
 
 
 def admissible_input(u, u_min, u_max, u_prev, du_max):
