@@ -426,6 +426,33 @@ def test_compiled_rti_closed_loop_matches_rti_on_lauv():
     assert runs["rti_compiled"][1] == pytest.approx(runs["rti"][1], rel=1e-3)
 
 
+def test_daqp_unconstrained_first_gives_daqps_solution():
+    """DaqpSolver(unconstrained_first=True), the compiled RTI's, on random strictly convex QPs
+    (30 variables, 10 rows) one after the other on one solver: with loose bounds and rows the
+    unconstrained minimizer is taken (0 iterations, DAQP not called); where bounds or rows cut
+    it, DAQP solves (warm-started from the zero multipliers the fast path left). Each time the
+    solution of plain DAQP, to 1e-9 of |z| (DAQP's tolerances)."""
+    from uwsim.controllers.dense_qp import DaqpSolver
+
+    rng = np.random.default_rng(3)
+    n, m = 30, 10
+    fast, plain = DaqpSolver(unconstrained_first=True), DaqpSolver()
+    for cut in ("none", "bounds", "rows", "none", "rows"):
+        X = rng.normal(size=(n, n))
+        H, q, A = X @ X.T + np.eye(n), 10 * rng.normal(size=n), rng.normal(size=(m, n))
+        z_free = np.linalg.solve(H, -q)
+        z_lo, z_hi, a_lo, a_hi = z_free - 1, z_free + 1, A @ z_free - 1, A @ z_free + 1
+        if cut == "bounds":
+            z_hi[:5] = z_free[:5] - 0.5
+        if cut == "rows":
+            a_hi[:3] = (A @ z_free)[:3] - 0.5
+        a, b = fast.solve(H, q, A, z_lo, z_hi, a_lo, a_hi), plain.solve(H, q, A, z_lo, z_hi, a_lo, a_hi)
+        assert a.ok and b.ok
+        assert (a.iterations == 0) == (cut == "none")
+        np.testing.assert_allclose(a.z, b.z, rtol=0, atol=1e-9 * np.abs(b.z).max())
+        assert a.objective == pytest.approx(b.objective, rel=1e-9)
+
+
 def _double_integrator(h):
     """x = [position, velocity], u = acceleration held over h: exact (x + v h + u h^2/2, v + u h)."""
     x, u, p = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("p", 1)

@@ -42,16 +42,26 @@ def _finite(b: np.ndarray) -> np.ndarray:
 
 
 class DaqpSolver:
-    """DAQP, warm-started from the previous step's active set (its multipliers)."""
+    """DAQP, warm-started from the previous step's active set (its multipliers).
 
-    def __init__(self):
+    ``unconstrained_first``: each solve first takes the unconstrained minimizer z = -H^-1 q (one
+    LAPACK Cholesky, ~3x cheaper than DAQP's set-up at n = 120); where it meets every bound and
+    row it is the optimum (all multipliers zero: the warm start for the next call) and DAQP is
+    not called, else DAQP solves as without the flag (default off)."""
+
+    def __init__(self, unconstrained_first: bool = False):
         import daqp
 
         self._daqp = daqp
         self._lam = None
+        self.unconstrained_first = unconstrained_first
 
     def solve(self, H, q, A, z_lo, z_hi, a_lo, a_hi) -> DenseResult:
         t0 = time.perf_counter()
+        if self.unconstrained_first:
+            res = self._unconstrained(H, q, A, z_lo, z_hi, a_lo, a_hi)
+            if res is not None:
+                return res
         upper = _finite(np.concatenate([z_hi, a_hi]))
         lower = _finite(np.concatenate([z_lo, a_lo]))
         kw = {} if self._lam is None else {"dual_start": self._lam}
@@ -61,6 +71,28 @@ class DaqpSolver:
         self._lam = np.array(info["lam"]) if ok else None
         return DenseResult(ok, "solved" if ok else f"daqp exitflag {flag}", np.array(x), int(info["iterations"]),
                            float(fval), elapsed)
+
+
+    def _unconstrained(self, H, q, A, z_lo, z_hi, a_lo, a_hi) -> DenseResult | None:
+        """The unconstrained minimizer as a solved result where it is feasible (bounds and rows
+        met exactly, no tolerance), else None (H not positive definite, or a bound or row
+        violated)."""
+        from scipy.linalg import lapack
+
+        t0 = time.perf_counter()
+        factor, info = lapack.dpotrf(H, lower=1)
+        if info != 0:
+            return None
+        z, info = lapack.dpotrs(factor, -np.asarray(q, float), lower=1)
+        if info != 0 or not (np.all(z >= z_lo) and np.all(z <= z_hi)):
+            return None
+        if A.shape[0]:
+            rows = A @ z
+            if not (np.all(rows >= a_lo) and np.all(rows <= a_hi)):
+                return None
+        self._lam = np.zeros(z.size + A.shape[0])
+        # 0.5 z'Hz + q'z at Hz = -q
+        return DenseResult(True, "solved", z, 0, 0.5 * float(q @ z), time.perf_counter() - t0)
 
 
 class ProxsuiteSolver:
