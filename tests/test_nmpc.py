@@ -426,29 +426,38 @@ def test_compiled_rti_closed_loop_matches_rti_on_lauv():
     assert runs["rti_compiled"][1] == pytest.approx(runs["rti"][1], rel=1e-3)
 
 
-def test_daqp_unconstrained_first_gives_daqps_solution():
-    """DaqpSolver(unconstrained_first=True), the compiled RTI's, on random strictly convex QPs
-    (30 variables, 10 rows) one after the other on one solver: with loose bounds and rows the
-    unconstrained minimizer is taken (0 iterations, DAQP not called); where bounds or rows cut
-    it, DAQP solves (warm-started from the zero multipliers the fast path left). Each time the
-    solution of plain DAQP, to 1e-9 of |z| (DAQP's tolerances)."""
+def test_daqp_zero_bound_guess_gives_daqps_solution():
+    """DaqpSolver(zero_bound_guess=True), the compiled RTI's, on random strictly convex QPs
+    (30 variables, 10 rows) one after the other on one solver. Where the bounds at zero are the
+    optimum's active set (none at zero and the unconstrained minimizer feasible; five upper
+    bounds at zero with positive multipliers) the guessed point is taken (0 iterations, DAQP not
+    called); where bounds or rows away from zero cut it, or bounds at zero are not active, DAQP
+    solves (warm-started from the multipliers the guess left). Each time the solution of plain
+    DAQP, to 1e-9 of |z| (DAQP's tolerances)."""
     from uwsim.controllers.dense_qp import DaqpSolver
 
     rng = np.random.default_rng(3)
     n, m = 30, 10
-    fast, plain = DaqpSolver(unconstrained_first=True), DaqpSolver()
-    for cut in ("none", "bounds", "rows", "none", "rows"):
+    fast, plain = DaqpSolver(zero_bound_guess=True), DaqpSolver()
+    for case in ("free", "bounds cut", "rows cut", "zero active", "free", "zero inactive", "zero active"):
         X = rng.normal(size=(n, n))
-        H, q, A = X @ X.T + np.eye(n), 10 * rng.normal(size=n), rng.normal(size=(m, n))
-        z_free = np.linalg.solve(H, -q)
-        z_lo, z_hi, a_lo, a_hi = z_free - 1, z_free + 1, A @ z_free - 1, A @ z_free + 1
-        if cut == "bounds":
-            z_hi[:5] = z_free[:5] - 0.5
-        if cut == "rows":
-            a_hi[:3] = (A @ z_free)[:3] - 0.5
+        H, A = X @ X.T + np.eye(n), rng.normal(size=(m, n))
+        z_opt = rng.normal(size=n)
+        multipliers = np.zeros(n)  # on z_opt[:5] = 0 at its upper bound 0 (zero active)
+        if case.startswith("zero"):
+            z_opt[:5] = 0.0
+            multipliers[:5] = rng.uniform(1.0, 2.0, 5) * (1 if case == "zero active" else -1)
+        q = -H @ z_opt - multipliers
+        z_lo, z_hi, a_lo, a_hi = z_opt - 1, z_opt + 1, A @ z_opt - 1, A @ z_opt + 1
+        if case.startswith("zero"):
+            z_hi[:5] = 0.0
+        if case == "bounds cut":
+            z_hi[:5] = z_opt[:5] - 0.5
+        if case == "rows cut":
+            a_hi[:3] = (A @ z_opt)[:3] - 0.5
         a, b = fast.solve(H, q, A, z_lo, z_hi, a_lo, a_hi), plain.solve(H, q, A, z_lo, z_hi, a_lo, a_hi)
         assert a.ok and b.ok
-        assert (a.iterations == 0) == (cut == "none")
+        assert (a.iterations == 0) == (case in ("free", "zero active")), case
         np.testing.assert_allclose(a.z, b.z, rtol=0, atol=1e-9 * np.abs(b.z).max())
         assert a.objective == pytest.approx(b.objective, rel=1e-9)
 

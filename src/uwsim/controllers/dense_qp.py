@@ -24,6 +24,9 @@ import numpy as np
 BIG = 1e30
 """Infinite bounds as the solvers take them."""
 
+AT_ZERO = 1e-9
+"""A bound this close to zero is guessed active by ``DaqpSolver(zero_bound_guess=True)``."""
+
 
 @dataclass
 class DenseResult:
@@ -44,22 +47,26 @@ def _finite(b: np.ndarray) -> np.ndarray:
 class DaqpSolver:
     """DAQP, warm-started from the previous step's active set (its multipliers).
 
-    ``unconstrained_first``: each solve first takes the unconstrained minimizer z = -H^-1 q (one
-    LAPACK Cholesky, ~3x cheaper than DAQP's set-up at n = 120); where it meets every bound and
-    row it is the optimum (all multipliers zero: the warm start for the next call) and DAQP is
-    not called, else DAQP solves as without the flag (default off)."""
+    ``zero_bound_guess`` (default off), for QPs in a step z from a warm start whose active bounds
+    the warm start already sits on (the RTI's: a bound at zero, within :data:`AT_ZERO`): those
+    bounds are guessed active, the other variables free, and each solve first takes the point
+    they define (one LAPACK Cholesky of the free block, ~3x cheaper than DAQP's set-up at
+    n = 120). Where it meets the KKT conditions exactly (free variables within their bounds, rows
+    met, the guessed bounds' multipliers of the right sign) it is the optimum, its multipliers
+    the warm start for the next call, and DAQP is not called; else DAQP solves as without the
+    flag."""
 
-    def __init__(self, unconstrained_first: bool = False):
+    def __init__(self, zero_bound_guess: bool = False):
         import daqp
 
         self._daqp = daqp
         self._lam = None
-        self.unconstrained_first = unconstrained_first
+        self.zero_bound_guess = zero_bound_guess
 
     def solve(self, H, q, A, z_lo, z_hi, a_lo, a_hi) -> DenseResult:
         t0 = time.perf_counter()
-        if self.unconstrained_first:
-            res = self._unconstrained(H, q, A, z_lo, z_hi, a_lo, a_hi)
+        if self.zero_bound_guess:
+            res = self._guessed(H, q, A, z_lo, z_hi, a_lo, a_hi)
             if res is not None:
                 return res
         upper = _finite(np.concatenate([z_hi, a_hi]))
@@ -72,27 +79,38 @@ class DaqpSolver:
         return DenseResult(ok, "solved" if ok else f"daqp exitflag {flag}", np.array(x), int(info["iterations"]),
                            float(fval), elapsed)
 
-
-    def _unconstrained(self, H, q, A, z_lo, z_hi, a_lo, a_hi) -> DenseResult | None:
-        """The unconstrained minimizer as a solved result where it is feasible (bounds and rows
-        met exactly, no tolerance), else None (H not positive definite, or a bound or row
-        violated)."""
+    def _guessed(self, H, q, A, z_lo, z_hi, a_lo, a_hi) -> DenseResult | None:
+        """The point with the bounds at zero active (lower first) and the rest free, as a solved
+        result where it is the optimum (KKT conditions met exactly, no tolerance), else None
+        (also where the free block is not positive definite)."""
         from scipy.linalg import lapack
 
         t0 = time.perf_counter()
-        factor, info = lapack.dpotrf(H, lower=1)
+        at_lo = np.abs(z_lo) <= AT_ZERO
+        at_hi = (np.abs(z_hi) <= AT_ZERO) & ~at_lo
+        fixed = at_lo | at_hi
+        free = ~fixed
+        z = np.where(at_lo, z_lo, np.where(at_hi, z_hi, 0.0))
+        if fixed.any():
+            H_ff, rhs = H[np.ix_(free, free)], -q[free] - H[np.ix_(free, fixed)] @ z[fixed]
+        else:
+            H_ff, rhs = H, -q
+        factor, info = lapack.dpotrf(H_ff, lower=1)
         if info != 0:
             return None
-        z, info = lapack.dpotrs(factor, -np.asarray(q, float), lower=1)
-        if info != 0 or not (np.all(z >= z_lo) and np.all(z <= z_hi)):
+        z_free, info = lapack.dpotrs(factor, rhs, lower=1)
+        z[free] = z_free
+        gradient = H @ z + q
+        if (info != 0 or not (np.all(z_free >= z_lo[free]) and np.all(z_free <= z_hi[free]))
+                or not (np.all(gradient[at_lo] >= 0.0) and np.all(gradient[at_hi] <= 0.0))):
             return None
         if A.shape[0]:
             rows = A @ z
             if not (np.all(rows >= a_lo) and np.all(rows <= a_hi)):
                 return None
         self._lam = np.zeros(z.size + A.shape[0])
-        # 0.5 z'Hz + q'z at Hz = -q
-        return DenseResult(True, "solved", z, 0, 0.5 * float(q @ z), time.perf_counter() - t0)
+        self._lam[:z.size][fixed] = -gradient[fixed]  # DAQP's sign: positive at an upper bound
+        return DenseResult(True, "solved", z, 0, 0.5 * float(z @ (gradient + q)), time.perf_counter() - t0)
 
 
 class ProxsuiteSolver:

@@ -25,8 +25,9 @@ built on first use and cached) and the QP solver are the only calls a QP makes o
 
   with m_k the free response (m_{k+1} = A_k m_k + c_k) and g_k the cost gradient in x_k;
 * the dense QP solved by :mod:`uwsim.controllers.dense_qp` (``dense_qp``: DAQP by default,
-  warm-started from its last active set, after the unconstrained minimizer (one Cholesky), which
-  is the optimum and skips DAQP where it meets every bound and row; proxsuite, PIQP, qpOASES to
+  warm-started from its last active set; first it tries the bounds the linearization point sits
+  on as the active set (the previous solution's, shifted), one Cholesky of the free block, which
+  is the optimum and skips DAQP where it meets the KKT conditions; proxsuite, PIQP, qpOASES to
   compare);
 * ``rti_expand(w, par, dz, A, B, c)``: the states back from the linearized dynamics;
 * ``rti_point(w, par)``: the cost, the shooting gaps and the other rows at a point, for the
@@ -74,7 +75,7 @@ class CompiledRTI:
         paths = {f.path for f in functions}
         self.path = paths.pop() if len(paths) == 1 else "mixed"
         self.reason = next((f.reason for f in functions if f.reason), "")
-        self.qp = DaqpSolver(unconstrained_first=True) if solver == "daqp" else SOLVERS[solver]()
+        self.qp = DaqpSolver(zero_bound_guess=True) if solver == "daqp" else SOLVERS[solver]()
         self.qp_name = solver
         self.cost = float("nan")
 
