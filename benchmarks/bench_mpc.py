@@ -79,7 +79,12 @@ Columns per method:
   statuses    step counts per status; anything but "ok" is a fallback
 
     python benchmarks/bench_mpc.py [--steps 100] [--inputs {wrench,actuators,both}] [--skip-slow]
-                                   [--methods NAME ...]
+                                   [--methods NAME ...] [--baseline SRC]
+
+``--baseline SRC``: another checkout's ``src`` folder (e.g. main's), imported as ``uwsim_before``
+(``bench_step.load_before``); its NMPC rti_compiled on the same settings runs as the row
+"NMPC rti_compiled baseline", interleaved with the others (name it in ``--methods`` too when
+filtering). Also printed then: the median of the per-step ratios this / baseline.
 
 Also printed: the median over steps of each method's time over the first method's at the same
 step (the figure to compare on a loaded machine).
@@ -88,14 +93,18 @@ step (the figure to compare on a loaded machine).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
+import importlib
 import math
 import platform
+import sys
 import time
 import warnings
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -264,6 +273,30 @@ def nmpc_methods(settings: dict, skip_slow: bool, **kw) -> dict:
     return out
 
 
+def baseline_rti_compiled(package, settings: dict):
+    """``package``'s (another checkout's uwsim) NMPC on rti_compiled with ``settings``, its
+    setpoint and soft bounds rebuilt from that package's own classes."""
+    common = importlib.import_module(f"{package.__name__}.controllers.mpc_common")
+    nmpc_module = importlib.import_module(f"{package.__name__}.controllers.nmpc")
+
+    def own(value):
+        return getattr(common, type(value).__name__)(**dataclasses.asdict(value))
+
+    converted = settings | {"setpoint": own(settings["setpoint"]),
+                            "soft_bounds": tuple(own(b) for b in settings["soft_bounds"])}
+    return nmpc_module.NMPCController(nmpc_module.NMPCSettings(**converted, solver="rti_compiled"))
+
+
+def with_baseline(controllers: dict, package, settings: dict) -> dict:
+    """``controllers`` with "NMPC rti_compiled baseline" right after "NMPC rti_compiled"."""
+    out = {}
+    for name, controller in controllers.items():
+        out[name] = controller
+        if name == "NMPC rti_compiled":
+            out["NMPC rti_compiled baseline"] = baseline_rti_compiled(package, settings)
+    return out
+
+
 def wrench_methods(skip_slow: bool) -> dict:
     out = {
         "linear MPC": linear(WRENCH),
@@ -395,8 +428,10 @@ class Loop:
         self.wall += time.perf_counter() - w0
 
 
-def run_case(case: Case, steps: int, skip_slow: bool, only: list[str] | None = None) -> dict[str, Loop]:
+def run_case(case: Case, steps: int, skip_slow: bool, only: list[str] | None = None, baseline=None) -> dict[str, Loop]:
     controllers = case.methods(skip_slow)
+    if baseline is not None:
+        controllers = with_baseline(controllers, baseline, case.settings)
     if only:
         unknown = sorted(set(only) - set(controllers))
         if unknown:
@@ -435,6 +470,9 @@ def report(case: Case, loops: dict[str, Loop], steps: int):
     print(f"\nmedian of the per-step ratios of the controller's time to {first}'s (same step, same load): " +
           ", ".join(f"{name} {np.median(np.array(loop.times) / np.array(loops[first].times)):.2f}"
                     for name, loop in loops.items() if name != first))
+    if "NMPC rti_compiled baseline" in loops and "NMPC rti_compiled" in loops:
+        ratio = np.array(loops["NMPC rti_compiled"].times) / np.array(loops["NMPC rti_compiled baseline"].times)
+        print(f"\nNMPC rti_compiled this tree / baseline, median of the per-step ratios: {np.median(ratio):.3f}")
     medians = {name: float(np.median(loop.times)) for name, loop in loops.items()}
     if "do-mpc ipopt" in medians:
         fastest = min(m for n, m in medians.items() if n.startswith("NMPC"))
@@ -451,11 +489,18 @@ def main():
                     help="which case to run (both: wrench, then actuators)")
     ap.add_argument("--skip-slow", action="store_true", help="leave out IPOPT, FATROP, qrqp and do-mpc")
     ap.add_argument("--methods", nargs="+", metavar="NAME", help="only these methods (names as printed)")
+    ap.add_argument("--baseline", metavar="SRC", help="another checkout's src folder: its rti_compiled runs too")
     args = ap.parse_args()
+    baseline = None
+    if args.baseline:
+        sys.path.insert(0, str(Path(__file__).parent))
+        from bench_step import load_before
+
+        baseline = load_before(args.baseline)
     names = list(CASES) if args.inputs == "both" else [args.inputs]
     for name in names:
         case = CASES[name]
-        report(case, run_case(case, args.steps, args.skip_slow, args.methods), args.steps)
+        report(case, run_case(case, args.steps, args.skip_slow, args.methods, baseline), args.steps)
 
 
 if __name__ == "__main__":

@@ -80,6 +80,7 @@ from ..dynamics.prediction import (
     state_from,
 )
 from .base import ControlContext, ControllerInfo
+from .codegen import compile_function
 from .estimator import DisturbanceEstimator
 from .fallback import Fallback
 from .static_obstacles import detour_waypoint, fill_slots, footprints_at_depth
@@ -994,6 +995,7 @@ class NMPCController:
             nu = self.input_map.n_u
             self.model = PredictionModel(context.params, self.input_map,
                                          actuator_lags(self.input_map, s.actuator_dynamics))
+            self._steady = compile_function(self.model.steady)
             self.Q = state_weight(s.q_diag, self.model.nx)
             self.R = np.diag(setting_entries(s.r_diag, nu, "r_diag"))
             self.Rd = np.diag(setting_entries(s.rd_diag, nu, "rd_diag", default=0.0))
@@ -1026,11 +1028,19 @@ class NMPCController:
             return {}
         return {"controller": f"{rti.path} ({rti.qp_name})", "controller_reason": rti.reason or None}
 
+    def _steady_input(self, x_ref, p) -> np.ndarray:
+        """:meth:`PredictionModel.steady_input` on its generated C (the same numbers, bit for bit
+        on the shipped vehicles; the CasADi call took 30-90 us a step)."""
+        f = self._steady
+        f.inputs[0][:] = np.asarray(x_ref, float)[:NX]
+        f.inputs[1][:] = p
+        return f()[0].copy()
+
     def _terminal_weight(self, x_ref):
         if self.settings.terminal == "stage":
             return self.Q.copy()
         p = np.zeros(NP)
-        u_ss = np.clip(self.model.steady_input(x_ref, p), self.u_min, self.u_max)
+        u_ss = np.clip(self._steady_input(x_ref, p), self.u_min, self.u_max)
         x_ref = self.model.augment(x_ref, u_ss[self.model.lagged])
         Ad, Bd, _ = self.model.discrete_linearization(x_ref, u_ss, p, self.h)
         try:
@@ -1184,7 +1194,7 @@ class NMPCController:
             elif s.min_time.reach is None or np.linalg.norm(x_v[:2] - goal) <= s.min_time.reach:
                 mode = "min_time"
         problem = self.min_time if mode == "min_time" else self.tracking
-        u_ss = (np.clip(self.model.steady_input(x_ref_v, p), self.u_min, self.u_max)
+        u_ss = (np.clip(self._steady_input(x_ref_v, p), self.u_min, self.u_max)
                 if s.steady_input_target else np.zeros(self.input_map.n_u))
         a = self.outputs.now()
         x = self.model.augment(x_v, a)
@@ -1207,7 +1217,7 @@ class NMPCController:
         p_model, u_target = p, u_ss
         if s.forecast:  # the current along the horizon, and the inputs that hold the reference in it
             p_model = self._node_parameters(t, T_guess / problem.N, w0, problem, p_residual)
-            u_target = np.array([np.clip(self.model.steady_input(x_ref_v, pk), self.u_min, self.u_max)
+            u_target = np.array([np.clip(self._steady_input(x_ref_v, pk), self.u_min, self.u_max)
                                  if s.steady_input_target else u_ss for pk in p_model])
         par = problem.parameters(x, x_ref, u_target, self.u_prev, p_model, obs, radii, active, goal,
                                  s.min_time.goal_tolerance, ship_steps, half, T_prev=T_guess)
