@@ -109,6 +109,19 @@ class CompiledRTI:
         xn = successor(x, us, p)
         return ca.Function("rti_stage", [x, us, p], [xn, ca.jacobian(xn, x), ca.jacobian(xn, us)])
 
+    @staticmethod
+    def _block_kernels(stage):
+        """The condensing's small products as SX kernels, generated as unrolled scalar C (mapped
+        over the blocks; with CasADi's generic matrix products instead the Hessian took 1.8x as
+        long on the LAUV at N = 20, for the same numbers): prop(A, Y) = A' Y and proj(B, Y) =
+        B' Y on one nx x nu block Y, sb(S, B) = S B, sweep(W, A, S) = W + A' S A; A and B with
+        the stage Jacobians' sparsity."""
+        nx, nu = stage.size1_out(0), stage.size2_out(2)
+        A, B = ca.SX.sym("A", stage.sparsity_out(1)), ca.SX.sym("B", stage.sparsity_out(2))
+        Y, S, W = ca.SX.sym("Y", nx, nu), ca.SX.sym("S", nx, nx), ca.SX.sym("W", nx, nx)
+        return (ca.Function("rti_prop", [A, Y], [A.T @ Y]), ca.Function("rti_proj", [B, Y], [B.T @ Y]),
+                ca.Function("rti_sb", [S, B], [S @ B]), ca.Function("rti_sweep", [W, A, S], [W + A.T @ (S @ A)]))
+
     def _symbols(self):
         """MX decision vector and parameters, the nodes X (nx x N + 1), scaled inputs and the
         intervals' model parameters (n_p x N)."""
@@ -127,7 +140,8 @@ class CompiledRTI:
         self.lb_in, self.ub_in = pb.lbg[nX:], pb.ubg[nX:]
         rest = ca.Function("rti_rows", [w, par], [g_in, ca.jacobian(g_in, w), ca.gradient(J, w)])
         wm, pm, X, Us, P = self._symbols()
-        xn, A_all, B_all = self._stage_function(F).map(N)(X[:, :N], Us, P)
+        stage = self._stage_function(F)
+        xn, A_all, B_all = stage.map(N)(X[:, :N], Us, P)
         gi, Jin, grad = rest(wm, pm)
         c = xn - X[:, 1:]
         A = [A_all[:, k * nx:(k + 1) * nx] for k in range(N)]
@@ -142,13 +156,15 @@ class CompiledRTI:
         for k in range(N - 1, -1, -1):
             q_u[k] = BT[k] @ lam
             lam = Wd[k] @ m[k] + gx[:, k] + AT[k] @ lam
-        H_rows, S, V = [None] * N, Wd[N], None
+        prop, proj, sb, sweep = self._block_kernels(stage)
+        H_rows, S, V = [None] * N, ca.DM(W[N]), None
         for i in range(N - 1, -1, -1):
-            SB = S @ B[i]  # S_{i+1} B_i
-            V = SB if V is None else ca.horzcat(SB, AT[i + 1] @ V)  # [Phi(j+1, i+1)' S_{j+1} B_j]_{j >= i}
-            H_rows[i] = ca.horzcat(ca.MX(nu, i * nu), BT[i] @ V)  # H_ij, j >= i
+            SB = sb(S, B[i])  # S_{i+1} B_i
+            # [Phi(j+1, i+1)' S_{j+1} B_j]_{j >= i}, one A' Y block per kernel call
+            V = SB if V is None else ca.horzcat(SB, prop.map(N - 1 - i)(A[i + 1], V))
+            H_rows[i] = ca.horzcat(ca.MX(nu, i * nu), proj.map(N - i)(B[i], V))  # H_ij, j >= i
             if i > 0:
-                S = Wd[i] + AT[i] @ (S @ A[i])
+                S = sweep(ca.DM(W[i]), A[i], S)
         upper = ca.vertcat(*H_rows)
         diagonal = ca.diagcat(*[H_rows[i][:, i * nu:(i + 1) * nu] for i in range(N)])
         H_uu = upper + (upper - diagonal).T
