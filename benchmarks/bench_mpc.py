@@ -24,7 +24,8 @@ wrench: 12 states, 6 body-wrench inputs [X, Y, Z, K, M, N] bounded by +-(20, 5, 
                        refactors
     NMPC rti           real-time iteration: one Gauss-Newton QP per step, OSQP updated in place
     NMPC rti_compiled  the same QP built whole in generated C (stage Jacobians, backward
-                       condensing), solved by DAQP; "proxsuite" / "piqp": on those dense solvers
+                       condensing), solved by DAQP after a guessed active set (the bounds the
+                       warm start sits on); "proxsuite" / "piqp": on those dense solvers
     NMPC sqp-osqp      CasADi sqpmethod, Gauss-Newton Hessian, OSQP, 1 iteration per step
     NMPC sqp-qrqp      the same with qrqp (active set)                              (slow)
     NMPC ipopt         CasADi nlpsol IPOPT, exact Hessian, shifted warm start       (slow)

@@ -33,7 +33,7 @@ Solvers (``solver``):
   full steps. One QP suffices for tracking; dodging moving ships (a nonconvex
   constraint whose side can flip) needs two or three;
 * ``"rti_compiled"``: the same QPs from generated C, condensed onto the ``dense_qp`` solver
-  (DAQP by default)
+  (DAQP by default, after a guessed active set that often is the optimum)
   (:mod:`uwsim.controllers.nmpc_rti_compiled`);
 * ``"fatrop"``: ``nlpsol`` FATROP (Vanroye et al., 2023), an interior point like IPOPT with
   the exact Hessian, whose linear algebra is a Riccati recursion over the stages. It needs the

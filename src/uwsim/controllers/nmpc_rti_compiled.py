@@ -23,12 +23,14 @@ built on first use and cached) and the QP solver are the only calls a QP makes o
       lam_N = h_N,  lam_k = h_k + A_k' lam_{k+1},  q_j = B_j' lam_{j+1},  h_k = W_k m_k + g_k
       Z_{N-1} = C_N,  Z_{j-1} = C_j + Z_j A_j,  row block j = Z_j B_j (the rows' x_k-Jacobians C_k)
 
-  with m_k the free response (m_{k+1} = A_k m_k + c_k) and g_k the cost gradient in x_k;
+  with m_k the free response (m_{k+1} = A_k m_k + c_k) and g_k the cost gradient in x_k; the
+  small products (S B, A' Y, B' Y, W + A' S A) are SX kernels mapped over the blocks
+  (:meth:`CompiledRTI._block_kernels`);
 * the dense QP solved by :mod:`uwsim.controllers.dense_qp` (``dense_qp``: DAQP by default,
-  warm-started from its last active set; first it tries the bounds the linearization point sits
-  on as the active set (the previous solution's, shifted), one Cholesky of the free block, which
-  is the optimum and skips DAQP where it meets the KKT conditions; proxsuite, PIQP, qpOASES to
-  compare);
+  warm-started from its last active set, after a guess: the bounds the linearization point
+  sits on (the previous solution's active set, shifted with it) taken as active, one Cholesky
+  of the free block; where that point meets the KKT conditions it is the optimum and DAQP is
+  not called. proxsuite, PIQP, qpOASES to compare);
 * ``rti_expand(w, par, dz, A, B, c)``: the states back from the linearized dynamics;
 * ``rti_point(w, par)``: the cost, the shooting gaps and the other rows at a point, for the
   backtracking line search on an L1 merit (:meth:`CompiledRTI.solve`).
