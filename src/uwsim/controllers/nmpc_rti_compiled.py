@@ -23,9 +23,14 @@ built on first use and cached) and the QP solver are the only calls a QP makes o
       lam_N = h_N,  lam_k = h_k + A_k' lam_{k+1},  q_j = B_j' lam_{j+1},  h_k = W_k m_k + g_k
       Z_{N-1} = C_N,  Z_{j-1} = C_j + Z_j A_j,  row block j = Z_j B_j (the rows' x_k-Jacobians C_k)
 
-  with m_k the free response (m_{k+1} = A_k m_k + c_k) and g_k the cost gradient in x_k;
+  with m_k the free response (m_{k+1} = A_k m_k + c_k) and g_k the cost gradient in x_k; the
+  small products (S B, A' Y, B' Y, W + A' S A) are SX kernels mapped over the blocks
+  (:meth:`CompiledRTI._block_kernels`);
 * the dense QP solved by :mod:`uwsim.controllers.dense_qp` (``dense_qp``: DAQP by default,
-  warm-started from its last active set; proxsuite, PIQP, qpOASES to compare);
+  warm-started from its last active set, after a guess: the bounds the linearization point
+  sits on (the previous solution's active set, shifted with it) taken as active, one Cholesky
+  of the free block; where that point meets the KKT conditions it is the optimum and DAQP is
+  not called. proxsuite, PIQP, qpOASES to compare);
 * ``rti_expand(w, par, dz, A, B, c)``: the states back from the linearized dynamics;
 * ``rti_point(w, par)``: the cost, the shooting gaps and the other rows at a point, for the
   backtracking line search on an L1 merit (:meth:`CompiledRTI.solve`).
@@ -45,7 +50,7 @@ import scipy.sparse as sp
 
 from ..errors import ConfigError
 from .codegen import compile_function
-from .dense_qp import SOLVERS
+from .dense_qp import SOLVERS, DaqpSolver
 
 
 class CompiledRTI:
@@ -72,7 +77,7 @@ class CompiledRTI:
         paths = {f.path for f in functions}
         self.path = paths.pop() if len(paths) == 1 else "mixed"
         self.reason = next((f.reason for f in functions if f.reason), "")
-        self.qp = SOLVERS[solver]()
+        self.qp = DaqpSolver(zero_bound_guess=True) if solver == "daqp" else SOLVERS[solver]()
         self.qp_name = solver
         self.cost = float("nan")
 
@@ -106,6 +111,19 @@ class CompiledRTI:
         xn = successor(x, us, p)
         return ca.Function("rti_stage", [x, us, p], [xn, ca.jacobian(xn, x), ca.jacobian(xn, us)])
 
+    @staticmethod
+    def _block_kernels(stage):
+        """The condensing's small products as SX kernels, generated as unrolled scalar C (mapped
+        over the blocks; with CasADi's generic matrix products instead the Hessian took 1.8x as
+        long on the LAUV at N = 20, for the same numbers): prop(A, Y) = A' Y and proj(B, Y) =
+        B' Y on one nx x nu block Y, sb(S, B) = S B, sweep(W, A, S) = W + A' S A; A and B with
+        the stage Jacobians' sparsity."""
+        nx, nu = stage.size1_out(0), stage.size2_out(2)
+        A, B = ca.SX.sym("A", stage.sparsity_out(1)), ca.SX.sym("B", stage.sparsity_out(2))
+        Y, S, W = ca.SX.sym("Y", nx, nu), ca.SX.sym("S", nx, nx), ca.SX.sym("W", nx, nx)
+        return (ca.Function("rti_prop", [A, Y], [A.T @ Y]), ca.Function("rti_proj", [B, Y], [B.T @ Y]),
+                ca.Function("rti_sb", [S, B], [S @ B]), ca.Function("rti_sweep", [W, A, S], [W + A.T @ (S @ A)]))
+
     def _symbols(self):
         """MX decision vector and parameters, the nodes X (nx x N + 1), scaled inputs and the
         intervals' model parameters (n_p x N)."""
@@ -124,7 +142,8 @@ class CompiledRTI:
         self.lb_in, self.ub_in = pb.lbg[nX:], pb.ubg[nX:]
         rest = ca.Function("rti_rows", [w, par], [g_in, ca.jacobian(g_in, w), ca.gradient(J, w)])
         wm, pm, X, Us, P = self._symbols()
-        xn, A_all, B_all = self._stage_function(F).map(N)(X[:, :N], Us, P)
+        stage = self._stage_function(F)
+        xn, A_all, B_all = stage.map(N)(X[:, :N], Us, P)
         gi, Jin, grad = rest(wm, pm)
         c = xn - X[:, 1:]
         A = [A_all[:, k * nx:(k + 1) * nx] for k in range(N)]
@@ -139,13 +158,15 @@ class CompiledRTI:
         for k in range(N - 1, -1, -1):
             q_u[k] = BT[k] @ lam
             lam = Wd[k] @ m[k] + gx[:, k] + AT[k] @ lam
-        H_rows, S, V = [None] * N, Wd[N], None
+        prop, proj, sb, sweep = self._block_kernels(stage)
+        H_rows, S, V = [None] * N, ca.DM(W[N]), None
         for i in range(N - 1, -1, -1):
-            SB = S @ B[i]  # S_{i+1} B_i
-            V = SB if V is None else ca.horzcat(SB, AT[i + 1] @ V)  # [Phi(j+1, i+1)' S_{j+1} B_j]_{j >= i}
-            H_rows[i] = ca.horzcat(ca.MX(nu, i * nu), BT[i] @ V)  # H_ij, j >= i
+            SB = sb(S, B[i])  # S_{i+1} B_i
+            # [Phi(j+1, i+1)' S_{j+1} B_j]_{j >= i}, one A' Y block per kernel call
+            V = SB if V is None else ca.horzcat(SB, prop.map(N - 1 - i)(A[i + 1], V))
+            H_rows[i] = ca.horzcat(ca.MX(nu, i * nu), proj.map(N - i)(B[i], V))  # H_ij, j >= i
             if i > 0:
-                S = Wd[i] + AT[i] @ (S @ A[i])
+                S = sweep(ca.DM(W[i]), A[i], S)
         upper = ca.vertcat(*H_rows)
         diagonal = ca.diagcat(*[H_rows[i][:, i * nu:(i + 1) * nu] for i in range(N)])
         H_uu = upper + (upper - diagonal).T
