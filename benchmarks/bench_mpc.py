@@ -16,8 +16,11 @@ wrench: 12 states, 6 body-wrench inputs [X, Y, Z, K, M, N] bounded by +-(20, 5, 
     linear MPC daqp / osqp / proxsuite / piqp    the same on that QP solver
     linear MPC osqp python    OSQP, model step in Python (CasADi call, scipy expm): the default
                        before code generation and DAQP
-    linear MPC Y'Y     the default with the condensed Hessian as Y' Y (Y = blkdiag(F_k) Su), the
-                       general path, instead of the block Toeplitz sums of one model
+    linear MPC numpy   the default's QP solver with the model step and the condensing in numpy
+                       (codegen false: the path without a C compiler), H from the block Toeplitz
+                       sums of one model
+    linear MPC Y'Y     the same numpy path with the condensed Hessian as Y' Y (Y = blkdiag(F_k) Su),
+                       the general path, instead of the block Toeplitz sums
     linear MPC sparse  the same, sparse QP (states and inputs as variables, Ax updated in place)
     linear MPC /5      condensed, Jacobians renewed every 5th step (q, l, u and cd every step)
     linear MPC /0      condensed, linearized once (first step): only q, l, u change, OSQP never
@@ -239,8 +242,8 @@ def nmpc(settings: dict, **kw) -> NMPCController:
 
 
 class ProductHessianMPC(LinearMPCController):
-    """The linear MPC with the condensed Hessian as Y' Y (the general path before the block
-    Toeplitz one for a single model): the baseline of the default beside it."""
+    """The numpy-path linear MPC with the condensed Hessian as Y' Y (the general path before the
+    block Toeplitz one for a single model; the compiled condensing has its own)."""
 
     def reset(self, context: ControlContext) -> None:
         super().reset(context)
@@ -254,7 +257,8 @@ def linear_variants(settings: dict, **kw) -> dict:
     out = {f"linear MPC {name}": linear(settings, qp_solver=name, **kw)
            for name in ("daqp", "osqp", "proxsuite", "piqp")}
     out["linear MPC osqp python"] = linear(settings, qp_solver="osqp", codegen=False, **kw)
-    out["linear MPC Y'Y"] = ProductHessianMPC(LinearMPCSettings(**{**settings, **kw}))
+    out["linear MPC numpy"] = linear(settings, codegen=False, **kw)
+    out["linear MPC Y'Y"] = ProductHessianMPC(LinearMPCSettings(**{**settings, **kw, "codegen": False}))
     return out
 
 
