@@ -6,11 +6,13 @@ MCAP's 64 KiB chunk and the numbers of its last ``McapRecorder.batch_steps`` con
 steps or ``flush_seconds``) and both take the same :class:`StepRecord` at every control step,
 stamped in sim time, keeping its numbers as one row of the same layout (:class:`_Layout`).
 
-MCAP: JSON messages with JSON schemas. Foxglove's well-known schemas
-(``foxglove.FrameTransform``, ``foxglove.PoseInFrame``, ``foxglove.SceneUpdate``)
-carry the transform tree ``world`` (z up) -> ``ned`` -> ``base_link`` (FRD) and
-``ned`` -> each ship, and the 3D scene; ``uwsim.*`` topics carry the full state,
-actuators, wrench, current and controller info.
+MCAP: the per-step topics (``_STEP_TOPICS``) are protobuf messages with protobuf schemas
+(:mod:`uwsim.app.mcap_proto`): Foxglove's own ``foxglove.FrameTransforms`` (``/tf``: the transform
+tree ``world`` (z up) -> ``ned`` -> ``base_link`` (FRD) and ``ned`` -> each ship) and
+``foxglove.PoseInFrame``, and the ``uwsim.*`` topics with the full state, actuators, wrench,
+current and controller info. The scene, trail and prediction (``foxglove.SceneUpdate``) and the
+topics added with :meth:`McapRecorder.add_topic` are JSON messages with JSON schemas. Read them
+back with :func:`uwsim.app.records_read.read_messages`.
 
 Rerun: NED view coordinates, a ``sim_time`` timeline, the vehicle's geoms
 under ``world/vehicle``, its trail, waypoints, obstacles and ships, the current
@@ -20,12 +22,12 @@ under ``plots/``; the blueprint is :func:`default_blueprint`.
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import math
 import os
 import re
-import operator
 import time
 from array import array
 from dataclasses import dataclass, field
@@ -35,6 +37,7 @@ import numpy as np
 
 from ..dynamics import frames
 from ..plant.geoms import Geom
+from .mcap_proto import PREDICTED_ETA_WIDTH, TS, StepEncoder, Sub, Var, key, length_delimited, packed, varint, vector
 
 
 @dataclass
@@ -105,36 +108,10 @@ def _official_schema(name: str) -> dict:
 
 FOXGLOVE_SCHEMAS = {f"foxglove.{name}": _official_schema(name)
                     for name in ("FrameTransforms", "PoseInFrame", "SceneUpdate")}
-"""Foxglove's own JSON schemas, as embedded in run.mcap."""
+"""Foxglove's own JSON schemas: the scene topics' in run.mcap; the others' JSON form."""
 
 _TIME = {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}}
 _NUM_ARRAY = {"type": "array", "items": {"type": "number"}}
-UWSIM_SCHEMAS = {
-    "uwsim.State": {"title": "uwsim.State", "type": "object", "description":
-                    "t: sim time (s); eta = [x, y, z (m, NED), phi, theta, psi (rad)]; nu, nu_r = [u, v, w (m/s), "
-                    "p, q, r (rad/s)], body FRD; nu_r relative to the water",
-                    "properties": {"timestamp": _TIME, "t": {"type": "number"}, "eta": _NUM_ARRAY,
-                                   "nu": _NUM_ARRAY, "nu_r": _NUM_ARRAY}},
-    "uwsim.Actuators": {"title": "uwsim.Actuators", "type": "object", "description":
-                        "t: sim time (s); actuator commands and actual values, in the order of 'names' (N or rad)",
-                        "properties": {"timestamp": _TIME, "t": {"type": "number"},
-                                       "names": {"type": "array", "items": {"type": "string"}},
-                                       "command": _NUM_ARRAY, "actual": _NUM_ARRAY}},
-    "uwsim.Wrench": {"title": "uwsim.Wrench", "type": "object", "description":
-                     "applied body wrench [X, Y, Z (N), K, M, N (N m)], FRD, about the body origin",
-                     "properties": {"timestamp": _TIME, "wrench": _NUM_ARRAY}},
-    "uwsim.Current": {"title": "uwsim.Current", "type": "object", "description":
-                      "water velocity at the vehicle (m/s, NED)",
-                      "properties": {"timestamp": _TIME, "velocity_ned": _NUM_ARRAY}},
-    "uwsim.ControllerInfo": {"title": "uwsim.ControllerInfo", "type": "object", "description":
-                             "t: sim time (s); status, solve time (s), cost, predicted poses (rows of eta), and "
-                             "extra details (e.g. allocation_unmet: wrench components the allocator could not meet)",
-                             "properties": {"timestamp": _TIME, "t": {"type": "number"}, "status": {"type": "string"},
-                                            "solve_time": {"type": "number"}, "cost": {"type": ["number", "null"]},
-                                            "predicted_eta": {"type": ["array", "null"]},
-                                            "extra": {"type": "object"}}},
-}
-
 TOPICS = {
     "/tf": "foxglove.FrameTransforms",
     "/vehicle/pose": "foxglove.PoseInFrame",
@@ -149,6 +126,14 @@ TOPICS = {
 }
 """MCAP topic -> schema name."""
 
+
+@functools.cache
+def protobuf_schemas() -> dict:
+    """Schema name -> serialised FileDescriptorSet of the protobuf topics (``_STEP_TOPICS``)."""
+    from .mcap_proto import protobuf_schemas as schemas
+
+    return schemas()
+
 TIME_MODES = ("sim", "wall")
 """``[outputs] time``: stamps from 0 (sim time) or from the wall clock at the run's start plus sim time."""
 
@@ -161,23 +146,10 @@ def _num(x: float) -> str:
     return repr(x) if math.isfinite(x) else "null"
 
 
-def _array(values: list) -> str:
-    """A JSON array of a list of Python floats (``repr`` of such a list is JSON unless it holds an
-    ``inf`` or a ``nan``, the only float reprs with an n)."""
-    text = repr(values)
-    return text if "n" not in text else "[" + ",".join(map(_num, values)) + "]"
-
-
 def _xyz(v) -> str:
     """A JSON {x, y, z} of three Python floats."""
     text = '{"x":%r,"y":%r,"z":%r}' % tuple(v)
     return text if "n" not in text else '{"x":%s,"y":%s,"z":%s}' % tuple(map(_num, v))
-
-
-def _xyzw(q) -> str:
-    """A JSON quaternion {x, y, z, w} of four Python floats."""
-    text = '{"x":%r,"y":%r,"z":%r,"w":%r}' % tuple(q)
-    return text if "n" not in text else '{"x":%s,"y":%s,"z":%s,"w":%s}' % tuple(map(_num, q))
 
 
 _WORLD_NED = (1.0, 0.0, 0.0, 0.0)  # world (z up) -> ned: half a turn about north
@@ -203,7 +175,8 @@ def _line_strip(points: list, rgba, thickness: float) -> dict:
 
 
 class McapRecorder:
-    """Streams StepRecords into an MCAP file through Foxglove's SDK writer (JSON messages, chunked).
+    """Streams StepRecords into an MCAP file through Foxglove's SDK writer (chunked): protobuf
+    messages for the per-step topics, JSON for the scenes and added topics.
 
     Every control step writes one ``/tf`` message holding the whole transform tree (``world`` ->
     ``ned`` -> ``base_link`` -> each fin, ``ned`` -> each ship), so a viewer opened at any point
@@ -220,15 +193,15 @@ class McapRecorder:
     chunk (``uwsim repair`` indexes them).
 
     A step's numbers are kept as a row; every ``batch_steps`` steps or ``flush_seconds`` of wall
-    time, and at close, :meth:`flush` formats the waiting steps' messages (quaternions per column,
-    one format string per step, see :class:`_StepMessages`) and writes them with the other messages
-    in the order they were logged. A run killed outright also loses these waiting steps.
+    time, and at close, :meth:`flush` encodes the waiting steps' messages (quaternions per column,
+    the fixed bytes of every step in one gather, see :class:`_StepMessages`) and writes them with the
+    other messages in the order they were logged. A run killed outright also loses these waiting steps.
     """
 
     chunk_size = 64 * 1024  # about 4 s of sim of the LAUV scenario
     scene_period = 1.0  # s of sim time between republished scenes and trails
     trail_points = 2000  # the trail keeps every point until then, then every second one, and so on
-    batch_steps = 64  # control steps whose messages are formatted together (3.2 s of the LAUV's sim)
+    batch_steps = 64  # control steps whose messages are encoded together (3.2 s of the LAUV's sim)
     flush_seconds = 1.0  # and at least this often (wall time), however slow the run
 
     def __init__(self, path: Path, scene: SceneDescription, *, time_mode: str = "sim"):
@@ -248,14 +221,17 @@ class McapRecorder:
         self._origin_ns = time.time_ns() if time_mode == "wall" else 0
         self._channels, self.counts = {}, {}
         for topic, name in TOPICS.items():
-            self.add_topic(topic, name, (FOXGLOVE_SCHEMAS | UWSIM_SCHEMAS)[name])
+            if topic in _STEP_TOPICS:
+                self._add_protobuf_topic(topic, name)
+            else:
+                self.add_topic(topic, name, FOXGLOVE_SCHEMAS[name])
         self._scene = scene
         self._fins = [(name, _floats(pivot), _floats(axis)) for name, _, pivot, axis in scene.fins]
         self._layout: _Layout | None = None
         self._steps: _StepMessages | None = None
         self._values, self._texts = array("d"), []  # the waiting steps' rows, and their strings
         self._pending: list = []  # in the order logged: a step's index, (topic, ns, data), or a call
-        self._statuses: dict = {}  # controller status -> its JSON
+        self._statuses: dict = {}  # controller status -> its encoded field
         self._last_flush = time.monotonic()
         self._trail: list = []
         self._trail_stride, self._trail_seen, self._trail_published = 1, 0, 0
@@ -272,13 +248,16 @@ class McapRecorder:
         sec, nsec = divmod(self._ns(t), 1_000_000_000)
         return {"sec": sec, "nsec": nsec}
 
-    def _put(self, topic: str, ns: int, data: str) -> None:
+    def _put(self, topic: str, ns: int, data: str | bytes) -> None:
         """One message, written in its turn at the next :meth:`flush`."""
         self._pending.append((topic, ns, data))
 
-    def _emit(self, topic: str, ns: int, data: str) -> None:
-        """Write one message; raises OSError once the writer has failed (it only logs its failures)."""
-        self._channels[topic].base.log(data.encode(), ns, None)  # bytes, past the wrapper's type checks
+    def _emit(self, topic: str, ns: int, data: str | bytes) -> None:
+        """Write one message (JSON text or encoded protobuf); raises OSError once the writer has
+        failed (it only logs its failures)."""
+        if isinstance(data, str):
+            data = data.encode()
+        self._channels[topic].base.log(data, ns, None)  # bytes, past the wrapper's type checks
         if self._write_errors.first is not None:
             raise writer_error(self._write_errors.first)
         self.counts[topic] += 1
@@ -297,17 +276,25 @@ class McapRecorder:
                                                             data=json.dumps(schema).encode()))
         self.counts[topic] = 0
 
+    def _add_protobuf_topic(self, topic: str, schema_name: str) -> None:
+        fg = self._foxglove
+        self._channels[topic] = fg.Channel(topic, message_encoding="protobuf", context=self._context,
+                                           schema=fg.Schema(name=schema_name, encoding="protobuf",
+                                                            data=protobuf_schemas()[schema_name]))
+        self.counts[topic] = 0
+
     # --- one control step
     def log(self, r: StepRecord):
-        """Keep a step's numbers and strings; its messages are formatted and written at the next
+        """Keep a step's numbers and strings; its messages are encoded and written at the next
         :meth:`flush` (every ``batch_steps`` steps or ``flush_seconds`` of wall time, and at close)."""
         if self._layout is None:
             self._layout = _Layout.of(r, self._scene)
             self._steps = _StepMessages(self._layout, self._fins)
         self._values.frombytes(self._layout.row(r).tobytes())
         predicted = r.predicted_eta is not None and len(r.predicted_eta)
-        self._texts.append((self._status_json(r.controller_status), _predicted_json(r.predicted_eta),
-                            _json(r.controller_extra) if r.controller_extra else "{}"))
+        self._texts.append((self._status_field(r.controller_status), _predicted_field(r.predicted_eta),
+                            _EXTRA_EMPTY if not r.controller_extra else
+                            length_delimited(_EXTRA, _json(r.controller_extra).encode())))
         self._pending.append(len(self._texts) - 1)
         if predicted:
             points = np.asarray(r.predicted_eta, dtype=float)[:, :3].tolist()
@@ -324,18 +311,19 @@ class McapRecorder:
         if len(self._texts) >= self.batch_steps or time.monotonic() - self._last_flush >= self.flush_seconds:
             self.flush()
 
-    def _status_json(self, status) -> str:
-        text = self._statuses.get(status)
-        if text is None:
-            text = self._statuses[status] = json.dumps(str(status))
-        return text
+    def _status_field(self, status) -> bytes:
+        """uwsim.ControllerInfo's status field, encoded."""
+        field = self._statuses.get(status)
+        if field is None:
+            field = self._statuses[status] = length_delimited(_STATUS, str(status).encode())
+        return field
 
     def flush(self) -> None:
         """Write every waiting message, in the order logged (each step's: /tf, /vehicle/pose, the
         uwsim.* topics)."""
         self._last_flush = time.monotonic()
         pending, self._pending = self._pending, []
-        steps = self._steps.format(np.frombuffer(self._values, dtype=float), self._texts,
+        steps = self._steps.encode(np.frombuffer(self._values, dtype=float), self._texts,
                                    self._origin_ns) if self._texts else []
         self._values, self._texts = array("d"), []
         for item in pending:
@@ -350,11 +338,11 @@ class McapRecorder:
                 self._emit(*item)
 
     # --- the trail and the scene
-    def _add_to_trail(self, point: str | None) -> None:
-        """Every ``stride``-th position (as JSON, None when not finite); when ``trail_points`` are
-        held, every second one is dropped."""
+    def _add_to_trail(self, point: tuple | None) -> None:
+        """Every ``stride``-th position ((x, y, z) m, NED; None when not finite), kept as JSON; when
+        ``trail_points`` are held, every second one is dropped."""
         if self._trail_seen % self._trail_stride == 0 and point is not None:
-            self._trail.append(point)
+            self._trail.append(_xyz(point))
             if len(self._trail) >= self.trail_points:
                 self._trail = self._trail[::2]
                 self._trail_stride *= 2
@@ -431,80 +419,45 @@ _STEP_TOPICS = ("/tf", "/vehicle/pose", "/uwsim/state", "/uwsim/actuators", "/uw
 """The messages every control step writes, in this order."""
 
 
-class _Format:
-    """A format string being built, with one ``%s`` per value and the index of the value each takes."""
-
-    def __init__(self):
-        self.parts, self.index = [], []
-
-    def text(self, text: str) -> "_Format":
-        self.parts.append(text.replace("%", "%%"))
-        return self
-
-    def values(self, indexes, pattern: str = "%s") -> "_Format":
-        """``pattern`` (its ``%s`` in turn) filled with the values at ``indexes``."""
-        self.parts.append(pattern)
-        self.index.extend(indexes)
-        return self
-
-    def array(self, indexes) -> "_Format":
-        """A JSON array of the values at ``indexes``, spaced as Python's repr of a list."""
-        indexes = list(indexes)
-        return self.values(indexes, "[" + ", ".join(["%s"] * len(indexes)) + "]")
-
-    def xyz(self, i: int) -> "_Format":
-        return self.values(range(i, i + 3), '{"x":%s,"y":%s,"z":%s}')
-
-    def xyzw(self, i: int) -> "_Format":
-        return self.values(range(i, i + 4), '{"x":%s,"y":%s,"z":%s,"w":%s}')
+_STATUS, _PREDICTED, _WIDTH_FIELD, _EXTRA = 3, 6, 7, 8  # uwsim.ControllerInfo's fields written per step
+_EXTRA_EMPTY = length_delimited(_EXTRA, b"{}")
 
 
 class _StepMessages:
-    """The per-step MCAP messages of many steps at once: the numbers they need (a step's row, then
-    the quaternions of the vehicle, each fin and each ship, computed per column) fill one format
-    string per step, which splits into the messages of ``_STEP_TOPICS`` and the step's trail point."""
-
-    _TS, _STATUS, _PREDICTED, _EXTRA, _N = 0, 1, 2, 3, 4  # a step's values: these, then its numbers
+    """The per-step MCAP messages of many steps at once, protobuf (:class:`mcap_proto.StepEncoder`):
+    the numbers they need (a step's row, then the quaternions of the vehicle, each fin and each ship,
+    computed per column) fill every fixed byte of the ``_STEP_TOPICS`` messages in one gather per
+    batch; only the timestamps and the controller's status, predicted path and extra vary."""
 
     def __init__(self, layout: _Layout, fins: list):
         self.layout, self.fins = layout, fins[:layout.n_fins]
-        col, n = {k: range(self._N + v.start, self._N + v.stop) for k, v in layout.slices().items()}, self._N
-        q = n + layout.width  # the vehicle's quaternion, then each fin's, then each ship's
-        f = _Format()
+        col = {k: range(v.start, v.stop) for k, v in layout.slices().items()}
+        q = layout.width  # the vehicle's quaternion, then each fin's, then each ship's
+        eta = col["eta"]
 
-        def tf(parent, child, translation, rotation):
-            f.text('{"timestamp":').values([self._TS]).text(
-                ',"parent_frame_id":%s,"child_frame_id":%s,"translation":' % (json.dumps(parent), json.dumps(child)))
-            f.text(translation) if isinstance(translation, str) else f.xyz(translation)
-            f.text(',"rotation":').xyzw(rotation).text("}")
+        def tf(parent: str, child: str, translation, rotation) -> Sub:
+            return Sub(1, [TS, length_delimited(2, parent.encode()), length_delimited(3, child.encode()),
+                           vector(4, translation), vector(5, rotation)])
 
-        f.text('{"transforms":[')
-        f.text('{"timestamp":').values([self._TS]).text(',"parent_frame_id":"world","child_frame_id":"ned",'
-                                                        '"translation":%s,"rotation":%s},'
-                                                        % (_xyz((0.0, 0.0, 0.0)), _xyzw(_WORLD_NED)))
-        tf("ned", "base_link", col["eta"][0], q)
-        for i, (name, pivot, _) in enumerate(self.fins):
-            f.text(",")
-            tf("base_link", name, _xyz(pivot), q + 4 * (1 + i))
-        for j, name in enumerate(layout.ships):
-            f.text(",")
-            tf("ned", name, col["ships"][4 * j], q + 4 * (1 + layout.n_fins + j))
-        f.text("]}\0")
-        f.text('{"timestamp":').values([self._TS]).text(',"frame_id":"ned","pose":{"position":').xyz(col["eta"][0])
-        f.text(',"orientation":').xyzw(q).text("}}\0")
-        f.text('{"timestamp":').values([self._TS]).text(',"t":').values(col["t"]).text(',"eta":').array(col["eta"])
-        f.text(',"nu":').array(col["nu"]).text(',"nu_r":').array(col["nu_r"]).text("}\0")
-        f.text('{"timestamp":').values([self._TS]).text(',"t":').values(col["t"])
-        f.text(',"names":%s,"command":' % json.dumps(list(layout.actuators))).array(col["command"])
-        f.text(',"actual":').array(col["actual"]).text("}\0")
-        f.text('{"timestamp":').values([self._TS]).text(',"wrench":').array(col["wrench"]).text("}\0")
-        f.text('{"timestamp":').values([self._TS]).text(',"velocity_ned":').array(col["current"]).text("}\0")
-        f.text('{"timestamp":').values([self._TS]).text(',"t":').values(col["t"]).text(',"status":')
-        f.values([self._STATUS]).text(',"solve_time":').values(col["solve"]).text(',"cost":').values(col["cost"])
-        f.text(',"predicted_eta":').values([self._PREDICTED]).text(',"extra":').values([self._EXTRA]).text("}\0")
-        f.xyz(col["eta"][0])  # the trail point
-        self._format = "".join(f.parts)
-        self._pick = operator.itemgetter(*f.index)
+        def quat(i: int) -> range:
+            return range(q + 4 * i, q + 4 * i + 4)
+
+        transforms = [tf("world", "ned", (0.0, 0.0, 0.0), _WORLD_NED), tf("ned", "base_link", eta[:3], quat(0))]
+        transforms += [tf("base_link", name, pivot, quat(1 + i)) for i, (name, pivot, _) in enumerate(self.fins)]
+        transforms += [tf("ned", name, col["ships"][4 * j:4 * j + 3], quat(1 + layout.n_fins + j))
+                       for j, name in enumerate(layout.ships)]
+        t = [key(2, 1), col["t"][0]]
+        self._encoder = StepEncoder({
+            "/tf": transforms,
+            "/vehicle/pose": [TS, length_delimited(2, b"ned"), Sub(3, [vector(1, eta[:3]), vector(2, quat(0))])],
+            "/uwsim/state": [TS, *t, *packed(3, eta), *packed(4, col["nu"]), *packed(5, col["nu_r"])],
+            "/uwsim/actuators": [TS, *t, *[length_delimited(3, n.encode()) for n in layout.actuators],
+                                 *packed(4, col["command"]), *packed(5, col["actual"])],
+            "/uwsim/wrench": [TS, *packed(2, col["wrench"])],
+            "/uwsim/current": [TS, *packed(2, col["current"])],
+            "/uwsim/controller": [TS, *t, Var(0), key(4, 1), col["solve"][0], key(5, 1), col["cost"][0], Var(1),
+                                  key(_WIDTH_FIELD, 0) + varint(PREDICTED_ETA_WIDTH), Var(2)]})
+        assert tuple(self._encoder.topics) == _STEP_TOPICS
         self._position = layout.slices()["eta"].start  # x, y, z: the first three of eta
 
     def _numbers(self, x: np.ndarray) -> np.ndarray:
@@ -520,23 +473,28 @@ class _StepMessages:
             cols.append(quats_from_euler(yaw))
         return np.column_stack(cols)
 
-    def format(self, values: np.ndarray, texts: list, origin_ns: int) -> list:
-        """(log time ns, the step's messages, its trail point or None when not finite) for each
-        step of ``values`` (the rows, flat) and ``texts`` (status, predicted path, extra as JSON)."""
-        x = values.reshape(len(texts), self.layout.width)
-        numbers = self._numbers(x)
-        rows = numbers.tolist()
-        for k, j in zip(*np.nonzero(~np.isfinite(numbers))):  # JSON has no NaN: null
-            rows[k][j] = "null"
-        on_trail = np.isfinite(x[:, self._position:self._position + 3]).all(axis=1).tolist()
-        ns = origin_ns + np.round(x[:, self.layout.slices()["t"].start] * 1e9).astype(np.int64)
-        sec, nsec = np.divmod(ns, 1_000_000_000)
-        out = []
-        for ns_k, s_k, n_k, row, text, trail in zip(ns.tolist(), sec.tolist(), nsec.tolist(), rows, texts, on_trail):
-            *messages, point = (self._format % self._pick(['{"sec":%d,"nsec":%d}' % (s_k, n_k), *text, *row])
-                                ).split("\0")
-            out.append((ns_k, messages, point if trail else None))
-        return out
+    def encode(self, values: np.ndarray, fields: list, origin_ns: int) -> list:
+        """(log time ns, the step's messages, its trail point (x, y, z) or None when not finite) for
+        each step of ``values`` (the rows, flat) and ``fields`` (status, predicted path and extra,
+        encoded)."""
+        x = values.reshape(len(fields), self.layout.width)
+        position = x[:, self._position:self._position + 3]
+        on_trail = np.isfinite(position).all(axis=1).tolist()
+        ns = (origin_ns + np.round(x[:, self.layout.slices()["t"].start] * 1e9).astype(np.int64)).tolist()
+        messages = self._encoder.encode(self._numbers(x), ns, fields)
+        return [(ns_k, m, tuple(p) if trail else None)
+                for ns_k, m, p, trail in zip(ns, messages, position.tolist(), on_trail)]
+
+
+def _predicted_field(predicted) -> bytes:
+    """uwsim.ControllerInfo's predicted_eta (rows of eta, flat), encoded; empty when there is none."""
+    if predicted is None or not len(predicted):
+        return b""
+    rows = np.ascontiguousarray(predicted, dtype="<f8")
+    if rows.ndim != 2 or rows.shape[1] != PREDICTED_ETA_WIDTH:
+        raise ValueError(f"StepRecord.predicted_eta: expected rows of {PREDICTED_ETA_WIDTH} numbers (eta), "
+                         f"found shape {rows.shape}")
+    return length_delimited(_PREDICTED, rows.tobytes())
 
 
 def _json(msg) -> str:
@@ -545,13 +503,6 @@ def _json(msg) -> str:
         return json.dumps(msg, allow_nan=False, default=_json_default)
     except ValueError:
         return json.dumps(finite_or_null(msg), allow_nan=False, default=_json_default)
-
-
-def _predicted_json(predicted) -> str:
-    """The predicted poses (rows of eta) as JSON, null when the controller has none."""
-    if predicted is None:
-        return "null"
-    return "[" + ",".join(_array(row) for row in np.asarray(predicted, dtype=float).tolist()) + "]"
 
 
 def _floats(a) -> list:
