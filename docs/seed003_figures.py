@@ -18,9 +18,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-from mcap.reader import make_reader
 
 from uwsim.app.metrics import overshoot, settling_time
+from uwsim.app.records_read import read_messages
 from uwsim.app.runner import run_scenario
 from uwsim.app.scenario import load_scenario
 
@@ -51,10 +51,8 @@ def sweep_figure(rows, field, label, path):
 
 def states_from_mcap(path: Path):
     t, eta, nu = [], [], []
-    with open(path, "rb") as f:
-        for _, channel, message in make_reader(f).iter_messages(topics=["/uwsim/state"]):
-            m = json.loads(message.data)
-            t.append(m["t"]), eta.append(m["eta"]), nu.append(m["nu"])
+    for _, _, m in read_messages(path, topics=["/uwsim/state"]):
+        t.append(m["t"]), eta.append(m["eta"]), nu.append(m["nu"])
     return np.array(t), np.array(eta), np.array(nu)
 
 

@@ -18,7 +18,6 @@ plots are drawn); without it those plots say so.
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -96,24 +95,22 @@ def _setting(settings, name: str):
 
 def _read_mcap(path: Path) -> dict | None:
     """Actuator commands and outputs, solver times and statuses over time, from run.mcap."""
-    from mcap.reader import make_reader
+    from .records_read import read_messages
 
     out = {"t": [], "command": [], "actual": [], "names": (), "t_ctrl": [], "solve_ms": [], "status": [],
            "reference": []}
     try:
-        with open(path, "rb") as f:
-            for _, channel, msg in make_reader(f).iter_messages(topics=["/uwsim/actuators", "/uwsim/controller"]):
-                data = json.loads(msg.data)
-                if channel.topic == "/uwsim/actuators":
-                    out["names"] = tuple(data["names"])
-                    out["t"].append(data.get("t", msg.log_time * 1e-9))  # sim time (older runs: the stamp)
-                    out["command"].append(data["command"])
-                    out["actual"].append(data["actual"])
-                else:
-                    out["t_ctrl"].append(data.get("t", msg.log_time * 1e-9))
-                    out["solve_ms"].append(1e3 * (data["solve_time"] or 0.0))
-                    out["status"].append(data["status"])
-                    out["reference"].append(_recorded_reference(data.get("extra") or {}))
+        for topic, log_time, data in read_messages(path, topics=["/uwsim/actuators", "/uwsim/controller"]):
+            if topic == "/uwsim/actuators":
+                out["names"] = tuple(data["names"])
+                out["t"].append(data.get("t", log_time * 1e-9))  # sim time (older runs: the stamp)
+                out["command"].append(data["command"])
+                out["actual"].append(data["actual"])
+            else:
+                out["t_ctrl"].append(data.get("t", log_time * 1e-9))
+                out["solve_ms"].append(1e3 * (data["solve_time"] or 0.0))
+                out["status"].append(data["status"])
+                out["reference"].append(_recorded_reference(data.get("extra") or {}))
     except Exception:  # an unreadable record: the other plots still get drawn
         return None
     return out

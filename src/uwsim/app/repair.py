@@ -124,15 +124,18 @@ def _copy_mcap(f, out) -> dict:
     writer = Writer(out)
     writer.start(profile="", library="uwsim repair")
     schemas, channels, per_topic, topics = {}, {}, Counter(), {}
-    last_state, stopped = None, None
+    last_state, state_channel, stopped, read = None, None, None, {}  # read: schema id -> its record
     try:
         for record in StreamReader(f).records:
             if isinstance(record, Schema):
                 schemas[record.id] = writer.register_schema(record.name, record.encoding, record.data)
+                read[record.id] = record
             elif isinstance(record, Channel):
                 channels[record.id] = writer.register_channel(record.topic, record.message_encoding,
                                                               schemas.get(record.schema_id, 0), record.metadata)
                 topics[record.id] = record.topic
+                if record.topic == "/uwsim/state":
+                    state_channel = record
             elif isinstance(record, Message) and record.channel_id in channels:
                 writer.add_message(channels[record.channel_id], record.log_time, record.data,
                                    record.publish_time, record.sequence)
@@ -143,16 +146,21 @@ def _copy_mcap(f, out) -> dict:
         stopped = f"{type(exc).__name__} {exc}".strip()
     writer.finish()
     return {"messages": sum(per_topic.values()), "per_topic": dict(per_topic),
-            "last_sim_time_s": None if last_state is None else _sim_time(last_state),
+            "last_sim_time_s": None if last_state is None else _sim_time(last_state, state_channel, read),
             "stopped_reading": stopped}
 
 
-def _sim_time(state) -> float:
+def _sim_time(state, channel, schemas: dict) -> float:
     """The sim time (s) of a /uwsim/state message: its ``t`` (its log time is the wall clock with
-    ``[outputs] time = "wall"``)."""
+    ``[outputs] time = "wall"``), decoded by its channel's encoding and schema (``schemas``: id ->
+    Schema record); its log time when it cannot be read."""
+    from .records_read import decoder
+
+    schema = schemas.get(channel.schema_id)
     try:
-        return float(json.loads(state.data)["t"])
-    except (ValueError, KeyError, TypeError):
+        decode = decoder(channel.message_encoding, schema.name if schema else "", schema.data if schema else b"")
+        return float(decode(state.data)["t"])
+    except Exception:  # JSON, protobuf or a missing schema: an unreadable message
         return state.log_time / 1e9
 
 

@@ -46,23 +46,20 @@ class RunRecords:
 
 def read_records(mcap_path: Path) -> RunRecords:
     """States, actuator outputs and predicted paths of a run's ``run.mcap``."""
-    from mcap.reader import make_reader
+    from .records_read import read_messages
 
     t, eta, actual, names, pred_t, pred = [], [], [], (), [], []
-    with open(mcap_path, "rb") as f:
-        reader = make_reader(f)
-        topics = ["/uwsim/state", "/uwsim/actuators", "/uwsim/controller"]
-        for _, channel, message in reader.iter_messages(topics=topics):
-            msg = json.loads(message.data)
-            if channel.topic == "/uwsim/state":
-                t.append(msg["t"])
-                eta.append(msg["eta"])
-            elif channel.topic == "/uwsim/actuators":
-                names = tuple(msg["names"])
-                actual.append(msg["actual"])
-            elif msg.get("predicted_eta"):
-                pred_t.append(msg.get("t", message.log_time * 1e-9))  # sim time (older runs: the stamp)
-                pred.append(np.array(msg["predicted_eta"], dtype=float)[:, :3])
+    topics = ["/uwsim/state", "/uwsim/actuators", "/uwsim/controller"]
+    for topic, log_time, msg in read_messages(mcap_path, topics=topics):
+        if topic == "/uwsim/state":
+            t.append(msg["t"])
+            eta.append(msg["eta"])
+        elif topic == "/uwsim/actuators":
+            names = tuple(msg["names"])
+            actual.append(msg["actual"])
+        elif msg.get("predicted_eta"):
+            pred_t.append(msg.get("t", log_time * 1e-9))  # sim time (older runs: the stamp)
+            pred.append(np.array(msg["predicted_eta"], dtype=float)[:, :3])
     if not t:
         raise ConfigError(f"{mcap_path} holds no /uwsim/state messages", field="run")
     n = len(t)
