@@ -1,8 +1,12 @@
-"""run.mcap's Foxglove topics against Foxglove's official JSON schemas.
+"""run.mcap's Foxglove topics against Foxglove's official schemas, and its protobuf messages
+against their embedded schemas.
 
-The schemas are ``@foxglove/schemas`` 2.1.0's, vendored unchanged in
+The JSON schemas are ``@foxglove/schemas`` 2.1.0's, vendored unchanged in
 ``src/uwsim/app/foxglove_schemas`` (its README says how they were taken). Every message on
-a channel with a ``foxglove.*`` schema, from real runs, is validated against them.
+a channel with a ``foxglove.*`` schema, from real runs, is validated against them: the JSON
+topics as written, the protobuf ones (``/tf``, ``/vehicle/pose``, whose schemas must be the
+foxglove SDK's own) in their decoded JSON form. Every protobuf message decodes with the
+standard protobuf decoder and carries every field of its schema on the wire.
 """
 
 import dataclasses
@@ -15,6 +19,8 @@ import jsonschema
 import pytest
 from mcap.reader import make_reader
 
+from uwsim.app.recording import _STEP_TOPICS
+from uwsim.app.records_read import decoder, message_class, read_messages
 from uwsim.app.runner import run_scenario
 from uwsim.app.scenario import load_scenario
 
@@ -44,20 +50,101 @@ def run(tmp_path: Path, name: str, duration: float, **outputs) -> tuple[dict, Pa
     return summary, out / "run.mcap"
 
 
+def sdk_schema(name: str) -> bytes:
+    """The foxglove SDK's protobuf schema (a FileDescriptorSet) of ``foxglove.<name>``."""
+    from foxglove import messages
+
+    return getattr(messages, name.removeprefix("foxglove.")).get_schema().data
+
+
 def validate_every_foxglove_message(path: Path) -> Counter:
-    """Validate each message on a foxglove.* channel; the messages validated per topic."""
-    validated, validators = Counter(), {}
+    """Validate each message on a foxglove.* channel (a protobuf one in its decoded JSON form); the
+    messages validated per topic."""
+    validated, validators, decoders = Counter(), {}, {}
     with open(path, "rb") as f:
         for schema, channel, message in make_reader(f).iter_messages():
             if not schema.name.startswith("foxglove."):
                 continue
             if schema.name not in validators:
-                assert json.loads(schema.data) == official(schema.name), f"{schema.name} is not the official schema"
+                if schema.encoding == "protobuf":
+                    assert schema.data == sdk_schema(schema.name), f"{schema.name} is not the SDK's schema"
+                else:
+                    assert json.loads(schema.data) == official(schema.name), f"{schema.name} is not the official schema"
                 validators[schema.name] = validator(schema.name)
-            errors = list(validators[schema.name].iter_errors(json.loads(message.data)))
+            if channel.id not in decoders:
+                decoders[channel.id] = decoder(channel.message_encoding, schema.name, schema.data)
+            errors = list(validators[schema.name].iter_errors(decoders[channel.id](message.data)))
             assert not errors, f"{channel.topic} at {message.log_time} ns: {errors[0].message} at {list(errors[0].path)}"
             validated[channel.topic] += 1
     return validated
+
+
+def wire_fields(data: bytes) -> dict:
+    """Field number -> the payloads of its length-delimited records (None for the others), in
+    the order on the wire, of one encoded protobuf message (its top level)."""
+    fields, i = {}, 0
+    while i < len(data):
+        tag, i = varint_at(data, i)
+        wire, payload = tag & 7, None
+        if wire == 0:
+            _, i = varint_at(data, i)
+        elif wire == 1:
+            i += 8
+        elif wire == 2:
+            n, i = varint_at(data, i)
+            payload, i = data[i:i + n], i + n
+        else:
+            assert wire == 5, f"wire type {wire}"
+            i += 4
+        fields.setdefault(tag >> 3, []).append(payload)
+    assert i == len(data)
+    return fields
+
+
+def varint_at(data: bytes, i: int) -> tuple:
+    value, shift = 0, 0
+    while True:
+        value |= (data[i] & 0x7F) << shift
+        shift += 7
+        i += 1
+        if data[i - 1] < 0x80:
+            return value, i
+
+
+def assert_every_field(message, data: bytes, where: str, may_be_empty=()) -> None:
+    """Every field of ``message`` (decoded from ``data``) is on the wire, nested messages' too
+    (a Timestamp leaves out its zero parts, as protobuf does), but repeated fields in ``may_be_empty``."""
+    on_wire = wire_fields(data)
+    for field in message.DESCRIPTOR.fields:
+        value = getattr(message, field.name)
+        if field.is_repeated and field.name in may_be_empty and not len(value):
+            continue
+        assert field.number in on_wire, f"{where}: {field.name} missing"
+        if field.message_type is not None and field.message_type.full_name != "google.protobuf.Timestamp":
+            nested = value if field.is_repeated else [value]
+            assert len(nested) == len(on_wire[field.number]), where
+            for v, payload in zip(nested, on_wire[field.number]):
+                assert_every_field(v, payload, f"{where}.{field.name}")
+
+
+def check_every_protobuf_message(path: Path, may_be_empty=()) -> Counter:
+    """Each protobuf message decodes against its channel's embedded schema with every field there and
+    nothing unknown; the messages checked per topic."""
+    from google.protobuf import unknown_fields
+
+    checked, classes = Counter(), {}
+    with open(path, "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            if channel.message_encoding != "protobuf":
+                continue
+            assert schema.encoding == "protobuf", channel.topic
+            if schema.id not in classes:
+                classes[schema.id] = message_class(schema.name, schema.data)
+            decoded = classes[schema.id].FromString(message.data)
+            assert not len(unknown_fields.UnknownFieldSet(decoded)), channel.topic
+            assert_every_field(decoded, message.data, channel.topic, may_be_empty)
+            checked[channel.topic] += 1
+    return checked
 
 
 @pytest.fixture(scope="module")
@@ -77,12 +164,19 @@ def test_every_foxglove_message_passes_the_official_schema(runs, name):
     print(f"{name}: {sum(validated.values())} Foxglove messages valid: {dict(validated)}")
 
 
+@pytest.mark.parametrize("name", ["lauv_open_loop", "odin_goal_ship_traffic"])
+def test_every_step_message_decodes_against_its_protobuf_schema(runs, name):
+    _, path = runs[name]
+    may_be_empty = ("predicted_eta",) if name == "lauv_open_loop" else ()  # open loop predicts nothing
+    checked = check_every_protobuf_message(path, may_be_empty)
+    assert set(checked) == set(_STEP_TOPICS) and len(set(checked.values())) == 1, checked  # every step, each topic
+
+
 def test_tree_trail_and_prediction_from_any_point(runs):
     """Each /tf message holds the whole tree; the scene comes again every second; the trail and the
     predicted path are line strips in ned."""
     _, path = runs["odin_goal_ship_traffic"]
-    with open(path, "rb") as f:
-        messages = [(c.topic, json.loads(m.data), m.log_time) for _, c, m in make_reader(f).iter_messages()]
+    messages = [(topic, m, ns) for topic, ns, m in read_messages(path)]
     trees = [m for topic, m, _ in messages if topic == "/tf"]
     pairs = {(tf["parent_frame_id"], tf["child_frame_id"]) for tf in trees[0]["transforms"]}
     assert {("world", "ned"), ("ned", "base_link")} <= pairs and any(p == "ned" and c != "base_link" for p, c in pairs)
@@ -116,8 +210,7 @@ def test_wall_clock_stamps(tmp_path):
     _, path = run(tmp_path, "lauv_open_loop", 0.5, time="wall", plots=True)
     after = time.time_ns()
     validate_every_foxglove_message(path)
-    with open(path, "rb") as f:
-        states = [(json.loads(m.data), m.log_time) for _, _, m in make_reader(f).iter_messages(topics=["/uwsim/state"])]
+    states = [(m, ns) for _, ns, m in read_messages(path, topics=["/uwsim/state"])]
     assert before <= states[0][1] <= after and states[0][0]["t"] == 0.0
     first, last = states[0], states[-1]
     assert (last[1] - first[1]) * 1e-9 == pytest.approx(last[0]["t"] - first[0]["t"], abs=1e-6)
@@ -128,7 +221,7 @@ def test_wall_clock_stamps(tmp_path):
 
 def test_batched_steps_keep_their_content_and_order(tmp_path):
     """Steps written in batches (here of 3, with other messages between): every step's messages
-    carry its own numbers, a NaN is null only where it was, and the file keeps the order logged."""
+    carry its own numbers, bit for bit (a NaN only where it was), and the file keeps the order logged."""
     import numpy as np
 
     from uwsim.app.recording import McapRecorder, SceneDescription, StepRecord, log_reference_path
@@ -153,9 +246,7 @@ def test_batched_steps_keep_their_content_and_order(tmp_path):
     for r in records:
         recorder.log(r)
     recorder.close()
-    with open(tmp_path / "run.mcap", "rb") as f:
-        messages = [(c.topic, json.loads(m.data), m.log_time)
-                    for _, c, m in make_reader(f).iter_messages(log_time_order=False)]
+    messages = [(topic, m, ns) for topic, ns, m in read_messages(tmp_path / "run.mcap", log_time_order=False)]
     assert [topic for topic, _, _ in messages[:2]] == ["/plan", "/plan/scene"]  # logged before the first step
     times = [ns for _, _, ns in messages]
     assert times == sorted(times)
@@ -164,14 +255,15 @@ def test_batched_steps_keep_their_content_and_order(tmp_path):
     trees = [m for topic, m, _ in messages if topic == "/tf"]
     assert len(states) == len(controllers) == len(trees) == len(records)
     for r, state, controller, tree in zip(records, states, controllers, trees):
-        eta = [None if np.isnan(v) else v for v in r.eta.tolist()]
-        assert state["eta"] == eta and state["nu_r"] == r.nu_r.tolist() and state["t"] == r.t
+        assert np.array(state["eta"]).tobytes() == r.eta.tobytes()  # bitwise, NaN included
+        assert state["nu_r"] == r.nu_r.tolist() and state["t"] == r.t
         assert controller["status"] == r.controller_status and controller["extra"] == r.controller_extra
+        assert controller["cost"] == r.cost and controller["solve_time"] == r.solve_time
         base = next(tf for tf in tree["transforms"] if tf["child_frame_id"] == "base_link")
-        if None not in eta:
+        if not np.isnan(r.eta).any():
             R = frames.rotation_from_quat(np.array([base["rotation"][k] for k in "wxyz"]))
             assert R == pytest.approx(frames.rotation_from_euler(*r.eta[3:]))
         else:
-            assert base["translation"]["y"] is None
+            assert np.isnan(base["translation"]["y"]) and not np.isnan(base["translation"]["x"])
     trail = [m for topic, m, _ in messages if topic == "/scene/trail"][-1]["entities"][0]["lines"][0]["points"]
     assert len(trail) == len(records) - 1  # every finite position
