@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from uwsim.app.recording import TOPICS
+from uwsim.app.recording import _STEP_TOPICS, TOPICS
+from uwsim.app.records_read import read_messages
 from uwsim.app.scenario import load_scenario, scenario_names
 
 ENV = os.environ | {"MUJOCO_GL": "egl", "PYTHONUNBUFFERED": "1"}
@@ -24,10 +25,9 @@ def uwsim(*args, timeout=300):
 
 def read_mcap(path: Path):
     with open(path, "rb") as f:
-        reader = make_reader(f)
-        summary = reader.get_summary()
-        messages = [(schema.name, channel.topic, json.loads(msg.data), msg.log_time)
-                    for schema, channel, msg in reader.iter_messages()]
+        summary = make_reader(f).get_summary()
+    schema_of = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+    messages = [(schema_of[topic], topic, msg, ns) for topic, ns, msg in read_messages(path)]
     return summary, messages
 
 
@@ -71,7 +71,9 @@ def test_mcap_and_rerun_records_read_back(tmp_path):
     for channel in summary.channels.values():
         assert channel.schema_id in schemas, channel.topic  # every channel has a schema
         assert schemas[channel.schema_id].name == TOPICS[channel.topic]
-        assert schemas[channel.schema_id].encoding == "jsonschema"
+        binary = channel.topic in _STEP_TOPICS  # the per-step topics protobuf, the scenes JSON
+        assert schemas[channel.schema_id].encoding == ("protobuf" if binary else "jsonschema"), channel.topic
+        assert channel.message_encoding == ("protobuf" if binary else "json"), channel.topic
     names = {s.name for s in schemas.values()}
     assert {"foxglove.FrameTransforms", "foxglove.PoseInFrame", "foxglove.SceneUpdate"} <= names
     count = {}

@@ -247,9 +247,9 @@ def test_the_plan_is_recorded_once_as_a_reference_path(tmp_path):
     and to Rerun (world/plan, plots/eta/plan/*) at the start, whatever the run's duration (0.5 s here)."""
     import dataclasses
 
-    from mcap.reader import make_reader
     from rerun.chunk import RrdReader
 
+    from uwsim.app.records_read import read_messages
     from uwsim.app.runner import Run
     from uwsim.app.scenario import load_scenario
 
@@ -258,9 +258,7 @@ def test_the_plan_is_recorded_once_as_a_reference_path(tmp_path):
     run = Run(scenario, tmp_path / "run", progress=False)
     assert run.execute()["status"] == "completed"
     plan = run.controller.plan
-    with open(tmp_path / "run" / "run.mcap", "rb") as f:
-        messages = [(c.topic, m.log_time, __import__("json").loads(m.data))
-                    for _, c, m in make_reader(f).iter_messages(topics=["/plan", "/plan/scene"])]
+    messages = list(read_messages(tmp_path / "run" / "run.mcap", topics=["/plan", "/plan/scene"]))
     assert [(topic, t) for topic, t, _ in messages] == [("/plan", 0), ("/plan/scene", 0)]
     path = messages[0][2]
     assert path["t"][-1] == pytest.approx(plan.duration, abs=1e-12) and plan.duration > 10.0

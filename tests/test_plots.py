@@ -53,12 +53,11 @@ def _run_series(tmp_path, scenario: str, duration: str, monkeypatch=None):
 
     out = tmp_path / scenario
     assert main(["run", scenario, "--out", str(out), "--duration", duration, "--no-progress"]) == 0
-    from mcap.reader import make_reader
+    from uwsim.app.records_read import read_messages
 
     states, wrenches = [], []
-    with open(out / "run.mcap", "rb") as f:
-        for _, channel, msg in make_reader(f).iter_messages(topics=["/uwsim/state", "/uwsim/wrench"]):
-            (states if channel.topic == "/uwsim/state" else wrenches).append(json.loads(msg.data))
+    for topic, _, msg in read_messages(out / "run.mcap", topics=["/uwsim/state", "/uwsim/wrench"]):
+        (states if topic == "/uwsim/state" else wrenches).append(msg)
     rows = [(s["t"], s["eta"], s["nu"], w["wrench"]) for s, w in zip(states, wrenches)]
     scen = load_scenario(scenario)
     targets = [Target(np.array(w.position), w.tolerance, None if w.heading_deg is None else math.radians(w.heading_deg))
