@@ -6,14 +6,16 @@ schemas (as the installed foxglove SDK embeds them); the ``uwsim.*`` messages ar
 ``FileDescriptorSet`` holding its file and the files it imports, the form Foxglove and
 ``mcap-protobuf-support`` read.
 
-Messages are encoded by hand, many steps at once (:class:`StepEncoder`): every byte but the
-timestamps' and a few per-step strings is fixed for the run, so a batch of steps is one gather of
-bytes from the steps' numbers (little-endian doubles, bitwise) and constant tag and length bytes.
+Messages are encoded by hand, many steps at once (:class:`StepEncoder`): a message's layout is
+fixed for the run but for the length of its timestamp and a few per-step strings (last in their
+message), so the steps of a batch whose timestamps have the same length are one gather of bytes from
+their numbers (little-endian doubles, bitwise), timestamps and constant tag and length bytes.
 The standard protobuf decoder reads them (tests/test_foxglove.py checks every field).
 """
 
 from __future__ import annotations
 
+import operator
 import struct
 
 import numpy as np
@@ -157,103 +159,75 @@ def packed(field: int, cols) -> list:
     return [key(field, 2) + varint(8 * len(cols)), *cols] if cols else []
 
 
-def _has_ts(items) -> bool:
-    return any(i is TS for i in items)
-
-
-def _size(items) -> int:
-    """Bytes of ``items`` (bytes, columns and fixed nested messages)."""
+def _size(items, ts_length: int) -> int:
+    """Bytes of ``items`` (bytes, columns, TS and nested messages) for a timestamp field of
+    ``ts_length`` bytes."""
     n = 0
     for i in items:
         if isinstance(i, Sub):
-            inner = _size(i.items)
+            inner = _size(i.items, ts_length)
             n += len(key(i.field, 2) + varint(inner)) + inner
+        elif isinstance(i, Var):
+            raise ValueError("a per-step string (Var) goes last in a message, outside nested messages")
         else:
-            n += len(i) if isinstance(i, bytes) else 8
+            n += ts_length if i is TS else len(i) if isinstance(i, bytes) else 8
     return n
 
 
-class _Topic:
-    """One message's items compiled: the bytes fixed for the run go to the batch's gather (as
-    segments), the rest (timestamps, the length headers of the nested messages holding one, per-step
-    strings) to a bytes format per timestamp length."""
-
-    def __init__(self, items: list, segments: list):
-        self.parts = []  # ("hdr", field, size without its timestamp) | TS | Var | ("seg", start, stop)
-        run = []
-        for item in self._expand(items):
-            if isinstance(item, (bytes, int)):
-                run.append(item)
-                continue
-            if run:
-                self.parts.append(self._segment(run, segments))
-                run = []
-            self.parts.append(item)
-        if run:
-            self.parts.append(self._segment(run, segments))
-        self._formats: dict = {}
-
-    def _expand(self, items):
-        """The items with nested messages opened: a fixed one into its bytes and columns, one holding
-        the timestamp (directly) into a length header that the timestamp's length completes."""
-        for i in items:
-            if isinstance(i, Sub) and _has_ts(i.items):
-                rest = [j for j in i.items if j is not TS]
-                if any(isinstance(j, Var) or isinstance(j, Sub) and _has_ts(j.items) for j in rest):
-                    raise ValueError("a nested message with a timestamp holds bytes, columns and fixed messages only")
-                yield ("hdr", i.field, _size(rest))
-                yield from self._expand(i.items)
-            elif isinstance(i, Sub):
-                yield key(i.field, 2) + varint(_size(i.items))
-                yield from self._expand(i.items)
-            else:
-                yield i
-
-    @staticmethod
-    def _segment(run: list, segments: list) -> tuple:
-        start = sum(_size(s) for s in segments)
-        segments.append(run)
-        return ("seg", start, start + _size(run))
-
-    def format(self, ts_length: int) -> tuple:
-        """The bytes format of this message for a timestamp field of ``ts_length`` bytes, and what
-        fills each ``%b``: TS, a Var, or a (start, stop) slice of the step's segment bytes."""
-        cached = self._formats.get(ts_length)
-        if cached is None:
-            fmt, fill = [], []
-            for part in self.parts:
-                if isinstance(part, tuple) and part[0] == "hdr":
-                    fmt.append((key(part[1], 2) + varint(part[2] + ts_length)).replace(b"%", b"%%"))
-                else:
-                    fmt.append(b"%b")
-                    fill.append(part[1:] if isinstance(part, tuple) else part)
-            cached = self._formats[ts_length] = (b"".join(fmt), tuple(fill))
-        return cached
+def _flat(items, ts_length: int):
+    """The items as bytes, columns and TS, nested messages opened (their headers as bytes)."""
+    for i in items:
+        if isinstance(i, Sub):
+            yield key(i.field, 2) + varint(_size(i.items, ts_length))
+            yield from _flat(i.items, ts_length)
+        else:
+            yield i
 
 
-class StepEncoder:
-    """Encodes the messages of ``topics`` (name -> items: bytes, column ints, TS, Var, Sub) for
-    many steps at once from their numbers (K, C) and timestamps."""
+class _Plan:
+    """Where each byte of the steps' fixed message parts comes from, for a timestamp field of
+    ``ts_length`` bytes and numbers of ``columns`` columns: a step's source row is its numbers'
+    bytes (8 a column), then its timestamp field, then constants; ``index`` picks the messages'
+    bytes from it, ``spans`` cut them into messages and ``strings`` name the Vars each ends with."""
 
-    def __init__(self, topics: dict):
-        self._segments: list = []
-        self.topics = {name: _Topic(items, self._segments) for name, items in topics.items()}
-        self._gather = self._gather_index()
-        self._seconds, self._nanos = {}, {}
-
-    def _gather_index(self) -> tuple:
-        """Constants pool and, per byte of a step's segments, where it comes from: byte 8 c + j of
-        the step's numbers (column c), or ``8 C + i`` of the constants pool (C = column count,
-        known at each batch: stored as -1 - i and shifted then)."""
-        consts, index = bytearray(), []
-        for run in self._segments:
-            for item in run:
-                if isinstance(item, bytes):
-                    index += [-1 - (len(consts) + i) for i in range(len(item))]
+    def __init__(self, topics: dict, ts_length: int, columns: int):
+        consts, index, self.spans, self.strings = bytearray(), [], [], []
+        stamp, const = 8 * columns, 8 * columns + ts_length
+        for items in topics.values():
+            fixed = [i for i in items if not isinstance(i, Var)]
+            strings = tuple(i.index for i in items if isinstance(i, Var))
+            if strings and any(isinstance(i, Var) for i in items[:len(fixed)]):
+                raise ValueError("a message's per-step strings (Var) go last")
+            start = len(index)
+            for item in _flat(fixed, ts_length):
+                if item is TS:
+                    index += range(stamp, stamp + ts_length)
+                elif isinstance(item, bytes):
+                    index += range(const + len(consts), const + len(consts) + len(item))
                     consts += item
                 else:
                     index += range(8 * item, 8 * item + 8)
-        return np.frombuffer(bytes(consts), dtype=np.uint8), np.array(index, dtype=np.int64)
+            self.spans.append((start, len(index)))
+            self.strings.append(strings)
+        self.consts = np.frombuffer(bytes(consts), dtype=np.uint8)
+        self.index = np.array(index, dtype=np.intp)
+        self.source_width = const + len(consts)
+        self.cut = operator.itemgetter(*(slice(a, b) for a, b in self.spans))  # a step's bytes -> its messages
+        self.ending = [(i, s) for i, s in enumerate(self.strings) if s]  # messages ending in strings
+
+
+_TIMESTAMP_HEADS = [key(1, 2) + varint(n) for n in range(18)]
+
+
+class StepEncoder:
+    """Encodes the messages of ``topics`` (name -> items: bytes, column ints, TS, Sub, and Vars
+    last) for many steps at once from their numbers (K, C), stamps and per-step strings: the steps
+    whose timestamp fields have the same length share one gather of all their messages' bytes."""
+
+    def __init__(self, topics: dict):
+        self.topics = topics
+        self._plans: dict = {}
+        self._seconds, self._nanos = {}, {}
 
     def timestamp(self, ns: int) -> bytes:
         """The encoded ``timestamp`` field (1) of a stamp in nanoseconds (zero parts left out)."""
@@ -264,27 +238,33 @@ class StepEncoder:
         n = self._nanos.get(nsec)
         if n is None:
             n = self._nanos[nsec] = key(2, 0) + varint(nsec) if nsec else b""
-        return length_delimited(1, s + n)
+        return _TIMESTAMP_HEADS[len(s) + len(n)] + s + n  # at most 11 + 6 bytes
+
+    def _plan(self, ts_length: int, columns: int) -> _Plan:
+        plan = self._plans.get((ts_length, columns))
+        if plan is None:
+            plan = self._plans[ts_length, columns] = _Plan(self.topics, ts_length, columns)
+        return plan
 
     def encode(self, numbers: np.ndarray, ns: list, strings: list) -> list:
-        """Per step, the encoded messages in the order of ``topics``. ``numbers``: (K, C) floats;
-        ``ns``: K stamps; ``strings``: K tuples of encoded fields for the Var items."""
-        consts, index = self._gather
-        k, c = numbers.shape
-        source = np.empty((k, 8 * c + len(consts)), dtype=np.uint8)
-        source[:, :8 * c] = np.ascontiguousarray(numbers, dtype="<f8").view(np.uint8)
-        source[:, 8 * c:] = consts
-        index = np.where(index < 0, 8 * c - 1 - index, index)
-        blob = memoryview(source[:, index].tobytes())
-        width = len(index)
-        out = []
-        topics = list(self.topics.values())
-        for step, (stamp, texts) in enumerate(zip(ns, strings)):
-            ts, base = self.timestamp(stamp), step * width
-            messages = []
-            for topic in topics:
-                fmt, fill = topic.format(len(ts))
-                messages.append(fmt % tuple(ts if f is TS else texts[f.index] if isinstance(f, Var)
-                                            else blob[base + f[0]:base + f[1]] for f in fill))
-            out.append(messages)
+        """Per step, its messages (bytes) in the order of ``topics``. ``numbers``: (K, C) floats;
+        ``ns``: K stamps (ns); ``strings``: K tuples of encoded fields, the Vars' values."""
+        numbers = np.ascontiguousarray(numbers, dtype="<f8")
+        stamps = [self.timestamp(n) for n in ns]
+        groups: dict = {}
+        for k, ts in enumerate(stamps):
+            groups.setdefault(len(ts), []).append(k)
+        out = [None] * len(stamps)
+        for ts_length, steps in groups.items():
+            plan, c = self._plan(ts_length, numbers.shape[1]), 8 * numbers.shape[1]
+            source = np.empty((len(steps), plan.source_width), dtype=np.uint8)
+            source[:, :c] = numbers[steps].view(np.uint8)
+            source[:, c:c + ts_length] = np.frombuffer(b"".join([stamps[k] for k in steps]),
+                                                       dtype=np.uint8).reshape(len(steps), ts_length)
+            source[:, c + ts_length:] = plan.consts
+            fixed, width, cut = source[:, plan.index].tobytes(), len(plan.index), plan.cut
+            for k, start in zip(steps, range(0, len(fixed), width)):
+                messages = out[k] = list(cut(fixed[start:start + width]))
+                for i, names in plan.ending:
+                    messages[i] = b"".join([messages[i], *[strings[k][j] for j in names]])
         return out

@@ -431,6 +431,14 @@ class _StepMessages:
 
     def __init__(self, layout: _Layout, fins: list):
         self.layout, self.fins = layout, fins[:layout.n_fins]
+        self._encoder = StepEncoder(self.topics())
+        assert tuple(self._encoder.topics) == _STEP_TOPICS
+        self._position = layout.slices()["eta"].start  # x, y, z: the first three of eta
+
+    def topics(self) -> dict:
+        """Each per-step topic's message as encoder items (bytes, columns of :meth:`_numbers`, TS,
+        Var: 0 status, 1 predicted path, 2 extra)."""
+        layout = self.layout
         col = {k: range(v.start, v.stop) for k, v in layout.slices().items()}
         q = layout.width  # the vehicle's quaternion, then each fin's, then each ship's
         eta = col["eta"]
@@ -447,7 +455,7 @@ class _StepMessages:
         transforms += [tf("ned", name, col["ships"][4 * j:4 * j + 3], quat(1 + layout.n_fins + j))
                        for j, name in enumerate(layout.ships)]
         t = [key(2, 1), col["t"][0]]
-        self._encoder = StepEncoder({
+        return {
             "/tf": transforms,
             "/vehicle/pose": [TS, length_delimited(2, b"ned"), Sub(3, [vector(1, eta[:3]), vector(2, quat(0))])],
             "/uwsim/state": [TS, *t, *packed(3, eta), *packed(4, col["nu"]), *packed(5, col["nu_r"])],
@@ -455,10 +463,8 @@ class _StepMessages:
                                  *packed(4, col["command"]), *packed(5, col["actual"])],
             "/uwsim/wrench": [TS, *packed(2, col["wrench"])],
             "/uwsim/current": [TS, *packed(2, col["current"])],
-            "/uwsim/controller": [TS, *t, Var(0), key(4, 1), col["solve"][0], key(5, 1), col["cost"][0], Var(1),
-                                  key(_WIDTH_FIELD, 0) + varint(PREDICTED_ETA_WIDTH), Var(2)]})
-        assert tuple(self._encoder.topics) == _STEP_TOPICS
-        self._position = layout.slices()["eta"].start  # x, y, z: the first three of eta
+            "/uwsim/controller": [TS, *t, key(4, 1), col["solve"][0], key(5, 1), col["cost"][0],
+                                  key(_WIDTH_FIELD, 0) + varint(PREDICTED_ETA_WIDTH), Var(0), Var(1), Var(2)]}
 
     def _numbers(self, x: np.ndarray) -> np.ndarray:
         """Each step's row, then the quaternions (x, y, z, w) of the vehicle, each fin and each ship."""
