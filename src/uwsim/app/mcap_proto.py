@@ -2,7 +2,8 @@
 
 ``foxglove.FrameTransforms`` and ``foxglove.PoseInFrame`` use Foxglove's official protobuf
 schemas (as the installed foxglove SDK embeds them); the ``uwsim.*`` messages are described here
-(file ``uwsim/messages.proto``, proto2 so that every field has presence). Each schema's data is a
+(file ``uwsim/messages.proto``, proto2 so that every field has presence; each message's units and
+frames are its leading comment in the schema). Each schema's data is a
 ``FileDescriptorSet`` holding its file and the files it imports, the form Foxglove and
 ``mcap-protobuf-support`` read.
 
@@ -65,14 +66,16 @@ def _timestamp_file():
 
 
 def _uwsim_file():
-    """uwsim/messages.proto as a FileDescriptorProto (proto2, packed repeated doubles)."""
+    """uwsim/messages.proto as a FileDescriptorProto (proto2, packed repeated doubles; each
+    message's description as its leading comment)."""
     from google.protobuf import descriptor_pb2 as d
 
     F = d.FieldDescriptorProto
     types = {"double": F.TYPE_DOUBLE, "string": F.TYPE_STRING, "uint32": F.TYPE_UINT32, "timestamp": F.TYPE_MESSAGE}
     proto = d.FileDescriptorProto(name=UWSIM_FILE, package="uwsim", syntax="proto2", dependency=[TIMESTAMP_FILE])
-    for name, (_, fields) in _UWSIM_MESSAGES.items():
+    for index, (name, (description, fields)) in enumerate(_UWSIM_MESSAGES.items()):
         message = proto.message_type.add(name=name)
+        proto.source_code_info.location.add(path=[4, index], span=[0, 0, 0], leading_comments=f" {description}\n")
         for field_name, number, kind, repeated in fields:
             field = message.field.add(name=field_name, number=number, type=types[kind],
                                       label=F.LABEL_REPEATED if repeated else F.LABEL_OPTIONAL)
@@ -91,11 +94,6 @@ def protobuf_schemas() -> dict:
     files = (_timestamp_file(), _uwsim_file())
     out |= {f"uwsim.{name}": _file_set(*files) for name in _UWSIM_MESSAGES}
     return out
-
-
-def uwsim_descriptions() -> dict:
-    """Schema name -> what a uwsim.* message holds (units and frames)."""
-    return {f"uwsim.{name}": text for name, (text, _) in _UWSIM_MESSAGES.items()}
 
 
 # ------------------------------------------------------------------ encoding
