@@ -7,10 +7,16 @@ recorded run's wall time that recording takes, ``1 - off / on`` (records are MCA
 PNG plots with the default outputs).
 
     python benchmarks/bench_recording.py [--duration 20] [--repeats 3] [--no-plots] [--baseline SRC] [scenario ...]
+    python benchmarks/bench_recording.py --time-log [--repeats 3] [--baseline SRC] [scenario ...]
 
 With ``--baseline SRC`` another source tree's package (e.g. the main checkout's ``src``, imported as
-``uwsim_baseline`` as in ``bench_revisions.py``) runs too, its on and off interleaved with this
+``uwsim_before`` as in ``bench_revisions.py``) runs too, its on and off interleaved with this
 tree's, and a last row per scenario gives this tree's recording cost (on - off) over the baseline's.
+
+With ``--time-log``, instead: the wall time spent inside ``McapRecorder.log`` (which encodes and
+writes each batch) and ``McapRecorder.close`` over one recorded run without plots, per tree (this
+one, and the baseline's when given), interleaved; printed as the median per run and, with a
+baseline, the median of the per-repeat ratios this / baseline.
 
 Also the start-up time: from a fresh interpreter to the first physics step, split into the import
 of ``uwsim.app.runner``, building the run (model compile, C build check, controller) and the
@@ -67,14 +73,20 @@ def _timed_run(package: str, scenario, records: bool, plots: bool) -> float:
     return wall
 
 
+def _trees(baseline: str | None) -> dict:
+    """Tree -> package name: this one, and the baseline's (imported as ``uwsim_before``) when given."""
+    if not baseline:
+        return {"this": "uwsim"}
+    sys.path.insert(0, str(Path(__file__).parent))
+    from bench_step import load_before
+
+    load_before(baseline)
+    return {"this": "uwsim", "baseline": "uwsim_before"}
+
+
 def bench_share(names, duration, repeats, plots, baseline: str | None = None):
     """On and off per tree (this one, and the baseline's when given), all interleaved."""
-    trees = {"this": "uwsim"} | ({"baseline": "uwsim_baseline"} if baseline else {})
-    if baseline:
-        sys.path.insert(0, str(Path(__file__).parent))
-        from bench_revisions import import_baseline
-
-        import_baseline(Path(baseline))
+    trees = _trees(baseline)
     print("| scenario | tree | sim s | wall on (s) | wall off (s) | on / off | recording share of run |")
     print("|---|---|---|---|---|---|---|")
     for name in names:
@@ -97,6 +109,53 @@ def bench_share(names, duration, repeats, plots, baseline: str | None = None):
         if baseline:
             print(f"| {name} | recording cost this / baseline | | | | {cost['this'] / cost['baseline']:.2f} | |",
                   flush=True)
+
+
+def _timed_recorder(package: str, scenario) -> tuple[float, float]:
+    """(s in McapRecorder.log, s in McapRecorder.close) over one recorded run (no plots) of ``package``."""
+    recorder = importlib.import_module(f"{package}.app.recording").McapRecorder
+    spent = {"log": 0.0, "close": 0.0}
+    originals = {name: getattr(recorder, name) for name in spent}
+
+    def timed(name):
+        def wrapper(self, *args):
+            t0 = time.perf_counter()
+            try:
+                return originals[name](self, *args)
+            finally:
+                spent[name] += time.perf_counter() - t0
+        return wrapper
+
+    for name in spent:
+        setattr(recorder, name, timed(name))
+    try:
+        _timed_run(package, scenario, True, False)
+    finally:
+        for name, original in originals.items():
+            setattr(recorder, name, original)
+    return spent["log"], spent["close"]
+
+
+def bench_log_time(names, duration, repeats, baseline: str | None = None):
+    """Time inside the MCAP recorder per run, per tree, interleaved."""
+    trees = _trees(baseline)
+    print(f"load (1, 5, 15 min): {os.getloadavg()}")
+    print("| scenario | tree | sim s | McapRecorder.log (ms, median) | close (ms) | log this / baseline (median ratio) |")
+    print("|---|---|---|---|---|---|")
+    for name in names:
+        scenarios, times = {}, {tree: [] for tree in trees}
+        for tree, package in trees.items():
+            s = importlib.import_module(f"{package}.app.scenario").load_scenario(name)
+            scenarios[tree] = s.with_changes(duration=duration or s.duration)
+            _timed_recorder(package, scenarios[tree])  # warm
+        for _ in range(repeats):
+            for tree, package in trees.items():
+                times[tree].append(_timed_recorder(package, scenarios[tree]))
+        for tree in trees:
+            log, close = (1e3 * statistics.median(c) for c in zip(*times[tree]))
+            ratio = (f"{statistics.median(a[0] / b[0] for a, b in zip(times['this'], times['baseline'])):.2f}"
+                     if baseline and tree == "this" else "")
+            print(f"| {name} | {tree} | {scenarios[tree].duration:g} | {log:.1f} | {close:.1f} | {ratio} |", flush=True)
 
 
 def _startup_times(name: str, src: str | None) -> list[float]:
@@ -137,10 +196,13 @@ def main():
     ap.add_argument("--no-plots", action="store_true", help="MCAP and Rerun only, no PNG plots")
     ap.add_argument("--baseline", metavar="SRC", help="also another tree's src folder (e.g. main's), interleaved")
     ap.add_argument("--startup", action="store_true", help="measure the start-up instead")
+    ap.add_argument("--time-log", action="store_true", help="time inside McapRecorder.log and close instead")
     ap.add_argument("--against", metavar="SRC", help="with --startup: also another tree's src folder, alternating")
     args = ap.parse_args()
     if args.startup:
         bench_startup(args.scenarios, args.repeats, args.against)
+    elif args.time_log:
+        bench_log_time(args.scenarios, args.duration, args.repeats, args.baseline)
     else:
         bench_share(args.scenarios, args.duration, args.repeats, not args.no_plots, args.baseline)
 
