@@ -16,6 +16,7 @@ The standard protobuf decoder reads them (tests/test_foxglove.py checks every fi
 
 from __future__ import annotations
 
+import functools
 import operator
 import struct
 
@@ -86,6 +87,7 @@ def _uwsim_file():
     return proto
 
 
+@functools.cache
 def protobuf_schemas() -> dict:
     """Schema name -> serialised FileDescriptorSet, for the protobuf topics of run.mcap."""
     from foxglove import messages

@@ -8,7 +8,7 @@ stamped in sim time, keeping its numbers as one row of the same layout (:class:`
 
 MCAP: the per-step topics (``_STEP_TOPICS``) are protobuf messages with protobuf schemas
 (:mod:`uwsim.app.mcap_proto`): Foxglove's own ``foxglove.FrameTransforms`` (``/tf``: the transform
-tree ``world`` (z up) -> ``ned`` -> ``base_link`` (FRD) and ``ned`` -> each ship) and
+tree ``world`` (z up) -> ``ned`` -> ``base_link`` (FRD) -> each fin, and ``ned`` -> each ship) and
 ``foxglove.PoseInFrame``, and the ``uwsim.*`` topics with the full state, actuators, wrench,
 current and controller info. The scene, trail and prediction (``foxglove.SceneUpdate``) and the
 topics added with :meth:`McapRecorder.add_topic` are JSON messages with JSON schemas. Read them
@@ -22,7 +22,6 @@ under ``plots/``; the blueprint is :func:`default_blueprint`.
 
 from __future__ import annotations
 
-import functools
 import json
 import logging
 import math
@@ -37,7 +36,8 @@ import numpy as np
 
 from ..dynamics import frames
 from ..plant.geoms import Geom
-from .mcap_proto import PREDICTED_ETA_WIDTH, TS, StepEncoder, Sub, Var, key, length_delimited, packed, varint, vector
+from .mcap_proto import (PREDICTED_ETA_WIDTH, TS, StepEncoder, Sub, Var, key, length_delimited, packed,
+                         protobuf_schemas, varint, vector)
 
 
 @dataclass
@@ -125,14 +125,6 @@ TOPICS = {
     "/uwsim/controller": "uwsim.ControllerInfo",
 }
 """MCAP topic -> schema name."""
-
-
-@functools.cache
-def protobuf_schemas() -> dict:
-    """Schema name -> serialised FileDescriptorSet of the protobuf topics (``_STEP_TOPICS``)."""
-    from .mcap_proto import protobuf_schemas as schemas
-
-    return schemas()
 
 TIME_MODES = ("sim", "wall")
 """``[outputs] time``: stamps from 0 (sim time) or from the wall clock at the run's start plus sim time."""
@@ -248,7 +240,7 @@ class McapRecorder:
         sec, nsec = divmod(self._ns(t), 1_000_000_000)
         return {"sec": sec, "nsec": nsec}
 
-    def _put(self, topic: str, ns: int, data: str | bytes) -> None:
+    def _put(self, topic: str, ns: int, data: str) -> None:
         """One message, written in its turn at the next :meth:`flush`."""
         self._pending.append((topic, ns, data))
 
