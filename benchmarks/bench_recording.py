@@ -3,8 +3,9 @@
 Both variants run through ``uwsim.app.runner.run_scenario`` exactly as ``uwsim run`` does, in one
 process, interleaved (on, off, on, off, ...), so drift in the machine's load hits both alike.
 Printed per scenario: the median wall time of each variant, their ratio, and the share of a
-recorded run's wall time that recording takes, ``1 - off / on`` (records are MCAP, Rerun and the
-PNG plots with the default outputs).
+recorded run's wall time that recording takes, ``1 - off / on``, of the medians and as the median
+over the repeats of each repeat's (on and off run back to back; records are MCAP, Rerun and the PNG
+plots with the default outputs).
 
     python benchmarks/bench_recording.py [--duration 20] [--repeats 3] [--no-plots] [--baseline SRC] [scenario ...]
     python benchmarks/bench_recording.py --time-log [--repeats 3] [--baseline SRC] [scenario ...]
@@ -87,8 +88,10 @@ def _trees(baseline: str | None) -> dict:
 def bench_share(names, duration, repeats, plots, baseline: str | None = None):
     """On and off per tree (this one, and the baseline's when given), all interleaved."""
     trees = _trees(baseline)
-    print("| scenario | tree | sim s | wall on (s) | wall off (s) | on / off | recording share of run |")
-    print("|---|---|---|---|---|---|---|")
+    print(f"load (1, 5, 15 min): {os.getloadavg()}")
+    print("| scenario | tree | sim s | wall on (s) | wall off (s) | on / off | recording share of run | "
+          "share, median of per-repeat |")
+    print("|---|---|---|---|---|---|---|---|")
     for name in names:
         scenarios = {}
         for tree, package in trees.items():
@@ -104,10 +107,11 @@ def bench_share(names, duration, repeats, plots, baseline: str | None = None):
         for tree in trees:
             m_on, m_off = statistics.median(walls[tree, True]), statistics.median(walls[tree, False])
             cost[tree] = m_on - m_off
+            share = statistics.median(1 - off / on for on, off in zip(walls[tree, True], walls[tree, False]))
             print(f"| {name} | {tree} | {scenarios[tree].duration:g} | {m_on:.2f} | {m_off:.2f} | {m_on / m_off:.2f} | "
-                  f"{100 * (1 - m_off / m_on):.0f} % |", flush=True)
+                  f"{100 * (1 - m_off / m_on):.0f} % | {100 * share:.0f} % |", flush=True)
         if baseline:
-            print(f"| {name} | recording cost this / baseline | | | | {cost['this'] / cost['baseline']:.2f} | |",
+            print(f"| {name} | recording cost this / baseline | | | | {cost['this'] / cost['baseline']:.2f} | | |",
                   flush=True)
 
 

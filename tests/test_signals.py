@@ -328,7 +328,7 @@ def test_second_signal_stops_a_controller_call_that_never_returns(tmp_path, sig,
 
 def test_full_disk_while_run_mcap_is_written(tmp_path, monkeypatch, capsys):
     """The MCAP writer fails with ENOSPC after 200 kB: the run ends at the step whose batch met it
-    (the recorder formats and writes ``batch_steps`` steps at a time) with one line naming run.mcap
+    (the recorder encodes and writes ``batch_steps`` steps at a time) with one line naming run.mcap
     and the disk, exit 1; run.rrd is complete, and run.mcap holds every message written before."""
     import errno
 
