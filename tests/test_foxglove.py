@@ -267,3 +267,29 @@ def test_batched_steps_keep_their_content_and_order(tmp_path):
             assert np.isnan(base["translation"]["y"]) and not np.isnan(base["translation"]["x"])
     trail = [m for topic, m, _ in messages if topic == "/scene/trail"][-1]["entities"][0]["lines"][0]["points"]
     assert len(trail) == len(records) - 1  # every finite position
+
+
+def test_the_encoder_gets_lengths_right_across_varint_boundaries():
+    """Nested messages holding a timestamp whose lengths cross 127 bytes (a two-byte length), and
+    stamps of every timestamp length (zero parts left out, seconds past 2**35): each decodes with
+    the standard decoder to its own numbers and strings."""
+    import numpy as np
+
+    from uwsim.app.mcap_proto import TS, StepEncoder, Sub, length_delimited, vector
+
+    transforms = message_class("foxglove.FrameTransforms", sdk_schema("foxglove.FrameTransforms"))
+    rng = np.random.default_rng(5)
+    stamps = [0, 7, 10**9, 10**9 + 5 * 10**8, 2**35 * 10**9 + 999_999_999, 123 * 10**9 + 1]
+    for name_length in (100, 110, 113, 118, 125, 140):  # first transform: 31 + name + 2..17 bytes of stamp
+        name = b"n" * name_length
+        encoder = StepEncoder({"/tf": [Sub(1, [TS, length_delimited(2, name), vector(4, [0, 1, 2])]),
+                                       Sub(1, [TS, length_delimited(3, b"c"), vector(5, [3, 4, 5, 6])])]})
+        numbers = rng.normal(size=(len(stamps), 7))
+        for ns, row, (message,) in zip(stamps, numbers, encoder.encode(numbers, stamps, [()] * len(stamps))):
+            tree = transforms.FromString(message)
+            first, second = tree.transforms
+            assert first.parent_frame_id == name.decode() and second.child_frame_id == "c"
+            for tf in tree.transforms:
+                assert tf.timestamp.seconds * 10**9 + tf.timestamp.nanos == ns
+            t, q = first.translation, second.rotation
+            assert [t.x, t.y, t.z, q.x, q.y, q.z, q.w] == row.tolist()

@@ -212,7 +212,8 @@ class _Plan:
         self.consts = np.frombuffer(bytes(consts), dtype=np.uint8)
         self.index = np.array(index, dtype=np.intp)
         self.source_width = const + len(consts)
-        self.cut = operator.itemgetter(*(slice(a, b) for a, b in self.spans))  # a step's bytes -> its messages
+        cut = operator.itemgetter(*(slice(a, b) for a, b in self.spans))  # a step's bytes -> its messages
+        self.cut = cut if len(self.spans) > 1 else lambda row: (cut(row),)  # (one item: not a tuple)
         self.ending = [(i, s) for i, s in enumerate(self.strings) if s]  # messages ending in strings
 
 
