@@ -280,7 +280,7 @@ def test_the_encoder_gets_lengths_right_across_varint_boundaries():
     transforms = message_class("foxglove.FrameTransforms", sdk_schema("foxglove.FrameTransforms"))
     rng = np.random.default_rng(5)
     stamps = [0, 7, 10**9, 10**9 + 5 * 10**8, 2**35 * 10**9 + 999_999_999, 123 * 10**9 + 1]
-    for name_length in (100, 110, 113, 118, 125, 140):  # first transform: 31 + name + 2..17 bytes of stamp
+    for name_length in (82, 85, 88, 90, 92, 95, 140):  # first transform: 31 + name + 2..15 bytes of stamp
         name = b"n" * name_length
         encoder = StepEncoder({"/tf": [Sub(1, [TS, length_delimited(2, name), vector(4, [0, 1, 2])]),
                                        Sub(1, [TS, length_delimited(3, b"c"), vector(5, [3, 4, 5, 6])])]})
