@@ -4,8 +4,8 @@ against their embedded schemas.
 The JSON schemas are ``@foxglove/schemas`` 2.1.0's, vendored unchanged in
 ``src/uwsim/app/foxglove_schemas`` (its README says how they were taken). Every message on
 a channel with a ``foxglove.*`` schema, from real runs, is validated against them: the JSON
-topics as written, the protobuf ones (``/tf``, ``/vehicle/pose``, whose schemas must be the
-foxglove SDK's own) in their decoded JSON form. Every protobuf message decodes with the
+topics as written, the protobuf ones (``/tf``, ``/vehicle/pose``, ``/scene/prediction``, whose
+schemas must be the foxglove SDK's own) in their decoded JSON form. Every protobuf message decodes with the
 standard protobuf decoder and carries every field of its schema on the wire.
 """
 
@@ -19,7 +19,7 @@ import jsonschema
 import pytest
 from mcap.reader import make_reader
 
-from uwsim.app.recording import _STEP_TOPICS
+from uwsim.app.recording import PROTOBUF_TOPICS
 from uwsim.app.records_read import decoder, message_class, read_messages
 from uwsim.app.runner import run_scenario
 from uwsim.app.scenario import load_scenario
@@ -65,15 +65,15 @@ def validate_every_foxglove_message(path: Path) -> Counter:
         for schema, channel, message in make_reader(f).iter_messages():
             if not schema.name.startswith("foxglove."):
                 continue
-            if schema.name not in validators:
+            if schema.id not in validators:  # (a name may have both encodings: a schema each)
                 if schema.encoding == "protobuf":
                     assert schema.data == sdk_schema(schema.name), f"{schema.name} is not the SDK's schema"
                 else:
                     assert json.loads(schema.data) == official(schema.name), f"{schema.name} is not the official schema"
-                validators[schema.name] = validator(schema.name)
+                validators[schema.id] = validator(schema.name)
             if channel.id not in decoders:
                 decoders[channel.id] = decoder(channel.message_encoding, schema.name, schema.data)
-            errors = list(validators[schema.name].iter_errors(decoders[channel.id](message.data)))
+            errors = list(validators[schema.id].iter_errors(decoders[channel.id](message.data)))
             assert not errors, f"{channel.topic} at {message.log_time} ns: {errors[0].message} at {list(errors[0].path)}"
             validated[channel.topic] += 1
     return validated
@@ -111,9 +111,15 @@ def varint_at(data: bytes, i: int) -> tuple:
             return value, i
 
 
+SCENE_EMPTY = ("deletions", "metadata", "arrows", "cubes", "spheres", "cylinders", "triangles", "texts", "models",
+               "colors", "indices")
+"""The repeated fields of the predicted path's foxglove.SceneUpdate that it leaves empty."""
+
+
 def assert_every_field(message, data: bytes, where: str, may_be_empty=()) -> None:
     """Every field of ``message`` (decoded from ``data``) is on the wire, nested messages' too
-    (a Timestamp leaves out its zero parts, as protobuf does), but repeated fields in ``may_be_empty``."""
+    (a Timestamp leaves out its zero parts, as protobuf does), but repeated fields in ``may_be_empty``
+    (at any depth) when they are empty."""
     on_wire = wire_fields(data)
     for field in message.DESCRIPTOR.fields:
         value = getattr(message, field.name)
@@ -124,7 +130,7 @@ def assert_every_field(message, data: bytes, where: str, may_be_empty=()) -> Non
             nested = value if field.is_repeated else [value]
             assert len(nested) == len(on_wire[field.number]), where
             for v, payload in zip(nested, on_wire[field.number]):
-                assert_every_field(v, payload, f"{where}.{field.name}")
+                assert_every_field(v, payload, f"{where}.{field.name}", may_be_empty)
 
 
 def check_every_protobuf_message(path: Path, may_be_empty=()) -> Counter:
@@ -142,7 +148,8 @@ def check_every_protobuf_message(path: Path, may_be_empty=()) -> Counter:
                 classes[schema.id] = message_class(schema.name, schema.data)
             decoded = classes[schema.id].FromString(message.data)
             assert not len(unknown_fields.UnknownFieldSet(decoded)), channel.topic
-            assert_every_field(decoded, message.data, channel.topic, may_be_empty)
+            empty = may_be_empty + SCENE_EMPTY if channel.topic == "/scene/prediction" else may_be_empty
+            assert_every_field(decoded, message.data, channel.topic, empty)
             checked[channel.topic] += 1
     return checked
 
@@ -169,7 +176,8 @@ def test_every_step_message_decodes_against_its_protobuf_schema(runs, name):
     _, path = runs[name]
     may_be_empty = ("predicted_eta",) if name == "lauv_open_loop" else ()  # open loop predicts nothing
     checked = check_every_protobuf_message(path, may_be_empty)
-    assert set(checked) == set(_STEP_TOPICS) and len(set(checked.values())) == 1, checked  # every step, each topic
+    expected = set(PROTOBUF_TOPICS) - ({"/scene/prediction"} if name == "lauv_open_loop" else set())
+    assert set(checked) == expected and len(set(checked.values())) == 1, checked  # every step, each topic
 
 
 def test_tree_trail_and_prediction_from_any_point(runs):

@@ -1,7 +1,7 @@
 """Protobuf schemas and a batch encoder for run.mcap's per-step topics.
 
-``foxglove.FrameTransforms`` and ``foxglove.PoseInFrame`` use Foxglove's official protobuf
-schemas (as the installed foxglove SDK embeds them); the ``uwsim.*`` messages are described here
+``foxglove.FrameTransforms``, ``foxglove.PoseInFrame`` and ``foxglove.SceneUpdate`` (the predicted
+path, :class:`LineStripUpdate`) use Foxglove's official protobuf schemas (as the installed foxglove SDK embeds them); the ``uwsim.*`` messages are described here
 (file ``uwsim/messages.proto``, proto2 so that every field has presence; each message's units and
 frames are its leading comment in the schema). Each schema's data is a
 ``FileDescriptorSet`` holding its file and the files it imports, the form Foxglove and
@@ -92,7 +92,8 @@ def protobuf_schemas() -> dict:
     """Schema name -> serialised FileDescriptorSet, for the protobuf topics of run.mcap."""
     from foxglove import messages
 
-    out = {f"foxglove.{name}": getattr(messages, name).get_schema().data for name in ("FrameTransforms", "PoseInFrame")}
+    out = {f"foxglove.{name}": getattr(messages, name).get_schema().data
+           for name in ("FrameTransforms", "PoseInFrame", "SceneUpdate")}
     files = (_timestamp_file(), _uwsim_file())
     out |= {f"uwsim.{name}": _file_set(*files) for name in _UWSIM_MESSAGES}
     return out
@@ -269,3 +270,36 @@ class StepEncoder:
                 for i, names in plan.ending:
                     messages[i] = b"".join([messages[i], *[strings[k][j] for j in names]])
         return out
+
+
+def fixed_bytes(items: list) -> bytes:
+    """Items without columns, TS or Vars (constants and nested messages of constants) as bytes."""
+    flat = list(_flat(items, 0))
+    if not all(isinstance(i, bytes) for i in flat):
+        raise ValueError("fixed_bytes: constants only")
+    return b"".join(flat)
+
+
+_POINT3 = np.dtype([("head", "u1", (3,)), ("x", "<f8"), ("key_y", "u1"), ("y", "<f8"), ("key_z", "u1"), ("z", "<f8")])
+"""One foxglove.Point3 as a repeated field 5 of LinePrimitive: tag, length 27, then x, y, z with their tags."""
+
+
+class LineStripUpdate:
+    """foxglove.SceneUpdate messages of one entity ``entity_id`` in ``frame_id`` holding one line
+    strip (every field written, the empty repeated ones left out) whose points change per message."""
+
+    def __init__(self, frame_id: str, entity_id: str, rgba, thickness_m: float):
+        pose = Sub(2, [vector(1, (0.0, 0.0, 0.0)), vector(2, (0.0, 0.0, 0.0, 1.0))])
+        self._line_head = fixed_bytes([key(1, 0) + varint(0), pose, double(3, thickness_m), key(4, 0) + varint(0)])
+        self._line_tail = fixed_bytes([vector(6, tuple(map(float, rgba)))])
+        self._entity_head = fixed_bytes([length_delimited(2, frame_id.encode()), length_delimited(3, entity_id.encode()),
+                                         Sub(4, [key(1, 0) + varint(0), key(2, 0) + varint(0)]),  # lifetime 0: forever
+                                         key(5, 0) + varint(0)])  # not frame-locked
+
+    def encode(self, timestamp: bytes, points_m: np.ndarray) -> bytes:
+        """The message stamped ``timestamp`` (an encoded field 1) through ``points_m`` ((H, 3), m)."""
+        points = np.empty(len(points_m), dtype=_POINT3)
+        points["head"], points["key_y"], points["key_z"] = (0x2A, 27, 0x09), 0x11, 0x19
+        points["x"], points["y"], points["z"] = np.asarray(points_m, dtype=float).T
+        line = self._line_head + points.tobytes() + self._line_tail
+        return length_delimited(2, timestamp + self._entity_head + length_delimited(11, line))

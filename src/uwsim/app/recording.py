@@ -6,13 +6,14 @@ MCAP's 64 KiB chunk and the numbers of its last ``McapRecorder.batch_steps`` con
 steps or ``flush_seconds``) and both take the same :class:`StepRecord` at every control step,
 stamped in sim time, keeping its numbers as one row of the same layout (:class:`_Layout`).
 
-MCAP: the per-step topics (``_STEP_TOPICS``) are protobuf messages with protobuf schemas
+MCAP: the per-step topics (``PROTOBUF_TOPICS``) are protobuf messages with protobuf schemas
 (:mod:`uwsim.app.mcap_proto`): Foxglove's own ``foxglove.FrameTransforms`` (``/tf``: the transform
-tree ``world`` (z up) -> ``ned`` -> ``base_link`` (FRD) -> each fin, and ``ned`` -> each ship) and
-``foxglove.PoseInFrame``, and the ``uwsim.*`` topics with the full state, actuators, wrench,
-current and controller info. The scene, trail and prediction (``foxglove.SceneUpdate``) and the
-topics added with :meth:`McapRecorder.add_topic` are JSON messages with JSON schemas. Read them
-back with :func:`uwsim.app.records_read.read_messages`.
+tree ``world`` (z up) -> ``ned`` -> ``base_link`` (FRD) -> each fin, and ``ned`` -> each ship),
+``foxglove.PoseInFrame`` and ``foxglove.SceneUpdate`` (``/scene/prediction``, the predicted path),
+and the ``uwsim.*`` topics with the full state, actuators, wrench, current and controller info.
+The scene and trail (``foxglove.SceneUpdate``) and the topics added with
+:meth:`McapRecorder.add_topic` are JSON messages with JSON schemas. Read them back with
+:func:`uwsim.app.records_read.read_messages`.
 
 Rerun: NED view coordinates, a ``sim_time`` timeline, the vehicle's geoms
 under ``world/vehicle``, its trail, waypoints, obstacles and ships, the current
@@ -36,8 +37,8 @@ import numpy as np
 
 from ..dynamics import frames
 from ..plant.geoms import Geom
-from .mcap_proto import (PREDICTED_ETA_WIDTH, TS, StepEncoder, Sub, Var, key, length_delimited, packed,
-                         protobuf_schemas, varint, vector)
+from .mcap_proto import (PREDICTED_ETA_WIDTH, TS, LineStripUpdate, StepEncoder, Sub, Var, key, length_delimited,
+                         packed, protobuf_schemas, varint, vector)
 
 
 @dataclass
@@ -159,16 +160,9 @@ def _entity(ts: dict, frame_id: str, entity_id: str, frame_locked: bool, **primi
     return entity
 
 
-def _line_strip(points: list, rgba, thickness: float) -> dict:
-    """A foxglove.LinePrimitive (LINE_STRIP) through ``points`` ((x, y, z) tuples), in metres."""
-    return {"type": 0, "pose": _IDENTITY_POSE, "thickness": thickness, "scale_invariant": False,
-            "points": [{"x": p[0], "y": p[1], "z": p[2]} for p in points],
-            "color": dict(zip("rgba", map(float, rgba))), "colors": [], "indices": []}
-
-
 class McapRecorder:
     """Streams StepRecords into an MCAP file through Foxglove's SDK writer (chunked): protobuf
-    messages for the per-step topics, JSON for the scenes and added topics.
+    messages for the per-step topics (``PROTOBUF_TOPICS``), JSON for the scene, trail and added topics.
 
     Every control step writes one ``/tf`` message holding the whole transform tree (``world`` ->
     ``ned`` -> ``base_link`` -> each fin, ``ned`` -> each ship), so a viewer opened at any point
@@ -213,11 +207,12 @@ class McapRecorder:
         self._origin_ns = time.time_ns() if time_mode == "wall" else 0
         self._channels, self.counts = {}, {}
         for topic, name in TOPICS.items():
-            if topic in _STEP_TOPICS:
+            if topic in PROTOBUF_TOPICS:
                 self._add_protobuf_topic(topic, name)
             else:
                 self.add_topic(topic, name, FOXGLOVE_SCHEMAS[name])
         self._scene = scene
+        self._prediction = LineStripUpdate("ned", "prediction", (1.0, 0.3, 0.8, 1.0), 0.08)
         self._fins = [(name, _floats(pivot), _floats(axis)) for name, _, pivot, axis in scene.fins]
         self._layout: _Layout | None = None
         self._steps: _StepMessages | None = None
@@ -240,7 +235,7 @@ class McapRecorder:
         sec, nsec = divmod(self._ns(t), 1_000_000_000)
         return {"sec": sec, "nsec": nsec}
 
-    def _put(self, topic: str, ns: int, data: str) -> None:
+    def _put(self, topic: str, ns: int, data: str | bytes) -> None:
         """One message, written in its turn at the next :meth:`flush`."""
         self._pending.append((topic, ns, data))
 
@@ -289,9 +284,9 @@ class McapRecorder:
                             length_delimited(_EXTRA, _json(r.controller_extra).encode())))
         self._pending.append(len(self._texts) - 1)
         if predicted:
-            points = np.asarray(r.predicted_eta, dtype=float)[:, :3].tolist()
-            self._write("/scene/prediction", r.t, {"deletions": [], "entities": [_entity(
-                self.stamp(r.t), "ned", "prediction", False, lines=[_line_strip(points, (1.0, 0.3, 0.8, 1.0), 0.08)])]})
+            ns = self._ns(r.t)
+            self._put("/scene/prediction", ns, self._prediction.encode(self._steps.timestamp(ns),
+                                                                       np.asarray(r.predicted_eta)[:, :3]))
         if r.t >= self._next_scene:
             self._pending.append(lambda t=r.t: self._publish_scene(t))  # the trail up to this step
             self._next_scene = r.t + self.scene_period
@@ -409,6 +404,8 @@ def writer_error(message: str) -> OSError:
 _STEP_TOPICS = ("/tf", "/vehicle/pose", "/uwsim/state", "/uwsim/actuators", "/uwsim/wrench", "/uwsim/current",
                 "/uwsim/controller")
 """The messages every control step writes, in this order."""
+PROTOBUF_TOPICS = _STEP_TOPICS + ("/scene/prediction",)
+"""The topics written as protobuf (the others are JSON)."""
 
 
 _STATUS, _PREDICTED, _WIDTH_FIELD, _EXTRA = 3, 6, 7, 8  # uwsim.ControllerInfo's fields written per step
@@ -457,6 +454,10 @@ class _StepMessages:
             "/uwsim/current": [TS, *packed(2, col["current"])],
             "/uwsim/controller": [TS, *t, key(4, 1), col["solve"][0], key(5, 1), col["cost"][0],
                                   key(_WIDTH_FIELD, 0) + varint(PREDICTED_ETA_WIDTH), Var(0), Var(1), Var(2)]}
+
+    def timestamp(self, ns: int) -> bytes:
+        """The encoded ``timestamp`` field of a stamp (ns)."""
+        return self._encoder.timestamp(ns)
 
     def _numbers(self, x: np.ndarray) -> np.ndarray:
         """Each step's row, then the quaternions (x, y, z, w) of the vehicle, each fin and each ship."""

@@ -3,8 +3,8 @@
 embedded FileDescriptorSet).
 
 A protobuf message comes back as the dict its JSON form had: field names as keys, repeated
-fields as lists, nested messages as dicts, a ``google.protobuf.Timestamp`` as ``{"sec", "nsec"}``
-(as Foxglove's JSON schemas spell it). ``uwsim.ControllerInfo`` is given back as before its
+fields as lists, nested messages as dicts, enums as their numbers, a ``google.protobuf.Timestamp``
+or ``Duration`` as ``{"sec", "nsec"}`` (as Foxglove's JSON schemas spell them). ``uwsim.ControllerInfo`` is given back as before its
 encoding changed: ``predicted_eta`` as rows of eta (None when the controller predicted none) and
 ``extra`` as the JSON object it holds; its cost is NaN where the controller has none.
 """
@@ -45,7 +45,7 @@ def _repeated(field) -> bool:
 
 
 def _nested(message):
-    if message.DESCRIPTOR.full_name == "google.protobuf.Timestamp":
+    if message.DESCRIPTOR.full_name in ("google.protobuf.Timestamp", "google.protobuf.Duration"):
         return {"sec": message.seconds, "nsec": message.nanos}
     return to_dict(message)
 
