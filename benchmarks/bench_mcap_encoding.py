@@ -9,19 +9,24 @@ steps of random numbers are encoded by
 - ``upb``: protobuf's own message classes (from the SDK's schemas) filled and serialised per step,
 
 each on the two Foxglove topics (``/tf``, ``/vehicle/pose``, the only ones the SDK has types for),
-and ``hand`` also on all seven per-step topics. The variants run interleaved in one process; printed:
-median microseconds per step and the median of the per-repeat ratios to ``hand``. Every variant's
+and ``hand`` also on all seven per-step topics; with ``--baseline SRC`` (e.g. main's ``src``, whose
+per-step topics are JSON) also that tree's ``_StepMessages.format`` of all seven (``json``). The variants run interleaved in one process; printed:
+median microseconds per step and the median of the per-repeat ratios to ``hand`` (and of ``json``
+to ``hand_all``). Every variant's
 bytes decode to the same numbers (checked before timing).
 
-    python benchmarks/bench_mcap_encoding.py [--repeats 21] [--batches 10]
+    python benchmarks/bench_mcap_encoding.py [--repeats 21] [--batches 10] [--baseline SRC]
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -79,6 +84,14 @@ class Variants:
             s, r = col["ships"].start + 4 * j, q + 4 * (1 + lay.n_fins + j)
             out.append(("ned", name, list(range(s, s + 3)), range(r, r + 4)))
         return out
+
+    def json_baseline(self, recording):
+        """A function formatting the batch as ``recording`` (another tree's module) writes JSON."""
+        lay = self.steps.layout
+        layout = recording._Layout(lay.actuators, lay.n_fins, lay.n_thrust, lay.ships)
+        steps = recording._StepMessages(layout, self.steps.fins)
+        texts = [('"ok"', "null", "{}")] * len(self.fields)
+        return lambda: [m for _, m, _ in steps.format(self.values, texts, 0)]
 
     def hand_all(self) -> list:
         return [m for _, m, _ in self.steps.encode(self.values, self.fields, 0)]
@@ -141,14 +154,22 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=21)
     ap.add_argument("--batches", type=int, default=10, help="batches of 64 steps per timed repeat")
+    ap.add_argument("--baseline", metavar="SRC", help="another tree's src folder whose per-step topics are JSON")
     args = ap.parse_args()
     variants = Variants(*lauv_like_batch(64))
     variants.check()
-    names = ("hand", "sdk", "upb", "hand_all")
+    functions = {n: getattr(variants, n) for n in ("hand", "sdk", "upb", "hand_all")}
+    if args.baseline:
+        sys.path.insert(0, str(Path(__file__).parent))
+        from bench_step import load_before
+
+        load_before(args.baseline)
+        functions["json"] = variants.json_baseline(importlib.import_module("uwsim_before.app.recording"))
+    names = tuple(functions)
     times = {n: [] for n in names}
     for _ in range(args.repeats):
         for n in names:
-            f = getattr(variants, n)
+            f = functions[n]
             t0 = time.perf_counter()
             for _ in range(args.batches):
                 f()
@@ -158,8 +179,11 @@ def main() -> None:
     print("|---|---|---|---|")
     for n in names:
         ratio = statistics.median(a / b for a, b in zip(times[n], times["hand"]))
-        topics = "all 7" if n == "hand_all" else "/tf, /vehicle/pose"
+        topics = "all 7" if n in ("hand_all", "json") else "/tf, /vehicle/pose"
         print(f"| {n} | {topics} | {statistics.median(times[n]):.1f} | {ratio:.2f} |")
+    if "json" in times:
+        ratio = statistics.median(a / b for a, b in zip(times["json"], times["hand_all"]))
+        print(f"all seven topics, json / hand_all (median of per-repeat ratios): {ratio:.2f}")
 
 
 if __name__ == "__main__":
