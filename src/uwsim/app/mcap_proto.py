@@ -117,10 +117,12 @@ def key(field: int, wire: int) -> bytes:
 
 
 def length_delimited(field: int, payload: bytes) -> bytes:
+    """A length-delimited field (a string, bytes, a nested message or a packed array)."""
     return key(field, 2) + varint(len(payload)) + payload
 
 
 def double(field: int, value: float) -> bytes:
+    """A double field of a constant value (little-endian, bitwise)."""
     return key(field, 1) + struct.pack("<d", value)
 
 
