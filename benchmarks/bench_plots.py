@@ -1,23 +1,26 @@
-"""What drawing a run's PNG plots costs: the fixed page margins against matplotlib's tight_layout.
+"""What drawing a run's five PNG plots costs: this tree's ``write_plots`` against another tree's.
 
 Each scenario runs once with its default records (``run_scenario``, as ``uwsim run``), keeping the
-rows ``write_plots`` got; then ``write_plots`` draws the same five plots again and again, in one
-process, interleaved: ``fixed`` (the plots as shipped: margins from ``plots._MARGIN_IN``, laid out
-once) and ``tight`` (the same figures with ``fig.tight_layout()`` before saving, the layout before
-the fixed margins). Printed per scenario: the median wall time of each and the median of the
-per-repeat ratios (each pair drawn back to back, so the ratio is steadier than the times under load).
+rows ``write_plots`` got; then ``write_plots`` draws the same five plots from those rows (and the
+run's ``run.mcap``) again and again, in one process. With ``--baseline SRC`` another source tree's
+package (e.g. the main checkout's ``src``, imported as ``uwsim_baseline`` by
+``bench_revisions.import_baseline``) draws them too, interleaved with this tree's (this, baseline,
+this, ...), so drift in the machine's load hits both alike. Printed per scenario: the median wall
+time of each and the median of the per-repeat ratios this / baseline (each pair drawn back to
+back, so the ratio is steadier than the times under load), and the load average (``uptime``).
 
-    python benchmarks/bench_plots.py [--repeats 5] [--duration S] [scenario ...]
+    python benchmarks/bench_plots.py [--repeats 7] [--duration S] [--baseline SRC] [scenario ...]
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import statistics
+import sys
 import tempfile
 import time
-import warnings
 from pathlib import Path
 
 from uwsim.app import plots
@@ -43,23 +46,14 @@ def _captured_run(scenario, out: Path) -> tuple:
     return captured[0]
 
 
-def _tight_save(save):
-    def tight(fig, path):
-        with warnings.catch_warnings():  # tight_layout finds the fixed margins' gridspec odd, and says so
-            warnings.simplefilter("ignore", UserWarning)
-            fig.tight_layout()
-        return save(fig, path)
-    return tight
+def _timed(write_plots, out: Path, args: tuple) -> float:
+    t0 = time.perf_counter()
+    write_plots(out, *args)
+    return time.perf_counter() - t0
 
 
-def _timed(out: Path, args: tuple, save) -> float:
-    shipped, plots._save = plots._save, save
-    try:
-        t0 = time.perf_counter()
-        plots.write_plots(out, *args)
-        return time.perf_counter() - t0
-    finally:
-        plots._save = shipped
+def _load() -> str:
+    return "load " + " ".join(f"{v:.2f}" for v in os.getloadavg())
 
 
 def main():
@@ -67,25 +61,38 @@ def main():
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scenarios", nargs="*", default=DEFAULT)
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--duration", type=float, help="override each scenario's duration (s)")
+    ap.add_argument("--baseline", metavar="SRC", help="another tree's src folder (e.g. main's), interleaved")
     args = ap.parse_args()
-    variants = {"fixed": plots._save, "tight": _tight_save(plots._save)}
-    print("| scenario | rows | fixed (s) | tight_layout (s) | fixed / tight |")
-    print("|---|---|---|---|---|")
+    variants = {"this": plots.write_plots}
+    if args.baseline:
+        sys.path.insert(0, str(Path(__file__).parent))
+        from bench_revisions import import_baseline
+
+        import_baseline(Path(args.baseline))
+        from uwsim_baseline.app.plots import write_plots as baseline_write_plots
+
+        variants["baseline"] = baseline_write_plots
+    print("| scenario | rows | " + " | ".join(f"{k} (s)" for k in variants)
+          + (" | this / baseline | load |" if args.baseline else " | load |"))
+    print("|---" * (len(variants) + 3 + bool(args.baseline)) + "|")
     for name in args.scenarios:
         s = load_scenario(name)
         s = dataclasses.replace(s, duration=args.duration or s.duration)
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "run"
             captured = _captured_run(s, out)
+            for draw in variants.values():  # warm: imports, fonts
+                draw(out, *captured)
             times = {k: [] for k in variants}
             for _ in range(args.repeats):
-                for k, save in variants.items():
-                    times[k].append(_timed(out, captured, save))
-        m = {k: statistics.median(v) for k, v in times.items()}
-        ratio = statistics.median(f / t for f, t in zip(times["fixed"], times["tight"]))
-        print(f"| {name} | {len(captured[0])} | {m['fixed']:.2f} | {m['tight']:.2f} | {ratio:.2f} |", flush=True)
+                for k, draw in variants.items():
+                    times[k].append(_timed(draw, out, captured))
+        cells = [f"{statistics.median(v):.3f}" for v in times.values()]
+        if args.baseline:
+            cells.append(f"{statistics.median(a / b for a, b in zip(times['this'], times['baseline'])):.2f}")
+        print(f"| {name} | {len(captured[0])} | " + " | ".join(cells) + f" | {_load()} |", flush=True)
 
 
 if __name__ == "__main__":

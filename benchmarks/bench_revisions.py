@@ -35,6 +35,11 @@ VEHICLES = ("lauv", "odin", "bluerov2")
 INTEGRATORS = ("Euler", "RK4")
 
 
+def import_baseline(src: Path):
+    """Another checkout's package (its ``src`` folder) imported as ``uwsim_baseline``, beside ``uwsim``."""
+    return load_before(str(src), name="uwsim_baseline")
+
+
 def _timed(fn, n: int) -> float:
     t0 = time.perf_counter()
     fn(n)

@@ -84,14 +84,14 @@ def gauss_markov() -> uwsim.GaussMarkovCurrent:
     )
 
 
-def load_before(folder: str):
-    """The ``uwsim`` package in ``folder`` (its ``uwsim/__init__.py``), imported as ``uwsim_before``."""
+def load_before(folder: str, name: str = "uwsim_before"):
+    """The ``uwsim`` package in ``folder`` (its ``uwsim/__init__.py``), imported as ``name``."""
     init = Path(folder) / "uwsim" / "__init__.py"
     if not init.is_file():
-        raise SystemExit(f"--before {folder}: no uwsim/__init__.py there")
-    spec = importlib.util.spec_from_file_location("uwsim_before", init, submodule_search_locations=[str(init.parent)])
+        raise SystemExit(f"{folder}: no uwsim/__init__.py there (give the src folder of another checkout)")
+    spec = importlib.util.spec_from_file_location(name, init, submodule_search_locations=[str(init.parent)])
     module = importlib.util.module_from_spec(spec)
-    sys.modules["uwsim_before"] = module
+    sys.modules[name] = module
     spec.loader.exec_module(module)
     return module
 
