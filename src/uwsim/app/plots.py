@@ -26,6 +26,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import AutoLocator
+from matplotlib.transforms import ScaledTranslation
 from PIL import Image
 
 from ..dynamics.frames import wrap_angle
@@ -175,6 +176,10 @@ def _envelope(t, y, columns: int = 1200) -> tuple[np.ndarray, np.ndarray]:
 # time axis below, the right column's labels between columns, and the hidden shared time ticks
 # between rows. Fixed, so that drawing a figure does not lay out every tick label twice.
 _DPI = 90  # the PNGs' pixels per inch
+# Where matplotlib places an x axis label below a row of tick labels, from the axes' bottom to the
+# label's top (points): tick 3.5, pad 3.5, the tick labels' 10 and the label pad 4. Fixed, so that
+# no draw measures the tick labels again to place it.
+_X_LABEL_BELOW_PT = 21.0
 _MARGIN_IN = {"left": 0.85, "right": 0.2, "top": 0.5, "bottom": 0.6, "column_gap": 0.95, "row_gap": 0.25}
 
 
@@ -185,9 +190,11 @@ def _figure(n_rows: int, n_cols: int, title: str, height_per_row: float = 2.1, *
     FigureCanvasAgg(fig)
     axes = fig.subplots(n_rows, n_cols, squeeze=False,
                         gridspec_kw=_grid_fractions(n_rows, n_cols, width_in, height_in), **kw)
+    below = ScaledTranslation(0.0, -_X_LABEL_BELOW_PT / 72, fig.dpi_scale_trans)
     for ax in axes.ravel():
         ax.xaxis.set_major_locator(_InViewLocator())
         ax.yaxis.set_major_locator(_InViewLocator())
+        ax.xaxis.set_label_coords(0.5, 0.0, transform=ax.transAxes + below)  # not placed at each draw
     fig.suptitle(title)
     return fig, axes
 
