@@ -5,9 +5,12 @@ rows ``write_plots`` got; then ``write_plots`` draws the same five plots from th
 run's ``run.mcap``) again and again, in one process. With ``--baseline SRC`` another source tree's
 package (e.g. the main checkout's ``src``, imported as ``uwsim_baseline`` by
 ``bench_revisions.import_baseline``) draws them too, interleaved with this tree's (this, baseline,
-this, ...), so drift in the machine's load hits both alike. Printed per scenario: the median wall
-time of each and the median of the per-repeat ratios this / baseline (each pair drawn back to
-back, so the ratio is steadier than the times under load), and the load average (``uptime``).
+this, ...), so drift in the machine's load hits both alike. Each call starts from a collected
+heap (``gc.collect()``, untimed) and is timed alone (``call``: what ``uwsim run`` pays, its process
+ending after the plots) and with a ``gc.collect()`` after it (``call + gc.collect()``: what a
+process that goes on pays, the garbage the call left collected). Printed per scenario and timing:
+the median wall time of each and the median of the per-repeat ratios this / baseline (each pair
+drawn back to back, so the ratio is steadier than the times under load), and the load average.
 
     python benchmarks/bench_plots.py [--repeats 7] [--duration S] [--baseline SRC] [scenario ...]
 """
@@ -16,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import gc
 import os
 import statistics
 import sys
@@ -46,10 +50,14 @@ def _captured_run(scenario, out: Path) -> tuple:
     return captured[0]
 
 
-def _timed(write_plots, out: Path, args: tuple) -> float:
+def _timed(write_plots, out: Path, args: tuple) -> tuple[float, float]:
+    """Wall time (s) of one call from a collected heap, and of it plus collecting what it left."""
+    gc.collect()
     t0 = time.perf_counter()
     write_plots(out, *args)
-    return time.perf_counter() - t0
+    t1 = time.perf_counter()
+    gc.collect()
+    return t1 - t0, time.perf_counter() - t0
 
 
 def _load() -> str:
@@ -74,9 +82,9 @@ def main():
         from uwsim_baseline.app.plots import write_plots as baseline_write_plots
 
         variants["baseline"] = baseline_write_plots
-    print("| scenario | rows | " + " | ".join(f"{k} (s)" for k in variants)
+    print("| scenario | rows | timed | " + " | ".join(f"{k} (s)" for k in variants)
           + (" | this / baseline | load |" if args.baseline else " | load |"))
-    print("|---" * (len(variants) + 3 + bool(args.baseline)) + "|")
+    print("|---" * (len(variants) + 4 + bool(args.baseline)) + "|")
     for name in args.scenarios:
         s = load_scenario(name)
         s = dataclasses.replace(s, duration=args.duration or s.duration)
@@ -89,10 +97,12 @@ def main():
             for _ in range(args.repeats):
                 for k, draw in variants.items():
                     times[k].append(_timed(draw, out, captured))
-        cells = [f"{statistics.median(v):.3f}" for v in times.values()]
-        if args.baseline:
-            cells.append(f"{statistics.median(a / b for a, b in zip(times['this'], times['baseline'])):.2f}")
-        print(f"| {name} | {len(captured[0])} | " + " | ".join(cells) + f" | {_load()} |", flush=True)
+        for i, what in enumerate(("call", "call + gc.collect()")):
+            cells = [f"{statistics.median(t[i] for t in v):.3f}" for v in times.values()]
+            if args.baseline:
+                ratios = [a[i] / b[i] for a, b in zip(times["this"], times["baseline"])]
+                cells.append(f"{statistics.median(ratios):.2f}")
+            print(f"| {name} | {len(captured[0])} | {what} | " + " | ".join(cells) + f" | {_load()} |", flush=True)
 
 
 if __name__ == "__main__":

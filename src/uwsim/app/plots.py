@@ -18,8 +18,10 @@ plots are drawn); without it those plots say so.
 
 from __future__ import annotations
 
+import gc
 import json
 import math
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -38,9 +40,25 @@ def write_plots(out_dir: Path, rows: list, targets: list, scenario=None) -> list
         return []
     out_dir = Path(out_dir)
     run = _Series(rows, targets, scenario, out_dir / "run.mcap")
-    return [_path_plot(run, out_dir / "path.png"), _states_plot(run, out_dir / "states.png"),
-            _actuators_plot(run, out_dir / "actuators.png"), _commands_plot(run, out_dir / "commands.png"),
-            _errors_plot(run, out_dir / "errors.png")]
+    with _collector_paused():
+        return [_path_plot(run, out_dir / "path.png"), _states_plot(run, out_dir / "states.png"),
+                _actuators_plot(run, out_dir / "actuators.png"), _commands_plot(run, out_dir / "commands.png"),
+                _errors_plot(run, out_dir / "errors.png")]
+
+
+@contextmanager
+def _collector_paused():
+    """No garbage collection while the figures are built and drawn. matplotlib's many thousand
+    artists set off collections, at least one a full walk over the whole process's objects (the
+    run's model, controller and records), the largest cost of the drawing after the artists
+    themselves; the figures' reference cycles go at the first collection after."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
 
 
 class _Series:

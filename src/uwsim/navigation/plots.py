@@ -12,22 +12,17 @@ from ..dynamics import frames
 
 def write_navigation_plot(out_dir: Path, rows: list, title: str = "navigation") -> Path:
     """Save :func:`navigation_figure` as ``out_dir/navigation.png``."""
-    import matplotlib.pyplot as plt
-
-    fig = navigation_figure(rows, title)
     path = Path(out_dir) / "navigation.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    navigation_figure(rows, title).savefig(path, dpi=90)
     return path
 
 
 def navigation_figure(rows: list, title: str = "navigation"):
     """The run's navigation plot from its :class:`uwsim.navigation.loop.TrackRow` list,
-    ``title`` (e.g. the scenario's name) above it."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    ``title`` (e.g. the scenario's name) above it, on its own Agg canvas (not pyplot's:
+    nothing to register or close)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
@@ -39,7 +34,9 @@ def navigation_figure(rows: list, title: str = "navigation"):
     err[:, 3:] = frames.wrap_angle(err[:, 3:])
     unaided = np.array([not r.aided_velocity for r in rows])
     fixes = t[np.array([r.fixed for r in rows])]
-    fig, axes = plt.subplots(2, 4, figsize=(20, 8.5), layout="constrained")
+    fig = Figure(figsize=(20, 8.5), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(2, 4)
     fig.suptitle(f"{title}: the filter's estimate against the truth (grey: no DVL bottom lock)", fontsize=13)
     panels = ((0, "north error (m)", 1.0), (1, "east error (m)", 1.0), (2, "depth error (m)", 1.0),
               (5, "heading error (deg)", np.degrees(1.0)))
