@@ -39,8 +39,8 @@ def write_plots(out_dir: Path, rows: list, targets: list, scenario=None) -> list
     if not rows:
         return []
     out_dir = Path(out_dir)
-    run = _Series(rows, targets, scenario, out_dir / "run.mcap")
     with _collector_paused():
+        run = _Series(rows, targets, scenario, out_dir / "run.mcap")
         return [_path_plot(run, out_dir / "path.png"), _states_plot(run, out_dir / "states.png"),
                 _actuators_plot(run, out_dir / "actuators.png"), _commands_plot(run, out_dir / "commands.png"),
                 _errors_plot(run, out_dir / "errors.png")]
@@ -48,10 +48,11 @@ def write_plots(out_dir: Path, rows: list, targets: list, scenario=None) -> list
 
 @contextmanager
 def _collector_paused():
-    """No garbage collection while the figures are built and drawn. matplotlib's many thousand
-    artists set off collections, at least one a full walk over the whole process's objects (the
-    run's model, controller and records), the largest cost of the drawing after the artists
-    themselves; the figures' reference cycles go at the first collection after."""
+    """No garbage collection while the records are read and the figures built and drawn: their
+    many thousand objects (matplotlib's artists above all) set off collections, at least one a
+    full walk over the whole process's objects (the run's model, controller and records), the
+    largest cost of the drawing after the artists themselves; the figures' reference cycles go at
+    the first collection after."""
     enabled = gc.isenabled()
     gc.disable()
     try:
@@ -193,12 +194,12 @@ def _envelope(t, y, columns: int = 1200) -> tuple[np.ndarray, np.ndarray]:
 # for y tick labels of up to 6 characters and the axis label on the left, the title on top, the
 # time axis below, the right column's labels between columns, and the hidden shared time ticks
 # between rows. Fixed, so that drawing a figure does not lay out every tick label twice.
+_MARGIN_IN = {"left": 0.85, "right": 0.2, "top": 0.5, "bottom": 0.6, "column_gap": 0.95, "row_gap": 0.25}
 _DPI = 90  # the PNGs' pixels per inch
 # Where matplotlib places an x axis label below a row of tick labels, from the axes' bottom to the
 # label's top (points): tick 3.5, pad 3.5, the tick labels' 10 and the label pad 4. Fixed, so that
 # no draw measures the tick labels again to place it.
 _X_LABEL_BELOW_PT = 21.0
-_MARGIN_IN = {"left": 0.85, "right": 0.2, "top": 0.5, "bottom": 0.6, "column_gap": 0.95, "row_gap": 0.25}
 
 
 def _figure(n_rows: int, n_cols: int, title: str, height_per_row: float = 2.1, **kw):
