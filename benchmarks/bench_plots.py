@@ -12,7 +12,11 @@ process that goes on pays, the garbage the call left collected). Printed per sce
 the median wall time of each and the median of the per-repeat ratios this / baseline (each pair
 drawn back to back, so the ratio is steadier than the times under load), and the load average.
 
-    python benchmarks/bench_plots.py [--repeats 7] [--duration S] [--baseline SRC] [scenario ...]
+With ``--cold`` each repeat is instead a fresh interpreter per tree (this, then the baseline's, as
+``uwsim run`` starts), running the scenario and timing its plots stage (``Run._plots``: the plots
+module's import, matplotlib's with it, and the first drawing in the process).
+
+    python benchmarks/bench_plots.py [--repeats 7] [--duration S] [--baseline SRC] [--cold] [scenario ...]
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import dataclasses
 import gc
 import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -50,6 +55,45 @@ def _captured_run(scenario, out: Path) -> tuple:
     return captured[0]
 
 
+_COLD = r"""
+import sys, tempfile, time
+from pathlib import Path
+from uwsim.app import runner
+from uwsim.app.scenario import load_scenario
+stage, wall = runner.Run._plots, []
+def timed(self, rows):
+    t0 = time.perf_counter()
+    written = stage(self, rows)
+    wall.append(time.perf_counter() - t0)
+    return written
+runner.Run._plots = timed
+s = load_scenario({name!r})
+s = s.with_changes(duration={duration!r} or s.duration)
+runner.run_scenario(s, Path(tempfile.mkdtemp()) / "run", progress=False)
+print(wall[0])
+"""
+
+
+def _cold_stage(name: str, duration, src: str) -> float:
+    """The plots stage's wall time (s) of one run in a fresh interpreter importing ``src``'s uwsim."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [src, os.environ.get("PYTHONPATH")])))
+    out = subprocess.run([sys.executable, "-c", _COLD.format(name=name, duration=duration)], env=env,
+                         capture_output=True, text=True, check=True).stdout
+    return float(out.split()[-1])
+
+
+def bench_cold(names, duration, repeats: int, baseline: str) -> None:
+    """The plots stage of fresh runs, this tree's and the baseline's alternating."""
+    this = str(Path(plots.__file__).parents[2])
+    print("| scenario | this, cold (s) | baseline, cold (s) | this / baseline | load |\n|---|---|---|---|---|")
+    for name in names:
+        pairs = [(_cold_stage(name, duration, this), _cold_stage(name, duration, baseline)) for _ in range(repeats)]
+        a, b = zip(*pairs)
+        ratio = statistics.median(x / y for x, y in pairs)
+        print(f"| {name} | {statistics.median(a):.3f} | {statistics.median(b):.3f} | {ratio:.2f} | {_load()} |",
+              flush=True)
+
+
 def _timed(write_plots, out: Path, args: tuple) -> tuple[float, float]:
     """Wall time (s) of one call from a collected heap, and of it plus collecting what it left."""
     gc.collect()
@@ -72,7 +116,12 @@ def main():
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--duration", type=float, help="override each scenario's duration (s)")
     ap.add_argument("--baseline", metavar="SRC", help="another tree's src folder (e.g. main's), interleaved")
+    ap.add_argument("--cold", action="store_true", help="fresh interpreters, the plots stage of a run (needs --baseline)")
     args = ap.parse_args()
+    if args.cold:
+        if not args.baseline:
+            ap.error("--cold compares two trees: give --baseline SRC")
+        return bench_cold(args.scenarios, args.duration, args.repeats, args.baseline)
     variants = {"this": plots.write_plots}
     if args.baseline:
         sys.path.insert(0, str(Path(__file__).parent))
