@@ -6,9 +6,9 @@ run's ``run.mcap``) again and again, in one process. With ``--baseline SRC`` ano
 package (e.g. the main checkout's ``src``, imported as ``uwsim_baseline`` by
 ``bench_revisions.import_baseline``) draws them too, interleaved with this tree's (this, baseline,
 this, ...), so drift in the machine's load hits both alike. Each call starts from a collected
-heap (``gc.collect()``, untimed) and is timed alone (``call``: what ``uwsim run`` pays, its process
-ending after the plots) and with a ``gc.collect()`` after it (``call + gc.collect()``: what a
-process that goes on pays, the garbage the call left collected). Printed per scenario and timing:
+heap (``gc.collect()``, untimed) and is timed alone (``call``: as in a process that ends after the
+plots, like ``uwsim run``) and with a ``gc.collect()`` after it (``call + gc.collect()``: as in a
+process that goes on, the garbage the call left collected). Printed per scenario and timing:
 the median wall time of each and the median of the per-repeat ratios this / baseline (each pair
 drawn back to back, so the ratio is steadier than the times under load), and the load average.
 
