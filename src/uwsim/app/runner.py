@@ -181,10 +181,11 @@ class Run:
                     eta_c, nu_c = self.navigation.controller_input(eta, nu)
                 command, info = self._control(t, eta_c, nu_c, stop)
                 self._actuate(command, info)
-                record = self._record(t, eta, nu, command, info, ship_poses)
-                if self.navigation is not None:
-                    record.navigation = self.navigation.last
-                _log(recorders, record)
+                if recorders:  # a StepRecord only for records (a run with all outputs off builds none)
+                    record = self._record(t, eta, nu, command, info, ship_poses)
+                    if self.navigation is not None:
+                        record.navigation = self.navigation.last
+                    _log(recorders, record)
                 history.add((t, eta, nu, sim.applied_wrench))
                 self._account(stats, info, eta, nu, t)
                 self._advance(s.substeps, stop, lambda: holds.at("physics", k))

@@ -3,25 +3,32 @@
 Ships are mocap bodies: driven kinematically along their path, visible, and
 colliding with the vehicle. Their motion is a pure function of time
 (:meth:`Ship.pose_at`), so controllers can predict it.
+
+A composed scene's MJCF text is cached by a hash of what it is made of (:func:`scene_key`), in
+memory and in ``<uwsim cache>/scenes``, so a run whose scene was composed before (in this process
+or an earlier one) neither imports dm_control nor parses the vehicle's files again.
 """
 
 from __future__ import annotations
 
 import functools
+import hashlib
 import math
 import os
+import re
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
+
+from ..ccompile import cache_dir
+from ..dynamics import frames
+from ..catalog import vehicle_dir
+from .scenario import Obstacle, Scenario
 
 # uwsim composes scenes with dm_control but never renders through it: without this its
 # import probes GLFW and warns on every headless machine. An explicit MUJOCO_GL wins.
 os.environ.setdefault("MUJOCO_GL", "disable")
-from dm_control import mjcf  # noqa: E402
-
-from ..dynamics import frames
-from ..catalog import vehicle_dir
-from .scenario import Obstacle, Scenario
 
 FREEBOARD_M = 1.0
 """Height of a ship's hull box above the water line (m)."""
@@ -91,13 +98,33 @@ def ship_from_obstacle(o: Obstacle) -> Ship:
 
 
 def compose_scene(scenario: Scenario) -> tuple[str, list[Ship]]:
-    """MJCF text of the vehicle's scene with the scenario's obstacles, and its ships."""
-    root = mjcf.from_path(str(vehicle_dir(scenario.vehicle) / "scene.xml"))
-    ships = []
-    for o in scenario.obstacles:
+    """MJCF text of the vehicle's scene with the scenario's obstacles, and its ships.
+
+    The text comes from the cache when this scene (:func:`scene_key`) was composed before."""
+    scene_xml = vehicle_dir(scenario.vehicle) / "scene.xml"
+    ships = [ship_from_obstacle(o) for o in scenario.obstacles if o.type == "ship"]
+    key = scene_key(scene_xml, scenario.obstacles)
+    if key is None:
+        return _compose_mjcf(scene_xml, scenario.obstacles), ships
+    xml = _COMPOSED.pop(key, None) or _read_cached_scene(key)
+    if xml is None:
+        xml = _compose_mjcf(scene_xml, scenario.obstacles)
+        _write_cached_scene(key, xml)
+    _COMPOSED[key] = xml  # the newest last: the oldest goes first
+    if len(_COMPOSED) > SCENE_CACHE_SIZE:
+        del _COMPOSED[next(iter(_COMPOSED))]
+    return xml, ships
+
+
+def _compose_mjcf(scene_xml: Path, obstacles: tuple[Obstacle, ...]) -> str:
+    """The vehicle's ``scene.xml`` with the obstacles added, composed by dm_control.mjcf (imported
+    here, on a cache miss only)."""
+    from dm_control import mjcf
+
+    root = mjcf.from_path(str(scene_xml))
+    for o in obstacles:
         if o.type == "ship":
             ship = ship_from_obstacle(o)
-            ships.append(ship)
             body = root.worldbody.add("body", name=o.name, mocap=True)
             body.add("geom", name=f"{o.name}_hull", type="box", size=ship.half_size_mj,
                      pos=frames.vector_flu_from_frd(ship.box_center_n), rgba=[0.55, 0.55, 0.6, 1])
@@ -106,7 +133,77 @@ def compose_scene(scenario: Scenario) -> tuple[str, list[Ship]]:
         size = list(o.size) if o.type != "sphere" else [o.size[0]]
         root.worldbody.add("geom", name=o.name, type=o.type, size=size, pos=pos_mj,
                            rgba=[0.4, 0.35, 0.3, 1])
-    return root.to_xml_string(), ships
+    return root.to_xml_string()
+
+
+SCENE_CACHE_SIZE = 64
+"""Composed scenes kept in memory (the least recently used go first) and, times 4, on disk (the
+oldest written go first)."""
+_COMPOSED: dict[str, str] = {}
+"""This process's composed scenes by :func:`scene_key`, the most recently used last."""
+_FILE_ATTRIBUTE = re.compile(r'\b(?:file|meshdir|texturedir|assetdir)\s*=\s*"([^"]*)"')
+
+
+def scene_key(scene_xml: Path, obstacles: tuple[Obstacle, ...]) -> str | None:
+    """The hash of what a composed scene is made of: every file of the vehicle's folder (names and
+    bytes), the obstacles and the composer's version. None (compose every time) when an MJCF file
+    of the folder names a file outside it (an absolute path or one through ``..``)."""
+    folder = Path(scene_xml).resolve().parent
+    files = sorted(p for p in folder.rglob("*") if p.is_file())
+    added = [(o.name, o.type, _floats(o.hull), float(o.draft)) if o.type == "ship" else
+             (o.name, o.type, _floats(o.position), _floats(o.size)) for o in obstacles]
+    digest = hashlib.sha256(f"uwsim scene 1|{_composer_version()}|{folder}|{Path(scene_xml).name}|{added!r}"
+                            .encode())
+    for path in files:
+        data = path.read_bytes()
+        if path.suffix == ".xml" and any(Path(name).is_absolute() or ".." in Path(name).parts
+                                         for name in _FILE_ATTRIBUTE.findall(data.decode(errors="replace"))):
+            return None
+        digest.update(f"|{path.relative_to(folder).as_posix()}|{len(data)}|".encode())
+        digest.update(data)
+    return digest.hexdigest()[:32]
+
+
+def _floats(values) -> tuple[float, ...]:
+    return tuple(float(v) for v in values)
+
+
+@functools.cache
+def _composer_version() -> str:
+    """dm_control's version (a new one may compose differently): from its metadata, not its import."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("dm_control")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def _cached_scene_path(key: str) -> Path:
+    return cache_dir() / "scenes" / f"{key}.xml"
+
+
+def _read_cached_scene(key: str) -> str | None:
+    try:
+        return _cached_scene_path(key).read_text()
+    except (OSError, UnicodeDecodeError):
+        return None
+
+
+def _write_cached_scene(key: str, xml: str) -> None:
+    """Store a composed scene (atomically: a reader sees all of it or none) and drop the oldest
+    beyond 4 * SCENE_CACHE_SIZE; an unwritable cache only costs the next process the composition."""
+    path = _cached_scene_path(key)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(xml)
+        os.replace(tmp, path)
+        stored = sorted(path.parent.glob("*.xml"), key=lambda p: p.stat().st_mtime)
+        for old in stored[:-4 * SCENE_CACHE_SIZE]:
+            old.unlink(missing_ok=True)
+    except OSError:  # includes a file another process removed meanwhile
+        tmp.unlink(missing_ok=True)
 
 
 def ships_positions_ne(ships: list[Ship], t: float) -> np.ndarray:
