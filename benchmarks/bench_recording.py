@@ -9,7 +9,7 @@ PNG plots with the default outputs).
     python benchmarks/bench_recording.py [--duration 20] [--repeats 3] [--no-plots] [--baseline SRC] [scenario ...]
 
 With ``--baseline SRC`` another source tree's package (e.g. the main checkout's ``src``, imported as
-``uwsim_baseline`` as in ``bench_revisions.py``) runs too, its on and off interleaved with this
+``uwsim_before`` by ``bench_step.load_before``, as in ``bench_revisions.py``) runs too, its on and off interleaved with this
 tree's, and a last row per scenario gives this tree's recording cost (on - off) over the baseline's.
 
 Also the start-up time: from a fresh interpreter to the first physics step, split into the import
@@ -69,12 +69,12 @@ def _timed_run(package: str, scenario, records: bool, plots: bool) -> float:
 
 def bench_share(names, duration, repeats, plots, baseline: str | None = None):
     """On and off per tree (this one, and the baseline's when given), all interleaved."""
-    trees = {"this": "uwsim"} | ({"baseline": "uwsim_baseline"} if baseline else {})
+    trees = {"this": "uwsim"} | ({"baseline": "uwsim_before"} if baseline else {})
     if baseline:
         sys.path.insert(0, str(Path(__file__).parent))
-        from bench_revisions import import_baseline
+        from bench_step import load_before
 
-        import_baseline(Path(baseline))
+        load_before(baseline)
     print("| scenario | tree | sim s | wall on (s) | wall off (s) | on / off | recording share of run |")
     print("|---|---|---|---|---|---|---|")
     for name in names:

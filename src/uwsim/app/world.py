@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import importlib.util
 import math
 import os
 import re
@@ -146,7 +147,7 @@ _FILE_ATTRIBUTE = re.compile(r'\b(?:file|meshdir|texturedir|assetdir)\s*=\s*"([^
 
 def scene_key(scene_xml: Path, obstacles: tuple[Obstacle, ...]) -> str | None:
     """The hash of what a composed scene is made of: every file of the vehicle's folder (names and
-    bytes), the obstacles and the composer's version. None (compose every time) when an MJCF file
+    bytes), the obstacles and which composer (:func:`_composer_version`). None (compose every time) when an MJCF file
     of the folder names a file outside it (an absolute path or one through ``..``)."""
     folder = Path(scene_xml).resolve().parent
     files = sorted(p for p in folder.rglob("*") if p.is_file())
@@ -170,13 +171,16 @@ def _floats(values) -> tuple[float, ...]:
 
 @functools.cache
 def _composer_version() -> str:
-    """dm_control's version (a new one may compose differently): from its metadata, not its import."""
-    from importlib.metadata import PackageNotFoundError, version
-
+    """Which dm_control composes (another install may compose differently): its MJCF writer's path
+    and modification time, found without importing it."""
+    spec = importlib.util.find_spec("dm_control")
+    if spec is None or spec.origin is None:
+        return "none"
+    writer = Path(spec.origin).parent / "mjcf" / "element.py"
     try:
-        return version("dm_control")
-    except PackageNotFoundError:
-        return "unknown"
+        return f"{writer}|{writer.stat().st_mtime_ns}"
+    except OSError:
+        return spec.origin
 
 
 def _cached_scene_path(key: str) -> Path:

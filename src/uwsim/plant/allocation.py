@@ -40,8 +40,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import osqp
-import scipy.sparse as sp
 
 from .actuators import COMPONENTS, ActuatorSet
 from ..errors import ConfigError
@@ -263,6 +261,9 @@ class QPAllocator(_Allocator):
 
     def __init__(self, B, weights=None, names=None, tolerance: float = 1e-4, *, effort: float = 1e-8,
                  eps: float = 1e-4, max_iter: int = 4000, check_termination: int = 5):
+        import osqp  # here, not at the top: a run without the QP allocator never loads OSQP and SciPy
+        import scipy.sparse as sp
+
         super().__init__(B, weights, names, tolerance)
         if not (np.isfinite(effort) and effort >= 0):
             raise ConfigError(f"must be a number >= 0, found {effort!r}", field="effort")
