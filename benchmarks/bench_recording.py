@@ -2,15 +2,17 @@
 
 Both variants run through ``uwsim.app.runner.run_scenario`` exactly as ``uwsim run`` does, in one
 process, interleaved (on, off, on, off, ...), so drift in the machine's load hits both alike.
-Printed per scenario: the median wall time of each variant, their ratio, and the share of a
-recorded run's wall time that recording takes, ``1 - off / on`` (records are MCAP, Rerun and the
-PNG plots with the default outputs).
+Printed per scenario: the median wall time of each variant, and the medians over the repeats of
+each repeat's ratio on / off and of the share of a recorded run's wall time that recording takes,
+``1 - off / on`` (records are MCAP, Rerun and the PNG plots with the default outputs); last, the
+machine's load average.
 
     python benchmarks/bench_recording.py [--duration 20] [--repeats 3] [--no-plots] [--baseline SRC] [scenario ...]
 
 With ``--baseline SRC`` another source tree's package (e.g. the main checkout's ``src``, imported as
 ``uwsim_before`` by ``bench_step.load_before``, as in ``bench_revisions.py``) runs too, its on and off interleaved with this
-tree's, and a last row per scenario gives this tree's recording cost (on - off) over the baseline's.
+tree's, and a last row per scenario gives this tree's recording cost (on - off) over the baseline's
+(the median over the repeats of each repeat's ratio).
 
 Also the start-up time: from a fresh interpreter to the first physics step, split into the import
 of ``uwsim.app.runner``, building the run (model compile, C build check, controller) and the
@@ -88,15 +90,17 @@ def bench_share(names, duration, repeats, plots, baseline: str | None = None):
             for tree, package in trees.items():
                 for on in (True, False):
                     walls[tree, on].append(_timed_run(package, scenarios[tree], on, plots))
-        cost = {}
         for tree in trees:
-            m_on, m_off = statistics.median(walls[tree, True]), statistics.median(walls[tree, False])
-            cost[tree] = m_on - m_off
-            print(f"| {name} | {tree} | {scenarios[tree].duration:g} | {m_on:.2f} | {m_off:.2f} | {m_on / m_off:.2f} | "
-                  f"{100 * (1 - m_off / m_on):.0f} % |", flush=True)
+            on, off = walls[tree, True], walls[tree, False]
+            ratio = statistics.median(a / b for a, b in zip(on, off))
+            share = statistics.median(1 - b / a for a, b in zip(on, off))
+            print(f"| {name} | {tree} | {scenarios[tree].duration:g} | {statistics.median(on):.3f} | "
+                  f"{statistics.median(off):.3f} | {ratio:.2f} | {100 * share:.0f} % |", flush=True)
         if baseline:
-            print(f"| {name} | recording cost this / baseline | | | | {cost['this'] / cost['baseline']:.2f} | |",
-                  flush=True)
+            cost = {tree: [a - b for a, b in zip(walls[tree, True], walls[tree, False])] for tree in trees}
+            ratio = statistics.median(a / b for a, b in zip(cost["this"], cost["baseline"]))
+            print(f"| {name} | recording cost (on - off) this / baseline | | | | {ratio:.2f} | |", flush=True)
+    print("load average (1, 5, 15 min) at the end: " + ", ".join(f"{v:.2f}" for v in os.getloadavg()))
 
 
 def _startup_times(name: str, src: str | None) -> list[float]:
@@ -110,7 +114,7 @@ def _startup_times(name: str, src: str | None) -> list[float]:
 
 def bench_startup(names, repeats, against: str | None):
     """The start-up split; with ``against`` (another source tree's src folder), that tree's too,
-    the two alternating, and the ratio of the totals (this / against)."""
+    the two alternating, and the median over the repeats of the ratio of the totals (this / against)."""
     trees = {"this": None} | ({"against": against} if against else {})
     print("| scenario | tree | import (s) | build run (s) | recorders (s) | first step (s) | total (s) |")
     print("|---|---|---|---|---|---|---|")
@@ -119,14 +123,14 @@ def bench_startup(names, repeats, against: str | None):
         for _ in range(repeats):
             for tree, src in trees.items():
                 rows[tree].append(_startup_times(name, src))
-        totals = {}
         for tree in trees:
             med = [statistics.median(c) for c in zip(*rows[tree])]
-            totals[tree] = statistics.median(sum(r) for r in rows[tree])
-            print(f"| {name} | {tree} | " + " | ".join(f"{v:.2f}" for v in med) + f" | {totals[tree]:.2f} |",
-                  flush=True)
+            total = statistics.median(sum(r) for r in rows[tree])
+            print(f"| {name} | {tree} | " + " | ".join(f"{v:.3f}" for v in med) + f" | {total:.3f} |", flush=True)
         if against:
-            print(f"| {name} | this / against | | | | | {totals['this'] / totals['against']:.2f} |", flush=True)
+            ratio = statistics.median(sum(a) / sum(b) for a, b in zip(rows["this"], rows["against"]))
+            print(f"| {name} | this / against (median of the repeats' ratios) | | | | | {ratio:.2f} |", flush=True)
+    print("load average (1, 5, 15 min) at the end: " + ", ".join(f"{v:.2f}" for v in os.getloadavg()))
 
 
 def main():

@@ -425,7 +425,11 @@ def _writing(path: Path):
     try:
         yield
     except (OSError, RuntimeError) as exc:
-        raise RecordWriteFailed(path, _write_reason(exc, _free_bytes(Path(path).parent))) from exc
+        raise _write_failed(path, exc) from exc
+
+
+def _write_failed(path: Path, exc: Exception) -> RecordWriteFailed:
+    return RecordWriteFailed(path, _write_reason(exc, _free_bytes(Path(path).parent)))
 
 
 def _free_bytes(folder: Path) -> int | None:
@@ -438,9 +442,13 @@ def _free_bytes(folder: Path) -> int | None:
 
 
 def _log(recorders, record: StepRecord) -> None:
+    """One step to every recorder; a writer's failure becomes RecordWriteFailed (as :func:`_writing`,
+    without a context manager per recorder and step)."""
     for rec in recorders:
-        with _writing(rec.path):
+        try:
             rec.log(record)
+        except (OSError, RuntimeError) as exc:
+            raise _write_failed(rec.path, exc) from exc
 
 
 class _Stopped(Exception):
