@@ -107,9 +107,11 @@ def _startup_times(name: str, src: str | None) -> list[float]:
     """(import, build run, recorders, first step) in s, in a fresh interpreter (``src`` first on
     its path when given)."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [src, os.environ.get("PYTHONPATH")])))
-    out = subprocess.run([sys.executable, "-c", _STARTUP.format(name=name)], capture_output=True, text=True,
-                         check=True, env=env if src else None).stdout.split()
-    return [float(v) for v in out]
+    done = subprocess.run([sys.executable, "-c", _STARTUP.format(name=name)], capture_output=True, text=True,
+                          env=env if src else None)
+    if done.returncode != 0:
+        raise RuntimeError(f"start-up of {name} ({src or 'this tree'}) failed:\n{done.stderr}")
+    return [float(v) for v in done.stdout.split()]
 
 
 def bench_startup(names, repeats, against: str | None):
