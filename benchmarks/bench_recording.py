@@ -10,8 +10,8 @@ machine's load average.
     python benchmarks/bench_recording.py [--duration 20] [--repeats 3] [--no-plots] [--baseline SRC] [scenario ...]
 
 With ``--baseline SRC`` another source tree's package (e.g. the main checkout's ``src``, imported as
-``uwsim_before`` by ``bench_step.load_before``, as in ``bench_revisions.py``) runs too, its on and off interleaved with this
-tree's, and a last row per scenario gives this tree's recording cost (on - off) over the baseline's
+``uwsim_before`` by ``bench_step.load_before``, as in ``bench_revisions.py``) runs too, its on and
+off interleaved with this tree's, and a last row per scenario gives this tree's recording cost (on - off) over the baseline's
 (the median over the repeats of each repeat's ratio).
 
 Also the start-up time: from a fresh interpreter to the first physics step, split into the import

@@ -429,6 +429,7 @@ def _writing(path: Path):
 
 
 def _write_failed(path: Path, exc: Exception) -> RecordWriteFailed:
+    """The RecordWriteFailed of the writer's failure ``exc`` on the record file ``path``."""
     return RecordWriteFailed(path, _write_reason(exc, _free_bytes(Path(path).parent)))
 
 

@@ -147,8 +147,9 @@ _FILE_ATTRIBUTE = re.compile(r'\b(?:file|meshdir|texturedir|assetdir)\s*=\s*"([^
 
 def scene_key(scene_xml: Path, obstacles: tuple[Obstacle, ...]) -> str | None:
     """The hash of what a composed scene is made of: every file of the vehicle's folder (names and
-    bytes), the obstacles and which composer (:func:`_composer_version`). None (compose every time) when an MJCF file
-    of the folder names a file outside it (an absolute path or one through ``..``)."""
+    bytes), what the obstacles add (names, types, positions and sizes; ships' hulls and drafts) and
+    which dm_control composes (:func:`_composer_version`). None (compose every time) when an MJCF
+    file of the folder names a file outside it (an absolute path or one through ``..``)."""
     folder = Path(scene_xml).resolve().parent
     files = sorted(p for p in folder.rglob("*") if p.is_file())
     added = [(o.name, o.type, _floats(o.hull), float(o.draft)) if o.type == "ship" else
