@@ -4,7 +4,7 @@ Each scenario runs once with its default records (``run_scenario``, as ``uwsim r
 rows ``write_plots`` got; then ``write_plots`` draws the same five plots from those rows (and the
 run's ``run.mcap``) again and again, in one process. With ``--baseline SRC`` another source tree's
 package (e.g. the main checkout's ``src``, imported as ``uwsim_baseline`` by
-``bench_revisions.import_baseline``) draws them too, interleaved with this tree's (this, baseline,
+``bench_step.load_before``) draws them too, interleaved with this tree's (this, baseline,
 this, ...), so drift in the machine's load hits both alike. Each call starts from a collected
 heap (``gc.collect()``, untimed) and is timed alone (``call``: as in a process that ends after the
 plots, like ``uwsim run``) and with a ``gc.collect()`` after it (``call + gc.collect()``: as in a
@@ -125,9 +125,9 @@ def main():
     variants = {"this": plots.write_plots}
     if args.baseline:
         sys.path.insert(0, str(Path(__file__).parent))
-        from bench_revisions import import_baseline
+        from bench_step import load_before
 
-        import_baseline(Path(args.baseline))
+        load_before(args.baseline, name="uwsim_baseline")
         from uwsim_baseline.app.plots import write_plots as baseline_write_plots
 
         variants["baseline"] = baseline_write_plots

@@ -2,17 +2,18 @@
 
 Both variants run through ``uwsim.app.runner.run_scenario`` exactly as ``uwsim run`` does, in one
 process, interleaved (on, off, on, off, ...), so drift in the machine's load hits both alike.
-Printed per scenario: the median wall time of each variant, their ratio, and the share of a
-recorded run's wall time that recording takes, ``1 - off / on``, of the medians and as the median
-over the repeats of each repeat's (on and off run back to back; records are MCAP, Rerun and the PNG
-plots with the default outputs).
+Printed per scenario: the median wall time of each variant, and the medians over the repeats of
+each repeat's ratio on / off and of the share of a recorded run's wall time that recording takes,
+``1 - off / on`` (records are MCAP, Rerun and the PNG plots with the default outputs); last, the
+machine's load average.
 
     python benchmarks/bench_recording.py [--duration 20] [--repeats 3] [--no-plots] [--baseline SRC] [scenario ...]
     python benchmarks/bench_recording.py --time-log [--repeats 3] [--baseline SRC] [scenario ...]
 
 With ``--baseline SRC`` another source tree's package (e.g. the main checkout's ``src``, imported as
-``uwsim_before`` as in ``bench_revisions.py``) runs too, its on and off interleaved with this
-tree's, and a last row per scenario gives this tree's recording cost (on - off) over the baseline's.
+``uwsim_before`` by ``bench_step.load_before``, as in ``bench_revisions.py``) runs too, its on and
+off interleaved with this tree's, and a last row per scenario gives this tree's recording cost (on - off) over the baseline's
+(the median over the repeats of each repeat's ratio).
 
 With ``--time-log``, instead: the wall time spent inside ``McapRecorder.log`` (which encodes and
 writes each batch) and ``McapRecorder.close`` over one recorded run without plots, per tree (this
@@ -88,10 +89,8 @@ def _trees(baseline: str | None) -> dict:
 def bench_share(names, duration, repeats, plots, baseline: str | None = None):
     """On and off per tree (this one, and the baseline's when given), all interleaved."""
     trees = _trees(baseline)
-    print(f"load (1, 5, 15 min): {os.getloadavg()}")
-    print("| scenario | tree | sim s | wall on (s) | wall off (s) | on / off | recording share of run | "
-          "share, median of per-repeat |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| scenario | tree | sim s | wall on (s) | wall off (s) | on / off | recording share of run |")
+    print("|---|---|---|---|---|---|---|")
     for name in names:
         scenarios = {}
         for tree, package in trees.items():
@@ -103,16 +102,17 @@ def bench_share(names, duration, repeats, plots, baseline: str | None = None):
             for tree, package in trees.items():
                 for on in (True, False):
                     walls[tree, on].append(_timed_run(package, scenarios[tree], on, plots))
-        cost = {}
         for tree in trees:
-            m_on, m_off = statistics.median(walls[tree, True]), statistics.median(walls[tree, False])
-            cost[tree] = m_on - m_off
-            share = statistics.median(1 - off / on for on, off in zip(walls[tree, True], walls[tree, False]))
-            print(f"| {name} | {tree} | {scenarios[tree].duration:g} | {m_on:.2f} | {m_off:.2f} | {m_on / m_off:.2f} | "
-                  f"{100 * (1 - m_off / m_on):.0f} % | {100 * share:.0f} % |", flush=True)
+            on, off = walls[tree, True], walls[tree, False]
+            ratio = statistics.median(a / b for a, b in zip(on, off))
+            share = statistics.median(1 - b / a for a, b in zip(on, off))
+            print(f"| {name} | {tree} | {scenarios[tree].duration:g} | {statistics.median(on):.3f} | "
+                  f"{statistics.median(off):.3f} | {ratio:.2f} | {100 * share:.0f} % |", flush=True)
         if baseline:
-            print(f"| {name} | recording cost this / baseline | | | | {cost['this'] / cost['baseline']:.2f} | | |",
-                  flush=True)
+            cost = {tree: [a - b for a, b in zip(walls[tree, True], walls[tree, False])] for tree in trees}
+            ratio = statistics.median(a / b for a, b in zip(cost["this"], cost["baseline"]))
+            print(f"| {name} | recording cost (on - off) this / baseline | | | | {ratio:.2f} | |", flush=True)
+    print("load average (1, 5, 15 min) at the end: " + ", ".join(f"{v:.2f}" for v in os.getloadavg()))
 
 
 def _timed_recorder(package: str, scenario) -> tuple[float, float]:
@@ -166,14 +166,16 @@ def _startup_times(name: str, src: str | None) -> list[float]:
     """(import, build run, recorders, first step) in s, in a fresh interpreter (``src`` first on
     its path when given)."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [src, os.environ.get("PYTHONPATH")])))
-    out = subprocess.run([sys.executable, "-c", _STARTUP.format(name=name)], capture_output=True, text=True,
-                         check=True, env=env if src else None).stdout.split()
-    return [float(v) for v in out]
+    done = subprocess.run([sys.executable, "-c", _STARTUP.format(name=name)], capture_output=True, text=True,
+                          env=env if src else None)
+    if done.returncode != 0:
+        raise RuntimeError(f"start-up of {name} ({src or 'this tree'}) failed:\n{done.stderr}")
+    return [float(v) for v in done.stdout.split()]
 
 
 def bench_startup(names, repeats, against: str | None):
     """The start-up split; with ``against`` (another source tree's src folder), that tree's too,
-    the two alternating, and the ratio of the totals (this / against)."""
+    the two alternating, and the median over the repeats of the ratio of the totals (this / against)."""
     trees = {"this": None} | ({"against": against} if against else {})
     print("| scenario | tree | import (s) | build run (s) | recorders (s) | first step (s) | total (s) |")
     print("|---|---|---|---|---|---|---|")
@@ -182,14 +184,14 @@ def bench_startup(names, repeats, against: str | None):
         for _ in range(repeats):
             for tree, src in trees.items():
                 rows[tree].append(_startup_times(name, src))
-        totals = {}
         for tree in trees:
             med = [statistics.median(c) for c in zip(*rows[tree])]
-            totals[tree] = statistics.median(sum(r) for r in rows[tree])
-            print(f"| {name} | {tree} | " + " | ".join(f"{v:.2f}" for v in med) + f" | {totals[tree]:.2f} |",
-                  flush=True)
+            total = statistics.median(sum(r) for r in rows[tree])
+            print(f"| {name} | {tree} | " + " | ".join(f"{v:.3f}" for v in med) + f" | {total:.3f} |", flush=True)
         if against:
-            print(f"| {name} | this / against | | | | | {totals['this'] / totals['against']:.2f} |", flush=True)
+            ratio = statistics.median(sum(a) / sum(b) for a, b in zip(rows["this"], rows["against"]))
+            print(f"| {name} | this / against (median of the repeats' ratios) | | | | | {ratio:.2f} |", flush=True)
+    print("load average (1, 5, 15 min) at the end: " + ", ".join(f"{v:.2f}" for v in os.getloadavg()))
 
 
 def main():

@@ -181,10 +181,11 @@ class Run:
                     eta_c, nu_c = self.navigation.controller_input(eta, nu)
                 command, info = self._control(t, eta_c, nu_c, stop)
                 self._actuate(command, info)
-                record = self._record(t, eta, nu, command, info, ship_poses)
-                if self.navigation is not None:
-                    record.navigation = self.navigation.last
-                _log(recorders, record)
+                if recorders:  # a StepRecord only for records (a run with all outputs off builds none)
+                    record = self._record(t, eta, nu, command, info, ship_poses)
+                    if self.navigation is not None:
+                        record.navigation = self.navigation.last
+                    _log(recorders, record)
                 history.add((t, eta, nu, sim.applied_wrench))
                 self._account(stats, info, eta, nu, t)
                 self._advance(s.substeps, stop, lambda: holds.at("physics", k))
@@ -424,7 +425,12 @@ def _writing(path: Path):
     try:
         yield
     except (OSError, RuntimeError) as exc:
-        raise RecordWriteFailed(path, _write_reason(exc, _free_bytes(Path(path).parent))) from exc
+        raise _write_failed(path, exc) from exc
+
+
+def _write_failed(path: Path, exc: Exception) -> RecordWriteFailed:
+    """The RecordWriteFailed of the writer's failure ``exc`` on the record file ``path``."""
+    return RecordWriteFailed(path, _write_reason(exc, _free_bytes(Path(path).parent)))
 
 
 def _free_bytes(folder: Path) -> int | None:
@@ -437,9 +443,13 @@ def _free_bytes(folder: Path) -> int | None:
 
 
 def _log(recorders, record: StepRecord) -> None:
+    """One step to every recorder; a writer's failure becomes RecordWriteFailed (as :func:`_writing`,
+    without a context manager per recorder and step)."""
     for rec in recorders:
-        with _writing(rec.path):
+        try:
             rec.log(record)
+        except (OSError, RuntimeError) as exc:
+            raise _write_failed(rec.path, exc) from exc
 
 
 class _Stopped(Exception):
