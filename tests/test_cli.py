@@ -71,7 +71,7 @@ def test_mcap_and_rerun_records_read_back(tmp_path):
     for channel in summary.channels.values():
         assert channel.schema_id in schemas, channel.topic  # every channel has a schema
         assert schemas[channel.schema_id].name == TOPICS[channel.topic]
-        binary = channel.topic in PROTOBUF_TOPICS  # the per-step topics protobuf, the scene and trail JSON
+        binary = channel.topic in PROTOBUF_TOPICS  # the per-step topics and the trail protobuf, the scene JSON
         assert schemas[channel.schema_id].encoding == ("protobuf" if binary else "jsonschema"), channel.topic
         assert channel.message_encoding == ("protobuf" if binary else "json"), channel.topic
     names = {s.name for s in schemas.values()}

@@ -4,7 +4,7 @@ against their embedded schemas.
 The JSON schemas are ``@foxglove/schemas`` 2.1.0's, vendored unchanged in
 ``src/uwsim/app/foxglove_schemas`` (its README says how they were taken). Every message on
 a channel with a ``foxglove.*`` schema, from real runs, is validated against them: the JSON
-topics as written, the protobuf ones (``/tf``, ``/vehicle/pose``, ``/scene/prediction``, whose
+topics as written, the protobuf ones (``/tf``, ``/vehicle/pose``, ``/scene/prediction``, ``/scene/trail``, whose
 schemas must be the foxglove SDK's own) in their decoded JSON form. Every protobuf message decodes with the
 standard protobuf decoder and carries every field of its schema on the wire.
 """
@@ -19,7 +19,7 @@ import jsonschema
 import pytest
 from mcap.reader import make_reader
 
-from uwsim.app.recording import PROTOBUF_TOPICS
+from uwsim.app.recording import _STEP_TOPICS, PROTOBUF_TOPICS
 from uwsim.app.records_read import decoder, message_class, read_messages
 from uwsim.app.runner import run_scenario
 from uwsim.app.scenario import load_scenario
@@ -113,7 +113,7 @@ def varint_at(data: bytes, i: int) -> tuple:
 
 SCENE_EMPTY = ("deletions", "metadata", "arrows", "cubes", "spheres", "cylinders", "triangles", "texts", "models",
                "colors", "indices")
-"""The repeated fields of the predicted path's foxglove.SceneUpdate that it leaves empty."""
+"""The repeated fields of the predicted path's and the trail's foxglove.SceneUpdate that they leave empty."""
 
 
 def assert_every_field(message, data: bytes, where: str, may_be_empty=()) -> None:
@@ -148,7 +148,7 @@ def check_every_protobuf_message(path: Path, may_be_empty=()) -> Counter:
                 classes[schema.id] = message_class(schema.name, schema.data)
             decoded = classes[schema.id].FromString(message.data)
             assert not len(unknown_fields.UnknownFieldSet(decoded)), channel.topic
-            empty = may_be_empty + SCENE_EMPTY if channel.topic == "/scene/prediction" else may_be_empty
+            empty = may_be_empty + SCENE_EMPTY if channel.topic in ("/scene/prediction", "/scene/trail") else may_be_empty
             assert_every_field(decoded, message.data, channel.topic, empty)
             checked[channel.topic] += 1
     return checked
@@ -177,7 +177,8 @@ def test_every_step_message_decodes_against_its_protobuf_schema(runs, name):
     may_be_empty = ("predicted_eta",) if name == "lauv_open_loop" else ()  # open loop predicts nothing
     checked = check_every_protobuf_message(path, may_be_empty)
     expected = set(PROTOBUF_TOPICS) - ({"/scene/prediction"} if name == "lauv_open_loop" else set())
-    assert set(checked) == expected and len(set(checked.values())) == 1, checked  # every step, each topic
+    steps = {checked[topic] for topic in _STEP_TOPICS}
+    assert set(checked) == expected and len(steps) == 1, checked  # every step, each per-step topic
 
 
 def test_tree_trail_and_prediction_from_any_point(runs):

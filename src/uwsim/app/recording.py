@@ -6,12 +6,13 @@ MCAP's 64 KiB chunk and the numbers of its last ``McapRecorder.batch_steps`` con
 steps or ``flush_seconds``) and both take the same :class:`StepRecord` at every control step,
 stamped in sim time, keeping its numbers as one row of the same layout (:class:`_Layout`).
 
-MCAP: the per-step topics (``PROTOBUF_TOPICS``) are protobuf messages with protobuf schemas
+MCAP: the per-step topics and the trail (``PROTOBUF_TOPICS``) are protobuf messages with protobuf schemas
 (:mod:`uwsim.app.mcap_proto`): Foxglove's own ``foxglove.FrameTransforms`` (``/tf``: the transform
 tree ``world`` (z up) -> ``ned`` -> ``base_link`` (FRD) -> each fin, and ``ned`` -> each ship),
-``foxglove.PoseInFrame`` and ``foxglove.SceneUpdate`` (``/scene/prediction``, the predicted path),
+``foxglove.PoseInFrame`` and ``foxglove.SceneUpdate`` (``/scene/prediction``, the predicted path, and
+``/scene/trail``, the path so far),
 and the ``uwsim.*`` topics with the full state, actuators, wrench, current and controller info.
-The scene and trail (``foxglove.SceneUpdate``) and the topics added with
+The scene (``foxglove.SceneUpdate``) and the topics added with
 :meth:`McapRecorder.add_topic` are JSON messages with JSON schemas. Read them back with
 :func:`uwsim.app.records_read.read_messages`.
 
@@ -133,23 +134,9 @@ TIME_MODES = ("sim", "wall")
 _PRIMITIVES = ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models")
 
 
-def _num(x: float) -> str:
-    """One number as JSON (null when not finite: JSON has no NaN)."""
-    x = float(x)
-    return repr(x) if math.isfinite(x) else "null"
-
-
-def _xyz(v) -> str:
-    """A JSON {x, y, z} of three Python floats."""
-    text = '{"x":%r,"y":%r,"z":%r}' % tuple(v)
-    return text if "n" not in text else '{"x":%s,"y":%s,"z":%s}' % tuple(map(_num, v))
-
-
 _WORLD_NED = (1.0, 0.0, 0.0, 0.0)  # world (z up) -> ned: half a turn about north
 _STAMP_MARK = "\u0000stamp"  # stands for a timestamp in a message serialised once, replaced at each publish
 _STAMP_MARK_JSON = json.dumps(_STAMP_MARK)
-_LINE_MARK = "\u0000line"  # stands for a line primitive written as JSON directly
-_IDENTITY_POSE = {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
 
 
 def _entity(ts: dict, frame_id: str, entity_id: str, frame_locked: bool, **primitives) -> dict:
@@ -162,7 +149,7 @@ def _entity(ts: dict, frame_id: str, entity_id: str, frame_locked: bool, **primi
 
 class McapRecorder:
     """Streams StepRecords into an MCAP file through Foxglove's SDK writer (chunked): protobuf
-    messages for the per-step topics (``PROTOBUF_TOPICS``), JSON for the scene, trail and added topics.
+    messages for the per-step topics and the trail (``PROTOBUF_TOPICS``), JSON for the scene and added topics.
 
     Every control step writes one ``/tf`` message holding the whole transform tree (``world`` ->
     ``ned`` -> ``base_link`` -> each fin, ``ned`` -> each ship), so a viewer opened at any point
@@ -213,6 +200,7 @@ class McapRecorder:
                 self.add_topic(topic, name, FOXGLOVE_SCHEMAS[name])
         self._scene = scene
         self._prediction = LineStripUpdate("ned", "prediction", (1.0, 0.3, 0.8, 1.0), 0.08)
+        self._trail_strip = LineStripUpdate("ned", "trail", (1.0, 0.78, 0.0, 1.0), 0.05)
         self._fins = [(name, _floats(pivot), _floats(axis)) for name, _, pivot, axis in scene.fins]
         self._layout: _Layout | None = None
         self._steps: _StepMessages | None = None
@@ -220,7 +208,7 @@ class McapRecorder:
         self._pending: list = []  # in the order logged: a step's index, (topic, ns, data), or a call
         self._statuses: dict = {}  # controller status -> its encoded field
         self._last_flush = time.monotonic()
-        self._trail: list = []
+        self._trail = array("d")  # the trail's points, x, y, z (m, NED) each
         self._trail_stride, self._trail_seen, self._trail_published = 1, 0, 0
         self._next_scene, self._last_t = -math.inf, 0.0
         self._scene_json: str | None = None  # /scene serialised once, with _STAMP_MARK for its stamps
@@ -326,12 +314,12 @@ class McapRecorder:
 
     # --- the trail and the scene
     def _add_to_trail(self, point: tuple | None) -> None:
-        """Every ``stride``-th position ((x, y, z) m, NED; None when not finite), kept as JSON; when
+        """Every ``stride``-th position ((x, y, z) m, NED; None when not finite); when
         ``trail_points`` are held, every second one is dropped."""
         if self._trail_seen % self._trail_stride == 0 and point is not None:
-            self._trail.append(_xyz(point))
-            if len(self._trail) >= self.trail_points:
-                self._trail = self._trail[::2]
+            self._trail.extend(point)
+            if len(self._trail) >= 3 * self.trail_points:
+                self._trail = array("d", np.frombuffer(self._trail).reshape(-1, 3)[::2].tobytes())
                 self._trail_stride *= 2
         self._trail_seen += 1
 
@@ -358,13 +346,10 @@ class McapRecorder:
 
     def _publish_trail(self, t: float) -> None:
         """The trail so far as one line strip (once it has two points)."""
-        if len(self._trail) >= 2:
-            line = ('{"type":0,"pose":%s,"thickness":0.05,"scale_invariant":false,"points":[%s],'
-                    '"color":{"r":1.0,"g":0.78,"b":0.0,"a":1.0},"colors":[],"indices":[]}'
-                    % (json.dumps(_IDENTITY_POSE), ",".join(self._trail)))
-            entity = json.dumps(_entity(self.stamp(t), "ned", "trail", False, lines=[_LINE_MARK]))
-            self._emit("/scene/trail", self._ns(t),
-                       '{"deletions":[],"entities":[%s]}' % entity.replace(json.dumps(_LINE_MARK), line))
+        if len(self._trail) >= 6:
+            ns = self._ns(t)
+            points = np.frombuffer(self._trail).reshape(-1, 3)
+            self._emit("/scene/trail", ns, self._trail_strip.encode(self._steps.timestamp(ns), points))
         self._trail_published = self._trail_seen
 
     def close(self):
@@ -404,7 +389,7 @@ def writer_error(message: str) -> OSError:
 _STEP_TOPICS = ("/tf", "/vehicle/pose", "/uwsim/state", "/uwsim/actuators", "/uwsim/wrench", "/uwsim/current",
                 "/uwsim/controller")
 """The messages every control step writes, in this order."""
-PROTOBUF_TOPICS = _STEP_TOPICS + ("/scene/prediction",)
+PROTOBUF_TOPICS = _STEP_TOPICS + ("/scene/prediction", "/scene/trail")
 """The topics written as protobuf (the others are JSON)."""
 
 
