@@ -186,7 +186,7 @@ class McapRecorder:
         self.path = Path(path)
         self._foxglove = foxglove
         self._context = foxglove.Context()
-        options = MCAPWriteOptions(chunk_size=self.chunk_size, compression=MCAPCompression.Zstd,
+        options = MCAPWriteOptions(chunk_size=self.chunk_size, compression=MCAPCompression.Lz4,
                                    compression_threads=0)
         self._writer = foxglove.open_mcap(Path(path), allow_overwrite=True, context=self._context,
                                           writer_options=options)
@@ -620,7 +620,11 @@ class _Layout:
         return out
 
     def row(self, r: StepRecord) -> np.ndarray:
-        """A step's row of numbers (NaN for an actuator quantity the record does not have)."""
+        """A step's row of numbers (NaN for an actuator quantity the record does not have); made
+        once per record and layout (the MCAP and Rerun recorders of a run have equal layouts)."""
+        made = r.__dict__.get("_row")
+        if made is not None and made[0] == self:
+            return made[1]
         parts = [(r.t, r.solve_time, r.cost), r.eta, r.nu, r.nu_r, r.wrench_b, r.current_n]
         for name, values, n in (("actuator_command", r.actuator_command, self.n_act),
                                 ("actuator_actual", r.actuator_actual, self.n_act),
@@ -633,7 +637,9 @@ class _Layout:
         for name in self.ships:
             p_n, psi = r.ships[name]
             parts += [p_n, (psi,)]
-        return np.concatenate(parts, dtype=float)
+        row = np.concatenate(parts, dtype=float)
+        r._row = (self, row)
+        return row
 
 
 def default_blueprint(scene: SceneDescription):
