@@ -462,6 +462,26 @@ def test_daqp_zero_bound_guess_gives_daqps_solution():
         assert a.objective == pytest.approx(b.objective, rel=1e-9)
 
 
+def test_daqp_zero_bound_guess_with_every_variable_fixed():
+    """Every bound at zero (all inputs saturated there): nothing is left to factor. With
+    gradients pushing into the bounds the guess is the optimum z = 0 (q = 1 > 0 at lower bounds
+    of 0); pulling out of them (q = -1), DAQP solves: z = -H^-1 q = 1 within [0, 2]. Each as plain
+    DAQP, to 1e-12."""
+    from uwsim.controllers.dense_qp import DaqpSolver
+
+    fast, plain = DaqpSolver(zero_bound_guess=True), DaqpSolver()
+    no_rows = (np.zeros((0, 3)), np.zeros(0), np.zeros(0))
+    for q, z_hi, z_expected in ((np.ones(3), np.ones(3), np.zeros(3)), (-np.ones(3), 2 * np.ones(3), np.ones(3))):
+        z_lo = np.zeros(3)
+        a = fast.solve(np.eye(3), q, no_rows[0], z_lo, z_hi, no_rows[1], no_rows[2])
+        b = plain.solve(np.eye(3), q, no_rows[0], z_lo, z_hi, no_rows[1], no_rows[2])
+        assert a.ok and b.ok
+        np.testing.assert_allclose(a.z, z_expected, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(b.z, z_expected, rtol=0, atol=1e-12)
+    crossed = fast.solve(np.eye(3), np.ones(3), no_rows[0], np.zeros(3), -np.ones(3), no_rows[1], no_rows[2])
+    assert not crossed.ok  # z_hi < z_lo: infeasible, not the guessed z = 0
+
+
 def _double_integrator(h):
     """x = [position, velocity], u = acceleration held over h: exact (x + v h + u h^2/2, v + u h)."""
     x, u, p = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("p", 1)

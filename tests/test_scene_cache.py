@@ -3,6 +3,7 @@ of the same files and obstacles, and any change to them composes anew."""
 
 import dataclasses
 import shutil
+from pathlib import Path
 
 import pytest
 
@@ -61,10 +62,24 @@ def test_any_change_composes_anew(tmp_path, empty_cache):
     assert world.scene_key(scene, (rock,)) != key
 
 
-def test_a_scene_naming_files_outside_its_folder_is_not_cached(tmp_path, empty_cache):
+@pytest.mark.parametrize("quote", ['"', "'"])
+def test_a_scene_naming_files_outside_its_folder_is_not_cached(tmp_path, empty_cache, quote):
     folder = tmp_path / "vehicles" / "lauv"
     shutil.copytree(vehicle_dir("lauv"), folder)
     shutil.move(folder / "lauv.xml", tmp_path / "vehicles" / "lauv.xml")
     scene = folder / "scene.xml"
-    scene.write_text(scene.read_text().replace('file="lauv.xml"', 'file="../lauv.xml"'))
+    scene.write_text(scene.read_text().replace('file="lauv.xml"', f"file={quote}../lauv.xml{quote}"))
     assert world.scene_key(scene, ()) is None
+
+
+def test_a_folder_that_cannot_be_read_is_composed_without_the_cache(tmp_path, empty_cache, monkeypatch):
+    """A file of the vehicle's folder that fails to read (here every read raises, as for a file
+    removed between the listing and the read): no key, so the scene is composed as without a cache."""
+    folder = tmp_path / "lauv"
+    shutil.copytree(vehicle_dir("lauv"), folder)
+
+    def unreadable(self):
+        raise FileNotFoundError(self)
+
+    monkeypatch.setattr(Path, "read_bytes", unreadable)
+    assert world.scene_key(folder / "scene.xml", ()) is None

@@ -146,3 +146,29 @@ def test_user_settings_are_checked_like_shipped_ones(tmp_path):
     (tmp_path / "hover_pd.toml").write_text((tmp_path / "hover_pd.toml").read_text() + "kpp = 1.0\n")
     with pytest.raises(ConfigError, match="unknown field 'kpp'; did you mean 'kp'"):
         load_scenario(tmp_path / "hover.toml")
+
+
+def test_bad_predicted_path_is_named_and_the_records_kept(tmp_path):
+    """A user controller whose predicted path is not rows of eta (here (5, 3) from t = 0.5 s) ends
+    the run as a controller error naming the shape, with every step before it in run.mcap and
+    the summary written (the MCAP recorder never sees the bad step)."""
+    from uwsim.app.records_read import read_messages
+
+    for name, body in readme_files("Your own controller").items():
+        (tmp_path / name).write_text(body)
+    with open(tmp_path / "hover_pd.py", "a") as f:
+        f.write("\n\nclass BadPath(HoverPD):\n"
+                "    def __call__(self, t, eta, nu):\n"
+                "        command, info = super().__call__(t, eta, nu)\n"
+                "        if t >= 0.5:\n"
+                "            info.predicted_eta = np.zeros((5, 3))\n"
+                "        return command, info\n")
+    ctrl = tmp_path / "hover_pd.toml"
+    ctrl.write_text(ctrl.read_text().replace('type = "hover_pd:HoverPD"', 'type = "hover_pd:BadPath"'))
+    out = tmp_path / "run"
+    main(["run", str(tmp_path / "hover.toml"), "--out", str(out), "--no-progress"])
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "controller_error"
+    assert "predicted path of shape (5, 3) at t = 0.500 s" in summary["message"]
+    states = [m for topic, _, m in read_messages(out / "run.mcap", ["/uwsim/state"])]
+    assert [round(m["t"], 2) for m in states[:10]] == [round(0.05 * k, 2) for k in range(10)]  # 0 .. 0.45 s

@@ -265,11 +265,12 @@ class McapRecorder:
         if self._layout is None:
             self._layout = _Layout.of(r, self._scene)
             self._steps = _StepMessages(self._layout, self._fins)
-        self._values.frombytes(self._layout.row(r).tobytes())
+        row = self._layout.row(r)
         predicted = r.predicted_eta is not None and len(r.predicted_eta)
-        self._texts.append((self._status_field(r.controller_status), _predicted_field(r.predicted_eta),
-                            _EXTRA_EMPTY if not r.controller_extra else
-                            length_delimited(_EXTRA, _json(r.controller_extra).encode())))
+        fields = (self._status_field(r.controller_status), _predicted_field(r.predicted_eta),
+                  _EXTRA_EMPTY if not r.controller_extra else length_delimited(_EXTRA, _json(r.controller_extra).encode()))
+        self._values.frombytes(row.tobytes())  # after the fields: a record that fails leaves no half step
+        self._texts.append(fields)
         self._pending.append(len(self._texts) - 1)
         if predicted:
             ns = self._ns(r.t)
@@ -620,11 +621,7 @@ class _Layout:
         return out
 
     def row(self, r: StepRecord) -> np.ndarray:
-        """A step's row of numbers (NaN for an actuator quantity the record does not have); made
-        once per record and layout (the MCAP and Rerun recorders of a run have equal layouts)."""
-        made = r.__dict__.get("_row")
-        if made is not None and made[0] == self:
-            return made[1]
+        """A step's row of numbers (NaN for an actuator quantity the record does not have)."""
         parts = [(r.t, r.solve_time, r.cost), r.eta, r.nu, r.nu_r, r.wrench_b, r.current_n]
         for name, values, n in (("actuator_command", r.actuator_command, self.n_act),
                                 ("actuator_actual", r.actuator_actual, self.n_act),
@@ -637,9 +634,7 @@ class _Layout:
         for name in self.ships:
             p_n, psi = r.ships[name]
             parts += [p_n, (psi,)]
-        row = np.concatenate(parts, dtype=float)
-        r._row = (self, row)
-        return row
+        return np.concatenate(parts, dtype=float)
 
 
 def default_blueprint(scene: SceneDescription):

@@ -226,6 +226,9 @@ class Run:
                 except RecordWriteFailed as exc:
                     if status == "completed":
                         status, message = "error", str(exc)
+                except Exception as exc:  # a bug in one recorder: the others still close, the summary is written
+                    if status == "completed":
+                        status, message = "error", f"closing {rec.path.name} failed: {type(exc).__name__}: {exc}"
         wall = time.perf_counter() - wall0
         stop.phase = "plots"
         holds.at("plots")
@@ -294,6 +297,11 @@ class Run:
         if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
             raise ControllerFailed(f"controller returned an invalid wrench {wrench.tolist()} at t = {t:.3f} s")
         command.wrench_b = wrench
+        if info.predicted_eta is not None and len(info.predicted_eta):
+            shape = np.shape(info.predicted_eta)
+            if len(shape) != 2 or shape[1] != 6:
+                raise ControllerFailed(f"controller returned a predicted path of shape {shape} at t = {t:.3f} s; "
+                                       "expected rows of 6 numbers (eta: x, y, z, phi, theta, psi)")
         if command.actuators is not None:
             u = np.asarray(command.actuators, dtype=float)
             n = self.sim.actuators.n

@@ -142,15 +142,24 @@ SCENE_CACHE_SIZE = 64
 oldest written go first)."""
 _COMPOSED: dict[str, str] = {}
 """This process's composed scenes by :func:`scene_key`, the most recently used last."""
-_FILE_ATTRIBUTE = re.compile(r'\b(?:file|meshdir|texturedir|assetdir)\s*=\s*"([^"]*)"')
+_FILE_ATTRIBUTE = re.compile(r"""\b(?:file|meshdir|texturedir|assetdir)\s*=\s*(["'])(.*?)\1""")
 
 
 def scene_key(scene_xml: Path, obstacles: tuple[Obstacle, ...]) -> str | None:
     """The hash of what a composed scene is made of: every file of the vehicle's folder (names and
     bytes), what the obstacles add (names, types, positions and sizes; ships' hulls and drafts) and
     which dm_control composes (:func:`_composer_version`). None (compose every time) when an MJCF
-    file of the folder names a file outside it (an absolute path or one through ``..``)."""
-    folder = Path(scene_xml).resolve().parent
+    file of the folder names a file outside it (an absolute path or one through ``..``), or when a
+    file cannot be read (e.g. one removed while the folder is read)."""
+    try:
+        return _folder_key(Path(scene_xml), obstacles)
+    except OSError:
+        return None
+
+
+def _folder_key(scene_xml: Path, obstacles: tuple[Obstacle, ...]) -> str | None:
+    """:func:`scene_key`, raising OSError for a file it cannot read."""
+    folder = scene_xml.resolve().parent
     files = sorted(p for p in folder.rglob("*") if p.is_file())
     added = [(o.name, o.type, _floats(o.hull), float(o.draft)) if o.type == "ship" else
              (o.name, o.type, _floats(o.position), _floats(o.size)) for o in obstacles]
@@ -159,7 +168,7 @@ def scene_key(scene_xml: Path, obstacles: tuple[Obstacle, ...]) -> str | None:
     for path in files:
         data = path.read_bytes()
         if path.suffix == ".xml" and any(Path(name).is_absolute() or ".." in Path(name).parts
-                                         for name in _FILE_ATTRIBUTE.findall(data.decode(errors="replace"))):
+                                         for _, name in _FILE_ATTRIBUTE.findall(data.decode(errors="replace"))):
             return None
         digest.update(f"|{path.relative_to(folder).as_posix()}|{len(data)}|".encode())
         digest.update(data)

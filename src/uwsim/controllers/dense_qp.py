@@ -95,13 +95,16 @@ class DaqpSolver:
             H_ff, rhs = H[np.ix_(free, free)], -q[free] - H[np.ix_(free, fixed)] @ z[fixed]
         else:
             H_ff, rhs = H, -q
-        factor, info = lapack.dpotrf(H_ff, lower=1)
-        if info != 0:
-            return None
-        z_free, info = lapack.dpotrs(factor, rhs, lower=1)
-        z[free] = z_free
+        if free.any():  # every variable fixed: nothing to factor
+            factor, info = lapack.dpotrf(H_ff, lower=1)
+            if info != 0:
+                return None
+            z_free, info = lapack.dpotrs(factor, rhs, lower=1)
+            if info != 0:
+                return None
+            z[free] = z_free
         gradient = H @ z + q
-        if (info != 0 or not (np.all(z_free >= z_lo[free]) and np.all(z_free <= z_hi[free]))
+        if (not (np.all(z >= z_lo) and np.all(z <= z_hi))  # the free ones in their bounds, the fixed ones' other bound
                 or not (np.all(gradient[at_lo] >= 0.0) and np.all(gradient[at_hi] <= 0.0))):
             return None
         if A.shape[0]:
