@@ -63,7 +63,11 @@ actuators: the LAUV on its propeller thrust (N) and four fin angles (rad), 5 inp
   different NLP, not the same problem.
 
 Each method closes the loop on its own uwsim.Simulator (RK4, 10 ms), and all methods of a
-case are stepped in lockstep in one process (interleaved, so machine load hits them alike).
+case are stepped in lockstep in one process (interleaved, so machine load hits them alike):
+one step of each in turn, or with ``--block K`` K steps of each in turn. One step at a time, a
+fast method's step follows IPOPT's or do-mpc's, which leave its data out of the CPU caches (the
+compiled RTI's step measured up to 2x slower so); K steps at a time it runs as it does alone in a
+closed loop, and the load still hits all methods alike every K steps.
 Columns per method:
   nx          the prediction model's state count
   median ms, p99 ms   the controller's wall time per step (median, 99th percentile)
@@ -433,7 +437,8 @@ class Loop:
         self.wall += time.perf_counter() - w0
 
 
-def run_case(case: Case, steps: int, skip_slow: bool, only: list[str] | None = None, baseline=None) -> dict[str, Loop]:
+def run_case(case: Case, steps: int, skip_slow: bool, only: list[str] | None = None, baseline=None,
+             block: int = 1) -> dict[str, Loop]:
     controllers = case.methods(skip_slow)
     if baseline is not None:
         controllers = with_baseline(controllers, baseline, case.settings)
@@ -444,18 +449,19 @@ def run_case(case: Case, steps: int, skip_slow: bool, only: list[str] | None = N
         controllers = {name: controllers[name] for name in only}
     u_ss = case.steady_input(Simulator("lauv", dt=0.01, integrator="RK4"))
     loops = {name: Loop(c, case, u_ss) for name, c in controllers.items()}
-    for _ in range(steps):
+    for start in range(0, steps, block):
         for loop in loops.values():  # interleaved: every method sees the same machine load
-            loop.step()
+            for _ in range(min(block, steps - start)):
+                loop.step()
     return loops
 
 
 # ------------------------------------------------------------------ report
-def report(case: Case, loops: dict[str, Loop], steps: int):
+def report(case: Case, loops: dict[str, Loop], steps: int, block: int = 1):
     ref_name = "NMPC ipopt" if "NMPC ipopt" in loops else next(iter(loops))
     ref_cost = loops[ref_name].cost
     print(f"\nuwsim MPC benchmark, {case.inputs} inputs: {case.title}, N = {N}, dt = {DT} s, {steps} "
-          f"closed-loop steps ({steps * DT:.0f} s), methods interleaved")
+          f"closed-loop steps ({steps * DT:.0f} s), methods interleaved {block} step{'s' if block > 1 else ''} at a time")
     print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}; "
           f"cost reference: {ref_name}")
     w = max(len(n) for n in loops)
@@ -495,6 +501,7 @@ def main():
     ap.add_argument("--skip-slow", action="store_true", help="leave out IPOPT, FATROP, qrqp and do-mpc")
     ap.add_argument("--methods", nargs="+", metavar="NAME", help="only these methods (names as printed)")
     ap.add_argument("--baseline", metavar="SRC", help="another checkout's src folder: its rti_compiled runs too")
+    ap.add_argument("--block", type=int, default=1, metavar="K", help="interleave the methods K steps at a time")
     args = ap.parse_args()
     baseline = None
     if args.baseline:
@@ -505,7 +512,8 @@ def main():
     names = list(CASES) if args.inputs == "both" else [args.inputs]
     for name in names:
         case = CASES[name]
-        report(case, run_case(case, args.steps, args.skip_slow, args.methods, baseline), args.steps)
+        report(case, run_case(case, args.steps, args.skip_slow, args.methods, baseline, args.block), args.steps,
+               args.block)
 
 
 if __name__ == "__main__":
