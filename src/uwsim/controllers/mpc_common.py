@@ -15,8 +15,8 @@ import numpy as np
 from ..dynamics import frames
 from ..config import NonNegative, Positive, Vec
 from ..errors import ConfigError
-from ..dynamics.prediction import STATE_NAMES, unwrap_reference
-from .base import ControlContext, Target
+from ..dynamics.prediction import STATE_NAMES, ActuatorInput, BodyWrenchInput, unwrap_reference
+from .base import Command, ControlContext, Target
 
 StateName = Literal["x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r"]
 
@@ -290,8 +290,6 @@ def actuator_input_map(params, actuators=None):
     ActuatorSet, whose specifications it copies, never its state), or else, with no actuators
     given (a controller used outside a run), from the vehicle's files: its actuators.toml placed
     on its scene.xml, which compiles the scene (:func:`uwsim.plant.actuators.actuator_set_for`)."""
-    from ..dynamics.prediction import ActuatorInput
-
     if actuators is not None:
         return ActuatorInput(actuators.copy_specification())
     from ..plant.actuators import actuator_set_for  # loads MuJoCo: only without the plant's actuators
@@ -310,7 +308,6 @@ def input_setup(settings, params, input_map=None, actuators=None):
     per actuator), can only tighten them. For other maps they are the bounds, one entry per
     input (empty: +-20, no rate limit).
     """
-    from ..dynamics.prediction import ActuatorInput, BodyWrenchInput
 
     if input_map is None:
         input_map = (actuator_input_map(params, actuators) if settings.inputs == "actuators"
@@ -340,8 +337,6 @@ def input_setup(settings, params, input_map=None, actuators=None):
 
 def check_actuator_names(input_map, context) -> None:
     """Refuse an actuator input map whose actuators are not the vehicle's (ControlContext.actuator_names)."""
-    from ..dynamics.prediction import ActuatorInput
-
     if (isinstance(input_map, ActuatorInput) and context.actuator_names
             and tuple(context.actuator_names) != input_map.names):
         raise ConfigError(f"the MPC's actuators {list(input_map.names)} are not the vehicle's "
@@ -370,9 +365,6 @@ def admissible_input(u, u_min, u_max, u_prev, du_max):
 def input_command(input_map, u, tau):
     """The controller's Command for inputs u: actuator commands (their order and units, a rotor's
     speed for its thrust) for an ActuatorInput, else the body wrench tau."""
-    from ..dynamics.prediction import ActuatorInput
-    from .base import Command
-
     if isinstance(input_map, ActuatorInput):
         return Command(actuators=input_map.commands(u))
     return Command(wrench_b=np.asarray(tau, float))
@@ -382,8 +374,6 @@ def input_command(input_map, u, tau):
 def actuator_lags(input_map, dynamics: str):
     """The time constants (s) of an ActuatorInput's actuators (thrusters, then fins) when
     ``dynamics`` is "states", else None (no actuator states)."""
-    from ..dynamics.prediction import ActuatorInput
-
     if dynamics != "states" or not isinstance(input_map, ActuatorInput):
         return None
     act = input_map.actuators

@@ -84,7 +84,7 @@ from .codegen import compile_function
 from .estimator import DisturbanceEstimator
 from .fallback import Fallback
 from .static_obstacles import detour_waypoint, fill_slots, footprints_at_depth
-from .time_grid import min_time_positions, resample_rows
+from .time_grid import min_time_positions, resample_rows, shifted_rows
 from .mpc_common import (
     LaggedOutputs,
     MPCSettings,
@@ -637,17 +637,21 @@ class NMPCProblem:
         nx, nu, N = self.nx, self.nu, self.N
         w = w.copy()
         X, U, S, O, T = self._split(w)
+        blocks = [(X, N + 1, nx), (U, N, nu), (S, N, self.ns), (O[:N * self.n_obs], N, self.n_obs)]
         if self.min_time and self.dt is not None:
             T_old = float(np.clip(T[0], self.lbw[-1], self.ubw[-1])) * self.T_ref
             node_pos = min_time_positions(T_old, self.dt, np.arange(N + 1), N)
             T[:] = np.clip(T_old - self.dt, self.min_time["T_min"], self.min_time["T_max"]) / self.T_ref
+        elif float(fraction).is_integer():  # whole intervals (control period = node spacing): no interpolation
+            for block, n, size in blocks:
+                if size:
+                    block.reshape(n, size)[:] = shifted_rows(block.reshape(n, size), int(fraction))
+            return w
         else:
             node_pos = np.arange(N + 1) + fraction
-        X.reshape(N + 1, nx)[:] = resample_rows(X.reshape(N + 1, nx), node_pos)
-        U.reshape(N, nu)[:] = resample_rows(U.reshape(N, nu), node_pos[:N])
-        for block, size in ((S, self.ns), (O[:N * self.n_obs], self.n_obs)):
+        for block, n, size in blocks:
             if size:
-                block.reshape(N, size)[:] = resample_rows(block.reshape(N, size), node_pos[:N])
+                block.reshape(n, size)[:] = resample_rows(block.reshape(n, size), node_pos[:n])
         return w
 
     def retimed(self, X: np.ndarray, U: np.ndarray, positions: np.ndarray, T: float | None = None) -> np.ndarray:
@@ -1226,9 +1230,11 @@ class NMPCController:
         if self.fail_next > 0:
             self.fail_next -= 1
             sol.ok, sol.status = False, "forced failure"
-        nu_r = relative_velocity(x_v, p)
+        solved = sol.ok and not over_time
+        # nu_r only where it is used: the safe fallback's steady input, a flow-dependent input map
+        nu_r = relative_velocity(x_v, p) if self.input_map.uses_flow or not solved else None
         self._w[mode] = sol.w if sol.ok else None
-        u, status = self.fallback.choose(sol.ok and not over_time, sol.u, x_v, x_ref_v, nu_r, self.input_map,
+        u, status = self.fallback.choose(solved, sol.u, x_v, x_ref_v, nu_r, self.input_map,
                                          self.u_min, self.u_max, self.u_prev, self.du)
         tau = self.input_map.wrench_numpy(self.outputs.sent(a, u), nu_r)
         self.u_prev = u

@@ -255,9 +255,11 @@ class CompiledRTI:
         not raise the merit phi, else the shortest tried; None where that one diverges
         (non-finite, or gaps above ``max_gap``). A shortened step still puts node 0 on the measured
         state (the initial-value row, which the merit does not count, is met in full)."""
-        tries = 1 if self.merit_weight is None else self.BACKTRACKS + 1
+        if self.merit_weight is None:
+            return self._full_step(par, w_new)
+        tries = self.BACKTRACKS + 1
         nx0 = self.pb.nx
-        phi_0 = self._merit(par, w)[0] if tries > 1 else math.inf
+        phi_0 = self._merit(par, w)[0]
         alpha = 1.0
         for k in range(tries):
             if k == 0:
@@ -272,6 +274,19 @@ class CompiledRTI:
                 return w_try
             alpha *= 0.5
         return None
+
+    def _full_step(self, par, w_new):
+        """``w_new``, its cost into :attr:`cost`, where its cost and rows are finite and its gaps within
+        ``max_gap`` (what :meth:`_taken` asks of a point, without the merit's sums), else None."""
+        f = self.point
+        f.inputs[0][:] = w_new
+        f.inputs[1][:] = par
+        cost, c, rows = f()
+        gap = np.max(np.abs(c), initial=0)
+        if not (math.isfinite(cost[0]) and gap <= self.pb.max_gap and np.all(np.isfinite(rows))):
+            return None
+        self.cost = float(cost[0])
+        return w_new
 
     def _linearize(self, par, w_bar) -> bool:
         """``rti_qp`` at ``w_bar``; False where its gaps are non-finite or above ``max_gap``."""

@@ -80,6 +80,8 @@ class InputMap:
 
     n_u: int = 6
     names: tuple[str, ...] = ()
+    uses_flow: bool = True
+    """Whether the wrench depends on nu_r (False: callers may pass None for it)."""
 
     def wrench(self, u, nu_r):
         raise NotImplementedError
@@ -102,6 +104,7 @@ class BodyWrenchInput(InputMap):
 
     n_u = 6
     names = ("X", "Y", "Z", "K", "M", "N")
+    uses_flow = False
 
     def wrench(self, u, nu_r):
         return u
@@ -118,6 +121,8 @@ class BodyWrenchInput(InputMap):
 
 class LinearThrustInput(InputMap):
     """Thrusters with fixed directions: tau = B u, B the 6 x n allocation matrix (N -> N, N m)."""
+
+    uses_flow = False
 
     def __init__(self, B, names=None):
         B = np.array(B, dtype=float)
