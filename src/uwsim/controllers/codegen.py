@@ -128,6 +128,17 @@ class CompiledFunction:
         self._call_args = (ctypes.cast(self._arg, ctypes.c_void_p), ctypes.cast(self._res, ctypes.c_void_p),
                            self._iw.ctypes.data, self._w.ctypes.data, self._mem)
 
+    def share_input(self, i: int, array: np.ndarray) -> None:
+        """Read input i from ``array`` itself from now on (not a copy: e.g. another function's
+        output, so that nothing is copied between the calls); float64, column-major, the input's shape."""
+        want = self.inputs[i].shape
+        if array.shape != want or array.dtype != np.float64 or not array.flags.f_contiguous:
+            raise ValueError(f"{self.fn.name()}: input {self.fn.name_in(i)} takes a column-major float64 array "
+                             f"of shape {want}, not {array.dtype} {array.shape}")
+        self.inputs[i] = array
+        if self.path == "compiled":
+            self._arg[i] = array.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
     def __call__(self) -> list[np.ndarray]:
         """Evaluate on :attr:`inputs` into :attr:`outputs` (and return them)."""
         if self.path == "compiled":

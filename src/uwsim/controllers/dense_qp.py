@@ -20,6 +20,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import lapack
 
 BIG = 1e30
 """Infinite bounds as the solvers take them."""
@@ -83,37 +84,49 @@ class DaqpSolver:
         """The point with the bounds at zero active (lower first) and the rest free, as a solved
         result where it is the optimum (KKT conditions met exactly, no tolerance), else None
         (also where the free block is not positive definite)."""
-        from scipy.linalg import lapack
-
         t0 = time.perf_counter()
         at_lo = np.abs(z_lo) <= AT_ZERO
         at_hi = (np.abs(z_hi) <= AT_ZERO) & ~at_lo
         fixed = at_lo | at_hi
-        free = ~fixed
-        z = np.where(at_lo, z_lo, np.where(at_hi, z_hi, 0.0))
-        if fixed.any():
-            H_ff, rhs = H[np.ix_(free, free)], -q[free] - H[np.ix_(free, fixed)] @ z[fixed]
-        else:
-            H_ff, rhs = H, -q
-        if free.any():  # every variable fixed: nothing to factor
-            factor, info = lapack.dpotrf(H_ff, lower=1)
-            if info != 0:
-                return None
-            z_free, info = lapack.dpotrs(factor, rhs, lower=1)
-            if info != 0:
-                return None
-            z[free] = z_free
+        any_fixed = bool(fixed.any())
+        z = _guess_point(H, q, z_lo, z_hi, at_lo, at_hi, fixed) if any_fixed else _spd_solve(H, -q)
+        if z is None:
+            return None
         gradient = H @ z + q
-        if (not (np.all(z >= z_lo) and np.all(z <= z_hi))  # the free ones in their bounds, the fixed ones' other bound
-                or not (np.all(gradient[at_lo] >= 0.0) and np.all(gradient[at_hi] <= 0.0))):
+        if not (np.all(z >= z_lo) and np.all(z <= z_hi)):  # the free ones in their bounds, the fixed ones' other bound
+            return None
+        if any_fixed and not (np.all(gradient[at_lo] >= 0.0) and np.all(gradient[at_hi] <= 0.0)):
             return None
         if A.shape[0]:
             rows = A @ z
             if not (np.all(rows >= a_lo) and np.all(rows <= a_hi)):
                 return None
         self._lam = np.zeros(z.size + A.shape[0])
-        self._lam[:z.size][fixed] = -gradient[fixed]  # DAQP's sign: positive at an upper bound
+        if any_fixed:
+            self._lam[:z.size][fixed] = -gradient[fixed]  # DAQP's sign: positive at an upper bound
         return DenseResult(True, "solved", z, 0, 0.5 * float(z @ (gradient + q)), time.perf_counter() - t0)
+
+
+def _spd_solve(M: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
+    """M^-1 rhs by LAPACK's Cholesky (M symmetric), None where M is not positive definite."""
+    factor, info = lapack.dpotrf(M, lower=1)
+    if info != 0:
+        return None
+    z, info = lapack.dpotrs(factor, rhs, lower=1)
+    return z if info == 0 else None
+
+
+def _guess_point(H, q, z_lo, z_hi, at_lo, at_hi, fixed) -> np.ndarray | None:
+    """The minimizer over the free variables with the ``fixed`` ones on their bounds (``at_lo``:
+    the lower, ``at_hi``: the upper), None where the free block is not positive definite."""
+    free = ~fixed
+    z = np.where(at_lo, z_lo, np.where(at_hi, z_hi, 0.0))
+    if free.any():  # every variable fixed: nothing to factor
+        z_free = _spd_solve(H[np.ix_(free, free)], -q[free] - H[np.ix_(free, fixed)] @ z[fixed])
+        if z_free is None:
+            return None
+        z[free] = z_free
+    return z
 
 
 class ProxsuiteSolver:

@@ -72,6 +72,8 @@ class CompiledRTI:
         W, Hzz = self._hessian_blocks(J, w, par)
         self.qp_data = compile_function(self._qp_function(F, w, par, J, g, W, Hzz))
         self.expand = compile_function(self._expand_function())
+        for i, out in zip((3, 4, 5), self.qp_data.outputs[7:10]):  # A, B, c: read where rti_qp writes them
+            self.expand.share_input(i, out)
         self.point = compile_function(self._point_function(F, w, par, J, g))
         functions = (self.qp_data, self.expand, self.point)
         paths = {f.path for f in functions}
@@ -300,13 +302,14 @@ class CompiledRTI:
     def _qp_step(self, par, w_bar):
         """The QP linearized at ``w_bar`` (by the last :meth:`_linearize`) solved and expanded in C:
         (w_new, status, ok, QP iterations)."""
-        H, q, rows, lo, hi, z_lo, z_hi, A, B, c = self.qp_data.outputs
+        H, q, rows, lo, hi, z_lo, z_hi = self.qp_data.outputs[:7]
         res = self.qp.solve(H, q, rows, z_lo, z_hi, lo, hi)
         if not res.ok:
             return w_bar, res.status, False, res.iterations
-        e = self.expand
-        for buf, value in zip(e.inputs, (w_bar, par, res.z, A, B, c)):
-            buf[...] = value
+        e = self.expand  # its A, B, c are rti_qp's outputs (shared at set-up)
+        e.inputs[0][:] = w_bar
+        e.inputs[1][:] = par
+        e.inputs[2][:] = res.z
         return e()[0].copy(), res.status, True, res.iterations
 
 
