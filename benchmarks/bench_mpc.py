@@ -63,7 +63,7 @@ actuators: the LAUV on its propeller thrust (N) and four fin angles (rad), 5 inp
   different NLP, not the same problem.
 
 Each method closes the loop on its own uwsim.Simulator (RK4, 10 ms), and all methods of a
-case are stepped in lockstep in one process (interleaved, so machine load hits them alike).
+case are stepped in turns in one process (interleaved: one step each, or ``--block`` steps, so machine load hits them alike).
 Columns per method:
   nx          the prediction model's state count
   median ms, p99 ms   the controller's wall time per step (median, 99th percentile)
@@ -83,12 +83,15 @@ Columns per method:
   statuses    step counts per status; anything but "ok" is a fallback
 
     python benchmarks/bench_mpc.py [--steps 100] [--inputs {wrench,actuators,both}] [--skip-slow]
-                                   [--methods NAME ...] [--baseline SRC]
+                                   [--methods NAME ...] [--baseline SRC] [--block K]
 
 ``--baseline SRC``: another checkout's ``src`` folder (e.g. main's), imported as ``uwsim_before``
 (``bench_step.load_before``); its NMPC rti_compiled on the same settings runs as the row
 "NMPC rti_compiled baseline", interleaved with the others (name it in ``--methods`` too when
 filtering). Also printed then: the median of the per-step ratios this / baseline.
+
+``--block K``: the methods take turns K steps at a time (default 1, one step each): with K > 1 a
+fast method's steps mostly follow its own, not a slow method's that left the caches cold.
 
 Also printed: the median over steps of each method's time over the first method's at the same
 step (the figure to compare on a loaded machine).
@@ -433,7 +436,8 @@ class Loop:
         self.wall += time.perf_counter() - w0
 
 
-def run_case(case: Case, steps: int, skip_slow: bool, only: list[str] | None = None, baseline=None) -> dict[str, Loop]:
+def run_case(case: Case, steps: int, skip_slow: bool, only: list[str] | None = None, baseline=None,
+             block: int = 1) -> dict[str, Loop]:
     controllers = case.methods(skip_slow)
     if baseline is not None:
         controllers = with_baseline(controllers, baseline, case.settings)
@@ -444,9 +448,10 @@ def run_case(case: Case, steps: int, skip_slow: bool, only: list[str] | None = N
         controllers = {name: controllers[name] for name in only}
     u_ss = case.steady_input(Simulator("lauv", dt=0.01, integrator="RK4"))
     loops = {name: Loop(c, case, u_ss) for name, c in controllers.items()}
-    for _ in range(steps):
+    for start in range(0, steps, block):
         for loop in loops.values():  # interleaved: every method sees the same machine load
-            loop.step()
+            for _ in range(min(block, steps - start)):
+                loop.step()
     return loops
 
 
@@ -495,7 +500,12 @@ def main():
     ap.add_argument("--skip-slow", action="store_true", help="leave out IPOPT, FATROP, qrqp and do-mpc")
     ap.add_argument("--methods", nargs="+", metavar="NAME", help="only these methods (names as printed)")
     ap.add_argument("--baseline", metavar="SRC", help="another checkout's src folder: its rti_compiled runs too")
+    ap.add_argument("--block", type=int, default=1, metavar="K",
+                    help="interleave K steps of each method at a time (default 1; K > 1: a fast method's "
+                         "steps do not all follow a slow method's, with its caches cold)")
     args = ap.parse_args()
+    if args.block < 1:
+        raise SystemExit(f"--block must be at least 1, got {args.block}")
     baseline = None
     if args.baseline:
         sys.path.insert(0, str(Path(__file__).parent))
@@ -505,7 +515,7 @@ def main():
     names = list(CASES) if args.inputs == "both" else [args.inputs]
     for name in names:
         case = CASES[name]
-        report(case, run_case(case, args.steps, args.skip_slow, args.methods, baseline), args.steps)
+        report(case, run_case(case, args.steps, args.skip_slow, args.methods, baseline, args.block), args.steps)
 
 
 if __name__ == "__main__":

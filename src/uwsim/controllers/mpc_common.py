@@ -27,21 +27,26 @@ _THREADPOOLS = None
 
 class _OneBlasThread:
     """Re-entrant context: the BLAS libraries (threadpoolctl's controllers, found once) on one
-    thread inside, their thread counts restored on exit. What ``ThreadpoolController.limit``
-    does, without its per-entry checks and library queries (measured: 4 against 11 us)."""
+    thread inside, their thread counts restored on exit of the outermost level (an inner level
+    costs nothing). What ``ThreadpoolController.limit`` does, without its per-entry checks and
+    library queries (measured: 4 against 11 us)."""
 
     def __init__(self, libraries):
         self._libraries = libraries
         self._saved = []  # the counts to restore, one list per entered level
 
     def __enter__(self):
+        if self._saved:  # inside another level: the libraries are on one thread already
+            self._saved.append(None)
+            return self
         self._saved.append([lib.get_num_threads() for lib in self._libraries])
         for lib in self._libraries:
             lib.set_num_threads(1)
         return self
 
     def __exit__(self, *exc):
-        for lib, threads in zip(self._libraries, self._saved.pop()):
+        saved = self._saved.pop()
+        for lib, threads in zip(self._libraries, saved or ()):
             if threads is not None:
                 lib.set_num_threads(threads)
         return False
