@@ -63,7 +63,8 @@ actuators: the LAUV on its propeller thrust (N) and four fin angles (rad), 5 inp
   different NLP, not the same problem.
 
 Each method closes the loop on its own uwsim.Simulator (RK4, 10 ms), and all methods of a
-case are stepped in turns in one process (interleaved: one step each, or ``--block`` steps, so machine load hits them alike).
+case are stepped in turns in one process (interleaved: one step each, or ``--block`` steps, so
+machine load hits them alike).
 Columns per method:
   nx          the prediction model's state count
   median ms, p99 ms   the controller's wall time per step (median, 99th percentile)

@@ -93,13 +93,14 @@ class DaqpSolver:
         if z is None:
             return None
         gradient = H @ z + q
-        if not (np.all(z >= z_lo) and np.all(z <= z_hi)):  # the free ones in their bounds, the fixed ones' other bound
+        # array methods, not np.all: ~2x cheaper on these small arrays
+        if not ((z >= z_lo).all() and (z <= z_hi).all()):  # the free ones in their bounds, the fixed ones' other bound
             return None
-        if any_fixed and not (np.all(gradient[at_lo] >= 0.0) and np.all(gradient[at_hi] <= 0.0)):
+        if any_fixed and not ((gradient[at_lo] >= 0.0).all() and (gradient[at_hi] <= 0.0).all()):
             return None
         if A.shape[0]:
             rows = A @ z
-            if not (np.all(rows >= a_lo) and np.all(rows <= a_hi)):
+            if not ((rows >= a_lo).all() and (rows <= a_hi).all()):
                 return None
         self._lam = np.zeros(z.size + A.shape[0])
         if any_fixed:

@@ -284,8 +284,8 @@ class CompiledRTI:
         f.inputs[0][:] = w_new
         f.inputs[1][:] = par
         cost, c, rows = f()
-        gap = np.max(np.abs(c), initial=0)
-        if not (math.isfinite(cost[0]) and gap <= self.pb.max_gap and np.all(np.isfinite(rows))):
+        gap = np.abs(c).max()
+        if not (math.isfinite(cost[0]) and gap <= self.pb.max_gap and np.isfinite(rows).all()):
             return None
         self.cost = float(cost[0])
         return w_new
@@ -296,8 +296,8 @@ class CompiledRTI:
         f.inputs[0][:] = w_bar
         f.inputs[1][:] = par
         _, q, _, _, _, _, _, _, _, c = f()
-        finite = np.all(np.isfinite(c)) and np.all(np.isfinite(q))
-        return bool(finite and np.max(np.abs(c), initial=0) <= self.pb.max_gap)
+        gap = float(np.abs(c).max())  # NaN where c has one (c: nx x N, never empty; methods, not np.max: ~3x cheaper)
+        return math.isfinite(gap) and gap <= self.pb.max_gap and bool(np.isfinite(q).all())
 
     def _qp_step(self, par, w_bar):
         """The QP linearized at ``w_bar`` (by the last :meth:`_linearize`) solved and expanded in C:
