@@ -22,6 +22,7 @@ from uwsim.controllers.nmpc import (
     NMPCSolution,
 )
 from uwsim.controllers.pid import OdinPidController
+from uwsim.controllers.time_grid import resample_rows
 from uwsim.dynamics.prediction import PredictionModel, model_parameters, state_from
 
 SOLVERS = {
@@ -196,6 +197,26 @@ def test_fatrop_reproduces_ipopt_on_lauv_tracking(inputs):
     assert st["nx"][1:-1] == [nx + nu_ if inputs == "actuators" else nx] * 19
     assert st["nu"][1:-1] == [nu_ + 1] * 19 and st["nx"][-1] == nx and st["nu"][-1] == 1
 
+
+
+def test_whole_interval_shift_is_the_interpolation(linear_odin):
+    """The warm-start shift by whole intervals (one gather of w) gives exactly the interpolating
+    shift's values, resample_rows at nodes k + steps (the last node held), in every per-node
+    block (states, inputs, soft-bound slacks), and leaves w itself alone."""
+    F, Ad, Bd, *_ = linear_odin
+    Q, R = np.ones(12), np.full(6, 1e-3)
+    nl = NMPCProblem(F, 12, 6, 12, 5, Q, R, dare_terminal_weight(Ad, Bd, Q, R)[0], solver="rti",
+                     options=SOLVERS["rti"], u_min=-np.ones(6), u_max=np.ones(6), soft=[(4, -0.01, 0.01)])
+    assert nl.ns == 1
+    w = np.random.default_rng(3).normal(size=nl.n_w)
+    w_before = w.copy()
+    for steps in (1, 2):
+        want = w.copy()
+        X, U, S, _, _ = nl._split(want)
+        for block, n, size in ((X, 6, 12), (U, 5, 6), (S, 5, 1)):
+            block.reshape(n, size)[:] = resample_rows(block.reshape(n, size), np.arange(n) + float(steps))
+        np.testing.assert_array_equal(nl.shift(w, float(steps)), want)
+    np.testing.assert_array_equal(w, w_before)
 
 def test_fatrop_refuses_a_hessian_coupling_stages(linear_odin, monkeypatch):
     """CasADi gives FATROP only the stage blocks of the Hessian, so an Rd cost on u_k - u_{k-1} left

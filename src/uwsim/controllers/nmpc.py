@@ -236,6 +236,7 @@ class NMPCProblem:
         self.max_gap = float(options.pop("max_gap", 100.0))
         self._build(F, slack_l2, slack_l1, obstacle_l2, obstacle_l1, options)
         self._w = None
+        self._shift_gathers = {}  # whole intervals shifted -> gather indices of w (:meth:`_shift_gather`)
 
     # --------------------------------------------------------------- layout
     @property
@@ -634,25 +635,41 @@ class NMPCProblem:
         minimum-time mode (with ``dt``) the shift is in normalized time instead: T becomes
         T - dt (within its bounds) and node k the old plan at dt + k (T - dt) / N
         (:func:`uwsim.controllers.time_grid.min_time_positions`)."""
-        nx, nu, N = self.nx, self.nu, self.N
+        N = self.N
+        timed = self.min_time and self.dt is not None
+        if not timed and float(fraction).is_integer():  # whole intervals (control period = node spacing)
+            return w[self._shift_gather(int(fraction))]
         w = w.copy()
         X, U, S, O, T = self._split(w)
-        blocks = [(X, N + 1, nx), (U, N, nu), (S, N, self.ns), (O[:N * self.n_obs], N, self.n_obs)]
-        if self.min_time and self.dt is not None:
+        if timed:
             T_old = float(np.clip(T[0], self.lbw[-1], self.ubw[-1])) * self.T_ref
             node_pos = min_time_positions(T_old, self.dt, np.arange(N + 1), N)
             T[:] = np.clip(T_old - self.dt, self.min_time["T_min"], self.min_time["T_max"]) / self.T_ref
-        elif float(fraction).is_integer():  # whole intervals (control period = node spacing): no interpolation
-            for block, n, size in blocks:
-                if size:
-                    block.reshape(n, size)[:] = shifted_rows(block.reshape(n, size), int(fraction))
-            return w
         else:
             node_pos = np.arange(N + 1) + fraction
-        for block, n, size in blocks:
-            if size:
-                block.reshape(n, size)[:] = resample_rows(block.reshape(n, size), node_pos[:n])
+        for block, n, size in self._node_blocks(w):
+            block.reshape(n, size)[:] = resample_rows(block.reshape(n, size), node_pos[:n])
         return w
+
+    def _node_blocks(self, w):
+        """(view, rows, row size) of w's per-node blocks: states, inputs, slacks, obstacle slacks
+        (the non-empty ones)."""
+        X, U, S, O, _ = self._split(w)
+        N = self.N
+        blocks = ((X, N + 1, self.nx), (U, N, self.nu), (S, N, self.ns), (O[:N * self.n_obs], N, self.n_obs))
+        return [b for b in blocks if b[2]]
+
+    def _shift_gather(self, steps: int) -> np.ndarray:
+        """Indices into w giving the plan moved ``steps`` whole intervals on (the per-node blocks'
+        rows moved up, the last held; the rest in place): :meth:`shift` at a whole ``fraction``
+        as one copy, the same values as the interpolation's (cached)."""
+        gather = self._shift_gathers.get(steps)
+        if gather is None:
+            gather = np.arange(self.n_w)
+            for block, n, size in self._node_blocks(gather):
+                block.reshape(n, size)[:] = shifted_rows(block.reshape(n, size), steps)
+            self._shift_gathers[steps] = gather
+        return gather
 
     def retimed(self, X: np.ndarray, U: np.ndarray, positions: np.ndarray, T: float | None = None) -> np.ndarray:
         """A warm start for this problem from another grid's states X (n + 1, nx) and inputs U
