@@ -63,8 +63,11 @@ actuators: the LAUV on its propeller thrust (N) and four fin angles (rad), 5 inp
   different NLP, not the same problem.
 
 Each method closes the loop on its own uwsim.Simulator (RK4, 10 ms), and all methods of a
-case are stepped in turns in one process (interleaved: one step each, or ``--block`` steps, so
-machine load hits them alike).
+case are stepped in lockstep in one process (interleaved, so machine load hits them alike):
+one step of each in turn, or with ``--block K`` K steps of each in turn. One step at a time, a
+fast method's step follows IPOPT's or do-mpc's, which leave its data out of the CPU caches (the
+compiled RTI's step measured up to 2x slower so); K steps at a time it runs as it does alone in a
+closed loop, and the load still hits all methods alike every K steps.
 Columns per method:
   nx          the prediction model's state count
   median ms, p99 ms   the controller's wall time per step (median, 99th percentile)
@@ -84,15 +87,12 @@ Columns per method:
   statuses    step counts per status; anything but "ok" is a fallback
 
     python benchmarks/bench_mpc.py [--steps 100] [--inputs {wrench,actuators,both}] [--skip-slow]
-                                   [--methods NAME ...] [--baseline SRC] [--block K]
+                                   [--methods NAME ...] [--baseline SRC]
 
 ``--baseline SRC``: another checkout's ``src`` folder (e.g. main's), imported as ``uwsim_before``
 (``bench_step.load_before``); its NMPC rti_compiled on the same settings runs as the row
 "NMPC rti_compiled baseline", interleaved with the others (name it in ``--methods`` too when
 filtering). Also printed then: the median of the per-step ratios this / baseline.
-
-``--block K``: the methods take turns K steps at a time (default 1, one step each): with K > 1 a
-fast method's steps mostly follow its own, not a slow method's that left the caches cold.
 
 Also printed: the median over steps of each method's time over the first method's at the same
 step (the figure to compare on a loaded machine).
@@ -457,11 +457,11 @@ def run_case(case: Case, steps: int, skip_slow: bool, only: list[str] | None = N
 
 
 # ------------------------------------------------------------------ report
-def report(case: Case, loops: dict[str, Loop], steps: int):
+def report(case: Case, loops: dict[str, Loop], steps: int, block: int = 1):
     ref_name = "NMPC ipopt" if "NMPC ipopt" in loops else next(iter(loops))
     ref_cost = loops[ref_name].cost
     print(f"\nuwsim MPC benchmark, {case.inputs} inputs: {case.title}, N = {N}, dt = {DT} s, {steps} "
-          f"closed-loop steps ({steps * DT:.0f} s), methods interleaved")
+          f"closed-loop steps ({steps * DT:.0f} s), methods interleaved {block} step{'s' if block > 1 else ''} at a time")
     print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}; "
           f"cost reference: {ref_name}")
     w = max(len(n) for n in loops)
@@ -501,12 +501,8 @@ def main():
     ap.add_argument("--skip-slow", action="store_true", help="leave out IPOPT, FATROP, qrqp and do-mpc")
     ap.add_argument("--methods", nargs="+", metavar="NAME", help="only these methods (names as printed)")
     ap.add_argument("--baseline", metavar="SRC", help="another checkout's src folder: its rti_compiled runs too")
-    ap.add_argument("--block", type=int, default=1, metavar="K",
-                    help="interleave K steps of each method at a time (default 1; K > 1: a fast method's "
-                         "steps do not all follow a slow method's, with its caches cold)")
+    ap.add_argument("--block", type=int, default=1, metavar="K", help="interleave the methods K steps at a time")
     args = ap.parse_args()
-    if args.block < 1:
-        raise SystemExit(f"--block must be at least 1, got {args.block}")
     baseline = None
     if args.baseline:
         sys.path.insert(0, str(Path(__file__).parent))
@@ -516,7 +512,8 @@ def main():
     names = list(CASES) if args.inputs == "both" else [args.inputs]
     for name in names:
         case = CASES[name]
-        report(case, run_case(case, args.steps, args.skip_slow, args.methods, baseline, args.block), args.steps)
+        report(case, run_case(case, args.steps, args.skip_slow, args.methods, baseline, args.block), args.steps,
+               args.block)
 
 
 if __name__ == "__main__":
