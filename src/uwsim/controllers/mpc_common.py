@@ -313,7 +313,6 @@ def input_setup(settings, params, input_map=None, actuators=None):
     per actuator), can only tighten them. For other maps they are the bounds, one entry per
     input (empty: +-20, no rate limit).
     """
-
     if input_map is None:
         input_map = (actuator_input_map(params, actuators) if settings.inputs == "actuators"
                      else BodyWrenchInput())

@@ -631,7 +631,8 @@ class NMPCProblem:
 
     def shift(self, w: np.ndarray, fraction: float = 1.0) -> np.ndarray:
         """The solution moved forward by ``fraction`` of an interval (the control period over
-        the node spacing): nodes and inputs linearly interpolated, the last ones held. In
+        the node spacing): nodes and inputs linearly interpolated, the last ones held (a whole
+        ``fraction``: one cached gather, :meth:`_shift_gather`). In
         minimum-time mode (with ``dt``) the shift is in normalized time instead: T becomes
         T - dt (within its bounds) and node k the old plan at dt + k (T - dt) / N
         (:func:`uwsim.controllers.time_grid.min_time_positions`)."""

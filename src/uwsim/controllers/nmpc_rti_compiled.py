@@ -296,7 +296,8 @@ class CompiledRTI:
         f.inputs[0][:] = w_bar
         f.inputs[1][:] = par
         _, q, _, _, _, _, _, _, _, c = f()
-        gap = float(np.abs(c).max())  # NaN where c has one (c: nx x N, never empty; methods, not np.max: ~3x cheaper)
+        # c (nx x N) is never empty; a NaN in it makes gap NaN. x.max(), not np.max(x): ~3x cheaper
+        gap = float(np.abs(c).max())
         return math.isfinite(gap) and gap <= self.pb.max_gap and bool(np.isfinite(q).all())
 
     def _qp_step(self, par, w_bar):

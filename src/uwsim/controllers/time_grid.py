@@ -16,8 +16,6 @@ first node is the old plan at dt.
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
 
@@ -41,18 +39,11 @@ def resample_rows(M: np.ndarray, positions: np.ndarray) -> np.ndarray:
     return (1.0 - a) * M[i0] + a * M[i1]
 
 
-@functools.lru_cache(maxsize=64)
-def _held_index(n: int, steps: int) -> np.ndarray:
-    """Row indices 0..n-1 moved by ``steps``, clipped to [0, n - 1] (cached, read-only)."""
-    index = np.clip(np.arange(n) + steps, 0, n - 1)
-    index.flags.writeable = False
-    return index
-
-
 def shifted_rows(M: np.ndarray, steps: int) -> np.ndarray:
     """:func:`resample_rows` at the whole-row positions 0 + steps, ..., n - 1 + steps: the rows
     moved up by ``steps``, the last held (the same values, no interpolation arithmetic)."""
-    return M[_held_index(M.shape[0], steps)]
+    n = M.shape[0]
+    return M[np.clip(np.arange(n) + steps, 0, n - 1)]
 
 
 def resample_inputs(U: np.ndarray, positions: np.ndarray) -> np.ndarray:
