@@ -15,8 +15,8 @@ import numpy as np
 from ..dynamics import frames
 from ..config import NonNegative, Positive, Vec
 from ..errors import ConfigError
-from ..dynamics.prediction import STATE_NAMES, unwrap_reference
-from .base import ControlContext, Target
+from ..dynamics.prediction import STATE_NAMES, ActuatorInput, BodyWrenchInput, unwrap_reference
+from .base import Command, ControlContext, Target
 
 StateName = Literal["x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r"]
 
@@ -27,21 +27,26 @@ _THREADPOOLS = None
 
 class _OneBlasThread:
     """Re-entrant context: the BLAS libraries (threadpoolctl's controllers, found once) on one
-    thread inside, their thread counts restored on exit. What ``ThreadpoolController.limit``
-    does, without its per-entry checks and library queries (measured: 4 against 11 us)."""
+    thread inside, their thread counts restored on exit of the outermost level (an inner level
+    costs nothing). What ``ThreadpoolController.limit`` does, without its per-entry checks and
+    library queries (measured: 4 against 11 us)."""
 
     def __init__(self, libraries):
         self._libraries = libraries
         self._saved = []  # the counts to restore, one list per entered level
 
     def __enter__(self):
+        if self._saved:  # inside another level: the libraries are on one thread already
+            self._saved.append(None)
+            return self
         self._saved.append([lib.get_num_threads() for lib in self._libraries])
         for lib in self._libraries:
             lib.set_num_threads(1)
         return self
 
     def __exit__(self, *exc):
-        for lib, threads in zip(self._libraries, self._saved.pop()):
+        saved = self._saved.pop()
+        for lib, threads in zip(self._libraries, saved or ()):
             if threads is not None:
                 lib.set_num_threads(threads)
         return False
@@ -290,8 +295,6 @@ def actuator_input_map(params, actuators=None):
     ActuatorSet, whose specifications it copies, never its state), or else, with no actuators
     given (a controller used outside a run), from the vehicle's files: its actuators.toml placed
     on its scene.xml, which compiles the scene (:func:`uwsim.plant.actuators.actuator_set_for`)."""
-    from ..dynamics.prediction import ActuatorInput
-
     if actuators is not None:
         return ActuatorInput(actuators.copy_specification())
     from ..plant.actuators import actuator_set_for  # loads MuJoCo: only without the plant's actuators
@@ -310,8 +313,6 @@ def input_setup(settings, params, input_map=None, actuators=None):
     per actuator), can only tighten them. For other maps they are the bounds, one entry per
     input (empty: +-20, no rate limit).
     """
-    from ..dynamics.prediction import ActuatorInput, BodyWrenchInput
-
     if input_map is None:
         input_map = (actuator_input_map(params, actuators) if settings.inputs == "actuators"
                      else BodyWrenchInput())
@@ -340,8 +341,6 @@ def input_setup(settings, params, input_map=None, actuators=None):
 
 def check_actuator_names(input_map, context) -> None:
     """Refuse an actuator input map whose actuators are not the vehicle's (ControlContext.actuator_names)."""
-    from ..dynamics.prediction import ActuatorInput
-
     if (isinstance(input_map, ActuatorInput) and context.actuator_names
             and tuple(context.actuator_names) != input_map.names):
         raise ConfigError(f"the MPC's actuators {list(input_map.names)} are not the vehicle's "
@@ -370,9 +369,6 @@ def admissible_input(u, u_min, u_max, u_prev, du_max):
 def input_command(input_map, u, tau):
     """The controller's Command for inputs u: actuator commands (their order and units, a rotor's
     speed for its thrust) for an ActuatorInput, else the body wrench tau."""
-    from ..dynamics.prediction import ActuatorInput
-    from .base import Command
-
     if isinstance(input_map, ActuatorInput):
         return Command(actuators=input_map.commands(u))
     return Command(wrench_b=np.asarray(tau, float))
@@ -382,8 +378,6 @@ def input_command(input_map, u, tau):
 def actuator_lags(input_map, dynamics: str):
     """The time constants (s) of an ActuatorInput's actuators (thrusters, then fins) when
     ``dynamics`` is "states", else None (no actuator states)."""
-    from ..dynamics.prediction import ActuatorInput
-
     if dynamics != "states" or not isinstance(input_map, ActuatorInput):
         return None
     act = input_map.actuators

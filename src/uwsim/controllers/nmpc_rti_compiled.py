@@ -72,6 +72,8 @@ class CompiledRTI:
         W, Hzz = self._hessian_blocks(J, w, par)
         self.qp_data = compile_function(self._qp_function(F, w, par, J, g, W, Hzz))
         self.expand = compile_function(self._expand_function())
+        for i, out in zip((3, 4, 5), self.qp_data.outputs[7:10]):  # A, B, c: read where rti_qp writes them
+            self.expand.share_input(i, out)
         self.point = compile_function(self._point_function(F, w, par, J, g))
         functions = (self.qp_data, self.expand, self.point)
         paths = {f.path for f in functions}
@@ -255,9 +257,11 @@ class CompiledRTI:
         not raise the merit phi, else the shortest tried; None where that one diverges
         (non-finite, or gaps above ``max_gap``). A shortened step still puts node 0 on the measured
         state (the initial-value row, which the merit does not count, is met in full)."""
-        tries = 1 if self.merit_weight is None else self.BACKTRACKS + 1
+        if self.merit_weight is None:
+            return self._full_step(par, w_new)
+        tries = self.BACKTRACKS + 1
         nx0 = self.pb.nx
-        phi_0 = self._merit(par, w)[0] if tries > 1 else math.inf
+        phi_0 = self._merit(par, w)[0]
         alpha = 1.0
         for k in range(tries):
             if k == 0:
@@ -273,25 +277,40 @@ class CompiledRTI:
             alpha *= 0.5
         return None
 
+    def _full_step(self, par, w_new):
+        """``w_new``, its cost into :attr:`cost`, where its cost and rows are finite and its gaps within
+        ``max_gap`` (what :meth:`_taken` asks of a point, without the merit's sums), else None."""
+        f = self.point
+        f.inputs[0][:] = w_new
+        f.inputs[1][:] = par
+        cost, c, rows = f()
+        gap = np.abs(c).max()
+        if not (math.isfinite(cost[0]) and gap <= self.pb.max_gap and np.isfinite(rows).all()):
+            return None
+        self.cost = float(cost[0])
+        return w_new
+
     def _linearize(self, par, w_bar) -> bool:
         """``rti_qp`` at ``w_bar``; False where its gaps are non-finite or above ``max_gap``."""
         f = self.qp_data
         f.inputs[0][:] = w_bar
         f.inputs[1][:] = par
         _, q, _, _, _, _, _, _, _, c = f()
-        finite = np.all(np.isfinite(c)) and np.all(np.isfinite(q))
-        return bool(finite and np.max(np.abs(c), initial=0) <= self.pb.max_gap)
+        # c (nx x N) is never empty; a NaN in it makes gap NaN. x.max(), not np.max(x): ~3x cheaper
+        gap = float(np.abs(c).max())
+        return math.isfinite(gap) and gap <= self.pb.max_gap and bool(np.isfinite(q).all())
 
     def _qp_step(self, par, w_bar):
         """The QP linearized at ``w_bar`` (by the last :meth:`_linearize`) solved and expanded in C:
         (w_new, status, ok, QP iterations)."""
-        H, q, rows, lo, hi, z_lo, z_hi, A, B, c = self.qp_data.outputs
+        H, q, rows, lo, hi, z_lo, z_hi = self.qp_data.outputs[:7]
         res = self.qp.solve(H, q, rows, z_lo, z_hi, lo, hi)
         if not res.ok:
             return w_bar, res.status, False, res.iterations
-        e = self.expand
-        for buf, value in zip(e.inputs, (w_bar, par, res.z, A, B, c)):
-            buf[...] = value
+        e = self.expand  # its A, B, c are rti_qp's outputs (shared at set-up)
+        e.inputs[0][:] = w_bar
+        e.inputs[1][:] = par
+        e.inputs[2][:] = res.z
         return e()[0].copy(), res.status, True, res.iterations
 
 

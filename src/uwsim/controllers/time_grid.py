@@ -39,6 +39,13 @@ def resample_rows(M: np.ndarray, positions: np.ndarray) -> np.ndarray:
     return (1.0 - a) * M[i0] + a * M[i1]
 
 
+def shifted_rows(M: np.ndarray, steps: int) -> np.ndarray:
+    """:func:`resample_rows` at the whole-row positions 0 + steps, ..., n - 1 + steps: the rows
+    moved up by ``steps``, the last held (the same values, no interpolation arithmetic)."""
+    n = M.shape[0]
+    return M[np.clip(np.arange(n) + steps, 0, n - 1)]
+
+
 def resample_inputs(U: np.ndarray, positions: np.ndarray) -> np.ndarray:
     """Piecewise-constant inputs (one row per interval) at fractional interval ``positions``: the
     interval that holds each position (the last one beyond the horizon)."""
