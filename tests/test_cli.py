@@ -161,6 +161,14 @@ def test_bad_scenarios_give_one_clear_message(tmp_path, text, message):
         assert len(lines) == 1, result.stderr
 
 
+def test_no_plots_leaves_the_pngs_out_and_keeps_the_records(tmp_path):
+    out = tmp_path / "run"
+    assert uwsim("run", "lauv_open_loop", "--out", out, "--duration", 0.5, "--no-progress", "--no-plots").returncode == 0
+    assert not list(out.glob("*.png"))
+    assert (out / "run.mcap").stat().st_size > 0 and (out / "run.rrd").stat().st_size > 0
+    assert json.loads((out / "summary.json").read_text())["status"] == "completed"
+
+
 def test_existing_run_folder_is_not_overwritten(tmp_path):
     out = tmp_path / "run"
     out.mkdir()

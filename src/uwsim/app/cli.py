@@ -22,6 +22,7 @@ close of the records, the plots or the summary short.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import signal
 import sys
@@ -45,6 +46,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, help="override the scenario's seed")
     run.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.add_argument("--no-plots", action="store_true",
+                     help="skip the PNG plots (most of a short recorded run's time; run.rrd holds the same series)")
     run.add_argument("--video", action="store_true", help="also write run.mp4 (see 'uwsim render')")
     _video_options(run)
     sweep = sub.add_parser("sweep", help="run a parameter sweep (a sweep file) on Ray or one run after another")
@@ -155,6 +158,8 @@ def _run(args) -> int:
 
     path = resolve_scenario_path(args.scenario)
     scenario = load_scenario(path).with_changes(duration=args.duration, seed=args.seed)
+    if args.no_plots:
+        scenario = dataclasses.replace(scenario, outputs=dataclasses.replace(scenario.outputs, plots=False))
     if args.video:
         from .video import check_video_options
 
