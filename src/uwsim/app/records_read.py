@@ -32,16 +32,12 @@ def to_dict(message) -> dict:
     for field in message.DESCRIPTOR.fields:
         value = getattr(message, field.name)
         if field.message_type is None:
-            out[field.name] = list(value) if _repeated(field) else value
-        elif _repeated(field):
+            out[field.name] = list(value) if field.is_repeated else value
+        elif field.is_repeated:
             out[field.name] = [_nested(v) for v in value]
         else:
             out[field.name] = _nested(value)
     return out
-
-
-def _repeated(field) -> bool:
-    return field.is_repeated
 
 
 def _nested(message):
