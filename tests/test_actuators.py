@@ -97,7 +97,7 @@ def test_bad_commands_raise_clear_errors():
 
 
 # ------------------------------------------------------------------ thrusters
-def test_actuator_step_is_the_pure_functions_composed():
+def test_actuator_step_equals_the_reference_oracle():
     """ActuatorSet.step against the hand-written numpy saturation, dead band, lag and rate limit
     of tests/actuator_reference.py (round-off, 1e-12). ODIN."""
     act = Simulator("odin").actuators

@@ -72,9 +72,9 @@ def test_a_scene_naming_files_outside_its_folder_is_not_cached(tmp_path, empty_c
     assert world.scene_key(scene, ()) is None
 
 
-def test_a_folder_that_cannot_be_read_is_composed_without_the_cache(tmp_path, empty_cache, monkeypatch):
+def test_a_folder_that_cannot_be_read_has_no_cache_key(tmp_path, empty_cache, monkeypatch):
     """A file of the vehicle's folder that fails to read (here every read raises, as for a file
-    removed between the listing and the read): no key, so the scene is composed as without a cache."""
+    removed between the listing and the read): no key (compose_scene then composes without the cache)."""
     folder = tmp_path / "lauv"
     shutil.copytree(vehicle_dir("lauv"), folder)
 

@@ -452,10 +452,7 @@ class _StepMessages:
         fins = x[:, col["fins"]]
         cols += [_quats_axis_angle(axis, fins[:, i]) for i, (_, _, axis) in enumerate(self.fins)]
         ships = x[:, col["ships"]].reshape(len(x), -1, 4)
-        for j in range(len(lay.ships)):
-            yaw = np.zeros((len(x), 3))
-            yaw[:, 2] = ships[:, j, 3]
-            cols.append(quats_from_euler(yaw))
+        cols += [_quats_axis_angle(_DOWN, ships[:, j, 3]) for j in range(len(lay.ships))]
         return np.column_stack(cols)
 
     def encode(self, values: np.ndarray, fields: list, origin_ns: int) -> list:
@@ -575,6 +572,10 @@ def quats_from_euler(euler: np.ndarray) -> np.ndarray:
     cr, cp, cy, sr, sp, sy = c[:, 0], c[:, 1], c[:, 2], s[:, 0], s[:, 1], s[:, 2]
     return np.stack([sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy,
                      cr * cp * cy + sr * sp * sy], axis=1)
+
+
+_DOWN = (0.0, 0.0, 1.0)
+"""The NED z axis: a turn by psi about it is a heading (yaw) alone."""
 
 
 def _quats_axis_angle(axis, angles: np.ndarray) -> np.ndarray:
@@ -819,10 +820,8 @@ class RerunRecorder:
         p = np.ascontiguousarray(eta[:, :3])
         send("world/vehicle", indexes=idx, columns=rr.Transform3D.columns(
             translation=p, quaternion=quats_from_euler(eta[:, 3:])))
-        heading = np.zeros((k, 3))
-        heading[:, 2] = eta[:, 5]
         send(CHASE_CAMERA, indexes=idx, columns=rr.Transform3D.columns(
-            translation=p, quaternion=quats_from_euler(heading)))
+            translation=p, quaternion=_quats_axis_angle(_DOWN, eta[:, 5])))
         send("world/trail", indexes=idx, columns=rr.Points3D.columns(
             positions=p, radii=np.full(k, -2.0), colors=rgb((255, 200, 0))))  # < 0: UI points, any distance
         send("world/current", indexes=idx, columns=rr.Arrows3D.columns(
@@ -842,10 +841,8 @@ class RerunRecorder:
                 colors=rgb((255, 60, 60), k * n)).partition(np.full(k, n)))
         ships = x[:, col["ships"]].reshape(k, -1, 4)
         for i, name in enumerate(lay.ships):
-            yaw = np.zeros((k, 3))
-            yaw[:, 2] = ships[:, i, 3]
             send(f"world/ships/{name}", indexes=idx, columns=rr.Transform3D.columns(
-                translation=np.ascontiguousarray(ships[:, i, :3]), quaternion=quats_from_euler(yaw)))
+                translation=np.ascontiguousarray(ships[:, i, :3]), quaternion=_quats_axis_angle(_DOWN, ships[:, i, 3])))
         self._send_plots(idx, x, col)
 
     def _send_plots(self, idx: list, x: np.ndarray, col: dict) -> None:

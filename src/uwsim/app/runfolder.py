@@ -140,14 +140,19 @@ def _owner_message(path: Path) -> str:
 
 
 def write_json_atomic(path: Path, obj, **dump_kwargs) -> None:
-    """Write ``obj`` as JSON to ``path`` through a temporary file in the same folder and a rename:
-    a reader (or a kill at any moment) sees the old file or the new one, never a part."""
+    """Write ``obj`` as JSON to ``path`` atomically (:func:`write_text_atomic`)."""
+    write_text_atomic(path, json.dumps(obj, **dump_kwargs))
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename: a
+    reader (or a kill at any moment) sees the old file or the new one, never a part."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         os.fchmod(fd, 0o644)  # as an ordinary file, not mkstemp's owner-only mode
         with os.fdopen(fd, "w") as f:
-            json.dump(obj, f, **dump_kwargs)
+            f.write(text)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)

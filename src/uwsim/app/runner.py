@@ -33,6 +33,7 @@ from ..dynamics import frames
 from ..controllers import Command, ControlContext, ControllerInfo, Target, make_controller
 from ..errors import ConfigError, SimulationDiverged, UwsimError
 from ..plant.geoms import Geom
+from .mcap_proto import PREDICTED_ETA_WIDTH
 from .recording import (McapRecorder, RerunRecorder, SceneDescription, StepRecord, finite_or_null,
                         log_reference_path)
 from .metrics import MissionMetrics
@@ -299,7 +300,7 @@ class Run:
         command.wrench_b = wrench
         if info.predicted_eta is not None and len(info.predicted_eta):
             shape = np.shape(info.predicted_eta)
-            if len(shape) != 2 or shape[1] != 6:
+            if len(shape) != 2 or shape[1] != PREDICTED_ETA_WIDTH:
                 raise ControllerFailed(f"controller returned a predicted path of shape {shape} at t = {t:.3f} s; "
                                        "expected rows of 6 numbers (eta: x, y, z, phi, theta, psi)")
         if command.actuators is not None:

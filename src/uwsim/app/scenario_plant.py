@@ -17,7 +17,7 @@ from ..dynamics.currents import (ConstantCurrent, CurrentModel, FieldCurrent, Ga
 from ..plant.allocation import AllocationResult
 from ..plant.pointmass import make_plant
 from .scenario import CurrentSpec, Scenario
-from .world import Ship, compose_scene
+from .world import compose_scene
 
 
 def current_from_spec(spec: CurrentSpec) -> CurrentModel:
@@ -47,17 +47,6 @@ def current_from_spec(spec: CurrentSpec) -> CurrentModel:
     return FieldCurrent(jet)
 
 
-def place_ships(sim, ships: list[Ship], t: float) -> dict:
-    """Put each ship's mocap body where its path has it at time t (s); {name: (NED position m,
-    heading rad)}."""
-    poses = {}
-    for ship in ships:
-        p_n, psi = ship.pose_at(t)
-        sim.set_mocap_pose(ship.name, p_n, psi)
-        poses[ship.name] = (p_n, psi)
-    return poses
-
-
 class ScenarioPlant:
     """The plant of a scenario (:attr:`sim`: a :class:`uwsim.Simulator`, or the point mass its
     vehicle folder declares) and its ships (:attr:`ships`, mocap bodies of the scene)."""
@@ -77,8 +66,14 @@ class ScenarioPlant:
             self.sim.set_fault(fault.actuator, fault.value, fault.time)
 
     def place_ships(self, t: float) -> dict:
-        """Put each ship where its path has it at time t (s); {name: (NED position m, heading rad)}."""
-        return place_ships(self.sim, self.ships, t)
+        """Put each ship's mocap body where its path has it at time t (s); {name: (NED position m,
+        heading rad)}."""
+        poses = {}
+        for ship in self.ships:
+            p_n, psi = ship.pose_at(t)
+            self.sim.set_mocap_pose(ship.name, p_n, psi)
+            poses[ship.name] = (p_n, psi)
+        return poses
 
     def actuate(self, command: Command, allocator: str) -> AllocationResult | None:
         """Apply a checked command (``wrench_b`` a 6-vector): actuator commands go to the actuators

@@ -119,7 +119,7 @@ class _Replay:
         if not isinstance(plant.sim, Simulator):
             raise ConfigError(f"the video draws a MuJoCo vehicle; {scenario.vehicle!r} is the point-mass model",
                               field="vehicle")
-        self.sim, self.ships = plant.sim, plant.ships
+        self.plant, self.sim, self.ships = plant, plant.sim, plant.ships
         self.records, self.scenario, self.layout = records, scenario, layout
         pane = width // 2 if layout == "both" else width
         self.renderer = FrameRenderer(self.sim, scenario, width=pane, height=height)
@@ -136,14 +136,12 @@ class _Replay:
         self._seabed_depth = seabed_depth_n(self.sim.model)
 
     def frame(self, t: float, frame_dt: float) -> np.ndarray:
-        from .scenario_plant import place_ships
-
         r = self.records
         k = max(0, min(len(r.t) - 1, bisect_right(r.t.tolist(), t + 1e-9) - 1))
         eta = r.eta[k]
         self.sim.reset(eta)
         self._turn_fins(k)
-        place_ships(self.sim, self.ships, r.t[k])
+        self.plant.place_ships(r.t[k])
         mujoco.mj_kinematics(self.sim.model, self.sim.data)
         self._progress.update(r.t[k], eta[:3])
         overlay = self._overlay(k, frame_dt)

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..ccompile import cache_dir
+from .runfolder import write_text_atomic
 from ..dynamics import frames
 from ..catalog import vehicle_dir
 from .scenario import Obstacle, Scenario
@@ -208,16 +209,14 @@ def _write_cached_scene(key: str, xml: str) -> None:
     """Store a composed scene (atomically: a reader sees all of it or none) and drop the oldest
     beyond 4 * SCENE_CACHE_SIZE; an unwritable cache only costs the next process the composition."""
     path = _cached_scene_path(key)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp.write_text(xml)
-        os.replace(tmp, path)
+        write_text_atomic(path, xml)
         stored = sorted(path.parent.glob("*.xml"), key=lambda p: p.stat().st_mtime)
         for old in stored[:-4 * SCENE_CACHE_SIZE]:
             old.unlink(missing_ok=True)
     except OSError:  # includes a file another process removed meanwhile
-        tmp.unlink(missing_ok=True)
+        pass
 
 
 def ships_positions_ne(ships: list[Ship], t: float) -> np.ndarray:

@@ -45,10 +45,3 @@ def shifted_rows(M: np.ndarray, steps: int) -> np.ndarray:
     n = M.shape[0]
     return M[np.clip(np.arange(n) + steps, 0, n - 1)]
 
-
-def resample_inputs(U: np.ndarray, positions: np.ndarray) -> np.ndarray:
-    """Piecewise-constant inputs (one row per interval) at fractional interval ``positions``: the
-    interval that holds each position (the last one beyond the horizon)."""
-    n = U.shape[0]
-    i = np.clip(np.floor(np.asarray(positions, float) + 1e-9).astype(int), 0, n - 1)
-    return U[i]

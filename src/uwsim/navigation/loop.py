@@ -16,7 +16,7 @@ from ..dynamics import frames
 from ..catalog import vehicle_dir
 from .ekf import BPSI, VC, ErrorStateEkf, FilterNoise, LeverArms, current_random_walk, exp_so3
 from .metrics import cross_track_errors, dead_reckoning_segments, drift_per_distance, nees_run_summary, rms
-from .sensors import Measurement, SensorSuite, TruthSample, point_position_n, point_velocity_b
+from .sensors import Measurement, SensorSuite, TruthSample, point_position_n, point_velocity_b, usbl_latency
 from .specs import SensorSuiteSpec, load_sensor_specs
 from .truth import check_imu_sensors, imu_position_b, seabed_depth_n, truth_sample
 
@@ -65,7 +65,7 @@ def initial_attitude_sigma(spec, g: float) -> np.ndarray:
 def max_lag_s(spec: SensorSuiteSpec, control_dt: float) -> float:
     """The longest a reading can take from its t_valid to the filter (s): the largest latency
     (the USBL's plus its two-way travel time at max_range) plus one control step of waiting."""
-    usbl = spec.usbl.latency + 2.0 * spec.usbl.max_range / spec.usbl.sound_speed
+    usbl = usbl_latency(spec.usbl.max_range, spec.usbl)
     return max(usbl, spec.imu.latency, spec.compass.latency, spec.pressure.latency, spec.dvl.latency,
                spec.gps.latency) + control_dt
 

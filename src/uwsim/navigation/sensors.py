@@ -116,6 +116,12 @@ def bottom_lock(truth: TruthSample, spec: DvlSpec, outage: bool) -> bool:
     return spec.altitude_min <= altitude <= spec.altitude_max
 
 
+def usbl_latency(slant_range_m: float, spec: UsblSpec) -> float:
+    """Time (s) from a USBL fix's t_valid to its reading: the processing latency plus the ping's
+    round trip, 2 x slant range / sound speed."""
+    return spec.latency + 2.0 * slant_range_m / spec.sound_speed
+
+
 def usbl_sigma(slant_range_m: float, spec: UsblSpec) -> float:
     """USBL position noise std per axis (m): max(floor, fraction x slant range)."""
     return max(spec.noise_floor, spec.noise_fraction * slant_range_m)
@@ -271,7 +277,7 @@ class SensorSuite:
             return None
         sigma = np.full(3, self._k * usbl_sigma(slant, s))
         p = self._usbl.apply(p_n, sigma, dt)
-        return Measurement("usbl", truth.t, truth.t + s.latency + 2.0 * slant / s.sound_speed, p, sigma)
+        return Measurement("usbl", truth.t, truth.t + usbl_latency(slant, s), p, sigma)
 
     def _read_gps(self, truth: TruthSample, dt: float) -> Measurement | None:
         s: GpsSpec = self.spec.gps

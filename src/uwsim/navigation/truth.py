@@ -52,7 +52,7 @@ def imu_position_b(model: mujoco.MjModel, site: str, file: str) -> np.ndarray:
     if not np.allclose(model.site_quat[sid], [1.0, 0.0, 0.0, 0.0], atol=1e-12):
         raise ConfigError(f"site '{site}' is rotated by quat {model.site_quat[sid].tolist()}, expected the "
                           f"body's axes (quat 1 0 0 0)", file=file, field="site")
-    return frames.S3 * model.site_pos[sid]
+    return frames.vector_frd_from_flu(model.site_pos[sid])
 
 
 @contextmanager
@@ -76,5 +76,5 @@ def truth_sample(sim, seabed_depth: float | None, scratch: mujoco.MjData | None 
         f_flu = sim.data.sensor(ACCELEROMETER).data.copy()
         omega_flu = sim.data.sensor(GYRO).data.copy()
         eta, nu, v_c_n, t = sim.eta, sim.nu, sim.current_velocity_n, sim.time
-    return TruthSample(t=t, eta_n=eta, nu_b=np.concatenate([nu[:3], frames.S3 * omega_flu]),
-                       f_b=frames.S3 * f_flu, v_c_n=v_c_n, seabed_depth=seabed_depth)
+    return TruthSample(t=t, eta_n=eta, nu_b=np.concatenate([nu[:3], frames.vector_frd_from_flu(omega_flu)]),
+                       f_b=frames.vector_frd_from_flu(f_flu), v_c_n=v_c_n, seabed_depth=seabed_depth)

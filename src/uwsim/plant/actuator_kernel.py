@@ -41,6 +41,11 @@ limit (rad, symmetric), 0.5 rho A C_L (per rad), 0.5 rho A C_D (per rad^2), the 
 (rad), the fault time and stuck angle, and the wrench columns of a unit force along the chord
 (B_x) and along hinge x chord (B_n)."""
 
+THRUSTER_B = slice(THRUSTER_PARAMETERS.index("B0"), THRUSTER_PARAMETERS.index("B5") + 1)
+FIN_BX = slice(FIN_PARAMETERS.index("Bx0"), FIN_PARAMETERS.index("Bx5") + 1)
+FIN_BN = slice(FIN_PARAMETERS.index("Bn0"), FIN_PARAMETERS.index("Bn5") + 1)
+"""Where the wrench columns sit in a coefficient row."""
+
 
 def _named(theta, names):
     return {name: theta[i] for i, name in enumerate(names)}
@@ -50,13 +55,13 @@ def thruster_output(x, theta):
     """(thrust, tau) of one thruster at state x with coefficients theta (THRUSTER_PARAMETERS)."""
     c = _named(theta, THRUSTER_PARAMETERS)
     thrust = am.thrust_of_state(x, c["linear"], c["rotor_constant"], c["thrust_min"], c["thrust_max"])
-    return thrust, am.thruster_wrench(thrust, theta[11:17])
+    return thrust, am.thruster_wrench(thrust, theta[THRUSTER_B])
 
 
 def fin_output(delta, nu_r, theta):
     """(alpha, tau) of one fin at angle delta and body velocity through the water nu_r (FIN_PARAMETERS)."""
     c = _named(theta, FIN_PARAMETERS)
-    tau, alpha = am.fin_wrench(nu_r, delta, theta[8:14], theta[14:20], c["lift_constant"], c["drag_constant"],
+    tau, alpha = am.fin_wrench(nu_r, delta, theta[FIN_BX], theta[FIN_BN], c["lift_constant"], c["drag_constant"],
                                c["stall_angle"])
     return alpha, tau
 

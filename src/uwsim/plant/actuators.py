@@ -52,7 +52,8 @@ from ..errors import ConfigError
 from ..dynamics.actuator_models import (FAULT_TIME_TOLERANCE, cross_rows, lag_gain, rotor_speed_for_thrust,
                                         thrust_of_state, wrench_columns)
 from ..dynamics.numeric import BufferedFunction
-from .actuator_kernel import FIN_PARAMETERS, THRUSTER_PARAMETERS, set_output_function, set_step_function
+from .actuator_kernel import (FIN_BN, FIN_BX, FIN_PARAMETERS, THRUSTER_B, THRUSTER_PARAMETERS, set_output_function,
+                              set_step_function)
 
 COMPONENTS = ("X", "Y", "Z", "K", "M", "N")
 """Names of the body wrench components, FRD, about the origin (N, N m)."""
@@ -316,14 +317,14 @@ class ActuatorSet:
                              ("rotor_constant", [t.rotor_constant or 0.0 for t in th]),
                              ("thrust_min", [t.thrust_min for t in th]), ("thrust_max", [t.thrust_max for t in th])):
             t_col[name][:] = values
-        self._t_theta[:, THRUSTER_PARAMETERS.index("B0"):] = self.B_thrusters.T
+        self._t_theta[:, THRUSTER_B] = self.B_thrusters.T
         for name, values in (("angle_limit", [f.angle_limit for f in fi]),
                              ("lift_constant", [f.lift_constant for f in fi]),
                              ("drag_constant", [f.drag_constant for f in fi]),
                              ("stall_angle", [f.stall_angle for f in fi])):
             f_col[name][:] = values
-        self._f_theta[:, FIN_PARAMETERS.index("Bx0"):FIN_PARAMETERS.index("Bn0")] = self.B_fin_chord.T
-        self._f_theta[:, FIN_PARAMETERS.index("Bn0"):] = self.B_fin_normal.T
+        self._f_theta[:, FIN_BX] = self.B_fin_chord.T
+        self._f_theta[:, FIN_BN] = self.B_fin_normal.T
         # per-step constants and faults: views into those rows (written in place)
         self._t_gain, self._t_step = t_col["gain"], t_col["max_step"]
         self._f_gain, self._f_step = f_col["gain"], f_col["max_step"]

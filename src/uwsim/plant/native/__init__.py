@@ -433,11 +433,6 @@ class NativeHydro:
                 break
         return done
 
-    @property
-    def body_wrench(self) -> np.ndarray:
-        """The wrench (FRD, about the origin) the callback applies now."""
-        return np.array(self._ctx.tau_cmd)
-
     @contextlib.contextmanager
     def installed(self):
         """Within the block the C callback is MuJoCo's passive callback and serves this context.
