@@ -23,7 +23,7 @@ baseline, the median of the per-repeat ratios this / baseline.
 Also the start-up time: from a fresh interpreter to the first physics step, split into the import
 of ``uwsim.app.runner``, building the run (model compile, C build check, controller) and the
 recorders' set-up (``--startup``, run in subprocesses so that every import is cold); with
-``--against SRC`` another source tree's (e.g. the main checkout's ``src``) alternating with this one.
+``--baseline SRC`` another source tree's (e.g. the main checkout's ``src``) alternating with this one.
 """
 
 from __future__ import annotations
@@ -173,10 +173,10 @@ def _startup_times(name: str, src: str | None) -> list[float]:
     return [float(v) for v in done.stdout.split()]
 
 
-def bench_startup(names, repeats, against: str | None):
-    """The start-up split; with ``against`` (another source tree's src folder), that tree's too,
-    the two alternating, and the median over the repeats of the ratio of the totals (this / against)."""
-    trees = {"this": None} | ({"against": against} if against else {})
+def bench_startup(names, repeats, baseline: str | None):
+    """The start-up split; with ``baseline`` (another source tree's src folder), that tree's too,
+    the two alternating, and the median over the repeats of the ratio of the totals (this / baseline)."""
+    trees = {"this": None} | ({"baseline": baseline} if baseline else {})
     print("| scenario | tree | import (s) | build run (s) | recorders (s) | first step (s) | total (s) |")
     print("|---|---|---|---|---|---|---|")
     for name in names:
@@ -188,9 +188,9 @@ def bench_startup(names, repeats, against: str | None):
             med = [statistics.median(c) for c in zip(*rows[tree])]
             total = statistics.median(sum(r) for r in rows[tree])
             print(f"| {name} | {tree} | " + " | ".join(f"{v:.3f}" for v in med) + f" | {total:.3f} |", flush=True)
-        if against:
-            ratio = statistics.median(sum(a) / sum(b) for a, b in zip(rows["this"], rows["against"]))
-            print(f"| {name} | this / against (median of the repeats' ratios) | | | | | {ratio:.2f} |", flush=True)
+        if baseline:
+            ratio = statistics.median(sum(a) / sum(b) for a, b in zip(rows["this"], rows["baseline"]))
+            print(f"| {name} | this / baseline (median of the repeats' ratios) | | | | | {ratio:.2f} |", flush=True)
     print("load average (1, 5, 15 min) at the end: " + ", ".join(f"{v:.2f}" for v in os.getloadavg()))
 
 
@@ -203,10 +203,9 @@ def main():
     ap.add_argument("--baseline", metavar="SRC", help="also another tree's src folder (e.g. main's), interleaved")
     ap.add_argument("--startup", action="store_true", help="measure the start-up instead")
     ap.add_argument("--time-log", action="store_true", help="time inside McapRecorder.log and close instead")
-    ap.add_argument("--against", metavar="SRC", help="with --startup: also another tree's src folder, alternating")
     args = ap.parse_args()
     if args.startup:
-        bench_startup(args.scenarios, args.repeats, args.against)
+        bench_startup(args.scenarios, args.repeats, args.baseline)
     elif args.time_log:
         bench_log_time(args.scenarios, args.duration, args.repeats, args.baseline)
     else:
