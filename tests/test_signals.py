@@ -333,24 +333,34 @@ def test_full_disk_while_run_mcap_is_written(tmp_path, monkeypatch, capsys):
     import errno
 
     from uwsim.app.cli import main
-    from uwsim.app.recording import McapRecorder
+    from uwsim.app.recording import _STEP_TOPICS, McapRecorder
 
-    emit, written, accepted = McapRecorder._emit, {"bytes": 0}, Counter()
+    emit, emit_step, written, accepted = McapRecorder._emit, McapRecorder._emit_step, {"bytes": 0}, Counter()
 
-    def emit_until_full(self, topic, ns, data):
+    def full_after(data) -> None:
         written["bytes"] += len(data)
         if written["bytes"] > 200_000:
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    def emit_until_full(self, topic, ns, data):
+        full_after(data)
         emit(self, topic, ns, data)
         accepted[topic] += 1
 
+    def emit_step_until_full(self, ns, messages):  # a step's messages are written together
+        full_after(b"".join(messages))
+        emit_step(self, ns, messages)
+        accepted.update(_STEP_TOPICS)
+
     monkeypatch.setattr(McapRecorder, "_emit", emit_until_full)
+    monkeypatch.setattr(McapRecorder, "_emit_step", emit_step_until_full)
     out = tmp_path / "run"
     assert main(["run", "lauv_open_loop", "--out", str(out), "--no-progress"]) == 1
     err = capsys.readouterr().err
     lines = [line for line in err.splitlines() if "run.mcap" in line]
     assert len(lines) == 1 and "No space left on device" in lines[0], err
     monkeypatch.setattr(McapRecorder, "_emit", emit)  # (the readers below do not write)
+    monkeypatch.setattr(McapRecorder, "_emit_step", emit_step)
     summary = json.loads((out / "summary.json").read_text())
     t = summary["metrics"]["sim_time_s"]
     assert 0 < t < summary["scenario"]["duration"]

@@ -4,7 +4,7 @@ Both are written as the run goes (nothing is held back in memory beyond a chunk'
 MCAP's 64 KiB chunk and the numbers of its last ``McapRecorder.batch_steps`` control steps or
 ``flush_seconds`` of wall time, Rerun's rows of the last ``RerunRecorder.flush_steps`` control
 steps or ``flush_seconds``) and both take the same :class:`StepRecord` at every control step,
-stamped in sim time, keeping its numbers as one row of the same layout (:class:`_Layout`).
+stamped in sim time, keeping its numbers as one row of the same layout (:class:`RecordLayout`).
 
 MCAP: the per-step topics and the trail (``PROTOBUF_TOPICS``) are protobuf messages with protobuf schemas
 (:mod:`uwsim.app.mcap_proto`): Foxglove's own ``foxglove.FrameTransforms`` (``/tf``: the transform
@@ -24,9 +24,11 @@ under ``plots/``; the blueprint is :func:`default_blueprint`.
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import math
+import operator
 import os
 import re
 import time
@@ -64,6 +66,21 @@ class StepRecord:
     controller_extra: dict = field(default_factory=dict)  # e.g. allocation_unmet
     ships: dict = field(default_factory=dict)  # name -> (p_n, psi)
     navigation: object = None  # uwsim.navigation.loop.NavigationStep when [navigation] is set
+    row: np.ndarray | None = None  # its numbers in ``layout`` (:meth:`from_row`), logged as they are
+    layout: "RecordLayout | None" = None
+
+    @classmethod
+    def from_row(cls, layout: "RecordLayout", t: float, row: np.ndarray, *, controller_status: str = "ok",
+                 predicted_eta=None, controller_extra: dict | None = None, ships: dict | None = None) -> "StepRecord":
+        """The record whose numbers are ``row`` (:meth:`RecordLayout.pack`), its arrays views of it:
+        a recorder of the same layout keeps the row itself, without building it again."""
+        solve, cost, eta, nu, nu_r, wrench, current, command, actual, fins, thrust = layout.views(row)
+        return cls(t=t, eta=eta, nu=nu, nu_r=nu_r, wrench_b=wrench, current_n=current,
+                   actuator_names=layout.actuators, actuator_command=command, actuator_actual=actual,
+                   thrust=thrust, fin_angles=fins, controller_status=controller_status, solve_time=float(solve),
+                   cost=float(cost), predicted_eta=predicted_eta,
+                   controller_extra={} if controller_extra is None else controller_extra,
+                   ships={} if ships is None else ships, row=row, layout=layout)
 
 
 @dataclass(frozen=True)
@@ -192,17 +209,18 @@ class McapRecorder:
                                           writer_options=options)
         self._write_errors = WriterErrors()  # attached last in __init__; close() takes it off
         self._origin_ns = time.time_ns() if time_mode == "wall" else 0
-        self._channels, self.counts = {}, {}
+        self._channels = {}
         for topic, name in TOPICS.items():
             if topic in PROTOBUF_TOPICS:
                 self._add_protobuf_topic(topic, name)
             else:
                 self.add_topic(topic, name, FOXGLOVE_SCHEMAS[name])
+        self._step_logs = [self._channels[topic].base.log for topic in _STEP_TOPICS]
         self._scene = scene
         self._prediction = LineStripUpdate("ned", "prediction", (1.0, 0.3, 0.8, 1.0), 0.08)
         self._trail_strip = LineStripUpdate("ned", "trail", (1.0, 0.78, 0.0, 1.0), 0.05)
         self._fins = [(name, _floats(pivot), _floats(axis)) for name, _, pivot, axis in scene.fins]
-        self._layout: _Layout | None = None
+        self._layout: RecordLayout | None = None
         self._steps: _StepMessages | None = None
         self._values, self._texts = array("d"), []  # the waiting steps' rows, and their strings
         self._pending: list = []  # in the order logged: a step's index, (topic, ns, data), or a call
@@ -233,9 +251,18 @@ class McapRecorder:
         if isinstance(data, str):
             data = data.encode()
         self._channels[topic].base.log(data, ns, None)  # bytes, past the wrapper's type checks
+        self._raise_write_error()
+
+    def _emit_step(self, ns: int, messages) -> None:
+        """Write one step's messages (encoded, in ``_STEP_TOPICS`` order), as :meth:`_emit` writes one."""
+        for log, data in zip(self._step_logs, messages):
+            log(data, ns, None)
+        self._raise_write_error()
+
+    def _raise_write_error(self) -> None:
+        """OSError once the writer has failed (it only logs its failures)."""
         if self._write_errors.first is not None:
             raise writer_error(self._write_errors.first)
-        self.counts[topic] += 1
 
     def _write(self, topic: str, t: float, msg: dict) -> None:
         """One message (a dict) at sim time ``t``; non-finite numbers become null."""
@@ -249,21 +276,19 @@ class McapRecorder:
         self._channels[topic] = fg.Channel(topic, message_encoding="json", context=self._context,
                                            schema=fg.Schema(name=schema_name, encoding="jsonschema",
                                                             data=json.dumps(schema).encode()))
-        self.counts[topic] = 0
 
     def _add_protobuf_topic(self, topic: str, schema_name: str) -> None:
         fg = self._foxglove
         self._channels[topic] = fg.Channel(topic, message_encoding="protobuf", context=self._context,
                                            schema=fg.Schema(name=schema_name, encoding="protobuf",
                                                             data=protobuf_schemas()[schema_name]))
-        self.counts[topic] = 0
 
     # --- one control step
     def log(self, r: StepRecord):
         """Keep a step's numbers and strings; its messages are encoded and written at the next
         :meth:`flush` (every ``batch_steps`` steps or ``flush_seconds`` of wall time, and at close)."""
         if self._layout is None:
-            self._layout = _Layout.of(r, self._scene)
+            self._layout = RecordLayout.of(r, self._scene)
             self._steps = _StepMessages(self._layout, self._fins)
         row = self._layout.row(r)
         predicted = r.predicted_eta is not None and len(r.predicted_eta)
@@ -305,8 +330,7 @@ class McapRecorder:
         for item in pending:
             if isinstance(item, int):
                 ns, messages, point = steps[item]
-                for topic, data in zip(_STEP_TOPICS, messages):
-                    self._emit(topic, ns, data)
+                self._emit_step(ns, messages)
                 self._add_to_trail(point)
             elif callable(item):
                 item()
@@ -404,7 +428,7 @@ class _StepMessages:
     computed per column) fill every fixed byte of the ``_STEP_TOPICS`` messages in one gather per
     batch; only the timestamps and the controller's status, predicted path and extra vary."""
 
-    def __init__(self, layout: _Layout, fins: list):
+    def __init__(self, layout: RecordLayout, fins: list):
         self.layout, self.fins = layout, fins[:layout.n_fins]
         self._encoder = StepEncoder(self.topics())
         assert tuple(self._encoder.topics) == _STEP_TOPICS
@@ -585,7 +609,7 @@ def _quats_axis_angle(axis, angles: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class _Layout:
+class RecordLayout:
     """Where each quantity sits in a step's row of numbers (fixed for a run at its first step)."""
 
     actuators: tuple  # actuator names
@@ -594,7 +618,7 @@ class _Layout:
     ships: tuple  # ship names, in the scene's order
 
     @classmethod
-    def of(cls, r: StepRecord, scene: SceneDescription) -> "_Layout":
+    def of(cls, r: StepRecord, scene: SceneDescription) -> "RecordLayout":
         """The layout of a run whose first step is ``r``."""
         return cls(tuple(r.actuator_names), len(_or_empty(r.fin_angles)),
                    len(_or_empty(r.thrust)) if scene.thrusters else 0, tuple(name for name, _ in scene.ships))
@@ -612,18 +636,44 @@ class _Layout:
     def width(self) -> int:
         return sum(n for _, n in self._sizes())
 
-    def slices(self) -> dict:
-        """Name -> slice of a row: t, solve (time), cost, eta, nu, nu_r, wrench, current, command,
-        actual, fins, thrust, ships (x, y, z, psi each)."""
+    @functools.cached_property
+    def _slices(self) -> dict:
         out, i = {}, 0
         for name, n in self._sizes():
             out[name] = slice(i, i + n)
             i += n
         return out
 
+    def slices(self) -> dict:
+        """Name -> slice of a row: t, solve (time), cost, eta, nu, nu_r, wrench, current, command,
+        actual, fins, thrust, ships (x, y, z, psi each)."""
+        return self._slices
+
+    @functools.cached_property
+    def views(self):
+        """row -> (solve time, cost, then views of eta, nu, nu_r, wrench, current, command, actual, fins, thrust)."""
+        s = self._slices
+        return operator.itemgetter(s["solve"].start, s["cost"].start,
+                                   *(s[k] for k in ("eta", "nu", "nu_r", "wrench", "current", "command", "actual",
+                                                    "fins", "thrust")))
+
+    def pack(self, t: float, solve_time: float, cost: float, eta, nu, nu_r, wrench_b, current_n, actuators,
+             ships: dict) -> np.ndarray:
+        """A step's row of numbers; ``actuators``: the commands, actual outputs, fin angles and
+        thrusts (N), one after the other (2 n_act + n_fins + n_thrust numbers); ``ships``: name ->
+        (p_n, psi)."""
+        parts = [(t, solve_time, cost), eta, nu, nu_r, wrench_b, current_n, actuators]
+        for name in self.ships:
+            p_n, psi = ships[name]
+            parts += [p_n, (psi,)]
+        return np.concatenate(parts, dtype=float)
+
     def row(self, r: StepRecord) -> np.ndarray:
-        """A step's row of numbers (NaN for an actuator quantity the record does not have)."""
-        parts = [(r.t, r.solve_time, r.cost), r.eta, r.nu, r.nu_r, r.wrench_b, r.current_n]
+        """A step's row of numbers: the record's own when it has one in this layout, else built
+        (NaN for an actuator quantity the record does not have)."""
+        if r.row is not None and r.layout == self:
+            return r.row
+        actuators = []
         for name, values, n in (("actuator_command", r.actuator_command, self.n_act),
                                 ("actuator_actual", r.actuator_actual, self.n_act),
                                 ("fin_angles", r.fin_angles, self.n_fins), ("thrust", r.thrust, self.n_thrust)):
@@ -631,11 +681,9 @@ class _Layout:
             if len(values) != n:
                 raise ValueError(f"StepRecord.{name} has {len(values)} values at t = {r.t:.3f} s; "
                                  f"the run's first step had {n}")
-            parts.append(values)
-        for name in self.ships:
-            p_n, psi = r.ships[name]
-            parts += [p_n, (psi,)]
-        return np.concatenate(parts, dtype=float)
+            actuators.append(values)
+        return self.pack(r.t, r.solve_time, r.cost, r.eta, r.nu, r.nu_r, r.wrench_b, r.current_n,
+                         np.concatenate(actuators), r.ships)
 
 
 def default_blueprint(scene: SceneDescription):
@@ -695,7 +743,7 @@ def log_chase_lens(rec, distance_m: float) -> None:
 class RerunRecorder:
     """Streams StepRecords into a Rerun .rrd file (NED view, ``sim_time`` and ``log_time`` timelines).
 
-    Each control step is kept as one row of plain numbers (its layout, :class:`_Layout`, fixed at
+    Each control step is kept as one row of plain numbers (its layout, :class:`RecordLayout`, fixed at
     the first step) and the rows go out as whole columns, one chunk per entity, every
     ``flush_steps`` control steps or ``flush_seconds`` of wall time, whichever comes first, and at
     ``close``: quaternions, degrees and arrows are computed per column, so a step costs a few list
@@ -728,7 +776,7 @@ class RerunRecorder:
             self._log_geoms(f"world/vehicle/fins/{name}", [geom])
         self._scene = scene
         self._fin_names = {name for name, _, _, _ in scene.fins}
-        self._layout: _Layout | None = None
+        self._layout: RecordLayout | None = None
         self._t, self._wall, self._values = array("q"), array("q"), array("d")
         self._predictions: list = []  # (t_ns, wall_ns, (H, 3) points)
         self._pending: dict[str, _Rows] = {}
@@ -757,7 +805,7 @@ class RerunRecorder:
     def log(self, r: StepRecord):
         t, wall = round(1e9 * float(r.t)), time.time_ns()  # as set_time(duration=t) and log() stamp them
         if self._layout is None:
-            self._layout = _Layout.of(r, self._scene)
+            self._layout = RecordLayout.of(r, self._scene)
         self._t.append(t)
         self._wall.append(wall)
         self._values.frombytes(self._layout.row(r).tobytes())

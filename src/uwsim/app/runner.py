@@ -34,7 +34,7 @@ from ..controllers import Command, ControlContext, ControllerInfo, Target, make_
 from ..errors import ConfigError, SimulationDiverged, UwsimError
 from ..plant.geoms import Geom
 from .mcap_proto import PREDICTED_ETA_WIDTH
-from .recording import (McapRecorder, RerunRecorder, SceneDescription, StepRecord, finite_or_null,
+from .recording import (McapRecorder, RecordLayout, RerunRecorder, SceneDescription, StepRecord, finite_or_null,
                         log_reference_path)
 from .metrics import MissionMetrics
 from .runfolder import RunFolder, claim_run_folder, write_json_atomic
@@ -136,6 +136,8 @@ class Run:
         """The run proper: signals only set ``stop``'s flags, so nothing below is cut short."""
         s, sim = self.scenario, self.sim
         scene = self._scene_description()
+        self._layout = RecordLayout(tuple(sim.actuators.names), len(sim.fin_angles),
+                                    len(sim.thrusts) if scene.thrusters else 0, tuple(name for name, _ in scene.ships))
         recorders = []
         history = _Decimator()
         stats = {"solve_times": [], "fallbacks": 0, "path_length": 0.0, "energy": 0.0,
@@ -146,7 +148,6 @@ class Run:
         wall0 = time.perf_counter()
         bar = None
         info = ControllerInfo()
-        command = Command(wrench_b=np.zeros(6))
         self._write_summary(self._summary("running", "", stats, 0.0, None, stop))
         try:
             if s.outputs.mcap:
@@ -182,13 +183,14 @@ class Run:
                     eta_c, nu_c = self.navigation.controller_input(eta, nu)
                 command, info = self._control(t, eta_c, nu_c, stop)
                 self._actuate(command, info)
+                nu_r = sim.nu_r
                 if recorders:  # a StepRecord only for records (a run with all outputs off builds none)
-                    record = self._record(t, eta, nu, command, info, ship_poses)
+                    record = self._record(t, eta, nu, nu_r, info, ship_poses)
                     if self.navigation is not None:
                         record.navigation = self.navigation.last
                     _log(recorders, record)
                 history.add((t, eta, nu, sim.applied_wrench))
-                self._account(stats, info, eta, nu, t)
+                self._account(stats, info, eta, nu, nu_r, t)
                 self._advance(s.substeps, stop, lambda: holds.at("physics", k))
                 if bar is not None:
                     bar.show(sim.time, time.perf_counter() - wall0)
@@ -214,8 +216,7 @@ class Run:
                 bar.close()
             holds.at("close")
             try:
-                final = self._final_record([rec for rec in recorders if rec.path != failed], history, status,
-                                           info, command)
+                final = self._final_record([rec for rec in recorders if rec.path != failed], history, status, info)
             except Exception as exc:  # the records up to here still get closed below
                 final = None
                 if status == "completed":
@@ -318,38 +319,37 @@ class Run:
         if result is not None:
             info.extra["allocation_unmet"] = list(result.unmet)
 
-    def _record(self, t, eta, nu, command, info, ship_poses) -> StepRecord:
-        sim = self.sim
-        act = sim.actuator_state()
-        return StepRecord(t=t, eta=eta, nu=nu, nu_r=sim.nu_r, wrench_b=sim.applied_wrench,
-                          current_n=sim.current_velocity_n, actuator_names=act.names,
-                          actuator_command=act.commands, actuator_actual=act.outputs,
-                          thrust=act.thrust, fin_angles=act.fin_angles, controller_status=info.status,
-                          solve_time=info.solve_time, cost=info.cost, predicted_eta=info.predicted_eta,
-                          controller_extra=info.extra, ships=ship_poses)
+    def _record(self, t, eta, nu, nu_r, info, ship_poses) -> StepRecord:
+        """The step's record, its numbers one row read straight from the plant (each recorder keeps
+        that row as it is)."""
+        sim, layout = self.sim, self._layout
+        row = layout.pack(t, info.solve_time, info.cost, eta, nu, nu_r, sim.applied_wrench,
+                          sim.current_velocity_n, sim.actuator_record_numbers(), ship_poses)
+        return StepRecord.from_row(layout, t, row, controller_status=info.status, predicted_eta=info.predicted_eta,
+                                   controller_extra=info.extra, ships=ship_poses)
 
-    def _account(self, stats, info, eta, nu, t):
+    def _account(self, stats, info, eta, nu, nu_r, t):
         stats["solve_times"].append(info.solve_time)
         stats["controller_statuses"][info.status] = stats["controller_statuses"].get(info.status, 0) + 1
         if info.status not in ("ok", "optimal"):
             stats["fallbacks"] += 1
         dt = self.scenario.control.dt
         stats["path_length"] += float(np.linalg.norm(self.sim.R_nb @ nu[:3])) * dt
-        stats["energy"] += abs(float(self.sim.applied_wrench @ self.sim.nu_r)) * dt
+        stats["energy"] += abs(float(self.sim.applied_wrench @ nu_r)) * dt
         self.mission.add(t, eta, self.sim.fin_angles)  # updates the waypoint progress the traffic reads
-        self.traffic.update(t, eta, self.sim.nu_r)
+        self.traffic.update(t, eta, nu_r)
         if self.targets and stats["time_to_target"] is None:
             goal = self.targets[-1]
             if np.linalg.norm(eta[:3] - goal.position_n) <= goal.tolerance:
                 stats["time_to_target"] = t
 
-    def _final_record(self, recorders, history, status, info, command):
+    def _final_record(self, recorders, history, status, info):
         """Log the state the run ended in (if it is still a valid state)."""
         sim = self.sim
         eta, nu = sim.eta, sim.nu
         if status == "diverged" or not (np.all(np.isfinite(eta)) and np.all(np.isfinite(nu))):
             return None
-        record = self._record(sim.time, eta, nu, command, info, self.plant.place_ships(sim.time))
+        record = self._record(sim.time, eta, nu, sim.nu_r, info, self.plant.place_ships(sim.time))
         _log(recorders, record)
         history.add((sim.time, eta, nu, sim.applied_wrench))
         return record

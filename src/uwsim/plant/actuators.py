@@ -344,6 +344,8 @@ class ActuatorSet:
             0: self._cmd, 1: self._x, 2: self._delta, 5: self._t_theta.reshape(-1), 6: self._f_theta.reshape(-1)})
         self._output_fn = BufferedFunction(set_output_function(nt, self.n_fins), bind={
             3: self._t_theta.reshape(-1), 4: self._f_theta.reshape(-1)})
+        self._state_output_fn = BufferedFunction(set_output_function(nt, self.n_fins), bind={  # at the states now
+            0: self._x, 1: self._delta, 3: self._t_theta.reshape(-1), 4: self._f_theta.reshape(-1)})
         self._lag_dt: float | None = None
         self.reset()
 
@@ -468,7 +470,8 @@ class ActuatorSet:
     @property
     def thrust(self) -> np.ndarray:
         """Actual thrust of each thruster (N)."""
-        return self.outputs_at(self._x, self._delta, np.zeros(6))[0]
+        self._state_output_fn.evaluate()
+        return self._state_output_fn.outputs[0].copy()
 
     @property
     def fin_angles(self) -> np.ndarray:
@@ -571,6 +574,12 @@ class ActuatorSet:
     def wrench(self, nu_r_b: np.ndarray) -> np.ndarray:
         """Body wrench (FRD, about the origin) of the present states at relative velocity nu_r_b."""
         return self.outputs_at(self._x, self._delta, nu_r_b)[2]
+
+    def record_numbers(self) -> np.ndarray:
+        """The commands, actual outputs, fin angles (rad) and thrusts (N) now, one after the other
+        in one new array (a run record's actuator numbers, :meth:`uwsim.app.recording.RecordLayout.pack`)."""
+        self._state_output_fn.evaluate()
+        return np.concatenate([self._cmd, self._x, self._delta, self._delta, self._state_output_fn.outputs[0]])
 
     def state(self, t: float | None = None) -> ActuatorState:
         """A snapshot of commands, actual outputs, thrusts, fin angles and the applied wrench."""

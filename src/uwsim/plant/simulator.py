@@ -275,6 +275,10 @@ class Simulator:
         """Commands, actual outputs, thrusts (N), fin angles (rad) and the applied actuator wrench."""
         return self.actuation.state(self.time)
 
+    def actuator_record_numbers(self) -> np.ndarray:
+        """Commands, actual outputs, fin angles and thrusts, one array (:meth:`ActuatorSet.record_numbers`)."""
+        return self.actuators.record_numbers()
+
     @property
     def thrusts(self) -> np.ndarray:
         """Actual thrust of each thruster (N), in thruster order."""
