@@ -300,8 +300,21 @@ class LineStripUpdate:
 
     def encode(self, timestamp: bytes, points_m: np.ndarray) -> bytes:
         """The message stamped ``timestamp`` (an encoded field 1) through ``points_m`` ((H, 3), m)."""
-        points = np.empty(len(points_m), dtype=_POINT3)
-        points["head"], points["key_y"], points["key_z"] = (0x2A, 27, 0x09), 0x11, 0x19
-        points["x"], points["y"], points["z"] = np.asarray(points_m, dtype=float).T
-        line = self._line_head + points.tobytes() + self._line_tail
+        return self.encode_points(timestamp, points_bytes(points_m))
+
+    def encode_points(self, timestamp: bytes, points: bytes) -> bytes:
+        """The message stamped ``timestamp`` through points already encoded (:func:`points_bytes`)."""
+        line = self._line_head + points + self._line_tail
         return length_delimited(2, timestamp + self._entity_head + length_delimited(11, line))
+
+
+def points_bytes(points_m: np.ndarray) -> bytes:
+    """Points ((H, 3), m) as a LinePrimitive's repeated field 5 (``POINT_BYTES`` bytes each)."""
+    points = np.empty(len(points_m), dtype=_POINT3)
+    points["head"], points["key_y"], points["key_z"] = (0x2A, 27, 0x09), 0x11, 0x19
+    points["x"], points["y"], points["z"] = np.asarray(points_m, dtype=float).reshape(-1, 3).T
+    return points.tobytes()
+
+
+POINT_BYTES = _POINT3.itemsize
+"""Bytes of one encoded point of a line strip (:func:`points_bytes`)."""

@@ -3,8 +3,9 @@
 Both are written as the run goes (nothing is held back in memory beyond a chunk's worth:
 MCAP's 64 KiB chunk and the numbers of its last ``McapRecorder.batch_steps`` control steps or
 ``flush_seconds`` of wall time, Rerun's rows of the last ``RerunRecorder.flush_steps`` control
-steps or ``flush_seconds``) and both take the same :class:`StepRecord` at every control step,
-stamped in sim time, keeping its numbers as one row of the same layout (:class:`RecordLayout`).
+steps or ``flush_seconds``) and both take the same step at every control step, stamped in sim
+time: its numbers as one row of a :class:`RecordLayout` (``log_row``, as the runner reads them
+from the plant) or a :class:`StepRecord` (``log``, which builds that row).
 
 MCAP: the per-step topics and the trail (``PROTOBUF_TOPICS``) are protobuf messages with protobuf schemas
 (:mod:`uwsim.app.mcap_proto`): Foxglove's own ``foxglove.FrameTransforms`` (``/tf``: the transform
@@ -40,8 +41,8 @@ import numpy as np
 
 from ..dynamics import frames
 from ..plant.geoms import Geom
-from .mcap_proto import (PREDICTED_ETA_WIDTH, TS, LineStripUpdate, StepEncoder, Sub, Var, key, length_delimited,
-                         packed, protobuf_schemas, varint, vector)
+from .mcap_proto import (POINT_BYTES, PREDICTED_ETA_WIDTH, TS, LineStripUpdate, StepEncoder, Sub, Var, key,
+                         length_delimited, packed, points_bytes, protobuf_schemas, varint, vector)
 
 
 @dataclass
@@ -66,21 +67,18 @@ class StepRecord:
     controller_extra: dict = field(default_factory=dict)  # e.g. allocation_unmet
     ships: dict = field(default_factory=dict)  # name -> (p_n, psi)
     navigation: object = None  # uwsim.navigation.loop.NavigationStep when [navigation] is set
-    row: np.ndarray | None = None  # its numbers in ``layout`` (:meth:`from_row`), logged as they are
-    layout: "RecordLayout | None" = None
 
     @classmethod
     def from_row(cls, layout: "RecordLayout", t: float, row: np.ndarray, *, controller_status: str = "ok",
                  predicted_eta=None, controller_extra: dict | None = None, ships: dict | None = None) -> "StepRecord":
-        """The record whose numbers are ``row`` (:meth:`RecordLayout.pack`), its arrays views of it:
-        a recorder of the same layout keeps the row itself, without building it again."""
+        """The record whose numbers are ``row`` (:meth:`RecordLayout.pack`), its arrays views of it."""
         solve, cost, eta, nu, nu_r, wrench, current, command, actual, fins, thrust = layout.views(row)
         return cls(t=t, eta=eta, nu=nu, nu_r=nu_r, wrench_b=wrench, current_n=current,
                    actuator_names=layout.actuators, actuator_command=command, actuator_actual=actual,
                    thrust=thrust, fin_angles=fins, controller_status=controller_status, solve_time=float(solve),
                    cost=float(cost), predicted_eta=predicted_eta,
                    controller_extra={} if controller_extra is None else controller_extra,
-                   ships={} if ships is None else ships, row=row, layout=layout)
+                   ships={} if ships is None else ships)
 
 
 @dataclass(frozen=True)
@@ -226,7 +224,7 @@ class McapRecorder:
         self._pending: list = []  # in the order logged: a step's index, (topic, ns, data), or a call
         self._statuses: dict = {}  # controller status -> its encoded field
         self._last_flush = time.monotonic()
-        self._trail = array("d")  # the trail's points, x, y, z (m, NED) each
+        self._trail = bytearray()  # the trail's points (x, y, z m, NED) encoded (mcap_proto.points_bytes)
         self._trail_stride, self._trail_seen, self._trail_published = 1, 0, 0
         self._next_scene, self._last_t = -math.inf, 0.0
         self._scene_json: str | None = None  # /scene serialised once, with _STAMP_MARK for its stamps
@@ -284,31 +282,40 @@ class McapRecorder:
                                                             data=protobuf_schemas()[schema_name]))
 
     # --- one control step
+    def start(self, layout: RecordLayout) -> None:
+        """Fix the layout of the steps' rows (:meth:`log` does at the first step when not called)."""
+        self._layout = layout
+        self._steps = _StepMessages(layout, self._fins)
+
     def log(self, r: StepRecord):
-        """Keep a step's numbers and strings; its messages are encoded and written at the next
-        :meth:`flush` (every ``batch_steps`` steps or ``flush_seconds`` of wall time, and at close)."""
+        """One control step (:meth:`log_row` of its row)."""
         if self._layout is None:
-            self._layout = RecordLayout.of(r, self._scene)
-            self._steps = _StepMessages(self._layout, self._fins)
-        row = self._layout.row(r)
-        predicted = r.predicted_eta is not None and len(r.predicted_eta)
-        fields = (self._status_field(r.controller_status), _predicted_field(r.predicted_eta),
-                  _EXTRA_EMPTY if not r.controller_extra else length_delimited(_EXTRA, _json(r.controller_extra).encode()))
+            self.start(RecordLayout.of(r, self._scene))
+        self.log_row(r.t, self._layout.row(r), r.controller_status, r.predicted_eta, r.controller_extra, r.navigation)
+
+    def log_row(self, t: float, row: np.ndarray, status: str = "ok", predicted_eta=None, extra: dict | None = None,
+                navigation=None) -> None:
+        """Keep a step's numbers (``row``, :meth:`RecordLayout.pack` in the layout of :meth:`start`)
+        and strings; its messages are encoded and written at the next :meth:`flush` (every
+        ``batch_steps`` steps or ``flush_seconds`` of wall time, and at close)."""
+        _check_width(row, self._layout, t)
+        fields = (self._status_field(status), _predicted_field(predicted_eta),
+                  _EXTRA_EMPTY if not extra else length_delimited(_EXTRA, _json(extra).encode()))
         self._values.frombytes(row.tobytes())  # after the fields: a record that fails leaves no half step
         self._texts.append(fields)
         self._pending.append(len(self._texts) - 1)
-        if predicted:
-            ns = self._ns(r.t)
+        if fields[1]:  # a predicted path
+            ns = self._ns(t)
             self._put("/scene/prediction", ns, self._prediction.encode(self._steps.timestamp(ns),
-                                                                       np.asarray(r.predicted_eta)[:, :3]))
-        if r.t >= self._next_scene:
-            self._pending.append(lambda t=r.t: self._publish_scene(t))  # the trail up to this step
-            self._next_scene = r.t + self.scene_period
-        self._last_t = r.t
-        if r.navigation is not None:
+                                                                       np.asarray(predicted_eta)[:, :3]))
+        if t >= self._next_scene:
+            self._pending.append(lambda t=t: self._publish_scene(t))  # the trail up to this step
+            self._next_scene = t + self.scene_period
+        self._last_t = t
+        if navigation is not None:
             from .navigation_records import log_mcap
 
-            log_mcap(self, r.t, r.navigation)
+            log_mcap(self, t, navigation)
         if len(self._texts) >= self.batch_steps or time.monotonic() - self._last_flush >= self.flush_seconds:
             self.flush()
 
@@ -338,13 +345,13 @@ class McapRecorder:
                 self._emit(*item)
 
     # --- the trail and the scene
-    def _add_to_trail(self, point: tuple | None) -> None:
-        """Every ``stride``-th position ((x, y, z) m, NED; None when not finite); when
-        ``trail_points`` are held, every second one is dropped."""
+    def _add_to_trail(self, point: bytes | None) -> None:
+        """Every ``stride``-th position (encoded; None when not finite); when ``trail_points`` are
+        held, every second one is dropped."""
         if self._trail_seen % self._trail_stride == 0 and point is not None:
-            self._trail.extend(point)
-            if len(self._trail) >= 3 * self.trail_points:
-                self._trail = array("d", np.frombuffer(self._trail).reshape(-1, 3)[::2].tobytes())
+            self._trail += point
+            if len(self._trail) >= POINT_BYTES * self.trail_points:
+                self._trail = bytearray(np.frombuffer(self._trail, dtype=np.uint8).reshape(-1, POINT_BYTES)[::2])
                 self._trail_stride *= 2
         self._trail_seen += 1
 
@@ -371,10 +378,9 @@ class McapRecorder:
 
     def _publish_trail(self, t: float) -> None:
         """The trail so far as one line strip (once it has two points)."""
-        if len(self._trail) >= 6:
+        if len(self._trail) >= 2 * POINT_BYTES:
             ns = self._ns(t)
-            points = np.frombuffer(self._trail).reshape(-1, 3)
-            self._emit("/scene/trail", ns, self._trail_strip.encode(self._steps.timestamp(ns), points))
+            self._emit("/scene/trail", ns, self._trail_strip.encode_points(self._steps.timestamp(ns), bytes(self._trail)))
         self._trail_published = self._trail_seen
 
     def close(self):
@@ -480,16 +486,26 @@ class _StepMessages:
         return np.column_stack(cols)
 
     def encode(self, values: np.ndarray, fields: list, origin_ns: int) -> list:
-        """(log time ns, the step's messages, its trail point (x, y, z) or None when not finite) for
+        """(log time ns, the step's messages, its trail point encoded or None when not finite) for
         each step of ``values`` (the rows, flat) and ``fields`` (status, predicted path and extra,
         encoded)."""
         x = values.reshape(len(fields), self.layout.width)
         position = x[:, self._position:self._position + 3]
         on_trail = np.isfinite(position).all(axis=1).tolist()
+        encoded = points_bytes(position)
+        points = [encoded[i:i + POINT_BYTES] if trail else None
+                  for i, trail in zip(range(0, len(encoded), POINT_BYTES), on_trail)]
         ns = (origin_ns + np.round(x[:, self.layout.slices()["t"].start] * 1e9).astype(np.int64)).tolist()
         messages = self._encoder.encode(self._numbers(x), ns, fields)
-        return [(ns_k, m, tuple(p) if trail else None)
-                for ns_k, m, p, trail in zip(ns, messages, position.tolist(), on_trail)]
+        return list(zip(ns, messages, points))
+
+
+def _check_width(row: np.ndarray, layout: RecordLayout | None, t: float) -> None:
+    """A row of the recorder's layout (started), or ValueError."""
+    if layout is None:
+        raise ValueError("log_row before start(layout): the recorder does not know the rows' layout yet")
+    if row.shape != (layout.width,):
+        raise ValueError(f"a step's row at t = {t:.3f} s has shape {row.shape}; the layout has {layout.width} numbers")
 
 
 def _predicted_field(predicted) -> bytes:
@@ -632,7 +648,7 @@ class RecordLayout:
                 ("current", 3), ("command", self.n_act), ("actual", self.n_act), ("fins", self.n_fins),
                 ("thrust", self.n_thrust), ("ships", 4 * len(self.ships)))
 
-    @property
+    @functools.cached_property
     def width(self) -> int:
         return sum(n for _, n in self._sizes())
 
@@ -669,10 +685,7 @@ class RecordLayout:
         return np.concatenate(parts, dtype=float)
 
     def row(self, r: StepRecord) -> np.ndarray:
-        """A step's row of numbers: the record's own when it has one in this layout, else built
-        (NaN for an actuator quantity the record does not have)."""
-        if r.row is not None and r.layout == self:
-            return r.row
+        """A step's row of numbers (NaN for an actuator quantity the record does not have)."""
         actuators = []
         for name, values, n in (("actuator_command", r.actuator_command, self.n_act),
                                 ("actuator_actual", r.actuator_actual, self.n_act),
@@ -752,7 +765,7 @@ class RerunRecorder:
     the wall time a run took. Other callers (uwsim.navigation) add rows through :meth:`row`.
     """
 
-    flush_steps = 6000  # rows per entity in a chunk: 5 min of sim time at 20 Hz control
+    flush_steps = 1200  # rows per entity in a chunk: 2 min of sim time at 10 Hz control
     flush_seconds = 10.0  # and at least this often, however slow the run
 
     def __init__(self, path: Path, scene: SceneDescription, recording_id: str):
@@ -802,19 +815,31 @@ class RerunRecorder:
             self.rec.log(f"{path}/{g.name}", arch, static=True)
 
     # --- one control step
+    def start(self, layout: RecordLayout) -> None:
+        """Fix the layout of the steps' rows (:meth:`log` does at the first step when not called)."""
+        self._layout = layout
+
     def log(self, r: StepRecord):
-        t, wall = round(1e9 * float(r.t)), time.time_ns()  # as set_time(duration=t) and log() stamp them
+        """One control step (:meth:`log_row` of its row)."""
         if self._layout is None:
-            self._layout = RecordLayout.of(r, self._scene)
+            self.start(RecordLayout.of(r, self._scene))
+        self.log_row(r.t, self._layout.row(r), r.controller_status, r.predicted_eta, r.controller_extra, r.navigation)
+
+    def log_row(self, t: float, row: np.ndarray, status: str = "ok", predicted_eta=None, extra: dict | None = None,
+                navigation=None) -> None:
+        """Keep a step's numbers (``row``, :meth:`RecordLayout.pack` in the layout of :meth:`start`);
+        ``status`` and ``extra`` are MCAP's only (the arguments of :meth:`McapRecorder.log_row`)."""
+        _check_width(row, self._layout, t)
+        t, wall = round(1e9 * float(t)), time.time_ns()  # as set_time(duration=t) and log() stamp them
         self._t.append(t)
         self._wall.append(wall)
-        self._values.frombytes(self._layout.row(r).tobytes())
-        if r.predicted_eta is not None and len(r.predicted_eta):
-            self._predictions.append((t, wall, np.asarray(r.predicted_eta, dtype=float)[:, :3]))
-        if r.navigation is not None:
+        self._values.frombytes(row.tobytes())
+        if predicted_eta is not None and len(predicted_eta):  # a copy: the controller may reuse its array
+            self._predictions.append((t, wall, np.array(predicted_eta, dtype=float)[:, :3]))
+        if navigation is not None:
             from .navigation_records import log_rerun
 
-            log_rerun(self.row, self.rr, t, wall, r.navigation)
+            log_rerun(self.row, self.rr, t, wall, navigation)
         if len(self._t) >= self.flush_steps or time.monotonic() - self._last_send >= self.flush_seconds:
             self._send()
 

@@ -157,6 +157,8 @@ class Run:
                 with _writing(self.out_dir / "run.rrd"):
                     recorders.append(RerunRecorder(self.out_dir / "run.rrd", scene,
                                                    recording_id=str(uuid.uuid4())))
+            for rec in recorders:
+                rec.start(self._layout)
             self.plant.reset(s.initial.eta, s.initial.nu)
             with stop.interruptible(0.0):  # a reset that never returns is stopped like a call
                 self.controller.reset(self.context)
@@ -184,11 +186,9 @@ class Run:
                 command, info = self._control(t, eta_c, nu_c, stop)
                 self._actuate(command, info)
                 nu_r = sim.nu_r
-                if recorders:  # a StepRecord only for records (a run with all outputs off builds none)
-                    record = self._record(t, eta, nu, nu_r, info, ship_poses)
-                    if self.navigation is not None:
-                        record.navigation = self.navigation.last
-                    _log(recorders, record)
+                if recorders:  # a row only for records (a run with all outputs off builds none)
+                    navigation = self.navigation.last if self.navigation is not None else None
+                    _log_row(recorders, t, self._row(t, eta, nu, nu_r, info, ship_poses), info, navigation)
                 history.add((t, eta, nu, sim.applied_wrench))
                 self._account(stats, info, eta, nu, nu_r, t)
                 self._advance(s.substeps, stop, lambda: holds.at("physics", k))
@@ -319,14 +319,11 @@ class Run:
         if result is not None:
             info.extra["allocation_unmet"] = list(result.unmet)
 
-    def _record(self, t, eta, nu, nu_r, info, ship_poses) -> StepRecord:
-        """The step's record, its numbers one row read straight from the plant (each recorder keeps
-        that row as it is)."""
-        sim, layout = self.sim, self._layout
-        row = layout.pack(t, info.solve_time, info.cost, eta, nu, nu_r, sim.applied_wrench,
-                          sim.current_velocity_n, sim.actuator_record_numbers(), ship_poses)
-        return StepRecord.from_row(layout, t, row, controller_status=info.status, predicted_eta=info.predicted_eta,
-                                   controller_extra=info.extra, ships=ship_poses)
+    def _row(self, t, eta, nu, nu_r, info, ship_poses) -> np.ndarray:
+        """The step's numbers, one row in the run's layout read straight from the plant."""
+        sim = self.sim
+        return self._layout.pack(t, info.solve_time, info.cost, eta, nu, nu_r, sim.applied_wrench,
+                                 sim.current_velocity_n, sim.actuator_record_numbers(), ship_poses)
 
     def _account(self, stats, info, eta, nu, nu_r, t):
         stats["solve_times"].append(info.solve_time)
@@ -349,8 +346,11 @@ class Run:
         eta, nu = sim.eta, sim.nu
         if status == "diverged" or not (np.all(np.isfinite(eta)) and np.all(np.isfinite(nu))):
             return None
-        record = self._record(sim.time, eta, nu, sim.nu_r, info, self.plant.place_ships(sim.time))
-        _log(recorders, record)
+        ships = self.plant.place_ships(sim.time)
+        row = self._row(sim.time, eta, nu, sim.nu_r, info, ships)
+        _log_row(recorders, sim.time, row, info, None)
+        record = StepRecord.from_row(self._layout, sim.time, row, controller_status=info.status,
+                                     predicted_eta=info.predicted_eta, controller_extra=info.extra, ships=ships)
         history.add((sim.time, eta, nu, sim.applied_wrench))
         return record
 
@@ -451,12 +451,13 @@ def _free_bytes(folder: Path) -> int | None:
     return st.f_bavail * st.f_frsize
 
 
-def _log(recorders, record: StepRecord) -> None:
-    """One step to every recorder; a writer's failure becomes RecordWriteFailed (as :func:`_writing`,
-    without a context manager per recorder and step)."""
+def _log_row(recorders, t: float, row: np.ndarray, info: ControllerInfo, navigation) -> None:
+    """One step's row (and the controller's strings, the navigation step) to every recorder; a
+    writer's failure becomes RecordWriteFailed (as :func:`_writing`, without a context manager per
+    recorder and step)."""
     for rec in recorders:
         try:
-            rec.log(record)
+            rec.log_row(t, row, info.status, info.predicted_eta, info.extra, navigation)
         except (OSError, RuntimeError) as exc:
             raise _write_failed(rec.path, exc) from exc
 
