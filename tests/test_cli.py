@@ -99,8 +99,8 @@ def test_mcap_and_rerun_records_read_back(tmp_path):
     assert scene["entities"][0]["cylinders"]  # the hull came from the MJCF geoms
     entities = rerun_entities(out / "run.rrd")
     for path in ("/world", "/world/vehicle", "/world/trail", "/world/current", "/world/waypoints",
-                 "/world/vehicle/fins/fin_top", "/world/vehicle/thrust", "/plots/actuators/actual/propeller",
-                 "/world/ships/ferry", "/plots/eta/x", "/plots/nu/u", "/plots/controller/solve_time_ms"):
+                 "/world/vehicle/fins/fin_top", "/world/vehicle/thrust", "/plots/actuators/thrusters/actual",
+                 "/plots/actuators/fins/command", "/world/ships/ferry", "/plots/eta", "/plots/nu", "/plots/controller"):
         assert path in entities, path
     assert any(p.startswith("/world/vehicle/geoms/") for p in entities)
 

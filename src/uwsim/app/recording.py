@@ -716,11 +716,10 @@ def default_blueprint(scene: SceneDescription):
         ("plots/wrench/force", "force (N, body)"), ("plots/wrench/moment", "moment (N m, body)"))]
     fins = [name for name, _, _, _ in scene.fins]
     thrusters = [name for name, _, _ in scene.thrusters]
-    for names, title in ((thrusters, "thrusters: command and output (N; rotor: rad/s)"),
-                         (fins, "fins: command and output (deg)")):
+    for group, names, title in (("thrusters", thrusters, "thrusters: command and output (N; rotor: rad/s)"),
+                                ("fins", fins, "fins: command and output (deg)")):
         if names:
-            views.append(rrb.TimeSeriesView(origin="plots/actuators", name=title, contents=[
-                f"$origin/{kind}/{n}" for n in names for kind in ("command", "actual")]))
+            views.append(rrb.TimeSeriesView(origin=f"plots/actuators/{group}", name=title))
     views.append(rrb.TimeSeriesView(origin="plots/controller", name="controller solve time (ms)"))
     everything_but_the_lens = ["+ $origin/**", f"- /{CHASE_LENS}"]
     return rrb.Blueprint(rrb.Horizontal(
@@ -816,8 +815,11 @@ class RerunRecorder:
 
     # --- one control step
     def start(self, layout: RecordLayout) -> None:
-        """Fix the layout of the steps' rows (:meth:`log` does at the first step when not called)."""
+        """Fix the layout of the steps' rows (:meth:`log` does at the first step when not called)
+        and name the plots' series."""
         self._layout = layout
+        for path, names in self._plot_names().items():
+            self.rec.log(path, self.rr.SeriesLines(names=list(names)), static=True)
 
     def log(self, r: StepRecord):
         """One control step (:meth:`log_row` of its row)."""
@@ -921,23 +923,35 @@ class RerunRecorder:
     def _send_plots(self, idx: list, x: np.ndarray, col: dict) -> None:
         """Time series, one unit per group: m, deg, m/s, deg/s, N, N m, actuators (fins in deg), ms."""
         eta, nu, wrench = x[:, col["eta"]], x[:, col["nu"]], x[:, col["wrench"]]
-        series = {"plots/eta": (("x", "y", "z"), eta[:, :3]),
-                  "plots/attitude_deg": (("phi", "theta", "psi"), np.degrees(frames.wrap_angle(eta[:, 3:]))),
-                  "plots/nu": (("u", "v", "w"), nu[:, :3]),
-                  "plots/rates_deg": (("p", "q", "r"), np.degrees(nu[:, 3:])),
-                  "plots/wrench/force": (("X", "Y", "Z"), wrench[:, :3]),
-                  "plots/wrench/moment": (("K", "M", "N"), wrench[:, 3:]),
-                  "plots/controller": (("solve_time_ms",), 1e3 * x[:, col["solve"]])}
-        names = self._layout.actuators
-        fin = np.array([n in self._fin_names for n in names], dtype=bool)
-        for kind in ("command", "actual"):
-            values = x[:, col[kind]].copy()
-            values[:, fin] = np.degrees(values[:, fin])
-            series[f"plots/actuators/{kind}"] = (names, values)
-        for group, (labels, values) in series.items():
-            for j, label in enumerate(labels):
-                self.rec.send_columns(f"{group}/{label}", indexes=idx,
-                                      columns=self.rr.Scalars.columns(scalars=np.ascontiguousarray(values[:, j])))
+        series = {"plots/eta": eta[:, :3], "plots/attitude_deg": np.degrees(frames.wrap_angle(eta[:, 3:])),
+                  "plots/nu": nu[:, :3], "plots/rates_deg": np.degrees(nu[:, 3:]), "plots/wrench/force": wrench[:, :3],
+                  "plots/wrench/moment": wrench[:, 3:], "plots/controller": 1e3 * x[:, col["solve"]]}
+        for group, columns, in_degrees in self._actuator_groups():
+            for kind in ("command", "actual"):
+                values = x[:, col[kind]][:, columns]
+                series[f"plots/actuators/{group}/{kind}"] = np.degrees(values) if in_degrees else values
+        for path, values in series.items():  # one entity a group, one series a column (named by _plot_names)
+            self.rec.send_columns(path, indexes=idx, columns=self.rr.Scalars.columns(scalars=np.ascontiguousarray(values)))
+
+    def _plot_names(self) -> dict:
+        """Each plot entity's series names (logged once, static)."""
+        names = {"plots/eta": ("x", "y", "z"), "plots/attitude_deg": ("phi", "theta", "psi"), "plots/nu": ("u", "v", "w"),
+                 "plots/rates_deg": ("p", "q", "r"), "plots/wrench/force": ("X", "Y", "Z"),
+                 "plots/wrench/moment": ("K", "M", "N"), "plots/controller": ("solve_time_ms",)}
+        actuators = self._layout.actuators
+        for group, columns, _ in self._actuator_groups():
+            for kind in ("command", "actual"):
+                names[f"plots/actuators/{group}/{kind}"] = tuple(f"{actuators[j]} ({kind})" for j in columns)
+        return names
+
+    def _actuator_groups(self) -> list:
+        """(group, its columns among the actuators, in degrees?): thrusters, fins (deg) and any
+        other inputs (e.g. the point mass's velocities), the non-empty ones."""
+        actuators, thrusters = self._layout.actuators, {name for name, _, _ in self._scene.thrusters}
+        groups = [("thrusters", [j for j, n in enumerate(actuators) if n in thrusters], False),
+                  ("fins", [j for j, n in enumerate(actuators) if n in self._fin_names], True),
+                  ("inputs", [j for j, n in enumerate(actuators) if n not in thrusters | self._fin_names], False)]
+        return [g for g in groups if g[1]]
 
     def close(self):
         try:
@@ -959,7 +973,7 @@ def log_reference_path(recorder, t: np.ndarray, eta: np.ndarray, color=(0.2, 0.7
 
     MCAP: ``/plan`` (uwsim.ReferencePath: every t and eta) and ``/plan/scene`` (a Foxglove line strip
     in ``ned``). Rerun: the static line strip ``world/plan`` and ``plots/eta/plan/<x..psi>`` on the
-    ``sim_time`` timeline, beside the executed ``plots/eta/<x..psi>`` in the pose view."""
+    ``sim_time`` timeline, beside the executed ``plots/eta`` (x, y, z) in the position view."""
     t, eta = np.asarray(t, dtype=float), np.asarray(eta, dtype=float)
     if isinstance(recorder, McapRecorder):
         recorder.add_topic("/plan", "uwsim.ReferencePath", REFERENCE_PATH_SCHEMA)
