@@ -214,10 +214,14 @@ def first_to_exit(procs: list) -> subprocess.Popen:
 
 
 def test_killed_run_is_repaired(tmp_path):
-    """SIGKILL mid-run (1500 control steps logged): uwsim repair rewrites run.mcap complete with every
-    message the streaming reader recovers, run.rrd with its footer, and a summary saying killed."""
+    """SIGKILL mid-run (300 control steps past Rerun's first chunk): uwsim repair rewrites run.mcap
+    complete with every message the streaming reader recovers, run.rrd with its footer, and a summary
+    saying killed."""
+    from uwsim.app.recording import RerunRecorder
+
+    steps = RerunRecorder.flush_steps + 300
     out = tmp_path / "run"
-    proc = start(out, "lauv_open_loop", "--duration", 600, hold="physics:1500")
+    proc = start(out, "lauv_open_loop", "--duration", 600, hold=f"physics:{steps}")
     wait_for_hold(proc, out, "physics")
     proc.kill()
     proc.communicate(timeout=TIMEOUT)
@@ -225,8 +229,8 @@ def test_killed_run_is_repaired(tmp_path):
     with open(out / "run.mcap", "rb") as f, pytest.raises(Exception):
         make_reader(f).get_summary()
     recoverable = streamed_message_count(out / "run.mcap")
-    scenes = 1 + 1500 * 0.05 / SCENE_PERIOD  # scene and trail at most this often each
-    logged = 1501 * LAUV_MESSAGES_PER_STEP + 2 * scenes  # steps 0..1500
+    scenes = 1 + steps * 0.05 / SCENE_PERIOD  # scene and trail at most this often each
+    logged = (steps + 1) * LAUV_MESSAGES_PER_STEP + 2 * scenes  # steps 0..steps
     assert 0 < recoverable <= logged
 
     rc, err = finish(start(out, "lauv_open_loop", "--duration", 0.5, "--overwrite"))

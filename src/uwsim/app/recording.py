@@ -764,7 +764,7 @@ class RerunRecorder:
     the wall time a run took. Other callers (uwsim.navigation) add rows through :meth:`row`.
     """
 
-    flush_steps = 1200  # rows per entity in a chunk: 2 min of sim time at 10 Hz control
+    flush_steps = 2400  # rows per entity in a chunk: 2 min of sim time at 20 Hz control
     flush_seconds = 10.0  # and at least this often, however slow the run
 
     def __init__(self, path: Path, scene: SceneDescription, recording_id: str):
