@@ -786,6 +786,7 @@ class RerunRecorder:
             self._log_geoms(f"world/ships/{name}/hull", [geom])
         for name, geom, _, _ in scene.fins:
             self._log_geoms(f"world/vehicle/fins/{name}", [geom])
+        self._log_constant_parts(scene)
         self._scene = scene
         self._fin_names = {name for name, _, _, _ in scene.fins}
         self._layout: RecordLayout | None = None
@@ -793,6 +794,19 @@ class RerunRecorder:
         self._predictions: list = []  # (t_ns, wall_ns, (H, 3) points)
         self._pending: dict[str, _Rows] = {}
         self._last_send = time.monotonic()
+
+    def _log_constant_parts(self, scene: SceneDescription) -> None:
+        """What the steps' entities hold the same at every step, once (static): colours, sizes, the
+        fins' hinge points and the thrusters' positions; the steps' columns carry the rest."""
+        rr, rec = self.rr, self.rec
+        rec.log("world/trail", rr.Points3D.from_fields(radii=-2.0, colors=[255, 200, 0]), static=True)  # < 0: UI points
+        rec.log("world/current", rr.Arrows3D.from_fields(colors=[60, 140, 255]), static=True)
+        rec.log("world/prediction", rr.LineStrips3D.from_fields(colors=[255, 80, 200]), static=True)
+        for name, _, pivot, _ in scene.fins:
+            rec.log(f"world/vehicle/fins/{name}", rr.Transform3D.from_fields(translation=pivot), static=True)
+        if scene.thrusters:
+            rec.log("world/vehicle/thrust", rr.Arrows3D.from_fields(
+                origins=[r_b for _, r_b, _ in scene.thrusters], colors=[255, 60, 60]), static=True)
 
     def _log_geoms(self, path: str, geoms: list):
         rr = self.rr
@@ -875,9 +889,8 @@ class RerunRecorder:
             self._t, self._wall, self._values = array("q"), array("q"), array("d")
         if self._predictions:
             t, wall, strips = zip(*self._predictions)
-            self.rec.send_columns("world/prediction", indexes=self._indexes(t, wall), columns=[
-                *self.rr.LineStrips3D.columns(strips=list(strips)),
-                *self.rr.LineStrips3D.columns(colors=np.tile([255, 80, 200], (len(t), 1)).astype(np.uint8))])
+            self.rec.send_columns("world/prediction", indexes=self._indexes(t, wall),
+                                  columns=self.rr.LineStrips3D.columns(strips=list(strips)))
             self._predictions = []
         pending, self._pending = self._pending, {}
         for path, rows in pending.items():
@@ -887,33 +900,23 @@ class RerunRecorder:
         """The steps' columns: the vehicle, its trail, the current, fins, thrust arrows, ships, plots."""
         rr, send, sc, lay = self.rr, self.rec.send_columns, self._scene, self._layout
         idx, k, col = self._indexes(t, wall), len(t), self._layout.slices()
-
-        def rgb(c, n=k):
-            return np.tile(np.asarray(c, dtype=np.uint8), (n, 1))
-
         eta = x[:, col["eta"]]
         p = np.ascontiguousarray(eta[:, :3])
         send("world/vehicle", indexes=idx, columns=rr.Transform3D.columns(
             translation=p, quaternion=quats_from_euler(eta[:, 3:])))
         send(CHASE_CAMERA, indexes=idx, columns=rr.Transform3D.columns(
             translation=p, quaternion=_quats_axis_angle(_DOWN, eta[:, 5])))
-        send("world/trail", indexes=idx, columns=rr.Points3D.columns(
-            positions=p, radii=np.full(k, -2.0), colors=rgb((255, 200, 0))))  # < 0: UI points, any distance
-        send("world/current", indexes=idx, columns=rr.Arrows3D.columns(
-            origins=p, vectors=5.0 * x[:, col["current"]], colors=rgb((60, 140, 255))))
+        send("world/trail", indexes=idx, columns=rr.Points3D.columns(positions=p))  # (colours and sizes static)
+        send("world/current", indexes=idx, columns=rr.Arrows3D.columns(origins=p, vectors=5.0 * x[:, col["current"]]))
         fins = x[:, col["fins"]]
-        for i, (name, _, pivot, axis) in enumerate(sc.fins[:lay.n_fins]):
+        for i, (name, _, _, axis) in enumerate(sc.fins[:lay.n_fins]):  # turned about their static hinge points
             send(f"world/vehicle/fins/{name}", indexes=idx, columns=rr.Transform3D.columns(
-                translation=np.tile(np.asarray(pivot, dtype=float), (k, 1)),
                 quaternion=_quats_axis_angle(axis, fins[:, i])))
-        if lay.n_thrust:
-            origins = np.asarray([r_b for _, r_b, _ in sc.thrusters], dtype=float)
+        if lay.n_thrust:  # from the thrusters' static positions
             axes = np.asarray([e_b for _, _, e_b in sc.thrusters], dtype=float)
             jets = -0.01 * x[:, col["thrust"], None] * axes[None]  # a jet of 1 cm per newton
-            n = lay.n_thrust
             send("world/vehicle/thrust", indexes=idx, columns=rr.Arrows3D.columns(
-                origins=np.tile(origins, (k, 1)), vectors=jets.reshape(-1, 3),
-                colors=rgb((255, 60, 60), k * n)).partition(np.full(k, n)))
+                vectors=jets.reshape(-1, 3)).partition(np.full(k, lay.n_thrust)))
         ships = x[:, col["ships"]].reshape(k, -1, 4)
         for i, name in enumerate(lay.ships):
             send(f"world/ships/{name}", indexes=idx, columns=rr.Transform3D.columns(
