@@ -189,7 +189,7 @@ class McapRecorder:
     chunk_size = 64 * 1024  # about 4 s of sim of the LAUV scenario
     scene_period = 1.0  # s of sim time between republished scenes and trails
     trail_points = 2000  # the trail keeps every point until then, then every second one, and so on
-    batch_steps = 64  # control steps whose messages are encoded together (3.2 s of the LAUV's sim)
+    batch_steps = 256  # control steps whose messages are encoded together (12.8 s of the LAUV's sim)
     flush_seconds = 1.0  # and at least this often (wall time), however slow the run
 
     def __init__(self, path: Path, scene: SceneDescription, *, time_mode: str = "sim"):
