@@ -151,7 +151,7 @@ _PRIMITIVES = ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", 
 
 _WORLD_NED = (1.0, 0.0, 0.0, 0.0)  # world (z up) -> ned: half a turn about north
 _STAMP_MARK = "\u0000stamp"  # stands for a timestamp in a message serialised once, replaced at each publish
-_STAMP_MARK_JSON = json.dumps(_STAMP_MARK)
+_STAMP_MARK_JSON = json.dumps(_STAMP_MARK).encode()
 
 
 def _entity(ts: dict, frame_id: str, entity_id: str, frame_locked: bool, **primitives) -> dict:
@@ -227,7 +227,7 @@ class McapRecorder:
         self._trail = bytearray()  # the trail's points (x, y, z m, NED) encoded (mcap_proto.points_bytes)
         self._trail_stride, self._trail_seen, self._trail_published = 1, 0, 0
         self._next_scene, self._last_t = -math.inf, 0.0
-        self._scene_json: str | None = None  # /scene serialised once, with _STAMP_MARK for its stamps
+        self._scene_parts: list | None = None  # /scene serialised once, cut where its stamps go
         logging.getLogger("foxglove").addHandler(self._write_errors)  # last: a failed __init__ leaves none
 
     # --- stamps and writing
@@ -357,9 +357,10 @@ class McapRecorder:
 
     def _publish_scene(self, t: float) -> None:
         """The scene and the trail so far, stamped ``t``."""
-        if self._scene_json is None:
-            self._scene_json = json.dumps(self._scene_message(_STAMP_MARK), allow_nan=False, default=_json_default)
-        self._emit("/scene", self._ns(t), self._scene_json.replace(_STAMP_MARK_JSON, json.dumps(self.stamp(t))))
+        if self._scene_parts is None:
+            text = json.dumps(self._scene_message(_STAMP_MARK), allow_nan=False, default=_json_default)
+            self._scene_parts = text.encode().split(_STAMP_MARK_JSON)
+        self._emit("/scene", self._ns(t), json.dumps(self.stamp(t)).encode().join(self._scene_parts))
         self._publish_trail(t)
 
     def _scene_message(self, ts) -> dict:
@@ -792,6 +793,7 @@ class RerunRecorder:
         self._layout: RecordLayout | None = None
         self._t, self._wall, self._values = array("q"), array("q"), array("d")
         self._predictions: list = []  # (t_ns, wall_ns, (H, 3) points)
+        self._prediction_styled = False
         self._pending: dict[str, _Rows] = {}
         self._last_send = time.monotonic()
 
@@ -801,7 +803,6 @@ class RerunRecorder:
         rr, rec = self.rr, self.rec
         rec.log("world/trail", rr.Points3D.from_fields(radii=-2.0, colors=[255, 200, 0]), static=True)  # < 0: UI points
         rec.log("world/current", rr.Arrows3D.from_fields(colors=[60, 140, 255]), static=True)
-        rec.log("world/prediction", rr.LineStrips3D.from_fields(colors=[255, 80, 200]), static=True)
         for name, _, pivot, _ in scene.fins:
             rec.log(f"world/vehicle/fins/{name}", rr.Transform3D.from_fields(translation=pivot), static=True)
         if scene.thrusters:
@@ -888,6 +889,9 @@ class RerunRecorder:
                              np.frombuffer(self._values, dtype=float).reshape(len(self._t), self._layout.width))
             self._t, self._wall, self._values = array("q"), array("q"), array("d")
         if self._predictions:
+            if not self._prediction_styled:  # (the entity only for a controller that predicts)
+                self.rec.log("world/prediction", self.rr.LineStrips3D.from_fields(colors=[255, 80, 200]), static=True)
+                self._prediction_styled = True
             t, wall, strips = zip(*self._predictions)
             self.rec.send_columns("world/prediction", indexes=self._indexes(t, wall),
                                   columns=self.rr.LineStrips3D.columns(strips=list(strips)))

@@ -136,7 +136,7 @@ class Run:
         """The run proper: signals only set ``stop``'s flags, so nothing below is cut short."""
         s, sim = self.scenario, self.sim
         scene = self._scene_description()
-        self._layout = RecordLayout(tuple(sim.actuators.names), len(sim.fin_angles),
+        self._layout = RecordLayout(tuple(sim.actuators.names), len(sim.fin_angles),  # of every step's row (_row)
                                     len(sim.thrusts) if scene.thrusters else 0, tuple(name for name, _ in scene.ships))
         recorders = []
         history = _Decimator()
