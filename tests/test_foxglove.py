@@ -203,6 +203,15 @@ def test_tree_trail_and_prediction_from_any_point(runs):
     assert trail["points"][0] == pytest.approx({k: v for k, v in zip("xyz", states[0]["eta"][:3])})
 
 
+def test_the_scene_comes_at_every_whole_second_of_sim_time(tmp_path):
+    """/scene at 0, 1, ..., 6 s of a 6 s run (the last with the final record): not one control step
+    late when the steps' sim times add up to a rounding error short of a second (they came at
+    3.05, 4.1, 5.15 s)."""
+    _, path = run(tmp_path, "lauv_open_loop", 6.0)
+    times = [ns for topic, ns, _ in read_messages(path) if topic == "/scene"]
+    assert times == [k * 1_000_000_000 for k in range(7)]
+
+
 def test_a_message_missing_a_required_field_fails_validation():
     """The check can fail: a scene entity without its ``lines`` is rejected."""
     entity = {"timestamp": {"sec": 0, "nsec": 0}, "frame_id": "ned", "id": "x", "lifetime": {"sec": 0, "nsec": 0},

@@ -149,6 +149,7 @@ TIME_MODES = ("sim", "wall")
 _PRIMITIVES = ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models")
 
 
+_SIM_TIME_TOLERANCE = 1e-6  # s: far above the rounding of summed physics steps, far below any control step
 _WORLD_NED = (1.0, 0.0, 0.0, 0.0)  # world (z up) -> ned: half a turn about north
 _STAMP_MARK = "\u0000stamp"  # stands for a timestamp in a message serialised once, replaced at each publish
 _STAMP_MARK_JSON = json.dumps(_STAMP_MARK).encode()
@@ -308,7 +309,7 @@ class McapRecorder:
             ns = self._ns(t)
             self._put("/scene/prediction", ns, self._prediction.encode(self._steps.timestamp(ns),
                                                                        np.asarray(predicted_eta)[:, :3]))
-        if t >= self._next_scene:
+        if t >= self._next_scene - _SIM_TIME_TOLERANCE:  # (the steps' times add up to a rounding error off)
             self._pending.append(lambda t=t: self._publish_scene(t))  # the trail up to this step
             self._next_scene = t + self.scene_period
         self._last_t = t
