@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from uwsim.app.mcap_proto import StepEncoder
-from uwsim.app.recording import SceneDescription, StepRecord, _Layout, _StepMessages, length_delimited
+from uwsim.app.recording import RecordLayout, SceneDescription, StepRecord, _StepMessages, length_delimited
 from uwsim.app.records_read import message_class, to_dict
 from uwsim.plant.geoms import Geom
 
@@ -51,7 +51,7 @@ def lauv_like_batch(k: int, seed: int = 0):
                           actuator_command=rng.normal(size=5), actuator_actual=rng.normal(size=5),
                           thrust=rng.normal(size=1), fin_angles=rng.normal(size=4),
                           ships={"ferry": (rng.normal(size=3), 0.1 * j)}) for j in range(k)]
-    layout = _Layout.of(records[0], scene)
+    layout = RecordLayout.of(records[0], scene)
     steps = _StepMessages(layout, [(n, pivot, axis) for n, _, pivot, axis in fins])
     values = np.concatenate([layout.row(r) for r in records])
     fields = [(length_delimited(3, b"ok"), b"", length_delimited(8, b"{}"))] * k

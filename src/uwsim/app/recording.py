@@ -164,7 +164,8 @@ def _entity(ts: dict, frame_id: str, entity_id: str, frame_locked: bool, **primi
 
 
 class McapRecorder:
-    """Streams StepRecords into an MCAP file through Foxglove's SDK writer (chunked): protobuf
+    """Streams control steps (rows through :meth:`log_row`, or StepRecords through :meth:`log`)
+    into an MCAP file through Foxglove's SDK writer (chunked): protobuf
     messages for the per-step topics and the trail (``PROTOBUF_TOPICS``), JSON for the scene and added topics.
 
     Every control step writes one ``/tf`` message holding the whole transform tree (``world`` ->
@@ -506,8 +507,9 @@ def _check_width(row: np.ndarray, layout: RecordLayout | None, t: float) -> None
     """A row of the recorder's layout (started), or ValueError."""
     if layout is None:
         raise ValueError("log_row before start(layout): the recorder does not know the rows' layout yet")
-    if row.shape != (layout.width,):
-        raise ValueError(f"a step's row at t = {t:.3f} s has shape {row.shape}; the layout has {layout.width} numbers")
+    if row.shape != (layout.width,) or row.dtype != np.float64:
+        raise ValueError(f"a step's row at t = {t:.3f} s is {row.dtype} of shape {row.shape}; the layout has "
+                         f"{layout.width} float64 numbers (RecordLayout.pack)")
 
 
 def _predicted_field(predicted) -> bytes:
@@ -628,7 +630,8 @@ def _quats_axis_angle(axis, angles: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class RecordLayout:
-    """Where each quantity sits in a step's row of numbers (fixed for a run at its first step)."""
+    """Where each quantity sits in a step's row of numbers, fixed for a run: the runner's, from the
+    plant, given to each recorder's ``start``; else a recorder's from its first StepRecord (:meth:`of`)."""
 
     actuators: tuple  # actuator names
     n_fins: int
@@ -755,10 +758,11 @@ def log_chase_lens(rec, distance_m: float) -> None:
 
 
 class RerunRecorder:
-    """Streams StepRecords into a Rerun .rrd file (NED view, ``sim_time`` and ``log_time`` timelines).
+    """Streams control steps (rows through :meth:`log_row`, or StepRecords through :meth:`log`) into
+    a Rerun .rrd file (NED view, ``sim_time`` and ``log_time`` timelines).
 
     Each control step is kept as one row of plain numbers (its layout, :class:`RecordLayout`, fixed at
-    the first step) and the rows go out as whole columns, one chunk per entity, every
+    :meth:`start`) and the rows go out as whole columns, one chunk per entity, every
     ``flush_steps`` control steps or ``flush_seconds`` of wall time, whichever comes first, and at
     ``close``: quaternions, degrees and arrows are computed per column, so a step costs a few list
     operations. The reason for chunks this large: the file sink keeps an index entry (about 2 KiB)
@@ -799,13 +803,12 @@ class RerunRecorder:
         self._last_send = time.monotonic()
 
     def _log_constant_parts(self, scene: SceneDescription) -> None:
-        """What the steps' entities hold the same at every step, once (static): colours, sizes, the
-        fins' hinge points and the thrusters' positions; the steps' columns carry the rest."""
+        """What the steps' entities hold the same at every step, once (static): colours, sizes and
+        the thrusters' positions; the steps' columns carry the rest. (Not the fins' hinge points: a
+        Transform3D resolves whole, so a turn logged without its translation would lose it.)"""
         rr, rec = self.rr, self.rec
         rec.log("world/trail", rr.Points3D.from_fields(radii=-2.0, colors=[255, 200, 0]), static=True)  # < 0: UI points
         rec.log("world/current", rr.Arrows3D.from_fields(colors=[60, 140, 255]), static=True)
-        for name, _, pivot, _ in scene.fins:
-            rec.log(f"world/vehicle/fins/{name}", rr.Transform3D.from_fields(translation=pivot), static=True)
         if scene.thrusters:
             rec.log("world/vehicle/thrust", rr.Arrows3D.from_fields(
                 origins=[r_b for _, r_b, _ in scene.thrusters], colors=[255, 60, 60]), static=True)
@@ -914,8 +917,9 @@ class RerunRecorder:
         send("world/trail", indexes=idx, columns=rr.Points3D.columns(positions=p))  # (colours and sizes static)
         send("world/current", indexes=idx, columns=rr.Arrows3D.columns(origins=p, vectors=5.0 * x[:, col["current"]]))
         fins = x[:, col["fins"]]
-        for i, (name, _, _, axis) in enumerate(sc.fins[:lay.n_fins]):  # turned about their static hinge points
+        for i, (name, _, pivot, axis) in enumerate(sc.fins[:lay.n_fins]):  # turned about their hinge points
             send(f"world/vehicle/fins/{name}", indexes=idx, columns=rr.Transform3D.columns(
+                translation=np.tile(np.asarray(pivot, dtype=float), (k, 1)),
                 quaternion=_quats_axis_angle(axis, fins[:, i])))
         if lay.n_thrust:  # from the thrusters' static positions
             axes = np.asarray([e_b for _, _, e_b in sc.thrusters], dtype=float)

@@ -158,7 +158,8 @@ class Run:
                     recorders.append(RerunRecorder(self.out_dir / "run.rrd", scene,
                                                    recording_id=str(uuid.uuid4())))
             for rec in recorders:
-                rec.start(self._layout)
+                with _writing(rec.path):
+                    rec.start(self._layout)
             self.plant.reset(s.initial.eta, s.initial.nu)
             with stop.interruptible(0.0):  # a reset that never returns is stopped like a call
                 self.controller.reset(self.context)
