@@ -6,7 +6,6 @@ uwsim's runner, and the closed loop against the whole mission's optimum by collo
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import sys
@@ -32,7 +31,7 @@ OUT = ROOT / "docs" / "figures"
 def run(name: str):
     """(summary, t, positions (n, 2), inputs (n, 2)) of a shipped scenario, no records written."""
     sc = load_scenario(name)
-    sc = dataclasses.replace(sc, outputs=dataclasses.replace(sc.outputs, mcap=False, rrd=False, plots=False))
+    sc = sc.with_outputs(mcap=False, rrd=False, plots=False)
     r = Run(sc, Path(tempfile.mkdtemp()) / "run", progress=False)
     inner, rows = r.controller, []
 

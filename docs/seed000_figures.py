@@ -7,7 +7,6 @@ run through uwsim's runner without records.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import tempfile
@@ -32,7 +31,7 @@ def run(name: str):
     """(summary, log, ships, scenario): log rows t, eta (6), mode, final time T, status; each
     ship's hull clearance per step in log["gap"][ship name]."""
     sc = load_scenario(name)
-    sc = dataclasses.replace(sc, outputs=dataclasses.replace(sc.outputs, mcap=False, rrd=False, plots=False))
+    sc = sc.with_outputs(mcap=False, rrd=False, plots=False)
     r = Run(sc, Path(tempfile.mkdtemp()) / "run", progress=False)
     inner = r.controller
     log = {"t": [], "eta": [], "mode": [], "T": [], "status": [], "gap": {s.name: [] for s in r.ships}}

@@ -107,8 +107,7 @@ def test_env_and_runner_give_the_same_trajectory(tmp_path, name, duration):
     from uwsim.app.scenario import load_scenario
 
     sc = load_scenario(name)
-    sc = dataclasses.replace(sc, duration=duration, outputs=dataclasses.replace(sc.outputs, mcap=False, rrd=False,
-                                                                                plots=False))
+    sc = dataclasses.replace(sc, duration=duration).with_outputs(mcap=False, rrd=False, plots=False)
     run = Run(sc, tmp_path / "run", progress=False)
     run.controller = _Recording(run.controller)
     assert run.execute()["status"] == "completed"

@@ -9,7 +9,6 @@ schemas must be the foxglove SDK's own) in their decoded JSON form. Every protob
 standard protobuf decoder and carries every field of its schema on the wire.
 """
 
-import dataclasses
 import json
 import time
 from collections import Counter
@@ -43,7 +42,7 @@ def validator(name: str):
 def run(tmp_path: Path, name: str, duration: float, **outputs) -> tuple[dict, Path]:
     scenario = load_scenario(name).with_changes(duration=duration)
     outputs = {"rrd": False, "plots": False} | outputs
-    scenario = dataclasses.replace(scenario, outputs=dataclasses.replace(scenario.outputs, **outputs))
+    scenario = scenario.with_outputs(**outputs)
     out = tmp_path / name
     summary = run_scenario(scenario, out, progress=False)
     assert summary["status"] == "completed", summary["message"]

@@ -251,8 +251,7 @@ def test_odin_traffic_holds_roll_and_pitch_through_the_dodge(tmp_path):
     from uwsim.app.scenario import load_scenario
 
     sc = load_scenario("odin_goal_ship_traffic")
-    sc = dataclasses.replace(sc, duration=30.0, outputs=dataclasses.replace(sc.outputs, mcap=False, rrd=False,
-                                                                            plots=False))
+    sc = dataclasses.replace(sc, duration=30.0).with_outputs(mcap=False, rrd=False, plots=False)
     run = Run(sc, tmp_path / "run", progress=False)
     inner, angles, statuses, slacks, oslacks, gaps = run.controller, [], [], [], [], []
 

@@ -293,7 +293,7 @@ def test_dead_reckoning_scenario_on_estimate_runs(tmp_path):
     from uwsim.app.scenario import load_scenario
 
     sc = load_scenario("lauv_dead_reckoning").with_changes(duration=35.0)
-    summary = run_scenario(dataclasses.replace(sc, outputs=dataclasses.replace(sc.outputs, rrd=False)),
+    summary = run_scenario(sc.with_outputs(rrd=False),
                            tmp_path, progress=False)
     assert summary["status"] == "completed", summary["message"]
     nav = summary["metrics"]["navigation"]
@@ -316,7 +316,7 @@ def test_truth_input_leaves_the_run_bit_identical(tmp_path):
     from uwsim.app.scenario import NavigationSpec, load_scenario
 
     base = load_scenario("lauv_seed003").with_changes(duration=3.0)
-    off = dataclasses.replace(base, outputs=dataclasses.replace(base.outputs, mcap=False, rrd=False, plots=False))
+    off = base.with_outputs(mcap=False, rrd=False, plots=False)
     on = dataclasses.replace(off, navigation=NavigationSpec())
     finals = []
     for i, sc in enumerate((off, on)):

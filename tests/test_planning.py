@@ -254,7 +254,7 @@ def test_the_plan_is_recorded_once_as_a_reference_path(tmp_path):
     from uwsim.app.scenario import load_scenario
 
     base = load_scenario("odin_stpp")
-    scenario = dataclasses.replace(base, duration=0.5, outputs=dataclasses.replace(base.outputs, plots=False))
+    scenario = dataclasses.replace(base, duration=0.5).with_outputs(plots=False)
     run = Run(scenario, tmp_path / "run", progress=False)
     assert run.execute()["status"] == "completed"
     plan = run.controller.plan

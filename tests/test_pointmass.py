@@ -221,14 +221,13 @@ def test_crossflow_scenario_reaches_the_goal_clear_of_the_pillar(tmp_path):
 
 def closed_loop_cost(name):
     """The closed-loop value of J (mission metrics) of a shipped scenario, no records written."""
-    import dataclasses
     import tempfile
 
     from uwsim.app.runner import run_scenario
     from uwsim.app.scenario import load_scenario
 
     sc = load_scenario(name)
-    sc = dataclasses.replace(sc, outputs=dataclasses.replace(sc.outputs, mcap=False, rrd=False, plots=False))
+    sc = sc.with_outputs(mcap=False, rrd=False, plots=False)
     summary = run_scenario(sc, Path(tempfile.mkdtemp()) / "run", progress=False)
     assert summary["status"] == "completed" and summary["metrics"]["controller"]["fallbacks"] == 0
     assert summary["metrics"]["mission_completed"]

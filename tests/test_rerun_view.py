@@ -1,7 +1,6 @@
 """``uwsim view RUN --screenshot``: a headless Rerun viewer renders a run's recording to a PNG."""
 
 import contextlib
-import dataclasses
 import os
 import re
 import signal
@@ -23,7 +22,7 @@ CHASE_VIEW = "chase camera (follows the vehicle)"
 
 def _rerun_only_run(folder, name: str, duration: float):
     s = load_scenario(name).with_changes(duration=duration)
-    s = dataclasses.replace(s, outputs=dataclasses.replace(s.outputs, mcap=False, plots=False))
+    s = s.with_outputs(mcap=False, plots=False)
     assert run_scenario(s, folder, progress=False)["status"] == "completed"
     return folder / "run.rrd"
 

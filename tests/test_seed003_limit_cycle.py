@@ -23,8 +23,7 @@ def _fin_peak_to_peak(tmp_path, r_bar: float, model: str) -> dict:
     control = dataclasses.replace(s.control, settings={"prediction_horizon": 50, "r_bar": r_bar,
                                                        "prediction_model": model, "follow_targets": False,
                                                        "heading_deg": 30.0})
-    s = dataclasses.replace(s, control=control, duration=40.0,
-                            outputs=dataclasses.replace(s.outputs, mcap=False, rrd=False, plots=False))
+    s = dataclasses.replace(s, control=control, duration=40.0).with_outputs(mcap=False, rrd=False, plots=False)
     return run_scenario(s, tmp_path / f"{model}_{r_bar:g}", progress=False)["metrics"]
 
 

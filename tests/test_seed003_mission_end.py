@@ -15,8 +15,7 @@ LEG_METRICS = ("yaw_total_deviation_rad", "fin_total_deviation_rad", "fin_angle_
 
 def _run(tmp_path, end: bool) -> dict:
     s = load_scenario("lauv_seed003")
-    s = dataclasses.replace(s, end_on_mission_complete=end,
-                            outputs=dataclasses.replace(s.outputs, mcap=False, rrd=False, plots=False))
+    s = dataclasses.replace(s, end_on_mission_complete=end).with_outputs(mcap=False, rrd=False, plots=False)
     return run_scenario(s, tmp_path / f"end_{end}", progress=False)
 
 

@@ -22,7 +22,6 @@ close of the records, the plots or the summary short.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 import signal
 import sys
@@ -159,7 +158,7 @@ def _run(args) -> int:
     path = resolve_scenario_path(args.scenario)
     scenario = load_scenario(path).with_changes(duration=args.duration, seed=args.seed)
     if args.no_plots:
-        scenario = dataclasses.replace(scenario, outputs=dataclasses.replace(scenario.outputs, plots=False))
+        scenario = scenario.with_outputs(plots=False)
     if args.video:
         from .video import check_video_options
 

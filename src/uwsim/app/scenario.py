@@ -353,6 +353,11 @@ class Scenario:
         except ConfigError as exc:  # e.g. a duration shorter than the control period
             raise ConfigError(f"{exc.field}: {exc.message}", field="--duration") from exc
 
+    def with_outputs(self, **switches) -> "Scenario":
+        """The scenario with some of its :class:`Outputs` changed, e.g. ``with_outputs(mcap=False,
+        rrd=False, plots=False)`` for a run that writes only its summary."""
+        return dataclasses.replace(self, outputs=dataclasses.replace(self.outputs, **switches))
+
 
 def scenario_names() -> list[str]:
     """Names of the scenarios uwsim ships."""
