@@ -386,9 +386,6 @@ class McapRecorder:
             self._emit("/scene/trail", ns, self._trail_strip.encode_points(self._steps.timestamp(ns), bytes(self._trail)))
         self._trail_published = self._trail_seen
 
-    def begin_close(self) -> None:
-        """Nothing to start ahead of :meth:`close` (the writer works in the calling thread)."""
-
     def close(self):
         try:
             self.flush()
@@ -968,15 +965,9 @@ class RerunRecorder:
                   ("inputs", [j for j, n in enumerate(actuators) if n not in thrusters | self._fin_names], False)]
         return [g for g in groups if g[1]]
 
-    def begin_close(self) -> None:
-        """Send the waiting rows and start the flush, without waiting for it: the SDK's threads
-        encode and write them while the caller closes its other records; :meth:`close` waits."""
-        self._send()
-        self.rec.flush(timeout_sec=0)
-
     def close(self):
         try:
-            self._send()  # (nothing after begin_close)
+            self._send()
         finally:
             self.rec.flush()
             self.rec.disconnect()

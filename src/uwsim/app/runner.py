@@ -222,19 +222,16 @@ class Run:
                 final = None
                 if status == "completed":
                     status, message = "error", f"logging the final state failed: {type(exc).__name__}: {exc}"
-            # each recorder's background work started first (Rerun's encoding of its last columns),
-            # so that it goes on while the others close
-            for phase in ("begin_close", "close"):
-                for rec in recorders:
-                    try:
-                        with _writing(rec.path):
-                            getattr(rec, phase)()
-                    except RecordWriteFailed as exc:
-                        if status == "completed":
-                            status, message = "error", str(exc)
-                    except Exception as exc:  # a bug in one recorder: the others still close, the summary is written
-                        if status == "completed":
-                            status, message = "error", f"closing {rec.path.name} failed: {type(exc).__name__}: {exc}"
+            for rec in recorders:
+                try:
+                    with _writing(rec.path):
+                        rec.close()
+                except RecordWriteFailed as exc:
+                    if status == "completed":
+                        status, message = "error", str(exc)
+                except Exception as exc:  # a bug in one recorder: the others still close, the summary is written
+                    if status == "completed":
+                        status, message = "error", f"closing {rec.path.name} failed: {type(exc).__name__}: {exc}"
         wall = time.perf_counter() - wall0
         stop.phase = "plots"
         holds.at("plots")
