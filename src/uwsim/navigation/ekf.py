@@ -24,15 +24,38 @@ fix p + R r_i; DVL bottom track R^T v + omega x r_i (over ground), water track
 R^T (v - v_c) + omega x r_i (through the water), omega = omega_gyro - b_g.
 
 Latency: a reading valid at t_valid reaches the filter at t_f > t_valid. The filter keeps its
-nominal states of the last ``history_s`` seconds (one per IMU reading) with the inverse
-transition Phi(t_f, t_j)^-1 of the error state since each; the reading is predicted from the
-stored state at t_j (the latest at or before t_valid) and its Jacobian carried to the present,
-H_f = H Phi(t_f, t_j)^-1 (dx(t_j) = Phi^-1 dx(t_f) when the process noise over the lag is
-neglected: over the DVL's 0.1 s it adds 1.4e-7 (m/s)^2 to the velocity variance against the
-DVL's 1e-4). Each later correction dx is also carried back to the stored states, summed as
-c_j += Phi^-1 dx and injected when the state is used (first order, as the filter itself), so a
-delayed reading sees the corrections made since its time. With ``compensate_latency=False``
-every reading is taken as valid at t_f.
+nominal states of the last ``history_s`` seconds (one per IMU reading); the reading is predicted
+from the stored state at t_j (the latest at or before t_valid) and its Jacobian carried to the
+present, H_f = H Phi(t_f, t_j)^-1 (dx(t_j) = Phi^-1 dx(t_f) when the process noise over the lag
+is neglected: over the DVL's 0.1 s it adds 1.4e-7 (m/s)^2 to the velocity variance against the
+DVL's 1e-4). Each later correction dx_u (made at t_u) is also carried back to the stored states,
+c_j = sum_u Phi(t_u, t_j)^-1 dx_u, and injected when the state is used (first order, as the
+filter itself), so a delayed reading sees the corrections made since its time. With
+``compensate_latency=False`` every reading is taken as valid at t_f.
+
+Neither Phi^-1 nor c_j is kept per entry (that costs a 18x18 product per entry at every IMU
+step and update); both are formed from running products only when :meth:`state_at` needs them.
+With F_k the transition of step k and an anchor step a (a time t_a):
+
+* the filter keeps, at step k, C = F_{a+1}^-1 ... F_k^-1 = Phi(t_k, t_a)^-1 and the forward
+  product A = F_k ... F_{a+1} = Phi(t_k, t_a) (one product each per step), and
+  S = sum over the updates u since t_a of C_u dx_u (C_u: C at the update; one matrix-vector
+  product per update);
+* each entry j stores A_j = Phi(t_j, t_a) (A when it is made; for an entry older than the
+  anchor, set at re-anchoring, below), S_j (S when it is made, or 0) and b_j (its correction
+  up to the anchor; zero for an entry made after it);
+* then Phi(t_k, t_j)^-1 = Phi(t_j, t_k) = Phi(t_j, t_a) Phi(t_a, t_k) = A_j C, and since
+  Phi(t_u, t_j)^-1 = A_j C_u for every later update u, c_j = b_j + A_j (S - S_j).
+
+Re-anchoring: products spanning a whole run lose precision (position integrates velocity and
+the attitude error, so ||Phi(t, t_a)|| grows like g (t - t_a)^2 / 2, and A_j C cancels two such
+factors: its rounding is ~eps ||A_j|| ||C||). Once t - t_a >= history_s the filter moves the
+anchor to the present step n: each entry's b_j <- b_j + A_j (S - S_j) (its c_j so far),
+A_j <- A_j C = Phi(t_j, t_n) (the new anchor's A_j), S_j <- 0; then C, A <- I and S <- 0. The
+formulas above then hold with a = n: A_j C' = Phi(t_j, t_n) Phi(t_n, t_k) = Phi(t_k, t_j)^-1, and
+each update after t_n adds Phi(t_j, t_n) C'_u dx_u = Phi(t_u, t_j)^-1 dx_u to A_j (S' - S'_j).
+That is O(history) work once per history_s seconds, O(history) readings: O(1) per step
+amortized, and every product then spans at most 2 history_s (A_j, C: one window each).
 """
 
 from __future__ import annotations
@@ -218,7 +241,11 @@ class ErrorStateEkf:
         self.x: Nominal | None = None
         self.P = np.eye(N_ERR)
         self._imu_last: np.ndarray | None = None  # [f_b, omega_b] of the last IMU reading
-        self._history: deque = deque()  # [t_j, Nominal at t_j, Phi(t, t_j)^-1, correction c_j], oldest first
+        self._history: deque = deque()  # [t_j, Nominal at t_j, A_j, S_j, b_j], oldest first (module doc)
+        self._C = np.eye(N_ERR)  # Phi(t, t_anchor)^-1
+        self._A = np.eye(N_ERR)  # Phi(t, t_anchor)
+        self._S = np.zeros(N_ERR)  # sum over the updates since the anchor of C_u dx_u
+        self._t_anchor: float | None = None
         self.updates = {"compass": 0, "pressure": 0, "dvl": 0, "dvl_water": 0, "usbl": 0, "gps": 0}
         self._q_rate = np.diag(np.concatenate([
             np.repeat([0.0, noise.accel_density ** 2, noise.gyro_density ** 2, noise.accel_bias_rw ** 2,
@@ -237,6 +264,7 @@ class ErrorStateEkf:
                                          np.full(3, n.accel_bias_sigma ** 2), np.full(3, n.gyro_bias_sigma ** 2),
                                          np.full(2, n.current_sigma ** 2), [n.heading_bias_sigma ** 2]]))
         self._imu_last = None
+        self._C, self._A, self._S, self._t_anchor = np.eye(N_ERR), np.eye(N_ERR), np.zeros(N_ERR), t
         self._history = deque([self._entry()])
 
     # ---------------------------------------------------------------- propagation
@@ -263,18 +291,35 @@ class ErrorStateEkf:
         F[TH, BG] = -I3 * dt
         self.P = F @ self.P @ F.T + self._q_rate * dt
         if self.compensate_latency:  # without it no past entry is ever used
-            F_inv = np.linalg.inv(F)
-            for entry in self._history:
-                entry[2] = entry[2] @ F_inv
+            self._C = self._C @ np.linalg.inv(F)
+            self._A = F @ self._A
         self.x = replace(x, p_n=x.p_n + x.v_n * dt + 0.5 * a_mean * dt ** 2, v_n=x.v_n + a_mean * dt, R_nb=R1,
                          omega_b=self._imu_last[3:] - x.b_g)
         self._history.append(self._entry())
         while len(self._history) > 1 and self._history[1][0] <= t - self.history_s:
             self._history.popleft()
+        if self.compensate_latency and t - self._t_anchor >= self.history_s:
+            self._reanchor()
 
     def _entry(self) -> list:
-        """A history entry of the present: [t, nominal, Phi^-1 = I, no correction yet]."""
-        return [self.t, self.x, np.eye(N_ERR), np.zeros(N_ERR)]
+        """A history entry of the present: [t, nominal, A_j = A, S_j = S, b_j = None (zero)]; its
+        Phi^-1 = A_j C = I and correction A_j (S - S_j) = 0 until the filter moves on."""
+        return [self.t, self.x, self._A, self._S, None]
+
+    def _correction(self, entry: list) -> np.ndarray:
+        """c_j = b_j + A_j (S - S_j) (module doc)."""
+        c = entry[2] @ (self._S - entry[3])
+        return c if entry[4] is None else entry[4] + c
+
+    def _reanchor(self) -> None:
+        """Move the anchor to the present (module doc): b_j <- c_j, A_j <- A_j C, S_j <- 0; C, A <- I,
+        S <- 0."""
+        zero = np.zeros(N_ERR)
+        for entry in self._history:
+            entry[4] = self._correction(entry)
+            entry[2] = entry[2] @ self._C
+            entry[3] = zero
+        self._C, self._A, self._S, self._t_anchor = np.eye(N_ERR), np.eye(N_ERR), zero, self.t
 
     def _set_now(self, x: Nominal) -> None:
         self.x = x
@@ -289,8 +334,8 @@ class ErrorStateEkf:
         dx = K @ innovation
         IKH = np.eye(N_ERR) - K @ H
         self.P = IKH @ self.P @ IKH.T + K @ R @ K.T
-        for entry in self._history:
-            entry[3] += entry[2] @ dx
+        if self.compensate_latency:  # carried back to the stored states through S (module doc)
+            self._S = self._S + self._C @ dx
         self.x = self.x.injected(dx)
         G = np.eye(N_ERR)
         G[TH, TH] = I3 - frames.skew(0.5 * dx[TH])
@@ -303,9 +348,9 @@ class ErrorStateEkf:
         compensation); ValueError if t_valid is older than the history kept."""
         if not self.compensate_latency or t_valid >= self.t - 1e-9:
             return self.x, np.eye(N_ERR)
-        for t_j, x_j, phi_inv, c_j in reversed(self._history):
-            if t_j <= t_valid + 1e-9:
-                return x_j.injected(c_j), phi_inv
+        for entry in reversed(self._history):
+            if entry[0] <= t_valid + 1e-9:
+                return entry[1].injected(self._correction(entry)), entry[2] @ self._C
         raise ValueError(f"a reading valid at t = {t_valid:.3f} s came {self.t - t_valid:.3f} s late, beyond the "
                          f"filter's history of {self.history_s:.3f} s (raise history_s)")
 
