@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections import deque
 
 import numpy as np
 import pytest
@@ -18,8 +19,9 @@ from scipy.stats import chi2
 
 from uwsim.dynamics import frames
 from uwsim.errors import ConfigError
-from uwsim.navigation.ekf import (ErrorStateEkf, FilterNoise, LeverArms, Nominal, current_random_walk,
-                                  exp_so3)
+from uwsim.navigation.ekf import (N_ERR, ErrorStateEkf, FilterNoise, LeverArms, Nominal, current_random_walk,
+                                  exp_so3, orthonormalize)
+from uwsim.navigation.loop import max_lag_s
 from uwsim.navigation.sensors import Measurement, SensorSuite, TruthSample, specific_force_b
 from uwsim.navigation.specs import load_sensor_specs
 
@@ -89,6 +91,12 @@ def _filter(spec, levers: LeverArms | None = None, current_q=0.0, **kw) -> Error
     """The filter as a run builds it: the sensors' positions from the spec, the IMU at the origin."""
     levers = LeverArms.from_specs(spec, (0.0, 0.0, 0.0)) if levers is None else levers
     return ErrorStateEkf(FilterNoise.from_specs(spec, RHO, G, current_q=current_q), G, levers, **kw)
+
+
+def _oracle(spec, current_q=0.0, **kw) -> "_OracleEkf":
+    """_OracleEkf (below) built as :func:`_filter` builds the filter."""
+    return _OracleEkf(FilterNoise.from_specs(spec, RHO, G, current_q=current_q), G, LeverArms.from_specs(spec, (0.0, 0.0, 0.0)),
+                      **kw)
 
 
 def test_measurement_jacobians_match_central_differences():
@@ -286,3 +294,128 @@ def test_imu_off_the_origin_reads_the_lever_arm_terms_and_the_filter_reports_the
     eta_hat, nu_hat = ekf.eta_nu()
     np.testing.assert_allclose(eta_hat, truth.eta_n, atol=1e-12)
     np.testing.assert_allclose(nu_hat, truth.nu_b, atol=1e-12)
+
+
+class _OracleEkf(ErrorStateEkf):
+    """The filter with its latency history kept as it was before the running products: each
+    entry [t_j, x_j, Phi(t, t_j)^-1, c_j] with Phi^-1 multiplied by F^-1 at every IMU step and
+    Phi^-1 dx added to every c_j at every update (O(history) per step)."""
+
+    def initialize(self, *args, **kw) -> None:
+        super().initialize(*args, **kw)
+        self._history = deque([self._entry()])
+
+    def _entry(self) -> list:
+        return [self.t, self.x, np.eye(N_ERR), np.zeros(N_ERR)]
+
+    def propagate(self, t: float, imu: np.ndarray) -> None:
+        prev = imu if self._imu_last is None else self._imu_last
+        self._imu_last = np.asarray(imu, float)
+        dt = t - self.t
+        self.t = t
+        x = self.x
+        if dt <= 0.0:
+            self._set_now(dataclasses.replace(x, omega_b=self._imu_last[3:] - x.b_g))
+            return
+        f_mean = 0.5 * (prev[:3] + imu[:3]) - x.b_a
+        w_mean = 0.5 * (prev[3:] + imu[3:]) - x.b_g
+        R0 = x.R_nb
+        R1 = orthonormalize(R0 @ exp_so3(w_mean * dt))
+        a_mean = 0.5 * ((R0 @ (prev[:3] - x.b_a) + self.g_n) + (R1 @ (imu[:3] - x.b_a) + self.g_n))
+        F = np.eye(N_ERR)
+        F[0:3, 3:6] = np.eye(3) * dt
+        F[3:6, 6:9] = -R0 @ frames.skew(f_mean) * dt
+        F[3:6, 9:12] = -R0 * dt
+        F[6:9, 6:9] = exp_so3(w_mean * dt).T
+        F[6:9, 12:15] = -np.eye(3) * dt
+        self.P = F @ self.P @ F.T + self._q_rate * dt
+        F_inv = np.linalg.inv(F)
+        for entry in self._history:
+            entry[2] = entry[2] @ F_inv
+        self.x = dataclasses.replace(x, p_n=x.p_n + x.v_n * dt + 0.5 * a_mean * dt ** 2, v_n=x.v_n + a_mean * dt,
+                                     R_nb=R1, omega_b=self._imu_last[3:] - x.b_g)
+        self._history.append(self._entry())
+        while len(self._history) > 1 and self._history[1][0] <= t - self.history_s:
+            self._history.popleft()
+
+    def update(self, innovation, H, R) -> float:
+        S = H @ self.P @ H.T + R
+        K = np.linalg.solve(S, H @ self.P).T
+        dx = K @ innovation
+        IKH = np.eye(N_ERR) - K @ H
+        self.P = IKH @ self.P @ IKH.T + K @ R @ K.T
+        for entry in self._history:
+            entry[3] += entry[2] @ dx
+        self.x = self.x.injected(dx)
+        G = np.eye(N_ERR)
+        G[6:9, 6:9] = np.eye(3) - frames.skew(0.5 * dx[6:9])
+        self.P = G @ self.P @ G.T
+        return float(innovation @ np.linalg.solve(S, innovation))
+
+    def state_at(self, t_valid: float):
+        if t_valid >= self.t - 1e-9:
+            return self.x, np.eye(N_ERR)
+        for t_j, x_j, phi_inv, c_j in reversed(self._history):
+            if t_j <= t_valid + 1e-9:
+                return x_j.injected(c_j), phi_inv
+        raise ValueError("beyond the filter's history")
+
+
+def _nominal_vector(x: Nominal) -> np.ndarray:
+    return np.concatenate([x.p_n, x.v_n, x.R_nb.ravel(), x.b_a, x.b_g, x.v_c_ne, [x.b_psi], x.omega_b])
+
+
+def test_running_product_history_matches_the_per_entry_history():
+    """The filter's latency history (running products A, C and correction sum S, re-anchored every
+    history_s; ekf module doc) against _OracleEkf, the per-entry algorithm it replaced, on one
+    reading sequence: LAUV suite (lever arms off the axis), 40 m circle at 1.5 m/s, control and IMU
+    at 100 Hz for 60 s (6000 IMU steps), a USBL fix every 2 s, history_s = 1.64 s (max_lag_s at
+    0.01 s: ~165 entries, the anchor moved 36 times), one IMU reading repeated (dt = 0 path). The
+    estimates and covariances are compared at every step and state_at at lags 0.003 ... 0.99
+    history_s every 0.1 s.
+
+    Tolerance: both form the same products in another order. An 18x18 product A B rounds by
+    <= 18 eps |A| |B| (eps = 2.2e-16). The oracle's Phi^-1 is a chain of <= 165 products, ours
+    A_j C is two chains of <= 165 each (each spans at most one window since the anchor was moved,
+    so none of their norms exceeds that of a 1.64 s transition: ~30 in this run, the
+    position-attitude block growing as g T^2 / 2) and one product that cancels them: relative to
+    |Phi^-1| >= 1, <= 330 * 18 eps * 30^2 = 1.2e-9. A relative error d in H Phi^-1 changes each
+    gain and correction by ~d relative, and the filter is stable (its gain damps a difference,
+    it does not grow it), so the estimates (against their scales: 50 m, 1.5 m/s, rotation 1),
+    the covariances (entrywise against sqrt(P_ii P_jj)) and the states state_at returns differ
+    by as much: all within 2e-9. Without the re-anchoring the norms would grow as g t^2 / 2
+    (1.8e4 at 60 s) and this bound would be lost."""
+    spec = _spec_with_positions()
+    history_s = max_lag_s(spec, 0.01)
+    truths = [_circle_truth(0.01 * k, v_c_n=(0.2, 0.1, 0.0)) for k in range(6001)]
+    suite = SensorSuite(spec, seed=4, rho=RHO, g=G, fix_period=2.0)
+    readings = [suite.sample(truth) for truth in truths]
+    imu_3000 = next(m for m in readings[3000] if m.sensor == "imu")
+    readings[3000].append(imu_3000)  # a repeated IMU reading: dt = 0
+    new, old = _filter(spec, history_s=history_s), _oracle(spec, history_s=history_s)
+    t0 = truths[0]
+    for ekf in (new, old):
+        ekf.initialize(0.0, t0.eta_n[:3] + 0.5, t0.R_nb @ t0.nu_b[:3] + 0.02, t0.R_nb @ exp_so3(np.full(3, 2e-3)),
+                       1.0, 0.05, np.array([1e-3, 1e-3, 0.0087]))
+    scale = np.concatenate([np.full(3, 50.0), np.full(3, 1.5), np.ones(9), np.full(3, 0.1), np.full(3, 0.01),
+                            np.ones(2), [0.1], np.ones(3)])
+    worst = {"x": 0.0, "P": 0.0, "phi": 0.0, "x_at": 0.0}
+    n_fused = 0
+    for k, step in enumerate(readings):
+        for m in step:
+            new.process(m)
+            old.process(m)
+            n_fused += m.sensor == "usbl"
+        worst["x"] = max(worst["x"], np.max(np.abs(_nominal_vector(new.x) - _nominal_vector(old.x)) / scale))
+        d = np.sqrt(np.diag(old.P))
+        worst["P"] = max(worst["P"], np.max(np.abs(new.P - old.P) / np.outer(d, d)))
+        if k % 10 == 0 and k * 0.01 > history_s:
+            for lag in history_s * np.array([0.003, 0.06, 0.3, 0.6, 0.9, 0.99]):
+                (x_new, phi_new), (x_old, phi_old) = new.state_at(new.t - lag), old.state_at(old.t - lag)
+                worst["x_at"] = max(worst["x_at"],
+                                    np.max(np.abs(_nominal_vector(x_new) - _nominal_vector(x_old)) / scale))
+                worst["phi"] = max(worst["phi"], np.max(np.abs(phi_new - phi_old)) / np.max(np.abs(phi_old)))
+    print("max differences:", worst, "usbl fixes:", n_fused)
+    assert n_fused >= 25 and new.updates == old.updates
+    assert new._t_anchor >= 60.0 - history_s  # the anchor moved along
+    assert max(worst.values()) <= 2e-9, worst
