@@ -28,7 +28,6 @@ import time
 import numpy as np
 
 from uwsim.dynamics import frames
-from uwsim.navigation.ekf import ErrorStateEkf, FilterNoise, LeverArms
 from uwsim.navigation.loop import max_lag_s
 from uwsim.navigation.sensors import SensorSuite, TruthSample, specific_force_b
 from uwsim.navigation.specs import load_sensor_specs

@@ -95,8 +95,8 @@ def _filter(spec, levers: LeverArms | None = None, current_q=0.0, **kw) -> Error
 
 def _oracle(spec, current_q=0.0, **kw) -> "_OracleEkf":
     """_OracleEkf (below) built as :func:`_filter` builds the filter."""
-    return _OracleEkf(FilterNoise.from_specs(spec, RHO, G, current_q=current_q), G, LeverArms.from_specs(spec, (0.0, 0.0, 0.0)),
-                      **kw)
+    return _OracleEkf(FilterNoise.from_specs(spec, RHO, G, current_q=current_q), G,
+                      LeverArms.from_specs(spec, (0.0, 0.0, 0.0)), **kw)
 
 
 def test_measurement_jacobians_match_central_differences():
