@@ -1,9 +1,10 @@
 """Per-control-step time of the navigation filter with and without latency compensation.
 
-The LAUV's sensor suite reads an analytic level circle (1.5 m/s, 40 m radius, 11 m depth) at
-10 Hz for ``--steps`` control steps, with a USBL fix every 30 s; the readings are drawn once
-(seed 3) and then fed to :class:`uwsim.navigation.ekf.ErrorStateEkf` (18 error states) built as
-a run builds it (history of 2.07 s: the USBL's largest latency plus one control step):
+The LAUV's sensor suite reads an analytic level circle (1.5 m/s, 40 m radius, 11 m depth) once
+per control step (``--dt``, 0.1 s by default) for ``--steps`` control steps, with a USBL fix
+every 30 s; the readings are drawn once (seed 3) and then fed to
+:class:`uwsim.navigation.ekf.ErrorStateEkf` (18 error states) built as a run builds it (history
+of ``max_lag_s``: the USBL's largest latency plus one control step, 1.73 s at dt 0.1):
 
 * ``compensated``: each reading fused at its own time (state history, H Phi^-1);
 * ``on arrival``: ``compensate_latency=False`` (no history: only the present state is kept).

@@ -390,8 +390,9 @@ def test_running_product_history_matches_the_per_entry_history():
     truths = [_circle_truth(0.01 * k, v_c_n=(0.2, 0.1, 0.0)) for k in range(6001)]
     suite = SensorSuite(spec, seed=4, rho=RHO, g=G, fix_period=2.0)
     readings = [suite.sample(truth) for truth in truths]
-    imu_3000 = next(m for m in readings[3000] if m.sensor == "imu")
-    readings[3000].append(imu_3000)  # a repeated IMU reading: dt = 0
+    imu = next(m for m in readings[3002] if m.sensor == "imu")  # repeated after the step's aiding updates: dt = 0
+    readings[3002] = [imu] + [m for m in readings[3002] if m.sensor != "imu"] + [imu]
+    assert len(readings[3002]) > 2  # (updates between the two, so a dt = 0 step that kept stale sums would show)
     new, old = _filter(spec, history_s=history_s), _oracle(spec, history_s=history_s)
     t0 = truths[0]
     for ekf in (new, old):
