@@ -20,7 +20,7 @@ from scipy.stats import chi2
 from uwsim.dynamics import frames
 from uwsim.errors import ConfigError
 from uwsim.navigation.ekf import (N_ERR, ErrorStateEkf, FilterNoise, LeverArms, Nominal, current_random_walk,
-                                  exp_so3, orthonormalize)
+                                  exp_so3, strapdown_step)
 from uwsim.navigation.loop import max_lag_s
 from uwsim.navigation.sensors import Measurement, SensorSuite, TruthSample, specific_force_b
 from uwsim.navigation.specs import load_sensor_specs
@@ -317,23 +317,12 @@ class _OracleEkf(ErrorStateEkf):
         if dt <= 0.0:
             self._set_now(dataclasses.replace(x, omega_b=self._imu_last[3:] - x.b_g))
             return
-        f_mean = 0.5 * (prev[:3] + imu[:3]) - x.b_a
-        w_mean = 0.5 * (prev[3:] + imu[3:]) - x.b_g
-        R0 = x.R_nb
-        R1 = orthonormalize(R0 @ exp_so3(w_mean * dt))
-        a_mean = 0.5 * ((R0 @ (prev[:3] - x.b_a) + self.g_n) + (R1 @ (imu[:3] - x.b_a) + self.g_n))
-        F = np.eye(N_ERR)
-        F[0:3, 3:6] = np.eye(3) * dt
-        F[3:6, 6:9] = -R0 @ frames.skew(f_mean) * dt
-        F[3:6, 9:12] = -R0 * dt
-        F[6:9, 6:9] = exp_so3(w_mean * dt).T
-        F[6:9, 12:15] = -np.eye(3) * dt
+        x_next, F = strapdown_step(x, prev, self._imu_last, dt, self.g_n)  # (the mechanization is not under test)
         self.P = F @ self.P @ F.T + self._q_rate * dt
         F_inv = np.linalg.inv(F)
         for entry in self._history:
             entry[2] = entry[2] @ F_inv
-        self.x = dataclasses.replace(x, p_n=x.p_n + x.v_n * dt + 0.5 * a_mean * dt ** 2, v_n=x.v_n + a_mean * dt,
-                                     R_nb=R1, omega_b=self._imu_last[3:] - x.b_g)
+        self.x = x_next
         self._history.append(self._entry())
         while len(self._history) > 1 and self._history[1][0] <= t - self.history_s:
             self._history.popleft()

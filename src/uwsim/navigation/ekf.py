@@ -223,6 +223,26 @@ class Nominal:
         return E_NE @ self.v_c_ne
 
 
+def strapdown_step(x: Nominal, prev: np.ndarray, imu: np.ndarray, dt: float, g_n: np.ndarray) -> tuple[Nominal, np.ndarray]:
+    """(the nominal state after dt > 0, the error-state transition F over it) from the IMU readings
+    [f_b, omega_b] at the step's start (``prev``) and end (``imu``): the mean specific force and
+    rate over the step, R_1 = R_0 Exp(w dt) (module doc's mechanization)."""
+    f_mean = 0.5 * (prev[:3] + imu[:3]) - x.b_a
+    w_mean = 0.5 * (prev[3:] + imu[3:]) - x.b_g
+    R0 = x.R_nb
+    R1 = orthonormalize(R0 @ exp_so3(w_mean * dt))
+    a_mean = 0.5 * ((R0 @ (prev[:3] - x.b_a) + g_n) + (R1 @ (imu[:3] - x.b_a) + g_n))
+    F = np.eye(N_ERR)
+    F[P_, V_] = I3 * dt
+    F[V_, TH] = -R0 @ frames.skew(f_mean) * dt
+    F[V_, BA] = -R0 * dt
+    F[TH, TH] = exp_so3(w_mean * dt).T
+    F[TH, BG] = -I3 * dt
+    x_next = replace(x, p_n=x.p_n + x.v_n * dt + 0.5 * a_mean * dt ** 2, v_n=x.v_n + a_mean * dt, R_nb=R1,
+                     omega_b=imu[3:] - x.b_g)
+    return x_next, F
+
+
 class ErrorStateEkf:
     """The filter. Start it with :meth:`initialize`, feed it readings with :meth:`process`.
 
@@ -278,23 +298,11 @@ class ErrorStateEkf:
         if dt <= 0.0:
             self._set_now(replace(x, omega_b=self._imu_last[3:] - x.b_g))
             return
-        f_mean = 0.5 * (prev[:3] + imu[:3]) - x.b_a
-        w_mean = 0.5 * (prev[3:] + imu[3:]) - x.b_g
-        R0 = x.R_nb
-        R1 = orthonormalize(R0 @ exp_so3(w_mean * dt))
-        a_mean = 0.5 * ((R0 @ (prev[:3] - x.b_a) + self.g_n) + (R1 @ (imu[:3] - x.b_a) + self.g_n))
-        F = np.eye(N_ERR)
-        F[P_, V_] = I3 * dt
-        F[V_, TH] = -R0 @ frames.skew(f_mean) * dt
-        F[V_, BA] = -R0 * dt
-        F[TH, TH] = exp_so3(w_mean * dt).T
-        F[TH, BG] = -I3 * dt
+        self.x, F = strapdown_step(x, prev, self._imu_last, dt, self.g_n)
         self.P = F @ self.P @ F.T + self._q_rate * dt
         if self.compensate_latency:  # without it no past entry is ever used
             self._C = self._C @ np.linalg.inv(F)
             self._A = F @ self._A
-        self.x = replace(x, p_n=x.p_n + x.v_n * dt + 0.5 * a_mean * dt ** 2, v_n=x.v_n + a_mean * dt, R_nb=R1,
-                         omega_b=self._imu_last[3:] - x.b_g)
         self._history.append(self._entry())
         while len(self._history) > 1 and self._history[1][0] <= t - self.history_s:
             self._history.popleft()
