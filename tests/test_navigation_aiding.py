@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections import deque
 
 import numpy as np
 import pytest
@@ -20,7 +19,7 @@ from scipy.stats import chi2
 from uwsim.dynamics import frames
 from uwsim.errors import ConfigError
 from uwsim.navigation.ekf import (N_ERR, ErrorStateEkf, FilterNoise, LeverArms, Nominal, current_random_walk,
-                                  exp_so3, strapdown_step)
+                                  exp_so3)
 from uwsim.navigation.loop import max_lag_s
 from uwsim.navigation.sensors import Measurement, SensorSuite, TruthSample, specific_force_b
 from uwsim.navigation.specs import load_sensor_specs
@@ -299,47 +298,24 @@ def test_imu_off_the_origin_reads_the_lever_arm_terms_and_the_filter_reports_the
 class _OracleEkf(ErrorStateEkf):
     """The filter with its latency history kept as it was before the running products: each
     entry [t_j, x_j, Phi(t, t_j)^-1, c_j] with Phi^-1 multiplied by F^-1 at every IMU step and
-    Phi^-1 dx added to every c_j at every update (O(history) per step)."""
-
-    def initialize(self, *args, **kw) -> None:
-        super().initialize(*args, **kw)
-        self._history = deque([self._entry()])
+    Phi^-1 dx added to every c_j at every update (O(history) per step). Only the history's
+    bookkeeping is its own (entries, carrying, state_at); mechanization and Kalman algebra are
+    the filter's, not under test here."""
 
     def _entry(self) -> list:
         return [self.t, self.x, np.eye(N_ERR), np.zeros(N_ERR)]
 
-    def propagate(self, t: float, imu: np.ndarray) -> None:
-        prev = imu if self._imu_last is None else self._imu_last
-        self._imu_last = np.asarray(imu, float)
-        dt = t - self.t
-        self.t = t
-        x = self.x
-        if dt <= 0.0:
-            self._set_now(dataclasses.replace(x, omega_b=self._imu_last[3:] - x.b_g))
-            return
-        x_next, F = strapdown_step(x, prev, self._imu_last, dt, self.g_n)  # (the mechanization is not under test)
-        self.P = F @ self.P @ F.T + self._q_rate * dt
+    def _carry_transition(self, F: np.ndarray) -> None:
         F_inv = np.linalg.inv(F)
         for entry in self._history:
             entry[2] = entry[2] @ F_inv
-        self.x = x_next
-        self._history.append(self._entry())
-        while len(self._history) > 1 and self._history[1][0] <= t - self.history_s:
-            self._history.popleft()
 
-    def update(self, innovation, H, R) -> float:
-        S = H @ self.P @ H.T + R
-        K = np.linalg.solve(S, H @ self.P).T
-        dx = K @ innovation
-        IKH = np.eye(N_ERR) - K @ H
-        self.P = IKH @ self.P @ IKH.T + K @ R @ K.T
+    def _carry_correction(self, dx: np.ndarray) -> None:
         for entry in self._history:
             entry[3] += entry[2] @ dx
-        self.x = self.x.injected(dx)
-        G = np.eye(N_ERR)
-        G[6:9, 6:9] = np.eye(3) - frames.skew(0.5 * dx[6:9])
-        self.P = G @ self.P @ G.T
-        return float(innovation @ np.linalg.solve(S, innovation))
+
+    def _reanchor(self) -> None:  # the per-entry history has no anchor
+        pass
 
     def state_at(self, t_valid: float):
         if t_valid >= self.t - 1e-9:

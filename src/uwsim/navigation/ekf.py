@@ -301,13 +301,21 @@ class ErrorStateEkf:
         self.x, F = strapdown_step(x, prev, self._imu_last, dt, self.g_n)
         self.P = F @ self.P @ F.T + self._q_rate * dt
         if self.compensate_latency:  # without it no past entry is ever used
-            self._C = self._C @ np.linalg.inv(F)
-            self._A = F @ self._A
+            self._carry_transition(F)
         self._history.append(self._entry())
         while len(self._history) > 1 and self._history[1][0] <= t - self.history_s:
             self._history.popleft()
         if self.compensate_latency and t - self._t_anchor >= self.history_s:
             self._reanchor()
+
+    def _carry_transition(self, F: np.ndarray) -> None:
+        """One step's transition into the running products: C <- C F^-1, A <- F A (module doc)."""
+        self._C = self._C @ np.linalg.inv(F)
+        self._A = F @ self._A
+
+    def _carry_correction(self, dx: np.ndarray) -> None:
+        """An update's correction carried back to the stored states: S <- S + C dx (module doc)."""
+        self._S = self._S + self._C @ dx
 
     def _entry(self) -> list:
         """A history entry of the present: [t, nominal, A_j = A, S_j = S, b_j = None (zero)]; its
@@ -342,8 +350,8 @@ class ErrorStateEkf:
         dx = K @ innovation
         IKH = np.eye(N_ERR) - K @ H
         self.P = IKH @ self.P @ IKH.T + K @ R @ K.T
-        if self.compensate_latency:  # carried back to the stored states through S (module doc)
-            self._S = self._S + self._C @ dx
+        if self.compensate_latency:
+            self._carry_correction(dx)
         self.x = self.x.injected(dx)
         G = np.eye(N_ERR)
         G[TH, TH] = I3 - frames.skew(0.5 * dx[TH])
