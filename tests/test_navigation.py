@@ -305,6 +305,17 @@ def test_dead_reckoning_scenario_on_estimate_runs(tmp_path):
         topics = {ch.topic for ch in make_reader(f).get_summary().channels.values()}
     assert {"/navigation/imu", "/navigation/heading", "/navigation/pressure", "/navigation/dvl",
             "/navigation/usbl", "/navigation/estimate", "/navigation/estimate/pose"} <= topics
+    # the estimate's frame on /tf, protobuf like the rest of /tf (it was JSON text there, unreadable)
+    from uwsim.app.records_read import read_messages
+
+    estimates = [(ns, m) for topic, ns, m in read_messages(tmp_path / "run.mcap") if topic == "/tf"
+                 and [tf["child_frame_id"] for tf in m["transforms"]] == ["base_link_estimate"]]
+    poses = {ns: m["pose"]["position"] for topic, ns, m in read_messages(tmp_path / "run.mcap")
+             if topic == "/navigation/estimate/pose"}
+    assert len(estimates) == len(poses) > 300
+    for ns, m in estimates:
+        assert m["transforms"][0]["parent_frame_id"] == "ned"
+        assert m["transforms"][0]["translation"] == pytest.approx(poses[ns], abs=1e-12)
 
 
 def test_truth_input_leaves_the_run_bit_identical(tmp_path):

@@ -83,9 +83,8 @@ def log_mcap(recorder, t: float, step) -> None:
     recorder.add_topic("/navigation/estimate/pose", "foxglove.PoseInFrame", FOXGLOVE_SCHEMAS["foxglove.PoseInFrame"])
     stamp = recorder.stamp(t)
     recorder._write("/navigation/estimate/pose", t, {"timestamp": stamp, "frame_id": "ned", "pose": pose})
-    recorder._write("/tf", t, {"transforms": [{"timestamp": stamp, "parent_frame_id": "ned",
-                                               "child_frame_id": "base_link_estimate", "translation": pose["position"],
-                                               "rotation": pose["orientation"]}]})
+    q = pose["orientation"]
+    recorder.log_transform(t, "ned", "base_link_estimate", step.eta_hat[:3], (q["x"], q["y"], q["z"], q["w"]))
     recorder.add_topic("/navigation/estimate", "uwsim.NavigationEstimate",
                        NAVIGATION_SCHEMAS["uwsim.NavigationEstimate"])
     recorder._write("/navigation/estimate", t, {

@@ -41,8 +41,8 @@ import numpy as np
 
 from ..dynamics import frames
 from ..plant.geoms import Geom
-from .mcap_proto import (POINT_BYTES, PREDICTED_ETA_WIDTH, TS, LineStripUpdate, StepEncoder, Sub, Var, key,
-                         length_delimited, packed, points_bytes, protobuf_schemas, varint, vector)
+from .mcap_proto import (POINT_BYTES, PREDICTED_ETA_WIDTH, TS, LineStripUpdate, StepEncoder, Sub, Var, fixed_bytes,
+                         key, length_delimited, packed, points_bytes, protobuf_schemas, varint, vector)
 
 
 @dataclass
@@ -267,6 +267,14 @@ class McapRecorder:
     def _write(self, topic: str, t: float, msg: dict) -> None:
         """One message (a dict) at sim time ``t``; non-finite numbers become null."""
         self._put(topic, self._ns(t), _json(msg))
+
+    def log_transform(self, t: float, parent: str, child: str, translation, rotation_xyzw) -> None:
+        """One more transform on ``/tf`` at sim time ``t`` (a protobuf foxglove.FrameTransforms holding
+        it alone), e.g. the navigation estimate's frame; written in its turn at the next flush."""
+        ns = self._ns(t)
+        fields = fixed_bytes([length_delimited(2, parent.encode()), length_delimited(3, child.encode()),
+                              vector(4, tuple(map(float, translation))), vector(5, tuple(map(float, rotation_xyzw)))])
+        self._put("/tf", ns, length_delimited(1, self._steps.timestamp(ns) + fields))
 
     def add_topic(self, topic: str, schema_name: str, schema: dict) -> None:
         """Register one more topic and its JSON schema (uwsim.navigation's sensors)."""
