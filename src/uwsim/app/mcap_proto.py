@@ -1,7 +1,7 @@
 """Protobuf schemas and a batch encoder for run.mcap's per-step topics.
 
 ``foxglove.FrameTransforms``, ``foxglove.PoseInFrame`` and ``foxglove.SceneUpdate`` (the predicted
-path, :class:`LineStripUpdate`) use Foxglove's official protobuf schemas (as the installed foxglove SDK embeds them); the ``uwsim.*`` messages are described here
+path and the trail, :class:`LineStripUpdate`) use Foxglove's official protobuf schemas (as the installed foxglove SDK embeds them); the ``uwsim.*`` messages are described here
 (file ``uwsim/messages.proto``, proto2 so that every field has presence; each message's units and
 frames are its leading comment in the schema). Each schema's data is a
 ``FileDescriptorSet`` holding its file and the files it imports, the form Foxglove and

@@ -29,7 +29,6 @@ import functools
 import json
 import logging
 import math
-import operator
 import os
 import re
 import time
@@ -67,18 +66,6 @@ class StepRecord:
     controller_extra: dict = field(default_factory=dict)  # e.g. allocation_unmet
     ships: dict = field(default_factory=dict)  # name -> (p_n, psi)
     navigation: object = None  # uwsim.navigation.loop.NavigationStep when [navigation] is set
-
-    @classmethod
-    def from_row(cls, layout: "RecordLayout", t: float, row: np.ndarray, *, controller_status: str = "ok",
-                 predicted_eta=None, controller_extra: dict | None = None, ships: dict | None = None) -> "StepRecord":
-        """The record whose numbers are ``row`` (:meth:`RecordLayout.pack`), its arrays views of it."""
-        solve, cost, eta, nu, nu_r, wrench, current, command, actual, fins, thrust = layout.views(row)
-        return cls(t=t, eta=eta, nu=nu, nu_r=nu_r, wrench_b=wrench, current_n=current,
-                   actuator_names=layout.actuators, actuator_command=command, actuator_actual=actual,
-                   thrust=thrust, fin_angles=fins, controller_status=controller_status, solve_time=float(solve),
-                   cost=float(cost), predicted_eta=predicted_eta,
-                   controller_extra={} if controller_extra is None else controller_extra,
-                   ships={} if ships is None else ships)
 
 
 @dataclass(frozen=True)
@@ -188,7 +175,7 @@ class McapRecorder:
     other messages in the order they were logged. A run killed outright also loses these waiting steps.
     """
 
-    chunk_size = 64 * 1024  # about 4 s of sim of the LAUV scenario
+    chunk_size = 64 * 1024  # before compression: about 1.5 s of sim of the LAUV open-loop scenario
     scene_period = 1.0  # s of sim time between republished scenes and trails
     trail_points = 2000  # the trail keeps every point until then, then every second one, and so on
     batch_steps = 256  # control steps whose messages are encoded together (12.8 s of the LAUV's sim)
@@ -677,14 +664,6 @@ class RecordLayout:
         """Name -> slice of a row: t, solve (time), cost, eta, nu, nu_r, wrench, current, command,
         actual, fins, thrust, ships (x, y, z, psi each)."""
         return self._slices
-
-    @functools.cached_property
-    def views(self):
-        """row -> (solve time, cost, then views of eta, nu, nu_r, wrench, current, command, actual, fins, thrust)."""
-        s = self._slices
-        return operator.itemgetter(s["solve"].start, s["cost"].start,
-                                   *(s[k] for k in ("eta", "nu", "nu_r", "wrench", "current", "command", "actual",
-                                                    "fins", "thrust")))
 
     def pack(self, t: float, solve_time: float, cost: float, eta, nu, nu_r, wrench_b, current_n, actuators,
              ships: dict) -> np.ndarray:

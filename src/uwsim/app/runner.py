@@ -34,7 +34,7 @@ from ..controllers import Command, ControlContext, ControllerInfo, Target, make_
 from ..errors import ConfigError, SimulationDiverged, UwsimError
 from ..plant.geoms import Geom
 from .mcap_proto import PREDICTED_ETA_WIDTH
-from .recording import (McapRecorder, RecordLayout, RerunRecorder, SceneDescription, StepRecord, finite_or_null,
+from .recording import (McapRecorder, RecordLayout, RerunRecorder, SceneDescription, finite_or_null,
                         log_reference_path)
 from .metrics import MissionMetrics
 from .runfolder import RunFolder, claim_run_folder, write_json_atomic
@@ -137,7 +137,7 @@ class Run:
         s, sim = self.scenario, self.sim
         scene = self._scene_description()
         self._layout = RecordLayout(tuple(sim.actuators.names), len(sim.fin_angles),  # of every step's row (_row)
-                                    len(sim.thrusts) if scene.thrusters else 0, tuple(name for name, _ in scene.ships))
+                                    len(scene.thrusters), tuple(name for name, _ in scene.ships))
         recorders = []
         history = _Decimator()
         stats = {"solve_times": [], "fallbacks": 0, "path_length": 0.0, "energy": 0.0,
@@ -217,9 +217,9 @@ class Run:
                 bar.close()
             holds.at("close")
             try:
-                final = self._final_record([rec for rec in recorders if rec.path != failed], history, status, info)
+                final_eta = self._final_record([rec for rec in recorders if rec.path != failed], history, status, info)
             except Exception as exc:  # the records up to here still get closed below
-                final = None
+                final_eta = None
                 if status == "completed":
                     status, message = "error", f"logging the final state failed: {type(exc).__name__}: {exc}"
             for rec in recorders:
@@ -237,7 +237,7 @@ class Run:
         holds.at("plots")
         plots = self._plots(history.rows)
         stop.phase = "summary"
-        summary = self._summary(status, message, stats, wall, final, stop)
+        summary = self._summary(status, message, stats, wall, final_eta, stop)
         summary["plots"] = plots
         self._write_summary(summary)
         return summary
@@ -341,8 +341,8 @@ class Run:
             if np.linalg.norm(eta[:3] - goal.position_n) <= goal.tolerance:
                 stats["time_to_target"] = t
 
-    def _final_record(self, recorders, history, status, info):
-        """Log the state the run ended in (if it is still a valid state)."""
+    def _final_record(self, recorders, history, status, info) -> np.ndarray | None:
+        """Log the state the run ended in (if it is still a valid state); its eta, or None."""
         sim = self.sim
         eta, nu = sim.eta, sim.nu
         if status == "diverged" or not (np.all(np.isfinite(eta)) and np.all(np.isfinite(nu))):
@@ -350,12 +350,10 @@ class Run:
         ships = self.plant.place_ships(sim.time)
         row = self._row(sim.time, eta, nu, sim.nu_r, info, ships)
         _log_row(recorders, sim.time, row, info, None)
-        record = StepRecord.from_row(self._layout, sim.time, row, controller_status=info.status,
-                                     predicted_eta=info.predicted_eta, controller_extra=info.extra, ships=ships)
         history.add((sim.time, eta, nu, sim.applied_wrench))
-        return record
+        return eta
 
-    def _summary(self, status, message, stats, wall, final, stop: "_StopSignals") -> dict:
+    def _summary(self, status, message, stats, wall, final_eta, stop: "_StopSignals") -> dict:
         import mujoco
 
         s, sim = self.scenario, self.sim
@@ -380,16 +378,16 @@ class Run:
         if plan_metrics:
             metrics["plan"] = plan_metrics
         metrics["mission"] = self.traffic.summary()
-        if final is not None:
-            metrics["final_eta"] = final.eta.tolist()
-            metrics["final_euler_deg"] = np.degrees(final.eta[3:]).tolist()
+        if final_eta is not None:
+            metrics["final_eta"] = final_eta.tolist()
+            metrics["final_euler_deg"] = np.degrees(final_eta[3:]).tolist()
             if self.targets:
                 goal = self.targets[-1]
-                metrics["final_position_error_m"] = float(np.linalg.norm(final.eta[:3] - goal.position_n))
+                metrics["final_position_error_m"] = float(np.linalg.norm(final_eta[:3] - goal.position_n))
                 if goal.heading is not None:
                     metrics["final_heading_error_deg"] = float(
-                        np.degrees(abs(frames.wrap_angle(final.eta[5] - goal.heading))))
-            metrics["final_roll_pitch_deg"] = np.degrees(final.eta[3:5]).tolist()
+                        np.degrees(abs(frames.wrap_angle(final_eta[5] - goal.heading))))
+            metrics["final_roll_pitch_deg"] = np.degrees(final_eta[3:5]).tolist()
         if self.navigation is not None:  # --- navigation hook ---
             mission = np.array([s.initial.position[:2]] + [t.position_n[:2] for t in self.targets])
             metrics["navigation"] = self.navigation.metrics(mission)

@@ -148,8 +148,9 @@ _FILE_ATTRIBUTE = re.compile(r"""\b(?:file|meshdir|texturedir|assetdir)\s*=\s*([
 
 def scene_key(scene_xml: Path, obstacles: tuple[Obstacle, ...]) -> str | None:
     """The hash of what a composed scene is made of: every file of the vehicle's folder (names and
-    bytes), what the obstacles add (names, types, positions and sizes; ships' hulls and drafts) and
-    which dm_control composes (:func:`_composer_version`). None (compose every time) when an MJCF
+    bytes), what the obstacles add (names, types, positions and sizes; ships' hulls and drafts),
+    which dm_control composes (:func:`_composer_version`) and this module's own text (its composing
+    code). None (compose every time) when an MJCF
     file of the folder names a file outside it (an absolute path or one through ``..``), or when a
     file cannot be read (e.g. one removed while the folder is read)."""
     try:
@@ -166,6 +167,7 @@ def _folder_key(scene_xml: Path, obstacles: tuple[Obstacle, ...]) -> str | None:
              (o.name, o.type, _floats(o.position), _floats(o.size)) for o in obstacles]
     digest = hashlib.sha256(f"uwsim scene 1|{_composer_version()}|{folder}|{Path(scene_xml).name}|{added!r}"
                             .encode())
+    digest.update(Path(__file__).read_bytes())  # this module composes the scene: an edit to it is a new scene
     for path in files:
         data = path.read_bytes()
         if path.suffix == ".xml" and any(Path(name).is_absolute() or ".." in Path(name).parts

@@ -641,7 +641,7 @@ class NMPCProblem:
         if not timed and float(fraction).is_integer():  # whole intervals (control period = node spacing)
             return w[self._shift_gather(int(fraction))]
         w = w.copy()
-        X, U, S, O, T = self._split(w)
+        *_, T = self._split(w)  # (a view: the time block is set in place)
         if timed:
             T_old = float(np.clip(T[0], self.lbw[-1], self.ubw[-1])) * self.T_ref
             node_pos = min_time_positions(T_old, self.dt, np.arange(N + 1), N)

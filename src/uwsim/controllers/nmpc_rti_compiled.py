@@ -24,8 +24,8 @@ built on first use and cached) and the QP solver are the only calls a QP makes o
       Z_{N-1} = C_N,  Z_{j-1} = C_j + Z_j A_j,  row block j = Z_j B_j (the rows' x_k-Jacobians C_k)
 
   with m_k the free response (m_{k+1} = A_k m_k + c_k) and g_k the cost gradient in x_k; the
-  small products (S B, A' Y, B' Y, W + A' S A) are SX kernels mapped over the blocks
-  (:meth:`CompiledRTI._block_kernels`);
+  small products (S B, A' Y, B' Y, W + A' S A) are SX kernels, A' Y and B' Y mapped over the
+  blocks (:meth:`CompiledRTI._block_kernels`);
 * the dense QP solved by :mod:`uwsim.controllers.dense_qp` (``dense_qp``: DAQP by default,
   warm-started from its last active set, after a guess: the bounds the linearization point
   sits on (the previous solution's active set, shifted with it) taken as active, one Cholesky
@@ -115,8 +115,8 @@ class CompiledRTI:
 
     @staticmethod
     def _block_kernels(stage):
-        """The condensing's small products as SX kernels, generated as unrolled scalar C (mapped
-        over the blocks; with CasADi's generic matrix products instead the Hessian took 1.8x as
+        """The condensing's small products as SX kernels, generated as unrolled scalar C (prop and
+        proj mapped over the blocks, sb and sweep called once a stage; with CasADi's generic matrix products instead the Hessian took 1.8x as
         long on the LAUV at N = 20, for the same numbers): prop(A, Y) = A' Y and proj(B, Y) =
         B' Y on one nx x nu block Y, sb(S, B) = S B, sweep(W, A, S) = W + A' S A; A and B with
         the stage Jacobians' sparsity."""
@@ -161,14 +161,14 @@ class CompiledRTI:
             q_u[k] = BT[k] @ lam
             lam = Wd[k] @ m[k] + gx[:, k] + AT[k] @ lam
         prop, proj, sb, sweep = self._block_kernels(stage)
-        H_rows, S, V = [None] * N, ca.DM(W[N]), None
+        H_rows, S, V = [None] * N, Wd[N], None
         for i in range(N - 1, -1, -1):
             SB = sb(S, B[i])  # S_{i+1} B_i
             # [Phi(j+1, i+1)' S_{j+1} B_j]_{j >= i}, one A' Y block per kernel call
             V = SB if V is None else ca.horzcat(SB, prop.map(N - 1 - i)(A[i + 1], V))
             H_rows[i] = ca.horzcat(ca.MX(nu, i * nu), proj.map(N - i)(B[i], V))  # H_ij, j >= i
             if i > 0:
-                S = sweep(ca.DM(W[i]), A[i], S)
+                S = sweep(Wd[i], A[i], S)
         upper = ca.vertcat(*H_rows)
         diagonal = ca.diagcat(*[H_rows[i][:, i * nu:(i + 1) * nu] for i in range(N)])
         H_uu = upper + (upper - diagonal).T
@@ -241,14 +241,14 @@ class CompiledRTI:
     BACKTRACKS = 3
 
     def _merit(self, par, w):
-        """(phi(w), J(w), the largest shooting gap) by ``rti_point`` (phi: the L1 merit, 0 weight
-        without a line search)."""
+        """(phi(w), J(w), the largest shooting gap) by ``rti_point`` (phi: the L1 merit with
+        ``merit_weight``; called only with a line search)."""
         f = self.point
         f.inputs[0][:] = w
         f.inputs[1][:] = par
         cost, c, rows = f()
         violation = np.sum(np.maximum(self.lb_in - rows, 0.0)) + np.sum(np.maximum(rows - self.ub_in, 0.0))
-        phi = float(cost[0]) + (self.merit_weight or 0.0) * (float(np.sum(np.abs(c))) + float(violation))
+        phi = float(cost[0]) + self.merit_weight * (float(np.sum(np.abs(c))) + float(violation))
         return phi, float(cost[0]), float(np.max(np.abs(c), initial=0))
 
     def _taken(self, par, w, w_new):

@@ -230,13 +230,14 @@ def strapdown_step(x: Nominal, prev: np.ndarray, imu: np.ndarray, dt: float, g_n
     f_mean = 0.5 * (prev[:3] + imu[:3]) - x.b_a
     w_mean = 0.5 * (prev[3:] + imu[3:]) - x.b_g
     R0 = x.R_nb
-    R1 = orthonormalize(R0 @ exp_so3(w_mean * dt))
+    turn = exp_so3(w_mean * dt)
+    R1 = orthonormalize(R0 @ turn)
     a_mean = 0.5 * ((R0 @ (prev[:3] - x.b_a) + g_n) + (R1 @ (imu[:3] - x.b_a) + g_n))
     F = np.eye(N_ERR)
     F[P_, V_] = I3 * dt
     F[V_, TH] = -R0 @ frames.skew(f_mean) * dt
     F[V_, BA] = -R0 * dt
-    F[TH, TH] = exp_so3(w_mean * dt).T
+    F[TH, TH] = turn.T
     F[TH, BG] = -I3 * dt
     x_next = replace(x, p_n=x.p_n + x.v_n * dt + 0.5 * a_mean * dt ** 2, v_n=x.v_n + a_mean * dt, R_nb=R1,
                      omega_b=imu[3:] - x.b_g)
