@@ -11,7 +11,7 @@ per K, as in README.md's "A killed run":
   counting the messages stamped at most K * dt (the final record's, at (K + 1) * dt, are left out).
 - recovered: the messages ``mcap.stream_reader.StreamReader`` yields from the cut ``run.mcap``
   before its cut end.
-- last state recovered: the largest ``t`` among the recovered ``/uwsim/state`` messages.
+- last state recovered: the ``t`` of the last recovered ``/uwsim/state`` message (both as ``uwsim repair`` counts them).
 - Rerun rows of ``world/vehicle``: the rows of the non-static chunks of entity ``/world/vehicle``
   that ``rerun.chunk.RrdReader(...).stream()`` gets out of the cut ``run.rrd``.
 
@@ -26,6 +26,7 @@ The recorders' settings used are printed first. Both recorders also flush on wal
 from __future__ import annotations
 
 import argparse
+import io
 import os
 import subprocess
 import sys
@@ -33,11 +34,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from mcap.records import Channel, Message, Schema
-from mcap.stream_reader import StreamReader
-
 from uwsim.app.recording import McapRecorder, RerunRecorder
-from uwsim.app.records_read import decoder, read_messages
+from uwsim.app.records_read import read_messages
+from uwsim.app.repair import _copy_mcap
 
 SCENARIO = "lauv_open_loop"
 DT = 0.05  # s, the scenario's control period
@@ -77,25 +76,11 @@ def logged(out: Path, k: int) -> int:
 
 
 def recovered(path: Path) -> tuple[int, float | None]:
-    """(messages, largest /uwsim/state t) the streaming reader gets before the cut end."""
-    schemas, channels, n, last = {}, {}, 0, None
+    """(messages, largest /uwsim/state t) the streaming reader gets before the cut end, counted as
+    ``uwsim repair`` counts them (its copy into memory)."""
     with open(path, "rb") as f:
-        try:
-            for record in StreamReader(f).records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    channels[record.id] = record
-                elif isinstance(record, Message):
-                    n += 1
-                    channel = channels[record.channel_id]
-                    if channel.topic == "/uwsim/state":
-                        schema = schemas[channel.schema_id]
-                        t = decoder(channel.message_encoding, schema.name, schema.data)(record.data)["t"]
-                        last = t if last is None else max(last, t)
-        except Exception:  # the cut end
-            pass
-    return n, last
+        copied = _copy_mcap(f, io.BytesIO())
+    return copied["messages"], copied["last_sim_time_s"]
 
 
 def vehicle_rows(path: Path) -> int:

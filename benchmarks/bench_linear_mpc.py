@@ -111,9 +111,9 @@ def run(baseline, inputs: str, steps: int) -> tuple[Loop, Loop]:
     return this, base
 
 
-def report(inputs: str, this: Loop, base: Loop, load_before: tuple, steps: int):
+def report(inputs: str, this: Loop, base: Loop, load_at_start: tuple, steps: int):
     print(f"\n{inputs}: {CASES[inputs].title}; {steps} steps, interleaved; "
-          f"load average (1, 5, 15 min) before {load_before}, after {tuple(round(x, 2) for x in os.getloadavg())}")
+          f"load average (1, 5, 15 min) before {load_at_start}, after {tuple(round(x, 2) for x in os.getloadavg())}")
     for name, loop in (("this", this), ("baseline", base)):
         t = np.array(loop.times) * 1e3
         upd, sol = np.median(loop.updates) * 1e3, np.median(loop.solves) * 1e3

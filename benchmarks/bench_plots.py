@@ -3,7 +3,7 @@
 Each scenario runs once with its default records (``run_scenario``, as ``uwsim run``), keeping the
 rows ``write_plots`` got; then ``write_plots`` draws the same five plots from those rows (and the
 run's ``run.mcap``) again and again, in one process. With ``--baseline SRC`` another source tree's
-package (e.g. the main checkout's ``src``, imported as ``uwsim_baseline`` by
+package (e.g. the main checkout's ``src``, imported as ``uwsim_before`` by
 ``bench_step.load_before``) draws them too, interleaved with this tree's (this, baseline,
 this, ...), so drift in the machine's load hits both alike. Each call starts from a collected
 heap (``gc.collect()``, untimed) and is timed alone (``call``: as in a process that ends after the
@@ -127,8 +127,8 @@ def main():
         sys.path.insert(0, str(Path(__file__).parent))
         from bench_step import load_before
 
-        load_before(args.baseline, name="uwsim_baseline")
-        from uwsim_baseline.app.plots import write_plots as baseline_write_plots
+        load_before(args.baseline)
+        from uwsim_before.app.plots import write_plots as baseline_write_plots
 
         variants["baseline"] = baseline_write_plots
     print("| scenario | rows | timed | " + " | ".join(f"{k} (s)" for k in variants)

@@ -84,8 +84,9 @@ def gauss_markov() -> uwsim.GaussMarkovCurrent:
     )
 
 
-def load_before(folder: str, name: str = "uwsim_before"):
-    """The ``uwsim`` package in ``folder`` (its ``uwsim/__init__.py``), imported as ``name``."""
+def load_before(folder: str):
+    """The ``uwsim`` package in ``folder`` (its ``uwsim/__init__.py``), imported as ``uwsim_before``."""
+    name = "uwsim_before"
     init = Path(folder) / "uwsim" / "__init__.py"
     if not init.is_file():
         raise SystemExit(f"{folder}: no uwsim/__init__.py there (give the src folder of another checkout)")
