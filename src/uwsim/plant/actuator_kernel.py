@@ -154,6 +154,16 @@ def set_output_function(n_thrusters: int, n_fins: int) -> ca.Function:
                        ["x", "delta", "nu_r", "theta_t", "theta_f"], ["thrust", "alpha", "tau"])
 
 
+@functools.cache
+def set_thrust_function(n_thrusters: int) -> ca.Function:
+    """(x, theta_t) -> thrust: a set's thrusts (N) at given states, the first output of
+    :func:`set_output_function` alone (no fin flow, so it needs no nu_r)."""
+    x, _, _, theta_t, _ = _set_symbols(n_thrusters, 0)
+    thrust = [thruster_output(x[j], theta_t[:, j])[0] for j in range(n_thrusters)]
+    return ca.Function("actuator_set_thrust", [x, theta_t], [ca.densify(ca.vertcat(*thrust))],
+                       ["x", "theta_t"], ["thrust"])
+
+
 def functions() -> list[ca.Function]:
     """The per-actuator Functions compiled to C for :mod:`uwsim.plant.native`."""
     return [thruster_step_function(), fin_step_function()]

@@ -53,7 +53,7 @@ from ..dynamics.actuator_models import (FAULT_TIME_TOLERANCE, cross_rows, lag_ga
                                         thrust_of_state, wrench_columns)
 from ..dynamics.numeric import BufferedFunction
 from .actuator_kernel import (FIN_BN, FIN_BX, FIN_PARAMETERS, THRUSTER_B, THRUSTER_PARAMETERS, set_output_function,
-                              set_step_function)
+                              set_step_function, set_thrust_function)
 
 COMPONENTS = ("X", "Y", "Z", "K", "M", "N")
 """Names of the body wrench components, FRD, about the origin (N, N m)."""
@@ -344,8 +344,8 @@ class ActuatorSet:
             0: self._cmd, 1: self._x, 2: self._delta, 5: self._t_theta.reshape(-1), 6: self._f_theta.reshape(-1)})
         self._output_fn = BufferedFunction(set_output_function(nt, self.n_fins), bind={
             3: self._t_theta.reshape(-1), 4: self._f_theta.reshape(-1)})
-        self._state_output_fn = BufferedFunction(set_output_function(nt, self.n_fins), bind={  # at the states now
-            0: self._x, 1: self._delta, 3: self._t_theta.reshape(-1), 4: self._f_theta.reshape(-1)})
+        self._thrust_fn = BufferedFunction(set_thrust_function(nt), bind={  # at the states now
+            0: self._x, 1: self._t_theta.reshape(-1)})
         self._lag_dt: float | None = None
         self.reset()
 
@@ -470,8 +470,8 @@ class ActuatorSet:
     @property
     def thrust(self) -> np.ndarray:
         """Actual thrust of each thruster (N)."""
-        self._state_output_fn.evaluate()
-        return self._state_output_fn.outputs[0].copy()
+        self._thrust_fn.evaluate()
+        return self._thrust_fn.outputs[0].copy()
 
     @property
     def fin_angles(self) -> np.ndarray:
@@ -578,8 +578,8 @@ class ActuatorSet:
     def record_numbers(self) -> np.ndarray:
         """The commands, actual outputs, fin angles (rad) and thrusts (N) now, one after the other
         in one new array (a run record's actuator numbers, :meth:`uwsim.app.recording.RecordLayout.pack`)."""
-        self._state_output_fn.evaluate()
-        return np.concatenate([self._cmd, self._x, self._delta, self._delta, self._state_output_fn.outputs[0]])
+        self._thrust_fn.evaluate()
+        return np.concatenate([self._cmd, self._x, self._delta, self._delta, self._thrust_fn.outputs[0]])
 
     def state(self, t: float | None = None) -> ActuatorState:
         """A snapshot of commands, actual outputs, thrusts, fin angles and the applied wrench."""
