@@ -176,6 +176,17 @@ def compiled_condensing(nx: int, nu: int, N: int) -> tuple[CompiledFunction, Com
     return tuple(from_build(*build) for build in _condensing_builds(nx, nu, N))
 
 
+def _share_condensing_inputs(condense: CompiledFunction, condense_vectors: CompiledFunction,
+                             expand: CompiledFunction) -> None:
+    """Make the three compiled functions of :func:`compiled_condensing` read ``condense``'s
+    input buffers: the condensing without H all seven (Ad, B, cd, x0, X_ref, Q, P_N), the
+    prediction the first four (Ad, B, cd, x0), so that each input is written once."""
+    for i, buffer in enumerate(condense.inputs):
+        condense_vectors.share_input(i, buffer)
+        if i < 4:
+            expand.share_input(i, buffer)
+
+
 class CondensedMPCProblem:
     """The condensed linear MPC QP (see the module docstring), set up once on OSQP.
 
@@ -225,9 +236,9 @@ class CondensedMPCProblem:
             self._build_dense()
         if codegen:
             self._condense, self._condense_vectors, self._expand = compiled_condensing(nx, nu, N)
-            for f in (self._condense, self._condense_vectors):
-                f.inputs[5][...] = self.Q
-                f.inputs[6][...] = self.P_N
+            _share_condensing_inputs(self._condense, self._condense_vectors, self._expand)
+            self._condense.inputs[5][...] = self.Q
+            self._condense.inputs[6][...] = self.P_N
             self._H_from_products = _hessian_from_products(nu, N).ravel()
             self._G = np.empty((self.nU, self.nU))  # Phi' T
         self._Ad_outside, self._Bd_outside = ~self.Ad_mask, ~self.Bd_mask
@@ -358,7 +369,7 @@ class CondensedMPCProblem:
         """Change the terminal weight; it enters H and g at the next :meth:`update`."""
         self.P_N = weight_matrix(P_N, self.nx)
         if self._condense is not None:
-            self._condense.inputs[6][...] = self._condense_vectors.inputs[6][...] = self.P_N
+            self._condense.inputs[6][...] = self.P_N
         self._terminal_factor = _weight_factor(self.P_N)
         rows = (self.N - 1) * self._stage_factor.shape[0] + self._terminal_factor.shape[0]
         self._Y = np.zeros((rows, self.nU))  # blkdiag(F_k) Su
@@ -444,15 +455,12 @@ class CondensedMPCProblem:
         return q_x, 0.5 * float(Fe @ Fe)
 
     def _set_compiled_model(self, Ad, Bd):
-        """Ad and B = Bd u_scale, masked, into the compiled functions' inputs."""
+        """Ad and B = Bd u_scale, masked, into the compiled functions' (shared) inputs."""
         Ad_in, B_in = self._condense.inputs[:2]
         np.copyto(Ad_in, Ad)
         np.copyto(Ad_in, 0.0, where=self._Ad_outside)
         np.multiply(Bd, self.u_scale, out=B_in)
         np.copyto(B_in, 0.0, where=self._Bd_outside)
-        for f in (self._condense_vectors, self._expand):
-            f.inputs[0][...] = Ad_in
-            f.inputs[1][...] = B_in
 
     def _condense_compiled(self, Ad, Bd, x0, cd, x_ref, new_model: bool):
         """:meth:`_condense_numpy` for one model, by the compiled :func:`condensing_function`
@@ -461,9 +469,8 @@ class CondensedMPCProblem:
         f = self._condense if full else self._condense_vectors
         if new_model:
             self._set_compiled_model(Ad, Bd)
-        for g in (f, self._expand):
-            g.inputs[2][:] = cd
-            g.inputs[3][:] = x0
+        f.inputs[2][:] = cd  # (shared with the prediction: see _share_condensing_inputs)
+        f.inputs[3][:] = x0
         f.inputs[4].T[...] = x_ref if np.ndim(x_ref) == 1 else np.asarray(x_ref)[1:]  # x_1..x_N's
         outputs = f()
         q_x, e_cost, W, Phi = outputs[-4:]

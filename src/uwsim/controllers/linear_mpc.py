@@ -33,7 +33,6 @@ the sway / yaw-rate / yaw states for heading).
 
 from __future__ import annotations
 
-import contextlib
 import math
 import time
 from dataclasses import dataclass
@@ -47,7 +46,7 @@ import scipy.sparse as sp
 from ..dynamics import frames
 from ..config import NonNegative, Positive
 from ..errors import ConfigError
-from ..solver_output import Capture, captured
+from ..solver_output import captured
 from ..dynamics.prediction import (
     NX,
     ZOH_SQUARINGS,
@@ -69,6 +68,7 @@ from .mpc_common import (
     relative_velocity,
     ReferenceSource,
     blas_single_thread,
+    captured_if,
     check_actuator_names,
     input_command,
     input_setup,
@@ -653,22 +653,27 @@ class LinearMPCController:
         reasons = [f.reason if f is not None else "codegen off" if not self.settings.codegen
                    else "relinearize_every != 1: the model step in numpy",
                    getattr(self.problem, "codegen_reason", "sparse formulation")]
-        condensing = getattr(self.problem, "codegen_path", "sparse")
         model = f.path if f is not None else "numpy"
-        qp = getattr(self.problem, "qp_solver", "osqp")
-        return {"controller": f"model {model}, condensing {condensing}, qp {qp}",
+        return {"controller": self._paths_text(model, getattr(self.problem, "codegen_path", "sparse")),
                 "controller_reason": "; ".join(dict.fromkeys(r for r in reasons if r)) or None}
 
     @property
+    def _qp_solver(self) -> str:
+        return getattr(self.problem, "qp_solver", "osqp")
+
+    @property
     def _prints(self) -> bool:
-        return getattr(self.problem, "qp_solver", "osqp") == "osqp"
+        return self._qp_solver == "osqp"
+
+    def _paths_text(self, model_path: str, condensing_path: str) -> str:
+        """The compute paths as one line: "model <path>, condensing <path>, qp <solver>"."""
+        return f"model {model_path}, condensing {condensing_path}, qp {self._qp_solver}"
 
     def _pipeline(self, model) -> str:
         """Which path this step's model and condensing took: "compiled", "casadi" (no C
         compiler: CasADi evaluated the same functions) or "numpy"."""
         model_path = self._model_fn.path if model is not None else "numpy"
-        condensing = getattr(self.problem, "condensing_path", "sparse")
-        return f"model {model_path}, condensing {condensing}, qp {getattr(self.problem, 'qp_solver', 'osqp')}"
+        return self._paths_text(model_path, getattr(self.problem, "condensing_path", "sparse"))
 
     def _terminal(self, x_ref, u_ss, p):
         if self.settings.terminal == "stage":
@@ -708,7 +713,7 @@ class LinearMPCController:
             self._terminal_ready = True
         Ad, Bd, cd, fresh = (*model[:3], True) if model is not None else self._discrete_model(x, p, lin)
         # OSQP prints some errors whatever its verbose setting; the dense solvers print nothing
-        with captured() if self._prints else contextlib.nullcontext(Capture()) as printed:
+        with captured_if(self._prints) as printed:
             t_update = time.perf_counter()
             self.problem.update(Ad, Bd, cd, x, x_ref, u_ss, self.u_prev, update_matrices=fresh)
             t_update = time.perf_counter() - t_update

@@ -15,6 +15,7 @@ import numpy as np
 from ..dynamics import frames
 from ..config import NonNegative, Positive, Vec
 from ..errors import ConfigError
+from ..solver_output import Capture, captured
 from ..dynamics.prediction import STATE_NAMES, ActuatorInput, BodyWrenchInput, unwrap_reference
 from .base import Command, ControlContext, Target
 
@@ -70,6 +71,13 @@ def blas_single_thread():
     if _THREADPOOLS is False:
         return contextlib.nullcontext()
     return _THREADPOOLS
+
+
+# ------------------------------------------------------------ solver output
+def captured_if(prints: bool):
+    """:func:`uwsim.solver_output.captured` around a solve that may print, else a no-op giving
+    an empty :class:`~uwsim.solver_output.Capture` (the descriptor swaps cost ~50 us a step)."""
+    return captured() if prints else contextlib.nullcontext(Capture())
 
 
 # ------------------------------------------------------------ settings

@@ -57,7 +57,6 @@ reference source, the disturbance estimator, the obstacle predictions of
 
 from __future__ import annotations
 
-import contextlib
 import math
 import time
 from dataclasses import dataclass
@@ -70,7 +69,6 @@ import scipy.sparse as sp
 
 from ..config import NonNegative, Positive, Vec
 from ..errors import ConfigError
-from ..solver_output import Capture, captured
 from ..dynamics.prediction import (
     NP,
     NX,
@@ -92,6 +90,7 @@ from .mpc_common import (
     relative_velocity,
     ReferenceSource,
     blas_single_thread,
+    captured_if,
     check_actuator_names,
     input_command,
     input_setup,
@@ -693,7 +692,7 @@ class NMPCProblem:
     def solve(self, par: np.ndarray, w0: np.ndarray) -> NMPCSolution:
         t0 = time.perf_counter()
         try:
-            with self._capture() as printed:
+            with captured_if(self._prints) as printed:
                 w, status, ok, iters = self._solve(par, w0)
         except RuntimeError as exc:  # CasADi raises on NaN/inf inside a solver: a failed step, not a crash
             w, status, ok, iters = w0, f"solver error: {str(exc).splitlines()[0][:120]}", False, 0
@@ -708,13 +707,11 @@ class NMPCProblem:
             T, smax, omax, cost = math.nan, math.nan, math.nan, math.nan
         return NMPCSolution(ok, status, U, X, w, cost, iters, elapsed, T, smax, omax, printed.text)
 
-    def _capture(self):
-        """:func:`uwsim.solver_output.captured`, or an empty :class:`Capture` for the compiled RTI on
-        generated C: that path (its C functions, DAQP) prints nothing, and the descriptor swaps
-        cost ~50 us a step."""
-        if self.solver_name == "rti_compiled" and self.rti_compiled.path == "compiled":
-            return contextlib.nullcontext(Capture())
-        return captured()
+    @property
+    def _prints(self) -> bool:
+        """Whether the solve may print (its output captured): all but the compiled RTI on
+        generated C (its C functions and DAQP print nothing)."""
+        return not (self.solver_name == "rti_compiled" and self.rti_compiled.path == "compiled")
 
     def _violation(self, g) -> float:
         """The largest violation of the constraints (all rows)."""
