@@ -31,7 +31,8 @@ def _static_and_ship(scenario):
 @pytest.mark.parametrize("name", ["odin_goal_ship_traffic", "lauv_open_loop"])
 def test_cached_scene_is_the_composed_one(name, empty_cache, monkeypatch):
     s = _static_and_ship(load_scenario(name))
-    composed = world._compose_mjcf(vehicle_dir(s.vehicle) / "scene.xml", s.obstacles)
+    hulls = [world.ship_from_obstacle(o) for o in s.obstacles if o.type == "ship"]
+    composed = world._compose_mjcf(vehicle_dir(s.vehicle) / "scene.xml", s.obstacles, hulls)
     first, ships = world.compose_scene(s)  # a miss: composed and stored
     assert first == composed and [sh.name for sh in ships] == [o.name for o in s.obstacles if o.type == "ship"]
     assert len(list(empty_cache.glob("*.xml"))) == 1

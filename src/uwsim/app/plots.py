@@ -186,6 +186,11 @@ def _envelope(t, y, columns: int = 1200) -> tuple[np.ndarray, np.ndarray]:
     return t[keep], y[keep]
 
 
+def _plot_cut(ax, t, y, *fmt, **style) -> list:
+    """``ax.plot`` of (t, y) cut by :func:`_envelope`, with the format string and line style as given."""
+    return ax.plot(*_envelope(t, y), *fmt, **style)
+
+
 # ----------------------------------------------------------------- plots
 # The page's margins and gaps (inches), what matplotlib's tight_layout gave these figures: room
 # for y tick labels of up to 6 characters and the axis label on the left, the title on top, the
@@ -313,10 +318,10 @@ def _states_plot(run: _Series, path: Path) -> Path:
     fig, axes = _figure(4, 2, "controlled states (solid) and the controller's references (dashed)", sharex=True)
     ref, ref_label = _reference_position(run)
     for i, (label, ax) in enumerate(zip(["north x (m)", "east y (m)", "depth z (m)"], axes[:3, 0])):
-        ax.plot(*_envelope(run.t, run.eta[:, i]))
+        _plot_cut(ax, run.t, run.eta[:, i])
         values = run.eta[:, i]
         if ref is not None:
-            ax.plot(*_envelope(run.t, ref[:, i]), "k--", lw=1, label=ref_label if i < 2 else "depth reference")
+            _plot_cut(ax, run.t, ref[:, i], "k--", lw=1, label=ref_label if i < 2 else "depth reference")
             values = np.concatenate([values, ref[:, i]])
         ax.set_ylabel(label)
         _pad_flat_axis(ax, values, 0.5)
@@ -332,7 +337,7 @@ def _states_plot(run: _Series, path: Path) -> Path:
             series.append(np.degrees(wrap_angle(euler_ref[i])))
         ax.set_ylabel(label)
         _angle_axis(ax, np.concatenate(series), 2.0)
-    axes[3, 1].plot(*_envelope(run.t, np.degrees(run.nu[:, 5])))
+    _plot_cut(axes[3, 1], run.t, np.degrees(run.nu[:, 5]))
     axes[3, 1].set_ylabel("yaw rate r (deg/s)")
     _pad_flat_axis(axes[3, 1], np.degrees(run.nu[:, 5]), 0.5)
     for ax in axes.ravel():
@@ -345,10 +350,10 @@ def _states_plot(run: _Series, path: Path) -> Path:
 
 
 def _speed_panel(run: _Series, ax) -> None:
-    ax.plot(*_envelope(run.t, run.nu[:, 0]), label="surge u")
-    ax.plot(*_envelope(run.t, np.linalg.norm(run.nu[:, :3], axis=1)), alpha=0.6, label="|v|")
+    _plot_cut(ax, run.t, run.nu[:, 0], label="surge u")
+    _plot_cut(ax, run.t, np.linalg.norm(run.nu[:, :3], axis=1), alpha=0.6, label="|v|")
     if run.reference_surge is not None:
-        ax.plot(*_envelope(run.t, run.reference_surge), "k--", lw=1, label="surge reference")
+        _plot_cut(ax, run.t, run.reference_surge, "k--", lw=1, label="surge reference")
     elif _setting(run.settings, "speed") is not None:
         ax.axhline(_setting(run.settings, "speed"), color="k", ls="--", lw=1, label="speed set-point")
     ax.set_ylabel("speed (m/s)")
@@ -446,8 +451,8 @@ def _actuators_plot(run: _Series, path: Path) -> Path:
     for j, name in enumerate(names):
         ax = axes.ravel()[j]
         unit, scale, limits = units.get(name, ("command units", 1.0, None))
-        ax.plot(*_envelope(t, scale * act[:, j]), label="output")
-        ax.plot(*_envelope(t, scale * cmd[:, j]), "--", lw=1, label="command")
+        _plot_cut(ax, t, scale * act[:, j], label="output")
+        _plot_cut(ax, t, scale * cmd[:, j], "--", lw=1, label="command")
         if limits is not None:
             for lim in limits:
                 ax.axhline(scale * lim, color="0.6", lw=1)
@@ -473,10 +478,10 @@ def _commands_plot(run: _Series, path: Path) -> Path:
     w_labels = ["X (N)", "Y (N)", "Z (N)", "K (N m)", "M (N m)", "N (N m)"]
     for i in range(6):
         v = run.nu[:, i] if i < 3 else np.degrees(run.nu[:, i])
-        axes[i, 0].plot(*_envelope(run.t, v))
+        _plot_cut(axes[i, 0], run.t, v)
         axes[i, 0].set_ylabel(v_labels[i])
         _pad_flat_axis(axes[i, 0], v, 0.01 if i < 3 else 0.1)  # round-off (1e-17 m/s) drawn flat, not as noise
-        axes[i, 1].plot(*_envelope(run.t, run.wrench[:, i]), color="C1")
+        _plot_cut(axes[i, 1], run.t, run.wrench[:, i], color="C1")
         axes[i, 1].set_ylabel(w_labels[i])
         _pad_flat_axis(axes[i, 1], run.wrench[:, i], 0.1 if i < 3 else 0.01)
         for ax in axes[i]:
@@ -522,7 +527,7 @@ def _heading_error_panel(run: _Series, ax) -> None:
         ax.text(0.5, 0.5, note, ha="center", va="center", transform=ax.transAxes, fontsize=8)
         return
     error = np.degrees(wrap_angle(run.eta[:, 5] - heading_ref))
-    ax.plot(*_envelope(run.t, error), label="heading - reference")
+    _plot_cut(ax, run.t, error, label="heading - reference")
     ax.axhline(0.0, color="k", ls="--", lw=1)
     _angle_axis(ax, error, 5.0)
 
@@ -541,8 +546,8 @@ def _errors_plot(run: _Series, path: Path) -> Path:
     ax = axes[0, 0]
     if run.targets:
         goal = np.array([run.targets[k].position_n for k in run.target_index])
-        ax.plot(*_envelope(run.t, np.linalg.norm(run.eta[:, :3] - goal, axis=1)), label="distance to the current waypoint")
-        ax.plot(*_envelope(run.t, [run.targets[k].tolerance for k in run.target_index]), "k--", lw=1, label="its tolerance")
+        _plot_cut(ax, run.t, np.linalg.norm(run.eta[:, :3] - goal, axis=1), label="distance to the current waypoint")
+        _plot_cut(ax, run.t, [run.targets[k].tolerance for k in run.target_index], "k--", lw=1, label="its tolerance")
         for k in np.flatnonzero(np.diff(run.target_index)):
             ax.axvline(run.t[k + 1], color="C2", lw=0.8)
         ax.legend(fontsize=7, loc="upper right")
@@ -564,9 +569,9 @@ def _errors_plot(run: _Series, path: Path) -> Path:
     if run.ships:
         ax = axes[3, 0]
         for ship in run.ships:
-            ax.plot(*_envelope(run.t, _ship_clearance(run, ship)), label=f"to {ship.name}'s hull outline")
+            _plot_cut(ax, run.t, _ship_clearance(run, ship), label=f"to {ship.name}'s hull outline")
             centre = [np.linalg.norm(run.eta[i, :2] - ship.pose_at(t)[0][:2]) for i, t in enumerate(run.t)]
-            ax.plot(*_envelope(run.t, centre), label=f"to {ship.name}'s centre")
+            _plot_cut(ax, run.t, centre, label=f"to {ship.name}'s centre")
         obstacles = _setting(run.settings, "obstacles")
         if obstacles is not None and _setting(obstacles, "radius") is not None:
             required = _setting(obstacles, "radius") + _setting(obstacles, "clearance")

@@ -107,10 +107,10 @@ def compose_scene(scenario: Scenario) -> tuple[str, list[Ship]]:
     ships = [ship_from_obstacle(o) for o in scenario.obstacles if o.type == "ship"]
     key = scene_key(scene_xml, scenario.obstacles)
     if key is None:
-        return _compose_mjcf(scene_xml, scenario.obstacles), ships
+        return _compose_mjcf(scene_xml, scenario.obstacles, ships), ships
     xml = _COMPOSED.pop(key, None) or _read_cached_scene(key)
     if xml is None:
-        xml = _compose_mjcf(scene_xml, scenario.obstacles)
+        xml = _compose_mjcf(scene_xml, scenario.obstacles, ships)
         _write_cached_scene(key, xml)
     _COMPOSED[key] = xml  # the newest last: the oldest goes first
     if len(_COMPOSED) > SCENE_CACHE_SIZE:
@@ -118,15 +118,16 @@ def compose_scene(scenario: Scenario) -> tuple[str, list[Ship]]:
     return xml, ships
 
 
-def _compose_mjcf(scene_xml: Path, obstacles: tuple[Obstacle, ...]) -> str:
+def _compose_mjcf(scene_xml: Path, obstacles: tuple[Obstacle, ...], ships: list[Ship]) -> str:
     """The vehicle's ``scene.xml`` with the obstacles added, composed by dm_control.mjcf (imported
-    here, on a cache miss only)."""
+    here, on a cache miss only); ``ships`` are the ship obstacles' :class:`Ship` (matched by name)."""
     from dm_control import mjcf
 
+    ship_by_name = {ship.name: ship for ship in ships}
     root = mjcf.from_path(str(scene_xml))
     for o in obstacles:
         if o.type == "ship":
-            ship = ship_from_obstacle(o)
+            ship = ship_by_name[o.name]
             body = root.worldbody.add("body", name=o.name, mocap=True)
             body.add("geom", name=f"{o.name}_hull", type="box", size=ship.half_size_mj,
                      pos=frames.vector_flu_from_frd(ship.box_center_n), rgba=[0.55, 0.55, 0.6, 1])
