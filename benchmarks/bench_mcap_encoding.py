@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import os
 import statistics
 import sys
 import time
@@ -34,6 +33,9 @@ from uwsim.app.mcap_proto import StepEncoder
 from uwsim.app.recording import RecordLayout, SceneDescription, StepRecord, _StepMessages, length_delimited
 from uwsim.app.records_read import message_class, to_dict
 from uwsim.plant.geoms import Geom
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import load_average  # noqa: E402
 
 FOXGLOVE_TOPICS = ("/tf", "/vehicle/pose")
 
@@ -160,7 +162,6 @@ def main() -> None:
     variants.check()
     functions = {n: getattr(variants, n) for n in ("hand", "sdk", "upb", "hand_all")}
     if args.baseline:
-        sys.path.insert(0, str(Path(__file__).parent))
         from bench_step import load_before
 
         load_before(args.baseline)
@@ -174,7 +175,7 @@ def main() -> None:
             for _ in range(args.batches):
                 f()
             times[n].append((time.perf_counter() - t0) / (64 * args.batches) * 1e6)
-    print(f"load (1, 5, 15 min): {os.getloadavg()}")
+    print(f"load (1, 5, 15 min): ({load_average()})")
     print("| variant | topics | us per step (median) | / hand (median of per-repeat ratios) |")
     print("|---|---|---|---|")
     for n in names:

@@ -282,27 +282,35 @@ def nmpc_methods(settings: dict, skip_slow: bool, **kw) -> dict:
     return out
 
 
-def baseline_rti_compiled(package, settings: dict):
-    """``package``'s (another checkout's uwsim) NMPC on rti_compiled with ``settings``, its
-    setpoint and soft bounds rebuilt from that package's own classes."""
+# method -> (its module in uwsim.controllers, controller class, settings class, settings beyond the case's)
+BASELINE_METHODS = {
+    "NMPC rti_compiled": ("nmpc", "NMPCController", "NMPCSettings", {"solver": "rti_compiled"}),
+    "linear MPC": ("linear_mpc", "LinearMPCController", "LinearMPCSettings", {}),  # the default linear MPC
+}
+
+
+def baseline_controller(package, method: str, settings: dict):
+    """``package``'s (another checkout's uwsim) controller of ``method`` (a BASELINE_METHODS name)
+    with ``settings``, its setpoint and soft bounds rebuilt from that package's own classes."""
+    module, controller_class, settings_class, extra = BASELINE_METHODS[method]
     common = importlib.import_module(f"{package.__name__}.controllers.mpc_common")
-    nmpc_module = importlib.import_module(f"{package.__name__}.controllers.nmpc")
+    controllers = importlib.import_module(f"{package.__name__}.controllers.{module}")
 
     def own(value):
         return getattr(common, type(value).__name__)(**dataclasses.asdict(value))
 
     converted = settings | {"setpoint": own(settings["setpoint"]),
                             "soft_bounds": tuple(own(b) for b in settings["soft_bounds"])}
-    return nmpc_module.NMPCController(nmpc_module.NMPCSettings(**converted, solver="rti_compiled"))
+    return getattr(controllers, controller_class)(getattr(controllers, settings_class)(**converted, **extra))
 
 
-def with_baseline(controllers: dict, package, settings: dict) -> dict:
-    """``controllers`` with "NMPC rti_compiled baseline" right after "NMPC rti_compiled"."""
+def with_baseline(controllers: dict, package, settings: dict, methods=("NMPC rti_compiled",)) -> dict:
+    """``controllers`` with "<method> baseline" (``package``'s) right after each of ``methods``."""
     out = {}
     for name, controller in controllers.items():
         out[name] = controller
-        if name == "NMPC rti_compiled":
-            out["NMPC rti_compiled baseline"] = baseline_rti_compiled(package, settings)
+        if name in methods:
+            out[f"{name} baseline"] = baseline_controller(package, name, settings)
     return out
 
 
@@ -399,6 +407,7 @@ class Loop:
         self.build = time.perf_counter() - t0
         self.u_prev = np.zeros(self.R.shape[0])
         self.times, self.solver_times, self.errors = [], [], []
+        self.extras = []  # each step's info.extra
         self.statuses = Counter()
         self.cost = self.wall = 0.0
 
@@ -421,6 +430,7 @@ class Loop:
             command, info = self.controller(sim.time, eta, nu)
         self.times.append(time.perf_counter() - t0)
         extra = info.extra
+        self.extras.append(extra)
         self.solver_times.append(extra["qp_update_time"] + extra["qp_time"] if "qp_time" in extra
                                  else extra.get("nlp_time", math.nan))
         self.statuses[info.status] += 1
@@ -438,10 +448,12 @@ class Loop:
 
 
 def run_case(case: Case, steps: int, skip_slow: bool, only: list[str] | None = None, baseline=None,
-             block: int = 1) -> dict[str, Loop]:
+             block: int = 1, baseline_methods=("NMPC rti_compiled",)) -> dict[str, Loop]:
+    """The case's methods (``only`` those, when given; with ``baseline``, another checkout's
+    package, each of ``baseline_methods`` on it too), stepped in lockstep ``block`` steps at a time."""
     controllers = case.methods(skip_slow)
     if baseline is not None:
-        controllers = with_baseline(controllers, baseline, case.settings)
+        controllers = with_baseline(controllers, baseline, case.settings, baseline_methods)
     if only:
         unknown = sorted(set(only) - set(controllers))
         if unknown:
@@ -481,9 +493,9 @@ def report(case: Case, loops: dict[str, Loop], steps: int, block: int = 1):
     print(f"\nmedian of the per-step ratios of the controller's time to {first}'s (same step, same load): " +
           ", ".join(f"{name} {np.median(np.array(loop.times) / np.array(loops[first].times)):.2f}"
                     for name, loop in loops.items() if name != first))
-    if "NMPC rti_compiled baseline" in loops and "NMPC rti_compiled" in loops:
-        ratio = np.array(loops["NMPC rti_compiled"].times) / np.array(loops["NMPC rti_compiled baseline"].times)
-        print(f"\nNMPC rti_compiled this tree / baseline, median of the per-step ratios: {np.median(ratio):.3f}")
+    for name in [n for n in loops if f"{n} baseline" in loops]:
+        ratio = np.array(loops[name].times) / np.array(loops[f"{name} baseline"].times)
+        print(f"\n{name} this tree / baseline, median of the per-step ratios: {np.median(ratio):.3f}")
     medians = {name: float(np.median(loop.times)) for name, loop in loops.items()}
     if "do-mpc ipopt" in medians:
         fastest = min(m for n, m in medians.items() if n.startswith("NMPC"))

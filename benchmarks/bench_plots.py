@@ -24,15 +24,16 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import gc
-import os
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 from uwsim.app import plots
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import fresh_python, load_average  # noqa: E402
 
 DEFAULT = ["lauv_open_loop", "lauv_seed003", "odin_station_keeping", "odin_goal_ship_traffic"]
 
@@ -76,10 +77,7 @@ print(wall[0])
 
 def _cold_stage(name: str, duration, src: str) -> float:
     """The plots stage's wall time (s) of one run in a fresh interpreter importing ``src``'s uwsim."""
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [src, os.environ.get("PYTHONPATH")])))
-    out = subprocess.run([sys.executable, "-c", _COLD.format(name=name, duration=duration)], env=env,
-                         capture_output=True, text=True, check=True).stdout
-    return float(out.split()[-1])
+    return float(fresh_python(_COLD.format(name=name, duration=duration), src).split()[-1])
 
 
 def bench_cold(names, duration, repeats: int, baseline: str) -> None:
@@ -105,7 +103,7 @@ def _timed(write_plots, out: Path, args: tuple) -> tuple[float, float]:
 
 
 def _load() -> str:
-    return "load " + " ".join(f"{v:.2f}" for v in os.getloadavg())
+    return "load " + load_average(" ")
 
 
 def main():
@@ -124,7 +122,6 @@ def main():
         return bench_cold(args.scenarios, args.duration, args.repeats, args.baseline)
     variants = {"this": plots.write_plots}
     if args.baseline:
-        sys.path.insert(0, str(Path(__file__).parent))
         from bench_step import load_before
 
         load_before(args.baseline)

@@ -31,13 +31,14 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import importlib
-import os
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import fresh_python, load_average  # noqa: E402
 
 DEFAULT = ["lauv_open_loop", "lauv_seed003", "odin_station_keeping"]
 
@@ -79,7 +80,6 @@ def _trees(baseline: str | None) -> dict:
     """Tree -> package name: this one, and the baseline's (imported as ``uwsim_before``) when given."""
     if not baseline:
         return {"this": "uwsim"}
-    sys.path.insert(0, str(Path(__file__).parent))
     from bench_step import load_before
 
     load_before(baseline)
@@ -112,7 +112,7 @@ def bench_share(names, duration, repeats, plots, baseline: str | None = None):
             cost = {tree: [a - b for a, b in zip(walls[tree, True], walls[tree, False])] for tree in trees}
             ratio = statistics.median(a / b for a, b in zip(cost["this"], cost["baseline"]))
             print(f"| {name} | recording cost (on - off) this / baseline | | | | {ratio:.2f} | |", flush=True)
-    print("load average (1, 5, 15 min) at the end: " + ", ".join(f"{v:.2f}" for v in os.getloadavg()))
+    print("load average (1, 5, 15 min) at the end: " + load_average())
 
 
 def _timed_recorder(package: str, scenario) -> tuple[float, float]:
@@ -143,7 +143,7 @@ def _timed_recorder(package: str, scenario) -> tuple[float, float]:
 def bench_log_time(names, duration, repeats, baseline: str | None = None):
     """Time inside the MCAP recorder per run, per tree, interleaved."""
     trees = _trees(baseline)
-    print(f"load (1, 5, 15 min): {os.getloadavg()}")
+    print(f"load (1, 5, 15 min): ({load_average()})")
     print("| scenario | tree | sim s | McapRecorder.log (ms, median) | close (ms) | log this / baseline (median ratio) |")
     print("|---|---|---|---|---|---|")
     for name in names:
@@ -165,12 +165,7 @@ def bench_log_time(names, duration, repeats, baseline: str | None = None):
 def _startup_times(name: str, src: str | None) -> list[float]:
     """(import, build run, recorders, first step) in s, in a fresh interpreter (``src`` first on
     its path when given)."""
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [src, os.environ.get("PYTHONPATH")])))
-    done = subprocess.run([sys.executable, "-c", _STARTUP.format(name=name)], capture_output=True, text=True,
-                          env=env if src else None)
-    if done.returncode != 0:
-        raise RuntimeError(f"start-up of {name} ({src or 'this tree'}) failed:\n{done.stderr}")
-    return [float(v) for v in done.stdout.split()]
+    return [float(v) for v in fresh_python(_STARTUP.format(name=name), src).split()]
 
 
 def bench_startup(names, repeats, baseline: str | None):
@@ -191,7 +186,7 @@ def bench_startup(names, repeats, baseline: str | None):
         if baseline:
             ratio = statistics.median(sum(a) / sum(b) for a, b in zip(rows["this"], rows["baseline"]))
             print(f"| {name} | this / baseline (median of the repeats' ratios) | | | | | {ratio:.2f} |", flush=True)
-    print("load average (1, 5, 15 min) at the end: " + ", ".join(f"{v:.2f}" for v in os.getloadavg()))
+    print("load average (1, 5, 15 min) at the end: " + load_average())
 
 
 def main():
