@@ -9,11 +9,18 @@ machine's load average.
 
     python benchmarks/bench_recording.py [--duration 20] [--repeats 3] [--no-plots] [--baseline SRC] [scenario ...]
     python benchmarks/bench_recording.py --time-log [--repeats 3] [--baseline SRC] [scenario ...]
+    python benchmarks/bench_recording.py --durations 10,60,300 [--repeats 5] [--no-plots] [scenario ...]
 
 With ``--baseline SRC`` another source tree's package (e.g. the main checkout's ``src``, imported as
 ``uwsim_before`` by ``bench_step.load_before``, as in ``bench_revisions.py``) runs too, its on and
 off interleaved with this tree's, and a last row per scenario gives this tree's recording cost (on - off) over the baseline's
 (the median over the repeats of each repeat's ratio).
+
+With ``--durations D1,D2,...``, instead: this tree's on and off at each sim duration (s), all
+interleaved, and a least-squares line through the medians of each duration's recording cost (on -
+off): a fixed cost per run (the recorders' set-up and close) plus a cost per control step, with
+the line through the run without records likewise, and from them the sim duration past which
+recording is at most 20 % of a run.
 
 With ``--time-log``, instead: the wall time spent inside ``McapRecorder.log`` (which encodes and
 writes each batch) and ``McapRecorder.close`` over one recorded run without plots, per tree (this
@@ -31,11 +38,14 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import importlib
+import math
 import statistics
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _common import fresh_python, load_average  # noqa: E402
@@ -65,6 +75,12 @@ print(t1 - t0, t2 - t1, t3 - t2, t4 - t3)
 
 
 def _timed_run(package: str, scenario, records: bool, plots: bool) -> float:
+    """The wall time (s) of one run (:func:`_run`)."""
+    return _run(package, scenario, records, plots)[0]
+
+
+def _run(package: str, scenario, records: bool, plots: bool) -> tuple[float, dict]:
+    """(wall time (s), summary) of one run through ``package``'s run_scenario, records on or off."""
     run_scenario = importlib.import_module(f"{package}.app.runner").run_scenario
     outputs = dataclasses.replace(scenario.outputs, mcap=records, rrd=records, plots=records and plots)
     with tempfile.TemporaryDirectory() as out:
@@ -73,7 +89,7 @@ def _timed_run(package: str, scenario, records: bool, plots: bool) -> float:
         wall = time.perf_counter() - t0
     if summary["status"] != "completed":
         raise RuntimeError(f"{scenario.name}: {summary['status']}: {summary['message']}")
-    return wall
+    return wall, summary
 
 
 def _trees(baseline: str | None) -> dict:
@@ -112,6 +128,42 @@ def bench_share(names, duration, repeats, plots, baseline: str | None = None):
             cost = {tree: [a - b for a, b in zip(walls[tree, True], walls[tree, False])] for tree in trees}
             ratio = statistics.median(a / b for a, b in zip(cost["this"], cost["baseline"]))
             print(f"| {name} | recording cost (on - off) this / baseline | | | | {ratio:.2f} | |", flush=True)
+    print("load average (1, 5, 15 min) at the end: " + load_average())
+
+
+def bench_cost_model(names, durations, repeats, plots):
+    """Recording cost against run length: per scenario, on and off at each of ``durations``
+    (interleaved), then cost = fixed + per_step * steps and off = a + b * steps fitted through the
+    per-duration medians (least squares), and the duration where cost / (off + cost) = 20 %."""
+    print("| scenario | sim s | control steps | wall on (s) | wall off (s) | recording cost (ms) | share of run |")
+    print("|---|---|---|---|---|---|---|")
+    for name in names:
+        base = importlib.import_module("uwsim.app.scenario").load_scenario(name)
+        runs = {d: base.with_changes(duration=d) for d in durations}
+        _timed_run("uwsim", runs[durations[0]], True, plots)  # warm: compiled callback, controller code, imports
+        walls, sim_s = {(d, on): [] for d in durations for on in (True, False)}, {}
+        for _ in range(repeats):
+            for d in durations:
+                for on in (True, False):
+                    wall, summary = _run("uwsim", runs[d], on, plots)
+                    walls[d, on].append(wall)
+                    sim_s[d] = summary["metrics"]["sim_time_s"]  # (a mission may end the run before d)
+        steps = np.array([round(sim_s[d] / base.control.dt) for d in durations], dtype=float)
+        cost = np.array([statistics.median(a - b for a, b in zip(walls[d, True], walls[d, False])) for d in durations])
+        off = np.array([statistics.median(walls[d, False]) for d in durations])
+        for d, n, c, o in zip(durations, steps, cost, off):
+            share = statistics.median(1 - b / a for a, b in zip(walls[d, True], walls[d, False]))
+            print(f"| {name} | {sim_s[d]:g} | {n:.0f} | {statistics.median(walls[d, True]):.3f} | {o:.3f} | {1e3 * c:.1f} | "
+                  f"{100 * share:.0f} % |", flush=True)
+        design = np.column_stack([np.ones_like(steps), steps])
+        (fixed, per_step), (off_fixed, off_per_step) = (np.linalg.lstsq(design, y, rcond=None)[0] for y in (cost, off))
+        # cost / (off + cost) <= 0.2  <=>  cost <= off / 4
+        limit = per_step - off_per_step / 4
+        past = (off_fixed / 4 - fixed) / limit if limit < 0 else math.inf
+        where = (f"at most 20 % past {max(past, 0.0):.0f} control steps ({max(past, 0.0) * base.control.dt:.0f} s of sim)"
+                 if math.isfinite(past) else "above 20 % at any length")
+        print(f"| {name} | fit | | | off: {1e3 * off_fixed:.1f} ms + {1e6 * off_per_step:.1f} us a step | "
+              f"{1e3 * fixed:.1f} ms + {1e6 * per_step:.1f} us a step | {where} |", flush=True)
     print("load average (1, 5, 15 min) at the end: " + load_average())
 
 
@@ -198,9 +250,15 @@ def main():
     ap.add_argument("--baseline", metavar="SRC", help="also another tree's src folder (e.g. main's), interleaved")
     ap.add_argument("--startup", action="store_true", help="measure the start-up instead")
     ap.add_argument("--time-log", action="store_true", help="time inside McapRecorder.log and close instead")
+    ap.add_argument("--durations", metavar="D1,D2,...", help="fit the cost against run length over these sim durations (s)")
     args = ap.parse_args()
     if args.startup:
         bench_startup(args.scenarios, args.repeats, args.baseline)
+    elif args.durations:
+        durations = [float(d) for d in args.durations.split(",")]
+        if len(durations) < 2:
+            ap.error("--durations: at least two durations, e.g. 10,60,300")
+        bench_cost_model(args.scenarios, durations, args.repeats, not args.no_plots)
     elif args.time_log:
         bench_log_time(args.scenarios, args.duration, args.repeats, args.baseline)
     else:

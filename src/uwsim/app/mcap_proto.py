@@ -302,10 +302,14 @@ class LineStripUpdate:
         """The message stamped ``timestamp`` (an encoded field 1) through ``points_m`` ((H, 3), m)."""
         return self.encode_points(timestamp, points_bytes(points_m))
 
-    def encode_points(self, timestamp: bytes, points: bytes) -> bytes:
-        """The message stamped ``timestamp`` through points already encoded (:func:`points_bytes`)."""
-        line = self._line_head + points + self._line_tail
-        return length_delimited(2, timestamp + self._entity_head + length_delimited(11, line))
+    def encode_points(self, timestamp: bytes, points) -> bytes:
+        """The message stamped ``timestamp`` through points already encoded (:func:`points_bytes`;
+        bytes or a bytearray), the points copied once (a trail is republished whole)."""
+        line_length = len(self._line_head) + len(points) + len(self._line_tail)
+        line_field = key(11, 2) + varint(line_length)  # the entity's lines (field 11), this one
+        entity_length = len(timestamp) + len(self._entity_head) + len(line_field) + line_length
+        return b"".join([key(2, 2), varint(entity_length), timestamp, self._entity_head, line_field,
+                         self._line_head, points, self._line_tail])  # the update's entities (field 2)
 
 
 def points_bytes(points_m: np.ndarray) -> bytes:

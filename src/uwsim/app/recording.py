@@ -378,7 +378,7 @@ class McapRecorder:
         """The trail so far as one line strip (once it has two points)."""
         if len(self._trail) >= 2 * POINT_BYTES:
             ns = self._ns(t)
-            self._emit("/scene/trail", ns, self._trail_strip.encode_points(self._steps.timestamp(ns), bytes(self._trail)))
+            self._emit("/scene/trail", ns, self._trail_strip.encode_points(self._steps.timestamp(ns), self._trail))
         self._trail_published = self._trail_seen
 
     def close(self):
