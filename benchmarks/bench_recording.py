@@ -19,8 +19,8 @@ off interleaved with this tree's, and a last row per scenario gives this tree's 
 With ``--durations D1,D2,...``, instead: this tree's on and off at each sim duration (s), all
 interleaved, and a least-squares line through the medians of each duration's recording cost (on -
 off): a fixed cost per run (the recorders' set-up and close) plus a cost per control step, with
-the line through the run without records likewise, and from them the sim duration past which
-recording is at most 20 % of a run.
+the line through the run without records likewise, and from them the run lengths at which
+recording is at most 20 % of a run (not fitted when every run ended at the same sim time).
 
 With ``--time-log``, instead: the wall time spent inside ``McapRecorder.log`` (which encodes and
 writes each batch) and ``McapRecorder.close`` over one recorded run without plots, per tree (this
@@ -38,7 +38,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import importlib
-import math
 import statistics
 import sys
 import tempfile
@@ -134,7 +133,7 @@ def bench_share(names, duration, repeats, plots, baseline: str | None = None):
 def bench_cost_model(names, durations, repeats, plots):
     """Recording cost against run length: per scenario, on and off at each of ``durations``
     (interleaved), then cost = fixed + per_step * steps and off = a + b * steps fitted through the
-    per-duration medians (least squares), and the duration where cost / (off + cost) = 20 %."""
+    per-duration medians (least squares), and where cost / (off + cost) <= 20 % (:func:`_where_at_most_20`)."""
     print("| scenario | sim s | control steps | wall on (s) | wall off (s) | recording cost (ms) | share of run |")
     print("|---|---|---|---|---|---|---|")
     for name in names:
@@ -155,16 +154,28 @@ def bench_cost_model(names, durations, repeats, plots):
             share = statistics.median(1 - b / a for a, b in zip(walls[d, True], walls[d, False]))
             print(f"| {name} | {sim_s[d]:g} | {n:.0f} | {statistics.median(walls[d, True]):.3f} | {o:.3f} | {1e3 * c:.1f} | "
                   f"{100 * share:.0f} % |", flush=True)
+        if len(set(steps)) < 2:
+            print(f"| {name} | fit | | | | | not fitted: every run ended after {steps[0]:.0f} control steps |")
+            continue
         design = np.column_stack([np.ones_like(steps), steps])
         (fixed, per_step), (off_fixed, off_per_step) = (np.linalg.lstsq(design, y, rcond=None)[0] for y in (cost, off))
-        # cost / (off + cost) <= 0.2  <=>  cost <= off / 4
-        limit = per_step - off_per_step / 4
-        past = (off_fixed / 4 - fixed) / limit if limit < 0 else math.inf
-        where = (f"at most 20 % past {max(past, 0.0):.0f} control steps ({max(past, 0.0) * base.control.dt:.0f} s of sim)"
-                 if math.isfinite(past) else "above 20 % at any length")
         print(f"| {name} | fit | | | off: {1e3 * off_fixed:.1f} ms + {1e6 * off_per_step:.1f} us a step | "
-              f"{1e3 * fixed:.1f} ms + {1e6 * per_step:.1f} us a step | {where} |", flush=True)
+              f"{1e3 * fixed:.1f} ms + {1e6 * per_step:.1f} us a step | "
+              f"{_where_at_most_20(fixed, per_step, off_fixed, off_per_step, base.control.dt)} |", flush=True)
     print("load average (1, 5, 15 min) at the end: " + load_average())
+
+
+def _where_at_most_20(fixed: float, per_step: float, off_fixed: float, off_per_step: float, dt: float) -> str:
+    """The run lengths at which recording is at most 20 % of a run, from the fitted lines
+    cost = fixed + per_step n and off = off_fixed + off_per_step n (s, n control steps of dt s):
+    cost / (off + cost) <= 0.2  <=>  cost <= off / 4  <=>  (per_step - off_per_step / 4) n <= off_fixed / 4 - fixed."""
+    slope, room = per_step - off_per_step / 4, off_fixed / 4 - fixed
+    if slope == 0:
+        return "at most 20 % at any length" if room >= 0 else "above 20 % at any length"
+    n = room / slope
+    if slope < 0:  # holds from n on
+        return "at most 20 % at any length" if n <= 0 else f"at most 20 % past {n:.0f} control steps ({n * dt:.0f} s of sim)"
+    return "above 20 % at any length" if n < 0 else f"at most 20 % up to {n:.0f} control steps ({n * dt:.0f} s of sim)"
 
 
 def _timed_recorder(package: str, scenario) -> tuple[float, float]:
@@ -255,7 +266,7 @@ def main():
     if args.startup:
         bench_startup(args.scenarios, args.repeats, args.baseline)
     elif args.durations:
-        durations = [float(d) for d in args.durations.split(",")]
+        durations = sorted({float(d) for d in args.durations.split(",")})
         if len(durations) < 2:
             ap.error("--durations: at least two durations, e.g. 10,60,300")
         bench_cost_model(args.scenarios, durations, args.repeats, not args.no_plots)

@@ -223,6 +223,22 @@ def test_a_thruster_fails_at_its_time_and_stays_stuck():
     assert sim.thrusts[5] == pytest.approx(-40.0, abs=1e-9)
 
 
+def test_the_thrusts_alone_are_the_set_outputs_first_output():
+    """ActuatorSet.thrust and the record's thrusts (set_thrust_function) equal the first output of
+    the whole set's output function (set_output_function) for thrust- and rotor-speed thrusters, at
+    states within and beyond their limits: the same expression in a smaller Function (1e-15
+    relative: only CasADi's evaluation order could differ)."""
+    rng = np.random.default_rng(3)
+    for vehicle in ("lauv", "odin", "bluerov2"):
+        act = Simulator(vehicle).actuators
+        for _ in range(20):
+            act._x[:] = rng.normal(scale=2.0 * max(t.thrust_max for t in act.thrusters), size=len(act.thrusters))
+            expected = act._output_fn(act._x, act._delta, np.zeros(6))[0]  # set_output_function, the live coefficients
+            np.testing.assert_allclose(act.thrust, expected, rtol=1e-15, atol=0)
+            np.testing.assert_allclose(act.record_numbers()[-len(act.thrusters):], expected, rtol=1e-15, atol=0)
+            assert np.any(expected != 0)
+
+
 def test_no_actuator_command_means_the_old_pure_body_wrench():
     """Actuators never commanded: the run is the body-wrench run, bit for bit; commanding zero
     thrusts (ODIN has no fins) adds exactly zero, so it is bit-identical too."""

@@ -310,3 +310,25 @@ def test_the_encoder_gets_lengths_right_across_varint_boundaries():
                 assert tf.timestamp.seconds * 10**9 + tf.timestamp.nanos == ns
             t, q = first.translation, second.rotation
             assert [t.x, t.y, t.z, q.x, q.y, q.z, q.w] == row.tolist()
+
+
+def test_line_strip_updates_decode_to_their_points_across_length_boundaries():
+    """The trail's and the predicted path's foxglove.SceneUpdate (LineStripUpdate.encode_points,
+    which joins the message's parts once) decode with the standard decoder to their frame, id,
+    style, stamp and every point, from an empty strip to 2000 points (lengths crossing the one-,
+    two- and three-byte varints), the points given as bytes or as the recorder's bytearray."""
+    import numpy as np
+
+    from uwsim.app.mcap_proto import LineStripUpdate, StepEncoder, points_bytes
+
+    updates = message_class("foxglove.SceneUpdate", sdk_schema("foxglove.SceneUpdate"))
+    strip, stamps = LineStripUpdate("ned", "trail", (1.0, 0.78, 0.0, 1.0), 0.05), StepEncoder({})
+    rng = np.random.default_rng(11)
+    for n, ns in ((0, 0), (1, 50_000_000), (4, 10**9), (564, 61 * 10**9), (565, 2**35 * 10**9 + 1), (2000, 300 * 10**9)):
+        points = rng.normal(scale=100.0, size=(n, 3))
+        for encoded in (points_bytes(points), bytearray(points_bytes(points))):
+            (entity,) = updates.FromString(strip.encode_points(stamps.timestamp(ns), encoded)).entities
+            (line,) = entity.lines
+            assert (entity.frame_id, entity.id, entity.timestamp.seconds * 10**9 + entity.timestamp.nanos) == ("ned", "trail", ns)
+            assert line.thickness == 0.05 and (line.color.r, line.color.g, line.color.b, line.color.a) == (1.0, 0.78, 0.0, 1.0)
+            assert [(p.x, p.y, p.z) for p in line.points] == [tuple(p) for p in points.tolist()]

@@ -1,4 +1,5 @@
-"""Pieces shared by the MPC controllers: settings blocks, references, fallback, BLAS threads.
+"""Pieces shared by the MPC controllers: settings blocks, references, fallback, BLAS threads,
+solver output captured or not.
 
 Nothing here imports MuJoCo.
 """

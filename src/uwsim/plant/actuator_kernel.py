@@ -8,7 +8,8 @@ actuator of every vehicle. The same Functions are
 * compiled to C (``uwsim_thruster_step``, ``uwsim_fin_step``; :mod:`uwsim.plant.native`),
   which ``native/actuators.c`` calls for each actuator, summing their wrenches, and
 * inlined, one call per actuator, into the Functions of a whole set (:func:`set_step_function`,
-  :func:`set_output_function`) that the Python path evaluates in place on numpy buffers.
+  :func:`set_output_function`, and :func:`set_thrust_function` for the thrusts alone) that the
+  Python path evaluates in place on numpy buffers.
 
 For a step of dt from time t each actuator (:func:`uwsim.dynamics.actuator_models.servo_step`)
 saturates its command and applies its dead band, moves toward it with the lag's exact
