@@ -23,9 +23,13 @@ from .scenario import box_gap, obstacle_gap
 def ship_hull_gap(ship, t: float, p_n: np.ndarray) -> float:
     """Distance (m) from NED point p_n to ship's hull box at time t (0 inside; the box spans the
     draft below the water line and the freeboard above it, as in the MuJoCo scene)."""
-    center, psi = ship.pose_at(t)
+    return hull_gap(ship, *ship.pose_at(t), p_n)
+
+
+def hull_gap(ship, center_n: np.ndarray, psi: float, p_n: np.ndarray) -> float:
+    """:func:`ship_hull_gap` with the ship at the water-line point center_n (NED, m), heading psi (rad)."""
     c, s = math.cos(psi), math.sin(psi)
-    d = np.asarray(p_n, float) - (center + ship.box_center_n)
+    d = np.asarray(p_n, float) - (center_n + ship.box_center_n)
     local = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]])  # into the hull's frame
     return box_gap(local, ship.half_size_mj)
 
@@ -45,8 +49,10 @@ class TrafficMetrics:
         self.distance_sq_integral = 0.0
         self._t_last, self._speed_sq, self._distance_sq = None, 0.0, 0.0
 
-    def update(self, t: float, eta_n: np.ndarray, nu_r_b: np.ndarray) -> None:
-        """One control step at time t (s): pose eta_n (NED), body velocity through the water nu_r_b."""
+    def update(self, t: float, eta_n: np.ndarray, nu_r_b: np.ndarray, ship_poses: dict | None = None) -> None:
+        """One control step at time t (s): pose eta_n (NED), body velocity through the water nu_r_b;
+        ``ship_poses``: each ship's {name: (NED position, heading)} at t when known (the plant's
+        :meth:`~uwsim.app.scenario_plant.ScenarioPlant.place_ships`), else from its path."""
         progress = self.progress
         if progress.t != float(t):
             raise ValueError(f"TrafficMetrics.update at t = {t!r} s: the waypoint progress was last updated at "
@@ -54,7 +60,8 @@ class TrafficMetrics:
         p = np.asarray(eta_n[:3], float)
         distance_before = self._goal_distance_sq(p, progress.before)  # to the goal the last step made for
         for ship in self.ships:
-            self.ship_clearance[ship.name] = min(self.ship_clearance[ship.name], ship_hull_gap(ship, t, p))
+            center, psi = ship.pose_at(t) if ship_poses is None else ship_poses[ship.name]
+            self.ship_clearance[ship.name] = min(self.ship_clearance[ship.name], hull_gap(ship, center, psi, p))
         for o in self.static:
             self.obstacle_clearance[o.name] = min(self.obstacle_clearance[o.name], obstacle_gap(o, p))
         if self._t_last is not None:  # over the step just ended:
@@ -71,7 +78,8 @@ class TrafficMetrics:
         if not len(w):
             return 0.0
         goal = w[min(next_index, len(w) - 1)]
-        return float(np.sum((p_n[:2] - goal[:2]) ** 2))
+        dn, de = float(p_n[0] - goal[0]), float(p_n[1] - goal[1])
+        return dn * dn + de * de  # (numpy's sum of the two squares, in plain floats: 10x faster a call)
 
     def summary(self) -> dict:
         """JSON-ready: the smallest clearances (m, to the hull box / obstacle surface), the speed and
@@ -83,4 +91,4 @@ class TrafficMetrics:
                 "goal_distance_sq_integral_m2_s": self.distance_sq_integral}
 
 
-__all__ = ["TrafficMetrics", "ship_hull_gap"]
+__all__ = ["TrafficMetrics", "hull_gap", "ship_hull_gap"]

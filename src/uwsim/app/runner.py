@@ -191,7 +191,7 @@ class Run:
                     navigation = self.navigation.last if self.navigation is not None else None
                     _log_row(recorders, t, self._row(t, eta, nu, nu_r, info, ship_poses), info, navigation)
                 history.add((t, eta, nu, sim.applied_wrench))
-                self._account(stats, info, eta, nu, nu_r, t)
+                self._account(stats, info, eta, nu, nu_r, t, ship_poses)
                 self._advance(s.substeps, stop, lambda: holds.at("physics", k))
                 if bar is not None:
                     bar.show(sim.time, time.perf_counter() - wall0)
@@ -326,16 +326,16 @@ class Run:
         return self._layout.pack(t, info.solve_time, info.cost, eta, nu, nu_r, sim.applied_wrench,
                                  sim.current_velocity_n, sim.actuator_record_numbers(), ship_poses)
 
-    def _account(self, stats, info, eta, nu, nu_r, t):
+    def _account(self, stats, info, eta, nu, nu_r, t, ship_poses):
         stats["solve_times"].append(info.solve_time)
         stats["controller_statuses"][info.status] = stats["controller_statuses"].get(info.status, 0) + 1
         if info.status not in ("ok", "optimal"):
             stats["fallbacks"] += 1
         dt = self.scenario.control.dt
-        stats["path_length"] += float(np.linalg.norm(self.sim.R_nb @ nu[:3])) * dt
+        stats["path_length"] += math.hypot(*nu[:3]) * dt  # |R_nb nu_1| = |nu_1|: a rotation keeps lengths
         stats["energy"] += abs(float(self.sim.applied_wrench @ nu_r)) * dt
         self.mission.add(t, eta, self.sim.fin_angles)  # updates the waypoint progress the traffic reads
-        self.traffic.update(t, eta, nu_r)
+        self.traffic.update(t, eta, nu_r, ship_poses)
         if self.targets and stats["time_to_target"] is None:
             goal = self.targets[-1]
             if np.linalg.norm(eta[:3] - goal.position_n) <= goal.tolerance:

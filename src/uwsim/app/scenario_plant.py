@@ -15,6 +15,7 @@ from ..controllers.base import Command
 from ..dynamics.currents import (ConstantCurrent, CurrentModel, FieldCurrent, GaussMarkovChannel,
                                  GaussMarkovCurrent)
 from ..plant.allocation import AllocationResult
+from ..plant.geoms import mocap_index, put_mocap
 from ..plant.pointmass import make_plant
 from .scenario import CurrentSpec, Scenario
 from .world import compose_scene
@@ -58,6 +59,7 @@ class ScenarioPlant:
                               current=current_from_spec(s.current), seed=s.seed, xml=xml,
                               overrides=dict(s.vehicle_overrides) or None)
         self.faults = s.faults
+        self._ship_mocaps = [(ship, mocap_index(self.sim.model, ship.name)) for ship in self.ships]
 
     def reset(self, eta, nu) -> None:
         """Restart at pose eta (NED, rad) and body velocity nu (FRD) with the scenario's faults scheduled."""
@@ -69,9 +71,9 @@ class ScenarioPlant:
         """Put each ship's mocap body where its path has it at time t (s); {name: (NED position m,
         heading rad)}."""
         poses = {}
-        for ship in self.ships:
+        for ship, mocap in self._ship_mocaps:
             p_n, psi = ship.pose_at(t)
-            self.sim.set_mocap_pose(ship.name, p_n, psi)
+            put_mocap(self.sim.data, mocap, p_n, psi)  # (Simulator.set_mocap_pose, its lookup and checks done once)
             poses[ship.name] = (p_n, psi)
         return poses
 

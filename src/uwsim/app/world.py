@@ -83,15 +83,20 @@ class Ship:
         ne = self.lane_ne[k] + direction * s_k
         return np.array([ne[0], ne[1], 0.0]), math.atan2(direction[1], direction[0])
 
-    @property
+    @functools.cached_property
     def half_size_mj(self) -> np.ndarray:
-        """Half sizes of the hull box in its own FLU frame (m)."""
-        return np.array([self.length / 2, self.beam / 2, (self.draft + FREEBOARD_M) / 2])
+        """Half sizes of the hull box in its own FLU frame (m); read-only (the metrics read it every step)."""
+        return _read_only(np.array([self.length / 2, self.beam / 2, (self.draft + FREEBOARD_M) / 2]))
 
-    @property
+    @functools.cached_property
     def box_center_n(self) -> np.ndarray:
-        """Box centre relative to the water-line point, NED (m)."""
-        return np.array([0.0, 0.0, (self.draft - FREEBOARD_M) / 2])
+        """Box centre relative to the water-line point, NED (m); read-only."""
+        return _read_only(np.array([0.0, 0.0, (self.draft - FREEBOARD_M) / 2]))
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
 
 
 def ship_from_obstacle(o: Obstacle) -> Ship:

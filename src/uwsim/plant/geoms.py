@@ -8,6 +8,7 @@ waypoints, and the recorders draw them.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -59,10 +60,29 @@ def body_geoms(model, body_id: int) -> list[Geom]:
 
 def place_mocap(model: mujoco.MjModel, data: mujoco.MjData, body: str, p_n, psi: float = 0.0) -> None:
     """Put the mocap body ``body`` (e.g. a ship) at NED position p_n (m) with heading psi (rad)."""
+    p_n, psi = real_array(p_n, (3,), "p_n"), real_number(psi, "psi")
+    put_mocap(data, mocap_index(model, body), p_n, psi)
+
+
+def mocap_index(model: mujoco.MjModel, body: str) -> int:
+    """The index into ``mocap_pos`` and ``mocap_quat`` of the mocap body ``body``, or ConfigError."""
     bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
-    mocap = model.body_mocapid[bid] if bid >= 0 else -1
+    mocap = int(model.body_mocapid[bid]) if bid >= 0 else -1
     if mocap < 0:
         raise ConfigError(f"'{body}' is not a mocap body of this scene", field="body")
-    p_n, psi = real_array(p_n, (3,), "p_n"), real_number(psi, "psi")
-    data.mocap_pos[mocap] = frames.vector_flu_from_frd(p_n)
-    data.mocap_quat[mocap] = frames.quat_from_rotation(frames.R_mj_from_R_nb(frames.rotation_from_euler(0.0, 0.0, psi)))
+    return mocap
+
+
+def put_mocap(data: mujoco.MjData, mocap: int, p_n, psi: float) -> None:
+    """Write mocap body ``mocap``'s pose: NED position p_n (m), heading psi (rad), unchecked (the
+    caller's numbers are finite: :func:`place_mocap` checks them)."""
+    data.mocap_pos[mocap] = (p_n[0], -p_n[1], -p_n[2])  # NED -> NWU (frames.vector_flu_from_frd)
+    data.mocap_quat[mocap] = heading_quat_mj(psi)
+
+
+def heading_quat_mj(psi: float) -> tuple[float, float, float, float]:
+    """MuJoCo's quaternion [w, x, y, z] (w >= 0) of a body turned by heading psi (rad, about NED's
+    down): frames.R_mj_from_R_nb of R_z(psi) is a turn by -psi about NWU's up (Fossen 2011, eq. 2.18
+    with phi = theta = 0), whose quaternion is [cos(psi/2), 0, 0, -sin(psi/2)], negated when w < 0."""
+    w, z = math.cos(0.5 * psi), -math.sin(0.5 * psi)
+    return (w, 0.0, 0.0, z) if w >= 0.0 else (-w, 0.0, 0.0, -z)
