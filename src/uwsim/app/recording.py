@@ -605,6 +605,15 @@ class _Rows:
         return out
 
 
+def _column(rr, descriptor, batch_type, values: np.ndarray, per_row: int = 1):
+    """One Rerun component column of a chunk: ``values`` (rows of ``per_row`` elements each, one
+    after the other) as a ``batch_type`` batch (e.g. ``rr.components.Translation3DBatch``) under its
+    archetype field's ``descriptor``. The same column as the archetype's ``columns()`` builds, in a
+    third of the time (no archetype object, no per-field partition arrays)."""
+    batch = batch_type(np.ascontiguousarray(values, dtype=float))
+    return rr.ComponentColumn(descriptor, batch, lengths=None if per_row == 1 else np.full(len(values) // per_row, per_row))
+
+
 def quats_from_euler(euler: np.ndarray) -> np.ndarray:
     """(K, 4) quaternions x, y, z, w of (K, 3) ZYX Euler angles (phi, theta, psi), vectorized."""
     c, s = np.cos(0.5 * euler), np.sin(0.5 * euler)
@@ -895,28 +904,33 @@ class RerunRecorder:
         """The steps' columns: the vehicle, its trail, the current, fins, thrust arrows, ships, plots."""
         rr, send, sc, lay = self.rr, self.rec.send_columns, self._scene, self._layout
         idx, k, col = self._indexes(t, wall), len(t), self._layout.slices()
+        c, T, A = rr.components, rr.Transform3D, rr.Arrows3D
         eta = x[:, col["eta"]]
         p = np.ascontiguousarray(eta[:, :3])
-        send("world/vehicle", indexes=idx, columns=rr.Transform3D.columns(
-            translation=p, quaternion=quats_from_euler(eta[:, 3:])))
-        send(CHASE_CAMERA, indexes=idx, columns=rr.Transform3D.columns(
-            translation=p, quaternion=_quats_axis_angle(_DOWN, eta[:, 5])))
-        send("world/trail", indexes=idx, columns=rr.Points3D.columns(positions=p))  # (colours and sizes static)
-        send("world/current", indexes=idx, columns=rr.Arrows3D.columns(origins=p, vectors=5.0 * x[:, col["current"]]))
+
+        def transform(translation, quaternion) -> list:
+            return [_column(rr, T.descriptor_translation(), c.Translation3DBatch, translation),
+                    _column(rr, T.descriptor_quaternion(), c.RotationQuatBatch, quaternion)]
+
+        send("world/vehicle", indexes=idx, columns=transform(p, quats_from_euler(eta[:, 3:])))
+        send(CHASE_CAMERA, indexes=idx, columns=transform(p, _quats_axis_angle(_DOWN, eta[:, 5])))
+        send("world/trail", indexes=idx, columns=[_column(rr, rr.Points3D.descriptor_positions(), c.Position3DBatch, p)])
+        send("world/current", indexes=idx, columns=[  # (colours and sizes static)
+            _column(rr, A.descriptor_origins(), c.Position3DBatch, p),
+            _column(rr, A.descriptor_vectors(), c.Vector3DBatch, 5.0 * x[:, col["current"]])])
         fins = x[:, col["fins"]]
         for i, (name, _, pivot, axis) in enumerate(sc.fins[:lay.n_fins]):  # turned about their hinge points
-            send(f"world/vehicle/fins/{name}", indexes=idx, columns=rr.Transform3D.columns(
-                translation=np.tile(np.asarray(pivot, dtype=float), (k, 1)),
-                quaternion=_quats_axis_angle(axis, fins[:, i])))
+            send(f"world/vehicle/fins/{name}", indexes=idx, columns=transform(
+                np.tile(np.asarray(pivot, dtype=float), (k, 1)), _quats_axis_angle(axis, fins[:, i])))
         if lay.n_thrust:  # from the thrusters' static positions
             axes = np.asarray([e_b for _, _, e_b in sc.thrusters], dtype=float)
             jets = -0.01 * x[:, col["thrust"], None] * axes[None]  # a jet of 1 cm per newton
-            send("world/vehicle/thrust", indexes=idx, columns=rr.Arrows3D.columns(
-                vectors=jets.reshape(-1, 3)).partition(np.full(k, lay.n_thrust)))
+            send("world/vehicle/thrust", indexes=idx, columns=[
+                _column(rr, A.descriptor_vectors(), c.Vector3DBatch, jets.reshape(-1, 3), per_row=lay.n_thrust)])
         ships = x[:, col["ships"]].reshape(k, -1, 4)
         for i, name in enumerate(lay.ships):
-            send(f"world/ships/{name}", indexes=idx, columns=rr.Transform3D.columns(
-                translation=np.ascontiguousarray(ships[:, i, :3]), quaternion=_quats_axis_angle(_DOWN, ships[:, i, 3])))
+            send(f"world/ships/{name}", indexes=idx, columns=transform(
+                np.ascontiguousarray(ships[:, i, :3]), _quats_axis_angle(_DOWN, ships[:, i, 3])))
         self._send_plots(idx, x, col)
 
     def _send_plots(self, idx: list, x: np.ndarray, col: dict) -> None:
@@ -929,8 +943,10 @@ class RerunRecorder:
             for kind in ("command", "actual"):
                 values = x[:, col[kind]][:, columns]
                 series[f"plots/actuators/{group}/{kind}"] = np.degrees(values) if in_degrees else values
+        rr, scalars = self.rr, self.rr.Scalars.descriptor_scalars()
         for path, values in series.items():  # one entity a group, one series a column (named by _plot_names)
-            self.rec.send_columns(path, indexes=idx, columns=self.rr.Scalars.columns(scalars=np.ascontiguousarray(values)))
+            self.rec.send_columns(path, indexes=idx, columns=[
+                _column(rr, scalars, rr.components.ScalarBatch, values.ravel(), per_row=values.shape[1])])
 
     def _plot_names(self) -> dict:
         """Each plot entity's series names (logged once, static)."""
