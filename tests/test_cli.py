@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from mcap.reader import make_reader
 
@@ -146,6 +147,41 @@ BAD_SCENARIOS = [
     (GOOD + "[current]\ntype='gauss_markov'\n[current.speed]\nmean=0.3\nlo=0.5\n[current.direction_deg]\nmean=0.0",
      "current.speed: need lo <= mean <= hi"),
 ]
+
+
+def test_rerun_step_columns_are_the_archetypes_columns():
+    """The recorder's step columns (recording._column: a component batch under its archetype
+    field's descriptor) hold the same arrow arrays under the same descriptors as each archetype's
+    own columns() builds, for every field the recorder sends, one element a row or several (the
+    thrust arrows, a plot group's series); checked against the installed rerun-sdk."""
+    import rerun as rr
+
+    from uwsim.app.recording import _column
+
+    rng = np.random.default_rng(2)
+    k, c = 7, rr.components
+    p, q, v3, s3 = rng.normal(size=(k, 3)), rng.normal(size=(k, 4)), rng.normal(size=(3 * k, 3)), rng.normal(size=(k, 3))
+    cases = [  # (the archetype's columns, ours)
+        (rr.Transform3D.columns(translation=p, quaternion=q),
+         [_column(rr, rr.Transform3D.descriptor_translation(), c.Translation3DBatch, p),
+          _column(rr, rr.Transform3D.descriptor_quaternion(), c.RotationQuatBatch, q)]),
+        (rr.Points3D.columns(positions=p), [_column(rr, rr.Points3D.descriptor_positions(), c.Position3DBatch, p)]),
+        (rr.Arrows3D.columns(origins=p, vectors=p),
+         [_column(rr, rr.Arrows3D.descriptor_origins(), c.Position3DBatch, p),
+          _column(rr, rr.Arrows3D.descriptor_vectors(), c.Vector3DBatch, p)]),
+        (rr.Arrows3D.columns(vectors=v3).partition(np.full(k, 3)),
+         [_column(rr, rr.Arrows3D.descriptor_vectors(), c.Vector3DBatch, v3, per_row=3)]),
+        (rr.Scalars.columns(scalars=s3), [_column(rr, rr.Scalars.descriptor_scalars(), c.ScalarBatch, s3.ravel(), per_row=3)]),
+        (rr.Scalars.columns(scalars=s3[:, 0]), [_column(rr, rr.Scalars.descriptor_scalars(), c.ScalarBatch, s3[:, 0])])]
+    def described(column) -> tuple:
+        d = column.component_descriptor()
+        return d.archetype, d.component, d.component_type
+
+    for theirs, ours in cases:  # (a chunk's columns are keyed by their descriptors, in any order)
+        theirs = {described(col): col for col in theirs}
+        assert {described(col) for col in ours} == theirs.keys()
+        for col in ours:
+            assert col.as_arrow_array().equals(theirs[described(col)].as_arrow_array()), described(col)
 
 
 @pytest.mark.parametrize("text, message", BAD_SCENARIOS, ids=[m.split(":")[0][:30] for _, m in BAD_SCENARIOS])
