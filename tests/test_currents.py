@@ -94,3 +94,33 @@ def test_gauss_markov_segment_lookup_by_hand():
 
     for t, k, s in ((0.0, 0, 0.0), (0.25, 0, 0.5), (0.5, 1, 0.0), (1.375, 2, 0.75), (-0.125, -1, 0.75)):
         assert segment_of(t, 0.5) == (k, s)
+
+
+def test_flow_is_nu_r_and_the_current_at_the_vehicle():
+    """Simulator.flow() (the runner's one evaluation of the current a step) is nu_r = nu - R_nb^T
+    [v_c; 0] (Fossen 2011, eq. 10.1) and the current at the body, for a current that varies in
+    space and time, along a tumbling run (1e-12: the test's R_nb comes through the Euler angles,
+    MuJoCo's through its quaternion, round-off of order 1e-15 on speeds of order 1 m/s); the same
+    arrays as the two properties; and the point mass's flow is its nu_r and current."""
+    from uwsim import Simulator
+    from uwsim.dynamics import frames
+    from uwsim.plant.pointmass import PointMassSimulator
+
+    def v_c(t, p):
+        return np.array([0.3 + 0.01 * p[0], -0.2 * np.sin(0.5 * t), 0.05 * p[2]])
+
+    sim = Simulator("lauv", dt=0.01, current=FieldCurrent(v_c))
+    sim.reset([1.0, -2.0, 5.0, 0.1, -0.2, 0.7], [1.2, 0.1, -0.05, 0.2, 0.1, -0.3])
+    for _ in range(5):
+        sim.step(7)
+        nu_r, current = sim.flow()
+        expected_current = v_c(sim.time, sim.eta[:3])
+        np.testing.assert_allclose(current, expected_current, rtol=0, atol=1e-12)
+        R = frames.rotation_from_euler(*sim.eta[3:])
+        np.testing.assert_allclose(nu_r, sim.nu - np.concatenate([R.T @ expected_current, np.zeros(3)]), rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(nu_r, sim.nu_r)
+        np.testing.assert_array_equal(current, sim.current_velocity_n)
+    point = PointMassSimulator("pointmass", current=ConstantCurrent([0.2, 0.1, 0.0]))
+    nu_r, current = point.flow()
+    np.testing.assert_array_equal(nu_r, point.nu_r)
+    np.testing.assert_array_equal(current, point.current_velocity_n)

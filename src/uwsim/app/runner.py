@@ -186,10 +186,10 @@ class Run:
                     eta_c, nu_c = self.navigation.controller_input(eta, nu)
                 command, info = self._control(t, eta_c, nu_c, stop)
                 self._actuate(command, info)
-                nu_r = sim.nu_r
+                nu_r, current_n = sim.flow()
                 if recorders:  # a row only for records (a run with all outputs off builds none)
                     navigation = self.navigation.last if self.navigation is not None else None
-                    _log_row(recorders, t, self._row(t, eta, nu, nu_r, info, ship_poses), info, navigation)
+                    _log_row(recorders, t, self._row(t, eta, nu, nu_r, current_n, info, ship_poses), info, navigation)
                 history.add((t, eta, nu, sim.applied_wrench))
                 self._account(stats, info, eta, nu, nu_r, t, ship_poses)
                 self._advance(s.substeps, stop, lambda: holds.at("physics", k))
@@ -320,11 +320,11 @@ class Run:
         if result is not None:
             info.extra["allocation_unmet"] = list(result.unmet)
 
-    def _row(self, t, eta, nu, nu_r, info, ship_poses) -> np.ndarray:
+    def _row(self, t, eta, nu, nu_r, current_n, info, ship_poses) -> np.ndarray:
         """The step's numbers, one row in the run's layout read straight from the plant."""
         sim = self.sim
-        return self._layout.pack(t, info.solve_time, info.cost, eta, nu, nu_r, sim.applied_wrench,
-                                 sim.current_velocity_n, sim.actuator_record_numbers(), ship_poses)
+        return self._layout.pack(t, info.solve_time, info.cost, eta, nu, nu_r, sim.applied_wrench, current_n,
+                                 sim.actuator_record_numbers(), ship_poses)
 
     def _account(self, stats, info, eta, nu, nu_r, t, ship_poses):
         stats["solve_times"].append(info.solve_time)
@@ -348,7 +348,7 @@ class Run:
         if status == "diverged" or not (np.all(np.isfinite(eta)) and np.all(np.isfinite(nu))):
             return None
         ships = self.plant.place_ships(sim.time)
-        row = self._row(sim.time, eta, nu, sim.nu_r, info, ships)
+        row = self._row(sim.time, eta, nu, *sim.flow(), info, ships)
         _log_row(recorders, sim.time, row, info, None)
         history.add((sim.time, eta, nu, sim.applied_wrench))
         return eta

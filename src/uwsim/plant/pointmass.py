@@ -199,6 +199,10 @@ class PointMassSimulator:
     def current_velocity_n(self) -> np.ndarray:
         return np.asarray(self.current.velocity(self.time, self._eta[:3]), float)
 
+    def flow(self) -> tuple[np.ndarray, np.ndarray]:
+        """(:attr:`nu_r`, :attr:`current_velocity_n`) now, as :meth:`uwsim.Simulator.flow`."""
+        return self.nu_r, self.current_velocity_n
+
     @property
     def applied_wrench(self) -> np.ndarray:
         return np.zeros(6)

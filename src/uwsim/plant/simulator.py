@@ -398,6 +398,10 @@ class Simulator:
         """Body velocity relative to the water (FRD)."""
         return self.water.relative_velocity()
 
+    def flow(self) -> tuple[np.ndarray, np.ndarray]:
+        """(:attr:`nu_r`, :attr:`current_velocity_n`) now, the current evaluated once for both."""
+        return self.water.flow()
+
     @property
     def acceleration_b(self) -> np.ndarray:
         """nu' (FRD): the body-frame rate of nu, from MuJoCo's qacc of the last forward pass."""

@@ -154,9 +154,14 @@ class WaterEngine:
 
     def relative_velocity(self) -> np.ndarray:
         """nu_r (FRD) from the MuJoCo state now (no Euler-angle round trip)."""
-        self._nu_r_fn.inputs[2][:] = self.current_velocity_n()
+        return self.flow()[0]
+
+    def flow(self) -> tuple[np.ndarray, np.ndarray]:
+        """(nu_r (FRD), the water velocity at the body origin (m/s, NED)) now, the current evaluated once."""
+        v_c_n = self.current_velocity_n()
+        self._nu_r_fn.inputs[2][:] = v_c_n
         self._nu_r_fn.evaluate()
-        return self._nu_r_fn.outputs[0].copy()
+        return self._nu_r_fn.outputs[0].copy(), v_c_n
 
     # ------------------------------------------------------------- stepping
     def installed(self):
