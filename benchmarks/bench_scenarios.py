@@ -10,7 +10,8 @@ their ratio (records on / off, the figure comparable across machines and loads) 
 controller's median and p99 step time from the run without records. The real-time factor is
 the summary's: sim time over the wall time of the loop, the records' set-up and closing
 included, the plots (drawn after the records close) not. One short run with records first
-warms the imports, so that the first row does not carry them.
+warms the imports, so that the first row does not carry them. ``--repeats N``: N on/off pairs
+a scenario, interleaved, and the medians (of the pairs' ratios for on/off): one pair is noisy.
 
 ``--controllers``: one scenario per vehicle with the controller swapped and its settings
 left at the file's defaults:
@@ -20,7 +21,7 @@ left at the file's defaults:
 * LAUV, ``lauv_seed003`` (waypoints at 1.5 m/s, LAUV allocation):
   lauv_pid, lauv_seed003, lauv_linear_mpc, lauv_nmpc.
 
-    python benchmarks/bench_scenarios.py [--duration 20] [--controllers] [--only NAME ...]
+    python benchmarks/bench_scenarios.py [--duration 20] [--repeats 1] [--controllers] [--only NAME ...]
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import statistics
 import tempfile
 from pathlib import Path
 
@@ -55,23 +57,26 @@ def _capped(name: str, duration: float):
     return dataclasses.replace(base, duration=min(base.duration, duration))
 
 
-def closed_loop_table(names: list[str], duration: float) -> None:
-    """Print every scenario's RTF with and without records and its controller step times."""
+def closed_loop_table(names: list[str], duration: float, repeats: int = 1) -> None:
+    """Print every scenario's RTF with and without records and its controller step times: with
+    ``repeats`` > 1 each is the median over that many on/off pairs (on/off: of the pairs' ratios)."""
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at start; "
-          f"sim time capped at {duration:g} s")
+          f"sim time capped at {duration:g} s; {repeats} on/off pair(s) a scenario, medians")
     print("| scenario | controller | sim s | status | RTF, records | RTF, no records | on/off | "
           "step median ms | step p99 ms |")
     print("|---|---|---|---|---|---|---|---|---|")
     _run(_capped(names[0], 1.0))  # warm: the records' imports (Rerun, Foxglove) would land in the first row
     for name in names:
         scenario = _capped(name, duration)
-        on = _run(scenario)
-        off = _run(dataclasses.replace(scenario, outputs=NO_OUTPUTS))
-        c = off["controller"]
-        print(f"| {name} | {scenario.control.controller} | {off['sim_time_s']:.0f} | {off['status']} | "
-              f"{on['real_time_factor']:.1f} | {off['real_time_factor']:.1f} | "
-              f"{on['real_time_factor'] / off['real_time_factor']:.2f} | "
-              f"{c['solve_time_median_ms']:.2f} | {c['solve_time_p99_ms']:.2f} |", flush=True)
+        pairs = [(_run(scenario), _run(dataclasses.replace(scenario, outputs=NO_OUTPUTS))) for _ in range(repeats)]
+        on_rtf = statistics.median(on["real_time_factor"] for on, _ in pairs)
+        off_rtf = statistics.median(off["real_time_factor"] for _, off in pairs)
+        ratio = statistics.median(on["real_time_factor"] / off["real_time_factor"] for on, off in pairs)
+        off, status = pairs[-1][1], "/".join(sorted({o["status"] for _, o in pairs}))
+        step = {k: statistics.median(o["controller"][k] for _, o in pairs) for k in ("solve_time_median_ms", "solve_time_p99_ms")}
+        print(f"| {name} | {scenario.control.controller} | {off['sim_time_s']:.0f} | {status} | "
+              f"{on_rtf:.1f} | {off_rtf:.1f} | {ratio:.2f} | "
+              f"{step['solve_time_median_ms']:.2f} | {step['solve_time_p99_ms']:.2f} |", flush=True)
 
 
 def controller_table(duration: float) -> None:
@@ -94,11 +99,12 @@ def main():
     ap.add_argument("--duration", type=float, default=20.0, help="sim seconds per run (cap)")
     ap.add_argument("--controllers", action="store_true", help="the controller comparison instead")
     ap.add_argument("--only", nargs="+", help="these scenarios only (default: all shipped)")
+    ap.add_argument("--repeats", type=int, default=1, help="on/off pairs a scenario (medians)")
     args = ap.parse_args()
     if args.controllers:
         controller_table(args.duration)
     else:
-        closed_loop_table(args.only or scenario_names(), args.duration)
+        closed_loop_table(args.only or scenario_names(), args.duration, args.repeats)
 
 
 if __name__ == "__main__":
