@@ -101,6 +101,10 @@ def main():
     ap.add_argument("--only", nargs="+", help="these scenarios only (default: all shipped)")
     ap.add_argument("--repeats", type=int, default=1, help="on/off pairs a scenario (medians)")
     args = ap.parse_args()
+    if args.repeats < 1:
+        ap.error("--repeats: at least 1")
+    if args.controllers and args.repeats != 1:
+        ap.error("--repeats: for the closed-loop table only (--controllers runs each case once)")
     if args.controllers:
         controller_table(args.duration)
     else:

@@ -97,6 +97,28 @@ def test_mission_metrics_against_hand_values():
     assert out["min_ship_clearance_m"]["moored"] == pytest.approx(4.0, abs=1e-12)
 
 
+def test_traffic_metrics_from_the_placed_ship_poses_equal_those_from_the_paths():
+    """TrafficMetrics.update given the ship poses the plant placed at t (what the runner passes) gives
+    the very numbers it computes from the ships' paths itself: a ship sailing a bent lane past a
+    vehicle that turns, 40 s at 0.5 s steps (the same arithmetic, so equal to the bit)."""
+    from uwsim.app.metrics import WaypointProgress
+    from uwsim.app.mission_metrics import TrafficMetrics
+    from uwsim.app.world import Ship
+
+    ship = Ship("ferry", np.array([[40.0, -30.0], [0.0, 0.0], [-20.0, 40.0]]), speed=2.0, loop=True, length=30.0,
+                beam=8.0, draft=2.0)
+    metrics = [TrafficMetrics(WaypointProgress([[10.0, 5.0, 2.0], [0.0, 20.0, 2.0]], [1.0, 1.0]), [ship], [])
+               for _ in range(2)]
+    for k in range(81):
+        t = 0.5 * k
+        eta = np.array([8.0 * np.sin(0.05 * t), 0.4 * t, 2.0, 0.0, 0.0, 0.1 * t])
+        for m, poses in zip(metrics, (None, {ship.name: ship.pose_at(t)})):
+            m.progress.update(t, eta[:3])
+            m.update(t, eta, np.array([1.2, 0.1, 0.0, 0.0, 0.0, 0.05]), poses)
+    from_paths, from_poses = (m.summary() for m in metrics)
+    assert from_poses == from_paths and 0.0 < from_paths["min_ship_clearance_m"]["ferry"] < 40.0
+
+
 def test_current_forecast_along_the_horizon_improves_station_keeping():
     """ODIN holds (0, 0, 5) for 12 s while a tidal current sin-swings east at 0.5 m/s amplitude
     (period 30 s). odin_nmpc_rti with ``forecast`` puts the known field into its model along

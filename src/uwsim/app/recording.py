@@ -610,8 +610,11 @@ def _column(rr, descriptor, batch_type, values: np.ndarray, per_row: int = 1):
     after the other) as a ``batch_type`` batch (e.g. ``rr.components.Translation3DBatch``) under its
     archetype field's ``descriptor``. The same column as the archetype's ``columns()`` builds, in a
     third of the time (no archetype object, no per-field partition arrays)."""
+    rows, left = divmod(len(values), per_row)
+    if left:
+        raise ValueError(f"{descriptor}: {len(values)} elements are not rows of {per_row}")
     batch = batch_type(np.ascontiguousarray(values, dtype=float))
-    return rr.ComponentColumn(descriptor, batch, lengths=None if per_row == 1 else np.full(len(values) // per_row, per_row))
+    return rr.ComponentColumn(descriptor, batch, lengths=None if per_row == 1 else np.full(rows, per_row))
 
 
 def quats_from_euler(euler: np.ndarray) -> np.ndarray:
