@@ -190,12 +190,10 @@ def test_shipped_parameters(vehicle):
 
 
 def test_a_mocap_heading_quaternion_is_the_matrix_paths():
-    """plant.geoms.heading_quat_mj (a ship's MuJoCo quaternion from its heading, in closed form)
+    """frames.quat_mj_from_heading (a ship's MuJoCo quaternion from its heading, in closed form)
     equals quat_from_rotation(R_mj_from_R_nb(R_z(psi))) for headings all round, both signs and
     beyond +-2 pi (the same w >= 0 sign): round-off of cos and sin against Shepperd's square root,
     within 4 ulp of 1."""
-    from uwsim.plant.geoms import heading_quat_mj
-
     for psi in np.linspace(-4 * np.pi, 4 * np.pi, 721):
         matrix_path = frames.quat_from_rotation(frames.R_mj_from_R_nb(frames.rotation_from_euler(0.0, 0.0, psi)))
-        np.testing.assert_allclose(heading_quat_mj(psi), matrix_path, rtol=0, atol=4 * np.finfo(float).eps)
+        np.testing.assert_allclose(frames.quat_mj_from_heading(psi), matrix_path, rtol=0, atol=4 * np.finfo(float).eps)

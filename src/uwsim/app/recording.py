@@ -259,8 +259,8 @@ class McapRecorder:
         """One more transform on ``/tf`` at sim time ``t`` (a protobuf foxglove.FrameTransforms holding
         it alone), e.g. the navigation estimate's frame; written in its turn at the next flush."""
         ns = self._ns(t)
-        fields = fixed_bytes([length_delimited(2, parent.encode()), length_delimited(3, child.encode()),
-                              vector(4, tuple(map(float, translation))), vector(5, tuple(map(float, rotation_xyzw)))])
+        fields = fixed_bytes(_transform_fields(parent, child, tuple(map(float, translation)),
+                                               tuple(map(float, rotation_xyzw))))
         self._put("/tf", ns, length_delimited(1, self._steps.timestamp(ns) + fields))
 
     def add_topic(self, topic: str, schema_name: str, schema: dict) -> None:
@@ -447,8 +447,7 @@ class _StepMessages:
         eta = col["eta"]
 
         def tf(parent: str, child: str, translation, rotation) -> Sub:
-            return Sub(1, [TS, length_delimited(2, parent.encode()), length_delimited(3, child.encode()),
-                           vector(4, translation), vector(5, rotation)])
+            return Sub(1, [TS, *_transform_fields(parent, child, translation, rotation)])
 
         def quat(i: int) -> range:
             return range(q + 4 * i, q + 4 * i + 4)
@@ -496,6 +495,13 @@ class _StepMessages:
         ns = (origin_ns + np.round(x[:, self.layout.slices()["t"].start] * 1e9).astype(np.int64)).tolist()
         messages = self._encoder.encode(self._numbers(x), ns, fields)
         return list(zip(ns, messages, points))
+
+
+def _transform_fields(parent: str, child: str, translation, rotation_xyzw) -> list:
+    """A foxglove.FrameTransform's fields after its timestamp, as encoder items (each number a
+    constant float or a column of the steps' numbers, :func:`mcap_proto.vector`)."""
+    return [length_delimited(2, parent.encode()), length_delimited(3, child.encode()), vector(4, translation),
+            vector(5, rotation_xyzw)]
 
 
 def _check_width(row: np.ndarray, layout: RecordLayout | None, t: float) -> None:
@@ -756,6 +762,16 @@ def log_chase_lens(rec, distance_m: float) -> None:
                        image_plane_distance=0.5 * distance_m), static=True)
 
 
+_STATE_PLOTS = (  # Rerun plot entity, its series' names (one a column), and its columns from the steps' rows x
+    ("plots/eta", ("x", "y", "z"), lambda x, col: x[:, col["eta"]][:, :3]),  # m, NED
+    ("plots/attitude_deg", ("phi", "theta", "psi"), lambda x, col: np.degrees(frames.wrap_angle(x[:, col["eta"]][:, 3:]))),
+    ("plots/nu", ("u", "v", "w"), lambda x, col: x[:, col["nu"]][:, :3]),  # m/s, body
+    ("plots/rates_deg", ("p", "q", "r"), lambda x, col: np.degrees(x[:, col["nu"]][:, 3:])),
+    ("plots/wrench/force", ("X", "Y", "Z"), lambda x, col: x[:, col["wrench"]][:, :3]),  # N, body
+    ("plots/wrench/moment", ("K", "M", "N"), lambda x, col: x[:, col["wrench"]][:, 3:]),  # N m, body
+    ("plots/controller", ("solve_time_ms",), lambda x, col: 1e3 * x[:, col["solve"]]))
+
+
 class RerunRecorder:
     """Streams control steps (rows through :meth:`log_row`, or StepRecords through :meth:`log`) into
     a Rerun .rrd file (NED view, ``sim_time`` and ``log_time`` timelines).
@@ -938,10 +954,7 @@ class RerunRecorder:
 
     def _send_plots(self, idx: list, x: np.ndarray, col: dict) -> None:
         """Time series, one unit per group: m, deg, m/s, deg/s, N, N m, actuators (fins in deg), ms."""
-        eta, nu, wrench = x[:, col["eta"]], x[:, col["nu"]], x[:, col["wrench"]]
-        series = {"plots/eta": eta[:, :3], "plots/attitude_deg": np.degrees(frames.wrap_angle(eta[:, 3:])),
-                  "plots/nu": nu[:, :3], "plots/rates_deg": np.degrees(nu[:, 3:]), "plots/wrench/force": wrench[:, :3],
-                  "plots/wrench/moment": wrench[:, 3:], "plots/controller": 1e3 * x[:, col["solve"]]}
+        series = {path: values(x, col) for path, _, values in _STATE_PLOTS}
         for group, columns, in_degrees in self._actuator_groups():
             for kind in ("command", "actual"):
                 values = x[:, col[kind]][:, columns]
@@ -953,9 +966,7 @@ class RerunRecorder:
 
     def _plot_names(self) -> dict:
         """Each plot entity's series names (logged once, static)."""
-        names = {"plots/eta": ("x", "y", "z"), "plots/attitude_deg": ("phi", "theta", "psi"), "plots/nu": ("u", "v", "w"),
-                 "plots/rates_deg": ("p", "q", "r"), "plots/wrench/force": ("X", "Y", "Z"),
-                 "plots/wrench/moment": ("K", "M", "N"), "plots/controller": ("solve_time_ms",)}
+        names = {path: labels for path, labels, _ in _STATE_PLOTS}
         actuators = self._layout.actuators
         for group, columns, _ in self._actuator_groups():
             for kind in ("command", "actual"):

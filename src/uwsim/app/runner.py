@@ -187,11 +187,13 @@ class Run:
                 command, info = self._control(t, eta_c, nu_c, stop)
                 self._actuate(command, info)
                 nu_r, current_n = sim.flow()
+                wrench_b = sim.applied_wrench
                 if recorders:  # a row only for records (a run with all outputs off builds none)
                     navigation = self.navigation.last if self.navigation is not None else None
-                    _log_row(recorders, t, self._row(t, eta, nu, nu_r, current_n, info, ship_poses), info, navigation)
-                history.add((t, eta, nu, sim.applied_wrench))
-                self._account(stats, info, eta, nu, nu_r, t, ship_poses)
+                    _log_row(recorders, t, self._row(t, eta, nu, nu_r, wrench_b, current_n, info, ship_poses), info,
+                             navigation)
+                history.add((t, eta, nu, wrench_b))
+                self._account(stats, info, eta, nu, nu_r, wrench_b, t, ship_poses)
                 self._advance(s.substeps, stop, lambda: holds.at("physics", k))
                 if bar is not None:
                     bar.show(sim.time, time.perf_counter() - wall0)
@@ -320,20 +322,19 @@ class Run:
         if result is not None:
             info.extra["allocation_unmet"] = list(result.unmet)
 
-    def _row(self, t, eta, nu, nu_r, current_n, info, ship_poses) -> np.ndarray:
-        """The step's numbers, one row in the run's layout read straight from the plant."""
-        sim = self.sim
-        return self._layout.pack(t, info.solve_time, info.cost, eta, nu, nu_r, sim.applied_wrench, current_n,
-                                 sim.actuator_record_numbers(), ship_poses)
+    def _row(self, t, eta, nu, nu_r, wrench_b, current_n, info, ship_poses) -> np.ndarray:
+        """The step's numbers, one row in the run's layout, the rest read straight from the plant."""
+        return self._layout.pack(t, info.solve_time, info.cost, eta, nu, nu_r, wrench_b, current_n,
+                                 self.sim.actuator_record_numbers(), ship_poses)
 
-    def _account(self, stats, info, eta, nu, nu_r, t, ship_poses):
+    def _account(self, stats, info, eta, nu, nu_r, wrench_b, t, ship_poses):
         stats["solve_times"].append(info.solve_time)
         stats["controller_statuses"][info.status] = stats["controller_statuses"].get(info.status, 0) + 1
         if info.status not in ("ok", "optimal"):
             stats["fallbacks"] += 1
         dt = self.scenario.control.dt
         stats["path_length"] += math.hypot(*nu[:3]) * dt  # |R_nb nu_1| = |nu_1|: a rotation keeps lengths
-        stats["energy"] += abs(float(self.sim.applied_wrench @ nu_r)) * dt
+        stats["energy"] += abs(float(wrench_b @ nu_r)) * dt
         self.mission.add(t, eta, self.sim.fin_angles)  # updates the waypoint progress the traffic reads
         self.traffic.update(t, eta, nu_r, ship_poses)
         if self.targets and stats["time_to_target"] is None:
@@ -347,10 +348,9 @@ class Run:
         eta, nu = sim.eta, sim.nu
         if status == "diverged" or not (np.all(np.isfinite(eta)) and np.all(np.isfinite(nu))):
             return None
-        ships = self.plant.place_ships(sim.time)
-        row = self._row(sim.time, eta, nu, *sim.flow(), info, ships)
-        _log_row(recorders, sim.time, row, info, None)
-        history.add((sim.time, eta, nu, sim.applied_wrench))
+        ships, (nu_r, current_n), wrench_b = self.plant.place_ships(sim.time), sim.flow(), sim.applied_wrench
+        _log_row(recorders, sim.time, self._row(sim.time, eta, nu, nu_r, wrench_b, current_n, info, ships), info, None)
+        history.add((sim.time, eta, nu, wrench_b))
         return eta
 
     def _summary(self, status, message, stats, wall, final_eta, stop: "_StopSignals") -> dict:

@@ -23,6 +23,8 @@ body frame. ``nu_flu = T qvel`` with ``T = blockdiag(R_mj^T, I)``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 S3 = np.array([1.0, -1.0, -1.0])
@@ -107,6 +109,15 @@ def R_mj_from_R_nb(R_nb: np.ndarray) -> np.ndarray:
 
 R_nb_from_R_mj = R_mj_from_R_nb  # S R S is an involution
 """Fossen's R_nb from MuJoCo's body orientation: the same map as its inverse."""
+
+
+def quat_mj_from_heading(psi: float) -> tuple[float, float, float, float]:
+    """MuJoCo's quaternion [w, x, y, z] (w >= 0) of a body turned by heading psi alone (rad, about
+    NED's down): quat_from_rotation(R_mj_from_R_nb(R_z(psi))) in closed form. R_mj_from_R_nb of
+    R_z(psi) (eq. 2.18 with phi = theta = 0) is a turn by -psi about NWU's up, whose quaternion is
+    [cos(psi/2), 0, 0, -sin(psi/2)], negated when w < 0 (e.g. a ship placed every control step)."""
+    w, z = math.cos(0.5 * psi), -math.sin(0.5 * psi)
+    return (w, 0.0, 0.0, z) if w >= 0.0 else (-w, 0.0, 0.0, -z)
 
 
 def qpos_from_eta(eta_n: np.ndarray) -> np.ndarray:

@@ -77,6 +77,8 @@ P_, V_, TH, BA, BG, VC, BPSI = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 
                                 slice(15, 17), slice(17, 18))
 """Blocks of the error state: position, velocity, attitude, accelerometer bias, gyro bias,
 horizontal current, compass heading bias."""
+_ZERO_ERROR = np.zeros(N_ERR)
+_ZERO_ERROR.flags.writeable = False  # shared by the history entries: a zero error state, never written
 E_NE = np.eye(3)[:, :2]
 """[north, east] -> NED (the current has no vertical component in the filter)."""
 
@@ -319,24 +321,22 @@ class ErrorStateEkf:
         self._S = self._S + self._C @ dx
 
     def _entry(self) -> list:
-        """A history entry of the present: [t, nominal, A_j = A, S_j = S, b_j = None (zero)]; its
-        Phi^-1 = A_j C = I and correction A_j (S - S_j) = 0 until the filter moves on."""
-        return [self.t, self.x, self._A, self._S, None]
+        """A history entry of the present: [t, nominal, A_j = A, S_j = S, b_j = 0]; its Phi^-1 =
+        A_j C = I and correction b_j + A_j (S - S_j) = 0 until the filter moves on."""
+        return [self.t, self.x, self._A, self._S, _ZERO_ERROR]
 
     def _correction(self, entry: list) -> np.ndarray:
         """c_j = b_j + A_j (S - S_j) (module doc)."""
-        c = entry[2] @ (self._S - entry[3])
-        return c if entry[4] is None else entry[4] + c
+        return entry[4] + entry[2] @ (self._S - entry[3])
 
     def _reanchor(self) -> None:
         """Move the anchor to the present (module doc): b_j <- c_j, A_j <- A_j C, S_j <- 0; C, A <- I,
         S <- 0."""
-        zero = np.zeros(N_ERR)
         for entry in self._history:
             entry[4] = self._correction(entry)
             entry[2] = entry[2] @ self._C
-            entry[3] = zero
-        self._C, self._A, self._S, self._t_anchor = np.eye(N_ERR), np.eye(N_ERR), zero, self.t
+            entry[3] = _ZERO_ERROR
+        self._C, self._A, self._S, self._t_anchor = np.eye(N_ERR), np.eye(N_ERR), _ZERO_ERROR, self.t
 
     def _set_now(self, x: Nominal) -> None:
         self.x = x

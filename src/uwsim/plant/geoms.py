@@ -8,7 +8,6 @@ waypoints, and the recorders draw them.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import mujoco
@@ -76,13 +75,6 @@ def mocap_index(model: mujoco.MjModel, body: str) -> int:
 def put_mocap(data: mujoco.MjData, mocap: int, p_n, psi: float) -> None:
     """Write mocap body ``mocap``'s pose: NED position p_n (m), heading psi (rad), unchecked (the
     caller's numbers are finite: :func:`place_mocap` checks them)."""
-    data.mocap_pos[mocap] = (p_n[0], -p_n[1], -p_n[2])  # NED -> NWU (frames.vector_flu_from_frd)
-    data.mocap_quat[mocap] = heading_quat_mj(psi)
+    data.mocap_pos[mocap] = frames.vector_flu_from_frd(p_n)
+    data.mocap_quat[mocap] = frames.quat_mj_from_heading(psi)
 
-
-def heading_quat_mj(psi: float) -> tuple[float, float, float, float]:
-    """MuJoCo's quaternion [w, x, y, z] (w >= 0) of a body turned by heading psi (rad, about NED's
-    down): frames.R_mj_from_R_nb of R_z(psi) is a turn by -psi about NWU's up (Fossen 2011, eq. 2.18
-    with phi = theta = 0), whose quaternion is [cos(psi/2), 0, 0, -sin(psi/2)], negated when w < 0."""
-    w, z = math.cos(0.5 * psi), -math.sin(0.5 * psi)
-    return (w, 0.0, 0.0, z) if w >= 0.0 else (-w, 0.0, 0.0, -z)
