@@ -4,7 +4,8 @@ against their embedded schemas.
 The JSON schemas are ``@foxglove/schemas`` 2.1.0's, vendored unchanged in
 ``src/uwsim/app/foxglove_schemas`` (its README says how they were taken). Every message on
 a channel with a ``foxglove.*`` schema, from real runs, is validated against them: the JSON
-topics as written, the protobuf ones (``/tf``, ``/vehicle/pose``, ``/scene/prediction``, ``/scene/trail``, whose
+topics as written, the protobuf ones (``/tf``, ``/vehicle/pose``, ``/scene/prediction``, ``/scene/trail``,
+``/scene/trail/recent``, whose
 schemas must be the foxglove SDK's own) in their decoded JSON form. Every protobuf message decodes with the
 standard protobuf decoder and carries every field of its schema on the wire.
 """
@@ -24,7 +25,7 @@ from uwsim.app.runner import run_scenario
 from uwsim.app.scenario import load_scenario
 
 SCHEMA_DIR = Path(__file__).parents[1] / "src" / "uwsim" / "app" / "foxglove_schemas"
-FOXGLOVE_TOPICS = {"/tf", "/vehicle/pose", "/scene", "/scene/trail", "/scene/prediction"}
+FOXGLOVE_TOPICS = {"/tf", "/vehicle/pose", "/scene", "/scene/trail", "/scene/trail/recent", "/scene/prediction"}
 
 
 def official(name: str) -> dict:
@@ -147,7 +148,7 @@ def check_every_protobuf_message(path: Path, may_be_empty=()) -> Counter:
                 classes[schema.id] = message_class(schema.name, schema.data)
             decoded = classes[schema.id].FromString(message.data)
             assert not len(unknown_fields.UnknownFieldSet(decoded)), channel.topic
-            empty = may_be_empty + SCENE_EMPTY if channel.topic in ("/scene/prediction", "/scene/trail") else may_be_empty
+            empty = may_be_empty + SCENE_EMPTY if channel.topic.startswith(("/scene/prediction", "/scene/trail")) else may_be_empty
             assert_every_field(decoded, message.data, channel.topic, empty)
             checked[channel.topic] += 1
     return checked
@@ -161,11 +162,16 @@ def runs(tmp_path_factory):
             (("lauv_open_loop", 2.0), ("odin_goal_ship_traffic", 1.2))}
 
 
+NOT_WRITTEN = {"lauv_open_loop": {"/scene/prediction"},  # open loop predicts nothing
+               "odin_goal_ship_traffic": {"/scene/trail/recent"}}  # 1.2 s: the whole trail at 1 s and the end only
+"""The topics each of the two runs has no message on."""
+
+
 @pytest.mark.parametrize("name", ["lauv_open_loop", "odin_goal_ship_traffic"])
 def test_every_foxglove_message_passes_the_official_schema(runs, name):
     _, path = runs[name]
     validated = validate_every_foxglove_message(path)
-    expected = FOXGLOVE_TOPICS - ({"/scene/prediction"} if name == "lauv_open_loop" else set())
+    expected = FOXGLOVE_TOPICS - NOT_WRITTEN[name]
     assert set(validated) == expected, validated  # each Foxglove topic is there and was checked
     print(f"{name}: {sum(validated.values())} Foxglove messages valid: {dict(validated)}")
 
@@ -175,7 +181,7 @@ def test_every_step_message_decodes_against_its_protobuf_schema(runs, name):
     _, path = runs[name]
     may_be_empty = ("predicted_eta",) if name == "lauv_open_loop" else ()  # open loop predicts nothing
     checked = check_every_protobuf_message(path, may_be_empty)
-    expected = set(PROTOBUF_TOPICS) - ({"/scene/prediction"} if name == "lauv_open_loop" else set())
+    expected = set(PROTOBUF_TOPICS) - NOT_WRITTEN[name]
     steps = {checked[topic] for topic in _STEP_TOPICS}
     assert set(checked) == expected and len(steps) == 1, checked  # every step, each per-step topic
 
@@ -200,6 +206,37 @@ def test_tree_trail_and_prediction_from_any_point(runs):
     assert line["type"] == 0 and len(line["points"]) > 2  # LINE_STRIP over the horizon
     trail = [m for topic, m, _ in messages if topic == "/scene/trail"][-1]["entities"][0]["lines"][0]
     assert trail["points"][0] == pytest.approx({k: v for k, v in zip("xyz", states[0]["eta"][:3])})
+
+
+def test_the_latest_whole_trail_and_recent_part_make_the_trail_at_every_scene_time(tmp_path):
+    """/scene/trail (the whole trail) comes at the first scene with two points, every trail_period
+    after and at the end; /scene/trail/recent at the other scene times. At every scene time the
+    latest whole trail, then the latest recent part when it came after it (from the whole trail's
+    last point on), are every position up to that time, in order: what a viewer opened there shows."""
+    from uwsim.app.recording import McapRecorder
+
+    _, path = run(tmp_path, "lauv_open_loop", 23.0)
+    messages = list(read_messages(path))
+    positions = [tuple(m["eta"][:3]) for topic, _, m in messages if topic == "/uwsim/state"]
+
+    def points(m):
+        line = m["entities"][0]["lines"][0]
+        return [(p["x"], p["y"], p["z"]) for p in line["points"]]
+
+    whole = {ns: points(m) for topic, ns, m in messages if topic == "/scene/trail"}
+    recent = {ns: points(m) for topic, ns, m in messages if topic == "/scene/trail/recent"}
+    assert sorted(whole) == [round(t * 1e9) for t in (1.0, 11.0, 21.0, 23.0)]
+    assert McapRecorder.trail_period == 10.0
+    assert sorted(recent) == [round(t * 1e9) for t in (*range(2, 11), *range(12, 21), 22, 23)]  # 23 s: the last step's
+    for ns in sorted(whole | recent):
+        latest_whole = max(w for w in whole if w <= ns)
+        shown = list(whole[latest_whole])
+        later = [r for r in recent if latest_whole < r <= ns]
+        if later:
+            part = recent[max(later)]
+            assert part[0] == shown[-1]  # the recent strip starts where the whole one ends
+            shown += part[1:]
+        assert shown == positions[:round(ns / 5e7) + 1], ns  # every control step's position (20 Hz)
 
 
 def test_the_scene_comes_at_every_whole_second_of_sim_time(tmp_path):

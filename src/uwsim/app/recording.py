@@ -11,7 +11,7 @@ MCAP: the per-step topics and the trail (``PROTOBUF_TOPICS``) are protobuf messa
 (:mod:`uwsim.app.mcap_proto`): Foxglove's own ``foxglove.FrameTransforms`` (``/tf``: the transform
 tree ``world`` (z up) -> ``ned`` -> ``base_link`` (FRD) -> each fin, and ``ned`` -> each ship),
 ``foxglove.PoseInFrame`` and ``foxglove.SceneUpdate`` (``/scene/prediction``, the predicted path, and
-``/scene/trail``, the path so far),
+``/scene/trail``, the path so far, and ``/scene/trail/recent``, its latest part),
 and the ``uwsim.*`` topics with the full state, actuators, wrench, current and controller info.
 The scene (``foxglove.SceneUpdate``) and the topics added with
 :meth:`McapRecorder.add_topic` are JSON messages with JSON schemas. Read them back with
@@ -121,6 +121,7 @@ TOPICS = {
     "/vehicle/pose": "foxglove.PoseInFrame",
     "/scene": "foxglove.SceneUpdate",
     "/scene/trail": "foxglove.SceneUpdate",
+    "/scene/trail/recent": "foxglove.SceneUpdate",
     "/scene/prediction": "foxglove.SceneUpdate",
     "/uwsim/state": "uwsim.State",
     "/uwsim/actuators": "uwsim.Actuators",
@@ -160,8 +161,12 @@ class McapRecorder:
     of the file has it; ``/vehicle/pose``, and the ``uwsim.*`` topics; the predicted path, when
     the controller has one, as a ``/scene/prediction`` line strip. Every ``scene_period`` seconds
     of sim time (and at the first and last step) the scene (``/scene``: vehicle, fins, ships in
-    their own moving frames, waypoints, obstacles) and the trail so far (``/scene/trail``, a line
-    strip of at most ``trail_points`` points) are published again.
+    their own moving frames, waypoints, obstacles) is published again, and the trail: the whole
+    trail so far (``/scene/trail``, a line strip of at most ``trail_points`` points) every
+    ``trail_period`` seconds and at the end, and in between the part since the last whole trail
+    (``/scene/trail/recent``, a line strip from its last point). The latest message of the two
+    topics at any time make the whole trail up to then, and no message repeats the whole trail
+    every second: a trail republished whole each second made up most of a long run's file.
 
     Stamps (MCAP log times and each message's ``timestamp``) are sim time, or with ``time="wall"``
     the wall clock at the recorder's start plus sim time (Foxglove then shows the run's date);
@@ -177,6 +182,7 @@ class McapRecorder:
 
     chunk_size = 64 * 1024  # before compression: about 1.5 s of sim of the LAUV open-loop scenario
     scene_period = 1.0  # s of sim time between republished scenes and trails
+    trail_period = 10.0  # s of sim time between whole trails (the recent part between them, every scene_period)
     trail_points = 2000  # the trail keeps every point until then, then every second one, and so on
     batch_steps = 256  # control steps whose messages are encoded together (12.8 s of the LAUV's sim)
     flush_seconds = 1.0  # and at least this often (wall time), however slow the run
@@ -205,7 +211,8 @@ class McapRecorder:
         self._step_logs = [self._channels[topic].base.log for topic in _STEP_TOPICS]
         self._scene = scene
         self._prediction = LineStripUpdate("ned", "prediction", (1.0, 0.3, 0.8, 1.0), 0.08)
-        self._trail_strip = LineStripUpdate("ned", "trail", (1.0, 0.78, 0.0, 1.0), 0.05)
+        self._trail_strip = LineStripUpdate("ned", "trail", _TRAIL_RGBA, _TRAIL_WIDTH_M)
+        self._recent_strip = LineStripUpdate("ned", "trail_recent", _TRAIL_RGBA, _TRAIL_WIDTH_M)
         self._fins = [(name, _floats(pivot), _floats(axis)) for name, _, pivot, axis in scene.fins]
         self._layout: RecordLayout | None = None
         self._steps: _StepMessages | None = None
@@ -214,7 +221,9 @@ class McapRecorder:
         self._statuses: dict = {}  # controller status -> its encoded field
         self._last_flush = time.monotonic()
         self._trail = bytearray()  # the trail's points (x, y, z m, NED) encoded (mcap_proto.points_bytes)
-        self._trail_stride, self._trail_seen, self._trail_published = 1, 0, 0
+        self._recent = bytearray()  # those since the last whole trail, from its last point
+        self._trail_stride, self._trail_seen, self._whole_trail_seen = 1, 0, 0
+        self._next_whole_trail = -math.inf
         self._next_scene, self._last_t = -math.inf, 0.0
         self._scene_parts: list | None = None  # /scene serialised once, cut where its stamps go
         logging.getLogger("foxglove").addHandler(self._write_errors)  # last: a failed __init__ leaves none
@@ -347,6 +356,7 @@ class McapRecorder:
         held, every second one is dropped."""
         if self._trail_seen % self._trail_stride == 0 and point is not None:
             self._trail += point
+            self._recent += point
             if len(self._trail) >= POINT_BYTES * self.trail_points:
                 self._trail = bytearray(np.frombuffer(self._trail, dtype=np.uint8).reshape(-1, POINT_BYTES)[::2])
                 self._trail_stride *= 2
@@ -374,18 +384,26 @@ class McapRecorder:
             entities.append(_entity(ts, name, name, True, **_foxglove_primitives([geom])))
         return {"deletions": [], "entities": entities}
 
-    def _publish_trail(self, t: float) -> None:
-        """The trail so far as one line strip (once it has two points)."""
-        if len(self._trail) >= 2 * POINT_BYTES:
-            ns = self._ns(t)
+    def _publish_trail(self, t: float, whole: bool = False) -> None:
+        """The trail so far as one line strip on /scene/trail (once it has two points), when
+        ``whole`` or ``trail_period`` has passed since the last one; else the part since then on
+        /scene/trail/recent (once it has two points)."""
+        if len(self._trail) < 2 * POINT_BYTES:
+            return
+        ns = self._ns(t)
+        if whole or t >= self._next_whole_trail - _SIM_TIME_TOLERANCE:
             self._emit("/scene/trail", ns, self._trail_strip.encode_points(self._steps.timestamp(ns), self._trail))
-        self._trail_published = self._trail_seen
+            self._next_whole_trail = t + self.trail_period
+            self._recent = self._trail[-POINT_BYTES:]  # the recent part starts where this one ends
+            self._whole_trail_seen = self._trail_seen
+        elif len(self._recent) >= 2 * POINT_BYTES:
+            self._emit("/scene/trail/recent", ns, self._recent_strip.encode_points(self._steps.timestamp(ns), self._recent))
 
     def close(self):
         try:
             self.flush()
-            if self._trail_seen > self._trail_published:  # the end of the trail
-                self._publish_trail(self._last_t)
+            if self._trail_seen > self._whole_trail_seen:  # the whole trail, to its end
+                self._publish_trail(self._last_t, whole=True)
         finally:
             logging.getLogger("foxglove").removeHandler(self._write_errors)
             self._writer.close()
@@ -418,9 +436,11 @@ def writer_error(message: str) -> OSError:
 _STEP_TOPICS = ("/tf", "/vehicle/pose", "/uwsim/state", "/uwsim/actuators", "/uwsim/wrench", "/uwsim/current",
                 "/uwsim/controller")
 """The messages every control step writes, in this order."""
-PROTOBUF_TOPICS = _STEP_TOPICS + ("/scene/prediction", "/scene/trail")
+PROTOBUF_TOPICS = _STEP_TOPICS + ("/scene/prediction", "/scene/trail", "/scene/trail/recent")
 """The topics written as protobuf (the others are JSON)."""
 
+
+_TRAIL_RGBA, _TRAIL_WIDTH_M = (1.0, 0.78, 0.0, 1.0), 0.05  # the trail's strips (whole and recent): colour, width (m)
 
 _STATUS, _PREDICTED, _WIDTH_FIELD, _EXTRA = 3, 6, 7, 8  # uwsim.ControllerInfo's fields written per step
 _EXTRA_EMPTY = length_delimited(_EXTRA, b"{}")
