@@ -4,8 +4,8 @@ Both variants run through ``uwsim.app.runner.run_scenario`` exactly as ``uwsim r
 process, interleaved (on, off, on, off, ...), so drift in the machine's load hits both alike.
 Printed per scenario: the median wall time of each variant, and the medians over the repeats of
 each repeat's ratio on / off and of the share of a recorded run's wall time that recording takes,
-``1 - off / on`` (records are MCAP, Rerun and the PNG plots with the default outputs); last, the
-machine's load average.
+``1 - off / on``, with the quartiles of the repeats' shares (records are MCAP, Rerun and the PNG
+plots with the default outputs); last, the machine's load average.
 
     python benchmarks/bench_recording.py [--duration 20] [--repeats 3] [--no-plots] [--baseline SRC] [scenario ...]
     python benchmarks/bench_recording.py --time-log [--repeats 3] [--baseline SRC] [scenario ...]
@@ -120,9 +120,8 @@ def bench_share(names, duration, repeats, plots, baseline: str | None = None):
         for tree in trees:
             on, off = walls[tree, True], walls[tree, False]
             ratio = statistics.median(a / b for a, b in zip(on, off))
-            share = statistics.median(1 - b / a for a, b in zip(on, off))
             print(f"| {name} | {tree} | {scenarios[tree].duration:g} | {statistics.median(on):.3f} | "
-                  f"{statistics.median(off):.3f} | {ratio:.2f} | {100 * share:.0f} % |", flush=True)
+                  f"{statistics.median(off):.3f} | {ratio:.2f} | {_share_text(on, off)} |", flush=True)
         if baseline:
             cost = {tree: [a - b for a, b in zip(walls[tree, True], walls[tree, False])] for tree in trees}
             ratio = statistics.median(a / b for a, b in zip(cost["this"], cost["baseline"]))
@@ -151,9 +150,8 @@ def bench_cost_model(names, durations, repeats, plots):
         cost = np.array([statistics.median(a - b for a, b in zip(walls[d, True], walls[d, False])) for d in durations])
         off = np.array([statistics.median(walls[d, False]) for d in durations])
         for d, n, c, o in zip(durations, steps, cost, off):
-            share = statistics.median(1 - b / a for a, b in zip(walls[d, True], walls[d, False]))
             print(f"| {name} | {sim_s[d]:g} | {n:.0f} | {statistics.median(walls[d, True]):.3f} | {o:.3f} | {1e3 * c:.1f} | "
-                  f"{100 * share:.0f} % |", flush=True)
+                  f"{_share_text(walls[d, True], walls[d, False])} |", flush=True)
         if len(set(steps)) < 2:
             print(f"| {name} | fit | | | | | not fitted: every run ended after {steps[0]:.0f} control steps |")
             continue
@@ -163,6 +161,17 @@ def bench_cost_model(names, durations, repeats, plots):
               f"{1e3 * fixed:.1f} ms + {1e6 * per_step:.1f} us a step | "
               f"{_where_at_most_20(fixed, per_step, off_fixed, off_per_step, base.control.dt)} |", flush=True)
     print("load average (1, 5, 15 min) at the end: " + load_average())
+
+
+def _share_text(on: list, off: list) -> str:
+    """Recording's share of a run, ``1 - off / on`` of each repeat: the median, and with two repeats
+    or more the quartiles of the repeats (the spread one repeat has on a shared machine)."""
+    shares = [100 * (1 - b / a) for a, b in zip(on, off)]
+    text = f"{statistics.median(shares):.0f} %"
+    if len(shares) < 2:
+        return text
+    q1, _, q3 = statistics.quantiles(shares, n=4)
+    return f"{text} (quartiles {q1:.0f}-{q3:.0f})"
 
 
 def _where_at_most_20(fixed: float, per_step: float, off_fixed: float, off_per_step: float, dt: float) -> str:
