@@ -26,6 +26,7 @@ from uwsim.app.scenario import load_scenario
 
 SCHEMA_DIR = Path(__file__).parents[1] / "src" / "uwsim" / "app" / "foxglove_schemas"
 FOXGLOVE_TOPICS = {"/tf", "/vehicle/pose", "/scene", "/scene/trail", "/scene/trail/recent", "/scene/prediction"}
+LINE_STRIP_TOPICS = ("/scene/prediction", "/scene/trail", "/scene/trail/recent")  # foxglove.SceneUpdate, one line strip
 
 
 def official(name: str) -> dict:
@@ -148,7 +149,7 @@ def check_every_protobuf_message(path: Path, may_be_empty=()) -> Counter:
                 classes[schema.id] = message_class(schema.name, schema.data)
             decoded = classes[schema.id].FromString(message.data)
             assert not len(unknown_fields.UnknownFieldSet(decoded)), channel.topic
-            empty = may_be_empty + SCENE_EMPTY if channel.topic.startswith(("/scene/prediction", "/scene/trail")) else may_be_empty
+            empty = may_be_empty + SCENE_EMPTY if channel.topic in LINE_STRIP_TOPICS else may_be_empty
             assert_every_field(decoded, message.data, channel.topic, empty)
             checked[channel.topic] += 1
     return checked
@@ -237,6 +238,52 @@ def test_the_latest_whole_trail_and_recent_part_make_the_trail_at_every_scene_ti
             assert part[0] == shown[-1]  # the recent strip starts where the whole one ends
             shown += part[1:]
         assert shown == positions[:round(ns / 5e7) + 1], ns  # every control step's position (20 Hz)
+
+
+def test_the_trail_from_any_point_through_thinning_and_lost_positions(tmp_path):
+    """The same through the trail's thinning (a cap of 400 points at 100 steps a second: it halves
+    every few seconds, and early on the recent part reaches the cap within trail_period, which
+    brings the whole trail sooner) and positions that are not finite (left out): at every scene time what a viewer shows (the latest whole
+    trail, then the latest recent part when it came after it, joined at the whole trail's last
+    point) is the first finite position and then finite positions up to then, in their order;
+    the last whole trail, at most the cap, ends within one stride of the last finite position."""
+    import numpy as np
+
+    from uwsim.app.recording import McapRecorder, SceneDescription, StepRecord
+
+    dt, n = 0.01, 3000  # 30 s at 100 points a second
+    p_n = np.column_stack([np.arange(n) * 0.1, np.sin(np.arange(n) / 50.0), np.full(n, 2.0)])
+    p_n[:150, 1] = np.nan  # none finite before 1.5 s: the first whole trail comes at 2 s
+    p_n[1200:1450, 0] = np.inf
+    p_n[2000::7, 2] = np.nan
+    recorder = McapRecorder(tmp_path / "run.mcap", SceneDescription("v", [], np.zeros((0, 3)), [], []))
+    recorder.trail_points = 400
+    for k in range(n):
+        recorder.log(StepRecord(t=dt * k, eta=np.concatenate([p_n[k], np.zeros(3)]), nu=np.zeros(6), nu_r=np.zeros(6),
+                                wrench_b=np.zeros(6), current_n=np.zeros(3)))
+    recorder.close()
+    index = {tuple(p): k for k, p in enumerate(p_n.tolist()) if np.isfinite(p).all()}  # each position's step
+    messages = list(read_messages(tmp_path / "run.mcap"))
+
+    def points(m):
+        return [(q["x"], q["y"], q["z"]) for q in m["entities"][0]["lines"][0]["points"]]
+
+    whole = {ns: points(m) for topic, ns, m in messages if topic == "/scene/trail"}
+    recent = {ns: points(m) for topic, ns, m in messages if topic == "/scene/trail/recent"}
+    assert min(whole) == 2 * 10**9 and min(np.diff(sorted(whole))[:-1]) < 1e9 * recorder.trail_period  # the cap's
+    assert max(len(r) for r in recent.values()) < recorder.trail_points and recorder._trail_stride >= 8  # thinned
+    for ns in sorted(set(whole) | set(recent)):
+        latest = max(w for w in whole if w <= ns)
+        shown = list(whole[latest])
+        later = [r for r in recent if latest < r <= ns]
+        if later:
+            part = recent[max(later)]
+            assert part[0] == shown[-1]
+            shown += part[1:]
+        steps = [index[q] for q in shown]
+        assert steps[0] == 150 and steps == sorted(set(steps)) and steps[-1] <= round(ns / 1e7), ns
+    final = [index[q] for q in whole[max(whole)]]  # the close's whole trail: within one stride of the last finite step
+    assert len(final) <= recorder.trail_points and max(index.values()) - recorder._trail_stride < final[-1]
 
 
 def test_the_scene_comes_at_every_whole_second_of_sim_time(tmp_path):

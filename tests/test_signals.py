@@ -24,7 +24,7 @@ ENV = os.environ | {"MUJOCO_GL": "egl", "PYTHONUNBUFFERED": "1"}
 TIMEOUT = 180  # s, for any one process: a hang fails the test, it measures nothing
 PLOTS = ("path.png", "states.png", "actuators.png", "commands.png", "errors.png")
 LAUV_MESSAGES_PER_STEP = 7  # /tf (the whole tree), /vehicle/pose and the five /uwsim topics
-SCENE_PERIOD = 1.0  # s of sim time between /scene (and /scene/trail) messages
+SCENE_PERIOD = 1.0  # s of sim time between /scene messages (and the trail's, whole or its recent part)
 
 
 def start(out: Path, *args, hold: str = "") -> subprocess.Popen:

@@ -304,7 +304,7 @@ class LineStripUpdate:
 
     def encode_points(self, timestamp: bytes, points) -> bytes:
         """The message stamped ``timestamp`` through points already encoded (:func:`points_bytes`;
-        bytes or a bytearray), the points copied once (a trail is republished whole)."""
+        bytes or a bytearray), the points copied once (a whole trail runs to thousands)."""
         line_length = len(self._line_head) + len(points) + len(self._line_tail)
         line_field = key(11, 2) + varint(line_length)  # the entity's lines (field 11), this one
         entity_length = len(timestamp) + len(self._entity_head) + len(line_field) + line_length

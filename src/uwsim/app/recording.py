@@ -160,13 +160,14 @@ class McapRecorder:
     ``ned`` -> ``base_link`` -> each fin, ``ned`` -> each ship), so a viewer opened at any point
     of the file has it; ``/vehicle/pose``, and the ``uwsim.*`` topics; the predicted path, when
     the controller has one, as a ``/scene/prediction`` line strip. Every ``scene_period`` seconds
-    of sim time (and at the first and last step) the scene (``/scene``: vehicle, fins, ships in
-    their own moving frames, waypoints, obstacles) is published again, and the trail: the whole
-    trail so far (``/scene/trail``, a line strip of at most ``trail_points`` points) every
-    ``trail_period`` seconds and at the end, and in between the part since the last whole trail
-    (``/scene/trail/recent``, a line strip from its last point). The latest message of the two
-    topics at any time make the whole trail up to then, and no message repeats the whole trail
-    every second: a trail republished whole each second made up most of a long run's file.
+    of sim time (from the first step on) the scene (``/scene``: vehicle, fins, ships in their own
+    moving frames, waypoints, obstacles) is published again, and the trail: the whole trail so far
+    (``/scene/trail``, a line strip of at most ``trail_points`` points) every ``trail_period``
+    seconds (sooner when the part since the last one holds ``trail_points`` points) and at the
+    end, and at the other scene times the part since the last whole trail (``/scene/trail/recent``,
+    a line strip from its last point). At any time the latest whole trail, and the latest recent
+    part when it came after it, are the whole trail up to then; no message repeats the whole
+    trail every second (a trail republished whole each second made up most of a long run's file).
 
     Stamps (MCAP log times and each message's ``timestamp``) are sim time, or with ``time="wall"``
     the wall clock at the recorder's start plus sim time (Foxglove then shows the run's date);
@@ -222,8 +223,7 @@ class McapRecorder:
         self._last_flush = time.monotonic()
         self._trail = bytearray()  # the trail's points (x, y, z m, NED) encoded (mcap_proto.points_bytes)
         self._recent = bytearray()  # those since the last whole trail, from its last point
-        self._trail_stride, self._trail_seen, self._whole_trail_seen = 1, 0, 0
-        self._next_whole_trail = -math.inf
+        self._trail_stride, self._trail_seen, self._next_whole_trail = 1, 0, -math.inf
         self._next_scene, self._last_t = -math.inf, 0.0
         self._scene_parts: list | None = None  # /scene serialised once, cut where its stamps go
         logging.getLogger("foxglove").addHandler(self._write_errors)  # last: a failed __init__ leaves none
@@ -386,23 +386,23 @@ class McapRecorder:
 
     def _publish_trail(self, t: float, whole: bool = False) -> None:
         """The trail so far as one line strip on /scene/trail (once it has two points), when
-        ``whole`` or ``trail_period`` has passed since the last one; else the part since then on
-        /scene/trail/recent (once it has two points)."""
+        ``whole``, when ``trail_period`` has passed since the last one or when the part since then
+        holds ``trail_points`` points; else that part on /scene/trail/recent (once it has two points)."""
         if len(self._trail) < 2 * POINT_BYTES:
             return
         ns = self._ns(t)
-        if whole or t >= self._next_whole_trail - _SIM_TIME_TOLERANCE:
+        if (whole or t >= self._next_whole_trail - _SIM_TIME_TOLERANCE
+                or len(self._recent) >= POINT_BYTES * self.trail_points):
             self._emit("/scene/trail", ns, self._trail_strip.encode_points(self._steps.timestamp(ns), self._trail))
             self._next_whole_trail = t + self.trail_period
             self._recent = self._trail[-POINT_BYTES:]  # the recent part starts where this one ends
-            self._whole_trail_seen = self._trail_seen
         elif len(self._recent) >= 2 * POINT_BYTES:
             self._emit("/scene/trail/recent", ns, self._recent_strip.encode_points(self._steps.timestamp(ns), self._recent))
 
     def close(self):
         try:
             self.flush()
-            if self._trail_seen > self._whole_trail_seen:  # the whole trail, to its end
+            if len(self._recent) >= 2 * POINT_BYTES:  # points since the last whole trail: it, to its end
                 self._publish_trail(self._last_t, whole=True)
         finally:
             logging.getLogger("foxglove").removeHandler(self._write_errors)
