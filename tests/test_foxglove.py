@@ -243,10 +243,11 @@ def test_the_latest_whole_trail_and_recent_part_make_the_trail_at_every_scene_ti
 def test_the_trail_from_any_point_through_thinning_and_lost_positions(tmp_path):
     """The same through the trail's thinning (a cap of 400 points at 100 steps a second: it halves
     every few seconds, and early on the recent part reaches the cap within trail_period, which
-    brings the whole trail sooner) and positions that are not finite (left out): at every scene time what a viewer shows (the latest whole
-    trail, then the latest recent part when it came after it, joined at the whole trail's last
-    point) is the first finite position and then finite positions up to then, in their order;
-    the last whole trail, at most the cap, ends within one stride of the last finite position."""
+    brings the whole trail sooner) and positions that are not finite (left out): at every scene
+    time what a viewer shows (the latest whole trail, then the latest recent part when it came
+    after it, joined at the whole trail's last point) is the first finite position and then
+    finite positions up to then, in their order; the last whole trail, at most the cap, ends
+    within one stride of the last finite position."""
     import numpy as np
 
     from uwsim.app.recording import McapRecorder, SceneDescription, StepRecord
@@ -270,7 +271,8 @@ def test_the_trail_from_any_point_through_thinning_and_lost_positions(tmp_path):
 
     whole = {ns: points(m) for topic, ns, m in messages if topic == "/scene/trail"}
     recent = {ns: points(m) for topic, ns, m in messages if topic == "/scene/trail/recent"}
-    assert min(whole) == 2 * 10**9 and min(np.diff(sorted(whole))[:-1]) < 1e9 * recorder.trail_period  # the cap's
+    assert min(whole) == 2 * 10**9  # the first scene time with two finite positions
+    assert min(np.diff(sorted(whole))[:-1]) < 1e9 * recorder.trail_period  # one came sooner: the recent part's cap
     assert max(len(r) for r in recent.values()) < recorder.trail_points and recorder._trail_stride >= 8  # thinned
     for ns in sorted(set(whole) | set(recent)):
         latest = max(w for w in whole if w <= ns)
