@@ -9,18 +9,19 @@ plots with the default outputs); last, the machine's load average.
 
     python benchmarks/bench_recording.py [--duration 20] [--repeats 3] [--no-plots] [--baseline SRC] [scenario ...]
     python benchmarks/bench_recording.py --time-log [--repeats 3] [--baseline SRC] [scenario ...]
-    python benchmarks/bench_recording.py --durations 10,60,300 [--repeats 5] [--no-plots] [scenario ...]
+    python benchmarks/bench_recording.py --durations 10,60,300 [--repeats 5] [--no-plots] [--baseline SRC] [scenario ...]
 
 With ``--baseline SRC`` another source tree's package (e.g. the main checkout's ``src``, imported as
 ``uwsim_before`` by ``bench_step.load_before``, as in ``bench_revisions.py``) runs too, its on and
 off interleaved with this tree's, and a last row per scenario gives this tree's recording cost (on - off) over the baseline's
 (the median over the repeats of each repeat's ratio).
 
-With ``--durations D1,D2,...``, instead: this tree's on and off at each sim duration (s), all
-interleaved, and a least-squares line through the medians of each duration's recording cost (on -
-off): a fixed cost per run (the recorders' set-up and close) plus a cost per control step, with
-the line through the run without records likewise, and from them the run lengths at which
-recording is at most 20 % of a run (not fitted when every run ended at the same sim time).
+With ``--durations D1,D2,...``, instead: this tree's on and off at each sim duration (s) (and the
+baseline's, with ``--baseline``), all interleaved, and per tree a least-squares line through the
+medians of each duration's recording cost (on - off): a fixed cost per run (the recorders' set-up
+and close) plus a cost per control step, with the line through the run without records likewise,
+and from them the run lengths at which recording is at most 20 % of a run (not fitted when every
+run ended at the same sim time).
 
 With ``--time-log``, instead: the wall time spent inside ``McapRecorder.log`` (which encodes and
 writes each batch) and ``McapRecorder.close`` over one recorded run without plots, per tree (this
@@ -129,38 +130,51 @@ def bench_share(names, duration, repeats, plots, baseline: str | None = None):
     print("load average (1, 5, 15 min) at the end: " + load_average())
 
 
-def bench_cost_model(names, durations, repeats, plots):
-    """Recording cost against run length: per scenario, on and off at each of ``durations``
-    (interleaved), then cost = fixed + per_step * steps and off = a + b * steps fitted through the
-    per-duration medians (least squares), and where cost / (off + cost) <= 20 % (:func:`_where_at_most_20`)."""
-    print("| scenario | sim s | control steps | wall on (s) | wall off (s) | recording cost (ms) | share of run |")
-    print("|---|---|---|---|---|---|---|")
+def bench_cost_model(names, durations, repeats, plots, baseline: str | None = None):
+    """Recording cost against run length: per scenario and tree (this one, and the baseline's when
+    given), on and off at each of ``durations``, all interleaved; then cost = fixed + per_step * steps
+    and off = a + b * steps fitted through the per-duration medians (least squares), and where
+    cost / (off + cost) <= 20 % (:func:`_where_at_most_20`)."""
+    trees = _trees(baseline)
+    print("| scenario | tree | sim s | control steps | wall on (s) | wall off (s) | recording cost (ms) | share of run |")
+    print("|---|---|---|---|---|---|---|---|")
     for name in names:
-        base = importlib.import_module("uwsim.app.scenario").load_scenario(name)
-        runs = {d: base.with_changes(duration=d) for d in durations}
-        _timed_run("uwsim", runs[durations[0]], True, plots)  # warm: compiled callback, controller code, imports
-        walls, sim_s = {(d, on): [] for d in durations for on in (True, False)}, {}
+        runs = {}
+        for tree, package in trees.items():
+            base = importlib.import_module(f"{package}.app.scenario").load_scenario(name)
+            runs[tree] = {d: base.with_changes(duration=d) for d in durations}
+            _timed_run(package, runs[tree][durations[0]], True, plots)  # warm: compiled callback, controller code, imports
+        walls = {(tree, d, on): [] for tree in trees for d in durations for on in (True, False)}
+        sim_s = {}
         for _ in range(repeats):
             for d in durations:
-                for on in (True, False):
-                    wall, summary = _run("uwsim", runs[d], on, plots)
-                    walls[d, on].append(wall)
-                    sim_s[d] = summary["metrics"]["sim_time_s"]  # (a mission may end the run before d)
-        steps = np.array([round(sim_s[d] / base.control.dt) for d in durations], dtype=float)
-        cost = np.array([statistics.median(a - b for a, b in zip(walls[d, True], walls[d, False])) for d in durations])
-        off = np.array([statistics.median(walls[d, False]) for d in durations])
-        for d, n, c, o in zip(durations, steps, cost, off):
-            print(f"| {name} | {sim_s[d]:g} | {n:.0f} | {statistics.median(walls[d, True]):.3f} | {o:.3f} | {1e3 * c:.1f} | "
-                  f"{_share_text(walls[d, True], walls[d, False])} |", flush=True)
-        if len(set(steps)) < 2:
-            print(f"| {name} | fit | | | | | not fitted: every run ended after {steps[0]:.0f} control steps |")
-            continue
-        design = np.column_stack([np.ones_like(steps), steps])
-        (fixed, per_step), (off_fixed, off_per_step) = (np.linalg.lstsq(design, y, rcond=None)[0] for y in (cost, off))
-        print(f"| {name} | fit | | | off: {1e3 * off_fixed:.1f} ms + {1e6 * off_per_step:.1f} us a step | "
-              f"{1e3 * fixed:.1f} ms + {1e6 * per_step:.1f} us a step | "
-              f"{_where_at_most_20(fixed, per_step, off_fixed, off_per_step, base.control.dt)} |", flush=True)
+                for tree, package in trees.items():
+                    for on in (True, False):
+                        wall, summary = _run(package, runs[tree][d], on, plots)
+                        walls[tree, d, on].append(wall)
+                        sim_s[tree, d] = summary["metrics"]["sim_time_s"]  # (a mission may end the run before d)
+        for tree in trees:
+            _print_fit(name, tree, {d: (walls[tree, d, True], walls[tree, d, False], sim_s[tree, d]) for d in durations},
+                       runs[tree][durations[0]].control.dt)
     print("load average (1, 5, 15 min) at the end: " + load_average())
+
+
+def _print_fit(name: str, tree: str, by_duration: dict, dt: float) -> None:
+    """The rows of one tree's runs (duration -> (walls on, walls off, sim s)) and the fitted lines."""
+    steps = np.array([round(sim / dt) for _, _, sim in by_duration.values()], dtype=float)
+    cost = np.array([statistics.median(a - b for a, b in zip(on, off)) for on, off, _ in by_duration.values()])
+    off_wall = np.array([statistics.median(off) for _, off, _ in by_duration.values()])
+    for (on, off, sim), n, c, o in zip(by_duration.values(), steps, cost, off_wall):
+        print(f"| {name} | {tree} | {sim:g} | {n:.0f} | {statistics.median(on):.3f} | {o:.3f} | {1e3 * c:.1f} | "
+              f"{_share_text(on, off)} |", flush=True)
+    if len(set(steps)) < 2:
+        print(f"| {name} | {tree} | fit | | | | | not fitted: every run ended after {steps[0]:.0f} control steps |")
+        return
+    design = np.column_stack([np.ones_like(steps), steps])
+    (fixed, per_step), (off_fixed, off_per_step) = (np.linalg.lstsq(design, y, rcond=None)[0] for y in (cost, off_wall))
+    print(f"| {name} | {tree} | fit | | | off: {1e3 * off_fixed:.1f} ms + {1e6 * off_per_step:.1f} us a step | "
+          f"{1e3 * fixed:.1f} ms + {1e6 * per_step:.1f} us a step | "
+          f"{_where_at_most_20(fixed, per_step, off_fixed, off_per_step, dt)} |", flush=True)
 
 
 def _share_text(on: list, off: list) -> str:
@@ -278,7 +292,7 @@ def main():
         durations = sorted({float(d) for d in args.durations.split(",")})
         if len(durations) < 2:
             ap.error("--durations: at least two durations, e.g. 10,60,300")
-        bench_cost_model(args.scenarios, durations, args.repeats, not args.no_plots)
+        bench_cost_model(args.scenarios, durations, args.repeats, not args.no_plots, args.baseline)
     elif args.time_log:
         bench_log_time(args.scenarios, args.duration, args.repeats, args.baseline)
     else:
