@@ -102,17 +102,24 @@ def _trees(baseline: str | None) -> dict:
     return {"this": "uwsim", "baseline": "uwsim_before"}
 
 
+def _warmed_scenarios(trees: dict, name: str, durations: list, plots: bool) -> dict:
+    """Tree -> sim duration (s; None: the scenario's own) -> scenario ``name`` through that tree's
+    package, each tree warmed by one recorded run (compiled callback, controller code, imports)."""
+    out = {}
+    for tree, package in trees.items():
+        base = importlib.import_module(f"{package}.app.scenario").load_scenario(name)
+        out[tree] = {d: base.with_changes(duration=d or base.duration) for d in durations}
+        _timed_run(package, out[tree][durations[0]], True, plots)
+    return out
+
+
 def bench_share(names, duration, repeats, plots, baseline: str | None = None):
     """On and off per tree (this one, and the baseline's when given), all interleaved."""
     trees = _trees(baseline)
     print("| scenario | tree | sim s | wall on (s) | wall off (s) | on / off | recording share of run |")
     print("|---|---|---|---|---|---|---|")
     for name in names:
-        scenarios = {}
-        for tree, package in trees.items():
-            s = importlib.import_module(f"{package}.app.scenario").load_scenario(name)
-            scenarios[tree] = s.with_changes(duration=duration or s.duration)
-            _timed_run(package, scenarios[tree], True, plots)  # warm: compiled callback, controller code, imports
+        scenarios = {tree: runs[duration] for tree, runs in _warmed_scenarios(trees, name, [duration], plots).items()}
         walls = {(tree, on): [] for tree in trees for on in (True, False)}
         for _ in range(repeats):
             for tree, package in trees.items():
@@ -139,11 +146,7 @@ def bench_cost_model(names, durations, repeats, plots, baseline: str | None = No
     print("| scenario | tree | sim s | control steps | wall on (s) | wall off (s) | recording cost (ms) | share of run |")
     print("|---|---|---|---|---|---|---|---|")
     for name in names:
-        runs = {}
-        for tree, package in trees.items():
-            base = importlib.import_module(f"{package}.app.scenario").load_scenario(name)
-            runs[tree] = {d: base.with_changes(duration=d) for d in durations}
-            _timed_run(package, runs[tree][durations[0]], True, plots)  # warm: compiled callback, controller code, imports
+        runs = _warmed_scenarios(trees, name, durations, plots)
         walls = {(tree, d, on): [] for tree in trees for d in durations for on in (True, False)}
         sim_s = {}
         for _ in range(repeats):
