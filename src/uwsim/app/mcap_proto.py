@@ -111,8 +111,10 @@ def varint(n: int) -> bytes:
     return bytes(out)
 
 
+@functools.cache
 def key(field: int, wire: int) -> bytes:
-    """A field's tag (wire type 0 varint, 1 fixed 64-bit, 2 length-delimited)."""
+    """A field's tag (wire type 0 varint, 1 fixed 64-bit, 2 length-delimited); made once per tag
+    (per-step fields, e.g. the controller's extra, ask for it every step)."""
     return varint(field << 3 | wire)
 
 

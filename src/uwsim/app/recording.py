@@ -306,7 +306,7 @@ class McapRecorder:
         ``batch_steps`` steps or ``flush_seconds`` of wall time, and at close)."""
         _check_width(row, self._layout, t)
         fields = (self._status_field(status), _predicted_field(predicted_eta),
-                  _EXTRA_EMPTY if not extra else _extra_field(_json(extra).encode()))
+                  _EXTRA_EMPTY if not extra else length_delimited(_EXTRA, _json(extra).encode()))
         self._values.frombytes(row.tobytes())  # after the fields: a record that fails leaves no half step
         self._texts.append(fields)
         self._pending.append(len(self._texts) - 1)
@@ -444,13 +444,6 @@ _TRAIL_RGBA, _TRAIL_WIDTH_M = (1.0, 0.78, 0.0, 1.0), 0.05  # the trail's strips 
 
 _STATUS, _PREDICTED, _WIDTH_FIELD, _EXTRA = 3, 6, 7, 8  # uwsim.ControllerInfo's fields written per step
 _EXTRA_EMPTY = length_delimited(_EXTRA, b"{}")
-_EXTRA_KEY = key(_EXTRA, 2)
-
-
-def _extra_field(text: bytes) -> bytes:
-    """uwsim.ControllerInfo's extra field holding ``text`` (JSON), as :func:`mcap_proto.length_delimited`
-    writes it, its tag made once."""
-    return _EXTRA_KEY + varint(len(text)) + text
 
 
 class _StepMessages:

@@ -77,4 +77,3 @@ def put_mocap(data: mujoco.MjData, mocap: int, p_n, psi: float) -> None:
     caller's numbers are finite: :func:`place_mocap` checks them)."""
     data.mocap_pos[mocap] = frames.vector_flu_from_frd(p_n)
     data.mocap_quat[mocap] = frames.quat_mj_from_heading(psi)
-
