@@ -3,8 +3,7 @@
 For a LAUV-like layout (4 fins, 5 actuators, 1 ship), batches of ``McapRecorder.batch_steps``
 steps of random numbers are encoded by
 
-- ``hand``: ``_StepMessages``' encoder (one byte gather per batch), which writes each message
-  as a whole MCAP Message record (its 31-byte head too), ready for the writer,
+- ``hand``: ``_StepMessages``' encoder (one byte gather per batch, a bytes format per message),
 - ``sdk``: the foxglove SDK's ``foxglove.messages.FrameTransforms(...).encode()`` and
   ``PoseInFrame(...).encode()``, one message object tree per step,
 - ``upb``: protobuf's own message classes (from the SDK's schemas) filled and serialised per step,
@@ -14,7 +13,7 @@ and ``hand`` also on all seven per-step topics; with ``--baseline SRC`` (e.g. ma
 per-step topics are JSON) also that tree's ``_StepMessages.format`` of all seven (``json``). The variants run interleaved in one process; printed:
 median microseconds per step and the median of the per-repeat ratios to ``hand`` (and of ``json``
 to ``hand_all``). Every variant's
-bytes decode to the same numbers (checked before timing, ``hand``'s records split into messages).
+bytes decode to the same numbers (checked before timing).
 
     python benchmarks/bench_mcap_encoding.py [--repeats 21] [--batches 10] [--baseline SRC]
 """
@@ -31,7 +30,6 @@ from pathlib import Path
 import numpy as np
 
 from uwsim.app.mcap_proto import StepEncoder
-from uwsim.app.mcap_writer import MESSAGE_HEAD_BYTES
 from uwsim.app.recording import RecordLayout, SceneDescription, StepRecord, _StepMessages, length_delimited
 from uwsim.app.records_read import message_class, to_dict
 from uwsim.plant.geoms import Geom
@@ -56,15 +54,14 @@ def lauv_like_batch(k: int, seed: int = 0):
                           thrust=rng.normal(size=1), fin_angles=rng.normal(size=4),
                           ships={"ferry": (rng.normal(size=3), 0.1 * j)}) for j in range(k)]
     layout = RecordLayout.of(records[0], scene)
-    steps = _StepMessages(layout, [(n, pivot, axis) for n, _, pivot, axis in fins], tuple(range(7)))
+    steps = _StepMessages(layout, [(n, pivot, axis) for n, _, pivot, axis in fins])
     values = np.concatenate([layout.row(r) for r in records])
     fields = [(length_delimited(3, b"ok"), b"", length_delimited(8, b"{}"))] * k
     return steps, values, fields
 
 
 class Variants:
-    """The ways of encoding one batch; each returns the steps' messages (a list per step), ``hand``
-    and ``hand_all`` their MCAP records (records, each step's length, its records' offsets)."""
+    """The ways of encoding one batch; each returns the steps' messages (a list per step)."""
 
     def __init__(self, steps: _StepMessages, values: np.ndarray, fields: list):
         from foxglove import messages
@@ -98,23 +95,11 @@ class Variants:
         texts = [('"ok"', "null", "{}")] * len(self.fields)
         return lambda: [m for _, m, _ in steps.format(self.values, texts, 0)]
 
-    def hand_all(self):
-        encoded = self.steps.encode(self.values, self.fields, 0)
-        return encoded.records, encoded.lengths, encoded.offsets
+    def hand_all(self) -> list:
+        return [m for _, m, _ in self.steps.encode(self.values, self.fields, 0)]
 
-    def hand(self):
+    def hand(self) -> list:
         return self.foxglove_encoder.encode(self.steps._numbers(self.x), self.ns, self.fields)
-
-    @staticmethod
-    def messages(encoded) -> list:
-        """Per step, its messages: the encoder's records (records, lengths, offsets) without their heads."""
-        records, lengths, offsets = encoded
-        out, start = [], 0
-        for length, starts in zip(lengths.tolist(), offsets.tolist()):
-            ends = starts[1:] + [length]
-            out.append([records[start + a + MESSAGE_HEAD_BYTES:start + b] for a, b in zip(starts, ends)])
-            start += length
-        return out
 
     @staticmethod
     def _pick(row, cols) -> dict:
@@ -157,12 +142,12 @@ class Variants:
         """Every variant's /tf and /vehicle/pose decode to the same numbers as ``hand``'s (compared
         as floats: the SDK leaves out a -0.0 as proto3 does a zero, so it decodes as 0.0)."""
         decoded = {}
-        hand = self.messages(self.hand())
-        for name, steps in (("hand", hand), ("sdk", self.sdk()), ("upb", self.upb())):
+        for name in ("hand", "sdk", "upb"):
+            steps = getattr(self, name)()
             decoded[name] = [(to_dict(self.classes["FrameTransforms"].FromString(tf)),
                               to_dict(self.classes["PoseInFrame"].FromString(p))) for tf, p in steps]
-        hand_all = self.messages(self.hand_all())
-        assert [s[:2] for s in hand_all] == hand, "hand: the two topics differ inside all seven"
+        hand_all = self.hand_all()
+        assert [s[:2] for s in hand_all] == self.hand(), "hand: the two topics differ inside all seven"
         for name in ("sdk", "upb"):
             assert decoded[name] == decoded["hand"], f"{name} decodes to other numbers than hand"
 

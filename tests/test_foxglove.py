@@ -372,58 +372,29 @@ def test_batched_steps_keep_their_content_and_order(tmp_path):
     assert len(trail) == len(records) - 1  # every finite position
 
 
-def step_records(records: bytes, lengths, offsets) -> list:
-    """Per step, its MCAP Message records (channel id, sequence, log time, publish time, data),
-    read back from the encoder's output, each record ending where the next begins."""
-    import struct
-
-    out, start = [], 0
-    for length, starts in zip(lengths, offsets):
-        step, at = [], start
-        for offset in starts:
-            assert start + offset == at  # records follow each other
-            opcode, size, channel, sequence, log_time, publish_time = struct.unpack_from("<BQHIQQ", records, at)
-            assert opcode == 0x05 and size >= 22
-            step.append((channel, sequence, log_time, publish_time, records[at + 31:at + 9 + size]))
-            at += 9 + size
-        assert at == start + length  # and fill the step
-        out.append(step)
-        start = at
-    assert start == len(records)
-    return out
-
-
 def test_the_encoder_gets_lengths_right_across_varint_boundaries():
     """Nested messages holding a timestamp whose lengths cross 127 bytes (a two-byte length), and
-    stamps of every timestamp length an MCAP log time holds (zero parts left out, seconds past
-    2**34), with and without per-step strings: each step's MCAP records follow one another on
-    their channels, stamped with the step's log time, and each message decodes with the standard
-    decoder to its own numbers and strings."""
+    stamps of every timestamp length (zero parts left out, seconds past 2**35): each decodes with
+    the standard decoder to its own numbers and strings."""
     import numpy as np
 
-    from uwsim.app.mcap_proto import TS, StepEncoder, Sub, Var, length_delimited, vector
+    from uwsim.app.mcap_proto import TS, StepEncoder, Sub, length_delimited, vector
 
     transforms = message_class("foxglove.FrameTransforms", sdk_schema("foxglove.FrameTransforms"))
     rng = np.random.default_rng(5)
-    stamps = [0, 7, 10**9, 10**9 + 5 * 10**8, 2**34 * 10**9 + 999_999_999, 123 * 10**9 + 1]
+    stamps = [0, 7, 10**9, 10**9 + 5 * 10**8, 2**35 * 10**9 + 999_999_999, 123 * 10**9 + 1]
     for name_length in (82, 85, 88, 90, 92, 95, 140):  # first transform: 31 + name + 2..15 bytes of stamp
         name = b"n" * name_length
-        encoder = StepEncoder({"/tf": [Sub(1, [TS, length_delimited(2, name), vector(4, [0, 1, 2])])],
-                               "/tf2": [Sub(1, [TS, length_delimited(3, b"c"), vector(5, [3, 4, 5, 6])]), Var(0)]},
-                              channel_ids=(4, 9))
+        encoder = StepEncoder({"/tf": [Sub(1, [TS, length_delimited(2, name), vector(4, [0, 1, 2])]),
+                                       Sub(1, [TS, length_delimited(3, b"c"), vector(5, [3, 4, 5, 6])])]})
         numbers = rng.normal(size=(len(stamps), 7))
-        children = ["x" * (40 * k) for k in range(len(stamps))]  # a transform more per step, 0 to 200 bytes
-        strings = [(length_delimited(1, length_delimited(3, child.encode())),) for child in children]
-        steps = step_records(*encoder.encode(numbers, stamps, strings))
-        for ns, row, child, step in zip(stamps, numbers, children, steps):
-            assert [(channel, log, publish) for channel, _, log, publish, _ in step] == [(4, ns, ns), (9, ns, ns)]
-            first, second = (transforms.FromString(data) for *_, data in step)
-            (tf,) = first.transforms
-            assert tf.parent_frame_id == name.decode()
-            assert [tf.child_frame_id for tf in second.transforms] == ["c", child]
-            for tf in [*first.transforms, second.transforms[0]]:
+        for ns, row, (message,) in zip(stamps, numbers, encoder.encode(numbers, stamps, [()] * len(stamps))):
+            tree = transforms.FromString(message)
+            first, second = tree.transforms
+            assert first.parent_frame_id == name.decode() and second.child_frame_id == "c"
+            for tf in tree.transforms:
                 assert tf.timestamp.seconds * 10**9 + tf.timestamp.nanos == ns
-            t, q = first.transforms[0].translation, second.transforms[0].rotation
+            t, q = first.translation, second.rotation
             assert [t.x, t.y, t.z, q.x, q.y, q.z, q.w] == row.tolist()
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
-from mcap.records import Channel, Message, Schema
+from mcap.records import Message
 from mcap.stream_reader import StreamReader
 
 ENV = os.environ | {"MUJOCO_GL": "egl", "PYTHONUNBUFFERED": "1"}
@@ -330,64 +330,49 @@ def test_second_signal_stops_a_controller_call_that_never_returns(tmp_path, sig,
     assert summary["metrics"]["sim_time_s"] == pytest.approx(t)
 
 
-def streamed_states(path: Path) -> list:
-    """The sim times of the /uwsim/state messages the streaming reader gets out of a (possibly cut)
-    MCAP file, in file order."""
-    from uwsim.app.records_read import decoder
-
-    schemas, channels, times = {}, {}, []
-    with open(path, "rb") as f:
-        try:
-            for record in StreamReader(f).records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel) and record.topic == "/uwsim/state":
-                    schema = schemas[record.schema_id]
-                    channels[record.id] = decoder(record.message_encoding, schema.name, schema.data)
-                elif isinstance(record, Message) and record.channel_id in channels:
-                    times.append(channels[record.channel_id](record.data)["t"])
-        except Exception:  # the cut end
-            pass
-    return times
-
-
 def test_full_disk_while_run_mcap_is_written(tmp_path, monkeypatch, capsys):
-    """run.mcap's file system is full past 200 kB (its writes fail with ENOSPC): the run ends at the
-    step whose batch met it (the recorder encodes and writes ``batch_steps`` steps at a time) with
-    one line naming run.mcap and the disk, exit 1; run.rrd is complete, and run.mcap keeps every
-    chunk written before, which the streaming reader reads: every step from the start, in order."""
+    """The MCAP writer fails with ENOSPC after 200 kB: the run ends at the step whose batch met it
+    (the recorder encodes and writes ``batch_steps`` steps at a time) with one line naming run.mcap
+    and the disk, exit 1; run.rrd is complete, and run.mcap holds every message written before."""
     import errno
-    import io
 
-    from uwsim.app import mcap_writer
     from uwsim.app.cli import main
     from uwsim.app.recording import _STEP_TOPICS, McapRecorder
 
-    class SmallDisk(io.FileIO):
-        def write(self, data) -> int:
-            if self.tell() + len(data) > 200_000:
-                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-            return super().write(data)
+    emit, emit_step, written, accepted = McapRecorder._emit, McapRecorder._emit_step, {"bytes": 0}, Counter()
 
-    monkeypatch.setattr(mcap_writer, "open", lambda path, mode, buffering: SmallDisk(path, mode), raising=False)
+    def full_after(data) -> None:
+        written["bytes"] += len(data)
+        if written["bytes"] > 200_000:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    def emit_until_full(self, topic, ns, data):
+        full_after(data)
+        emit(self, topic, ns, data)
+        accepted[topic] += 1
+
+    def emit_step_until_full(self, ns, messages):  # a step's messages are written together
+        full_after(b"".join(messages))
+        emit_step(self, ns, messages)
+        accepted.update(_STEP_TOPICS)
+
+    monkeypatch.setattr(McapRecorder, "_emit", emit_until_full)
+    monkeypatch.setattr(McapRecorder, "_emit_step", emit_step_until_full)
     out = tmp_path / "run"
     assert main(["run", "lauv_open_loop", "--out", str(out), "--no-progress"]) == 1
     err = capsys.readouterr().err
     lines = [line for line in err.splitlines() if "run.mcap" in line]
     assert len(lines) == 1 and "No space left on device" in lines[0], err
+    monkeypatch.setattr(McapRecorder, "_emit", emit)  # (the readers below do not write)
+    monkeypatch.setattr(McapRecorder, "_emit_step", emit_step)
     summary = json.loads((out / "summary.json").read_text())
     t = summary["metrics"]["sim_time_s"]
     assert 0 < t < summary["scenario"]["duration"]
     assert summary["status"] == "error"
     assert summary["message"] == f"cannot write {out / 'run.mcap'}: No space left on device at t = {t:.3f} s"
-    assert (out / "run.mcap").stat().st_size <= 200_000
-    times = streamed_states(out / "run.mcap")
-    assert times == pytest.approx([0.05 * k for k in range(len(times))], abs=1e-9)  # from the start, no gap
-    # lost: the batch that met the full disk, and the chunk being filled before it (a step's records
-    # are at least 31 bytes each, so a chunk holds at most chunk_size / (31 per record) + 1 steps)
-    steps = round(t / 0.05) + 1
-    assert steps - McapRecorder.batch_steps - (McapRecorder.chunk_size // (31 * len(_STEP_TOPICS)) + 1) <= len(times)
-    assert len(times) <= steps
+    assert mcap_topics(out / "run.mcap") == accepted  # (the writer under the test's never failed: it closes)
+    # every step before the batch that met the full disk, and that batch up to the failing write
+    assert accepted["/uwsim/state"] >= round(t / 0.05) + 1 - McapRecorder.batch_steps
     from rerun.chunk import RrdReader
 
     store = RrdReader(str(out / "run.rrd")).store()
@@ -436,8 +421,8 @@ def test_write_failure_reasons():
 
 @pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs Linux's /dev/full")
 def test_real_mcap_writer_on_a_full_device_stops_the_run(tmp_path):
-    """The MCAP writer onto /dev/full (every write fails with ENOSPC; no root, no small file system):
-    its first chunk's write fails, and the recorder turns that into the run's end, naming run.mcap."""
+    """foxglove's own MCAP writer onto /dev/full (every write fails with ENOSPC; no root, no small file
+    system): it only logs the failure, the recorder turns that into the run's end, naming run.mcap."""
     from rerun.chunk import RrdReader
 
     from uwsim.app.runfolder import RunFolder

@@ -7,23 +7,20 @@ frames are its leading comment in the schema). Each schema's data is a
 ``FileDescriptorSet`` holding its file and the files it imports, the form Foxglove and
 ``mcap-protobuf-support`` read.
 
-Messages are encoded by hand, many steps at once (:class:`StepEncoder`), each as a whole MCAP
-Message record (:mod:`uwsim.app.mcap_writer` takes a batch of them in one call): a record's layout
-is fixed for the run but for the length of its timestamp and a few per-step strings (last in the
-last topic's message), so the steps of a batch whose timestamps have the same length are one
-gather of bytes from their numbers (little-endian doubles, bitwise), timestamps, log times and
-constant tag and length bytes. The standard protobuf decoder reads them (tests/test_foxglove.py
-checks every field).
+Messages are encoded by hand, many steps at once (:class:`StepEncoder`): a message's layout is
+fixed for the run but for the length of its timestamp and a few per-step strings (last in their
+message), so the steps of a batch whose timestamps have the same length are one gather of bytes from
+their numbers (little-endian doubles, bitwise), timestamps and constant tag and length bytes.
+The standard protobuf decoder reads them (tests/test_foxglove.py checks every field).
 """
 
 from __future__ import annotations
 
 import functools
+import operator
 import struct
 
 import numpy as np
-
-from .mcap_writer import MESSAGE as MESSAGE_OPCODE, MESSAGE_FIELDS
 
 TIMESTAMP_FILE = "google/protobuf/timestamp.proto"
 UWSIM_FILE = "uwsim/messages.proto"
@@ -193,50 +190,36 @@ def _flat(items, ts_length: int):
 
 
 class _Plan:
-    """Where each byte of the steps' fixed record parts comes from, for a timestamp field of
-    ``ts_length`` bytes and numbers of ``columns`` columns. A step's source row is its numbers'
-    bytes (8 a column), its timestamp field, its log time (8 bytes), the record length of the last
-    topic's message (8 bytes: it ends in the step's strings), then constants; ``index`` picks a
-    step's fixed bytes from it: each topic's MCAP Message record (its head, then the message),
-    the last one without its strings, which follow it. ``offsets`` are the records' starts."""
+    """Where each byte of the steps' fixed message parts comes from, for a timestamp field of
+    ``ts_length`` bytes and numbers of ``columns`` columns: a step's source row is its numbers'
+    bytes (8 a column), then its timestamp field, then constants; ``index`` picks the messages'
+    bytes from it, ``spans`` cut them into messages and ``strings`` name the Vars each ends with."""
 
-    def __init__(self, topics: dict, channel_ids: tuple, ts_length: int, columns: int):
-        consts, index, self.offsets = bytearray(), [], []
-        stamp = 8 * columns
-        log_time, last_length = stamp + ts_length, stamp + ts_length + 8
-        const = last_length + 8
-
-        def put(item) -> None:
-            nonlocal consts
-            if item is TS:
-                index.extend(range(stamp, stamp + ts_length))
-            elif isinstance(item, bytes):
-                index.extend(range(const + len(consts), const + len(consts) + len(item)))
-                consts += item
-            else:
-                index.extend(range(8 * item, 8 * item + 8))
-
-        for n, ((topic, items), channel_id) in enumerate(zip(topics.items(), channel_ids)):
+    def __init__(self, topics: dict, ts_length: int, columns: int):
+        consts, index, self.spans, self.strings = bytearray(), [], [], []
+        stamp, const = 8 * columns, 8 * columns + ts_length
+        for items in topics.values():
             fixed = [i for i in items if not isinstance(i, Var)]
-            if any(isinstance(i, Var) for i in items[:len(fixed)]) or (len(fixed) < len(items) and n < len(topics) - 1):
-                raise ValueError(f"{topic}: per-step strings (Var) go last, in the last topic's message")
-            size = _size(fixed, ts_length)
-            self.offsets.append(len(index))
-            put(bytes([MESSAGE_OPCODE]))
-            if n == len(topics) - 1:
-                index.extend(range(last_length, last_length + 8))
-                self.last_base = MESSAGE_FIELDS + size  # its record length without the strings
-            else:
-                put(struct.pack("<Q", MESSAGE_FIELDS + size))
-            put(struct.pack("<HI", channel_id, 0))  # channel, sequence 0 (none)
-            index.extend(range(log_time, log_time + 8))
-            index.extend(range(log_time, log_time + 8))  # publish time = log time
+            strings = tuple(i.index for i in items if isinstance(i, Var))
+            if strings and any(isinstance(i, Var) for i in items[:len(fixed)]):
+                raise ValueError("a message's per-step strings (Var) go last")
+            start = len(index)
             for item in _flat(fixed, ts_length):
-                put(item)
+                if item is TS:
+                    index += range(stamp, stamp + ts_length)
+                elif isinstance(item, bytes):
+                    index += range(const + len(consts), const + len(consts) + len(item))
+                    consts += item
+                else:
+                    index += range(8 * item, 8 * item + 8)
+            self.spans.append((start, len(index)))
+            self.strings.append(strings)
         self.consts = np.frombuffer(bytes(consts), dtype=np.uint8)
         self.index = np.array(index, dtype=np.intp)
         self.source_width = const + len(consts)
-        self.offsets = np.array(self.offsets, dtype=np.int64)
+        cut = operator.itemgetter(*(slice(a, b) for a, b in self.spans))  # a step's bytes -> its messages
+        self.cut = cut if len(self.spans) > 1 else lambda row: (cut(row),)  # (one item: not a tuple)
+        self.ending = [(i, s) for i, s in enumerate(self.strings) if s]  # messages ending in strings
 
 
 _TIMESTAMP_HEADS = [key(1, 2) + varint(n) for n in range(18)]
@@ -244,15 +227,11 @@ _TIMESTAMP_HEADS = [key(1, 2) + varint(n) for n in range(18)]
 
 class StepEncoder:
     """Encodes the messages of ``topics`` (name -> items: bytes, column ints, TS, Sub, and Vars
-    last in the last topic) for many steps at once, as MCAP Message records on ``channel_ids``
-    (one per topic), from their numbers (K, C), stamps and per-step strings: the steps whose
-    timestamp fields have the same length share one gather of all their records' fixed bytes."""
+    last) for many steps at once from their numbers (K, C), stamps and per-step strings: the steps
+    whose timestamp fields have the same length share one gather of all their messages' bytes."""
 
-    def __init__(self, topics: dict, channel_ids=None):
+    def __init__(self, topics: dict):
         self.topics = topics
-        self.channel_ids = tuple(range(len(topics)) if channel_ids is None else channel_ids)
-        last = list(topics.values())[-1] if topics else []
-        self._strings = tuple(i.index for i in last if isinstance(i, Var))  # the last message's, in order
         self._plans: dict = {}
         self._seconds, self._nanos = {}, {}
 
@@ -270,41 +249,31 @@ class StepEncoder:
     def _plan(self, ts_length: int, columns: int) -> _Plan:
         plan = self._plans.get((ts_length, columns))
         if plan is None:
-            plan = self._plans[ts_length, columns] = _Plan(self.topics, self.channel_ids, ts_length, columns)
+            plan = self._plans[ts_length, columns] = _Plan(self.topics, ts_length, columns)
         return plan
 
-    def encode(self, numbers: np.ndarray, ns: list, strings: list) -> tuple:
-        """The steps' records, one step after the other: (records, each step's length (K,), its
-        records' offsets from its start (K, topics)). ``numbers``: (K, C) floats; ``ns``: K log
-        times and stamps (ns); ``strings``: K tuples of encoded fields, the Vars' values."""
+    def encode(self, numbers: np.ndarray, ns: list, strings: list) -> list:
+        """Per step, its messages (bytes) in the order of ``topics``. ``numbers``: (K, C) floats;
+        ``ns``: K stamps (ns); ``strings``: K tuples of encoded fields, the Vars' values."""
         numbers = np.ascontiguousarray(numbers, dtype="<f8")
         stamps = [self.timestamp(n) for n in ns]
-        tails = [b"".join([row[j] for j in self._strings]) for row in strings]
-        tail_lengths = np.fromiter(map(len, tails), dtype=np.int64, count=len(tails))
-        log_times = np.asarray(ns, dtype="<u8")
         groups: dict = {}
         for k, ts in enumerate(stamps):
             groups.setdefault(len(ts), []).append(k)
-        rows = [b""] * (2 * len(stamps))  # each step's fixed bytes, then its strings
-        rows[1::2] = tails
-        lengths, offsets = np.empty(len(stamps), dtype=np.int64), np.empty((len(stamps), len(self.topics)), dtype=np.int64)
-        c = 8 * numbers.shape[1]
+        out = [None] * len(stamps)
         for ts_length, steps in groups.items():
-            plan = self._plan(ts_length, numbers.shape[1])
+            plan, c = self._plan(ts_length, numbers.shape[1]), 8 * numbers.shape[1]
             source = np.empty((len(steps), plan.source_width), dtype=np.uint8)
             source[:, :c] = numbers[steps].view(np.uint8)
             source[:, c:c + ts_length] = np.frombuffer(b"".join([stamps[k] for k in steps]),
                                                        dtype=np.uint8).reshape(len(steps), ts_length)
-            source[:, c + ts_length:c + ts_length + 8] = log_times[steps, None].view(np.uint8)
-            source[:, c + ts_length + 8:c + ts_length + 16] = (
-                (plan.last_base + tail_lengths[steps]).astype("<u8")[:, None].view(np.uint8))
-            source[:, c + ts_length + 16:] = plan.consts
-            fixed, width = source[:, plan.index].tobytes(), len(plan.index)
+            source[:, c + ts_length:] = plan.consts
+            fixed, width, cut = source[:, plan.index].tobytes(), len(plan.index), plan.cut
             for k, start in zip(steps, range(0, len(fixed), width)):
-                rows[2 * k] = fixed[start:start + width]
-            lengths[steps] = width + tail_lengths[steps]
-            offsets[steps] = plan.offsets
-        return b"".join(rows), lengths, offsets
+                messages = out[k] = list(cut(fixed[start:start + width]))
+                for i, names in plan.ending:
+                    messages[i] = b"".join([messages[i], *[strings[k][j] for j in names]])
+        return out
 
 
 def fixed_bytes(items: list) -> bytes:

@@ -27,7 +27,10 @@ from __future__ import annotations
 
 import functools
 import json
+import logging
 import math
+import os
+import re
 import time
 from array import array
 from dataclasses import dataclass, field
@@ -35,10 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
 from ..dynamics import frames
 from ..plant.geoms import Geom
-from .mcap_writer import McapFileWriter
 from .mcap_proto import (POINT_BYTES, PREDICTED_ETA_WIDTH, TS, LineStripUpdate, StepEncoder, Sub, Var, fixed_bytes,
                          key, length_delimited, packed, points_bytes, protobuf_schemas, varint, vector)
 
@@ -152,7 +153,7 @@ def _entity(ts: dict, frame_id: str, entity_id: str, frame_locked: bool, **primi
 
 class McapRecorder:
     """Streams control steps (rows through :meth:`log_row`, or StepRecords through :meth:`log`)
-    into an MCAP file (:class:`uwsim.app.mcap_writer.McapFileWriter`, chunked, LZ4): protobuf
+    into an MCAP file through Foxglove's SDK writer (chunked): protobuf
     messages for the per-step topics and the trail (``PROTOBUF_TOPICS``), JSON for the scene and added topics.
 
     Every control step writes one ``/tf`` message holding the whole transform tree (``world`` ->
@@ -175,10 +176,9 @@ class McapRecorder:
     chunk (``uwsim repair`` indexes them).
 
     A step's numbers are kept as a row; every ``batch_steps`` steps or ``flush_seconds`` of wall
-    time, and at close, :meth:`flush` encodes the waiting steps' messages as MCAP records
-    (quaternions per column, the fixed bytes of every step in one gather, see :class:`_StepMessages`)
-    and hands them to the writer in runs, with the other messages in the order they were logged. A
-    run killed outright also loses these waiting steps.
+    time, and at close, :meth:`flush` encodes the waiting steps' messages (quaternions per column,
+    the fixed bytes of every step in one gather, see :class:`_StepMessages`) and writes them with the
+    other messages in the order they were logged. A run killed outright also loses these waiting steps.
     """
 
     chunk_size = 64 * 1024  # before compression: about 1.5 s of sim of the LAUV open-loop scenario
@@ -189,18 +189,27 @@ class McapRecorder:
     flush_seconds = 1.0  # and at least this often (wall time), however slow the run
 
     def __init__(self, path: Path, scene: SceneDescription, *, time_mode: str = "sim"):
+        import foxglove
+        from foxglove.mcap import MCAPCompression, MCAPWriteOptions
+
         if time_mode not in TIME_MODES:
             raise ValueError(f"time_mode: expected one of {TIME_MODES}, found {time_mode!r}")
         self.path = Path(path)
-        self._writer = McapFileWriter(self.path, chunk_size=self.chunk_size, library=f"uwsim {__version__}")
+        self._foxglove = foxglove
+        self._context = foxglove.Context()
+        options = MCAPWriteOptions(chunk_size=self.chunk_size, compression=MCAPCompression.Lz4,
+                                   compression_threads=0)
+        self._writer = foxglove.open_mcap(Path(path), allow_overwrite=True, context=self._context,
+                                          writer_options=options)
+        self._write_errors = WriterErrors()  # attached last in __init__; close() takes it off
         self._origin_ns = time.time_ns() if time_mode == "wall" else 0
-        self._channels: dict[str, int] = {}  # topic -> channel id
-        protobuf = protobuf_schemas()
+        self._channels = {}
         for topic, name in TOPICS.items():
             if topic in PROTOBUF_TOPICS:
-                self._add_channel(topic, "protobuf", name, "protobuf", protobuf[name])
+                self._add_protobuf_topic(topic, name)
             else:
                 self.add_topic(topic, name, FOXGLOVE_SCHEMAS[name])
+        self._step_logs = [self._channels[topic].base.log for topic in _STEP_TOPICS]
         self._scene = scene
         self._prediction = LineStripUpdate("ned", "prediction", (1.0, 0.3, 0.8, 1.0), 0.08)
         self._trail_strip = LineStripUpdate("ned", "trail", _TRAIL_RGBA, _TRAIL_WIDTH_M)
@@ -217,6 +226,7 @@ class McapRecorder:
         self._trail_stride, self._trail_seen, self._next_whole_trail = 1, 0, -math.inf
         self._next_scene, self._last_t = -math.inf, 0.0
         self._scene_parts: list | None = None  # /scene serialised once, cut where its stamps go
+        logging.getLogger("foxglove").addHandler(self._write_errors)  # last: a failed __init__ leaves none
 
     # --- stamps and writing
     def _ns(self, t: float) -> int:
@@ -232,8 +242,23 @@ class McapRecorder:
         self._pending.append((topic, ns, data))
 
     def _emit(self, topic: str, ns: int, data: str | bytes) -> None:
-        """Write one message (JSON text or encoded protobuf); OSError when the file cannot be written."""
-        self._writer.add(self._channels[topic], ns, data.encode() if isinstance(data, str) else data)
+        """Write one message (JSON text or encoded protobuf); raises OSError once the writer has
+        failed (it only logs its failures)."""
+        if isinstance(data, str):
+            data = data.encode()
+        self._channels[topic].base.log(data, ns, None)  # bytes, past the wrapper's type checks
+        self._raise_write_error()
+
+    def _emit_step(self, ns: int, messages) -> None:
+        """Write one step's messages (encoded, in ``_STEP_TOPICS`` order), as :meth:`_emit` writes one."""
+        for log, data in zip(self._step_logs, messages):
+            log(data, ns, None)
+        self._raise_write_error()
+
+    def _raise_write_error(self) -> None:
+        """OSError once the writer has failed (it only logs its failures)."""
+        if self._write_errors.first is not None:
+            raise writer_error(self._write_errors.first)
 
     def _write(self, topic: str, t: float, msg: dict) -> None:
         """One message (a dict) at sim time ``t``; non-finite numbers become null."""
@@ -249,19 +274,24 @@ class McapRecorder:
 
     def add_topic(self, topic: str, schema_name: str, schema: dict) -> None:
         """Register one more topic and its JSON schema (uwsim.navigation's sensors)."""
-        if topic not in self._channels:
-            self._add_channel(topic, "json", schema_name, "jsonschema", json.dumps(schema).encode())
+        if topic in self._channels:
+            return
+        fg = self._foxglove
+        self._channels[topic] = fg.Channel(topic, message_encoding="json", context=self._context,
+                                           schema=fg.Schema(name=schema_name, encoding="jsonschema",
+                                                            data=json.dumps(schema).encode()))
 
-    def _add_channel(self, topic: str, message_encoding: str, schema_name: str, schema_encoding: str,
-                     schema: bytes) -> None:
-        schema_id = self._writer.add_schema(schema_name, schema_encoding, schema)
-        self._channels[topic] = self._writer.add_channel(topic, message_encoding, schema_id)
+    def _add_protobuf_topic(self, topic: str, schema_name: str) -> None:
+        fg = self._foxglove
+        self._channels[topic] = fg.Channel(topic, message_encoding="protobuf", context=self._context,
+                                           schema=fg.Schema(name=schema_name, encoding="protobuf",
+                                                            data=protobuf_schemas()[schema_name]))
 
     # --- one control step
     def start(self, layout: RecordLayout) -> None:
         """Fix the layout of the steps' rows (:meth:`log` does at the first step when not called)."""
         self._layout = layout
-        self._steps = _StepMessages(layout, self._fins, tuple(self._channels[topic] for topic in _STEP_TOPICS))
+        self._steps = _StepMessages(layout, self._fins)
 
     def log(self, r: StepRecord):
         """One control step (:meth:`log_row` of its row)."""
@@ -308,24 +338,17 @@ class McapRecorder:
         self._last_flush = time.monotonic()
         pending, self._pending = self._pending, []
         steps = self._steps.encode(np.frombuffer(self._values, dtype=float), self._texts,
-                                   self._origin_ns) if self._texts else None
+                                   self._origin_ns) if self._texts else []
         self._values, self._texts = array("d"), []
-        first = None  # the run of steps not yet written: [first, last]
         for item in pending:
             if isinstance(item, int):
-                first = item if first is None else first
-                last = item
-                self._add_to_trail(steps.points[item])
-                continue
-            if first is not None:
-                steps.write(self._writer, first, last + 1)
-                first = None
-            if callable(item):
+                ns, messages, point = steps[item]
+                self._emit_step(ns, messages)
+                self._add_to_trail(point)
+            elif callable(item):
                 item()
             else:
                 self._emit(*item)
-        if first is not None:
-            steps.write(self._writer, first, last + 1)
 
     # --- the trail and the scene
     def _add_to_trail(self, point: bytes | None) -> None:
@@ -382,7 +405,32 @@ class McapRecorder:
             if len(self._recent) >= 2 * POINT_BYTES:  # points since the last whole trail: it, to its end
                 self._publish_trail(self._last_t, whole=True)
         finally:
+            logging.getLogger("foxglove").removeHandler(self._write_errors)
             self._writer.close()
+
+
+class WriterErrors(logging.Handler):
+    """The first write failure foxglove's MCAP writer reports. It does not raise when a write fails
+    (a full disk): it logs ``error logging message: McapError(Io(Os { code: 28, ... }))`` for that
+    message and every later one, and raises only at its close. Watches the ``foxglove`` logger,
+    which is the process's: a failure is seen by every MCAP recorder open at that moment."""
+
+    def __init__(self):
+        super().__init__(logging.WARNING)
+        self.first: str | None = None
+
+    def emit(self, record: logging.LogRecord) -> None:
+        message = record.getMessage()
+        if self.first is None and message.startswith("error logging message"):
+            self.first = message
+
+
+def writer_error(message: str) -> OSError:
+    """The OSError a logged writer failure stands for: with its OS error code when it names one."""
+    code = re.search(r"\bcode: (\d+)", message)
+    if code is None:
+        return OSError(message)
+    return OSError(int(code.group(1)), os.strerror(int(code.group(1))))
 
 
 _STEP_TOPICS = ("/tf", "/vehicle/pose", "/uwsim/state", "/uwsim/actuators", "/uwsim/wrench", "/uwsim/current",
@@ -399,14 +447,14 @@ _EXTRA_EMPTY = length_delimited(_EXTRA, b"{}")
 
 
 class _StepMessages:
-    """The per-step MCAP records of many steps at once, protobuf (:class:`mcap_proto.StepEncoder`):
+    """The per-step MCAP messages of many steps at once, protobuf (:class:`mcap_proto.StepEncoder`):
     the numbers they need (a step's row, then the quaternions of the vehicle, each fin and each ship,
     computed per column) fill every fixed byte of the ``_STEP_TOPICS`` messages in one gather per
     batch; only the timestamps and the controller's status, predicted path and extra vary."""
 
-    def __init__(self, layout: RecordLayout, fins: list, channel_ids: tuple):
+    def __init__(self, layout: RecordLayout, fins: list):
         self.layout, self.fins = layout, fins[:layout.n_fins]
-        self._encoder = StepEncoder(self.topics(), channel_ids)
+        self._encoder = StepEncoder(self.topics())
         assert tuple(self._encoder.topics) == _STEP_TOPICS
         self._position = layout.slices()["eta"].start  # x, y, z: the first three of eta
 
@@ -454,39 +502,19 @@ class _StepMessages:
         cols += [_quats_axis_angle(_DOWN, ships[:, j, 3]) for j in range(len(lay.ships))]
         return np.column_stack(cols)
 
-    def encode(self, values: np.ndarray, fields: list, origin_ns: int) -> "_EncodedSteps":
-        """The records of each step of ``values`` (the rows, flat) and ``fields`` (status, predicted
-        path and extra, encoded), and each step's trail point (encoded; None when not finite)."""
+    def encode(self, values: np.ndarray, fields: list, origin_ns: int) -> list:
+        """(log time ns, the step's messages, its trail point encoded or None when not finite) for
+        each step of ``values`` (the rows, flat) and ``fields`` (status, predicted path and extra,
+        encoded)."""
         x = values.reshape(len(fields), self.layout.width)
         position = x[:, self._position:self._position + 3]
         on_trail = np.isfinite(position).all(axis=1).tolist()
         encoded = points_bytes(position)
         points = [encoded[i:i + POINT_BYTES] if trail else None
                   for i, trail in zip(range(0, len(encoded), POINT_BYTES), on_trail)]
-        ns = origin_ns + np.round(x[:, self.layout.slices()["t"].start] * 1e9).astype(np.int64)
-        records, lengths, offsets = self._encoder.encode(self._numbers(x), ns.tolist(), fields)
-        return _EncodedSteps(records, lengths, offsets, ns, points, self._encoder.channel_ids)
-
-
-@dataclass
-class _EncodedSteps:
-    """A batch of steps' MCAP records (:meth:`_StepMessages.encode`), one step after the other."""
-
-    records: bytes
-    lengths: np.ndarray  # each step's bytes
-    offsets: np.ndarray  # (steps, topics): its records' starts from the step's
-    ns: np.ndarray  # each step's log time
-    points: list  # each step's trail point, encoded (None when not finite)
-    channel_ids: tuple
-
-    def __post_init__(self):
-        self._starts = np.concatenate([[0], np.cumsum(self.lengths)])
-
-    def write(self, writer: McapFileWriter, first: int, end: int) -> None:
-        """Hand steps [first, end) to ``writer``."""
-        view = memoryview(self.records)[self._starts[first]:self._starts[end]]
-        writer.add_records(view, self.lengths[first:end], self.offsets[first:end], self.channel_ids,
-                           self.ns[first:end])
+        ns = (origin_ns + np.round(x[:, self.layout.slices()["t"].start] * 1e9).astype(np.int64)).tolist()
+        messages = self._encoder.encode(self._numbers(x), ns, fields)
+        return list(zip(ns, messages, points))
 
 
 def _transform_fields(parent: str, child: str, translation, rotation_xyzw) -> list:
