@@ -301,27 +301,34 @@ class McapRecorder:
 
     def log_row(self, t: float, row: np.ndarray, status: str = "ok", predicted_eta=None, extra: dict | None = None,
                 navigation=None) -> None:
-        """Keep a step's numbers (``row``, :meth:`RecordLayout.pack` in the layout of :meth:`start`)
-        and strings; its messages are encoded and written at the next :meth:`flush` (every
-        ``batch_steps`` steps or ``flush_seconds`` of wall time, and at close)."""
-        _check_width(row, self._layout, t)
-        fields = (self._status_field(status), _predicted_field(predicted_eta),
-                  _EXTRA_EMPTY if not extra else length_delimited(_EXTRA, _json(extra).encode()))
-        self._values.frombytes(row.tobytes())  # after the fields: a record that fails leaves no half step
-        self._texts.append(fields)
-        self._pending.append(len(self._texts) - 1)
-        if fields[1]:  # a predicted path
-            ns = self._ns(t)
-            self._put("/scene/prediction", ns, self._prediction.encode(self._steps.timestamp(ns),
-                                                                       np.asarray(predicted_eta)[:, :3]))
-        if t >= self._next_scene - _SIM_TIME_TOLERANCE:  # (the steps' times add up to a rounding error off)
-            self._pending.append(lambda t=t: self._publish_scene(t))  # the trail up to this step
-            self._next_scene = t + self.scene_period
-        self._last_t = t
-        if navigation is not None:
-            from .navigation_records import log_mcap
+        """One control step: its numbers (``row``, :meth:`RecordLayout.pack` in the layout of
+        :meth:`start`) and strings (:meth:`log_steps` of one step)."""
+        self.log_steps(StepBatch.one(self._layout, t, row, status, predicted_eta, extra, navigation))
 
-            log_mcap(self, t, navigation)
+    def log_steps(self, steps: "StepBatch") -> None:
+        """Keep the steps' numbers and strings; their messages are encoded and written at the next
+        :meth:`flush` (every ``batch_steps`` steps or ``flush_seconds`` of wall time, and at close),
+        in the order logged: each step's, its predicted path, the scene when one is due, its
+        navigation step's messages."""
+        fields = [(self._status_field(status), _predicted_field(predicted), length_delimited(_EXTRA, extra) if extra
+                   else _EXTRA_EMPTY) for status, predicted, extra in zip(steps.statuses, steps.predicted, steps.extras)]
+        self._values.frombytes(steps.rows.tobytes())  # after the fields: a batch that fails leaves no step
+        first = len(self._texts)
+        self._texts += fields
+        pending, period = self._pending, self.scene_period
+        for k, (t, predicted, navigation) in enumerate(zip(steps.rows[:, 0].tolist(), steps.predicted, steps.navigation)):
+            pending.append(first + k)
+            if predicted is not None:
+                ns = self._ns(t)
+                pending.append(("/scene/prediction", ns, self._prediction.encode(self._steps.timestamp(ns), predicted[:, :3])))
+            if t >= self._next_scene - _SIM_TIME_TOLERANCE:  # (the steps' times add up to a rounding error off)
+                pending.append(lambda t=t: self._publish_scene(t))  # the trail up to this step
+                self._next_scene = t + period
+            if navigation is not None:
+                from .navigation_records import log_mcap
+
+                log_mcap(self, t, navigation)
+        self._last_t = float(steps.rows[-1, 0]) if len(steps.rows) else self._last_t
         if len(self._texts) >= self.batch_steps or time.monotonic() - self._last_flush >= self.flush_seconds:
             self.flush()
 
@@ -533,15 +540,21 @@ def _check_width(row: np.ndarray, layout: RecordLayout | None, t: float) -> None
                          f"{layout.width} float64 numbers (RecordLayout.pack)")
 
 
-def _predicted_field(predicted) -> bytes:
-    """uwsim.ControllerInfo's predicted_eta (rows of eta, flat), encoded; empty when there is none."""
+def _predicted_copy(predicted) -> np.ndarray | None:
+    """A step's predicted path, copied (the controller may reuse its array): rows of eta,
+    (H, ``PREDICTED_ETA_WIDTH``) floats; None when there is none."""
     if predicted is None or not len(predicted):
-        return b""
-    rows = np.ascontiguousarray(predicted, dtype="<f8")
+        return None
+    rows = np.array(predicted, dtype="<f8")
     if rows.ndim != 2 or rows.shape[1] != PREDICTED_ETA_WIDTH:
         raise ValueError(f"StepRecord.predicted_eta: expected rows of {PREDICTED_ETA_WIDTH} numbers (eta), "
                          f"found shape {rows.shape}")
-    return length_delimited(_PREDICTED, rows.tobytes())
+    return rows
+
+
+def _predicted_field(rows: np.ndarray | None) -> bytes:
+    """uwsim.ControllerInfo's predicted_eta (:func:`_predicted_copy`'s rows, flat), encoded; empty when none."""
+    return b"" if rows is None else length_delimited(_PREDICTED, rows.tobytes())
 
 
 def _json(msg) -> str:
@@ -708,15 +721,15 @@ class RecordLayout:
         return self._slices
 
     def pack(self, t: float, solve_time: float, cost: float, eta, nu, nu_r, wrench_b, current_n, actuators,
-             ships: dict) -> np.ndarray:
-        """A step's row of numbers; ``actuators``: the commands, actual outputs, fin angles and
-        thrusts (N), one after the other (2 n_act + n_fins + n_thrust numbers); ``ships``: name ->
-        (p_n, psi)."""
+             ships: dict, out: np.ndarray | None = None) -> np.ndarray:
+        """A step's row of numbers (written into ``out``, a row of ``width`` floats, when given);
+        ``actuators``: the commands, actual outputs, fin angles and thrusts (N), one after the
+        other (2 n_act + n_fins + n_thrust numbers); ``ships``: name -> (p_n, psi)."""
         parts = [(t, solve_time, cost), eta, nu, nu_r, wrench_b, current_n, actuators]
         for name in self.ships:
             p_n, psi = ships[name]
             parts += [p_n, (psi,)]
-        return np.concatenate(parts, dtype=float)
+        return np.concatenate(parts, dtype=float) if out is None else np.concatenate(parts, out=out)
 
     def row(self, r: StepRecord) -> np.ndarray:
         """A step's row of numbers (NaN for an actuator quantity the record does not have)."""
@@ -731,6 +744,69 @@ class RecordLayout:
             actuators.append(values)
         return self.pack(r.t, r.solve_time, r.cost, r.eta, r.nu, r.nu_r, r.wrench_b, r.current_n,
                          np.concatenate(actuators), r.ships)
+
+
+@dataclass
+class StepBatch:
+    """Control steps for the recorders (``log_steps``): their rows (K, width) in the run's
+    :class:`RecordLayout` and, per step, its wall clock (ns), controller status, predicted path
+    (:func:`_predicted_copy`'s rows or None), extra (JSON, b"" for none) and navigation step (or None)."""
+
+    rows: np.ndarray
+    wall_ns: np.ndarray
+    statuses: list
+    predicted: list
+    extras: list
+    navigation: list
+
+    @classmethod
+    def one(cls, layout: RecordLayout | None, t: float, row: np.ndarray, status: str = "ok", predicted_eta=None,
+            extra: dict | None = None, navigation=None) -> "StepBatch":
+        """One step (a recorder's ``log_row`` arguments)."""
+        _check_width(row, layout, t)
+        return cls(row[None], np.array([time.time_ns()]), [status], [_predicted_copy(predicted_eta)],
+                   [_json(extra).encode() if extra else b""], [navigation])
+
+
+class StepRows:
+    """A run's control steps gathered for its recorders: each step's row written in place into a
+    block of ``capacity`` rows (:meth:`RecordLayout.pack`), with its wall clock and strings; the
+    runner hands them over as one :class:`StepBatch` (:meth:`take`) when :meth:`add` says so, so
+    that a step costs the recorders nothing until then."""
+
+    def __init__(self, layout: RecordLayout, capacity: int, seconds: float):
+        self.layout, self.seconds = layout, seconds
+        self._block = np.empty((capacity, layout.width))
+        self._wall = np.empty(capacity, dtype=np.int64)
+        self._clear()
+
+    def _clear(self) -> None:
+        self.n = 0
+        self._statuses, self._predicted, self._extras, self._navigation = [], [], [], []
+        self._since = time.monotonic()
+
+    def add(self, t: float, info, eta, nu, nu_r, wrench_b, current_n, actuators, ships: dict, navigation) -> bool:
+        """One step (``info``: its ControllerInfo; the rest as :meth:`RecordLayout.pack` takes
+        them); True when the block is full or ``seconds`` of wall time have passed since the last
+        :meth:`take`, time to take the steps."""
+        predicted = _predicted_copy(info.predicted_eta)  # before the row: a step that fails leaves none
+        extra = _json(info.extra).encode() if info.extra else b""
+        self.layout.pack(t, info.solve_time, info.cost, eta, nu, nu_r, wrench_b, current_n, actuators, ships,
+                         out=self._block[self.n])
+        self._wall[self.n] = time.time_ns()  # as Rerun's log() would stamp log_time
+        self._statuses.append(info.status)
+        self._predicted.append(predicted)
+        self._extras.append(extra)
+        self._navigation.append(navigation)
+        self.n += 1
+        return self.n == len(self._block) or time.monotonic() - self._since >= self.seconds
+
+    def take(self) -> StepBatch:
+        """The steps since the last take (their rows a view of the block: read them before the next :meth:`add`)."""
+        steps = StepBatch(self._block[:self.n], self._wall[:self.n], self._statuses, self._predicted, self._extras,
+                          self._navigation)
+        self._clear()
+        return steps
 
 
 def default_blueprint(scene: SceneDescription):
@@ -887,19 +963,26 @@ class RerunRecorder:
 
     def log_row(self, t: float, row: np.ndarray, status: str = "ok", predicted_eta=None, extra: dict | None = None,
                 navigation=None) -> None:
-        """Keep a step's numbers (``row``, :meth:`RecordLayout.pack` in the layout of :meth:`start`);
-        ``status`` and ``extra`` are MCAP's only (the arguments of :meth:`McapRecorder.log_row`)."""
-        _check_width(row, self._layout, t)
-        t, wall = round(1e9 * float(t)), time.time_ns()  # as set_time(duration=t) and log() stamp them
-        self._t.append(t)
-        self._wall.append(wall)
-        self._values.frombytes(row.tobytes())
-        if predicted_eta is not None and len(predicted_eta):  # a copy: the controller may reuse its array
-            self._predictions.append((t, wall, np.array(predicted_eta, dtype=float)[:, :3]))
-        if navigation is not None:
-            from .navigation_records import log_rerun
+        """One control step: its numbers (``row``, :meth:`RecordLayout.pack` in the layout of
+        :meth:`start`; ``status`` and ``extra`` are MCAP's only, the arguments of
+        :meth:`McapRecorder.log_row`) (:meth:`log_steps` of one step)."""
+        self.log_steps(StepBatch.one(self._layout, t, row, status, predicted_eta, extra, navigation))
 
-            log_rerun(self.row, self.rr, t, wall, navigation)
+    def log_steps(self, steps: "StepBatch") -> None:
+        """Keep the steps' numbers (their columns go out every ``flush_steps`` steps or
+        ``flush_seconds`` of wall time, and at close), predicted paths and navigation rows."""
+        t = np.round(steps.rows[:, 0] * 1e9).astype(np.int64)  # as set_time(duration=t) stamps them
+        self._t.frombytes(t.tobytes())
+        self._wall.frombytes(steps.wall_ns.tobytes())
+        self._values.frombytes(steps.rows.tobytes())
+        for k, predicted in enumerate(steps.predicted):
+            if predicted is not None:
+                self._predictions.append((int(t[k]), int(steps.wall_ns[k]), predicted[:, :3]))
+        for k, navigation in enumerate(steps.navigation):
+            if navigation is not None:
+                from .navigation_records import log_rerun
+
+                log_rerun(self.row, self.rr, int(t[k]), int(steps.wall_ns[k]), navigation)
         if len(self._t) >= self.flush_steps or time.monotonic() - self._last_send >= self.flush_seconds:
             self._send()
 

@@ -34,7 +34,7 @@ from ..controllers import Command, ControlContext, ControllerInfo, Target, make_
 from ..errors import ConfigError, SimulationDiverged, UwsimError
 from ..plant.geoms import Geom
 from .mcap_proto import PREDICTED_ETA_WIDTH
-from .recording import (McapRecorder, RecordLayout, RerunRecorder, SceneDescription, finite_or_null,
+from .recording import (McapRecorder, RecordLayout, RerunRecorder, SceneDescription, StepRows, finite_or_null,
                         log_reference_path)
 from .metrics import MissionMetrics
 from .runfolder import RunFolder, claim_run_folder, write_json_atomic
@@ -139,6 +139,7 @@ class Run:
         self._layout = RecordLayout(tuple(sim.actuators.names), len(sim.fin_angles),  # of every step's row (_row)
                                     len(scene.thrusters), tuple(name for name, _ in scene.ships))
         recorders = []
+        self._steps = StepRows(self._layout, McapRecorder.batch_steps, McapRecorder.flush_seconds)  # for the records
         history = _Decimator()
         stats = {"solve_times": [], "fallbacks": 0, "path_length": 0.0, "energy": 0.0,
                  "time_to_target": None, "controller_statuses": {}}
@@ -190,8 +191,8 @@ class Run:
                 wrench_b = sim.applied_wrench
                 if recorders:  # a row only for records (a run with all outputs off builds none)
                     navigation = self.navigation.last if self.navigation is not None else None
-                    _log_row(recorders, t, self._row(t, eta, nu, nu_r, wrench_b, current_n, info, ship_poses), info,
-                             navigation)
+                    if self._add_step(t, eta, nu, nu_r, wrench_b, current_n, info, ship_poses, navigation):
+                        _log_steps(recorders, self._steps.take())
                 history.add((t, eta, nu, wrench_b))
                 self._account(stats, info, eta, nu, nu_r, wrench_b, t, ship_poses)
                 self._advance(s.substeps, stop, lambda: holds.at("physics", k))
@@ -322,10 +323,11 @@ class Run:
         if result is not None:
             info.extra["allocation_unmet"] = list(result.unmet)
 
-    def _row(self, t, eta, nu, nu_r, wrench_b, current_n, info, ship_poses) -> np.ndarray:
-        """The step's numbers, one row in the run's layout, the rest read straight from the plant."""
-        return self._layout.pack(t, info.solve_time, info.cost, eta, nu, nu_r, wrench_b, current_n,
-                                 self.sim.actuator_record_numbers(), ship_poses)
+    def _add_step(self, t, eta, nu, nu_r, wrench_b, current_n, info, ship_poses, navigation) -> bool:
+        """The step for the records (its row in the run's layout, the rest read straight from the
+        plant); True when the steps gathered are due to the recorders (:meth:`StepRows.add`)."""
+        return self._steps.add(t, info, eta, nu, nu_r, wrench_b, current_n, self.sim.actuator_record_numbers(),
+                               ship_poses, navigation)
 
     def _account(self, stats, info, eta, nu, nu_r, wrench_b, t, ship_poses):
         stats["solve_times"].append(info.solve_time)
@@ -343,15 +345,21 @@ class Run:
                 stats["time_to_target"] = t
 
     def _final_record(self, recorders, history, status, info) -> np.ndarray | None:
-        """Log the state the run ended in (if it is still a valid state); its eta, or None."""
-        sim = self.sim
+        """Hand the recorders the steps not yet handed, with the state the run ended in (if it is
+        still a valid state); its eta, or None."""
+        sim, steps = self.sim, self._steps
         eta, nu = sim.eta, sim.nu
-        if status == "diverged" or not (np.all(np.isfinite(eta)) and np.all(np.isfinite(nu))):
-            return None
-        ships, (nu_r, current_n), wrench_b = self.plant.place_ships(sim.time), sim.flow(), sim.applied_wrench
-        _log_row(recorders, sim.time, self._row(sim.time, eta, nu, nu_r, wrench_b, current_n, info, ships), info, None)
-        history.add((sim.time, eta, nu, wrench_b))
-        return eta
+        final = status != "diverged" and bool(np.all(np.isfinite(eta)) and np.all(np.isfinite(nu)))
+        try:
+            if final:
+                ships, (nu_r, current_n), wrench_b = self.plant.place_ships(sim.time), sim.flow(), sim.applied_wrench
+                if recorders:
+                    self._add_step(sim.time, eta, nu, nu_r, wrench_b, current_n, info, ships, None)
+                history.add((sim.time, eta, nu, wrench_b))
+        finally:  # the steps gathered before, even when the final state cannot be read
+            if recorders and steps.n:
+                _log_steps(recorders, steps.take())
+        return eta if final else None
 
     def _summary(self, status, message, stats, wall, final_eta, stop: "_StopSignals") -> dict:
         import mujoco
@@ -450,15 +458,17 @@ def _free_bytes(folder: Path) -> int | None:
     return st.f_bavail * st.f_frsize
 
 
-def _log_row(recorders, t: float, row: np.ndarray, info: ControllerInfo, navigation) -> None:
-    """One step's row (and the controller's strings, the navigation step) to every recorder; a
-    writer's failure becomes RecordWriteFailed (as :func:`_writing`, without a context manager per
-    recorder and step)."""
+def _log_steps(recorders, steps) -> None:
+    """The steps gathered (a StepBatch) to every recorder, even after one failed; the first
+    writer's failure then becomes RecordWriteFailed (as :func:`_writing`)."""
+    failed = None
     for rec in recorders:
         try:
-            rec.log_row(t, row, info.status, info.predicted_eta, info.extra, navigation)
+            rec.log_steps(steps)
         except (OSError, RuntimeError) as exc:
-            raise _write_failed(rec.path, exc) from exc
+            failed = failed or (rec.path, exc)
+    if failed is not None:
+        raise _write_failed(*failed) from failed[1]
 
 
 class _Stopped(Exception):
