@@ -235,7 +235,7 @@ def test_the_thrusts_alone_are_the_set_outputs_first_output():
             act._x[:] = rng.normal(scale=2.0 * max(t.thrust_max for t in act.thrusters), size=len(act.thrusters))
             expected = act._output_fn(act._x, act._delta, np.zeros(6))[0]  # set_output_function, the live coefficients
             np.testing.assert_allclose(act.thrust, expected, rtol=1e-15, atol=0)
-            np.testing.assert_allclose(act.record_numbers()[-len(act.thrusters):], expected, rtol=1e-15, atol=0)
+            np.testing.assert_allclose(act.record_parts()[-1], expected, rtol=1e-15, atol=0)
             assert np.any(expected != 0)
 
 

@@ -439,3 +439,44 @@ def test_real_mcap_writer_on_a_full_device_stops_the_run(tmp_path):
     assert summary["message"] == f"cannot write {out / 'run.mcap'}: No space left on device at t = {t:.3f} s"
     assert "/world/vehicle" in RrdReader(str(out / "run.rrd")).store().schema().entity_paths()
     assert json.loads((out / "summary.json").read_text())["status"] == "error"
+
+
+def test_records_close_in_order_and_each_failure_is_kept(tmp_path):
+    """Closing the records: those that finish in the background begin first, then the others close,
+    then the background ones end; one that fails (a writer's OSError becomes RecordWriteFailed
+    naming its file, a bug stays itself) does not keep the others from closing."""
+    import errno
+
+    from uwsim.app.runner import RecordWriteFailed, _close_records
+
+    calls = []
+
+    class Background:
+        def __init__(self, name, fail_begin=False):
+            self.path, self.fail_begin = tmp_path / name, fail_begin
+
+        def begin_close(self):
+            calls.append((self.path.name, "begin"))
+            if self.fail_begin:
+                raise ValueError("a bug")
+
+        def end_close(self):
+            calls.append((self.path.name, "end"))
+
+    class Plain:
+        def __init__(self, name, error=None):
+            self.path, self.error = tmp_path / name, error
+
+        def close(self):
+            calls.append((self.path.name, "close"))
+            if self.error is not None:
+                raise self.error
+
+    recorders = [Plain("a.mcap", OSError(errno.ENOSPC, "full")), Background("b.rrd", fail_begin=True),
+                 Plain("c.mcap"), Background("d.rrd")]
+    failures = _close_records(recorders)
+    assert calls == [("b.rrd", "begin"), ("d.rrd", "begin"), ("a.mcap", "close"), ("c.mcap", "close"),
+                     ("b.rrd", "end"), ("d.rrd", "end")]
+    assert [(rec.path.name, type(exc)) for rec, exc in failures] == [("b.rrd", ValueError),
+                                                                      ("a.mcap", RecordWriteFailed)]
+    assert str(failures[1][1]) == f"cannot write {tmp_path / 'a.mcap'}: No space left on device"

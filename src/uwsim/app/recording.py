@@ -31,6 +31,7 @@ import logging
 import math
 import os
 import re
+import threading
 import time
 from array import array
 from dataclasses import dataclass, field
@@ -723,9 +724,9 @@ class RecordLayout:
     def pack(self, t: float, solve_time: float, cost: float, eta, nu, nu_r, wrench_b, current_n, actuators,
              ships: dict, out: np.ndarray | None = None) -> np.ndarray:
         """A step's row of numbers (written into ``out``, a row of ``width`` floats, when given);
-        ``actuators``: the commands, actual outputs, fin angles and thrusts (N), one after the
-        other (2 n_act + n_fins + n_thrust numbers); ``ships``: name -> (p_n, psi)."""
-        parts = [(t, solve_time, cost), eta, nu, nu_r, wrench_b, current_n, actuators]
+        ``actuators``: arrays of the commands, actual outputs, fin angles and thrusts (N), joined
+        in that order (2 n_act + n_fins + n_thrust numbers); ``ships``: name -> (p_n, psi)."""
+        parts = [(t, solve_time, cost), eta, nu, nu_r, wrench_b, current_n, *actuators]
         for name in self.ships:
             p_n, psi = ships[name]
             parts += [p_n, (psi,)]
@@ -742,8 +743,7 @@ class RecordLayout:
                 raise ValueError(f"StepRecord.{name} has {len(values)} values at t = {r.t:.3f} s; "
                                  f"the run's first step had {n}")
             actuators.append(values)
-        return self.pack(r.t, r.solve_time, r.cost, r.eta, r.nu, r.nu_r, r.wrench_b, r.current_n,
-                         np.concatenate(actuators), r.ships)
+        return self.pack(r.t, r.solve_time, r.cost, r.eta, r.nu, r.nu_r, r.wrench_b, r.current_n, actuators, r.ships)
 
 
 @dataclass
@@ -783,23 +783,25 @@ class StepRows:
     def _clear(self) -> None:
         self.n = 0
         self._statuses, self._predicted, self._extras, self._navigation = [], [], [], []
-        self._since = time.monotonic()
+        self._due_ns = time.time_ns() + round(1e9 * self.seconds)
 
     def add(self, t: float, info, eta, nu, nu_r, wrench_b, current_n, actuators, ships: dict, navigation) -> bool:
         """One step (``info``: its ControllerInfo; the rest as :meth:`RecordLayout.pack` takes
         them); True when the block is full or ``seconds`` of wall time have passed since the last
         :meth:`take`, time to take the steps."""
-        predicted = _predicted_copy(info.predicted_eta)  # before the row: a step that fails leaves none
-        extra = _json(info.extra).encode() if info.extra else b""
+        n, predicted, extra = self.n, info.predicted_eta, info.extra
+        if predicted is not None:
+            predicted = _predicted_copy(predicted)
+        extra = _json(extra).encode() if extra else b""
         self.layout.pack(t, info.solve_time, info.cost, eta, nu, nu_r, wrench_b, current_n, actuators, ships,
-                         out=self._block[self.n])
-        self._wall[self.n] = time.time_ns()  # as Rerun's log() would stamp log_time
-        self._statuses.append(info.status)
+                         out=self._block[n])
+        self._wall[n] = wall = time.time_ns()  # as Rerun's log() would stamp log_time
+        self._statuses.append(info.status)  # (after all that can fail: a step that fails leaves nothing)
         self._predicted.append(predicted)
         self._extras.append(extra)
         self._navigation.append(navigation)
-        self.n += 1
-        return self.n == len(self._block) or time.monotonic() - self._since >= self.seconds
+        self.n = n = n + 1
+        return n == len(self._block) or wall >= self._due_ns
 
     def take(self) -> StepBatch:
         """The steps since the last take (their rows a view of the block: read them before the next :meth:`add`)."""
@@ -1090,11 +1092,31 @@ class RerunRecorder:
         return [g for g in groups if g[1]]
 
     def close(self):
+        self.begin_close()
+        self.end_close()
+
+    def begin_close(self) -> None:
+        """Send the rows still waiting; the file sink then writes them and the file's end on a
+        thread of its own (its wait releases the GIL), while the caller closes other records."""
+        self._closing_error: BaseException | None = None
         try:
             self._send()
         finally:
+            self._closing = threading.Thread(target=self._finish_file, name="rerun close", daemon=True)
+            self._closing.start()
+
+    def _finish_file(self) -> None:
+        try:
             self.rec.flush()
             self.rec.disconnect()
+        except BaseException as exc:  # raised again by end_close, in the caller's thread
+            self._closing_error = exc
+
+    def end_close(self) -> None:
+        """Wait until the file is complete (:meth:`begin_close`); the file sink's error, if any."""
+        self._closing.join()
+        if self._closing_error is not None:
+            raise self._closing_error
 
 
 REFERENCE_PATH_SCHEMA = {

@@ -225,16 +225,10 @@ class Run:
                 final_eta = None
                 if status == "completed":
                     status, message = "error", f"logging the final state failed: {type(exc).__name__}: {exc}"
-            for rec in recorders:
-                try:
-                    with _writing(rec.path):
-                        rec.close()
-                except RecordWriteFailed as exc:
-                    if status == "completed":
-                        status, message = "error", str(exc)
-                except Exception as exc:  # a bug in one recorder: the others still close, the summary is written
-                    if status == "completed":
-                        status, message = "error", f"closing {rec.path.name} failed: {type(exc).__name__}: {exc}"
+            for rec, exc in _close_records(recorders):  # a bug in one: the others still close, the summary is written
+                if status == "completed":
+                    status, message = "error", (str(exc) if isinstance(exc, RecordWriteFailed) else
+                                                f"closing {rec.path.name} failed: {type(exc).__name__}: {exc}")
         wall = time.perf_counter() - wall0
         stop.phase = "plots"
         holds.at("plots")
@@ -326,7 +320,7 @@ class Run:
     def _add_step(self, t, eta, nu, nu_r, wrench_b, current_n, info, ship_poses, navigation) -> bool:
         """The step for the records (its row in the run's layout, the rest read straight from the
         plant); True when the steps gathered are due to the recorders (:meth:`StepRows.add`)."""
-        return self._steps.add(t, info, eta, nu, nu_r, wrench_b, current_n, self.sim.actuator_record_numbers(),
+        return self._steps.add(t, info, eta, nu, nu_r, wrench_b, current_n, self.sim.actuator_record_parts(),
                                ship_poses, navigation)
 
     def _account(self, stats, info, eta, nu, nu_r, wrench_b, t, ship_poses):
@@ -456,6 +450,24 @@ def _free_bytes(folder: Path) -> int | None:
     except OSError:
         return None
     return st.f_bavail * st.f_frsize
+
+
+def _close_records(recorders) -> list:
+    """Close every record, those that finish in the background (``begin_close``, ``end_close``:
+    Rerun's file sink writes while the MCAP file closes) begun first; (recorder, exception) of each
+    failure (a writer's as RecordWriteFailed), in order."""
+    background = [rec for rec in recorders if hasattr(rec, "begin_close")]
+    calls = ([(rec, rec.begin_close) for rec in background] + [(rec, rec.close) for rec in recorders
+                                                               if rec not in background]
+             + [(rec, rec.end_close) for rec in background])
+    failures = []
+    for rec, call in calls:
+        try:
+            with _writing(rec.path):
+                call()
+        except Exception as exc:
+            failures.append((rec, exc))
+    return failures
 
 
 def _log_steps(recorders, steps) -> None:

@@ -575,11 +575,12 @@ class ActuatorSet:
         """Body wrench (FRD, about the origin) of the present states at relative velocity nu_r_b."""
         return self.outputs_at(self._x, self._delta, nu_r_b)[2]
 
-    def record_numbers(self) -> np.ndarray:
-        """The commands, actual outputs, fin angles (rad) and thrusts (N) now, one after the other
-        in one new array (a run record's actuator numbers, :meth:`uwsim.app.recording.RecordLayout.pack`)."""
+    def record_parts(self) -> tuple:
+        """The commands, actual outputs, fin angles (rad) and thrusts (N) now, in that order: a run
+        record's actuator numbers (:meth:`uwsim.app.recording.RecordLayout.pack` joins them). The
+        arrays are the live ones: read them before the next step."""
         self._thrust_fn.evaluate()
-        return np.concatenate([self._cmd, self._x, self._delta, self._delta, self._thrust_fn.outputs[0]])
+        return self._cmd, self._x, self._delta, self._delta, self._thrust_fn.outputs[0]
 
     def state(self, t: float | None = None) -> ActuatorState:
         """A snapshot of commands, actual outputs, thrusts, fin angles and the applied wrench."""

@@ -222,9 +222,9 @@ class PointMassSimulator:
         return sum(1 for i in range(d.ncon)
                    if self._body_id in (m.geom_bodyid[d.contact[i].geom1], m.geom_bodyid[d.contact[i].geom2]))
 
-    def actuator_record_numbers(self) -> np.ndarray:
-        """Commands and actual outputs (the velocity inputs, m/s, both), as :meth:`uwsim.Simulator.actuator_record_numbers`."""
-        return np.concatenate([self._u, self._u])
+    def actuator_record_parts(self) -> tuple:
+        """Commands and actual outputs (the velocity inputs, m/s, both), as :meth:`uwsim.Simulator.actuator_record_parts`."""
+        return self._u, self._u
 
     def actuator_state(self) -> ActuatorState:
         u = self._u.copy()

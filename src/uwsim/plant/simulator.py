@@ -275,9 +275,9 @@ class Simulator:
         """Commands, actual outputs, thrusts (N), fin angles (rad) and the applied actuator wrench."""
         return self.actuation.state(self.time)
 
-    def actuator_record_numbers(self) -> np.ndarray:
-        """Commands, actual outputs, fin angles and thrusts, one array (:meth:`ActuatorSet.record_numbers`)."""
-        return self.actuators.record_numbers()
+    def actuator_record_parts(self) -> tuple:
+        """Commands, actual outputs, fin angles and thrusts (:meth:`ActuatorSet.record_parts`)."""
+        return self.actuators.record_parts()
 
     @property
     def thrusts(self) -> np.ndarray:
