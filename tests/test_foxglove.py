@@ -418,3 +418,40 @@ def test_line_strip_updates_decode_to_their_points_across_length_boundaries():
             assert (entity.frame_id, entity.id, entity.timestamp.seconds * 10**9 + entity.timestamp.nanos) == ("ned", "trail", ns)
             assert line.thickness == 0.05 and (line.color.r, line.color.g, line.color.b, line.color.a) == (1.0, 0.78, 0.0, 1.0)
             assert [(p.x, p.y, p.z) for p in line.points] == [tuple(p) for p in points.tolist()]
+
+
+def test_step_rows_keep_each_steps_own_values_and_say_when_to_hand_them_over():
+    """StepRows (the runner's block of steps for the recorders): ``add`` says True at the block's
+    capacity (or once its wall-time budget is spent), each step keeps a copy of its predicted path
+    and its extra as JSON as they were (a controller may reuse its array and dict), a step that
+    fails leaves nothing behind, and ``take`` hands over exactly the steps added."""
+    import numpy as np
+
+    from uwsim.app.recording import RecordLayout, StepRows
+    from uwsim.controllers import ControllerInfo
+
+    layout = RecordLayout(("a",), 0, 0, ())
+    rows = StepRows(layout, capacity=3, seconds=3600.0)
+    predicted, extra = np.zeros((2, 6)), {"k": [0]}
+    info = ControllerInfo(status="ok", predicted_eta=predicted, extra=extra)
+    z = np.zeros
+
+    def add(k, info=info):
+        return rows.add(0.1 * k, info, z(6) + k, z(6), z(6), z(6), z(3), (np.array([k]), np.array([-k])), {}, None)
+
+    assert [add(0), add(1)] == [False, False]
+    predicted[:] = 1.0  # the controller's own array and dict, changed after the step
+    extra["k"].append(1)
+    bad = ControllerInfo(predicted_eta=np.zeros((2, 5)))
+    with pytest.raises(ValueError, match="rows of 6 numbers"):
+        add(9, bad)
+    assert rows.n == 2
+    assert add(2) is True  # the block is full
+    steps = rows.take()
+    assert steps.rows[:, 0].tolist() == [0.0, 0.1, 0.2] and steps.rows[:, 3].tolist() == [0.0, 1.0, 2.0]
+    assert steps.rows[:, -2:].tolist() == [[0.0, 0.0], [1.0, -1.0], [2.0, -2.0]]  # command, actual
+    assert [p[0, 0] for p in steps.predicted] == [0.0, 0.0, 1.0]
+    assert steps.extras == [b'{"k": [0]}', b'{"k": [0]}', b'{"k": [0, 1]}']
+    assert len(steps.statuses) == len(steps.navigation) == len(steps.wall_ns) == 3
+    assert rows.n == 0 and StepRows(layout, capacity=3, seconds=0.0).add(0.0, info, z(6), z(6), z(6), z(6), z(3),
+                                                                         (z(1), z(1)), {}, None) is True

@@ -3,9 +3,10 @@
 Both are written as the run goes (nothing is held back in memory beyond a chunk's worth:
 MCAP's 64 KiB chunk and the numbers of its last ``McapRecorder.batch_steps`` control steps or
 ``flush_seconds`` of wall time, Rerun's rows of the last ``RerunRecorder.flush_steps`` control
-steps or ``flush_seconds``) and both take the same step at every control step, stamped in sim
-time: its numbers as one row of a :class:`RecordLayout` (``log_row``, as the runner reads them
-from the plant) or a :class:`StepRecord` (``log``, which builds that row).
+steps or ``flush_seconds``) and both take the same steps, stamped in sim time: each step's
+numbers as one row of a :class:`RecordLayout`, many steps at once as a :class:`StepBatch`
+(``log_steps``; the runner gathers them from the plant in a :class:`StepRows`), one step through
+``log_row``, or a :class:`StepRecord` through ``log``, which builds its row.
 
 MCAP: the per-step topics and the trail (``PROTOBUF_TOPICS``) are protobuf messages with protobuf schemas
 (:mod:`uwsim.app.mcap_proto`): Foxglove's own ``foxglove.FrameTransforms`` (``/tf``: the transform
@@ -311,17 +312,20 @@ class McapRecorder:
         :meth:`flush` (every ``batch_steps`` steps or ``flush_seconds`` of wall time, and at close),
         in the order logged: each step's, its predicted path, the scene when one is due, its
         navigation step's messages."""
-        fields = [(self._status_field(status), _predicted_field(predicted), length_delimited(_EXTRA, extra) if extra
-                   else _EXTRA_EMPTY) for status, predicted, extra in zip(steps.statuses, steps.predicted, steps.extras)]
+        fields = [(self._status_field(status), _predicted_field(predicted),
+                   length_delimited(_EXTRA, extra) if extra else _EXTRA_EMPTY)
+                  for status, predicted, extra in zip(steps.statuses, steps.predicted, steps.extras)]
         self._values.frombytes(steps.rows.tobytes())  # after the fields: a batch that fails leaves no step
         first = len(self._texts)
         self._texts += fields
         pending, period = self._pending, self.scene_period
-        for k, (t, predicted, navigation) in enumerate(zip(steps.rows[:, 0].tolist(), steps.predicted, steps.navigation)):
+        times = steps.rows[:, 0].tolist()
+        for k, (t, predicted, navigation) in enumerate(zip(times, steps.predicted, steps.navigation)):
             pending.append(first + k)
             if predicted is not None:
                 ns = self._ns(t)
-                pending.append(("/scene/prediction", ns, self._prediction.encode(self._steps.timestamp(ns), predicted[:, :3])))
+                path = self._prediction.encode(self._steps.timestamp(ns), predicted[:, :3])
+                pending.append(("/scene/prediction", ns, path))
             if t >= self._next_scene - _SIM_TIME_TOLERANCE:  # (the steps' times add up to a rounding error off)
                 pending.append(lambda t=t: self._publish_scene(t))  # the trail up to this step
                 self._next_scene = t + period
@@ -329,7 +333,7 @@ class McapRecorder:
                 from .navigation_records import log_mcap
 
                 log_mcap(self, t, navigation)
-        self._last_t = float(steps.rows[-1, 0]) if len(steps.rows) else self._last_t
+        self._last_t = times[-1] if times else self._last_t
         if len(self._texts) >= self.batch_steps or time.monotonic() - self._last_flush >= self.flush_seconds:
             self.flush()
 

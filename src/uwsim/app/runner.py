@@ -136,7 +136,7 @@ class Run:
         """The run proper: signals only set ``stop``'s flags, so nothing below is cut short."""
         s, sim = self.scenario, self.sim
         scene = self._scene_description()
-        self._layout = RecordLayout(tuple(sim.actuators.names), len(sim.fin_angles),  # of every step's row (_row)
+        self._layout = RecordLayout(tuple(sim.actuators.names), len(sim.fin_angles),  # of every step's row (StepRows)
                                     len(scene.thrusters), tuple(name for name, _ in scene.ships))
         recorders = []
         self._steps = StepRows(self._layout, McapRecorder.batch_steps, McapRecorder.flush_seconds)  # for the records

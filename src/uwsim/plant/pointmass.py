@@ -223,7 +223,8 @@ class PointMassSimulator:
                    if self._body_id in (m.geom_bodyid[d.contact[i].geom1], m.geom_bodyid[d.contact[i].geom2]))
 
     def actuator_record_parts(self) -> tuple:
-        """Commands and actual outputs (the velocity inputs, m/s, both), as :meth:`uwsim.Simulator.actuator_record_parts`."""
+        """Commands and actual outputs (the velocity inputs, m/s, both), as
+        :meth:`uwsim.Simulator.actuator_record_parts`."""
         return self._u, self._u
 
     def actuator_state(self) -> ActuatorState:
