@@ -455,3 +455,30 @@ def test_step_rows_keep_each_steps_own_values_and_say_when_to_hand_them_over():
     assert len(steps.statuses) == len(steps.navigation) == len(steps.wall_ns) == 3
     assert rows.n == 0 and StepRows(layout, capacity=3, seconds=0.0).add(0.0, info, z(6), z(6), z(6), z(6), z(3),
                                                                          (z(1), z(1)), {}, None) is True
+
+
+def test_rerun_chunks_hold_flush_steps_rows_whatever_the_batches(tmp_path):
+    """Batches of 3 steps into a Rerun recorder that sends every 5 rows: the vehicle's chunks hold
+    5, 5, 5 and the last 2 rows (a batch is split where a chunk fills), stamped in order."""
+    import uuid
+
+    import numpy as np
+    from rerun.chunk import RrdReader
+
+    from uwsim.app.recording import RecordLayout, RerunRecorder, SceneDescription, StepBatch
+
+    scene = SceneDescription("v", [], np.zeros((0, 3)), [], [])
+    layout = RecordLayout(("a",), 0, 0, ())
+    recorder = RerunRecorder(tmp_path / "run.rrd", scene, recording_id=str(uuid.uuid4()))
+    recorder.flush_steps, recorder.flush_seconds = 5, 3600.0
+    recorder.start(layout)
+    rows = np.zeros((17, layout.width))
+    rows[:, 0] = 0.1 * np.arange(17)
+    for a in range(0, 17, 3):
+        b = min(a + 3, 17)
+        recorder.log_steps(StepBatch(rows[a:b], np.arange(a, b), ["ok"] * (b - a), [None] * (b - a),
+                                     [b""] * (b - a), [None] * (b - a)))
+    recorder.close()
+    chunks = [c for c in RrdReader(str(tmp_path / "run.rrd")).stream().to_chunks()
+              if c.entity_path == "/world/vehicle" and not c.is_static]
+    assert [c.num_rows for c in chunks] == [5, 5, 5, 2]

@@ -975,22 +975,32 @@ class RerunRecorder:
         self.log_steps(StepBatch.one(self._layout, t, row, status, predicted_eta, extra, navigation))
 
     def log_steps(self, steps: "StepBatch") -> None:
-        """Keep the steps' numbers (their columns go out every ``flush_steps`` steps or
-        ``flush_seconds`` of wall time, and at close), predicted paths and navigation rows."""
-        t = np.round(steps.rows[:, 0] * 1e9).astype(np.int64)  # as set_time(duration=t) stamps them
+        """Keep the steps' numbers, predicted paths and navigation rows; their columns go out every
+        ``flush_steps`` steps (a batch is split there, so every chunk but the last holds exactly
+        that many) or ``flush_seconds`` of wall time, and at close."""
+        start = 0
+        while start < len(steps.rows):
+            end = min(len(steps.rows), start + self.flush_steps - len(self._t))
+            self._keep(steps, start, end)
+            start = end
+            if len(self._t) >= self.flush_steps or time.monotonic() - self._last_send >= self.flush_seconds:
+                self._send()
+
+    def _keep(self, steps: "StepBatch", start: int, end: int) -> None:
+        """Steps [start, end) of ``steps``, until the next :meth:`_send`."""
+        t = np.round(steps.rows[start:end, 0] * 1e9).astype(np.int64)  # as set_time(duration=t) stamps them
+        wall = steps.wall_ns[start:end]
         self._t.frombytes(t.tobytes())
-        self._wall.frombytes(steps.wall_ns.tobytes())
-        self._values.frombytes(steps.rows.tobytes())
-        for k, predicted in enumerate(steps.predicted):
+        self._wall.frombytes(wall.tobytes())
+        self._values.frombytes(steps.rows[start:end].tobytes())
+        for k, predicted in enumerate(steps.predicted[start:end]):
             if predicted is not None:
-                self._predictions.append((int(t[k]), int(steps.wall_ns[k]), predicted[:, :3]))
-        for k, navigation in enumerate(steps.navigation):
+                self._predictions.append((int(t[k]), int(wall[k]), predicted[:, :3]))
+        for k, navigation in enumerate(steps.navigation[start:end]):
             if navigation is not None:
                 from .navigation_records import log_rerun
 
-                log_rerun(self.row, self.rr, int(t[k]), int(steps.wall_ns[k]), navigation)
-        if len(self._t) >= self.flush_steps or time.monotonic() - self._last_send >= self.flush_seconds:
-            self._send()
+                log_rerun(self.row, self.rr, int(t[k]), int(wall[k]), navigation)
 
     def row(self, path: str, archetype, t_ns: int, wall_ns: int, **fields):
         """One row of ``archetype`` at ``path``; each field is its batch's numbers, flat."""
