@@ -482,3 +482,64 @@ def test_rerun_chunks_hold_flush_steps_rows_whatever_the_batches(tmp_path):
     chunks = [c for c in RrdReader(str(tmp_path / "run.rrd")).stream().to_chunks()
               if c.entity_path == "/world/vehicle" and not c.is_static]
     assert [c.num_rows for c in chunks] == [5, 5, 5, 2]
+
+
+def _batch(rows, complete=False, navigation=None):
+    import numpy as np
+
+    from uwsim.app.recording import StepBatch
+
+    k = len(rows)
+    return StepBatch(rows, np.arange(k, dtype=np.int64), ["ok"] * k, [None] * k, [b""] * k,
+                     navigation or [None] * k, complete=complete)
+
+
+def test_mcap_batches_complete_ones_written_at_once_and_a_failing_step_ends_the_batch(tmp_path):
+    """A batch the runner marks complete is encoded and written at once (another waits for
+    batch_steps); a step whose messages cannot be made (here its navigation step) ends the batch:
+    the error comes out, the steps up to it are written, the ones after it are not."""
+    import numpy as np
+
+    from uwsim.app.recording import McapRecorder, RecordLayout, SceneDescription
+
+    scene = SceneDescription("v", [], np.zeros((0, 3)), [], [])
+    layout = RecordLayout(("a",), 0, 0, ())
+    recorder = McapRecorder(tmp_path / "run.mcap", scene)
+    recorder.batch_steps = 1000
+    recorder.start(layout)
+    rows = np.zeros((8, layout.width))
+    rows[:, 0] = 0.1 * np.arange(8)
+    recorder.log_steps(_batch(rows[:2]))
+    assert len(recorder._texts) == 2  # waiting
+    recorder.log_steps(_batch(rows[2:4], complete=True))
+    assert len(recorder._texts) == 0  # written with the ones before
+    with pytest.raises(AttributeError):
+        recorder.log_steps(_batch(rows[4:8], navigation=[None, "not a navigation step", None, None]))
+    assert len(recorder._texts) == 2 and len(recorder._values) == 2 * layout.width  # steps 4 and 5 wait
+    recorder.close()
+    states = [m["t"] for _, _, m in read_messages(tmp_path / "run.mcap", ["/uwsim/state"])]
+    assert states == pytest.approx([0.0, 0.1, 0.2, 0.3, 0.4, 0.5])
+
+
+def test_rerun_close_waits_for_the_file_when_sending_fails(tmp_path):
+    """RerunRecorder.close: when sending the last columns fails, the error comes out only after the
+    file sink has finished the file (its thread joined, the file readable with its footer)."""
+    import uuid
+
+    import numpy as np
+    from rerun.chunk import RrdReader
+
+    from uwsim.app.recording import RecordLayout, RerunRecorder, SceneDescription
+
+    recorder = RerunRecorder(tmp_path / "run.rrd", SceneDescription("v", [], np.zeros((0, 3)), [], []),
+                             recording_id=str(uuid.uuid4()))
+    recorder.start(RecordLayout(("a",), 0, 0, ()))
+
+    def fail():
+        raise RuntimeError("send failed")
+
+    recorder._send = fail
+    with pytest.raises(RuntimeError, match="send failed"):
+        recorder.close()
+    assert not recorder._closing.is_alive()
+    assert "/world" in RrdReader(str(tmp_path / "run.rrd")).store().schema().entity_paths()

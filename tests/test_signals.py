@@ -480,3 +480,26 @@ def test_records_close_in_order_and_each_failure_is_kept(tmp_path):
     assert [(rec.path.name, type(exc)) for rec, exc in failures] == [("b.rrd", ValueError),
                                                                       ("a.mcap", RecordWriteFailed)]
     assert str(failures[1][1]) == f"cannot write {tmp_path / 'a.mcap'}: No space left on device"
+
+
+def test_every_recorder_gets_a_batch_even_when_one_fails():
+    """The runner's hand-over (_log_steps): a recorder that raises does not keep the batch from the
+    others; the first failure comes out after, a writer's as RecordWriteFailed, a bug as itself."""
+    import errno
+
+    from uwsim.app.runner import RecordWriteFailed, _log_steps
+
+    class Recorder:
+        def __init__(self, name, error=None):
+            self.path, self.error, self.got = Path(name), error, []
+
+        def log_steps(self, steps):
+            self.got.append(steps)
+            if self.error is not None:
+                raise self.error
+
+    for first, exception in ((KeyError("a bug"), KeyError), (OSError(errno.EIO, "io"), RecordWriteFailed)):
+        recorders = [Recorder("a.mcap", first), Recorder("b.rrd", ValueError("later")), Recorder("c.rrd")]
+        with pytest.raises(exception):
+            _log_steps(recorders, "batch")
+        assert [r.got for r in recorders] == [["batch"]] * 3

@@ -154,8 +154,8 @@ def _entity(ts: dict, frame_id: str, entity_id: str, frame_locked: bool, **primi
 
 
 class McapRecorder:
-    """Streams control steps (rows through :meth:`log_row`, or StepRecords through :meth:`log`)
-    into an MCAP file through Foxglove's SDK writer (chunked): protobuf
+    """Streams control steps (batches through :meth:`log_steps`, rows through :meth:`log_row`, or
+    StepRecords through :meth:`log`) into an MCAP file through Foxglove's SDK writer (chunked): protobuf
     messages for the per-step topics and the trail (``PROTOBUF_TOPICS``), JSON for the scene and added topics.
 
     Every control step writes one ``/tf`` message holding the whole transform tree (``world`` ->
@@ -309,32 +309,42 @@ class McapRecorder:
 
     def log_steps(self, steps: "StepBatch") -> None:
         """Keep the steps' numbers and strings; their messages are encoded and written at the next
-        :meth:`flush` (every ``batch_steps`` steps or ``flush_seconds`` of wall time, and at close),
-        in the order logged: each step's, its predicted path, the scene when one is due, its
-        navigation step's messages."""
+        :meth:`flush` (every ``batch_steps`` steps or ``flush_seconds`` of wall time, at a batch
+        ``complete`` and at close), in the order logged: each step's, its predicted path, the scene
+        when one is due, its navigation step's messages. When a step's messages cannot be made,
+        the batch ends there (the steps after it are dropped) and the error is raised."""
+        _check_batch(steps, self._layout)
         fields = [(self._status_field(status), _predicted_field(predicted),
                    length_delimited(_EXTRA, extra) if extra else _EXTRA_EMPTY)
                   for status, predicted, extra in zip(steps.statuses, steps.predicted, steps.extras)]
-        self._values.frombytes(steps.rows.tobytes())  # after the fields: a batch that fails leaves no step
+        self._values.frombytes(steps.rows.tobytes())
         first = len(self._texts)
         self._texts += fields
-        pending, period = self._pending, self.scene_period
+        pending, period, kept = self._pending, self.scene_period, 0
         times = steps.rows[:, 0].tolist()
-        for k, (t, predicted, navigation) in enumerate(zip(times, steps.predicted, steps.navigation)):
-            pending.append(first + k)
-            if predicted is not None:
-                ns = self._ns(t)
-                path = self._prediction.encode(self._steps.timestamp(ns), predicted[:, :3])
-                pending.append(("/scene/prediction", ns, path))
-            if t >= self._next_scene - _SIM_TIME_TOLERANCE:  # (the steps' times add up to a rounding error off)
-                pending.append(lambda t=t: self._publish_scene(t))  # the trail up to this step
-                self._next_scene = t + period
-            if navigation is not None:
-                from .navigation_records import log_mcap
-
-                log_mcap(self, t, navigation)
-        self._last_t = times[-1] if times else self._last_t
-        if len(self._texts) >= self.batch_steps or time.monotonic() - self._last_flush >= self.flush_seconds:
+        if steps.navigation.count(None) < len(steps.navigation):
+            from .navigation_records import log_mcap
+        try:
+            for k, (t, predicted, navigation) in enumerate(zip(times, steps.predicted, steps.navigation)):
+                path = None
+                if predicted is not None:
+                    ns = self._ns(t)
+                    path = self._prediction.encode(self._steps.timestamp(ns), predicted[:, :3])
+                pending.append(first + k)
+                kept, self._last_t = k + 1, t
+                if path is not None:
+                    pending.append(("/scene/prediction", ns, path))
+                if t >= self._next_scene - _SIM_TIME_TOLERANCE:  # (the steps' times add up to a rounding error off)
+                    pending.append(lambda t=t: self._publish_scene(t))  # the trail up to this step
+                    self._next_scene = t + period
+                if navigation is not None:
+                    log_mcap(self, t, navigation)
+        finally:
+            if kept < len(times):  # the steps without messages waiting: not encoded either
+                del self._texts[first + kept:]
+                del self._values[(first + kept) * self._layout.width:]
+        if (steps.complete or len(self._texts) >= self.batch_steps
+                or time.monotonic() - self._last_flush >= self.flush_seconds):
             self.flush()
 
     def _status_field(self, status) -> bytes:
@@ -543,6 +553,15 @@ def _check_width(row: np.ndarray, layout: RecordLayout | None, t: float) -> None
     if row.shape != (layout.width,) or row.dtype != np.float64:
         raise ValueError(f"a step's row at t = {t:.3f} s is {row.dtype} of shape {row.shape}; the layout has "
                          f"{layout.width} float64 numbers (RecordLayout.pack)")
+
+
+def _check_batch(steps: "StepBatch", layout: RecordLayout | None) -> None:
+    """A batch of rows of the recorder's layout (started), or ValueError."""
+    if layout is None:
+        raise ValueError("log_steps before start(layout): the recorder does not know the rows' layout yet")
+    if steps.rows.ndim != 2 or steps.rows.shape[1] != layout.width:
+        raise ValueError(f"a batch of steps' rows has shape {steps.rows.shape}; the layout has {layout.width} "
+                         f"numbers a row (RecordLayout.pack)")
 
 
 def _predicted_copy(predicted) -> np.ndarray | None:
@@ -762,6 +781,7 @@ class StepBatch:
     predicted: list
     extras: list
     navigation: list
+    complete: bool = False  # a whole block of the runner's (StepRows): the MCAP recorder writes it at once
 
     @classmethod
     def one(cls, layout: RecordLayout | None, t: float, row: np.ndarray, status: str = "ok", predicted_eta=None,
@@ -808,9 +828,10 @@ class StepRows:
         return n == len(self._block) or wall >= self._due_ns
 
     def take(self) -> StepBatch:
-        """The steps since the last take (their rows a view of the block: read them before the next :meth:`add`)."""
+        """The steps since the last take, ``complete`` (their rows a view of the block: read them
+        before the next :meth:`add`)."""
         steps = StepBatch(self._block[:self.n], self._wall[:self.n], self._statuses, self._predicted, self._extras,
-                          self._navigation)
+                          self._navigation, complete=True)
         self._clear()
         return steps
 
@@ -879,8 +900,8 @@ _STATE_PLOTS = (  # Rerun plot entity, its series' names (one a column), and its
 
 
 class RerunRecorder:
-    """Streams control steps (rows through :meth:`log_row`, or StepRecords through :meth:`log`) into
-    a Rerun .rrd file (NED view, ``sim_time`` and ``log_time`` timelines).
+    """Streams control steps (batches through :meth:`log_steps`, rows through :meth:`log_row`, or
+    StepRecords through :meth:`log`) into a Rerun .rrd file (NED view, ``sim_time`` and ``log_time`` timelines).
 
     Each control step is kept as one row of plain numbers (its layout, :class:`RecordLayout`, fixed at
     :meth:`start`) and the rows go out as whole columns, one chunk per entity, every
@@ -978,6 +999,7 @@ class RerunRecorder:
         """Keep the steps' numbers, predicted paths and navigation rows; their columns go out every
         ``flush_steps`` steps (a batch is split there, so every chunk but the last holds exactly
         that many) or ``flush_seconds`` of wall time, and at close."""
+        _check_batch(steps, self._layout)
         start = 0
         while start < len(steps.rows):
             end = min(len(steps.rows), start + self.flush_steps - len(self._t))
@@ -1106,7 +1128,12 @@ class RerunRecorder:
         return [g for g in groups if g[1]]
 
     def close(self):
-        self.begin_close()
+        """Send the rows still waiting and close the file (:meth:`begin_close`, then :meth:`end_close`)."""
+        try:
+            self.begin_close()
+        except BaseException:  # the file sink still finishes before this returns
+            self._closing.join()
+            raise
         self.end_close()
 
     def begin_close(self) -> None:

@@ -221,6 +221,10 @@ class Run:
             holds.at("close")
             try:
                 final_eta = self._final_record([rec for rec in recorders if rec.path != failed], history, status, info)
+            except RecordWriteFailed as exc:  # the last steps' records: as in the loop
+                final_eta = None
+                if status == "completed":
+                    status, message = "error", f"{exc} at t = {sim.time:.3f} s"
             except Exception as exc:  # the records up to here still get closed below
                 final_eta = None
                 if status == "completed":
@@ -471,16 +475,19 @@ def _close_records(recorders) -> list:
 
 
 def _log_steps(recorders, steps) -> None:
-    """The steps gathered (a StepBatch) to every recorder, even after one failed; the first
-    writer's failure then becomes RecordWriteFailed (as :func:`_writing`)."""
+    """The steps gathered (a StepBatch) to every recorder, even after one failed; then the first
+    failure is raised, a writer's as RecordWriteFailed (as :func:`_writing`)."""
     failed = None
     for rec in recorders:
         try:
             rec.log_steps(steps)
-        except (OSError, RuntimeError) as exc:
+        except Exception as exc:
             failed = failed or (rec.path, exc)
     if failed is not None:
-        raise _write_failed(*failed) from failed[1]
+        path, exc = failed
+        if isinstance(exc, (OSError, RuntimeError)):
+            raise _write_failed(path, exc) from exc
+        raise exc
 
 
 class _Stopped(Exception):
