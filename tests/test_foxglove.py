@@ -465,7 +465,7 @@ def test_rerun_chunks_hold_flush_steps_rows_whatever_the_batches(tmp_path):
     import numpy as np
     from rerun.chunk import RrdReader
 
-    from uwsim.app.recording import RecordLayout, RerunRecorder, SceneDescription, StepBatch
+    from uwsim.app.recording import RecordLayout, RerunRecorder, SceneDescription
 
     scene = SceneDescription("v", [], np.zeros((0, 3)), [], [])
     layout = RecordLayout(("a",), 0, 0, ())
@@ -475,9 +475,7 @@ def test_rerun_chunks_hold_flush_steps_rows_whatever_the_batches(tmp_path):
     rows = np.zeros((17, layout.width))
     rows[:, 0] = 0.1 * np.arange(17)
     for a in range(0, 17, 3):
-        b = min(a + 3, 17)
-        recorder.log_steps(StepBatch(rows[a:b], np.arange(a, b), ["ok"] * (b - a), [None] * (b - a),
-                                     [b""] * (b - a), [None] * (b - a)))
+        recorder.log_steps(_batch(rows[a:a + 3]))
     recorder.close()
     chunks = [c for c in RrdReader(str(tmp_path / "run.rrd")).stream().to_chunks()
               if c.entity_path == "/world/vehicle" and not c.is_static]

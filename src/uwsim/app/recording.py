@@ -576,6 +576,12 @@ def _predicted_copy(predicted) -> np.ndarray | None:
     return rows
 
 
+def _step_strings(predicted_eta, extra: dict | None) -> tuple:
+    """A step's predicted path and extra as the recorders keep them, taken now (a controller may
+    reuse its array and dict): (:func:`_predicted_copy`, the extra as JSON or b"" for none)."""
+    return _predicted_copy(predicted_eta), _json(extra).encode() if extra else b""
+
+
 def _predicted_field(rows: np.ndarray | None) -> bytes:
     """uwsim.ControllerInfo's predicted_eta (:func:`_predicted_copy`'s rows, flat), encoded; empty when none."""
     return b"" if rows is None else length_delimited(_PREDICTED, rows.tobytes())
@@ -788,8 +794,8 @@ class StepBatch:
             extra: dict | None = None, navigation=None) -> "StepBatch":
         """One step (a recorder's ``log_row`` arguments)."""
         _check_width(row, layout, t)
-        return cls(row[None], np.array([time.time_ns()]), [status], [_predicted_copy(predicted_eta)],
-                   [_json(extra).encode() if extra else b""], [navigation])
+        predicted, extra = _step_strings(predicted_eta, extra)
+        return cls(row[None], np.array([time.time_ns()]), [status], [predicted], [extra], [navigation])
 
 
 class StepRows:
@@ -813,10 +819,8 @@ class StepRows:
         """One step (``info``: its ControllerInfo; the rest as :meth:`RecordLayout.pack` takes
         them); True when the block is full or ``seconds`` of wall time have passed since the last
         :meth:`take`, time to take the steps."""
-        n, predicted, extra = self.n, info.predicted_eta, info.extra
-        if predicted is not None:
-            predicted = _predicted_copy(predicted)
-        extra = _json(extra).encode() if extra else b""
+        n = self.n
+        predicted, extra = _step_strings(info.predicted_eta, info.extra)
         self.layout.pack(t, info.solve_time, info.cost, eta, nu, nu_r, wrench_b, current_n, actuators, ships,
                          out=self._block[n])
         self._wall[n] = wall = time.time_ns()  # as Rerun's log() would stamp log_time

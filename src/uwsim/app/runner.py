@@ -476,18 +476,16 @@ def _close_records(recorders) -> list:
 
 def _log_steps(recorders, steps) -> None:
     """The steps gathered (a StepBatch) to every recorder, even after one failed; then the first
-    failure is raised, a writer's as RecordWriteFailed (as :func:`_writing`)."""
+    failure is raised, a writer's as RecordWriteFailed (:func:`_writing`)."""
     failed = None
     for rec in recorders:
         try:
-            rec.log_steps(steps)
+            with _writing(rec.path):
+                rec.log_steps(steps)
         except Exception as exc:
-            failed = failed or (rec.path, exc)
+            failed = failed or exc
     if failed is not None:
-        path, exc = failed
-        if isinstance(exc, (OSError, RuntimeError)):
-            raise _write_failed(path, exc) from exc
-        raise exc
+        raise failed
 
 
 class _Stopped(Exception):
