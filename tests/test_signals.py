@@ -503,3 +503,68 @@ def test_every_recorder_gets_a_batch_even_when_one_fails():
         with pytest.raises(exception):
             _log_steps(recorders, "batch")
         assert [r.got for r in recorders] == [["batch"]] * 3
+
+
+def test_the_last_steps_go_first_to_the_records_that_close_in_the_background():
+    """The run's last steps (_log_steps with last=True): a recorder that finishes in the background
+    takes them and begins its close before the others take theirs, so that its file sink writes
+    while they encode; a later _close_records begins it again (RerunRecorder.begin_close does
+    nothing the second time), closes the others, then ends it. A plain hand-over keeps the
+    recorders' order and begins nothing."""
+    from uwsim.app.runner import _close_records, _log_steps
+
+    calls = []
+
+    class Plain:
+        path = Path("a.mcap")
+
+        def log_steps(self, steps):
+            calls.append(("a", "steps"))
+
+        def close(self):
+            calls.append(("a", "close"))
+
+    class Background(Plain):
+        path = Path("b.rrd")
+
+        def log_steps(self, steps):
+            calls.append(("b", "steps"))
+
+        def begin_close(self):
+            calls.append(("b", "begin"))
+
+        def end_close(self):
+            calls.append(("b", "end"))
+
+    recorders = [Plain(), Background()]
+    _log_steps(recorders, "batch")
+    assert calls == [("a", "steps"), ("b", "steps")]
+    calls.clear()
+    _log_steps(recorders, "batch", last=True)
+    assert calls == [("b", "steps"), ("b", "begin"), ("a", "steps")]
+    calls.clear()
+    assert _close_records(recorders) == []
+    assert calls == [("b", "begin"), ("a", "close"), ("b", "end")]
+
+
+def test_rerun_begin_close_twice_finishes_the_file_once(tmp_path):
+    """RerunRecorder.begin_close is begun at the run's last steps and again by the close of every
+    record: the second call neither sends again nor starts a second finish; the file is whole."""
+    import uuid
+
+    import numpy as np
+    from rerun.chunk import RrdReader
+
+    from uwsim.app.recording import RecordLayout, RerunRecorder, SceneDescription
+
+    recorder = RerunRecorder(tmp_path / "run.rrd", SceneDescription("v", [], np.zeros((0, 3)), [], []),
+                             recording_id=str(uuid.uuid4()))
+    recorder.start(RecordLayout(("a",), 0, 0, ()))
+    recorder.begin_close()
+    first = recorder._closing
+    sends = []
+    recorder._send = lambda: sends.append(1)
+    recorder.begin_close()
+    recorder.end_close()
+    assert sends == [] and recorder._closing is first and not first.is_alive()
+    assert "/world" in RrdReader(str(tmp_path / "run.rrd")).store().schema().entity_paths()

@@ -947,6 +947,7 @@ class RerunRecorder:
         self._prediction_styled = False
         self._pending: dict[str, _Rows] = {}
         self._last_send = time.monotonic()
+        self._closing: threading.Thread | None = None  # the file sink's finish (begin_close)
 
     def _log_constant_parts(self, scene: SceneDescription) -> None:
         """What the steps' entities hold the same at every step, once (static): colours, sizes and
@@ -1142,7 +1143,11 @@ class RerunRecorder:
 
     def begin_close(self) -> None:
         """Send the rows still waiting; the file sink then writes them and the file's end on a
-        thread of its own (its wait releases the GIL), while the caller closes other records."""
+        thread of its own (its wait releases the GIL), while the caller closes other records.
+        Once: a later call does nothing (the runner begins at the run's last steps, see
+        ``runner._log_steps``, and again when it closes every record)."""
+        if self._closing is not None:
+            return
         self._closing_error: BaseException | None = None
         try:
             self._send()

@@ -356,7 +356,7 @@ class Run:
                 history.add((sim.time, eta, nu, wrench_b))
         finally:  # the steps gathered before, even when the final state cannot be read
             if recorders and steps.n:
-                _log_steps(recorders, steps.take())
+                _log_steps(recorders, steps.take(), last=True)
         return eta if final else None
 
     def _summary(self, status, message, stats, wall, final_eta, stop: "_StopSignals") -> dict:
@@ -474,14 +474,19 @@ def _close_records(recorders) -> list:
     return failures
 
 
-def _log_steps(recorders, steps) -> None:
+def _log_steps(recorders, steps, *, last: bool = False) -> None:
     """The steps gathered (a StepBatch) to every recorder, even after one failed; then the first
-    failure is raised, a writer's as RecordWriteFailed (:func:`_writing`)."""
+    failure is raised, a writer's as RecordWriteFailed (:func:`_writing`). With ``last`` (the run's
+    last steps), those that finish in the background (:func:`_close_records`) take them first and
+    begin closing at once, so that their file sinks write while the others encode these steps."""
+    background = [rec for rec in recorders if last and hasattr(rec, "begin_close")]
     failed = None
-    for rec in recorders:
+    for rec in background + [rec for rec in recorders if rec not in background]:
         try:
             with _writing(rec.path):
                 rec.log_steps(steps)
+                if rec in background:
+                    rec.begin_close()
         except Exception as exc:
             failed = failed or exc
     if failed is not None:
