@@ -5,7 +5,9 @@ process, interleaved (on, off, on, off, ...), so drift in the machine's load hit
 Printed per scenario: the median wall time of each variant, and the medians over the repeats of
 each repeat's ratio on / off and of the share of a recorded run's wall time that recording takes,
 ``1 - off / on``, with the quartiles of the repeats' shares (records are MCAP, Rerun and the PNG
-plots with the default outputs); last, the machine's load average.
+plots with the default outputs), and the share from each variant's fastest run,
+``1 - min(off) / min(on)`` (on a machine whose speed comes and goes, the runs that were not slowed);
+last, the machine's load average.
 
     python benchmarks/bench_recording.py [--duration 20] [--repeats 3] [--no-plots] [--baseline SRC] [scenario ...]
     python benchmarks/bench_recording.py --time-log [--repeats 3] [--baseline SRC] [scenario ...]
@@ -14,7 +16,7 @@ plots with the default outputs); last, the machine's load average.
 With ``--baseline SRC`` another source tree's package (e.g. the main checkout's ``src``, imported as
 ``uwsim_before`` by ``bench_step.load_before``, as in ``bench_revisions.py``) runs too, its on and
 off interleaved with this tree's, and a last row per scenario gives this tree's recording cost (on - off) over the baseline's
-(the median over the repeats of each repeat's ratio).
+(the median over the repeats of each repeat's ratio, and the same from each variant's fastest run).
 
 With ``--durations D1,D2,...``, instead: this tree's on and off at each sim duration (s) (and the
 baseline's, with ``--baseline``), all interleaved, and per tree a least-squares line through the
@@ -116,8 +118,9 @@ def _warmed_scenarios(trees: dict, name: str, durations: list, plots: bool) -> d
 def bench_share(names, duration, repeats, plots, baseline: str | None = None):
     """On and off per tree (this one, and the baseline's when given), all interleaved."""
     trees = _trees(baseline)
-    print("| scenario | tree | sim s | wall on (s) | wall off (s) | on / off | recording share of run |")
-    print("|---|---|---|---|---|---|---|")
+    print("| scenario | tree | sim s | wall on (s) | wall off (s) | on / off | recording share of run | "
+          "share, fastest runs |")
+    print("|---|---|---|---|---|---|---|---|")
     for name in names:
         scenarios = {tree: runs[duration] for tree, runs in _warmed_scenarios(trees, name, [duration], plots).items()}
         walls = {(tree, on): [] for tree in trees for on in (True, False)}
@@ -129,11 +132,14 @@ def bench_share(names, duration, repeats, plots, baseline: str | None = None):
             on, off = walls[tree, True], walls[tree, False]
             ratio = statistics.median(a / b for a, b in zip(on, off))
             print(f"| {name} | {tree} | {scenarios[tree].duration:g} | {statistics.median(on):.3f} | "
-                  f"{statistics.median(off):.3f} | {ratio:.2f} | {_share_text(on, off)} |", flush=True)
+                  f"{statistics.median(off):.3f} | {ratio:.2f} | {_share_text(on, off)} | "
+                  f"{100 * (1 - min(off) / min(on)):.0f} % |", flush=True)
         if baseline:
             cost = {tree: [a - b for a, b in zip(walls[tree, True], walls[tree, False])] for tree in trees}
             ratio = statistics.median(a / b for a, b in zip(cost["this"], cost["baseline"]))
-            print(f"| {name} | recording cost (on - off) this / baseline | | | | {ratio:.2f} | |", flush=True)
+            fastest = {tree: min(walls[tree, True]) - min(walls[tree, False]) for tree in trees}
+            print(f"| {name} | recording cost (on - off) this / baseline | | | | {ratio:.2f} | | "
+                  f"{fastest['this'] / fastest['baseline']:.2f} |", flush=True)
     print("load average (1, 5, 15 min) at the end: " + load_average())
 
 

@@ -216,7 +216,7 @@ class McapRecorder:
         self._prediction = LineStripUpdate("ned", "prediction", (1.0, 0.3, 0.8, 1.0), 0.08)
         self._trail_strip = LineStripUpdate("ned", "trail", _TRAIL_RGBA, _TRAIL_WIDTH_M)
         self._recent_strip = LineStripUpdate("ned", "trail_recent", _TRAIL_RGBA, _TRAIL_WIDTH_M)
-        self._fins = [(name, _floats(pivot), _floats(axis)) for name, _, pivot, axis in scene.fins]
+        self._fins = tuple((name, tuple(_floats(pivot)), tuple(_floats(axis))) for name, _, pivot, axis in scene.fins)
         self._layout: RecordLayout | None = None
         self._steps: _StepMessages | None = None
         self._values, self._texts = array("d"), []  # the waiting steps' rows, and their strings
@@ -252,10 +252,10 @@ class McapRecorder:
         self._raise_write_error()
 
     def _emit_step(self, ns: int, messages) -> None:
-        """Write one step's messages (encoded, in ``_STEP_TOPICS`` order), as :meth:`_emit` writes one."""
+        """Write one step's messages (encoded, in ``_STEP_TOPICS`` order); a failure is raised by
+        :meth:`flush` after the step's batch (the writer only logs it)."""
         for log, data in zip(self._step_logs, messages):
             log(data, ns, None)
-        self._raise_write_error()
 
     def _raise_write_error(self) -> None:
         """OSError once the writer has failed (it only logs its failures)."""
@@ -293,7 +293,7 @@ class McapRecorder:
     def start(self, layout: RecordLayout) -> None:
         """Fix the layout of the steps' rows (:meth:`log` does at the first step when not called)."""
         self._layout = layout
-        self._steps = _StepMessages(layout, self._fins)
+        self._steps = _step_messages(layout, self._fins)
 
     def log(self, r: StepRecord):
         """One control step (:meth:`log_row` of its row)."""
@@ -314,10 +314,8 @@ class McapRecorder:
         when one is due, its navigation step's messages. When a step's messages cannot be made,
         the batch ends there (the steps after it are dropped) and the error is raised."""
         _check_batch(steps, self._layout)
-        fields = [(self._status_field(status), _predicted_field(predicted),
-                   length_delimited(_EXTRA, extra) if extra else _EXTRA_EMPTY)
-                  for status, predicted, extra in zip(steps.statuses, steps.predicted, steps.extras)]
         self._values.frombytes(steps.rows.tobytes())
+        fields = self._step_fields(steps)
         first = len(self._texts)
         self._texts += fields
         pending, period, kept = self._pending, self.scene_period, 0
@@ -347,6 +345,17 @@ class McapRecorder:
                 or time.monotonic() - self._last_flush >= self.flush_seconds):
             self.flush()
 
+    def _step_fields(self, steps: "StepBatch") -> list:
+        """Each step's encoded status, predicted path and extra (uwsim.ControllerInfo's fields); the
+        steps of a status share one tuple when none has a predicted path or an extra (a PID's, an
+        open loop's)."""
+        if not any(steps.extras) and all(predicted is None for predicted in steps.predicted):
+            shared = {status: (self._status_field(status), b"", _EXTRA_EMPTY) for status in set(steps.statuses)}
+            return [shared[status] for status in steps.statuses]
+        return [(self._status_field(status), _predicted_field(predicted),
+                 length_delimited(_EXTRA, extra) if extra else _EXTRA_EMPTY)
+                for status, predicted, extra in zip(steps.statuses, steps.predicted, steps.extras)]
+
     def _status_field(self, status) -> bytes:
         """uwsim.ControllerInfo's status field, encoded."""
         field = self._statuses.get(status)
@@ -356,14 +365,15 @@ class McapRecorder:
 
     def flush(self) -> None:
         """Write every waiting message, in the order logged (each step's: /tf, /vehicle/pose, the
-        uwsim.* topics)."""
+        uwsim.* topics); a write failure (the writer only logs it) is raised at the next scene's
+        message or after the last one."""
         self._last_flush = time.monotonic()
         pending, self._pending = self._pending, []
         steps = self._steps.encode(np.frombuffer(self._values, dtype=float), self._texts,
                                    self._origin_ns) if self._texts else []
         self._values, self._texts = array("d"), []
         for item in pending:
-            if isinstance(item, int):
+            if item.__class__ is int:  # a step
                 ns, messages, point = steps[item]
                 self._emit_step(ns, messages)
                 self._add_to_trail(point)
@@ -371,6 +381,7 @@ class McapRecorder:
                 item()
             else:
                 self._emit(*item)
+        self._raise_write_error()
 
     # --- the trail and the scene
     def _add_to_trail(self, point: bytes | None) -> None:
@@ -466,6 +477,14 @@ _TRAIL_RGBA, _TRAIL_WIDTH_M = (1.0, 0.78, 0.0, 1.0), 0.05  # the trail's strips 
 
 _STATUS, _PREDICTED, _WIDTH_FIELD, _EXTRA = 3, 6, 7, 8  # uwsim.ControllerInfo's fields written per step
 _EXTRA_EMPTY = length_delimited(_EXTRA, b"{}")
+
+
+@functools.lru_cache(maxsize=8)
+def _step_messages(layout: RecordLayout, fins: tuple) -> "_StepMessages":
+    """The step encoder of a layout and fins (name, pivot, axis), shared by the MCAP recorders of
+    a process (a sweep's, a Gymnasium environment's runs): its encoding plans, built at first use
+    for each timestamp length, are a few ms a run; it keeps nothing of a run but those."""
+    return _StepMessages(layout, list(fins))
 
 
 class _StepMessages:
