@@ -519,6 +519,45 @@ def test_mcap_batches_complete_ones_written_at_once_and_a_failing_step_ends_the_
     assert states == pytest.approx([0.0, 0.1, 0.2, 0.3, 0.4, 0.5])
 
 
+def test_plain_steps_are_written_as_the_step_by_step_path_writes_them(tmp_path, monkeypatch):
+    """McapRecorder.log_steps: steps without predicted paths or navigation wait through a shortcut
+    (_pend_plain_steps: the scenes' steps found by bisection); its file holds the same messages in
+    the same order as the step-by-step path's (_pend_steps), over 3 batches of a 7 s run whose step
+    times add up to a rounding error off each second (a scene at every second, 0 to 7 s)."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from uwsim.app.recording import McapRecorder, RecordLayout, SceneDescription
+
+    scene = SceneDescription("v", [], np.zeros((0, 3)), [], [])
+    layout = RecordLayout(("a",), 0, 0, ())
+    rows = np.zeros((141, layout.width))
+    rows[:, 0] = np.cumsum([0.0] + [0.05] * 140)  # 3.05 and 5.15 come out a rounding error short
+    rows[:, 3:6] = np.arange(141)[:, None]  # positions: the trail
+    plain = []
+
+    def written(name: str) -> list:
+        recorder = McapRecorder(tmp_path / name, scene)
+        recorder.start(layout)
+        for part in np.split(rows, [50, 100]):
+            recorder.log_steps(_batch(part, complete=True))
+        recorder.close()
+        with open(tmp_path / name, "rb") as f:  # in the file's order
+            return [(channel.topic, message.log_time, message.data)
+                    for _, channel, message in make_reader(f).iter_messages(log_time_order=False)]
+
+    shortcut = McapRecorder._pend_plain_steps
+    monkeypatch.setattr(McapRecorder, "_pend_plain_steps",
+                        lambda self, first, times: plain.append(len(times)) or shortcut(self, first, times))
+    fast = written("plain.mcap")
+    assert plain == [50, 50, 41]
+    monkeypatch.setattr(McapRecorder, "_pend_plain_steps", lambda self, first, times: self._pend_steps(
+        SimpleNamespace(predicted=[None] * len(times), navigation=[None] * len(times)), first, times))
+    assert fast == written("steps.mcap")
+    assert [ns for topic, ns, _ in fast if topic == "/scene"] == [k * 1_000_000_000 for k in range(8)]
+
+
 def test_rerun_close_waits_for_the_file_when_sending_fails(tmp_path):
     """RerunRecorder.close: when sending the last columns fails, the error comes out only after the
     file sink has finished the file (its thread joined, the file readable with its footer)."""

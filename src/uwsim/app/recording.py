@@ -26,6 +26,7 @@ under ``plots/``; the blueprint is :func:`default_blueprint`.
 
 from __future__ import annotations
 
+import bisect
 import functools
 import json
 import logging
@@ -318,8 +319,21 @@ class McapRecorder:
         fields = self._step_fields(steps)
         first = len(self._texts)
         self._texts += fields
-        pending, period, kept = self._pending, self.scene_period, 0
         times = steps.rows[:, 0].tolist()
+        if (steps.navigation.count(None) == len(times) and all(predicted is None for predicted in steps.predicted)
+                and bool(np.all(np.diff(steps.rows[:, 0]) >= 0))):
+            self._pend_plain_steps(first, times)  # nothing in these steps can fail
+        else:
+            self._pend_steps(steps, first, times)
+        if (steps.complete or len(self._texts) >= self.batch_steps
+                or time.monotonic() - self._last_flush >= self.flush_seconds):
+            self.flush()
+
+    def _pend_steps(self, steps: "StepBatch", first: int, times: list) -> None:
+        """Steps first, first + 1, ... (``steps`` at ``times``, s) waiting in their turn, each
+        followed by its predicted path, the scene when one is due and its navigation step's
+        messages; when a step's messages cannot be made, the steps from it on are dropped."""
+        pending, kept = self._pending, 0
         if steps.navigation.count(None) < len(steps.navigation):
             from .navigation_records import log_mcap
         try:
@@ -333,17 +347,30 @@ class McapRecorder:
                 if path is not None:
                     pending.append(("/scene/prediction", ns, path))
                 if t >= self._next_scene - _SIM_TIME_TOLERANCE:  # (the steps' times add up to a rounding error off)
-                    pending.append(lambda t=t: self._publish_scene(t))  # the trail up to this step
-                    self._next_scene = t + period
+                    pending.append(functools.partial(self._publish_scene, t))  # the trail up to this step
+                    self._next_scene = t + self.scene_period
                 if navigation is not None:
                     log_mcap(self, t, navigation)
         finally:
             if kept < len(times):  # the steps without messages waiting: not encoded either
                 del self._texts[first + kept:]
                 del self._values[(first + kept) * self._layout.width:]
-        if (steps.complete or len(self._texts) >= self.batch_steps
-                or time.monotonic() - self._last_flush >= self.flush_seconds):
-            self.flush()
+
+    def _pend_plain_steps(self, first: int, times: list) -> None:
+        """Steps first, first + 1, ... at ``times`` (s, in order) without predicted paths or
+        navigation, waiting as :meth:`_pend_steps` keeps them: each step, and after it the scene
+        when one is due (found by bisection, not step by step)."""
+        pending, k = self._pending, 0
+        while k < len(times):
+            due = bisect.bisect_left(times, self._next_scene - _SIM_TIME_TOLERANCE, k)
+            pending.extend(range(first + k, first + min(due + 1, len(times))))
+            if due < len(times):
+                t = times[due]
+                pending.append(functools.partial(self._publish_scene, t))  # the trail up to this step
+                self._next_scene = t + self.scene_period
+            k = due + 1
+        if times:
+            self._last_t = times[-1]
 
     def _step_fields(self, steps: "StepBatch") -> list:
         """Each step's encoded status, predicted path and extra (uwsim.ControllerInfo's fields); the
@@ -400,7 +427,8 @@ class McapRecorder:
         if self._scene_parts is None:
             text = json.dumps(self._scene_message(_STAMP_MARK), allow_nan=False, default=_json_default)
             self._scene_parts = text.encode().split(_STAMP_MARK_JSON)
-        self._emit("/scene", self._ns(t), json.dumps(self.stamp(t)).encode().join(self._scene_parts))
+        sec, nsec = divmod(self._ns(t), 1_000_000_000)  # the stamp as json.dumps(self.stamp(t)) writes it
+        self._emit("/scene", self._ns(t), f'{{"sec": {sec}, "nsec": {nsec}}}'.encode().join(self._scene_parts))
         self._publish_trail(t)
 
     def _scene_message(self, ts) -> dict:
