@@ -519,6 +519,44 @@ def test_mcap_batches_complete_ones_written_at_once_and_a_failing_step_ends_the_
     assert states == pytest.approx([0.0, 0.1, 0.2, 0.3, 0.4, 0.5])
 
 
+def test_a_batch_whose_fields_fail_leaves_the_mcap_recorder_as_it_was(tmp_path):
+    """McapRecorder.log_steps: when a step's controller fields cannot be encoded (an extra that is
+    not JSON bytes), the error comes out and nothing of that batch is kept; later batches and the
+    close still work. A layout given lists is a layout of tuples (it keys the shared encoder)."""
+    import numpy as np
+
+    from uwsim.app.recording import McapRecorder, RecordLayout, SceneDescription, StepBatch
+
+    layout = RecordLayout(["a"], 0, 0, [])
+    assert layout == RecordLayout(("a",), 0, 0, ()) and hash(layout) == hash(RecordLayout(("a",), 0, 0, ()))
+    recorder = McapRecorder(tmp_path / "run.mcap", SceneDescription("v", [], np.zeros((0, 3)), [], []))
+    recorder.start(layout)
+    rows = np.zeros((4, layout.width))
+    rows[:, 0] = 0.1 * np.arange(4)
+    bad = StepBatch(rows[:2], np.arange(2), ["ok"] * 2, [None] * 2, [b"", "not bytes"], [None] * 2)
+    with pytest.raises(TypeError):
+        recorder.log_steps(bad)
+    assert len(recorder._values) == 0 and len(recorder._texts) == 0
+    recorder.log_steps(_batch(rows[2:], complete=True))
+    recorder.close()
+    states = [m["t"] for _, _, m in read_messages(tmp_path / "run.mcap", ["/uwsim/state"])]
+    assert states == pytest.approx([0.2, 0.3])
+
+
+def test_the_stamp_parts_an_encoder_keeps_stay_bounded():
+    """StepEncoder.timestamp keeps at most STAMP_PARTS_KEPT encoded parts of each kind (stamps on
+    the wall clock bring a new nanoseconds part every step, and a process shares one encoder
+    between its runs); the stamps encoded after it dropped them are the bytes a new encoder gives."""
+    from uwsim.app.mcap_proto import STAMP_PARTS_KEPT, StepEncoder
+
+    encoder = StepEncoder({})
+    stamps = [1_700_000_000 * 10**9 + 50_000_017 * k for k in range(2 * STAMP_PARTS_KEPT + 100)]
+    first = [encoder.timestamp(ns) for ns in stamps]
+    assert 0 < len(encoder._nanos) <= STAMP_PARTS_KEPT and 0 < len(encoder._seconds) <= STAMP_PARTS_KEPT
+    assert len(set(ns % 10**9 for ns in stamps)) > STAMP_PARTS_KEPT  # (the cap was reached)
+    assert first == [encoder.timestamp(ns) for ns in stamps] == [StepEncoder({}).timestamp(ns) for ns in stamps]
+
+
 def test_plain_steps_are_written_as_the_step_by_step_path_writes_them(tmp_path, monkeypatch):
     """McapRecorder.log_steps: steps without predicted paths or navigation wait through a shortcut
     (_pend_plain_steps: the scenes' steps found by bisection); its file holds the same messages in

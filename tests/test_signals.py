@@ -546,6 +546,18 @@ def test_the_last_steps_go_first_to_the_records_that_close_in_the_background():
     assert _close_records(recorders) == []
     assert calls == [("b", "begin"), ("a", "close"), ("b", "end")]
 
+    class FailsToBegin(Background):  # (as RerunRecorder.begin_close: its send's failure again at each call)
+        def begin_close(self):
+            calls.append(("b", "begin"))
+            raise ValueError("send failed")
+
+    recorders = [Plain(), FailsToBegin()]
+    calls.clear()
+    _log_steps(recorders, "batch", last=True)  # not a failure of the last steps
+    assert calls == [("b", "steps"), ("b", "begin"), ("a", "steps")]
+    failures = _close_records(recorders)
+    assert [(rec.path.name, str(exc)) for rec, exc in failures] == [("b.rrd", "send failed")]
+
 
 def test_rerun_begin_close_twice_finishes_the_file_once(tmp_path):
     """RerunRecorder.begin_close is begun at the run's last steps and again by the close of every
@@ -568,3 +580,17 @@ def test_rerun_begin_close_twice_finishes_the_file_once(tmp_path):
     recorder.end_close()
     assert sends == [] and recorder._closing is first and not first.is_alive()
     assert "/world" in RrdReader(str(tmp_path / "run.rrd")).store().schema().entity_paths()
+
+    failing = RerunRecorder(tmp_path / "failing.rrd", SceneDescription("v", [], np.zeros((0, 3)), [], []),
+                            recording_id=str(uuid.uuid4()))
+    failing.start(RecordLayout(("a",), 0, 0, ()))
+
+    def fail():
+        raise RuntimeError("send failed")
+
+    failing._send = fail
+    for _ in range(2):  # the send's failure again, not a second send
+        with pytest.raises(RuntimeError, match="send failed"):
+            failing.begin_close()
+    failing.end_close()
+    assert "/world" in RrdReader(str(tmp_path / "failing.rrd")).store().schema().entity_paths()

@@ -225,6 +225,10 @@ class _Plan:
 _TIMESTAMP_HEADS = [key(1, 2) + varint(n) for n in range(18)]
 
 
+STAMP_PARTS_KEPT = 4096
+"""Encoded seconds and nanoseconds parts a :class:`StepEncoder` keeps, of each."""
+
+
 class StepEncoder:
     """Encodes the messages of ``topics`` (name -> items: bytes, column ints, TS, Sub, and Vars
     last) for many steps at once from their numbers (K, C), stamps and per-step strings: the steps
@@ -236,13 +240,19 @@ class StepEncoder:
         self._seconds, self._nanos = {}, {}
 
     def timestamp(self, ns: int) -> bytes:
-        """The encoded ``timestamp`` field (1) of a stamp in nanoseconds (zero parts left out)."""
+        """The encoded ``timestamp`` field (1) of a stamp in nanoseconds (zero parts left out).
+        Its parts are kept for reuse, at most ``STAMP_PARTS_KEPT`` of each (stamps on the wall
+        clock have a new nanosecond part at every step, and an encoder lives as long as its process)."""
         sec, nsec = divmod(ns, 1_000_000_000)
         s = self._seconds.get(sec)
         if s is None:
+            if len(self._seconds) >= STAMP_PARTS_KEPT:
+                self._seconds.clear()
             s = self._seconds[sec] = key(1, 0) + varint(sec) if sec else b""
         n = self._nanos.get(nsec)
         if n is None:
+            if len(self._nanos) >= STAMP_PARTS_KEPT:
+                self._nanos.clear()
             n = self._nanos[nsec] = key(2, 0) + varint(nsec) if nsec else b""
         return _TIMESTAMP_HEADS[len(s) + len(n)] + s + n  # at most 11 + 6 bytes
 

@@ -253,8 +253,8 @@ class McapRecorder:
         self._raise_write_error()
 
     def _emit_step(self, ns: int, messages) -> None:
-        """Write one step's messages (encoded, in ``_STEP_TOPICS`` order); a failure is raised by
-        :meth:`flush` after the step's batch (the writer only logs it)."""
+        """Write one step's messages (encoded, in ``_STEP_TOPICS`` order); :meth:`flush` looks for
+        a failure after each step (the writer only logs it)."""
         for log, data in zip(self._step_logs, messages):
             log(data, ns, None)
 
@@ -315,13 +315,13 @@ class McapRecorder:
         when one is due, its navigation step's messages. When a step's messages cannot be made,
         the batch ends there (the steps after it are dropped) and the error is raised."""
         _check_batch(steps, self._layout)
+        fields = self._step_fields(steps)  # (before the rows: a step whose fields fail leaves nothing)
         self._values.frombytes(steps.rows.tobytes())
-        fields = self._step_fields(steps)
         first = len(self._texts)
         self._texts += fields
         times = steps.rows[:, 0].tolist()
         if (steps.navigation.count(None) == len(times) and all(predicted is None for predicted in steps.predicted)
-                and bool(np.all(np.diff(steps.rows[:, 0]) >= 0))):
+                and bool(np.all(np.diff(steps.rows[:, 0]) >= 0)) and bool(np.isfinite(steps.rows[:, 0]).all())):
             self._pend_plain_steps(first, times)  # nothing in these steps can fail
         else:
             self._pend_steps(steps, first, times)
@@ -392,23 +392,25 @@ class McapRecorder:
 
     def flush(self) -> None:
         """Write every waiting message, in the order logged (each step's: /tf, /vehicle/pose, the
-        uwsim.* topics); a write failure (the writer only logs it) is raised at the next scene's
-        message or after the last one."""
+        uwsim.* topics); a write failure (the writer only logs it) is raised after the step or
+        message it came with."""
         self._last_flush = time.monotonic()
         pending, self._pending = self._pending, []
         steps = self._steps.encode(np.frombuffer(self._values, dtype=float), self._texts,
                                    self._origin_ns) if self._texts else []
         self._values, self._texts = array("d"), []
+        errors = self._write_errors
         for item in pending:
             if item.__class__ is int:  # a step
                 ns, messages, point = steps[item]
                 self._emit_step(ns, messages)
+                if errors.first is not None:
+                    self._raise_write_error()
                 self._add_to_trail(point)
             elif callable(item):
                 item()
             else:
                 self._emit(*item)
-        self._raise_write_error()
 
     # --- the trail and the scene
     def _add_to_trail(self, point: bytes | None) -> None:
@@ -511,7 +513,8 @@ _EXTRA_EMPTY = length_delimited(_EXTRA, b"{}")
 def _step_messages(layout: RecordLayout, fins: tuple) -> "_StepMessages":
     """The step encoder of a layout and fins (name, pivot, axis), shared by the MCAP recorders of
     a process (a sweep's, a Gymnasium environment's runs): its encoding plans, built at first use
-    for each timestamp length, are a few ms a run; it keeps nothing of a run but those."""
+    for each timestamp length, are a few ms a run. What else it keeps is bounded: the encoded
+    parts of the stamps it met (``mcap_proto.STAMP_PARTS_KEPT`` of each kind)."""
     return _StepMessages(layout, list(fins))
 
 
@@ -765,6 +768,10 @@ class RecordLayout:
     n_thrust: int
     ships: tuple  # ship names, in the scene's order
 
+    def __post_init__(self):  # tuples, whatever sequence was given: a layout is a cache key (_step_messages)
+        object.__setattr__(self, "actuators", tuple(self.actuators))
+        object.__setattr__(self, "ships", tuple(self.ships))
+
     @classmethod
     def of(cls, r: StepRecord, scene: SceneDescription) -> "RecordLayout":
         """The layout of a run whose first step is ``r``."""
@@ -995,6 +1002,7 @@ class RerunRecorder:
         self._pending: dict[str, _Rows] = {}
         self._last_send = time.monotonic()
         self._closing: threading.Thread | None = None  # the file sink's finish (begin_close)
+        self._send_error: BaseException | None = None  # the failure of begin_close's send
 
     def _log_constant_parts(self, scene: SceneDescription) -> None:
         """What the steps' entities hold the same at every step, once (static): colours, sizes and
@@ -1191,13 +1199,19 @@ class RerunRecorder:
     def begin_close(self) -> None:
         """Send the rows still waiting; the file sink then writes them and the file's end on a
         thread of its own (its wait releases the GIL), while the caller closes other records.
-        Once: a later call does nothing (the runner begins at the run's last steps, see
-        ``runner._log_steps``, and again when it closes every record)."""
+        Once: a later call does nothing but raise the send's failure again, if it failed (the
+        runner begins at the run's last steps, see ``runner._log_steps``, and again when it closes
+        every record, which reports the failure)."""
         if self._closing is not None:
+            if self._send_error is not None:
+                raise self._send_error
             return
         self._closing_error: BaseException | None = None
         try:
             self._send()
+        except BaseException as exc:  # raised again by a later call
+            self._send_error = exc
+            raise
         finally:
             self._closing = threading.Thread(target=self._finish_file, name="rerun close", daemon=True)
             self._closing.start()

@@ -22,7 +22,7 @@ import sys
 import threading
 import time
 import uuid
-from contextlib import contextmanager, nullcontext
+from contextlib import contextmanager, nullcontext, suppress
 from dataclasses import asdict, replace
 from pathlib import Path
 
@@ -478,17 +478,20 @@ def _log_steps(recorders, steps, *, last: bool = False) -> None:
     """The steps gathered (a StepBatch) to every recorder, even after one failed; then the first
     failure is raised, a writer's as RecordWriteFailed (:func:`_writing`). With ``last`` (the run's
     last steps), those that finish in the background (:func:`_close_records`) take them first and
-    begin closing at once, so that their file sinks write while the others encode these steps."""
+    begin closing at once, so that their file sinks write while the others encode these steps; a
+    failure to begin is left to :func:`_close_records`, whose begin_close raises it again."""
     background = [rec for rec in recorders if last and hasattr(rec, "begin_close")]
     failed = None
     for rec in background + [rec for rec in recorders if rec not in background]:
         try:
             with _writing(rec.path):
                 rec.log_steps(steps)
-                if rec in background:
-                    rec.begin_close()
         except Exception as exc:
             failed = failed or exc
+        else:
+            if rec in background:
+                with suppress(Exception):  # reported as a close failure, as when begun at the close
+                    rec.begin_close()
     if failed is not None:
         raise failed
 
