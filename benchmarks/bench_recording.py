@@ -10,7 +10,7 @@ plots with the default outputs), and the share from each variant's fastest run,
 last, the machine's load average.
 
     python benchmarks/bench_recording.py [--duration 20] [--repeats 3] [--no-plots] [--baseline SRC] [scenario ...]
-    python benchmarks/bench_recording.py --time-log [--repeats 3] [--baseline SRC] [scenario ...]
+    python benchmarks/bench_recording.py --own-time [--duration 60] [--repeats 3] [--baseline SRC] [scenario ...]
     python benchmarks/bench_recording.py --durations 10,60,300 [--repeats 5] [--no-plots] [--baseline SRC] [scenario ...]
 
 With ``--baseline SRC`` another source tree's package (e.g. the main checkout's ``src``, imported as
@@ -25,10 +25,14 @@ and close) plus a cost per control step, with the line through the run without r
 and from them the run lengths at which recording is at most 20 % of a run (not fitted when every
 run ended at the same sim time).
 
-With ``--time-log``, instead: the wall time spent inside ``McapRecorder.log`` (which encodes and
-writes each batch) and ``McapRecorder.close`` over one recorded run without plots, per tree (this
-one, and the baseline's when given), interleaved; printed as the median per run and, with a
-baseline, the median of the per-repeat ratios this / baseline.
+With ``--own-time``, instead: the recorders' own time in recorded runs without plots, by the wall
+clock around their calls, per tree (this one, and the baseline's when given), interleaved: their
+set-up (both recorders' construction and start), the rows (the runner's ``_add_step``), each
+recorder's ``log_steps`` in the loop, and the end (the final record and the close of both), the
+median per run of each and of their total, the total's median share of the run, and with a baseline
+the median of the per-repeat ratios of the totals, this / baseline, and the ratio of their minima.
+Steadier than the whole-run share where the machine's speed comes and goes, it leaves out what
+the recorders cost the rest of the loop (their effect on the caches).
 
 Also the start-up time: from a fresh interpreter to the first physics step, split into the import
 of ``uwsim.app.runner``, building the run (model compile, C build check, controller) and the
@@ -210,51 +214,70 @@ def _where_at_most_20(fixed: float, per_step: float, off_fixed: float, off_per_s
     return "above 20 % at any length" if n < 0 else f"at most 20 % up to {n:.0f} control steps ({n * dt:.0f} s of sim)"
 
 
-def _timed_recorder(package: str, scenario) -> tuple[float, float]:
-    """(s in McapRecorder.log, s in McapRecorder.close) over one recorded run (no plots) of ``package``."""
-    recorder = importlib.import_module(f"{package}.app.recording").McapRecorder
-    spent = {"log": 0.0, "close": 0.0}
-    originals = {name: getattr(recorder, name) for name in spent}
+_OWN_PARTS = (  # (module, owner, attribute, part) timed by --own-time; a call inside another timed one counts to the outer
+    ("recording", "McapRecorder", "__init__", "set-up"), ("recording", "RerunRecorder", "__init__", "set-up"),
+    ("recording", "McapRecorder", "start", "set-up"), ("recording", "RerunRecorder", "start", "set-up"),
+    ("runner", "Run", "_add_step", "rows"), ("recording", "McapRecorder", "log_steps", "MCAP steps"),
+    ("recording", "RerunRecorder", "log_steps", "Rerun steps"), ("runner", "Run", "_final_record", "end"),
+    ("runner", None, "_close_records", "end"))
+OWN_PARTS = ("set-up", "rows", "MCAP steps", "Rerun steps", "end")
 
-    def timed(name):
-        def wrapper(self, *args):
+
+def _own_time_run(package: str, scenario) -> tuple[dict, float]:
+    """(part -> s spent in it, wall s) of one recorded run (no plots) of ``package``: the recorders'
+    own time, by the wall clock around their calls (``_OWN_PARTS``), undone after the run."""
+    spent, depth, undo = dict.fromkeys(OWN_PARTS, 0.0), [0], []
+
+    def timed(function, part):
+        def wrapper(*args, **kwargs):
+            depth[0] += 1
             t0 = time.perf_counter()
             try:
-                return originals[name](self, *args)
+                return function(*args, **kwargs)
             finally:
-                spent[name] += time.perf_counter() - t0
+                depth[0] -= 1
+                if depth[0] == 0:
+                    spent[part] += time.perf_counter() - t0
         return wrapper
 
-    for name in spent:
-        setattr(recorder, name, timed(name))
+    for module_name, owner_name, attribute, part in _OWN_PARTS:
+        module = importlib.import_module(f"{package}.app.{module_name}")
+        owner = getattr(module, owner_name) if owner_name else module
+        original = getattr(owner, attribute)
+        setattr(owner, attribute, timed(original, part))
+        undo.append((owner, attribute, original))
     try:
-        _timed_run(package, scenario, True, False)
+        wall = _timed_run(package, scenario, True, False)
     finally:
-        for name, original in originals.items():
-            setattr(recorder, name, original)
-    return spent["log"], spent["close"]
+        for owner, attribute, original in undo:
+            setattr(owner, attribute, original)
+    return spent, wall
 
 
-def bench_log_time(names, duration, repeats, baseline: str | None = None):
-    """Time inside the MCAP recorder per run, per tree, interleaved."""
+def bench_own_time(names, duration, repeats, baseline: str | None = None):
+    """The recorders' own time in recorded runs, per part and tree, interleaved; with a baseline, the
+    median of the per-repeat ratios of the totals (this / baseline) and the ratio of their minima."""
     trees = _trees(baseline)
-    print(f"load (1, 5, 15 min): ({load_average()})")
-    print("| scenario | tree | sim s | McapRecorder.log (ms, median) | close (ms) | log this / baseline (median ratio) |")
-    print("|---|---|---|---|---|---|")
+    print("| scenario | tree | sim s | " + " | ".join(f"{p} (ms)" for p in OWN_PARTS) +
+          " | total (ms) | total / run | this / baseline: median of ratios, of minima |")
+    print("|---|---|---|" + "---|" * len(OWN_PARTS) + "---|---|---|")
     for name in names:
-        scenarios, times = {}, {tree: [] for tree in trees}
-        for tree, package in trees.items():
-            s = importlib.import_module(f"{package}.app.scenario").load_scenario(name)
-            scenarios[tree] = s.with_changes(duration=duration or s.duration)
-            _timed_recorder(package, scenarios[tree])  # warm
+        scenarios = {tree: runs[duration] for tree, runs in _warmed_scenarios(trees, name, [duration], False).items()}
+        runs = {tree: [] for tree in trees}
         for _ in range(repeats):
             for tree, package in trees.items():
-                times[tree].append(_timed_recorder(package, scenarios[tree]))
+                runs[tree].append(_own_time_run(package, scenarios[tree]))
+        totals = {tree: [sum(spent.values()) for spent, _ in runs[tree]] for tree in trees}
         for tree in trees:
-            log, close = (1e3 * statistics.median(c) for c in zip(*times[tree]))
-            ratio = (f"{statistics.median(a[0] / b[0] for a, b in zip(times['this'], times['baseline'])):.2f}"
-                     if baseline and tree == "this" else "")
-            print(f"| {name} | {tree} | {scenarios[tree].duration:g} | {log:.1f} | {close:.1f} | {ratio} |", flush=True)
+            parts = " | ".join(f"{1e3 * statistics.median(spent[p] for spent, _ in runs[tree]):.1f}" for p in OWN_PARTS)
+            share = statistics.median(total / wall for total, (_, wall) in zip(totals[tree], runs[tree]))
+            ratio = ""
+            if baseline and tree == "this":
+                ratio = (f"{statistics.median(a / b for a, b in zip(totals['this'], totals['baseline'])):.3f}, "
+                         f"{min(totals['this']) / min(totals['baseline']):.3f}")
+            print(f"| {name} | {tree} | {scenarios[tree].duration:g} | {parts} | "
+                  f"{1e3 * statistics.median(totals[tree]):.1f} | {100 * share:.1f} % | {ratio} |", flush=True)
+    print("load average (1, 5, 15 min) at the end: " + load_average())
 
 
 def _startup_times(name: str, src: str | None) -> list[float]:
@@ -292,7 +315,7 @@ def main():
     ap.add_argument("--no-plots", action="store_true", help="MCAP and Rerun only, no PNG plots")
     ap.add_argument("--baseline", metavar="SRC", help="also another tree's src folder (e.g. main's), interleaved")
     ap.add_argument("--startup", action="store_true", help="measure the start-up instead")
-    ap.add_argument("--time-log", action="store_true", help="time inside McapRecorder.log and close instead")
+    ap.add_argument("--own-time", action="store_true", help="the recorders' own time in a run, by part, instead")
     ap.add_argument("--durations", metavar="D1,D2,...", help="fit the cost against run length over these sim durations (s)")
     args = ap.parse_args()
     if args.startup:
@@ -302,8 +325,8 @@ def main():
         if len(durations) < 2:
             ap.error("--durations: at least two durations, e.g. 10,60,300")
         bench_cost_model(args.scenarios, durations, args.repeats, not args.no_plots, args.baseline)
-    elif args.time_log:
-        bench_log_time(args.scenarios, args.duration, args.repeats, args.baseline)
+    elif args.own_time:
+        bench_own_time(args.scenarios, args.duration, args.repeats, args.baseline)
     else:
         bench_share(args.scenarios, args.duration, args.repeats, not args.no_plots, args.baseline)
 
