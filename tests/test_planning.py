@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import math
 
+from collections import Counter
+
 import numpy as np
 import pytest
 
@@ -277,9 +279,15 @@ def test_stpp_is_no_slower_than_the_minimum_time_nmpc():
     dynamics do not depend on depth; from the surface the minimum-time NMPC stalled 1.4 m short in 20 s,
     a problem of that controller left alone here). The NMPC's wrench box (+-100 N in X and Y) is no
     smaller than the thrusters' along this path (they give 184 N in X or Y alone, 92 % of (100, 100) N),
-    so the NMPC is not handicapped. Measured: STPP 10.15 s to rest at the target; the NMPC first within
-    0.3 m of it at 14.5 s. Asserted: the STPP plan, ending at rest, is no later than the NMPC's 0.3 m
-    arrival, and its model end pose is within 1 cm of the target (RK4 on the plan's 0.01 s grid)."""
+    so the NMPC is not handicapped by its box, nor by its QP solver: its minimum-time QPs are hard for
+    OSQP's ADMM, and at the shipped limit of 1000 iterations a third of them stopped at the limit on one
+    machine (64 % of the steps solved, none arriving: the plan shifted instead, and which QPs stop
+    hinges on rounding that differs between CPUs), so here the limit is OSQP's own default, 4000, and
+    at least 80 % of the steps must have solved (93 % there). Measured: STPP 10.15 s to rest at the
+    target; the NMPC first within 0.3 m of it at 12.2-14.5 s (14.5 s with 1000 iterations on another
+    machine; 12.2 and 13.6 s with 2000 and 4000 on the one above). Asserted: the STPP plan, ending at
+    rest, is no later than the NMPC's 0.3 m arrival, and its model end pose is within 1 cm of the
+    target (RK4 on the plan's 0.01 s grid)."""
     from test_closed_loop import run
 
     from uwsim.planning.stpp import plan_stpp
@@ -291,7 +299,9 @@ def test_stpp_is_no_slower_than_the_minimum_time_nmpc():
     t, X, statuses = run("odin", "odin_nmpc_rti", start, np.zeros(6), 16.0,
                          overrides={"setpoint": {"position": target[:3].tolist()}, "follow_targets": False,
                                     "mode": "min_time", "obstacles": {"max_obstacles": 0},
-                                    "min_time": {"goal": [6.0, 4.0], "goal_tolerance": 0.1, "hold_radius": 0.2}})
+                                    "min_time": {"goal": [6.0, 4.0], "goal_tolerance": 0.1, "hold_radius": 0.2},
+                                    "osqp_max_iter": 4000})
+    assert statuses.count("ok") >= 0.8 * len(statuses), Counter(statuses)
     d = np.linalg.norm(X[:, :3] - target[:3], axis=1)
     assert (d < 0.3).any(), f"the minimum-time NMPC never came within 0.3 m (closest {d.min():.2f} m)"
     assert plan.duration <= t[np.argmax(d < 0.3)]

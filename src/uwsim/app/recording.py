@@ -429,8 +429,9 @@ class McapRecorder:
         if self._scene_parts is None:
             text = json.dumps(self._scene_message(_STAMP_MARK), allow_nan=False, default=_json_default)
             self._scene_parts = text.encode().split(_STAMP_MARK_JSON)
-        sec, nsec = divmod(self._ns(t), 1_000_000_000)  # the stamp as json.dumps(self.stamp(t)) writes it
-        self._emit("/scene", self._ns(t), f'{{"sec": {sec}, "nsec": {nsec}}}'.encode().join(self._scene_parts))
+        ns = self._ns(t)
+        sec, nsec = divmod(ns, 1_000_000_000)  # the stamp as json.dumps(self.stamp(t)) writes it
+        self._emit("/scene", ns, f'{{"sec": {sec}, "nsec": {nsec}}}'.encode().join(self._scene_parts))
         self._publish_trail(t)
 
     def _scene_message(self, ts) -> dict:
