@@ -320,7 +320,7 @@ class McapRecorder:
         first = len(self._texts)
         self._texts += fields
         times = steps.rows[:, 0].tolist()
-        if (steps.navigation.count(None) == len(times) and all(predicted is None for predicted in steps.predicted)
+        if (steps.navigation.count(None) == len(times) and not steps.predicts()
                 and bool(np.all(np.diff(steps.rows[:, 0]) >= 0)) and bool(np.isfinite(steps.rows[:, 0]).all())):
             self._pend_plain_steps(first, times)  # nothing in these steps can fail
         else:
@@ -347,8 +347,7 @@ class McapRecorder:
                 if path is not None:
                     pending.append(("/scene/prediction", ns, path))
                 if t >= self._next_scene - _SIM_TIME_TOLERANCE:  # (the steps' times add up to a rounding error off)
-                    pending.append(functools.partial(self._publish_scene, t))  # the trail up to this step
-                    self._next_scene = t + self.scene_period
+                    self._pend_scene(t)
                 if navigation is not None:
                     log_mcap(self, t, navigation)
         finally:
@@ -365,18 +364,22 @@ class McapRecorder:
             due = bisect.bisect_left(times, self._next_scene - _SIM_TIME_TOLERANCE, k)
             pending.extend(range(first + k, first + min(due + 1, len(times))))
             if due < len(times):
-                t = times[due]
-                pending.append(functools.partial(self._publish_scene, t))  # the trail up to this step
-                self._next_scene = t + self.scene_period
+                self._pend_scene(times[due])
             k = due + 1
         if times:
             self._last_t = times[-1]
+
+    def _pend_scene(self, t: float) -> None:
+        """The scene and the trail up to the step at ``t`` (s), waiting after it; the next one due
+        ``scene_period`` later."""
+        self._pending.append(functools.partial(self._publish_scene, t))
+        self._next_scene = t + self.scene_period
 
     def _step_fields(self, steps: "StepBatch") -> list:
         """Each step's encoded status, predicted path and extra (uwsim.ControllerInfo's fields); the
         steps of a status share one tuple when none has a predicted path or an extra (a PID's, an
         open loop's)."""
-        if not any(steps.extras) and all(predicted is None for predicted in steps.predicted):
+        if not any(steps.extras) and not steps.predicts():
             shared = {status: (self._status_field(status), b"", _EXTRA_EMPTY) for status in set(steps.statuses)}
             return [shared[status] for status in steps.statuses]
         return [(self._status_field(status), _predicted_field(predicted),
@@ -429,9 +432,9 @@ class McapRecorder:
         if self._scene_parts is None:
             text = json.dumps(self._scene_message(_STAMP_MARK), allow_nan=False, default=_json_default)
             self._scene_parts = text.encode().split(_STAMP_MARK_JSON)
-        ns = self._ns(t)
-        sec, nsec = divmod(ns, 1_000_000_000)  # the stamp as json.dumps(self.stamp(t)) writes it
-        self._emit("/scene", ns, f'{{"sec": {sec}, "nsec": {nsec}}}'.encode().join(self._scene_parts))
+        stamp = self.stamp(t)  # written as json.dumps writes it
+        self._emit("/scene", self._ns(t), f'{{"sec": {stamp["sec"]}, "nsec": {stamp["nsec"]}}}'.encode()
+                   .join(self._scene_parts))
         self._publish_trail(t)
 
     def _scene_message(self, ts) -> dict:
@@ -843,6 +846,10 @@ class StepBatch:
     extras: list
     navigation: list
     complete: bool = False  # a whole block of the runner's (StepRows): the MCAP recorder writes it at once
+
+    def predicts(self) -> bool:
+        """Whether any step has a predicted path."""
+        return any(predicted is not None for predicted in self.predicted)
 
     @classmethod
     def one(cls, layout: RecordLayout | None, t: float, row: np.ndarray, status: str = "ok", predicted_eta=None,
