@@ -12,6 +12,7 @@ last, the machine's load average.
     python benchmarks/bench_recording.py [--duration 20] [--repeats 3] [--no-plots] [--baseline SRC] [scenario ...]
     python benchmarks/bench_recording.py --own-time [--duration 60] [--repeats 3] [--baseline SRC] [scenario ...]
     python benchmarks/bench_recording.py --durations 10,60,300 [--repeats 5] [--no-plots] [--baseline SRC] [scenario ...]
+    python benchmarks/bench_recording.py --instructions [--duration 60] [--repeats 3] [--baseline SRC] [scenario ...]
 
 With ``--baseline SRC`` another source tree's package (e.g. the main checkout's ``src``, imported as
 ``uwsim_before`` by ``bench_step.load_before``, as in ``bench_revisions.py``) runs too, its on and
@@ -34,6 +35,17 @@ the median of the per-repeat ratios of the totals, this / baseline, and the rati
 Steadier than the whole-run share where the machine's speed comes and goes, it leaves out what
 the recorders cost the rest of the loop (their effect on the caches).
 
+With ``--instructions``, instead: the instructions (all threads) of one recorded run without
+plots and of one run with all outputs off, counted by valgrind's callgrind (``_COUNT``: a fresh
+interpreter per tree and variant, warmed by one run of its own, the count zeroed before the
+counted run and dumped after it), ``--repeats`` processes of each, and recording's share of a run
+by that count, ``1 - off / on``; with a baseline, this tree's recording instructions (on - off)
+over the baseline's. A count does not move with the machine's load or speed (a run's wall-clock
+triggers, the recorders' ``flush_seconds``, are stretched by ``VALGRIND_SLOWDOWN`` so that it
+takes the steps in the batches it would take outside valgrind), but it weighs an instruction of
+the interpreter like one of MuJoCo's: a proxy for the time, not the time. Needs valgrind, its ``valgrind/callgrind.h`` and
+a C compiler (the client requests that zero and dump the count are compiled on first use).
+
 Also the start-up time: from a fresh interpreter to the first physics step, split into the import
 of ``uwsim.app.runner``, building the run (model compile, C build check, controller) and the
 recorders' set-up (``--startup``, run in subprocesses so that every import is cold); with
@@ -45,16 +57,22 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import importlib
+import os
+import shutil
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _common import fresh_python, load_average  # noqa: E402
+
+from uwsim.ccompile import find_compiler  # noqa: E402
 
 DEFAULT = ["lauv_open_loop", "lauv_seed003", "odin_station_keeping"]
 
@@ -280,6 +298,95 @@ def bench_own_time(names, duration, repeats, baseline: str | None = None):
     print("load average (1, 5, 15 min) at the end: " + load_average())
 
 
+VALGRIND_SLOWDOWN = 200  # callgrind runs this interpreter's runs about 50-150x slower (measured here)
+
+_CLIENT_REQUESTS = r"""
+#include <valgrind/callgrind.h>
+void count_zero(void) { CALLGRIND_ZERO_STATS; }
+void count_dump(void) { CALLGRIND_DUMP_STATS; }
+"""
+
+_COUNT = r"""
+import ctypes, dataclasses, tempfile
+from pathlib import Path
+from uwsim.app.recording import McapRecorder, RerunRecorder
+from uwsim.app.runner import run_scenario
+from uwsim.app.scenario import load_scenario
+
+for recorder in (McapRecorder, RerunRecorder):  # its wall-clock flushes as outside valgrind
+    recorder.flush_seconds *= {slowdown}
+requests = ctypes.CDLL({library!r})
+s = load_scenario({name!r})
+s = s.with_changes(duration={duration!r} or s.duration)
+s = dataclasses.replace(s, outputs=dataclasses.replace(s.outputs, mcap={on}, rrd={on}, plots=False))
+for counted in (False, True):  # the first run warms this interpreter (compiled callback, imports)
+    with tempfile.TemporaryDirectory() as out:
+        if counted:
+            requests.count_zero()
+        summary = run_scenario(s, Path(out) / "run", progress=False)
+        if counted:
+            requests.count_dump()
+    assert summary["status"] == "completed", summary["message"]
+"""
+
+
+def _client_requests(folder: Path) -> str:
+    """The shared library of callgrind's zero and dump requests, built into ``folder``."""
+    cc = find_compiler()
+    if cc is None:
+        raise SystemExit("--instructions: no C compiler found (tried $CC, cc, gcc, clang)")
+    source, library = folder / "requests.c", folder / "requests.so"
+    source.write_text(_CLIENT_REQUESTS)
+    done = subprocess.run([cc, "-O1", "-shared", "-fPIC", "-o", str(library), str(source)], capture_output=True, text=True)
+    if done.returncode != 0:
+        raise SystemExit(f"--instructions: cannot build the callgrind requests (is valgrind's callgrind.h "
+                         f"installed?):\n{done.stderr}")
+    return str(library)
+
+
+def _counted_instructions(code: str, src: str | None, out: Path) -> int:
+    """Instructions of the counted run of ``code`` (:data:`_COUNT`) under callgrind, its dumps at ``out``."""
+    fresh_python(code, src, wrapper=("valgrind", "--tool=callgrind", f"--callgrind-out-file={out}"),
+                 env={"PYTHONHASHSEED": "0"})
+    dump = out.with_name(f"{out.name}.1")  # the first dump, the counted run's (the process's rest goes to ``out``)
+    return int(next(line for line in dump.read_text().splitlines() if line.startswith("totals:")).split()[1])
+
+
+def bench_instructions(names, duration, repeats: int, baseline: str | None):
+    """Instructions of a run with records (MCAP and Rerun) and without, per scenario and tree,
+    ``repeats`` fresh processes of each, counted in parallel, one process a core: the medians, and
+    with two repeats or more the range of the repeats' shares (the counts are not exactly
+    repeatable: Rust's hash tables are seeded at random and other threads run beside the loop)."""
+    if shutil.which("valgrind") is None:
+        raise SystemExit("--instructions: valgrind is not installed (Debian: apt-get install valgrind)")
+    trees = {"this": None} | ({"baseline": baseline} if baseline else {})
+    keys = [(name, tree, on, k) for k in range(repeats) for name in names for tree in trees for on in (True, False)]
+    with tempfile.TemporaryDirectory() as folder, ThreadPoolExecutor(os.cpu_count() or 1) as pool:
+        library = _client_requests(Path(folder))
+
+        def count(number: int, key: tuple) -> int:
+            name, tree, on, _ = key
+            code = _COUNT.format(slowdown=VALGRIND_SLOWDOWN, library=library, name=name, duration=duration, on=on)
+            return _counted_instructions(code, trees[tree], Path(folder) / f"callgrind.{number}")
+
+        counts = dict(zip(keys, pool.map(count, range(len(keys)), keys)))
+    print("| scenario | tree | instructions on (1e9) | off (1e9) | recording (on - off, 1e9) | share of run | "
+          "this / baseline |")
+    print("|---|---|---|---|---|---|---|")
+    for name in names:
+        on = {tree: [counts[name, tree, True, k] for k in range(repeats)] for tree in trees}
+        off = {tree: [counts[name, tree, False, k] for k in range(repeats)] for tree in trees}
+        cost = {tree: [a - b for a, b in zip(on[tree], off[tree])] for tree in trees}
+        for tree in trees:
+            shares = [100 * (1 - b / a) for a, b in zip(on[tree], off[tree])]
+            spread = f" ({min(shares):.1f}-{max(shares):.1f})" if repeats > 1 else ""
+            ratio = (f"{statistics.median(cost['this']) / statistics.median(cost['baseline']):.3f}"
+                     if baseline and tree == "this" else "")
+            print(f"| {name} | {tree} | {statistics.median(on[tree]) / 1e9:.3f} | "
+                  f"{statistics.median(off[tree]) / 1e9:.3f} | {statistics.median(cost[tree]) / 1e9:.3f} | "
+                  f"{statistics.median(shares):.1f} %{spread} | {ratio} |", flush=True)
+
+
 def _startup_times(name: str, src: str | None) -> list[float]:
     """(import, build run, recorders, first step) in s, in a fresh interpreter (``src`` first on
     its path when given)."""
@@ -316,6 +423,7 @@ def main():
     ap.add_argument("--baseline", metavar="SRC", help="also another tree's src folder (e.g. main's), interleaved")
     ap.add_argument("--startup", action="store_true", help="measure the start-up instead")
     ap.add_argument("--own-time", action="store_true", help="the recorders' own time in a run, by part, instead")
+    ap.add_argument("--instructions", action="store_true", help="count instructions under callgrind instead")
     ap.add_argument("--durations", metavar="D1,D2,...", help="fit the cost against run length over these sim durations (s)")
     args = ap.parse_args()
     if args.startup:
@@ -325,6 +433,8 @@ def main():
         if len(durations) < 2:
             ap.error("--durations: at least two durations, e.g. 10,60,300")
         bench_cost_model(args.scenarios, durations, args.repeats, not args.no_plots, args.baseline)
+    elif args.instructions:
+        bench_instructions(args.scenarios, args.duration, args.repeats, args.baseline)
     elif args.own_time:
         bench_own_time(args.scenarios, args.duration, args.repeats, args.baseline)
     else:
