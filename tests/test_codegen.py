@@ -6,10 +6,12 @@ scipy's expm (Pade 13) to 1e-12 relative: both are accurate to a few ulps of the
 matrices (norms O(1-10)).
 """
 
+import casadi as ca
 import numpy as np
 import pytest
 
 from uwsim import load_params
+from uwsim.controllers import codegen
 from uwsim.controllers.codegen import CompiledFunction, compile_function
 from uwsim.dynamics.prediction import PredictionModel, discretize_zoh, model_parameters
 
@@ -48,3 +50,31 @@ def test_without_a_compiler_casadi_evaluates(monkeypatch, model):
     monkeypatch.setenv("UWSIM_NO_CODEGEN", "1")
     f = compile_function(model.discrete_linearization_function(0.1))
     assert f.path == "casadi" and "UWSIM_NO_CODEGEN" in f.reason
+
+
+def scaled(factor: float) -> ca.Function:
+    x = ca.SX.sym("x", 2)
+    return ca.Function("scaled", [x], [factor * x])
+
+
+def test_a_cached_library_is_loaded_without_generating_its_c(monkeypatch, tmp_path):
+    """The cache key is the function's serialization, not its C: a second process (here a second
+    call, on an equal function built anew) loads the library and never runs the code generator."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    first = compile_function(scaled(2.0))
+    assert first.path == "compiled", first.reason
+    monkeypatch.setattr(codegen, "generated_c", lambda fn: pytest.fail(f"C generated again for {fn.name()}"))
+    again = compile_function(scaled(2.0))
+    assert again.path == "compiled", again.reason
+    assert evaluate(again, [1.0, -3.0])[0].tolist() == [2.0, -6.0]
+
+
+def test_functions_that_differ_only_in_a_constant_get_their_own_libraries(monkeypatch, tmp_path):
+    """Same name, same inputs, another constant: another key, another library, its own numbers
+    (a key that missed the constant would load the first library and give 2x for 3x)."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    twice, thrice = compile_function(scaled(2.0)), compile_function(scaled(3.0))
+    assert twice.path == thrice.path == "compiled"
+    assert evaluate(twice, [1.0, -3.0])[0].tolist() == [2.0, -6.0]
+    assert evaluate(thrice, [1.0, -3.0])[0].tolist() == [3.0, -9.0]
+    assert len(list((tmp_path / "uwsim").glob("codegen-scaled-*.so"))) == 2

@@ -3,10 +3,12 @@
 :func:`compile_function` turns a CasADi Function with dense inputs and outputs into a
 :class:`CompiledFunction`: its C code (CasADi's code generator) is compiled with the
 system C compiler (``cc -O2 -shared -fPIC``) into the per-user cache that the native
-water callback uses (:mod:`uwsim.plant.native`), keyed by a hash of the C source, the
-platform and the compiler, built beside its target and renamed into place (concurrent
-builders never see half a file). The compiler runs once per machine and change of the
-function; later processes load the cached library.
+water callback uses (:mod:`uwsim.plant.native`), keyed by a hash of the function's
+serialization (exact, and about a third of the time of generating its C: a cached library
+never needs the C), the code generator's options, CasADi's version, the platform and the
+compiler, built beside its target and renamed into place (concurrent builders never see half
+a file). The compiler runs once per machine and change of the function; later processes load
+the cached library.
 
 The call goes through ctypes with the argument and result pointers set up once: the
 caller writes the inputs into :attr:`CompiledFunction.inputs` (numpy arrays in CasADi's
@@ -46,18 +48,35 @@ def _compiler() -> str:
     return cc
 
 
+CODEGEN_OPTIONS = {"with_header": False, "casadi_int": "long long int"}
+"""CasADi's code generator options (part of a library's cache key: they change the C)."""
+
+
 def generated_c(fn: ca.Function) -> str:
     """The C code of ``fn`` (CasADi's code generator, no header, double precision)."""
-    cg = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False, "casadi_int": "long long int"})
+    cg = ca.CodeGenerator(f"{fn.name()}.c", CODEGEN_OPTIONS)
     cg.add(fn)
     return cg.dump()
 
 
-def build(text: str, stem: str) -> Path:
-    """Compile C ``text`` into the cache as ``<stem>-<key>.so`` (once per source, platform, compiler)."""
+def library_key(fn: ca.Function, cc: str) -> str:
+    """The cache key of ``fn``'s library: a hash of its serialization (CasADi's exact text of the
+    function, the same in every process), the generator's options, CasADi's version, the
+    platform and the compiler with its flags."""
+    return hashlib.sha256(b"\0".join([fn.serialize().encode(), repr(sorted(CODEGEN_OPTIONS.items())).encode(),
+                                      ca.__version__.encode(), platform.platform().encode(),
+                                      platform.machine().encode(), cc.encode(), " ".join(FLAGS).encode()])
+                          ).hexdigest()[:16]
+
+
+def build(fn: ca.Function, stem: str) -> Path:
+    """Compile ``fn``'s C (:func:`generated_c`) into the cache as ``<stem>-<key>.so``
+    (:func:`library_key`); a library already there is returned without generating the C."""
     cc = _compiler()
-    key = hashlib.sha256(b"\0".join([text.encode(), platform.platform().encode(), platform.machine().encode(),
-                                     cc.encode(), " ".join(FLAGS).encode()])).hexdigest()[:16]
+    try:
+        key = library_key(fn, cc)
+    except RuntimeError as exc:  # e.g. a function CasADi cannot serialize
+        raise CodegenUnavailable(f"cannot key {fn.name()} for the cache: {exc}") from exc
     target = cache_dir() / f"{stem}-{key}.so"
     if target.exists():
         return target
@@ -66,7 +85,7 @@ def build(text: str, stem: str) -> Path:
         target.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp_c = tempfile.mkstemp(suffix=".c", dir=target.parent)
         with os.fdopen(fd, "w") as f:
-            f.write(text)
+            f.write(generated_c(fn))
         fd, tmp_so = tempfile.mkstemp(suffix=".so", dir=target.parent)
         os.close(fd)
         result = subprocess.run([cc, *FLAGS, "-o", tmp_so, tmp_c, "-lm"], capture_output=True, text=True,
@@ -164,7 +183,7 @@ def built(fn: ca.Function) -> tuple[ca.Function, Path | None, str]:
     if os.environ.get("UWSIM_NO_CODEGEN"):
         return fn, None, "UWSIM_NO_CODEGEN is set"
     try:
-        return fn, build(generated_c(fn), f"codegen-{fn.name()}"), ""
+        return fn, build(fn, f"codegen-{fn.name()}"), ""
     except (CodegenUnavailable, OSError) as exc:
         return fn, None, str(exc)
 
