@@ -40,11 +40,13 @@ plots and of one run with all outputs off, counted by valgrind's callgrind (``_C
 interpreter per tree and variant, warmed by one run of its own, the count zeroed before the
 counted run and dumped after it), ``--repeats`` processes of each, and recording's share of a run
 by that count, ``1 - off / on``; with a baseline, this tree's recording instructions (on - off)
-over the baseline's. A count does not move with the machine's load or speed (a run's wall-clock
-triggers, the recorders' ``flush_seconds``, are stretched by ``VALGRIND_SLOWDOWN`` so that it
-takes the steps in the batches it would take outside valgrind), but it weighs an instruction of
-the interpreter like one of MuJoCo's: a proxy for the time, not the time. Needs valgrind, its ``valgrind/callgrind.h`` and
-a C compiler (the client requests that zero and dump the count are compiled on first use).
+over the baseline's. A count does not move with the machine's load or speed (the recorders'
+wall-clock flushes are left out, ``NO_FLUSH_S``, so that a run takes its steps in the batches
+it would take outside valgrind), but it weighs an instruction of the interpreter like one of
+MuJoCo's: a proxy for the time, not the time. Counts repeat to about 0.5 % for a 60 s run and
+3 % for a 5 s one (Rust's hash tables are seeded at random; threads run beside the loop). Needs valgrind, its
+``valgrind/callgrind.h`` and a C compiler (the client requests that zero and dump the count are
+compiled on first use).
 
 Also the start-up time: from a fresh interpreter to the first physics step, split into the import
 of ``uwsim.app.runner``, building the run (model compile, C build check, controller) and the
@@ -298,7 +300,10 @@ def bench_own_time(names, duration, repeats, baseline: str | None = None):
     print("load average (1, 5, 15 min) at the end: " + load_average())
 
 
-VALGRIND_SLOWDOWN = 200  # callgrind runs this interpreter's runs about 50-150x slower (measured here)
+NO_FLUSH_S = 1e6
+"""The recorders' ``flush_seconds`` in a counted run: longer than any (a 60 s run takes under a
+second outside valgrind, so its flushes come from its step counts alone; under valgrind's
+50-150x slowdown wall-clock flushes would come in between and change what is counted)."""
 
 _CLIENT_REQUESTS = r"""
 #include <valgrind/callgrind.h>
@@ -313,8 +318,8 @@ from uwsim.app.recording import McapRecorder, RerunRecorder
 from uwsim.app.runner import run_scenario
 from uwsim.app.scenario import load_scenario
 
-for recorder in (McapRecorder, RerunRecorder):  # its wall-clock flushes as outside valgrind
-    recorder.flush_seconds *= {slowdown}
+for recorder in (McapRecorder, RerunRecorder):  # no wall-clock flush, as in a run outside valgrind
+    recorder.flush_seconds = {no_flush_s!r}
 requests = ctypes.CDLL({library!r})
 s = load_scenario({name!r})
 s = s.with_changes(duration={duration!r} or s.duration)
@@ -366,7 +371,7 @@ def bench_instructions(names, duration, repeats: int, baseline: str | None):
 
         def count(number: int, key: tuple) -> int:
             name, tree, on, _ = key
-            code = _COUNT.format(slowdown=VALGRIND_SLOWDOWN, library=library, name=name, duration=duration, on=on)
+            code = _COUNT.format(no_flush_s=NO_FLUSH_S, library=library, name=name, duration=duration, on=on)
             return _counted_instructions(code, trees[tree], Path(folder) / f"callgrind.{number}")
 
         counts = dict(zip(keys, pool.map(count, range(len(keys)), keys)))

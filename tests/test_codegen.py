@@ -57,10 +57,18 @@ def scaled(factor: float) -> ca.Function:
     return ca.Function("scaled", [x], [factor * x])
 
 
-def test_a_cached_library_is_loaded_without_generating_its_c(monkeypatch, tmp_path):
+@pytest.fixture
+def codegen_cache(monkeypatch, tmp_path, native_required):
+    """An empty cache in ``tmp_path``, code generation on (a C compiler is required as for the
+    compiled plant: conftest's native_required)."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.delenv("UWSIM_NO_CODEGEN", raising=False)
+    return tmp_path / "uwsim"
+
+
+def test_a_cached_library_is_loaded_without_generating_its_c(monkeypatch, codegen_cache):
     """The cache key is the function's serialization, not its C: a second process (here a second
     call, on an equal function built anew) loads the library and never runs the code generator."""
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     first = compile_function(scaled(2.0))
     assert first.path == "compiled", first.reason
     monkeypatch.setattr(codegen, "generated_c", lambda fn: pytest.fail(f"C generated again for {fn.name()}"))
@@ -69,12 +77,11 @@ def test_a_cached_library_is_loaded_without_generating_its_c(monkeypatch, tmp_pa
     assert evaluate(again, [1.0, -3.0])[0].tolist() == [2.0, -6.0]
 
 
-def test_functions_that_differ_only_in_a_constant_get_their_own_libraries(monkeypatch, tmp_path):
+def test_functions_that_differ_only_in_a_constant_get_their_own_libraries(codegen_cache):
     """Same name, same inputs, another constant: another key, another library, its own numbers
     (a key that missed the constant would load the first library and give 2x for 3x)."""
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     twice, thrice = compile_function(scaled(2.0)), compile_function(scaled(3.0))
     assert twice.path == thrice.path == "compiled"
     assert evaluate(twice, [1.0, -3.0])[0].tolist() == [2.0, -6.0]
     assert evaluate(thrice, [1.0, -3.0])[0].tolist() == [3.0, -9.0]
-    assert len(list((tmp_path / "uwsim").glob("codegen-scaled-*.so"))) == 2
+    assert len(list(codegen_cache.glob("codegen-scaled-*.so"))) == 2

@@ -1,5 +1,6 @@
 """Where compiled code lives and what compiles it: shared by the plant's native callback and
-the controllers' generated code (both build on first use and cache by a hash of their source)."""
+the controllers' generated code (both build on first use and cache their libraries: the plant's
+by a hash of its C source, the controllers' by a hash of each CasADi Function's serialization)."""
 
 from __future__ import annotations
 

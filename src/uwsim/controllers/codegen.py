@@ -51,9 +51,14 @@ def _compiler() -> str:
 CODEGEN_OPTIONS = {"with_header": False, "casadi_int": "long long int"}
 """CasADi's code generator options (part of a library's cache key: they change the C)."""
 
+GENERATOR_VERSION = 1
+"""Part of a library's cache key: raise it with any change to :func:`generated_c` or to what
+:class:`CompiledFunction` expects of a library beyond CODEGEN_OPTIONS (the key does not see the C)."""
+
 
 def generated_c(fn: ca.Function) -> str:
-    """The C code of ``fn`` (CasADi's code generator, no header, double precision)."""
+    """The C code of ``fn`` (CasADi's code generator, no header, double precision); a change
+    here must raise GENERATOR_VERSION."""
     cg = ca.CodeGenerator(f"{fn.name()}.c", CODEGEN_OPTIONS)
     cg.add(fn)
     return cg.dump()
@@ -61,9 +66,10 @@ def generated_c(fn: ca.Function) -> str:
 
 def library_key(fn: ca.Function, cc: str) -> str:
     """The cache key of ``fn``'s library: a hash of its serialization (CasADi's exact text of the
-    function, the same in every process), the generator's options, CasADi's version, the
-    platform and the compiler with its flags."""
+    function, the same in every process), the generator's options and version, CasADi's
+    version, the platform and the compiler with its flags."""
     return hashlib.sha256(b"\0".join([fn.serialize().encode(), repr(sorted(CODEGEN_OPTIONS.items())).encode(),
+                                      str(GENERATOR_VERSION).encode(),
                                       ca.__version__.encode(), platform.platform().encode(),
                                       platform.machine().encode(), cc.encode(), " ".join(FLAGS).encode()])
                           ).hexdigest()[:16]
@@ -84,8 +90,12 @@ def build(fn: ca.Function, stem: str) -> Path:
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp_c = tempfile.mkstemp(suffix=".c", dir=target.parent)
+        try:
+            text = generated_c(fn)
+        except RuntimeError as exc:  # CasADi cannot generate this function's C
+            raise CodegenUnavailable(f"cannot generate the C of {fn.name()}: {exc}") from exc
         with os.fdopen(fd, "w") as f:
-            f.write(generated_c(fn))
+            f.write(text)
         fd, tmp_so = tempfile.mkstemp(suffix=".so", dir=target.parent)
         os.close(fd)
         result = subprocess.run([cc, *FLAGS, "-o", tmp_so, tmp_c, "-lm"], capture_output=True, text=True,
