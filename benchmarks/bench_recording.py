@@ -44,9 +44,9 @@ over the baseline's. A count does not move with the machine's load or speed (the
 wall-clock flushes are left out, ``NO_FLUSH_S``, so that a run takes its steps in the batches
 it would take outside valgrind), but it weighs an instruction of the interpreter like one of
 MuJoCo's: a proxy for the time, not the time. Counts repeat to about 0.5 % for a 60 s run and
-3 % for a 5 s one (Rust's hash tables are seeded at random; threads run beside the loop). Needs valgrind, its
-``valgrind/callgrind.h`` and a C compiler (the client requests that zero and dump the count are
-compiled on first use).
+3 % for a 5 s one (Rust's hash tables are seeded at random; threads run beside the loop).
+Needs valgrind, its ``valgrind/callgrind.h`` and a C compiler (the client requests that zero
+and dump the count are compiled on first use).
 
 Also the start-up time: from a fresh interpreter to the first physics step, split into the import
 of ``uwsim.app.runner``, building the run (model compile, C build check, controller) and the

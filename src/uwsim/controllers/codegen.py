@@ -5,8 +5,8 @@
 system C compiler (``cc -O2 -shared -fPIC``) into the per-user cache that the native
 water callback uses (:mod:`uwsim.plant.native`), keyed by a hash of the function's
 serialization (exact, and about a third of the time of generating its C: a cached library
-never needs the C), the code generator's options, CasADi's version, the platform and the
-compiler, built beside its target and renamed into place (concurrent builders never see half
+never needs the C), the code generator's options and version, CasADi's version, the platform
+and the compiler, built beside its target and renamed into place (concurrent builders never see half
 a file). The compiler runs once per machine and change of the function; later processes load
 the cached library.
 
@@ -86,14 +86,14 @@ def build(fn: ca.Function, stem: str) -> Path:
     target = cache_dir() / f"{stem}-{key}.so"
     if target.exists():
         return target
+    try:
+        text = generated_c(fn)
+    except RuntimeError as exc:  # CasADi cannot generate this function's C
+        raise CodegenUnavailable(f"cannot generate the C of {fn.name()}: {exc}") from exc
     tmp_c = tmp_so = None
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp_c = tempfile.mkstemp(suffix=".c", dir=target.parent)
-        try:
-            text = generated_c(fn)
-        except RuntimeError as exc:  # CasADi cannot generate this function's C
-            raise CodegenUnavailable(f"cannot generate the C of {fn.name()}: {exc}") from exc
         with os.fdopen(fd, "w") as f:
             f.write(text)
         fd, tmp_so = tempfile.mkstemp(suffix=".so", dir=target.parent)
