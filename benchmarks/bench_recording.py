@@ -354,7 +354,10 @@ def _counted_instructions(code: str, src: str | None, out: Path) -> int:
     fresh_python(code, src, wrapper=("valgrind", "--tool=callgrind", f"--callgrind-out-file={out}"),
                  env={"PYTHONHASHSEED": "0"})
     dump = out.with_name(f"{out.name}.1")  # the first dump, the counted run's (the process's rest goes to ``out``)
-    return int(next(line for line in dump.read_text().splitlines() if line.startswith("totals:")).split()[1])
+    totals = [line for line in dump.read_text().splitlines() if line.startswith("totals:")]
+    if not totals:
+        raise RuntimeError(f"{dump}: no 'totals:' line (not a callgrind dump of the counted run?)")
+    return int(totals[0].split()[1])
 
 
 def bench_instructions(names, duration, repeats: int, baseline: str | None):

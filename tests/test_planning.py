@@ -7,7 +7,6 @@ The ideal-fluid model of seed 002 eq. 28 is ODIN with CG = CB, no drag and neutr
 from __future__ import annotations
 
 import math
-
 from collections import Counter
 
 import numpy as np

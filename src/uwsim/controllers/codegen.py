@@ -6,9 +6,9 @@ system C compiler (``cc -O2 -shared -fPIC``) into the per-user cache that the na
 water callback uses (:mod:`uwsim.plant.native`), keyed by a hash of the function's
 serialization (exact, and about a third of the time of generating its C: a cached library
 never needs the C), the code generator's options and version, CasADi's version, the platform
-and the compiler, built beside its target and renamed into place (concurrent builders never see half
-a file). The compiler runs once per machine and change of the function; later processes load
-the cached library.
+and the compiler, built beside its target and renamed into place (concurrent builders never
+see half a file). The compiler runs once per machine and change of the function; later
+processes load the cached library.
 
 The call goes through ctypes with the argument and result pointers set up once: the
 caller writes the inputs into :attr:`CompiledFunction.inputs` (numpy arrays in CasADi's
@@ -22,9 +22,7 @@ Function itself (:attr:`CompiledFunction.path` ``"casadi"``, with the reason in
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import os
-import platform
 import subprocess
 import tempfile
 from pathlib import Path
@@ -32,7 +30,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..ccompile import cache_dir, find_compiler
+from ..ccompile import cache_dir, find_compiler, library_key
 
 FLAGS = ("-O2", "-shared", "-fPIC")
 
@@ -64,23 +62,20 @@ def generated_c(fn: ca.Function) -> str:
     return cg.dump()
 
 
-def library_key(fn: ca.Function, cc: str) -> str:
-    """The cache key of ``fn``'s library: a hash of its serialization (CasADi's exact text of the
-    function, the same in every process), the generator's options and version, CasADi's
-    version, the platform and the compiler with its flags."""
-    return hashlib.sha256(b"\0".join([fn.serialize().encode(), repr(sorted(CODEGEN_OPTIONS.items())).encode(),
-                                      str(GENERATOR_VERSION).encode(),
-                                      ca.__version__.encode(), platform.platform().encode(),
-                                      platform.machine().encode(), cc.encode(), " ".join(FLAGS).encode()])
-                          ).hexdigest()[:16]
+def function_key(fn: ca.Function, cc: str) -> str:
+    """The cache key of ``fn``'s library (:func:`uwsim.ccompile.library_key`): its serialization
+    (CasADi's exact text of the function, the same in every process), the generator's options and
+    version and CasADi's version stand for its C."""
+    return library_key([fn.serialize().encode(), repr(sorted(CODEGEN_OPTIONS.items())).encode(),
+                        str(GENERATOR_VERSION).encode(), ca.__version__.encode()], cc, FLAGS)
 
 
 def build(fn: ca.Function, stem: str) -> Path:
     """Compile ``fn``'s C (:func:`generated_c`) into the cache as ``<stem>-<key>.so``
-    (:func:`library_key`); a library already there is returned without generating the C."""
+    (:func:`function_key`); a library already there is returned without generating the C."""
     cc = _compiler()
     try:
-        key = library_key(fn, cc)
+        key = function_key(fn, cc)
     except RuntimeError as exc:  # e.g. a function CasADi cannot serialize
         raise CodegenUnavailable(f"cannot key {fn.name()} for the cache: {exc}") from exc
     target = cache_dir() / f"{stem}-{key}.so"

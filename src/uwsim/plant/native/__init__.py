@@ -56,9 +56,7 @@ import contextlib
 import ctypes
 import functools
 import glob
-import hashlib
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -69,7 +67,7 @@ import math
 import mujoco
 import numpy as np
 
-from ...ccompile import cache_dir, find_compiler
+from ...ccompile import cache_dir, find_compiler, library_key
 from ...dynamics import terms
 import casadi as ca
 
@@ -168,14 +166,9 @@ def source() -> str:
 def _build() -> Path:
     """Compile :func:`source` into the cache (once per source, platform and compiler)."""
     text = source()
-    source_bytes = text.encode()
     cc = _compiler()
     flags = list(FLAGS)
-    key = hashlib.sha256(
-        b"\0".join([source_bytes, platform.platform().encode(), platform.machine().encode(),
-                    cc.encode(), " ".join(flags).encode()])
-    ).hexdigest()[:16]
-    target = cache_dir() / f"hydro-{key}.so"
+    target = cache_dir() / f"hydro-{library_key([text.encode()], cc, flags)}.so"
     if target.exists():
         return target
     c_file = target.with_suffix(".c")
